@@ -1,0 +1,36 @@
+# One venv per checkout; `make run` and `make test` create it when missing.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+# The CPU build of torch: small, and on this project's machines it lies on disk.
+# Elsewhere, `make TORCH=torch test` takes whatever build pip finds.
+TORCH   ?= torch==2.13.0
+
+.PHONY: setup run test lint bench pictures clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q "$(TORCH)"
+	$(BIN)/pip install -q -e ".[dev]"
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/python -m neffer.app
+
+test: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_settle.py
+	$(BIN)/python benchmarks/bench_world.py
+
+clean:
+	rm -rf $(VENV) outputs multirun .pytest_cache .ruff_cache *.egg-info

@@ -1,0 +1,103 @@
+"""Benchmark of the world block: iterations per second (sense + act + physics) for 1 and 64
+worlds, the vectorised numpy ray casting against one pymunk ``segment_query_first`` per ray, and
+the ratio of one single-robot iteration to one batch-1 settle of the perception core.
+
+    .venv/bin/python benchmarks/bench_world.py [--iters 2000] [--arena training]
+
+One *iteration* is what the agent loop does per action: ``world.sense()``, the reflex action
+(explore + URs, ``neffer.reflexes``), ``world.step(u)``. Prints a markdown table (the one in
+``docs/performance.md``). Target: for one robot, sensing plus physics cost at most a third of
+one batch-1 settle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import torch
+
+from neffer.reflexes import Reflexes
+from neffer.sensing import afferent_map
+from neffer.world import World, WorldBatch
+
+
+def _timeit(fn, iters: int, repeats: int = 3) -> float:
+    """Best-of-``repeats`` seconds per call (the best run is the least disturbed by the OS)."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(iters):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / iters)
+    return best
+
+
+def _loop(world, reflexes: Reflexes):
+    def one() -> None:
+        world.step(reflexes(world.sense()).action)
+    return one
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--iters", type=int, default=2000, help="iterations for one world")
+    ap.add_argument("--arena", default="training")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    reflexes = Reflexes(turn_noise=15.0)
+    gen = torch.Generator().manual_seed(0)
+    rows = []
+
+    world = World(args.arena)
+    reflexes_1 = _loop(world, Reflexes())
+    for _ in range(50):  # warm-up, and leave the start pose
+        world.step(reflexes(world.sense(), gen).action)
+    t_iter1 = _timeit(reflexes_1, args.iters)
+    t_sense1 = _timeit(world.sense, args.iters)
+    t_np = _timeit(world.batch.distance_numpy, args.iters)
+    t_pm = _timeit(world.distance_pymunk, max(args.iters // 10, 20))
+    rows.append(("1 world: sense + reflex + step", t_iter1, 1))
+    rows.append(("1 world: sense only (Reading)", t_sense1, 1))
+
+    batch = WorldBatch(args.arena, batch_size=64)
+    for _ in range(20):
+        batch.step(reflexes(batch.sense(), gen).action)
+    t_iter64 = _timeit(_loop(batch, Reflexes()), max(args.iters // 20, 20))
+    rows.append(("64 worlds: sense + reflex + step", t_iter64, 64))
+
+    print(f"# bench_world: arena '{args.arena}', {platform.processor() or platform.machine()}, "
+          f"torch {torch.__version__}, 1 torch thread")
+    print()
+    print("| case | us / iteration | iterations / s | robot-iterations / s |")
+    print("|---|---:|---:|---:|")
+    for name, t, b in rows:
+        print(f"| {name} | {t * 1e6:,.1f} | {1 / t:,.0f} | {b / t:,.0f} |")
+    print()
+    n_rays = 7 * world.config.rays_per_cone
+    print(f"| obstacle distance sensors, 1 world, {n_rays} rays | us / call |")
+    print("|---|---:|")
+    print(f"| vectorised numpy ray casting (WorldBatch.distance_numpy) | {t_np * 1e6:.1f} |")
+    print(f"| naive: pymunk segment_query_first per ray (distance_pymunk) | {t_pm * 1e6:.1f} |")
+    print(f"| speed-up | {t_pm / t_np:.1f}x |")
+    print()
+    try:
+        from neffer.perception import RDCNN
+    except Exception as exc:  # noqa: BLE001 - any import failure means "not there yet"
+        print(f"perception core not available ({type(exc).__name__}: {exc})")
+        return
+    net = RDCNN()
+    x0 = afferent_map(world.sense().cs[None])
+    with torch.no_grad():
+        net.settle(x0)  # warm-up (compilation, caches)
+        t_settle = _timeit(lambda: net.settle(x0), 20, repeats=2)
+    ratio = t_iter1 / t_settle
+    print(f"| one batch-1 settle of the perception core | {t_settle * 1e6:,.1f} us |")
+    print("|---|---:|")
+    print(f"| world iteration / settle | {ratio:.3f} (target <= 0.333: "
+          f"{'met' if ratio <= 1 / 3 else 'NOT met'}) |")
+
+
+if __name__ == "__main__":
+    main()

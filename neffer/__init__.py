@@ -1,0 +1,51 @@
+"""neffer: learning efference in CNNs for perception-based navigation control, in PyTorch.
+
+One module per block of the paper (Fig. 1):
+
+- ``neffer.sensing``: eq. (1) scaling and the afferent map onto the CNN (§2.1-2.2, Fig. 2b)
+- ``neffer.perception``: the two-layer RD-CNN, its settle and its gradients (§2.2)
+- ``neffer.world``: the pymunk arena, the square robot and its sensors (§2.1, §3)
+- ``neffer.reflexes``: the unconditioned responses (§2.3)
+"""
+
+from neffer._layout import LayoutError, arena_names, load_arena, parse_layout, random_layout
+from neffer.perception import (
+    DEFAULT_TURING,
+    RDCNN,
+    NotSettledError,
+    Settled,
+    TemplateError,
+    TuringParams,
+    TuringReport,
+    turing_analysis,
+    turing_templates,
+)
+from neffer.reflexes import US_NONE, US_PROXIMITY, ReflexAction, Reflexes
+from neffer.sensing import (
+    AFFERENT_CELLS,
+    CS_NAMES,
+    OBSTACLE_SENSORS,
+    TARGET_SENSORS,
+    Scaling,
+    afferent_map,
+    cs_vector,
+    scale,
+    sensor_like,
+)
+from neffer.world import SENSOR_PLACES, Reading, StepResult, World, WorldBatch, WorldConfig
+
+__version__ = "0.1.0"
+
+__all__ = [
+    # sensing
+    "OBSTACLE_SENSORS", "TARGET_SENSORS", "CS_NAMES", "AFFERENT_CELLS", "Scaling", "scale",
+    "cs_vector", "afferent_map", "sensor_like",
+    # perception
+    "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
+    "DEFAULT_TURING", "turing_analysis", "turing_templates",
+    # world
+    "World", "WorldBatch", "WorldConfig", "Reading", "StepResult", "SENSOR_PLACES",
+    "LayoutError", "load_arena", "parse_layout", "random_layout", "arena_names",
+    # reflexes
+    "Reflexes", "ReflexAction", "US_NONE", "US_PROXIMITY",
+]

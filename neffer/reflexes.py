@@ -1,0 +1,207 @@
+"""The unconditioned responses (URs) of paper §2.3: escape, approach, explore.
+
+Phase 1 of the protocol runs on these alone; in phase 2 they still override the motor map
+whenever an unconditioned stimulus (US) is sensed. Priority, first match wins:
+
+1. **escape** (aversive US: a contact sensor fired). Each contact sensor has its own action
+   ``(turn_deg, forward_px)`` (§2.3: "different according to which contact sensor has revealed
+   the collision"). Since an action turns first and then moves, every default turns the robot
+   so that the following move carries it away from the touched place: hit in front, turn
+   around and drive off; hit on a front corner, turn 90 degrees away and drive; hit on a side,
+   veer 45 degrees away; hit on a back corner, veer 20 degrees away and drive forward. If
+   several sensors fire, the first in ``priority`` order decides.
+2. **approach** (appetitive US: the proximity sensor sees a target). Turn toward it,
+   ``turn = clip(approach_gain * orientation, ±approach_max_turn)``, and drive
+   ``approach_forward`` (at most the target distance) if the target is then within
+   ``approach_align`` degrees of the new heading, else stay in place.
+3. **explore** (no US): drive straight on, ``(0, explore_forward)`` (§2.3: "only a forward
+   movement").
+
+``turn_noise`` (degrees, default 0) adds uniform noise in ``[-turn_noise, turn_noise]`` to the
+escape turn, from a caller-given ``torch.Generator``, to break the loops a deterministic rebound
+can fall into in tight corners.
+
+Readings may be single (contact (7,), scalars) or batched (leading dims); the code is plain
+tensor code without Python loops over robots.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import torch
+
+from neffer.sensing import OBSTACLE_SENSORS
+
+US_NONE = -1
+"""``us`` code: no US sensed (the explore action)."""
+US_PROXIMITY = len(OBSTACLE_SENSORS)
+"""``us`` code: the target proximity sensor fired (the approach action). Codes 0..6 are the
+contact sensors, in the order of ``OBSTACLE_SENSORS``."""
+
+_DEFAULT_ESCAPE: dict[str, tuple[float, float]] = {
+    "F": (180.0, 6.0),
+    "FL": (-90.0, 6.0),
+    "FR": (90.0, 6.0),
+    "L": (-45.0, 6.0),
+    "R": (45.0, 6.0),
+    "BL": (-20.0, 8.0),
+    "BR": (20.0, 8.0),
+}
+
+
+@dataclass(frozen=True)
+class ReflexAction:
+    """An action chosen by the reflexes and the US that chose it.
+
+    ``action`` (..., 2) as (turn_deg, forward_px); ``us`` (...) int64: :data:`US_NONE` (explore),
+    0..6 (escape for that contact sensor) or :data:`US_PROXIMITY` (approach).
+    """
+
+    action: torch.Tensor
+    us: torch.Tensor
+
+    def __iter__(self):  # allows ``action, us = reflexes(reading)``
+        yield self.action
+        yield self.us
+
+    @property
+    def escape(self) -> torch.Tensor:
+        """(...) bool: an aversive US (contact) chose the action."""
+        return (self.us >= 0) & (self.us < US_PROXIMITY)
+
+    @property
+    def approach(self) -> torch.Tensor:
+        """(...) bool: the appetitive US (target proximity) chose the action."""
+        return self.us == US_PROXIMITY
+
+    @property
+    def explore(self) -> torch.Tensor:
+        """(...) bool: no US; the explorative forward move."""
+        return self.us == US_NONE
+
+
+def _check(name: str, value: Any, lo: float, hi: float, lo_open: bool = False) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    ok = ok and (value > lo if lo_open else value >= lo) and value <= hi
+    if not ok:
+        raise ValueError(f"Reflexes.{name} must be a number in {'(' if lo_open else '['}{lo:g}, "
+                         f"{hi:g}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class Reflexes:
+    """The UR rules and their parameters (defaults: ``conf/reflexes/default.yaml``).
+
+    ``escape`` maps each contact sensor name to its ``(turn_deg, forward_px)``; missing names
+    take the defaults above. Calling ``reflexes(reading)`` returns a :class:`ReflexAction`.
+    """
+
+    escape: Mapping[str, tuple[float, float]] = field(
+        default_factory=lambda: dict(_DEFAULT_ESCAPE))
+    """Escape action per contact sensor."""
+    priority: tuple[str, ...] = OBSTACLE_SENSORS
+    """Which escape wins when several contact sensors fire (first listed first)."""
+    approach_gain: float = 1.0
+    """Turn = gain x target orientation (before clipping)."""
+    approach_max_turn: float = 90.0
+    """Largest approach turn (degrees)."""
+    approach_forward: float = 8.0
+    """Approach step (pixels), capped at the target distance."""
+    approach_align: float = 45.0
+    """Drive only if the target is this close to the new heading (degrees)."""
+    explore_forward: float = 8.0
+    """The explorative forward step (pixels)."""
+    turn_noise: float = 0.0
+    """Uniform noise on escape turns, +-degrees (needs a generator when > 0)."""
+
+    def __post_init__(self) -> None:
+        esc = dict(_DEFAULT_ESCAPE)
+        given = dict(self.escape)
+        unknown = set(given) - set(OBSTACLE_SENSORS)
+        if unknown:
+            raise ValueError(f"Reflexes.escape: unknown sensors {sorted(unknown)}; "
+                             f"expected names from {OBSTACLE_SENSORS}")
+        for name, act in given.items():
+            try:
+                turn, fwd = (float(a) for a in act)
+            except (TypeError, ValueError):
+                raise ValueError(f"Reflexes.escape[{name!r}] must be (turn_deg, forward_px), "
+                                 f"got {act!r}") from None
+            if not (math.isfinite(turn) and math.isfinite(fwd)):
+                raise ValueError(f"Reflexes.escape[{name!r}] must be finite, got {act!r}")
+            esc[name] = (turn, fwd)
+        object.__setattr__(self, "escape", esc)
+        prio = tuple(self.priority)
+        if sorted(prio) != sorted(OBSTACLE_SENSORS):
+            raise ValueError(f"Reflexes.priority must list each of {OBSTACLE_SENSORS} once, "
+                             f"got {list(prio)}")
+        object.__setattr__(self, "priority", prio)
+        _check("approach_gain", self.approach_gain, 0, 10, lo_open=True)
+        _check("approach_max_turn", self.approach_max_turn, 0, 180, lo_open=True)
+        _check("approach_forward", self.approach_forward, 0, 100)
+        _check("approach_align", self.approach_align, 0, 180)
+        _check("explore_forward", self.explore_forward, 0, 100)
+        _check("turn_noise", self.turn_noise, 0, 180)
+
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> Reflexes:
+        """Build from keyword arguments (e.g. ``**cfg.reflexes``); unknown keys raise."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(kwargs) - known
+        if unknown:
+            raise ValueError(f"unknown Reflexes fields {sorted(unknown)}; known: {sorted(known)}")
+        try:
+            from omegaconf import DictConfig, ListConfig, OmegaConf
+
+            kwargs = {k: OmegaConf.to_container(v) if isinstance(v, (DictConfig, ListConfig))
+                      else v for k, v in kwargs.items()}
+        except ImportError:  # pragma: no cover
+            pass
+        return cls(**kwargs)
+
+    def escape_table(self) -> torch.Tensor:
+        """(7, 2) escape actions in the order of ``OBSTACLE_SENSORS``, float64."""
+        return torch.tensor([self.escape[n] for n in OBSTACLE_SENSORS], dtype=torch.float64)
+
+    def __call__(self, reading: Any, generator: torch.Generator | None = None) -> ReflexAction:
+        """Map a reading (single or batched :class:`neffer.world.Reading`, or anything with
+        ``contact`` (..., 7), ``target_proximity`` (...), ``target_distance`` (...) and
+        ``target_orientation`` (...)) to the reflex action (..., 2) float64 and the US code."""
+        contact = torch.as_tensor(reading.contact, dtype=torch.bool)
+        prox = torch.as_tensor(reading.target_proximity, dtype=torch.bool)
+        t_dist = torch.as_tensor(reading.target_distance, dtype=torch.float64)
+        t_or = torch.as_tensor(reading.target_orientation, dtype=torch.float64)
+        batch = contact.shape[:-1]
+        # escape: the first fired sensor in priority order
+        order = torch.tensor([OBSTACLE_SENSORS.index(n) for n in self.priority])
+        fired = contact[..., order]
+        any_contact = fired.any(dim=-1)
+        first = order[fired.to(torch.uint8).argmax(dim=-1)]
+        esc = self.escape_table()[first]  # (..., 2)
+        if self.turn_noise > 0:
+            if generator is None:
+                raise ValueError("Reflexes.turn_noise > 0 needs a torch.Generator for "
+                                 "reproducible noise")
+            noise = torch.rand(batch, generator=generator, dtype=torch.float64)
+            esc = esc + torch.stack([(2 * noise - 1) * self.turn_noise,
+                                     torch.zeros_like(noise)], dim=-1)
+        # approach: turn toward the target, drive once it is roughly ahead
+        safe_or = torch.where(prox, t_or, torch.zeros_like(t_or))
+        turn = (self.approach_gain * safe_or).clamp(-self.approach_max_turn,
+                                                    self.approach_max_turn)
+        aligned = (safe_or - turn).abs() <= self.approach_align
+        safe_dist = torch.where(prox, t_dist, torch.zeros_like(t_dist))
+        fwd = torch.where(aligned, safe_dist.clamp(max=self.approach_forward),
+                          torch.zeros_like(turn))
+        appr = torch.stack([turn, fwd], dim=-1)
+        explore = torch.tensor([0.0, self.explore_forward], dtype=torch.float64).expand(
+            *batch, 2)
+        action = torch.where(any_contact[..., None], esc,
+                             torch.where(prox[..., None], appr, explore))
+        us = torch.where(any_contact, first, torch.where(
+            prox, torch.full_like(first, US_PROXIMITY), torch.full_like(first, US_NONE)))
+        return ReflexAction(action=action, us=us)

@@ -1,0 +1,133 @@
+"""The sensing block (paper §2.1-2.2): sensor scaling, eq. (1), and the afferent map.
+
+The high-level sensors give the conditioned stimuli (CSs): seven obstacle distances (pixels),
+one target distance (pixels) and one target orientation (degrees). Eq. (1) scales each reading
+``out`` to ``y = exp(-gamma * out)`` in [0, 1]; a sensor that sees nothing ("none", stored as
+``inf``) scales to 0. The afferent map then writes the scaled CS vector into the initial state
+of the RD-CNN's first layer (Fig. 2b); every other cell, and the whole second layer, starts at 0.
+
+Everything here is batched over leading dimensions and has no state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+OBSTACLE_SENSORS: tuple[str, ...] = ("F", "FL", "FR", "L", "R", "BL", "BR")
+"""Obstacle distance / contact sensor places on the robot (Fig. 2a), in the order used
+everywhere: readings, CS vectors, RF weights."""
+
+TARGET_SENSORS: tuple[str, ...] = ("T", "O")
+"""Target distance (T) and target orientation (O) sensors."""
+
+CS_NAMES: tuple[str, ...] = OBSTACLE_SENSORS + TARGET_SENSORS
+"""The nine conditioned stimuli: the order of the CS vector and of the RF weights of eq. (2)."""
+
+# Fig. 2b on the 5x5 first layer, row 0 at the robot's front, column 0 on its left: obstacle
+# sensors sit where they are on the body, so the grid's mirror symmetry is the robot's. The
+# target distance and orientation each set two cells "for sake of symmetry" (§2.2).
+AFFERENT_CELLS: dict[str, tuple[tuple[int, int], ...]] = {
+    "F": ((0, 2),),
+    "FL": ((0, 0),),
+    "FR": ((0, 4),),
+    "L": ((2, 0),),
+    "R": ((2, 4),),
+    "BL": ((4, 0),),
+    "BR": ((4, 4),),
+    "T": ((1, 1), (1, 3)),
+    "O": ((3, 1), (3, 3)),
+}
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """Slopes ``gamma`` of eq. (1), one per sensor kind.
+
+    Defaults put ``y = exp(-3) = 0.05`` at the edge of the default sensor ranges (obstacle 80 px,
+    target 200 px) and at 90 degrees off the target direction.
+    """
+
+    obstacle: float = 3.0 / 80.0
+    target: float = 3.0 / 200.0
+    orientation: float = 3.0 / 90.0
+
+    def __post_init__(self) -> None:
+        for name in ("obstacle", "target", "orientation"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"Scaling.{name} (gamma of eq. (1)) must be a finite number > 0, "
+                                 f"got {value!r}")
+
+
+def scale(out: torch.Tensor, gamma: float) -> torch.Tensor:
+    """Eq. (1): ``y = exp(-gamma * out)``; ``out = inf`` ("none") gives exactly 0.
+
+    ``out`` is a distance in pixels (>= 0) or an orientation in degrees; orientation enters
+    as its magnitude, so facing the target gives 1 and looking away gives ~0.
+    """
+    out = torch.as_tensor(out, dtype=torch.get_default_dtype())
+    if torch.isnan(out).any():
+        raise ValueError("sensor reading is NaN; 'none' must be given as inf")
+    return torch.exp(-gamma * out.abs())
+
+
+def cs_vector(distance: torch.Tensor, target_distance: torch.Tensor,
+              target_orientation: torch.Tensor, scaling: Scaling | None = None) -> torch.Tensor:
+    """The scaled CS vector of eq. (1), in the order of ``CS_NAMES``.
+
+    Shapes: ``distance`` (..., 7), ``target_distance`` (...), ``target_orientation`` (...);
+    returns (..., 9) in [0, 1].
+    """
+    scaling = scaling or Scaling()
+    distance = torch.as_tensor(distance, dtype=torch.get_default_dtype())
+    if distance.shape[-1:] != (len(OBSTACLE_SENSORS),):
+        raise ValueError(f"distance must have shape (..., {len(OBSTACLE_SENSORS)}), "
+                         f"got {tuple(distance.shape)}")
+    y_obs = scale(distance, scaling.obstacle)
+    y_tar = scale(target_distance, scaling.target).to(y_obs)
+    y_or = scale(target_orientation, scaling.orientation).to(y_obs)
+    return torch.cat([y_obs, y_tar.unsqueeze(-1), y_or.unsqueeze(-1)], dim=-1)
+
+
+def afferent_map(cs: torch.Tensor, size: int = 5) -> torch.Tensor:
+    """The afferent layer of Fig. 2b: CS vector -> initial state of the RD-CNN.
+
+    ``cs`` (..., 9) in the order of ``CS_NAMES``; returns ``x0`` (..., 2, size, size) with the
+    CS values on their first-layer cells and zeros elsewhere. For ``size > 5`` the 5x5 places
+    are stretched over the grid (corners stay corners).
+    """
+    cs = torch.as_tensor(cs)
+    if cs.shape[-1:] != (len(CS_NAMES),):
+        raise ValueError(f"cs must have shape (..., {len(CS_NAMES)}) in the order {CS_NAMES}, "
+                         f"got {tuple(cs.shape)}")
+    if not isinstance(size, int) or size < 5:
+        raise ValueError(f"size must be an int >= 5 to hold the 11 afferent cells, got {size!r}")
+    x0 = cs.new_zeros(cs.shape[:-1] + (2, size, size))
+    stretch = (size - 1) / 4
+    for i, name in enumerate(CS_NAMES):
+        for r, c in AFFERENT_CELLS[name]:
+            x0[..., 0, round(r * stretch), round(c * stretch)] = cs[..., i]
+    return x0
+
+
+def sensor_like(n: int, generator: torch.Generator | None = None, p_none: float = 0.5,
+                scaling: Scaling | None = None, obstacle_range: float = 80.0,
+                target_range: float = 200.0) -> torch.Tensor:
+    """Random CS vectors (n, 9) shaped like what the robot senses, for studies and tests.
+
+    Each obstacle sensor and the target pair independently see nothing with probability
+    ``p_none`` (scaled 0); otherwise the distance is uniform in its range and the orientation
+    uniform in [-180, 180) degrees, then scaled by eq. (1).
+    """
+    if not 0.0 <= p_none <= 1.0:
+        raise ValueError(f"p_none must be in [0, 1], got {p_none}")
+    scaling = scaling or Scaling()
+    u = torch.rand(n, 7, generator=generator) * obstacle_range
+    dist = torch.where(torch.rand(n, 7, generator=generator) < p_none, math.inf, u)
+    seen = torch.rand(n, generator=generator) >= p_none
+    td = torch.where(seen, torch.rand(n, generator=generator) * target_range, math.inf)
+    to = torch.where(seen, torch.rand(n, generator=generator) * 360.0 - 180.0, math.inf)
+    return cs_vector(dist, td, to, scaling)

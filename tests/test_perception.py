@@ -1,0 +1,273 @@
+"""The RD-CNN perception core: patterns, symmetry, settle paths, gradients, Turing check, errors."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from neffer import (
+    DEFAULT_TURING,
+    RDCNN,
+    NotSettledError,
+    TemplateError,
+    afferent_map,
+    sensor_like,
+    turing_analysis,
+)
+
+
+def inputs(n: int, seed: int = 0, dtype=torch.float32) -> torch.Tensor:
+    return afferent_map(sensor_like(n, torch.Generator().manual_seed(seed))).to(dtype)
+
+
+@pytest.fixture(scope="module")
+def net() -> RDCNN:
+    return RDCNN()
+
+
+@pytest.fixture(scope="module")
+def settled_batch(net):
+    x0 = inputs(256)
+    with torch.no_grad():
+        return x0, net.settle(x0)
+
+
+# ------------------------------------------------------------------------------ patterns
+def test_turing_patterns_form_from_sensor_like_inputs(settled_batch):
+    x0, res = settled_batch
+    assert res.converged.all()
+    first = res.pattern
+    # Turing patterns: first-layer cells saturate, in both signs, and the inputs map onto many
+    # different patterns (the paper's "enormous number").
+    assert (first.abs() == 1).float().mean() > 0.95
+    assert (first == 1).any() and (first == -1).any()
+    distinct = len(set(map(tuple, first.sign().reshape(len(first), -1).tolist())))
+    assert distinct >= 100
+    assert res.state.shape == res.output.shape == x0.shape
+    assert torch.equal(res.output, res.state.clamp(-1, 1))
+
+
+def test_settled_state_is_an_equilibrium(net, settled_batch):
+    _, res = settled_batch
+    residual = net(0.0, res.state).abs().amax()
+    assert residual < 1e-4
+
+
+def test_all_zero_input_stays_zero(net):
+    res = net.settle(torch.zeros(3, 2, 5, 5))
+    assert res.converged.all()
+    assert torch.equal(res.state, torch.zeros(3, 2, 5, 5))
+
+
+@pytest.mark.parametrize("op", ["flip_rows", "flip_cols", "rot90", "rot180", "transpose"])
+def test_zero_flux_cnn_is_equivariant_to_grid_symmetries(net, settled_batch, op):
+    x0, res = settled_batch
+    g = {
+        "flip_rows": lambda t: t.flip(-2),
+        "flip_cols": lambda t: t.flip(-1),
+        "rot90": lambda t: t.rot90(1, (-2, -1)),
+        "rot180": lambda t: t.rot90(2, (-2, -1)),
+        "transpose": lambda t: t.transpose(-2, -1),
+    }[op]
+    with torch.no_grad():
+        moved = net.settle(g(x0[:64]))
+    assert torch.equal(moved.pattern.sign(), g(res.pattern[:64]).sign())
+    torch.testing.assert_close(moved.state, g(res.state[:64]), atol=1e-5, rtol=0)
+
+
+def test_sample_settles_the_same_alone_and_in_a_batch(net, settled_batch):
+    x0, res = settled_batch
+    for i in (0, 7, 100):
+        alone = net.settle(x0[i:i + 1])
+        assert torch.equal(alone.pattern.sign(), res.pattern[i:i + 1].sign())
+        torch.testing.assert_close(alone.state, res.state[i:i + 1], atol=1e-5, rtol=0)
+        assert alone.time.item() == pytest.approx(res.time[i].item())
+
+
+def test_same_input_same_result_bit_for_bit(net):
+    x0 = inputs(32, seed=5)
+    a, b = net.settle(x0), net.settle(x0)
+    assert torch.equal(a.state, b.state) and torch.equal(a.time, b.time)
+
+
+@pytest.mark.parametrize("method", ["dopri5", "rk4"])
+def test_torchdiffeq_path_gives_the_fast_paths_patterns(net, method):
+    x0 = inputs(24, seed=1, dtype=torch.float64)
+    fast = net.settle(x0)
+    ref = net.settle(x0, method=method, t_max=40.0)
+    assert ref.converged.all()
+    assert torch.equal(fast.pattern.sign(), ref.pattern.sign())
+    torch.testing.assert_close(fast.state, ref.state, atol=1e-6, rtol=0)
+
+
+def test_unsettled_samples_are_flagged_and_warn_or_raise(net):
+    x0 = inputs(8, seed=2)
+    with pytest.warns(UserWarning, match="8 of 8 samples did not settle"):
+        res = net.settle(x0, t_max=0.5)
+    assert not res.converged.any()
+    assert torch.all(res.time == 0.5)
+    with pytest.raises(NotSettledError) as err:
+        net.settle(x0, t_max=0.5, on_unsettled="raise")
+    assert err.value.count == 8 and err.value.total == 8
+
+
+# ------------------------------------------------------------------------------ gradients
+def _loss(net: RDCNN, x0: torch.Tensor, grad: str) -> torch.Tensor:
+    res = net.settle(x0, grad=grad)
+    weights = torch.linspace(-1.0, 1.0, x0[0].numel(), dtype=x0.dtype).view_as(x0[0])
+    return (res.state * weights).sum()
+
+
+@pytest.fixture(scope="module")
+def grads():
+    x0 = inputs(2, seed=3, dtype=torch.float64)
+    out = {}
+    for mode in ("implicit", "unrolled", "adjoint"):
+        net = RDCNN().double()
+        x = x0.clone().requires_grad_(True)
+        _loss(net, x, mode).backward()
+        out[mode] = (net.A.grad, net.z.grad, x.grad)
+    return x0, out
+
+
+@pytest.mark.parametrize("mode", ["unrolled", "adjoint"])
+def test_gradient_modes_agree(grads, mode):
+    _, out = grads
+    for got, want in zip(out[mode], out["implicit"], strict=True):
+        torch.testing.assert_close(got, want, atol=1e-4, rtol=1e-5)
+
+
+def test_state_gradient_is_informative_while_outputs_are_saturated(grads):
+    x0, out = grads
+    g_a, g_z, g_x0 = out["implicit"]
+    assert g_a.abs().max() > 0.1 and g_z.abs().min() > 0.1
+    # A stable equilibrium does not move under small changes of the initial state.
+    assert torch.equal(g_x0, torch.zeros_like(x0))
+
+
+@pytest.mark.parametrize("which", [("A", (0, 0, 1, 1)), ("A", (1, 1, 0, 1)), ("A", (0, 1, 1, 1)),
+                                   ("A", (1, 0, 2, 1)), ("z", (0,)), ("z", (1,))])
+def test_implicit_gradient_matches_finite_differences(grads, which):
+    x0, out = grads
+    name, idx = which
+    net = RDCNN().double()
+    param = getattr(net, name)
+    h = 1e-6
+    with torch.no_grad():
+        param[idx] += h
+        up = _loss(net, x0, "implicit")
+        param[idx] -= 2 * h
+        down = _loss(net, x0, "implicit")
+    fd = (up - down) / (2 * h)
+    got = out["implicit"][0 if name == "A" else 1][idx]
+    assert got.item() == pytest.approx(fd.item(), rel=1e-5, abs=1e-6)
+
+
+def test_no_graph_is_built_without_autograd(net):
+    with torch.no_grad():
+        res = net.settle(inputs(4), grad="unrolled")
+    assert res.state.grad_fn is None
+
+
+# ------------------------------------------------------------------------------ Turing check
+def test_turing_check_accepts_the_defaults():
+    p = DEFAULT_TURING
+    report = turing_analysis(p.mu, p.eps, p.s, p.d1, p.d2)
+    assert report.ok, str(report)
+    assert report.unstable_modes
+    for m, n, k2, growth in report.unstable_modes:
+        assert 0 <= m < 5 and 0 <= n < 5 and growth > 0
+        assert k2 == pytest.approx(4 * math.sin(m * math.pi / 10) ** 2
+                                   + 4 * math.sin(n * math.pi / 10) ** 2)
+
+
+def test_turing_check_rejects_the_quoted_set_without_patterns():
+    report = turing_analysis(-0.1, 1.1, 0.9, 0.1, 10.0)
+    assert not report.ok
+    assert not report.conditions["2. det = mu^2 - eps^2 + s^2 > 0"]
+    assert "FAIL" in str(report)
+
+
+def test_from_turing_builds_the_documented_templates():
+    net = RDCNN.from_turing(-0.1, 1.1, 1.2, 0.1, 5.0)
+    a = net.A.detach()
+    assert a[0, 0, 1, 1].item() == pytest.approx(1 - 0.1 + 1.1 - 4 * 0.1)
+    assert a[1, 1, 1, 1].item() == pytest.approx(1 - 0.1 - 1.1 - 4 * 5.0)
+    assert a[0, 1, 1, 1].item() == pytest.approx(-1.2)
+    assert a[1, 0, 1, 1].item() == pytest.approx(1.2)
+    assert a[1, 1, 0, 1].item() == pytest.approx(5.0) and a[0, 0, 0, 0].item() == 0
+
+
+# ------------------------------------------------------------------------------ bad input
+@pytest.mark.parametrize("x0, error, match", [
+    (torch.zeros(2, 5, 5), ValueError, r"shape \(B, 2, 5, 5\)"),
+    (torch.zeros(1, 3, 5, 5), ValueError, r"shape \(B, 2, 5, 5\)"),
+    (torch.zeros(1, 2, 6, 6), ValueError, "size=5"),
+    (torch.zeros(0, 2, 5, 5), ValueError, "B >= 1"),
+    (torch.zeros(1, 2, 5, 5, dtype=torch.int64), TypeError, "float32 or float64"),
+    (torch.zeros(1, 2, 5, 5, dtype=torch.float16), TypeError, "float32 or float64"),
+    (torch.full((1, 2, 5, 5), math.nan), ValueError, "non-finite"),
+    (torch.full((1, 2, 5, 5), math.inf), ValueError, "non-finite"),
+    ([[0.0]], TypeError, "torch.Tensor"),
+])
+def test_bad_initial_state_is_rejected(net, x0, error, match):
+    with pytest.raises(error, match=match):
+        net.settle(x0)
+
+
+def test_step_above_the_stability_bound_is_rejected(net):
+    bound = net.stability_bound()
+    with pytest.raises(ValueError, match="stability bound"):
+        net.settle(inputs(1), dt=1.01 * bound)
+    net.settle(inputs(1), dt=bound)  # the bound itself is allowed
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"method": "leapfrog"}, "method must be"), ({"grad": "magic"}, "grad must be"),
+    ({"on_unsettled": "shout"}, "on_unsettled"), ({"t_max": -1.0}, "t_max"),
+    ({"t_max": math.inf}, "t_max"), ({"check_every": 0}, "check_every"),
+    ({"dt": 0.0}, "dt="), ({"dt_safety": 1.5}, "dt_safety"),
+])
+def test_bad_settle_options_are_rejected(net, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        net.settle(inputs(1), **kwargs)
+
+
+@pytest.mark.parametrize("build, match", [
+    (lambda: RDCNN(torch.zeros(2, 2, 5, 5)), r"A must have shape \(2, 2, 3, 3\)"),
+    (lambda: RDCNN(torch.zeros(2, 2, 3, 3), torch.zeros(3)), r"z must have shape \(2,\)"),
+    (lambda: RDCNN(torch.full((2, 2, 3, 3), math.nan)), "finite"),
+    (lambda: RDCNN(size=1), "size must be an int >= 2"),
+    (lambda: RDCNN.from_turing(-0.1, 1.1, 1.2, -0.1, 3.0), "d1 must be >= 0"),
+    (lambda: RDCNN.from_turing(-0.1, math.inf, 1.2, 0.1, 3.0), "eps must be a finite"),
+])
+def test_templates_that_cannot_be_built_are_rejected(build, match):
+    with pytest.raises(TemplateError, match=match):
+        build()
+
+
+# ------------------------------------------------------------------------------ devices
+def test_vector_field_works_with_torchdiffeq_as_is(net):
+    from torchdiffeq import odeint
+
+    x0 = inputs(3)
+    traj = odeint(net, x0, torch.tensor([0.0, 1.0]), method="rk4", options={"step_size": 0.05})
+    assert traj.shape == (2, 3, 2, 5, 5)
+
+
+def test_torch_compile_traces_the_vector_field_without_graph_breaks(net):
+    compiled = torch.compile(net, backend="eager", fullgraph=True)
+    x = inputs(4)
+    torch.testing.assert_close(compiled(0.0, x), net(0.0, x))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_settles_on_cuda_like_on_cpu():
+    net = RDCNN()
+    x0 = inputs(64)
+    cpu = net.settle(x0)
+    gpu = net.cuda().settle(x0.cuda())
+    assert gpu.state.is_cuda
+    assert torch.equal(gpu.pattern.sign().cpu(), cpu.pattern.sign())

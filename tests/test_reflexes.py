@@ -1,0 +1,120 @@
+"""Tests of the unconditioned responses: each rule gives its documented action."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from neffer._layout import CONF_DIR
+from neffer.reflexes import US_NONE, US_PROXIMITY, Reflexes
+from neffer.sensing import OBSTACLE_SENSORS
+from neffer.world import World
+
+INF = float("inf")
+
+
+@dataclass
+class R:
+    contact: torch.Tensor
+    target_proximity: torch.Tensor
+    target_distance: torch.Tensor
+    target_orientation: torch.Tensor
+
+
+def reading(contact=(), prox=False, dist=INF, orient=INF):
+    c = torch.tensor([n in contact for n in OBSTACLE_SENSORS])
+    return R(c, torch.tensor(prox), torch.tensor(dist), torch.tensor(orient))
+
+
+DOCUMENTED_ESCAPE = {"F": (180, 6), "FL": (-90, 6), "FR": (90, 6), "L": (-45, 6), "R": (45, 6),
+                     "BL": (-20, 8), "BR": (20, 8)}
+
+
+@pytest.mark.parametrize("sensor", OBSTACLE_SENSORS)
+def test_escape_per_contact_sensor(sensor):
+    out = Reflexes()(reading(contact={sensor}))
+    assert out.action.tolist() == list(map(float, DOCUMENTED_ESCAPE[sensor]))
+    assert int(out.us) == OBSTACLE_SENSORS.index(sensor) and out.escape
+
+
+def test_escapes_differ_per_side():
+    table = Reflexes().escape_table()
+    assert len({tuple(r) for r in table.tolist()}) == len(OBSTACLE_SENSORS)
+
+
+def test_escape_priority_and_override():
+    out = Reflexes()(reading(contact={"BL", "F"}, prox=True, dist=20.0, orient=10.0))
+    assert int(out.us) == OBSTACLE_SENSORS.index("F")
+    custom = Reflexes(priority=("BL", "F", "FL", "FR", "L", "R", "BR"))
+    assert int(custom(reading(contact={"BL", "F"})).us) == OBSTACLE_SENSORS.index("BL")
+
+
+@pytest.mark.parametrize("orient,dist,action", [
+    (30.0, 20.0, (30.0, 8.0)),      # aligned after the turn: drive the full step
+    (10.0, 5.0, (10.0, 5.0)),       # never overshoot the target
+    (120.0, 30.0, (90.0, 8.0)),     # turn clipped; 30 degrees left is within approach_align
+    (-170.0, 30.0, (-90.0, 0.0)),   # 80 degrees left after the turn: turn only
+])
+def test_approach(orient, dist, action):
+    out = Reflexes()(reading(prox=True, dist=dist, orient=orient))
+    assert out.action.tolist() == list(action)
+    assert int(out.us) == US_PROXIMITY and out.approach
+
+
+def test_explore():
+    out = Reflexes()(reading())
+    assert out.action.tolist() == [0.0, 8.0] and int(out.us) == US_NONE and out.explore
+    assert Reflexes(explore_forward=3.0)(reading()).action.tolist() == [0.0, 3.0]
+
+
+def test_batched_matches_single():
+    cases = [reading(contact={"L"}), reading(prox=True, dist=20.0, orient=-40.0), reading()]
+    batch = R(*(torch.stack([getattr(c, f) for c in cases]) for f in
+                ("contact", "target_proximity", "target_distance", "target_orientation")))
+    out = Reflexes()(batch)
+    assert out.action.shape == (3, 2) and out.us.shape == (3,)
+    for i, c in enumerate(cases):
+        single = Reflexes()(c)
+        assert torch.equal(out.action[i], single.action) and int(out.us[i]) == int(single.us)
+    action, us = out  # unpacks as a pair
+    assert us.tolist() == [OBSTACLE_SENSORS.index("L"), US_PROXIMITY, US_NONE]
+
+
+def test_turn_noise_seeded_and_bounded():
+    r = Reflexes(turn_noise=10.0)
+    with pytest.raises(ValueError, match="Generator"):
+        r(reading(contact={"F"}))
+    big = R(torch.ones(500, 7, dtype=torch.bool), torch.zeros(500, dtype=torch.bool),
+            torch.full((500,), INF), torch.full((500,), INF))
+    a = r(big, torch.Generator().manual_seed(0)).action
+    b = r(big, torch.Generator().manual_seed(0)).action
+    assert torch.equal(a, b)
+    assert (a[:, 0] - 180).abs().max() <= 10 and a[:, 0].std() > 1
+
+
+def test_config_file_matches_defaults_and_validation():
+    cfg = OmegaConf.load(CONF_DIR / "reflexes" / "default.yaml")
+    assert Reflexes.from_kwargs(**cfg) == Reflexes()
+    with pytest.raises(ValueError, match="unknown Reflexes fields"):
+        Reflexes.from_kwargs(speed=1)
+    with pytest.raises(ValueError, match="unknown sensors"):
+        Reflexes(escape={"B": (1, 1)})
+    with pytest.raises(ValueError, match="approach_max_turn"):
+        Reflexes(approach_max_turn=0)
+    with pytest.raises(ValueError, match="priority"):
+        Reflexes(priority=("F",))
+
+
+def test_with_world_escape_clears_contact():
+    world = World({"size": [400, 300], "start": [389.5, 150, 0]})
+    reflexes = Reflexes()
+    r = world.sense()
+    assert r.contact[0]
+    out = reflexes(r)
+    world.step(out.action)
+    assert not world.sense().contact.any()
+    # reflexes take World readings directly, and the robot then explores
+    assert int(reflexes(world.sense()).us) == US_NONE

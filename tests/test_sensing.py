@@ -1,0 +1,95 @@
+"""The sensing block: eq. (1) scaling, the CS vector and the afferent map of Fig. 2b."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from neffer import (
+    AFFERENT_CELLS,
+    CS_NAMES,
+    OBSTACLE_SENSORS,
+    Scaling,
+    afferent_map,
+    cs_vector,
+    scale,
+    sensor_like,
+)
+
+
+@pytest.mark.parametrize("out, gamma, want", [
+    (0.0, 0.1, 1.0), (10.0, 0.1, math.exp(-1.0)), (math.inf, 0.1, 0.0), (-30.0, 0.1, math.exp(-3)),
+])
+def test_eq1_scaling(out, gamma, want):
+    assert scale(torch.tensor(out), gamma).item() == pytest.approx(want)
+
+
+def test_nan_reading_is_rejected():
+    with pytest.raises(ValueError, match="NaN"):
+        scale(torch.tensor([1.0, math.nan]), 0.1)
+
+
+def test_cs_vector_orders_and_scales_each_kind():
+    g = Scaling(obstacle=0.1, target=0.01, orientation=0.02)
+    dist = torch.tensor([0.0, 10.0, math.inf, 5.0, 5.0, 5.0, 5.0])
+    cs = cs_vector(dist, torch.tensor(100.0), torch.tensor(-90.0), g)
+    assert cs.shape == (len(CS_NAMES),)
+    assert cs[0] == 1.0 and cs[1] == pytest.approx(math.exp(-1)) and cs[2] == 0.0
+    assert cs[7] == pytest.approx(math.exp(-1)) and cs[8] == pytest.approx(math.exp(-1.8))
+
+
+def test_cs_vector_rejects_a_wrong_number_of_obstacle_sensors():
+    with pytest.raises(ValueError, match=r"\(\.\.\., 7\)"):
+        cs_vector(torch.zeros(3, 6), torch.zeros(3), torch.zeros(3))
+
+
+@pytest.mark.parametrize("field", ["obstacle", "target", "orientation"])
+@pytest.mark.parametrize("value", [0.0, -1.0, math.inf])
+def test_bad_gamma_names_the_field(field, value):
+    with pytest.raises(ValueError, match=f"Scaling.{field}"):
+        Scaling(**{field: value})
+
+
+def test_afferent_map_sets_the_eleven_cells_of_fig_2b():
+    cs = torch.arange(1.0, 10.0)
+    x0 = afferent_map(cs)
+    assert x0.shape == (2, 5, 5)
+    assert torch.count_nonzero(x0[1]) == 0
+    assert torch.count_nonzero(x0[0]) == 11
+    for i, name in enumerate(CS_NAMES):
+        for r, c in AFFERENT_CELLS[name]:
+            assert x0[0, r, c] == cs[i]
+
+
+def test_afferent_map_is_the_robots_mirror_symmetry():
+    # Mirroring the robot left-right swaps FL/FR, L/R, BL/BR: the grid flips its columns.
+    cs = torch.rand(9, generator=torch.Generator().manual_seed(0))
+    swap = {"FL": "FR", "FR": "FL", "L": "R", "R": "L", "BL": "BR", "BR": "BL"}
+    mirrored = torch.stack([cs[CS_NAMES.index(swap.get(n, n))] for n in CS_NAMES])
+    assert torch.equal(afferent_map(mirrored), afferent_map(cs).flip(-1))
+
+
+@pytest.mark.parametrize("cs, size, match", [
+    (torch.zeros(4, 8), 5, r"\(\.\.\., 9\)"), (torch.zeros(9), 4, "size must be an int >= 5"),
+])
+def test_afferent_map_rejects_bad_input(cs, size, match):
+    with pytest.raises(ValueError, match=match):
+        afferent_map(cs, size=size)
+
+
+def test_afferent_map_stretches_onto_larger_grids():
+    x0 = afferent_map(torch.ones(9), size=9)
+    assert x0[0, 0, 0] == x0[0, 8, 8] == x0[0, 0, 4] == 1 and torch.count_nonzero(x0) == 11
+
+
+def test_sensor_like_inputs_are_reproducible_and_in_range():
+    a = sensor_like(500, torch.Generator().manual_seed(1))
+    b = sensor_like(500, torch.Generator().manual_seed(1))
+    assert torch.equal(a, b)
+    assert a.shape == (500, 9) and a.min() >= 0 and a.max() <= 1
+    blank = (a[:, : len(OBSTACLE_SENSORS)] == 0).float().mean()
+    assert 0.4 < blank < 0.6  # p_none = 0.5
+    with pytest.raises(ValueError, match="p_none"):
+        sensor_like(3, p_none=1.5)

@@ -1,0 +1,369 @@
+"""Tests of neffer.world: sensor readings against independently computed geometry, contacts,
+motion safety (property test), the target mechanism, batching and determinism."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from omegaconf import OmegaConf
+
+from neffer._layout import CONF_DIR, LayoutError, load_arena, robot_vertices, separation
+from neffer._layout import Obstacle as _Ob
+from neffer.sensing import CS_NAMES, OBSTACLE_SENSORS, cs_vector
+from neffer.world import SENSOR_PLACES, World, WorldBatch, WorldConfig
+
+W, H = 400.0, 300.0
+EMPTY = {"size": [W, H], "targets": [], "start": [200, 150, 0]}
+IDX = {n: i for i, n in enumerate(OBSTACLE_SENSORS)}
+
+
+def ray_angles(cfg: WorldConfig) -> np.ndarray:
+    return np.linspace(-cfg.cone_half_angle, cfg.cone_half_angle, cfg.rays_per_cone)
+
+
+def sensor_origin(pose, name, side=20.0):
+    x, y, hd = pose
+    px, py, _ = SENSOR_PLACES[name]
+    c, s = math.cos(math.radians(hd)), math.sin(math.radians(hd))
+    return x + (c * px - s * py) * side / 2, y + (s * px + c * py) * side / 2
+
+
+def ray_to_walls(ox, oy, a_deg):
+    """Distance from inside the W x H arena to its border along direction a (independent)."""
+    dx, dy = math.cos(math.radians(a_deg)), math.sin(math.radians(a_deg))
+    ts = []
+    if dx > 1e-12:
+        ts.append((W - ox) / dx)
+    if dx < -1e-12:
+        ts.append(-ox / dx)
+    if dy > 1e-12:
+        ts.append((H - oy) / dy)
+    if dy < -1e-12:
+        ts.append(-oy / dy)
+    return min(ts)
+
+
+def ray_to_circle(ox, oy, a_deg, cx, cy, r):
+    dx, dy = math.cos(math.radians(a_deg)), math.sin(math.radians(a_deg))
+    fx, fy = ox - cx, oy - cy
+    b = fx * dx + fy * dy
+    disc = b * b - (fx * fx + fy * fy - r * r)
+    if disc < 0:
+        return math.inf
+    t = -b - math.sqrt(disc)
+    return t if t >= 0 else math.inf
+
+
+def expected_walls(pose, cfg):
+    out = []
+    for name in OBSTACLE_SENSORS:
+        ox, oy = sensor_origin(pose, name, cfg.robot_side)
+        d = min(ray_to_walls(ox, oy, pose[2] + SENSOR_PLACES[name][2] + a)
+                for a in ray_angles(cfg))
+        out.append(d if d <= cfg.obstacle_range else math.inf)
+    return np.array(out)
+
+
+# ---------------------------------------------------------------- obstacle distance sensors
+
+
+@pytest.mark.parametrize("pose", [(330, 150, 0), (200, 240, 90), (70, 150, 180), (200, 45, -90),
+                                  (350, 250, 30), (60, 60, -135)])
+def test_wall_distances_match_geometry(pose):
+    world = World(EMPTY)
+    world.place_robot(*pose)
+    got = world.sense().distance.double().numpy()
+    np.testing.assert_allclose(got, expected_walls(pose, world.config), rtol=1e-5, atol=1e-4)
+
+
+def test_facing_wall_at_known_distance():
+    world = World(EMPTY)
+    world.place_robot(W - 10 - 42.0, 150, 0)  # front face 42 px from the right wall
+    assert world.sense().distance[IDX["F"]].item() == pytest.approx(42.0, abs=1e-4)
+
+
+@pytest.mark.parametrize("gap,seen", [(79.5, True), (80.5, False)])
+def test_obstacle_just_inside_and_outside_range(gap, seen):
+    lay = {**EMPTY, "obstacles": [{"box": [110 + gap, 140, 20, 20]}], "start": [100, 150, 0]}
+    d = World(lay).sense().distance[IDX["F"]].item()
+    assert (d == pytest.approx(gap, abs=1e-4)) if seen else d == math.inf
+
+
+@pytest.mark.parametrize("bearing,seen", [(14.0, True), (18.5, False), (-14.0, True),
+                                          (-18.5, False)])
+def test_obstacle_just_inside_and_outside_cone(bearing, seen):
+    ox, oy = 110.0, 150.0  # F sensor of a robot at (100, 150) heading 0
+    cx = ox + 50 * math.cos(math.radians(bearing))
+    cy = oy + 50 * math.sin(math.radians(bearing))
+    lay = {**EMPTY, "obstacles": [{"circle": [cx, cy, 2.0]}], "start": [100, 150, 0]}
+    world = World(lay)
+    d = world.sense().distance[IDX["F"]].item()
+    want = min(ray_to_circle(ox, oy, a, cx, cy, 2.0) for a in ray_angles(world.config))
+    assert math.isfinite(want) == seen
+    assert d == pytest.approx(want, abs=1e-4) if seen else d == math.inf
+
+
+def test_touching_obstacle_reads_zero():
+    world = World(EMPTY)
+    world.place_robot(W - 10.0, 150, 0)
+    assert world.sense().distance[IDX["F"]].item() == pytest.approx(0.0, abs=1e-6)
+
+
+def test_numpy_rays_match_pymunk_queries():
+    world = World("heldout_hard")
+    rng = np.random.default_rng(0)
+    n = 0
+    while n < 25:
+        pose = (rng.uniform(10, 630), rng.uniform(10, 470), rng.uniform(-180, 180))
+        try:
+            world.place_robot(*pose)
+        except LayoutError:
+            continue
+        n += 1
+        np.testing.assert_allclose(world.sense().distance.numpy(),
+                                   world.distance_pymunk().numpy(), rtol=1e-5, atol=1e-3)
+
+
+# ---------------------------------------------------------------- target sensors
+
+
+@pytest.mark.parametrize("target,orientation", [((300, 150), 0.0), ((200, 250), 90.0),
+                                                ((100, 150), 180.0), ((200, 50), -90.0)])
+def test_target_orientation(target, orientation):
+    world = World({**EMPTY, "targets": [target], "start": [200, 150, 0]})
+    r = world.sense()
+    assert r.target_distance.item() == pytest.approx(100.0, abs=1e-4)
+    if abs(orientation) == 180.0:
+        assert abs(r.target_orientation.item()) == pytest.approx(180.0, abs=1e-4)
+    else:
+        assert r.target_orientation.item() == pytest.approx(orientation, abs=1e-4)
+    assert not r.target_proximity
+
+
+def test_target_range_proximity_and_scaling():
+    cfg = WorldConfig()
+    lay = {**EMPTY, "targets": [[50 + cfg.target_range + 1, 150]], "start": [50, 150, 0]}
+    r = World(lay).sense()
+    assert r.target_distance.item() == math.inf and r.target_orientation.item() == math.inf
+    assert r.cs[-2:].tolist() == [0.0, 0.0]
+    r = World({**EMPTY, "targets": [[230, 150]], "start": [200, 150, 0]}).sense()
+    assert r.target_proximity and r.target_distance.item() == pytest.approx(30.0)
+    want = cs_vector(r.distance, r.target_distance, r.target_orientation, cfg.scaling)
+    torch.testing.assert_close(r.cs, want)
+    assert r.cs.shape == (len(CS_NAMES),)
+
+
+def test_target_disabled_until_another_is_found():
+    lay = {**EMPTY, "targets": [[230, 150], [330, 150]], "start": [200, 150, 0]}
+    world = World(lay)
+    found = []
+    for _ in range(6):
+        res = world.step((0.0, 10.0))
+        found.append(int(res.found_target))
+    assert found[:2] == [-1, 0]  # the centre gets within 12 px of x = 230 on the second step
+    assert world.enabled.tolist() == [False, True]
+    r = world.sense()
+    assert r.target_distance.item() == pytest.approx(330 - world.pose[0], abs=1e-6)
+    for _ in range(8):
+        res = world.step((0.0, 10.0))
+        if res.found:
+            break
+    assert int(res.found_target) == 1
+    assert world.enabled.tolist() == [True, False]  # the first one is back
+
+
+def test_found_target_is_not_found_again():
+    world = World({**EMPTY, "targets": [[230, 150]], "start": [200, 150, 0]})
+    hits = [bool(world.step((0.0, 10.0)).found) for _ in range(3)]
+    hits += [bool(world.step((180.0 if i == 0 else 0.0, 10.0)).found) for i in range(4)]
+    assert sum(hits) == 1
+
+
+# ---------------------------------------------------------------- contact sensors
+
+
+@pytest.mark.parametrize("pose,fired", [
+    ((W - 10.5, 150, 0), {"F"}),
+    ((200, H - 10.5, 0), {"L"}),
+    ((200, 10.5, 0), {"R"}),
+    ((10.5, 150, 0), {"BL", "BR"}),  # the back side centre is seen by both back corners
+    ((W - 10 * math.sqrt(2) - 0.5, 150, -45), {"FL"}),
+    ((W - 10 * math.sqrt(2) - 0.5, 150, 45), {"FR"}),
+    ((10 * math.sqrt(2) + 0.5, 150, -45), {"BR"}),
+    ((10 * math.sqrt(2) + 0.5, 150, 45), {"BL"}),
+    ((200, 150, 0), set()),
+])
+def test_contact_sensor_on_touching_side_only(pose, fired):
+    world = World(EMPTY)
+    world.place_robot(*pose)
+    contact = world.sense().contact
+    assert {n for n in OBSTACLE_SENSORS if contact[IDX[n]]} == fired
+
+
+def test_driving_into_wall_fires_front_and_stops():
+    world = World(EMPTY)
+    world.place_robot(W - 18, 150, 0)  # front face 8 px from the wall
+    res = world.step((0.0, 10.0))
+    assert res.collided and res.contact.tolist() == [n == "F" for n in OBSTACLE_SENSORS]
+    assert world.pose[0] == pytest.approx(W - 10, abs=0.2)
+    res = world.step((0.0, 10.0))
+    assert world.pose[0] == pytest.approx(W - 10, abs=0.2)
+    world.step((180.0, 6.0))
+    assert not world.sense().contact.any()
+
+
+def test_slides_along_wall():
+    world = World(EMPTY)
+    reach = 10 * (math.cos(math.radians(60)) + math.sin(math.radians(60)))  # centre to x-extent
+    world.place_robot(W - reach - 2, 150, 60)  # heading up-right into the right wall
+    x0, y0, _ = world.pose
+    res = world.step((0.0, 10.0))
+    x, y, h = world.pose
+    assert x <= W - reach + 0.2 and y - y0 > 8 and h == pytest.approx(60.0)
+    assert res.collided
+
+
+def test_thin_obstacle_cannot_be_tunnelled():
+    lay = {**EMPTY, "obstacles": [{"box": [250, 100, 2, 100]}], "start": [230, 150, 0]}
+    world = World(lay, max_forward=10.0)
+    assert world.substep_px <= 0.5
+    for _ in range(10):
+        world.step((0.0, 10.0))
+    assert world.pose[0] <= 250 - 10 + 0.2
+
+
+def test_place_robot_rejects_overlap():
+    world = World({**EMPTY, "obstacles": [{"box": [100, 100, 50, 50]}]})
+    with pytest.raises(LayoutError, match=r"overlaps obstacles\[0\]"):
+        world.place_robot(120, 120, 0)
+    with pytest.raises(LayoutError, match="outside the arena"):
+        world.place_robot(5, 150, 0)
+
+
+# ---------------------------------------------------------------- motion safety
+
+
+@settings(max_examples=15, deadline=None, derandomize=True)
+@given(st.lists(st.tuples(st.floats(-200, 200), st.floats(-15, 15)), min_size=20, max_size=40),
+       st.sampled_from(["heldout_hard", "training"]))
+def test_robot_never_leaves_arena_or_enters_obstacles(actions, arena):
+    world = World(arena)
+    lay = world.layout
+    w, h = lay.size
+    for u in actions:
+        world.step(u)
+        x, y, hd = world.pose
+        corners = robot_vertices(x, y, hd, world.config.robot_side)
+        assert corners.min() >= -0.5 and corners[:, 0].max() <= w + 0.5
+        assert corners[:, 1].max() <= h + 0.5
+        body = _Ob("polygon", tuple(map(tuple, corners)), -1)
+        for ob in lay.obstacles:
+            assert separation(body, ob) >= -0.5, (world.pose, ob.describe())
+
+
+def test_action_is_clipped():
+    world = World(EMPTY)
+    res = world.step((500.0, 50.0))
+    assert res.action.tolist() == [180.0, 10.0]
+    res = world.step((-500.0, -50.0))
+    assert res.action.tolist() == [-180.0, -10.0]
+    with pytest.raises(ValueError, match="shape"):
+        world.step((1.0, 2.0, 3.0))
+    with pytest.raises(ValueError, match="finite"):
+        world.step((math.nan, 0.0))
+
+
+# ---------------------------------------------------------------- batch and determinism
+
+
+def run(world, actions):
+    return [world.step(u).pose for u in actions]
+
+
+def test_deterministic():
+    actions = np.random.default_rng(1).uniform([-90, -10], [90, 10], size=(60, 2))
+    a = torch.stack(run(World("heldout_hard"), actions))
+    b = torch.stack(run(World("heldout_hard"), actions))
+    assert torch.equal(a, b)
+
+
+def test_batch_matches_single_worlds():
+    names = ["training", "heldout_easy", "heldout_hard"]
+    rng = np.random.default_rng(2)
+    actions = rng.uniform([-90, -10], [90, 10], size=(40, 3, 2))
+    batch = WorldBatch(names)
+    singles = [World(n) for n in names]
+    for u in actions:
+        rb = batch.sense()
+        for i, w in enumerate(singles):
+            rs = w.sense()
+            for f in ("contact", "distance", "target_distance", "target_orientation", "cs"):
+                torch.testing.assert_close(getattr(rb, f)[i], getattr(rs, f), atol=1e-5,
+                                           rtol=1e-6)
+        res = batch.step(u)
+        for i, w in enumerate(singles):
+            rs = w.step(u[i])
+            torch.testing.assert_close(res.pose[i], rs.pose, atol=1e-7, rtol=0)
+            assert torch.equal(res.contact[i], rs.contact)
+            assert int(res.found_target[i]) == int(rs.found_target)
+
+
+def test_batch_shapes_and_many_worlds():
+    b = WorldBatch("training", batch_size=12)  # above the attribute threshold: batch API path
+    r = b.sense()
+    assert r.contact.shape == (12, 7) and r.contact.dtype == torch.bool
+    assert r.distance.shape == (12, 7) and r.cs.shape == (12, 9)
+    assert r.target_proximity.shape == r.target_distance.shape == (12,)
+    res = b.step(torch.tensor([[10.0, 8.0]]).expand(12, 2))
+    assert res.pose.shape == (12, 3) and res.found.shape == (12,)
+    assert torch.allclose(res.pose, res.pose[0].expand(12, 3))
+    single = World("training")
+    assert torch.allclose(res.pose[0], single.step((10.0, 8.0)).pose)
+
+
+# ---------------------------------------------------------------- configuration
+
+
+@pytest.mark.parametrize("field,value", [("robot_side", -1.0), ("max_turn", 200.0),
+                                         ("rays_per_cone", 0), ("cone_half_angle", 60.0),
+                                         ("proximity_range", 500.0), ("found_radius", 50.0),
+                                         ("obstacle_range", math.inf), ("max_substep_px", 0.0)])
+def test_bad_config_names_field(field, value):
+    with pytest.raises(ValueError, match=rf"WorldConfig\.{field} must be"):
+        WorldConfig(**{field: value})
+
+
+def test_unknown_config_key():
+    with pytest.raises(ValueError, match="unknown WorldConfig fields"):
+        World(EMPTY, robot_size=3)
+
+
+def test_hydra_config_group_matches_defaults():
+    cfg = OmegaConf.load(CONF_DIR / "world" / "default.yaml")
+    world = World(load_arena("training"), **cfg)
+    assert world.config == WorldConfig()
+
+
+
+def test_pictures(tmp_path):
+    from PIL import Image
+
+    from neffer._render import arena_png, run_gif
+
+    world = World("training")
+    poses, dists = [world.pose], [world.sense().distance.numpy()]
+    for _ in range(3):
+        world.step((20.0, 10.0))
+        poses.append(world.pose)
+        dists.append(world.sense().distance.numpy())
+    png = arena_png(tmp_path / "a.png", world.layout, world.config, trajectory=np.array(poses))
+    gif = run_gif(tmp_path / "r.gif", world.layout, np.array(poses), np.array(dists),
+                  config=world.config, dpi=40)
+    assert Image.open(png).format == "PNG"
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.n_frames == 4
