@@ -29,8 +29,11 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_settle.py
+	$(BIN)/python benchmarks/bench_settle.py --odeint-adjoint
 	$(BIN)/python benchmarks/bench_world.py
+
+pictures: $(STAMP)
+	$(BIN)/python experiments/pictures.py --arena training --steps 300 --seed 0 --out outputs/pictures
 
 clean:
 	rm -rf $(VENV) outputs multirun .pytest_cache .ruff_cache *.egg-info

@@ -263,7 +263,7 @@ class RDCNN(nn.Module):
         return self._cache["bound"]
 
     # ---------------------------------------------------------------------------------- settle
-    def settle(self, x0: torch.Tensor, *, dt: float | None = None, dt_safety: float = 0.8,
+    def settle(self, x0: torch.Tensor, *, dt: float | None = None, dt_safety: float = 0.9,
                t_max: float = 60.0, method: str = "fast", grad: str = "implicit",
                on_unsettled: str = "warn", check_every: int = 16, rtol: float = 1e-5,
                atol: float = 1e-7, check_interval: float = 0.25,
@@ -283,29 +283,34 @@ class RDCNN(nn.Module):
                 (only matters where autograd is on and something requires grad):
                 ``"implicit"``: the implicit function theorem at the equilibrium,
                 ``dx*/dtheta = -J^-1 df/dtheta``, one (D x D) solve per sample;
-                ``"unrolled"``: backprop through the RK3 steps, which then run on until
-                ``max |dx/dt| <= grad_tol`` (None: 1e-4 in float32, 1e-8 in float64) so that
-                the returned state is the equilibrium to that tolerance; ``"adjoint"``: the
-                adjoint ODE of the equilibrium, ``da/dtau = J^T a + g``, integrated to steady
-                state with torchdiffeq's dopri5 (``torchdiffeq.odeint_adjoint`` through the
-                trajectory is not offered: backward reconstruction of this stiff, dissipative
-                flow is unstable, see docs/perception.md).
-                All three give ``dL/dx0 = 0`` (up to ``grad_tol`` for unrolled): a stable
-                equilibrium does not move under small changes of the initial state.
+                ``"unrolled"``: backprop through the RK3 steps, which run on for
+                ``2 ln(1/grad_tol)`` time units past the settle (None: 1e-4 in float32, 1e-8
+                in float64) so that the state and its derivative reach the equilibrium's;
+                ``"adjoint"``: the adjoint ODE of the equilibrium,
+                ``da/dtau = J^T a + g``, integrated to its steady state with torchdiffeq's
+                dopri5 (``torchdiffeq.odeint_adjoint`` through the trajectory is not offered:
+                reconstructing this stiff, dissipative flow backwards in time is unstable,
+                see docs/perception.md). All three give ``dL/dx0 = 0`` (unrolled: to about
+                ``grad_tol``): a stable equilibrium does not move when x0 moves a little.
             on_unsettled: ``"warn"``, ``"raise"`` (``NotSettledError`` with the count) or
                 ``"ignore"``.
             check_every: steps between two checks of the criterion.
+            rtol, atol, check_interval: torchdiffeq tolerances and check grid (method != fast).
+            grad_tol: tolerance of the unrolled and adjoint gradients (see ``grad``).
 
-        Settle criterion (a certificate that the pattern cannot change any more). The clamp
-        splits state space into regions (each cell saturated high, saturated low, or linear);
-        inside one region the field is affine, ``dx/dt = J x + b``. A sample has settled when
-        (a) its region is the same at two consecutive checks, (b) ``-J`` with its off-diagonal
-        entries replaced by their negated magnitudes is a nonsingular M-matrix, i.e.
-        ``w = -Jhat^-1 1 > 0``: then ``|x(t) - x_e|_w`` never grows, with ``x_e = x - J^-1 f(x)``
-        the region's equilibrium and ``|v|_w = max_i |v_i| / w_i``, and (c) the box
-        ``x_e +- w |x - x_e|_w`` lies inside the region. The trajectory then never leaves the
-        region and converges to ``x_e``, which is returned as the settled state: the saturated
-        cells' outputs are final and the linear cells' outputs are their limits. A state with
+        Returns:
+            ``Settled`` with state, output (B, 2, N, N), time (B,), converged (B,).
+
+        Settle criterion, a certificate that the pattern cannot change any more: the clamp
+        splits state space into regions (each cell saturated high, saturated low, or linear)
+        and inside one region the field is affine, ``dx/dt = J x + b``, with the region's
+        equilibrium ``x_e = x - J^-1 f(x)``. Let ``Jhat`` be J with its off-diagonal entries
+        replaced by their magnitudes. If ``-Jhat`` is a nonsingular M-matrix
+        (``w = (-Jhat)^-1 1 > 0``), the weighted distance ``|x(t) - x_e|_w``,
+        ``|v|_w = max_i |v_i| / w_i``, never grows; if moreover the box
+        ``x_e +- w |x - x_e|_w`` lies inside the region, the trajectory never leaves the region
+        and converges to ``x_e``, which is returned as the settled state: the saturated cells'
+        outputs are final and the linear cells' outputs are their limits. A state with
         ``dx/dt == 0`` exactly (the all-zero input) is an equilibrium and has settled too.
         """
         x0 = self._check_x0(x0)
@@ -333,9 +338,11 @@ class RDCNN(nn.Module):
             x0.requires_grad or self.A.requires_grad or self.z.requires_grad)
         if method == "fast":
             with torch.set_grad_enabled(tracking and grad == "unrolled"):
-                state, time, conv = _fast_settle(
-                    self, x0, dt, t_max, check_every,
-                    grad_tol if (tracking and grad == "unrolled") else None)
+                # ln(1/tol) for the state plus as much again for the transient's sensitivity,
+                # which can exceed the state's distance to equilibrium by as much.
+                horizon = 2 * math.log(1 / grad_tol) if (tracking and grad == "unrolled") else None
+                state, time, conv = _fast_settle(self, x0, dt, t_max + (horizon or 0.0),
+                                                 check_every, horizon)
         elif method in _TORCHDIFFEQ_METHODS:
             if tracking and grad == "unrolled":
                 raise ValueError("grad='unrolled' backpropagates through the fast settle's steps:"
@@ -434,52 +441,75 @@ def _certify(x: torch.Tensor, region: torch.Tensor, mt: torch.Tensor,
 class _Tracker:
     """Bookkeeping of a batch that settles sample by sample: the active subset shrinks as
     samples settle, so late steps only pay for the slow samples; certificates (a D x D solve
-    each) are tried on a schedule, not at every check."""
+    each) are tried on a schedule, not at every check.
 
-    def __init__(self, x: torch.Tensor, t_max: float):
+    With ``horizon`` (grad="unrolled") a certified sample is not replaced by its equilibrium
+    but integrated on for ``horizon`` more time units, so that the state and its derivative,
+    which contract towards the equilibrium's at rate >= 1, are the equilibrium's to within
+    ``exp(-horizon)`` of the transient's sensitivity."""
+
+    def __init__(self, x: torch.Tensor, t_max: float, horizon: float | None = None):
         b = x.shape[0]
         self.idx = torch.arange(b, device=x.device)
         self.rows: list[tuple[torch.Tensor, torch.Tensor]] = []
         self.time = torch.full((b,), float(t_max), dtype=x.dtype, device=x.device)
         self.conv = torch.zeros(b, dtype=torch.bool, device=x.device)
         self.next_try = torch.zeros(b, dtype=x.dtype, device=x.device)
+        self.release = torch.full((b,), math.inf, dtype=x.dtype, device=x.device)
+        self.horizon = horizon
         self.prev: torch.Tensor | None = None
         self.earliest = 0.0
 
-    def check(self, x: torch.Tensor, t: float, mt: torch.Tensor, zf: torch.Tensor,
-              grad_tol: float | None) -> torch.Tensor:
+    def check(self, x: torch.Tensor, t: float, mt: torch.Tensor, zf: torch.Tensor
+              ) -> torch.Tensor:
         """Finalise the samples of ``x`` (the active ones) that settled; return the rest."""
         if t < self.earliest:
             return x
+        done, values = [], []
         # A certified trajectory never leaves its region, so a sample whose region changed
         # since the last check cannot be certified yet: the region test gates the solve.
         region = _region(x.detach())
         same = (region == self.prev).all(1) if self.prev is not None else None
         self.prev = region
-        if same is None:
-            return x
-        cand = (same & (self.next_try <= t)).nonzero().squeeze(1)
-        if cand.numel() == 0:
-            return x
-        xd = x.detach()[cand]
-        with torch.no_grad():
-            ok, x_e = _certify(xd, region[cand], mt.detach(), zf.detach())
-            if grad_tol is not None:  # unrolled: stop only once the state itself is at x_e
-                ok = ok & (_field_flat(xd, mt.detach(), zf.detach()).abs().amax(1) <= grad_tol)
-        # A failed try mostly means the region's equilibrium lies outside it (the region must
-        # still change): back off by a fraction of t, so detection is late by at most that.
-        self.next_try[cand] = t + _BACKOFF * t
-        done = cand[ok]
-        if done.numel():
-            gidx = self.idx[done]
-            self.rows.append((gidx, x[done] if grad_tol is not None else x_e[ok]))
-            self.time[gidx] = t
-            self.conv[gidx] = True
+        if same is not None:
+            # A nonsingular M-matrix has a positive diagonal: a linear cell with a self-gain
+            # MT_ii >= 1 (every linear first-layer cell of the Turing templates) rules the
+            # certificate out without a solve. Only the zero state (an equilibrium when z = 0,
+            # e.g. an input that sensed nothing) can then still have settled.
+            hopeless = ((region == 0) & (mt.detach().diagonal() >= 1)).any(1)
+            if not bool(zf.detach().any()):
+                hopeless &= (x.detach() != 0).any(1)
+            cand = (same & ~hopeless & (self.next_try <= t)).nonzero().squeeze(1)
+        else:
+            cand = None
+        if cand is not None and cand.numel():
+            with torch.no_grad():
+                ok, x_e = _certify(x.detach()[cand], region[cand], mt.detach(), zf.detach())
+            # A failed try mostly means the region's equilibrium lies outside it (the region
+            # must still change): back off by a fraction of t; detection is late by at most that.
+            self.next_try[cand] = t + _BACKOFF * t
+            good = cand[ok]
+            self.time[self.idx[good]] = t
+            self.conv[self.idx[good]] = True
+            if self.horizon is None:
+                done.append(good)
+                values.append(x_e[ok])
+            else:
+                self.release[good] = t + self.horizon
+                self.next_try[good] = math.inf
+        if self.horizon is not None:
+            due = (self.release <= t).nonzero().squeeze(1)
+            done.append(due)
+            values.append(x[due])
+        done = torch.cat(done) if done else None
+        if done is not None and done.numel():
+            self.rows.append((self.idx[done], torch.cat(values)))
             keep = torch.ones(x.shape[0], dtype=torch.bool, device=x.device)
             keep[done] = False
-            self.idx, x = self.idx[keep], x[keep]
-            self.next_try, self.prev = self.next_try[keep], self.prev[keep]
-        self.earliest = float(self.next_try.min()) if x.shape[0] else math.inf
+            self.idx, x, self.prev = self.idx[keep], x[keep], self.prev[keep]
+            self.next_try, self.release = self.next_try[keep], self.release[keep]
+        self.earliest = (float(torch.minimum(self.next_try, self.release).min())
+                         if x.shape[0] else math.inf)
         return x
 
     def result(self, x_left: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -489,7 +519,7 @@ class _Tracker:
 
 
 def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_every: int,
-                 grad_tol: float | None):
+                 horizon: float | None):
     """Batched SSP-RK3 on flattened states (B, D): three ``addmm`` per step for the whole
     batch, the settle criterion every ``check_every`` steps on the samples still active.
 
@@ -498,7 +528,7 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
     zf = net.z.to(x0.dtype).repeat_interleave(net.size * net.size)
     b, d = x0.shape[0], mt.shape[0]
     x = x0.reshape(b, d)
-    tracker = _Tracker(x, t_max)
+    tracker = _Tracker(x, t_max, horizon)
     # Shu-Osher SSP-RK3: three Euler stages E(u) = u + dt f(u) = (1 - dt) u + y(u) (dt MT)
     # + dt z, each a single addmm, blended by two lerps. Third order keeps the patterns those
     # of the exact flow at steps near the stability bound, where Euler's first-order error
@@ -515,7 +545,7 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
         e3 = torch.addmm(u, u.clamp(-1.0, 1.0), w, beta=1.0 - dt)
         x = torch.lerp(x, e3 + c if biased else e3, 2.0 / 3.0)
         if step % check_every == 0 or step == n_steps:
-            x = tracker.check(x, min(step * dt, t_max), mt, zf, grad_tol)
+            x = tracker.check(x, min(step * dt, t_max), mt, zf)
             if x.shape[0] == 0:
                 break
     return tracker.result(x)
@@ -543,7 +573,7 @@ def _odeint_settle(net: RDCNN, x0: torch.Tensor, method: str, t_max: float, rtol
     x = None
     for k in range(1, n + 1):
         x = traj[k].reshape(b, -1)[tracker.idx]
-        x = tracker.check(x, min(float(grid[k]), t_max), mt, zf, None)
+        x = tracker.check(x, min(float(grid[k]), t_max), mt, zf)
         if x.shape[0] == 0:
             break
     return tracker.result(x)

@@ -9,7 +9,7 @@ d2: 3.0
 size: 5
 settle:              # keyword arguments of RDCNN.settle
   t_max: 60.0        # time cap; a sample not settled by then is flagged
-  dt_safety: 0.8     # fast-settle step as a fraction of the explicit stability bound
+  dt_safety: 0.9     # fast-settle step as a fraction of the explicit stability bound
   method: fast       # "fast" or a torchdiffeq method name (dopri5, rk4, ...)
   on_unsettled: warn # warn | raise | ignore
   check_every: 16    # steps between two checks of the settle criterion
