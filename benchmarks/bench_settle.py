@@ -79,8 +79,8 @@ def grad_table(batch: int, seed: int, with_odeint_adjoint: bool) -> None:
         fwd = median_s(lambda: base.settle(x0), 7)
     print(f"\nGradients of a loss on the settled state, batch {batch} "
           f"(forward settle without autograd: {fwd * 1e3:.1f} ms)")
-    print("| mode | forward+backward / forward | backward / forward | max abs diff of dL/dA "
-          "from implicit |")
+    print("| mode | forward+backward / forward | backward / forward | max diff of dL/dA from "
+          "implicit, relative to max dL/dA |")
     print("|---|---:|---:|---:|")
     ref_grad = None
     for mode in ("implicit", "unrolled", "adjoint"):
@@ -103,8 +103,8 @@ def grad_table(batch: int, seed: int, with_odeint_adjoint: bool) -> None:
         total, bwd = sorted(samples)[reps // 2]
         grad = net.A.grad.clone()
         ref_grad = grad if ref_grad is None else ref_grad
-        print(f"| {mode} | {total / fwd:.2f} | {bwd / fwd:.2f} | "
-              f"{(grad - ref_grad).abs().max():.1e} |", flush=True)
+        rel = (grad - ref_grad).abs().max() / ref_grad.abs().max()
+        print(f"| {mode} | {total / fwd:.2f} | {bwd / fwd:.2f} | {rel:.1e} |", flush=True)
     if with_odeint_adjoint:
         net = RDCNN()
         res = net.settle(x0[:4])
@@ -118,7 +118,7 @@ def grad_table(batch: int, seed: int, with_odeint_adjoint: bool) -> None:
         (exact.settle(x0[:4]).state * weights).sum().backward()
         rel = (net.A.grad - exact.A.grad).abs().max() / exact.A.grad.abs().max()
         print(f"| torchdiffeq.odeint_adjoint through t = 0..{t_end:.0f} (batch 4) | "
-              f"{spent / fwd:.0f} | | relative error {rel:.1%} |")
+              f"{spent / fwd:.0f} | | {rel:.1e} |")
 
 
 def main() -> None:

@@ -13,7 +13,6 @@ among the sets that meet it the default trades batch-1 latency against the ratio
 from __future__ import annotations
 
 import argparse
-import math
 import time
 
 import torch
@@ -22,9 +21,9 @@ from torchdiffeq import odeint
 from neffer.perception import RDCNN, turing_analysis
 from neffer.sensing import afferent_map, sensor_like
 
-CANDIDATES = [  # (mu, eps, D2); s = sqrt(eps^2 - mu^2) + 0.1 keeps det > 0 by a margin; D1 = 0.1
-    (-0.1, 1.1, 3.0), (-0.1, 1.1, 10.0), (-0.1, 2.0, 2.0), (-0.1, 3.0, 1.0), (-0.1, 3.0, 3.0),
-    (-0.1, 4.0, 2.0), (-0.1, 4.0, 4.0), (-0.1, 6.0, 6.0),
+CANDIDATES = [  # (mu, eps, s, D2), D1 = 0.1; the first row is the default, the last "highgain"
+    (-0.1, 1.1, 1.2, 3.0), (-0.1, 1.1, 1.2, 10.0), (-0.1, 2.0, 2.1, 2.0), (-0.1, 3.0, 3.1, 1.0),
+    (-0.1, 3.0, 3.1, 3.0), (-0.1, 4.0, 4.1, 2.0), (-0.1, 4.0, 4.1, 4.0), (-0.1, 6.0, 6.1, 6.0),
 ]
 
 
@@ -46,8 +45,8 @@ def main() -> None:
     x0 = afferent_map(sensor_like(args.n, torch.Generator().manual_seed(args.seed)))
     print(f"{'mu':>5} {'eps':>4} {'s':>6} {'D1':>4} {'D2':>4} | {'settled':>7} {'patterns':>8} "
           f"{'t mean':>6} {'fast b1 ms':>10} {'dopri5 b1 ms':>12} {'ratio':>6}")
-    for mu, eps, d2 in CANDIDATES:
-        s, d1 = round(math.sqrt(eps * eps - mu * mu) + 0.1, 3), 0.1
+    for mu, eps, s, d2 in CANDIDATES:
+        d1 = 0.1
         if not turing_analysis(mu, eps, s, d1, d2).ok:
             print(f"{mu:5} {eps:4} {s:6} {d1:4} {d2:4} | fails the Turing conditions")
             continue
