@@ -2,7 +2,8 @@
 
     .venv/bin/python benchmarks/bench_settle.py [--batches 1 64 4096] [--grad-batch 64]
 
-Table 1, per batch size: ms per pattern of ``RDCNN().settle(x0)`` (no autograd) and of
+Table 1, per batch size: ms per pattern of ``RDCNN().settle(x0)`` (no autograd; its default
+``kernel="auto"``, and each of its two inner loops forced) and of
 ``torchdiffeq.odeint(net, x0, [0, 50], method="dopri5", rtol=1e-5, atol=1e-7)`` on the same
 sensor-like inputs in the same run, their ratio, and the agreement of the settled first-layer
 patterns (signs of the output). Table 2: for each gradient mode, the cost of the backward pass
@@ -42,21 +43,25 @@ def dopri5(net: RDCNN, x0: torch.Tensor) -> torch.Tensor:
 def settle_table(net: RDCNN, batches: list[int], seed: int) -> None:
     print("Settle: fast (SSP-RK3 + certificate) vs torchdiffeq dopri5 (rtol 1e-5, atol 1e-7, "
           "t = 50)")
-    print("| batch | fast ms/pattern | dopri5 ms/pattern | speed-up | pattern agreement | "
-          "settled |")
-    print("|---:|---:|---:|---:|---:|---:|")
+    print("| batch | fast ms/pattern | (torch loop) | (numba loop) | dopri5 ms/pattern | "
+          "speed-up | pattern agreement | settled |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
     gen = torch.Generator().manual_seed(seed)
     for b in batches:
         x0 = afferent_map(sensor_like(b, gen))
         with torch.no_grad():
             reps_fast = 3 if b >= 1024 else 15 if b > 1 else 41
-            # batch 1: a different input each repetition, as in the robot loop
-            if b == 1:
-                pool = afferent_map(sensor_like(reps_fast, gen))
-                it = iter(range(10**9))
-                fast = median_s(lambda: net.settle(pool[next(it) % reps_fast:][:1]), reps_fast)
-            else:
-                fast = median_s(lambda: net.settle(x0), reps_fast)
+            pool = afferent_map(sensor_like(reps_fast, gen)) if b == 1 else None
+            timed = {}
+            for kernel in ("auto", "torch", "numba"):
+                net.settle(x0[:1], kernel=kernel)  # compile / warm up
+                if b == 1:  # a different input each repetition, as in the robot loop
+                    it = iter(range(10**9))
+                    timed[kernel] = median_s(lambda: net.settle(
+                        pool[next(it) % reps_fast:][:1], kernel=kernel), reps_fast)
+                else:
+                    timed[kernel] = median_s(lambda: net.settle(x0, kernel=kernel), reps_fast)
+            fast = timed["auto"]
             res = net.settle(x0)
             reps_ref = 1 if b >= 1024 else 3
             ref_state = None
@@ -67,7 +72,8 @@ def settle_table(net: RDCNN, batches: list[int], seed: int) -> None:
 
             ref = median_s(run_ref, reps_ref)
         agree = (res.pattern.sign() == ref_state[:, 0].clamp(-1, 1).sign()).all(-1).all(-1)
-        print(f"| {b} | {fast / b * 1e3:.3f} | {ref / b * 1e3:.2f} | {ref / fast:.0f}x | "
+        print(f"| {b} | {fast / b * 1e3:.3f} | {timed['torch'] / b * 1e3:.3f} | "
+              f"{timed['numba'] / b * 1e3:.3f} | {ref / b * 1e3:.2f} | {ref / fast:.0f}x | "
               f"{agree.float().mean():.2%} | {res.converged.float().mean():.2%} |", flush=True)
 
 

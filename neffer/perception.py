@@ -23,6 +23,7 @@ import math
 import warnings
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -35,6 +36,9 @@ __all__ = [
 _LAPLACIAN = ((0.0, 1.0, 0.0), (1.0, -4.0, 1.0), (0.0, 1.0, 0.0))
 _GRAD_MODES = ("implicit", "unrolled", "adjoint")
 _BACKOFF = 0.15
+# Above this batch the batched BLAS addmm of the torch loop beats the compiled per-sample loop
+# (benchmarks/bench_settle.py measures both).
+_NUMBA_MAX_BATCH = 16
 _TORCHDIFFEQ_METHODS = ("dopri5", "dopri8", "bosh3", "fehlberg2", "adaptive_heun", "euler",
                         "midpoint", "heun2", "heun3", "rk4", "explicit_adams", "implicit_adams")
 
@@ -267,7 +271,7 @@ class RDCNN(nn.Module):
                t_max: float = 60.0, method: str = "fast", grad: str = "implicit",
                on_unsettled: str = "warn", check_every: int = 16, rtol: float = 1e-5,
                atol: float = 1e-7, check_interval: float = 0.25,
-               grad_tol: float | None = None) -> Settled:
+               grad_tol: float | None = None, kernel: str = "auto") -> Settled:
         """Run each initial state to its settled pattern.
 
         Args:
@@ -297,6 +301,9 @@ class RDCNN(nn.Module):
             check_every: steps between two checks of the criterion.
             rtol, atol, check_interval: torchdiffeq tolerances and check grid (method != fast).
             grad_tol: tolerance of the unrolled and adjoint gradients (see ``grad``).
+            kernel: the fast settle's inner loop: ``"torch"`` (batched tensor ops, any device,
+                autograd), ``"numba"`` (the same steps compiled, CPU, no autograd through the
+                steps) or ``"auto"``: numba for CPU batches up to 16 unless unrolling.
 
         Returns:
             ``Settled`` with state, output (B, 2, N, N), time (B,), converged (B,).
@@ -314,6 +321,8 @@ class RDCNN(nn.Module):
         ``dx/dt == 0`` exactly (the all-zero input) is an equilibrium and has settled too.
         """
         x0 = self._check_x0(x0)
+        if kernel not in ("auto", "torch", "numba"):
+            raise ValueError(f"kernel must be 'auto', 'torch' or 'numba', got {kernel!r}")
         if grad not in _GRAD_MODES:
             raise ValueError(f"grad must be one of {_GRAD_MODES}, got {grad!r}")
         if on_unsettled not in ("warn", "raise", "ignore"):
@@ -341,8 +350,14 @@ class RDCNN(nn.Module):
                 # ln(1/tol) for the state plus as much again for the transient's sensitivity,
                 # which can exceed the state's distance to equilibrium by as much.
                 horizon = 2 * math.log(1 / grad_tol) if (tracking and grad == "unrolled") else None
+                if kernel == "auto":
+                    kernel = "numba" if (x0.device.type == "cpu" and horizon is None
+                                         and x0.shape[0] <= _NUMBA_MAX_BATCH) else "torch"
+                elif kernel == "numba" and (x0.device.type != "cpu" or horizon is not None):
+                    raise ValueError("kernel='numba' runs on CPU tensors without autograd "
+                                     "through the steps (not with grad='unrolled')")
                 state, time, conv = _fast_settle(self, x0, dt, t_max + (horizon or 0.0),
-                                                 check_every, horizon)
+                                                 check_every, horizon, kernel)
         elif method in _TORCHDIFFEQ_METHODS:
             if tracking and grad == "unrolled":
                 raise ValueError("grad='unrolled' backpropagates through the fast settle's steps:"
@@ -460,31 +475,38 @@ class _Tracker:
         self.prev: torch.Tensor | None = None
         self.earliest = 0.0
 
-    def check(self, x: torch.Tensor, t: float, mt: torch.Tensor, zf: torch.Tensor
-              ) -> torch.Tensor:
-        """Finalise the samples of ``x`` (the active ones) that settled; return the rest."""
+    def check(self, x: torch.Tensor, t: float, mt: torch.Tensor, zf: torch.Tensor,
+              gate: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+              certify=None) -> torch.Tensor:
+        """Finalise the samples of ``x`` (the active ones) that settled; return the rest.
+        ``gate`` = (region, same, hopeless) and ``certify`` come from the compiled kernel
+        when it runs the loop (default: computed here, ``_certify``)."""
         if t < self.earliest:
             return x
         done, values = [], []
         # A certified trajectory never leaves its region, so a sample whose region changed
         # since the last check cannot be certified yet: the region test gates the solve.
-        region = _region(x.detach())
-        same = (region == self.prev).all(1) if self.prev is not None else None
-        self.prev = region
-        if same is not None:
-            # A nonsingular M-matrix has a positive diagonal: a linear cell with a self-gain
-            # MT_ii >= 1 (every linear first-layer cell of the Turing templates) rules the
-            # certificate out without a solve. Only the zero state (an equilibrium when z = 0,
-            # e.g. an input that sensed nothing) can then still have settled.
-            hopeless = ((region == 0) & (mt.detach().diagonal() >= 1)).any(1)
-            if not bool(zf.detach().any()):
-                hopeless &= (x.detach() != 0).any(1)
-            cand = (same & ~hopeless & (self.next_try <= t)).nonzero().squeeze(1)
+        # A nonsingular M-matrix has a positive diagonal: a linear cell with a self-gain
+        # MT_ii >= 1 (every linear first-layer cell of the Turing templates) rules the
+        # certificate out without a solve too. Only the zero state (an equilibrium when z = 0,
+        # e.g. an input that sensed nothing) can then still have settled.
+        if gate is None:
+            region = _region(x.detach())
+            same = (region == self.prev).all(1) if self.prev is not None else None
+            if same is not None:
+                hopeless = ((region == 0) & (mt.detach().diagonal() >= 1)).any(1)
+                if not bool(zf.detach().any()):
+                    hopeless &= (x.detach() != 0).any(1)
         else:
-            cand = None
+            region, same, hopeless = gate
+            same = same if self.prev is not None else None
+        self.prev = region
+        cand = (same & ~hopeless & (self.next_try <= t)).nonzero().squeeze(1) \
+            if same is not None else None
         if cand is not None and cand.numel():
             with torch.no_grad():
-                ok, x_e = _certify(x.detach()[cand], region[cand], mt.detach(), zf.detach())
+                ok, x_e = (certify or _certify)(x.detach()[cand], region[cand], mt.detach(),
+                                                zf.detach())
             # A failed try mostly means the region's equilibrium lies outside it (the region
             # must still change): back off by a fraction of t; detection is late by at most that.
             self.next_try[cand] = t + _BACKOFF * t
@@ -519,9 +541,10 @@ class _Tracker:
 
 
 def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_every: int,
-                 horizon: float | None):
+                 horizon: float | None, kernel: str):
     """Batched SSP-RK3 on flattened states (B, D): three ``addmm`` per step for the whole
-    batch, the settle criterion every ``check_every`` steps on the samples still active.
+    batch (``kernel="torch"``) or the same steps compiled (``"numba"``, CPU, no autograd), the
+    settle criterion every ``check_every`` steps on the samples still active.
 
     Returns (state (B, D), time (B,), converged (B,))."""
     mt = net.operator(x0.dtype)
@@ -532,10 +555,12 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
     # Shu-Osher SSP-RK3: three Euler stages E(u) = u + dt f(u) = (1 - dt) u + y(u) (dt MT)
     # + dt z, each a single addmm, blended by two lerps. Third order keeps the patterns those
     # of the exact flow at steps near the stability bound, where Euler's first-order error
-    # flips ~10% of them (benchmarks/bench_settle.py measures the agreement).
+    # changes a few percent of them (benchmarks/bench_schemes.py measures it).
     w, c = dt * mt, dt * zf
-    biased = zf.requires_grad or bool((zf != 0).any())
     n_steps = max(1, math.ceil(t_max / dt))
+    if kernel == "numba":
+        return _fast_settle_numba(x, w, c, mt, zf, dt, t_max, n_steps, check_every, tracker)
+    biased = zf.requires_grad or bool((zf != 0).any())
     for step in range(1, n_steps + 1):
         e1 = torch.addmm(x, x.clamp(-1.0, 1.0), w, beta=1.0 - dt)
         if biased:
@@ -549,6 +574,39 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
             if x.shape[0] == 0:
                 break
     return tracker.result(x)
+
+
+def _fast_settle_numba(x, w, c, mt, zf, dt, t_max, n_steps, check_every, tracker):
+    """The loop of ``_fast_settle`` with the steps and the gate in ``neffer._kernel``."""
+    from neffer._kernel import advance, certify
+
+    mt64, z64 = mt.detach().double().numpy(), zf.detach().double().numpy()
+
+    def certify_np(xs, region, _mt, _zf):
+        ok, x_e = certify(xs.numpy(), region.numpy(), mt64, z64)
+        return torch.from_numpy(ok), torch.from_numpy(x_e)
+
+    x_np = x.detach().numpy().copy()
+    w_np, c_np = w.detach().numpy(), c.detach().numpy()
+    gain_ge1 = (mt.detach().diagonal() >= 1).numpy()
+    zero_settles = not bool(zf.detach().any())
+    step = 0
+    while step < n_steps:
+        k = min(check_every, n_steps - step)
+        prev = tracker.prev.numpy() if tracker.prev is not None else \
+            np.full(x_np.shape, 2, np.int8)
+        region, same, hopeless = advance(x_np, w_np, c_np, dt, k, prev, gain_ge1, zero_settles)
+        step += k
+        if tracker.prev is not None and step < n_steps and not (same & ~hopeless).any():
+            tracker.prev = torch.from_numpy(region)  # no candidate: skip the tensor bookkeeping
+            continue
+        gate = (torch.from_numpy(region), torch.from_numpy(same), torch.from_numpy(hopeless))
+        x = tracker.check(torch.from_numpy(x_np), min(step * dt, t_max), mt, zf, gate,
+                          certify_np)
+        if x.shape[0] == 0:
+            break
+        x_np = x.numpy()  # compaction made a fresh, contiguous tensor (or kept x_np itself)
+    return tracker.result(torch.from_numpy(x_np) if x.shape[0] else x)
 
 
 def _odeint_settle(net: RDCNN, x0: torch.Tensor, method: str, t_max: float, rtol: float,

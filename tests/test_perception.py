@@ -86,8 +86,9 @@ def test_sample_settles_the_same_alone_and_in_a_batch(net, settled_batch):
         assert alone.time.item() == pytest.approx(res.time[i].item())
 
 
-def test_same_input_same_result_bit_for_bit(net):
-    x0 = inputs(32, seed=5)
+@pytest.mark.parametrize("batch", [1, 32])  # the compiled loop, and the batched torch loop
+def test_same_input_same_result_bit_for_bit(net, batch):
+    x0 = inputs(batch, seed=5)
     a, b = net.settle(x0), net.settle(x0)
     assert torch.equal(a.state, b.state) and torch.equal(a.time, b.time)
 
@@ -100,6 +101,17 @@ def test_torchdiffeq_path_gives_the_fast_paths_patterns(net, method):
     assert ref.converged.all()
     assert torch.equal(fast.pattern.sign(), ref.pattern.sign())
     torch.testing.assert_close(fast.state, ref.state, atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_compiled_and_torch_loops_give_the_same_patterns(net, dtype):
+    x0 = inputs(40, seed=4, dtype=dtype)
+    a = net.settle(x0, kernel="torch")
+    b = net.settle(x0, kernel="numba")
+    assert a.converged.all() and b.converged.all()
+    assert torch.equal(a.pattern.sign(), b.pattern.sign())
+    torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=0)
+    torch.testing.assert_close(a.time, b.time)
 
 
 def test_unsettled_samples_are_flagged_and_warn_or_raise(net):
@@ -165,6 +177,12 @@ def test_implicit_gradient_matches_finite_differences(grads, which):
     assert got.item() == pytest.approx(fd.item(), rel=1e-5, abs=1e-6)
 
 
+def test_numba_kernel_refuses_to_unroll():
+    net = RDCNN()
+    with pytest.raises(ValueError, match="kernel='numba'"):
+        net.settle(inputs(2), grad="unrolled", kernel="numba")
+
+
 def test_no_graph_is_built_without_autograd(net):
     with torch.no_grad():
         res = net.settle(inputs(4), grad="unrolled")
@@ -228,7 +246,7 @@ def test_step_above_the_stability_bound_is_rejected(net):
     ({"method": "leapfrog"}, "method must be"), ({"grad": "magic"}, "grad must be"),
     ({"on_unsettled": "shout"}, "on_unsettled"), ({"t_max": -1.0}, "t_max"),
     ({"t_max": math.inf}, "t_max"), ({"check_every": 0}, "check_every"),
-    ({"dt": 0.0}, "dt="), ({"dt_safety": 1.5}, "dt_safety"),
+    ({"dt": 0.0}, "dt="), ({"dt_safety": 1.5}, "dt_safety"), ({"kernel": "fortran"}, "kernel"),
 ])
 def test_bad_settle_options_are_rejected(net, kwargs, match):
     with pytest.raises(ValueError, match=match):
