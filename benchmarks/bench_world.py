@@ -44,6 +44,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--iters", type=int, default=2000, help="iterations for one world")
     ap.add_argument("--arena", default="training")
+    ap.add_argument("--trajectory", type=int, default=400,
+                    help="iterations of the recorded run behind the settle comparison")
     args = ap.parse_args()
     torch.set_num_threads(1)
     reflexes = Reflexes(turn_noise=15.0)
@@ -82,21 +84,47 @@ def main() -> None:
     print(f"| naive: pymunk segment_query_first per ray (distance_pymunk) | {t_pm * 1e6:.1f} |")
     print(f"| speed-up | {t_pm / t_np:.1f}x |")
     print()
-    try:
-        from neffer.perception import RDCNN
-    except Exception as exc:  # noqa: BLE001 - any import failure means "not there yet"
-        print(f"perception core not available ({type(exc).__name__}: {exc})")
-        return
+    # The target compares sensing + physics with a batch-1 settle of what the robot senses:
+    # record a reflex-driven run, replay its actions on a fresh world (sense + step only), and
+    # settle each of its readings alone.
+    from neffer.perception import RDCNN
+
+    run, rec_gen = World(args.arena), torch.Generator().manual_seed(1)
+    actions, readings = [], []
+    for _ in range(args.trajectory):
+        reading = run.sense()
+        actions.append(reflexes(reading, rec_gen).action)
+        readings.append(reading.cs)
+        run.step(actions[-1])
+    best = float("inf")
+    for _ in range(3):
+        replay = World(args.arena)
+        t0 = time.perf_counter()
+        for u in actions:
+            replay.sense()
+            replay.step(u)
+        best = min(best, (time.perf_counter() - t0) / len(actions))
+    t_world = best
     net = RDCNN()
-    x0 = afferent_map(world.sense().cs[None])
+    x0 = afferent_map(torch.stack(readings))
     with torch.no_grad():
-        net.settle(x0)  # warm-up (compilation, caches)
-        t_settle = _timeit(lambda: net.settle(x0), 20, repeats=2)
-    ratio = t_iter1 / t_settle
-    print(f"| one batch-1 settle of the perception core | {t_settle * 1e6:,.1f} us |")
+        net.settle(x0[:1])  # warm-up (compilation, caches)
+        times = []
+        for i in range(len(x0)):
+            t0 = time.perf_counter()
+            net.settle(x0[i:i + 1])
+            times.append(time.perf_counter() - t0)
+    t_settle = sorted(times)[len(times) // 2]
+    ratio = t_world / t_settle
+    print(f"Along a {len(actions)}-iteration reflex run (readings and actions replayed):")
+    print()
+    print("| per iteration, one robot | us |")
     print("|---|---:|")
-    print(f"| world iteration / settle | {ratio:.3f} (target <= 0.333: "
+    print(f"| sensing + physics (world.sense() + world.step(u)) | {t_world * 1e6:,.1f} |")
+    print(f"| batch-1 settle of the same readings (median, RDCNN()) | {t_settle * 1e6:,.1f} |")
+    print(f"| sensing + physics / settle | {ratio:.3f} (target <= 0.333: "
           f"{'met' if ratio <= 1 / 3 else 'NOT met'}) |")
+    print(f"| with the reflexes too (sense + reflex + step) / settle | {t_iter1 / t_settle:.3f} |")
 
 
 if __name__ == "__main__":

@@ -38,7 +38,7 @@ _GRAD_MODES = ("implicit", "unrolled", "adjoint")
 _BACKOFF = 0.15
 # Above this batch the batched BLAS addmm of the torch loop beats the compiled per-sample loop
 # (benchmarks/bench_settle.py measures both).
-_NUMBA_MAX_BATCH = 16
+_NUMBA_MAX_BATCH = 64
 _TORCHDIFFEQ_METHODS = ("dopri5", "dopri8", "bosh3", "fehlberg2", "adaptive_heun", "euler",
                         "midpoint", "heun2", "heun3", "rk4", "explicit_adams", "implicit_adams")
 
@@ -303,7 +303,7 @@ class RDCNN(nn.Module):
             grad_tol: tolerance of the unrolled and adjoint gradients (see ``grad``).
             kernel: the fast settle's inner loop: ``"torch"`` (batched tensor ops, any device,
                 autograd), ``"numba"`` (the same steps compiled, CPU, no autograd through the
-                steps) or ``"auto"``: numba for CPU batches up to 16 unless unrolling.
+                steps) or ``"auto"``: numba for CPU batches up to 64 unless unrolling.
 
         Returns:
             ``Settled`` with state, output (B, 2, N, N), time (B,), converged (B,).

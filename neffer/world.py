@@ -703,6 +703,11 @@ class WorldBatch:
         a = (p0[:, 0] + 1j * p0[:, 1])[:, None]
         ab = (p2[:, 0] + 1j * p2[:, 1])[:, None] - a
         ap = self._geom.targets - a  # (B, T)
+        # Most actions end far from every target: the path cannot come within found_radius of a
+        # target farther from its start than found_radius plus its length.
+        reach = self.config.found_radius + np.abs(ab)
+        if not (self._enabled & (np.abs(ap) <= reach)).any():
+            return np.full(self.batch_size, -1, dtype=np.int64)
         s = np.minimum(np.maximum((ap * ab.conj()).real / np.maximum(np.abs(ab) ** 2, 1e-12),
                                   0.0), 1.0)
         d = np.where(self._enabled, np.abs(ap - s * ab), np.inf)
@@ -763,11 +768,11 @@ def _reading(contact: np.ndarray, proximity: np.ndarray, floats: np.ndarray) -> 
 
 def _step_result(action: np.ndarray, contact: np.ndarray, found: np.ndarray, pose: np.ndarray
                  ) -> StepResult:
-    contact_t = torch.from_numpy(contact)
-    found_t = torch.from_numpy(np.asarray(found))
-    return StepResult(action=torch.from_numpy(action), contact=contact_t,
-                      collided=contact_t.any(dim=-1), found=found_t >= 0, found_target=found_t,
-                      pose=torch.from_numpy(pose))
+    found = np.asarray(found)
+    return StepResult(action=torch.from_numpy(action), contact=torch.from_numpy(contact),
+                      collided=torch.from_numpy(np.asarray(contact.any(axis=-1))),
+                      found=torch.from_numpy(np.asarray(found >= 0)),
+                      found_target=torch.from_numpy(found), pose=torch.from_numpy(pose))
 
 
 class World:
