@@ -371,6 +371,7 @@ class RDCNN(nn.Module):
 
         if tracking and grad != "unrolled":
             state = _attach_equilibrium_grad(self, x0, state, conv, grad, grad_tol)
+        time = torch.where(conv, time, torch.full_like(time, t_max))  # unrolled ran past t_max
 
         n_bad = int((~conv).sum())
         if n_bad:

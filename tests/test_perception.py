@@ -123,6 +123,8 @@ def test_unsettled_samples_are_flagged_and_warn_or_raise(net):
     with pytest.raises(NotSettledError) as err:
         net.settle(x0, t_max=0.5, on_unsettled="raise")
     assert err.value.count == 8 and err.value.total == 8
+    unrolled = net.settle(x0, t_max=0.5, grad="unrolled", on_unsettled="ignore")
+    assert not unrolled.converged.any() and torch.all(unrolled.time == 0.5)
 
 
 # ------------------------------------------------------------------------------ gradients
