@@ -356,8 +356,8 @@ class RDCNN(nn.Module):
                 elif kernel == "numba" and (x0.device.type != "cpu" or horizon is not None):
                     raise ValueError("kernel='numba' runs on CPU tensors without autograd "
                                      "through the steps (not with grad='unrolled')")
-                state, time, conv = _fast_settle(self, x0, dt, t_max + (horizon or 0.0),
-                                                 check_every, horizon, kernel)
+                state, time, conv = _fast_settle(self, x0, dt, t_max, check_every, horizon,
+                                                 kernel)
         elif method in _TORCHDIFFEQ_METHODS:
             if tracking and grad == "unrolled":
                 raise ValueError("grad='unrolled' backpropagates through the fast settle's steps:"
@@ -371,7 +371,6 @@ class RDCNN(nn.Module):
 
         if tracking and grad != "unrolled":
             state = _attach_equilibrium_grad(self, x0, state, conv, grad, grad_tol)
-        time = torch.where(conv, time, torch.full_like(time, t_max))  # unrolled ran past t_max
 
         n_bad = int((~conv).sum())
         if n_bad:
@@ -466,6 +465,7 @@ class _Tracker:
 
     def __init__(self, x: torch.Tensor, t_max: float, horizon: float | None = None):
         b = x.shape[0]
+        self.t_max = t_max  # certificates count up to here; unrolled samples then run on
         self.idx = torch.arange(b, device=x.device)
         self.rows: list[tuple[torch.Tensor, torch.Tensor]] = []
         self.time = torch.full((b,), float(t_max), dtype=x.dtype, device=x.device)
@@ -503,7 +503,7 @@ class _Tracker:
             same = same if self.prev is not None else None
         self.prev = region
         cand = (same & ~hopeless & (self.next_try <= t)).nonzero().squeeze(1) \
-            if same is not None else None
+            if same is not None and t <= self.t_max else None
         if cand is not None and cand.numel():
             with torch.no_grad():
                 ok, x_e = (certify or _certify)(x.detach()[cand], region[cand], mt.detach(),
@@ -535,6 +535,10 @@ class _Tracker:
                          if x.shape[0] else math.inf)
         return x
 
+    def finished(self, t: float) -> bool:
+        """Past t_max with no certified sample still running on: nothing can change."""
+        return t >= self.t_max and not bool(torch.isfinite(self.release).any())
+
     def result(self, x_left: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         idx = torch.cat([i for i, _ in self.rows] + [self.idx])
         val = torch.cat([v for _, v in self.rows] + [x_left])
@@ -553,6 +557,8 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
     b, d = x0.shape[0], mt.shape[0]
     x = x0.reshape(b, d)
     tracker = _Tracker(x, t_max, horizon)
+    if horizon is not None:
+        t_max += horizon  # certified samples integrate on for the horizon
     # Shu-Osher SSP-RK3: three Euler stages E(u) = u + dt f(u) = (1 - dt) u + y(u) (dt MT)
     # + dt z, each a single addmm, blended by two lerps. Third order keeps the patterns those
     # of the exact flow at steps near the stability bound, where Euler's first-order error
@@ -572,7 +578,7 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
         x = torch.lerp(x, e3 + c if biased else e3, 2.0 / 3.0)
         if step % check_every == 0 or step == n_steps:
             x = tracker.check(x, min(step * dt, t_max), mt, zf)
-            if x.shape[0] == 0:
+            if x.shape[0] == 0 or tracker.finished(step * dt):
                 break
     return tracker.result(x)
 
