@@ -432,11 +432,10 @@ def _certify(x: torch.Tensor, region: torch.Tensor, mt: torch.Tensor,
     """
     b, d = x.shape
     f = _field_flat(x, mt, zf)
-    lin = (region == 0).to(x.dtype).unsqueeze(1)
+    jac = _region_jacobian(mt, region)
     eye = torch.eye(d, dtype=x.dtype, device=x.device)
-    jac = mt.T * lin - eye
     # -Jhat: the negated Metzler majorant of J (off-diagonal entries replaced by magnitudes).
-    neg_jhat = eye - (mt.T.abs() * (1 - eye) + mt.T * eye) * lin
+    neg_jhat = -(jac.abs() * (1 - eye) + jac * eye)
     sol, info = torch.linalg.solve_ex(torch.cat([jac, neg_jhat]),
                                       torch.cat([f, torch.ones_like(f)]).unsqueeze(-1))
     sol = sol.squeeze(-1)
