@@ -146,6 +146,12 @@ class Reflexes:
         _check("approach_align", self.approach_align, 0, 180)
         _check("explore_forward", self.explore_forward, 0, 100)
         _check("turn_noise", self.turn_noise, 0, 180)
+        # constant tensors of __call__, built once: it runs every iteration of the robot loop
+        object.__setattr__(self, "_order",
+                           torch.tensor([OBSTACLE_SENSORS.index(n) for n in self.priority]))
+        object.__setattr__(self, "_table", self.escape_table())
+        object.__setattr__(self, "_explore",
+                           torch.tensor([0.0, self.explore_forward], dtype=torch.float64))
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> Reflexes:
@@ -177,11 +183,11 @@ class Reflexes:
         t_or = torch.as_tensor(reading.target_orientation, dtype=torch.float64)
         batch = contact.shape[:-1]
         # escape: the first fired sensor in priority order
-        order = torch.tensor([OBSTACLE_SENSORS.index(n) for n in self.priority])
+        order = self._order
         fired = contact[..., order]
         any_contact = fired.any(dim=-1)
         first = order[fired.to(torch.uint8).argmax(dim=-1)]
-        esc = self.escape_table()[first]  # (..., 2)
+        esc = self._table[first]  # (..., 2)
         if self.turn_noise > 0:
             if generator is None:
                 raise ValueError("Reflexes.turn_noise > 0 needs a torch.Generator for "
@@ -198,8 +204,7 @@ class Reflexes:
         fwd = torch.where(aligned, safe_dist.clamp(max=self.approach_forward),
                           torch.zeros_like(turn))
         appr = torch.stack([turn, fwd], dim=-1)
-        explore = torch.tensor([0.0, self.explore_forward], dtype=torch.float64).expand(
-            *batch, 2)
+        explore = self._explore.expand(*batch, 2)
         action = torch.where(any_contact[..., None], esc,
                              torch.where(prox[..., None], appr, explore))
         us = torch.where(any_contact, first, torch.where(

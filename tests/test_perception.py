@@ -291,3 +291,25 @@ def test_settles_on_cuda_like_on_cpu():
     gpu = net.cuda().settle(x0.cuda())
     assert gpu.state.is_cuda
     assert torch.equal(gpu.pattern.sign().cpu(), cpu.pattern.sign())
+
+
+# ------------------------------------------------------------------------------ requirements
+def test_defaults_give_the_required_vocabulary_on_2000_inputs(net):
+    with torch.no_grad():
+        res = net.settle(inputs(2000, seed=0))
+    distinct = len(set(map(tuple, res.pattern.sign().reshape(2000, -1).tolist())))
+    assert res.converged.float().mean() >= 0.99
+    assert distinct >= 100
+
+
+@pytest.mark.slow
+def test_fast_settle_agrees_with_a_tight_dopri5_on_1000_inputs():
+    from torchdiffeq import odeint
+
+    net = RDCNN()
+    x0 = inputs(1000, seed=11)
+    with torch.no_grad():
+        ref = odeint(net.double(), x0.double(), torch.tensor([0.0, 50.0], dtype=torch.float64),
+                     method="dopri5", rtol=1e-9, atol=1e-11)[-1][:, 0].clamp(-1, 1).sign()
+        fast = RDCNN().settle(x0).pattern.sign()
+    assert (fast == ref).all(-1).all(-1).float().mean() >= 0.99
