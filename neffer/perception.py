@@ -242,6 +242,10 @@ class RDCNN(nn.Module):
             self._cache.update(op_key=key, op=self._build_operator(a.detach()))
         return self._cache["op"]
 
+    def _flat(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+        """The flattened field's parts: ``MT`` (D, D) and the bias per cell ``z`` (D,)."""
+        return self.operator(dtype), self.z.to(dtype).repeat_interleave(self.size * self.size)
+
     def _build_operator(self, a: torch.Tensor) -> torch.Tensor:
         d = 2 * self.size * self.size
         basis = torch.eye(d, dtype=a.dtype, device=a.device).view(d, 2, self.size, self.size)
@@ -462,9 +466,15 @@ class _Tracker:
     which contract towards the equilibrium's at rate >= 1, are the equilibrium's to within
     ``exp(-horizon)`` of the transient's sensitivity."""
 
-    def __init__(self, x: torch.Tensor, t_max: float, horizon: float | None = None):
+    def __init__(self, x: torch.Tensor, t_max: float, mt: torch.Tensor, zf: torch.Tensor,
+                 horizon: float | None = None):
         b = x.shape[0]
         self.t_max = t_max  # certificates count up to here; unrolled samples then run on
+        self.mt, self.zf = mt.detach(), zf.detach()
+        # The gate's constants (see check): cells whose self-gain rules a certificate out
+        # while linear, and whether the zero state is an equilibrium.
+        self.gain_ge1 = self.mt.diagonal() >= 1
+        self.zero_settles = not bool(self.zf.any())
         self.idx = torch.arange(b, device=x.device)
         self.rows: list[tuple[torch.Tensor, torch.Tensor]] = []
         self.time = torch.full((b,), float(t_max), dtype=x.dtype, device=x.device)
@@ -475,7 +485,7 @@ class _Tracker:
         self.prev: torch.Tensor | None = None
         self.earliest = 0.0
 
-    def check(self, x: torch.Tensor, t: float, mt: torch.Tensor, zf: torch.Tensor,
+    def check(self, x: torch.Tensor, t: float,
               gate: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
               certify=None) -> torch.Tensor:
         """Finalise the samples of ``x`` (the active ones) that settled; return the rest.
@@ -494,8 +504,8 @@ class _Tracker:
             region = _region(x.detach())
             same = (region == self.prev).all(1) if self.prev is not None else None
             if same is not None:
-                hopeless = ((region == 0) & (mt.detach().diagonal() >= 1)).any(1)
-                if not bool(zf.detach().any()):
+                hopeless = ((region == 0) & self.gain_ge1).any(1)
+                if self.zero_settles:
                     hopeless &= (x.detach() != 0).any(1)
         else:
             region, same, hopeless = gate
@@ -505,8 +515,8 @@ class _Tracker:
             if same is not None and t <= self.t_max else None
         if cand is not None and cand.numel():
             with torch.no_grad():
-                ok, x_e = (certify or _certify)(x.detach()[cand], region[cand], mt.detach(),
-                                                zf.detach())
+                ok, x_e = (certify or _certify)(x.detach()[cand], region[cand], self.mt,
+                                                self.zf)
             # A failed try mostly means the region's equilibrium lies outside it (the region
             # must still change): back off by a fraction of t; detection is late by at most that.
             self.next_try[cand] = t + _BACKOFF * t
@@ -551,11 +561,10 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
     settle criterion every ``check_every`` steps on the samples still active.
 
     Returns (state (B, D), time (B,), converged (B,))."""
-    mt = net.operator(x0.dtype)
-    zf = net.z.to(x0.dtype).repeat_interleave(net.size * net.size)
+    mt, zf = net._flat(x0.dtype)
     b, d = x0.shape[0], mt.shape[0]
     x = x0.reshape(b, d)
-    tracker = _Tracker(x, t_max, horizon)
+    tracker = _Tracker(x, t_max, mt, zf, horizon)
     if horizon is not None:
         t_max += horizon  # certified samples integrate on for the horizon
     # Shu-Osher SSP-RK3: three Euler stages E(u) = u + dt f(u) = (1 - dt) u + y(u) (dt MT)
@@ -565,7 +574,7 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
     w, c = dt * mt, dt * zf
     n_steps = max(1, math.ceil(t_max / dt))
     if kernel == "numba":
-        return _fast_settle_numba(x, w, c, mt, zf, dt, t_max, n_steps, check_every, tracker)
+        return _fast_settle_numba(x, w, c, dt, t_max, n_steps, check_every, tracker)
     biased = zf.requires_grad or bool((zf != 0).any())
     for step in range(1, n_steps + 1):
         e1 = torch.addmm(x, x.clamp(-1.0, 1.0), w, beta=1.0 - dt)
@@ -576,17 +585,17 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
         e3 = torch.addmm(u, u.clamp(-1.0, 1.0), w, beta=1.0 - dt)
         x = torch.lerp(x, e3 + c if biased else e3, 2.0 / 3.0)
         if step % check_every == 0 or step == n_steps:
-            x = tracker.check(x, min(step * dt, t_max), mt, zf)
+            x = tracker.check(x, min(step * dt, t_max))
             if x.shape[0] == 0 or tracker.finished(step * dt):
                 break
     return tracker.result(x)
 
 
-def _fast_settle_numba(x, w, c, mt, zf, dt, t_max, n_steps, check_every, tracker):
+def _fast_settle_numba(x, w, c, dt, t_max, n_steps, check_every, tracker):
     """The loop of ``_fast_settle`` with the steps and the gate in ``neffer._kernel``."""
     from neffer._kernel import advance, certify
 
-    mt64, z64 = mt.detach().double().numpy(), zf.detach().double().numpy()
+    mt64, z64 = tracker.mt.double().numpy(), tracker.zf.double().numpy()
 
     def certify_np(xs, region, _mt, _zf):
         ok, x_e = certify(xs.numpy(), region.numpy(), mt64, z64)
@@ -594,21 +603,20 @@ def _fast_settle_numba(x, w, c, mt, zf, dt, t_max, n_steps, check_every, tracker
 
     x_np = x.detach().numpy().copy()
     w_np, c_np = w.detach().numpy(), c.detach().numpy()
-    gain_ge1 = (mt.detach().diagonal() >= 1).numpy()
-    zero_settles = not bool(zf.detach().any())
+    gain_ge1 = tracker.gain_ge1.numpy()
     step = 0
     while step < n_steps:
         k = min(check_every, n_steps - step)
         prev = tracker.prev.numpy() if tracker.prev is not None else \
             np.full(x_np.shape, 2, np.int8)
-        region, same, hopeless = advance(x_np, w_np, c_np, dt, k, prev, gain_ge1, zero_settles)
+        region, same, hopeless = advance(x_np, w_np, c_np, dt, k, prev, gain_ge1,
+                                         tracker.zero_settles)
         step += k
         if tracker.prev is not None and step < n_steps and not (same & ~hopeless).any():
             tracker.prev = torch.from_numpy(region)  # no candidate: skip the tensor bookkeeping
             continue
         gate = (torch.from_numpy(region), torch.from_numpy(same), torch.from_numpy(hopeless))
-        x = tracker.check(torch.from_numpy(x_np), min(step * dt, t_max), mt, zf, gate,
-                          certify_np)
+        x = tracker.check(torch.from_numpy(x_np), min(step * dt, t_max), gate, certify_np)
         if x.shape[0] == 0:
             break
         x_np = x.numpy()  # compaction made a fresh, contiguous tensor (or kept x_np itself)
@@ -630,14 +638,13 @@ def _odeint_settle(net: RDCNN, x0: torch.Tensor, method: str, t_max: float, rtol
     fixed = {"euler": 0.5, "midpoint": 0.5, "heun2": 0.5, "heun3": 1.0, "rk4": 1.0}
     options = {"step_size": dt * fixed[method]} if method in fixed else {}
     traj = odeint(net, x0, grid, method=method, rtol=rtol, atol=atol, options=options)
-    mt = net.operator(x0.dtype)
-    zf = net.z.to(x0.dtype).repeat_interleave(net.size * net.size)
+    mt, zf = net._flat(x0.dtype)
     b = x0.shape[0]
-    tracker = _Tracker(x0.reshape(b, -1), t_max)
+    tracker = _Tracker(x0.reshape(b, -1), t_max, mt, zf)
     x = None
     for k in range(1, n + 1):
         x = traj[k].reshape(b, -1)[tracker.idx]
-        x = tracker.check(x, min(float(grid[k]), t_max), mt, zf)
+        x = tracker.check(x, min(float(grid[k]), t_max))
         if x.shape[0] == 0:
             break
     return tracker.result(x)
@@ -651,8 +658,7 @@ def _attach_equilibrium_grad(net: RDCNN, x0: torch.Tensor, state: torch.Tensor,
     The Newton step ``x* - J^-1 f(x*, theta)`` (J held constant) has the value x* and exactly
     that derivative; ``mode`` says whether ``J^-1`` is a direct solve ("implicit") or the
     steady state of the adjoint ODE ("adjoint")."""
-    mt = net.operator(x0.dtype)
-    zf = net.z.to(x0.dtype).repeat_interleave(net.size * net.size)
+    mt, zf = net._flat(x0.dtype)
     b = state.shape[0]
     x_star = state.detach()
     idx = conv.nonzero().squeeze(1)
