@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-CONF_DIR = Path(__file__).parent.parent / "conf"
+CONF_DIR = Path(__file__).parent / "conf"
 """The repository's Hydra config root (works for a source checkout / editable install)."""
 
 MIN_FEATURE_PX = 2.0

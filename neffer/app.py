@@ -143,7 +143,7 @@ def _plain(cfg: Any) -> dict:
     return dict(cfg)
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@hydra.main(version_base="1.3", config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> dict[str, Any]:
     """Hydra entry point: the run directory comes from ``hydra.run.dir``."""
     out_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)

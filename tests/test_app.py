@@ -13,7 +13,7 @@ from hydra import compose, initialize_config_dir
 from neffer import RDCNN, TemplateError
 from neffer.app import build_rdcnn, run_demo
 
-CONF = str(Path(__file__).resolve().parent.parent / "conf")
+CONF = str(Path(__file__).resolve().parent.parent / "neffer" / "conf")
 ROOT = Path(__file__).resolve().parent.parent
 
 
