@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_settle.py [--batches 1 64 4096] [--grad-batch 64]
 
 Table 1, per batch size: ms per pattern of ``RDCNN().settle(x0)`` (no autograd; its default
-``kernel="auto"``, and each of its two inner loops forced) and of
+``FastSettle(kernel="auto")``, and each of its two inner loops forced) and of
 ``torchdiffeq.odeint(net, x0, [0, 50], method="dopri5", rtol=1e-5, atol=1e-7)`` on the same
 sensor-like inputs in the same run, their ratio, and the agreement of the settled first-layer
 patterns (signs of the output). Table 2: for each gradient mode, the cost of the backward pass
@@ -23,7 +23,7 @@ import time
 import torch
 from torchdiffeq import odeint, odeint_adjoint
 
-from neffer import RDCNN, afferent_map, sensor_like
+from neffer import RDCNN, FastSettle, afferent_map, sensor_like
 
 
 def median_s(fn, reps: int) -> float:
@@ -54,13 +54,14 @@ def settle_table(net: RDCNN, batches: list[int], seed: int) -> None:
             pool = afferent_map(sensor_like(reps_fast, gen)) if b == 1 else None
             timed = {}
             for kernel in ("auto", "torch", "numba"):
-                net.settle(x0[:1], kernel=kernel)  # compile / warm up
+                solver = FastSettle(kernel=kernel)
+                net.settle(x0[:1], solver=solver)  # compile / warm up
                 if b == 1:  # a different input each repetition, as in the robot loop
                     it = iter(range(10**9))
                     timed[kernel] = median_s(lambda: net.settle(
-                        pool[next(it) % reps_fast:][:1], kernel=kernel), reps_fast)
+                        pool[next(it) % reps_fast:][:1], solver=solver), reps_fast)
                 else:
-                    timed[kernel] = median_s(lambda: net.settle(x0, kernel=kernel), reps_fast)
+                    timed[kernel] = median_s(lambda: net.settle(x0, solver=solver), reps_fast)
             fast = timed["auto"]
             res = net.settle(x0)
             reps_ref = 1 if b >= 1024 else 3

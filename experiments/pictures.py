@@ -17,10 +17,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from neffer._layout import load_arena, random_layout
 from neffer._render import arena_png, run_gif
 from neffer.reflexes import Reflexes
-from neffer.world import World
+from neffer.world import World, load_arena, random_layout
 
 
 def main(argv: list[str] | None = None) -> None:

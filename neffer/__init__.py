@@ -6,13 +6,22 @@ One module per block of the paper (Fig. 1):
 - ``neffer.perception``: the two-layer RD-CNN, its settle and its gradients (§2.2)
 - ``neffer.world``: the pymunk arena, the square robot and its sensors (§2.1, §3)
 - ``neffer.reflexes``: the unconditioned responses (§2.3)
+- ``neffer.reward``: the reward function the robot learns, eqs. (2)-(6)
+- ``neffer.motor_map``: the motor map that associates patterns with actions (§2.3)
+- ``neffer.loop``: one sensing-perception-action iteration of B robots (§2, Fig. 1)
+- ``neffer.protocol``: the two-phase experiment, evaluation and control (§3)
+- ``neffer.config`` / ``neffer.app``: structured configs and the Hydra entry point
 """
 
-from neffer._layout import LayoutError, arena_names, load_arena, parse_layout, random_layout
+from neffer._rng import RobotRNG
+from neffer.loop import Agent, Iteration, Loop, Modes
+from neffer.motor_map import MotorMap
 from neffer.perception import (
     DEFAULT_TURING,
     RDCNN,
+    FastSettle,
     NotSettledError,
+    OdeintSettle,
     Settled,
     TemplateError,
     TuringParams,
@@ -20,7 +29,17 @@ from neffer.perception import (
     turing_analysis,
     turing_templates,
 )
+from neffer.protocol import (
+    CLAIMS,
+    RF_KEYS,
+    Experiment,
+    Interrupted,
+    ProtocolConfig,
+    ResumeError,
+    claims_hold,
+)
 from neffer.reflexes import US_NONE, US_PROXIMITY, ReflexAction, Reflexes
+from neffer.reward import RewardFunction
 from neffer.sensing import (
     AFFERENT_CELLS,
     CS_NAMES,
@@ -32,7 +51,19 @@ from neffer.sensing import (
     scale,
     sensor_like,
 )
-from neffer.world import SENSOR_PLACES, Reading, StepResult, World, WorldBatch, WorldConfig
+from neffer.world import (
+    SENSOR_PLACES,
+    LayoutError,
+    Reading,
+    StepResult,
+    World,
+    WorldBatch,
+    WorldConfig,
+    arena_names,
+    load_arena,
+    parse_layout,
+    random_layout,
+)
 
 __version__ = "0.1.0"
 
@@ -42,10 +73,15 @@ __all__ = [
     "cs_vector", "afferent_map", "sensor_like",
     # perception
     "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
-    "DEFAULT_TURING", "turing_analysis", "turing_templates",
+    "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle", "OdeintSettle",
     # world
     "World", "WorldBatch", "WorldConfig", "Reading", "StepResult", "SENSOR_PLACES",
     "LayoutError", "load_arena", "parse_layout", "random_layout", "arena_names",
     # reflexes
     "Reflexes", "ReflexAction", "US_NONE", "US_PROXIMITY",
+    # reward function and motor map
+    "RewardFunction", "MotorMap",
+    # loop and protocol
+    "Agent", "Iteration", "Loop", "Modes", "RobotRNG", "Experiment", "ProtocolConfig",
+    "Interrupted", "ResumeError", "CLAIMS", "RF_KEYS", "claims_hold",
 ]

@@ -20,9 +20,9 @@ import numpy as np  # noqa: E402
 from matplotlib import patches  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from neffer._layout import Layout, robot_vertices  # noqa: E402
 from neffer.sensing import OBSTACLE_SENSORS  # noqa: E402
-from neffer.world import SENSOR_PLACES, WorldConfig  # noqa: E402
+from neffer.world import SENSOR_PLACES, Layout, WorldConfig  # noqa: E402
+from neffer.world.layout import robot_vertices  # noqa: E402
 
 _OBSTACLE = dict(facecolor="0.45", edgecolor="0.15", linewidth=0.8, zorder=3)
 

@@ -1,16 +1,27 @@
-"""The Hydra entry point: ``python -m neffer.app`` (``make run``).
+"""The Hydra entry point: ``python -m neffer`` / ``neffer`` (``make run``).
 
-Until the paper's experiment lands this runs the perception demo: it settles a batch of
-sensor-like inputs (``neffer.sensing.sensor_like`` through the afferent map of Fig. 2b) on the
-RD-CNN of §2.2, prints the pattern vocabulary and the settle statistics, and writes
-``patterns.png`` (a gallery of the most frequent first-layer patterns) and ``summary.json``
-into the run directory. Any config value can be overridden on the command line
-(``python -m neffer.app perception.d2=4 demo.n_inputs=500``) or swept with ``--multirun``.
+``task=experiment`` (the default) runs the paper's experiment (``neffer.protocol``) and writes
+into the run directory:
+
+- ``metrics.csv``: a row per robot every ``protocol.log_every`` iterations;
+- ``summary.json``: per seed, the learned RF weights, which claims of Fig. 4 hold, and for
+  phase 1, phase 2, each frozen evaluation and the reflex-only control: iterations, targets and
+  collisions per 1000 iterations, distinct patterns, settle statistics, wall time;
+- ``rf_weights.png``: the Fig. 4 analogue; ``trajectory.png``: the learner's path;
+- ``checkpoint.pt``: the last checkpoint (``resume=<run dir>`` continues from it).
+
+``task=demo`` runs the perception demo (settle sensor-like inputs, report the vocabulary).
+Every config value can be overridden on the command line or swept with ``--multirun``; the
+start callback (:class:`ConfigCheck`) builds every block before anything is written, so a bad
+value exits with status 2 and a message naming the key.
 """
 
 from __future__ import annotations
 
+import datetime
 import json
+import os
+import sys
 import time
 from collections import Counter
 from pathlib import Path
@@ -18,61 +29,156 @@ from typing import Any
 
 import hydra
 import torch
+from hydra.core.hydra_config import HydraConfig
+from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
-from tqdm import tqdm
 
-from neffer.perception import RDCNN, turing_analysis
-from neffer.sensing import Scaling, afferent_map, sensor_like
+from neffer.config import ConfigError, build, register_configs, to_plain
+from neffer.perception import turing_analysis
+from neffer.protocol import CLAIMS, RF_KEYS, Experiment, Interrupted, ResumeError
+from neffer.sensing import afferent_map, sensor_like
 
-_TURING_KEYS = ("mu", "eps", "s", "d1", "d2")
-_PERCEPTION_KEYS = set(_TURING_KEYS) | {"size", "settle"}
-_SETTLE_KEYS = {"t_max", "dt_safety", "method", "on_unsettled", "check_every", "dt", "rtol",
-                "atol", "check_interval", "grad", "grad_tol"}
+__all__ = ["ConfigCheck", "main", "run_demo", "run_experiment"]
 
-
-def build_rdcnn(cfg: DictConfig | dict) -> RDCNN:
-    """The RD-CNN of the ``perception`` config group (hand-set Turing templates)."""
-    cfg = _plain(cfg)
-    unknown = set(cfg) - _PERCEPTION_KEYS
-    if unknown:
-        raise ValueError(f"perception: unknown key(s) {sorted(unknown)}; allowed: "
-                         f"{sorted(_PERCEPTION_KEYS)}")
-    missing = [k for k in _TURING_KEYS if k not in cfg]
-    if missing:
-        raise ValueError(f"perception: missing key(s) {missing}")
-    return RDCNN.from_turing(*(cfg[k] for k in _TURING_KEYS), size=cfg.get("size", 5))
+EXIT_CONFIG = 2
+EXIT_INTERRUPTED = 130
+_TIMING_SUFFIX = "wall_time_s"
 
 
-def settle_kwargs(cfg: DictConfig | dict) -> dict[str, Any]:
-    """Keyword arguments of ``RDCNN.settle`` from ``perception.settle``."""
-    kwargs = _plain(cfg).get("settle", {}) or {}
-    unknown = set(kwargs) - _SETTLE_KEYS
-    if unknown:
-        raise ValueError(f"perception.settle: unknown key(s) {sorted(unknown)}; allowed: "
-                         f"{sorted(_SETTLE_KEYS)}")
-    return kwargs
+def _run_dir(resume: str | None) -> str:
+    """``hydra.run.dir``: the resumed run's directory, or a new one that no other run shares
+    (date, time, microseconds and the process id)."""
+    if resume:
+        return str(resume)
+    now = datetime.datetime.now()
+    return f"outputs/{now:%Y-%m-%d_%H-%M-%S}-{now:%f}-{os.getpid()}"
 
 
+OmegaConf.register_new_resolver("neffer_run_dir", _run_dir, use_cache=True, replace=True)
+register_configs()
+
+
+class ConfigCheck(Callback):
+    """Builds every block of the composed config before Hydra creates the run directory; a
+    bad value ends the run with a message naming the key (exit status 2)."""
+
+    def _check(self, config: DictConfig) -> None:
+        try:
+            build(config)
+        except ConfigError as exc:
+            print(f"neffer: config error: {exc}", file=sys.stderr)
+            sys.exit(EXIT_CONFIG)
+
+    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        self._check(config)
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        self._check(config)
+
+
+def fingerprint(cfg: DictConfig) -> dict[str, Any]:
+    """The run's config as plain data, without ``resume`` and Hydra's own node: what a resumed
+    run must share with the checkpoint."""
+    plain = to_plain(cfg)
+    plain.pop("hydra", None)
+    plain.pop("resume", None)
+    return plain
+
+
+# ----------------------------------------------------------------------------- experiment
+def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True
+                   ) -> dict[str, Any]:
+    """The paper's experiment with the composed config; writes the outputs listed in the
+    module docstring into ``out_dir`` and returns the summary."""
+    from neffer._plots import rf_weights_png, trajectory_png
+
+    parts = build(cfg)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    exp = Experiment(make_agent=parts.make_agent, world_config=parts.world,
+                     layout=parts.layout, eval_layouts=parts.eval_layouts, seeds=parts.seeds,
+                     protocol=parts.protocol, run_dir=out_dir, fingerprint=fingerprint(cfg))
+    t0 = time.perf_counter()
+    interrupted = None
+    try:
+        runs = exp.run(resume=bool(cfg.get("resume")), progress_bar=progress_bar)
+    except Interrupted as exc:
+        interrupted = str(exc)
+        runs = exp.summaries()
+    wall = time.perf_counter() - t0
+    if len(runs) == 1:
+        summary = dict(runs[0])
+    else:
+        summary = {"seeds": parts.seeds, "runs": runs,
+                   "claims_fraction": {k: sum(r["claims"][k] for r in runs) / len(runs)
+                                       for k in CLAIMS}}
+    summary["wall_time_s"] = wall
+    if interrupted:
+        summary["interrupted"] = f"{interrupted}; continue with: python -m neffer " \
+                                 f"resume={out_dir}"
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True))
+    history = exp.weight_history()[:, : exp.n]
+    rf_weights_png(out_dir / "rf_weights.png", history, RF_KEYS,
+                   [r["phase_switch_iteration"] for r in runs], parts.seeds,
+                   title=f"seed {parts.seeds[0]}" if len(runs) == 1 else
+                   f"{len(runs)} seeds")
+    traj = exp.records.trajectory_array()
+    for i, seed in enumerate(parts.seeds):
+        name = "trajectory.png" if i == 0 else f"trajectory_seed{seed}.png"
+        if traj.shape[0]:
+            trajectory_png(out_dir / name, parts.layout, parts.world, traj[:, i],
+                           title=f"{parts.layout.name}, seed {seed}: {traj.shape[0]} training "
+                                 f"iterations (phase 2 from {runs[i]['phase_switch_iteration']})")
+    _print_experiment(runs, out_dir, wall)
+    if interrupted:
+        print(f"neffer: {interrupted}; continue with: python -m neffer resume={out_dir}",
+              file=sys.stderr)
+        sys.exit(EXIT_INTERRUPTED)
+    return summary
+
+
+def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float) -> None:
+    print(f"\nneffer experiment: {len(runs)} seed(s), {wall:.1f} s")
+    segs = [k for k in runs[0] if isinstance(runs[0][k], dict) and "targets_per_1000" in
+            runs[0][k]] + (["control"] if "control" in runs[0] else [])
+    print(f"  {'segment':<26}{'iterations':>11}{'targets/1000':>14}{'collisions/1000':>17}"
+          f"{'patterns':>10}")
+    for seg in segs:
+        rows = [r[seg] for r in runs]
+        n = sum(r["iterations"] for r in rows) / len(rows)
+        tg = sum(r["targets_per_1000"] for r in rows) / len(rows)
+        co = sum(r["collisions_per_1000"] for r in rows) / len(rows)
+        pa = sum(r["distinct_patterns"] for r in rows) / len(rows)
+        print(f"  {seg:<26}{n:>11.0f}{tg:>14.2f}{co:>17.2f}{pa:>10.0f}")
+    for r in runs:
+        w = " ".join(f"{k}={v:+.3g}" for k, v in r["rf_weights"].items())
+        held = sum(r["claims"].values())
+        print(f"  seed {r['seed']}: RF {w}  ({held}/{len(r['claims'])} claims hold)")
+    print(f"  wrote metrics.csv, summary.json, rf_weights.png, trajectory.png in {out_dir}")
+
+
+# ----------------------------------------------------------------------------------- demo
 def run_demo(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
-    """Settle ``demo.n_inputs`` sensor-like inputs; write ``patterns.png`` and
+    """Settle ``task.n_inputs`` sensor-like inputs; write ``patterns.png`` and
     ``summary.json`` into ``out_dir`` and return the summary. Interrupting it (Ctrl-C) keeps
     what was settled so far and says so in the summary."""
+    from tqdm import tqdm
+
     from neffer._render import pattern_gallery
 
-    demo = cfg.demo
+    demo = cfg.task
     for key in ("n_inputs", "chunk", "gallery", "top"):
         value = demo[key]
         if not isinstance(value, int) or value < 1:
-            raise ValueError(f"demo.{key} must be an int >= 1, got {value!r}")
-    net = build_rdcnn(cfg.perception)
-    kwargs = settle_kwargs(cfg.perception)
+            raise ConfigError(f"task.{key} must be an int >= 1, got {value!r}")
+    if not 0.0 <= cfg.sensing.p_none <= 1.0:
+        raise ConfigError(f"sensing.p_none must be in [0, 1], got {cfg.sensing.p_none!r}")
+    parts = build(cfg)
+    net, kwargs, world = parts.net, parts.settle, parts.world
     p = cfg.perception
     report = turing_analysis(p.mu, p.eps, p.s, p.d1, p.d2, size=net.size)
-    gen = torch.Generator().manual_seed(int(cfg.seed))
-    cs = sensor_like(demo.n_inputs, gen, p_none=cfg.sensing.p_none,
-                     scaling=Scaling(**cfg.world.scaling),
-                     obstacle_range=cfg.sensing.obstacle_range,
-                     target_range=cfg.sensing.target_range)
+    gen = torch.Generator().manual_seed(parts.seeds[0])
+    cs = sensor_like(demo.n_inputs, gen, p_none=cfg.sensing.p_none, scaling=world.scaling,
+                     obstacle_range=world.obstacle_range, target_range=world.target_range)
     x0 = afferent_map(cs, size=net.size)
 
     patterns, times, converged = [], [], []
@@ -112,15 +218,17 @@ def run_demo(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         "turing_conditions_ok": report.ok,
         "unstable_modes": [[m, k] for m, k, _, _ in report.unstable_modes],
         "top_patterns": [{"pattern": list(k), "count": c} for k, c in top[:demo.top]],
-        "templates": OmegaConf.to_container(cfg.perception, resolve=True),
+        "templates": to_plain(cfg.perception),
         "gallery": str(gallery),
     }
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    _print_summary(summary, top[:demo.top], net.size, out_dir)
+    _print_demo(summary, top[:demo.top], net.size, out_dir)
+    if interrupted:
+        sys.exit(EXIT_INTERRUPTED)
     return summary
 
 
-def _print_summary(s: dict[str, Any], top, size: int, out_dir: Path) -> None:
+def _print_demo(s: dict[str, Any], top, size: int, out_dir: Path) -> None:
     print(f"\nRD-CNN perception demo: {s['inputs']} sensor-like inputs"
           + (" (interrupted)" if s["interrupted"] else ""))
     print(f"  Turing conditions: {'ok' if s['turing_conditions_ok'] else 'FAIL'}, "
@@ -137,17 +245,28 @@ def _print_summary(s: dict[str, Any], top, size: int, out_dir: Path) -> None:
     print(f"  wrote {out_dir / 'patterns.png'} and {out_dir / 'summary.json'}")
 
 
-def _plain(cfg: Any) -> dict:
-    if isinstance(cfg, DictConfig):
-        return OmegaConf.to_container(cfg, resolve=True)
-    return dict(cfg)
+_TASKS = {"experiment": run_experiment, "demo": run_demo}
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> dict[str, Any]:
-    """Hydra entry point: the run directory comes from ``hydra.run.dir``."""
-    out_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
-    return run_demo(cfg, out_dir)
+    """Hydra entry point: runs ``task`` into ``hydra.run.dir`` (or the sweep job's dir)."""
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        return _TASKS[cfg.task.name](cfg, out_dir)
+    except (ConfigError, ResumeError) as exc:
+        print(f"neffer: config error: {exc}", file=sys.stderr)
+        sys.exit(EXIT_CONFIG)
+
+
+def strip_timing(summary: Any) -> Any:
+    """A summary without its wall-clock fields (what differs between identical runs)."""
+    if isinstance(summary, dict):
+        return {k: strip_timing(v) for k, v in summary.items()
+                if not k.endswith(_TIMING_SUFFIX)}
+    if isinstance(summary, list):
+        return [strip_timing(v) for v in summary]
+    return summary
 
 
 if __name__ == "__main__":

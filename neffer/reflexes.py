@@ -173,10 +173,15 @@ class Reflexes:
         """(7, 2) escape actions in the order of ``OBSTACLE_SENSORS``, float64."""
         return torch.tensor([self.escape[n] for n in OBSTACLE_SENSORS], dtype=torch.float64)
 
-    def __call__(self, reading: Any, generator: torch.Generator | None = None) -> ReflexAction:
+    def __call__(self, reading: Any, generator: torch.Generator | None = None,
+                 noise: torch.Tensor | None = None) -> ReflexAction:
         """Map a reading (single or batched :class:`neffer.world.Reading`, or anything with
         ``contact`` (..., 7), ``target_proximity`` (...), ``target_distance`` (...) and
-        ``target_orientation`` (...)) to the reflex action (..., 2) float64 and the US code."""
+        ``target_orientation`` (...)) to the reflex action (..., 2) float64 and the US code.
+
+        The escape-turn noise (``turn_noise > 0``) comes from ``noise`` (...) uniform in [0, 1)
+        when given (the agent loop draws it from one generator per robot, so that a robot's
+        run does not depend on the batch it runs in), else from ``generator``."""
         contact = torch.as_tensor(reading.contact, dtype=torch.bool)
         prox = torch.as_tensor(reading.target_proximity, dtype=torch.bool)
         t_dist = torch.as_tensor(reading.target_distance, dtype=torch.float64)
@@ -189,10 +194,14 @@ class Reflexes:
         first = order[fired.to(torch.uint8).argmax(dim=-1)]
         esc = self._table[first]  # (..., 2)
         if self.turn_noise > 0:
-            if generator is None:
-                raise ValueError("Reflexes.turn_noise > 0 needs a torch.Generator for "
-                                 "reproducible noise")
-            noise = torch.rand(batch, generator=generator, dtype=torch.float64)
+            if noise is None:
+                if generator is None:
+                    raise ValueError("Reflexes.turn_noise > 0 needs a torch.Generator (or "
+                                     "noise values) for reproducible noise")
+                noise = torch.rand(batch, generator=generator, dtype=torch.float64)
+            elif tuple(noise.shape) != tuple(batch):
+                raise ValueError(f"noise must have the batch shape {tuple(batch)} of the "
+                                 f"reading, got {tuple(noise.shape)}")
             esc = esc + torch.stack([(2 * noise - 1) * self.turn_noise,
                                      torch.zeros_like(noise)], dim=-1)
         # approach: turn toward the target, drive once it is roughly ahead

@@ -42,6 +42,12 @@ AFFERENT_CELLS: dict[str, tuple[tuple[int, int], ...]] = {
 }
 
 
+EDGE_EXPONENT = 3.0
+"""Eq. (1) puts ``y = exp(-EDGE_EXPONENT)`` (0.05) at the edge of a sensor's range."""
+ORIENTATION_RANGE = 90.0
+"""Degrees off the target direction at which the orientation CS reaches the edge value."""
+
+
 @dataclass(frozen=True)
 class Scaling:
     """Slopes ``gamma`` of eq. (1), one per sensor kind.
@@ -50,16 +56,31 @@ class Scaling:
     target 200 px) and at 90 degrees off the target direction.
     """
 
-    obstacle: float = 3.0 / 80.0
-    target: float = 3.0 / 200.0
-    orientation: float = 3.0 / 90.0
+    obstacle: float = EDGE_EXPONENT / 80.0
+    target: float = EDGE_EXPONENT / 200.0
+    orientation: float = EDGE_EXPONENT / ORIENTATION_RANGE
 
     def __post_init__(self) -> None:
         for name in ("obstacle", "target", "orientation"):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"Scaling.{name} (gamma of eq. (1)) must be a finite number > 0, "
                                  f"got {value!r}")
+        # the nine gammas in the order of CS_NAMES, built once: cs_vector runs every iteration
+        object.__setattr__(self, "_gammas", torch.tensor(
+            [self.obstacle] * len(OBSTACLE_SENSORS) + [self.target, self.orientation],
+            dtype=torch.float64))
+
+    @classmethod
+    def for_ranges(cls, obstacle_range: float, target_range: float) -> Scaling:
+        """The gammas that put ``y = exp(-EDGE_EXPONENT) = 0.05`` at the edge of each sensor's
+        range (and at ``ORIENTATION_RANGE`` degrees off the target direction)."""
+        return cls(EDGE_EXPONENT / obstacle_range, EDGE_EXPONENT / target_range,
+                   EDGE_EXPONENT / ORIENTATION_RANGE)
+
+    def gammas(self, dtype: torch.dtype | None = None) -> torch.Tensor:
+        """(9,) the gammas of the CS vector's entries, in the order of ``CS_NAMES``."""
+        return self._gammas.to(dtype or torch.get_default_dtype())
 
 
 def scale(out: torch.Tensor, gamma: float) -> torch.Tensor:
@@ -81,15 +102,19 @@ def cs_vector(distance: torch.Tensor, target_distance: torch.Tensor,
     Shapes: ``distance`` (..., 7), ``target_distance`` (...), ``target_orientation`` (...);
     returns (..., 9) in [0, 1].
     """
-    scaling = scaling or Scaling()
+    scaling = scaling or _DEFAULT_SCALING
     distance = torch.as_tensor(distance, dtype=torch.get_default_dtype())
     if distance.shape[-1:] != (len(OBSTACLE_SENSORS),):
         raise ValueError(f"distance must have shape (..., {len(OBSTACLE_SENSORS)}), "
                          f"got {tuple(distance.shape)}")
-    y_obs = scale(distance, scaling.obstacle)
-    y_tar = scale(target_distance, scaling.target).to(y_obs)
-    y_or = scale(target_orientation, scaling.orientation).to(y_obs)
-    return torch.cat([y_obs, y_tar.unsqueeze(-1), y_or.unsqueeze(-1)], dim=-1)
+    out = torch.cat([distance, torch.as_tensor(target_distance).to(distance).unsqueeze(-1),
+                     torch.as_tensor(target_orientation).to(distance).unsqueeze(-1)], dim=-1)
+    if torch.isnan(out).any():
+        raise ValueError("sensor reading is NaN; 'none' must be given as inf")
+    return torch.exp(out.abs() * -scaling.gammas(out.dtype))
+
+
+_DEFAULT_SCALING = Scaling()
 
 
 def afferent_map(cs: torch.Tensor, size: int = 5) -> torch.Tensor:

@@ -1,79 +1,129 @@
-"""The Hydra app: config composition, the perception demo, CLI and multirun, config errors."""
+"""The Hydra app: the experiment's outputs, the demo task, CLI, multirun, bad overrides, and a
+non-editable wheel install."""
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
+from conftest import ROOT, TINY
 
-from neffer import RDCNN, TemplateError
-from neffer.app import build_rdcnn, run_demo
+from neffer.app import run_demo, run_experiment, strip_timing
+from neffer.protocol import CLAIMS, RF_KEYS
 
-CONF = str(Path(__file__).resolve().parent.parent / "neffer" / "conf")
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def cfg_with(*overrides: str):
-    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides))
+OUTPUTS = ("metrics.csv", "summary.json", "rf_weights.png", "trajectory.png")
 
 
-def test_config_composes_every_block():
-    cfg = cfg_with()
-    assert set(cfg) >= {"perception", "sensing", "world", "reflexes", "arena", "demo", "seed"}
-    assert cfg.sensing.obstacle_range == cfg.world.obstacle_range
-    net = build_rdcnn(cfg.perception)
-    ref = RDCNN()
-    assert (net.A == ref.A).all()
+def _cli(*args: str, cwd: Path = ROOT, env: dict | None = None, python: str = sys.executable):
+    return subprocess.run([python, "-m", "neffer", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=300, env=env)
 
 
-def test_demo_writes_gallery_and_summary(tmp_path):
-    cfg = cfg_with("demo.n_inputs=120", "demo.chunk=50", "demo.gallery=6")
-    summary = run_demo(cfg, tmp_path)
-    assert (tmp_path / "patterns.png").stat().st_size > 1000
+def test_experiment_writes_all_four_outputs(tiny_cfg, tmp_path):
+    summary = run_experiment(tiny_cfg(), tmp_path, progress_bar=False)
+    for name in OUTPUTS:
+        assert (tmp_path / name).stat().st_size > 500, name
     on_disk = json.loads((tmp_path / "summary.json").read_text())
-    assert on_disk == summary
-    assert summary["inputs"] == 120 and summary["settled_fraction"] >= 0.99
-    assert summary["distinct_patterns"] >= 20
-    assert summary["turing_conditions_ok"]
+    assert on_disk["seed"] == 0 and list(on_disk["rf_weights"]) == list(RF_KEYS)
+    assert set(on_disk["claims"]) == set(CLAIMS)
+    for seg in ("phase_1", "phase_2", "eval_training", "eval_heldout_easy", "control",
+                "control_eval_training", "control_eval_heldout_easy"):
+        for key in ("iterations", "targets_per_1000", "collisions_per_1000",
+                    "distinct_patterns", "settle_time_mean", "settle_time_max", "wall_time_s"):
+            assert key in on_disk[seg], (seg, key)
+    assert on_disk["phase_1"]["distinct_patterns"] > 5
+    header = (tmp_path / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert {"phase", "collisions", "targets", "rf", "drf", "m_F", "m_target_orientation",
+            "winner", "settle_time"} <= set(header)
+    assert strip_timing(summary) == strip_timing(on_disk)
 
 
-def test_same_seed_same_summary(tmp_path):
-    cfg = cfg_with("demo.n_inputs=60")
-    a = run_demo(cfg, tmp_path / "a")
-    b = run_demo(cfg, tmp_path / "b")
-    assert a["top_patterns"] == b["top_patterns"] and a["settle_time_mean"] == b["settle_time_mean"]
+def test_several_seeds_in_lockstep(tiny_cfg, tmp_path):
+    summary = run_experiment(tiny_cfg("seed=[0,1]"), tmp_path, progress_bar=False)
+    assert summary["seeds"] == [0, 1] and [r["seed"] for r in summary["runs"]] == [0, 1]
+    assert set(summary["claims_fraction"]) == set(CLAIMS)
+    assert (tmp_path / "trajectory_seed1.png").exists()
 
 
-@pytest.mark.parametrize("override, error, match", [
-    ("perception.d1=-1", TemplateError, "d1 must be >= 0"),
-    ("demo.n_inputs=0", ValueError, "demo.n_inputs must be an int >= 1"),
-    ("+perception.gain=2", ValueError, r"perception: unknown key\(s\) \['gain'\]"),
-    ("+perception.settle.speed=2", ValueError, r"perception.settle: unknown key"),
-    ("perception.settle.dt_safety=3", ValueError, "dt_safety must be in"),
-])
-def test_bad_config_values_name_the_field(tmp_path, override, error, match):
-    with pytest.raises(error, match=match):
-        run_demo(cfg_with("demo.n_inputs=10", override), tmp_path)
+def test_demo_task_stays_reachable(cfg_with, tmp_path):
+    summary = run_demo(cfg_with("task=demo", "task.n_inputs=120", "task.chunk=50",
+                                "task.gallery=6"), tmp_path)
+    assert (tmp_path / "patterns.png").stat().st_size > 1000
+    assert summary["settled_fraction"] >= 0.99 and summary["distinct_patterns"] >= 20
 
 
-def test_cli_run_and_multirun(tmp_path):
-    run = subprocess.run([sys.executable, "-m", "neffer.app", "demo.n_inputs=40",
-                          f"hydra.run.dir={tmp_path / 'run'}"], cwd=ROOT, capture_output=True,
-                         text=True, timeout=240)
+def test_cli_run_writes_outputs_and_multirun_sweeps(tmp_path):
+    run = _cli(*TINY, f"hydra.run.dir={tmp_path / 'run'}")
     assert run.returncode == 0, run.stderr
-    assert "distinct first-layer patterns" in run.stdout
-    assert (tmp_path / "run" / "summary.json").exists()
-    multi = subprocess.run([sys.executable, "-m", "neffer.app", "--multirun",
-                            "perception.d2=2.5,3.0", "demo.n_inputs=30",
-                            f"hydra.sweep.dir={tmp_path / 'multi'}"], cwd=ROOT,
-                           capture_output=True, text=True, timeout=240)
+    assert "targets/1000" in run.stdout
+    for name in OUTPUTS:
+        assert (tmp_path / "run" / name).exists(), name
+    multi = _cli("--multirun", "task=demo", "task.n_inputs=30", "perception.d2=2.5,3.0",
+                 f"hydra.sweep.dir={tmp_path / 'multi'}")
     assert multi.returncode == 0, multi.stderr
-    summaries = sorted((tmp_path / "multi").glob("*/summary.json"))
-    assert len(summaries) == 2
-    d2 = [json.loads(p.read_text())["templates"]["d2"] for p in summaries]
+    d2 = [json.loads(p.read_text())["templates"]["d2"]
+          for p in sorted((tmp_path / "multi").glob("*/summary.json"))]
     assert d2 == [2.5, 3.0]
+
+
+@pytest.mark.parametrize("override, code, names", [
+    ("world.robot_side=-1", 2, ("world", "robot_side", "(0, 200]")),
+    ("reflexes.turn_noise=-1", 2, ("reflexes", "turn_noise", "[0, 180]")),
+    ("protocol.phase2_iterations=-1", 2, ("protocol", "phase2_iterations")),
+    ("+world.nonexistent=1", 2, ("world", "nonexistent")),
+    ("perception.d2=abc", 1, ("perception.d2", "abc")),
+    ("seed=x", 2, ("seed",)),
+])
+def test_bad_overrides_exit_nonzero_naming_the_field(tmp_path, override, code, names):
+    out = tmp_path / "never"
+    run = _cli(override, f"hydra.run.dir={out}")
+    assert run.returncode == code, run.stderr
+    for name in names:
+        assert name in run.stderr
+    assert "Traceback" not in run.stderr
+    assert not out.exists()  # nothing written before the config was checked
+
+
+def test_cli_resume_with_another_config_is_refused(tmp_path):
+    run = _cli(*TINY, "protocol.eval_iterations=10", f"hydra.run.dir={tmp_path}")
+    assert run.returncode == 0, run.stderr
+    again = _cli(*TINY, "protocol.eval_iterations=20", f"resume={tmp_path}")
+    assert again.returncode == 2
+    assert "protocol.eval_iterations" in again.stderr
+
+
+def test_two_runs_never_share_a_directory(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    procs = [subprocess.Popen([sys.executable, "-m", "neffer", "task=demo", "task.n_inputs=5"],
+                              cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL) for _ in range(2)]
+    assert [p.wait(timeout=240) for p in procs] == [0, 0]
+    assert len(list((tmp_path / "outputs").iterdir())) == 2
+
+
+def test_wheel_install_runs(tmp_path):
+    wheels = tmp_path / "wheels"
+    built = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
+                            "--no-build-isolation", "-q", "-w", str(wheels), str(ROOT)],
+                           capture_output=True, text=True, timeout=300)
+    assert built.returncode == 0, built.stderr
+    target = tmp_path / "site"
+    (wheel,) = wheels.glob("neffer-*.whl")
+    inst = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
+                           "--target", str(target), str(wheel)], capture_output=True, text=True,
+                          timeout=300)
+    assert inst.returncode == 0, inst.stderr
+    env = {**os.environ, "PYTHONPATH": str(target)}
+    where = subprocess.run([sys.executable, "-c", "import neffer, neffer.world as w; "
+                            "print(neffer.__file__); print(w.load_arena('heldout_hard').name)"],
+                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert where.returncode == 0, where.stderr
+    assert str(target) in where.stdout and "heldout_hard" in where.stdout
+    run = _cli(*TINY, "protocol.eval_arenas=[]", "protocol.phase2_iterations=20",
+               f"hydra.run.dir={tmp_path / 'out'}", cwd=tmp_path, env=env)
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "out" / "summary.json").exists()

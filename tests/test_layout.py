@@ -5,8 +5,7 @@ from __future__ import annotations
 import pytest
 from omegaconf import OmegaConf
 
-from neffer._layout import LayoutError, arena_names, load_arena, parse_layout, random_layout
-from neffer.world import World
+from neffer.world import LayoutError, World, arena_names, load_arena, parse_layout, random_layout
 
 BASE = {"size": [400, 300], "obstacles": [{"box": [100, 100, 50, 50]}], "targets": [[300, 200]],
         "start": [50, 50, 0]}

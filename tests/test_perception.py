@@ -10,7 +10,9 @@ import torch
 from neffer import (
     DEFAULT_TURING,
     RDCNN,
+    FastSettle,
     NotSettledError,
+    OdeintSettle,
     TemplateError,
     afferent_map,
     sensor_like,
@@ -97,7 +99,7 @@ def test_same_input_same_result_bit_for_bit(net, batch):
 def test_torchdiffeq_path_gives_the_fast_paths_patterns(net, method):
     x0 = inputs(24, seed=1, dtype=torch.float64)
     fast = net.settle(x0)
-    ref = net.settle(x0, method=method, t_max=40.0)
+    ref = net.settle(x0, solver=OdeintSettle(method=method), t_max=40.0)
     assert ref.converged.all()
     assert torch.equal(fast.pattern.sign(), ref.pattern.sign())
     torch.testing.assert_close(fast.state, ref.state, atol=1e-6, rtol=0)
@@ -106,8 +108,8 @@ def test_torchdiffeq_path_gives_the_fast_paths_patterns(net, method):
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_compiled_and_torch_loops_give_the_same_patterns(net, dtype):
     x0 = inputs(40, seed=4, dtype=dtype)
-    a = net.settle(x0, kernel="torch")
-    b = net.settle(x0, kernel="numba")
+    a = net.settle(x0, solver=FastSettle(kernel="torch"))
+    b = net.settle(x0, solver=FastSettle(kernel="numba"))
     assert a.converged.all() and b.converged.all()
     assert torch.equal(a.pattern.sign(), b.pattern.sign())
     torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=0)
@@ -116,13 +118,18 @@ def test_compiled_and_torch_loops_give_the_same_patterns(net, dtype):
 
 def test_unsettled_samples_are_flagged_and_warn_or_raise(net):
     x0 = inputs(8, seed=2)
-    with pytest.warns(UserWarning, match="8 of 8 samples did not settle"):
+    with pytest.warns(UserWarning, match="8 of 8 samples did not settle") as caught:
         res = net.settle(x0, t_max=0.5)
+    # warn mode kept the last state: the message says so and does not advise warn mode
+    message = str(caught[0].message)
+    assert "last state was kept" in message and "raise t_max" in message
+    assert "on_unsettled" not in message
     assert not res.converged.any()
     assert torch.all(res.time == 0.5)
     with pytest.raises(NotSettledError) as err:
         net.settle(x0, t_max=0.5, on_unsettled="raise")
     assert err.value.count == 8 and err.value.total == 8
+    assert "on_unsettled='warn'" in str(err.value)  # raise mode: how to keep the last state
     unrolled = net.settle(x0, t_max=0.5, grad="unrolled", on_unsettled="ignore")
     assert not unrolled.converged.any() and torch.all(unrolled.time == 0.5)
 
@@ -182,7 +189,7 @@ def test_implicit_gradient_matches_finite_differences(grads, which):
 def test_numba_kernel_refuses_to_unroll():
     net = RDCNN()
     with pytest.raises(ValueError, match="kernel='numba'"):
-        net.settle(inputs(2), grad="unrolled", kernel="numba")
+        net.settle(inputs(2), grad="unrolled", solver=FastSettle(kernel="numba"))
 
 
 def test_no_graph_is_built_without_autograd(net):
@@ -240,19 +247,72 @@ def test_bad_initial_state_is_rejected(net, x0, error, match):
 def test_step_above_the_stability_bound_is_rejected(net):
     bound = net.stability_bound()
     with pytest.raises(ValueError, match="stability bound"):
-        net.settle(inputs(1), dt=1.01 * bound)
-    net.settle(inputs(1), dt=bound)  # the bound itself is allowed
+        net.settle(inputs(1), solver=FastSettle(dt=1.01 * bound))
+    net.settle(inputs(1), solver=FastSettle(dt=bound))  # the bound itself is allowed
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({"method": "leapfrog"}, "method must be"), ({"grad": "magic"}, "grad must be"),
-    ({"on_unsettled": "shout"}, "on_unsettled"), ({"t_max": -1.0}, "t_max"),
-    ({"t_max": math.inf}, "t_max"), ({"check_every": 0}, "check_every"),
-    ({"dt": 0.0}, "dt="), ({"dt_safety": 1.5}, "dt_safety"), ({"kernel": "fortran"}, "kernel"),
+    ({"grad": "magic"}, "grad must be"), ({"on_unsettled": "shout"}, "on_unsettled"),
+    ({"t_max": -1.0}, "t_max"), ({"t_max": math.inf}, "t_max"), ({"grad_tol": 0.0}, "grad_tol"),
 ])
 def test_bad_settle_options_are_rejected(net, kwargs, match):
     with pytest.raises(ValueError, match=match):
         net.settle(inputs(1), **kwargs)
+
+
+@pytest.mark.parametrize("build, match", [
+    (lambda: FastSettle(dt=0.0), r"FastSettle\.dt must be None or a finite number > 0"),
+    (lambda: FastSettle(dt=math.nan), r"FastSettle\.dt must be"),
+    (lambda: FastSettle(dt_safety=3), r"FastSettle\.dt_safety must be in \(0, 1\], got 3$"),
+    (lambda: FastSettle(dt_safety=1.5), r"FastSettle\.dt_safety must be in \(0, 1\]"),
+    (lambda: FastSettle(check_every=0), r"FastSettle\.check_every must be an int >= 1, got 0"),
+    (lambda: FastSettle(check_every=2.0), r"FastSettle\.check_every must be an int"),
+    (lambda: FastSettle(kernel="fortran"), r"FastSettle\.kernel must be one of \('auto'"),
+    (lambda: OdeintSettle(method="leapfrog"), r"OdeintSettle\.method must be one of .*'dopri5'"),
+    (lambda: OdeintSettle(rtol=0.0), r"OdeintSettle\.rtol must be a finite number > 0"),
+    (lambda: OdeintSettle(atol=-1e-7), r"OdeintSettle\.atol must be a finite number >= 0"),
+    (lambda: OdeintSettle(check_interval=math.inf), r"OdeintSettle\.check_interval must be"),
+])
+def test_solver_options_reject_bad_values_naming_the_field(build, match):
+    with pytest.raises(ValueError, match=match):
+        build()
+
+
+def test_solver_options_are_frozen_and_only_carry_their_own_fields():
+    with pytest.raises(AttributeError):
+        FastSettle().dt = 0.1  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        OdeintSettle(kernel="numba")  # type: ignore[call-arg]
+    with pytest.raises(TypeError):
+        FastSettle(rtol=1e-3)  # type: ignore[call-arg]
+
+
+@pytest.mark.parametrize("solver, match", [
+    ("dopri5", r"OdeintSettle\(method='dopri5'\)"), ("fast", r"FastSettle\(\)"),
+    (object(), "solver must be"),
+])
+def test_solver_must_be_an_option_object(net, solver, match):
+    with pytest.raises(TypeError, match=match):
+        net.settle(inputs(1), solver=solver)
+
+
+def test_default_solver_is_fast_settle_bit_for_bit(net):
+    x0 = inputs(8, seed=6)
+    a, b = net.settle(x0), net.settle(x0, solver=FastSettle())
+    assert torch.equal(a.state, b.state) and torch.equal(a.time, b.time)
+
+
+def test_odeint_rk4_solver_settles(net):
+    x0 = inputs(6, seed=7, dtype=torch.float64)
+    res = net.settle(x0, solver=OdeintSettle(method="rk4", check_interval=0.5), t_max=40.0)
+    assert res.converged.all()
+    assert torch.equal(res.pattern.sign(), net.settle(x0).pattern.sign())
+
+
+def test_unrolled_gradient_is_refused_with_odeint():
+    net = RDCNN()
+    with pytest.raises(ValueError, match="grad='unrolled'.*FastSettle"):
+        net.settle(inputs(2), solver=OdeintSettle(method="rk4"), grad="unrolled")
 
 
 @pytest.mark.parametrize("build, match", [

@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import pytest
 import torch
-from omegaconf import OmegaConf
 
-from neffer._layout import CONF_DIR
 from neffer.reflexes import US_NONE, US_PROXIMITY, Reflexes
 from neffer.sensing import OBSTACLE_SENSORS
 from neffer.world import World
+from neffer.world.layout import CONF_DIR, load_config_file
 
 INF = float("inf")
 
@@ -96,8 +95,11 @@ def test_turn_noise_seeded_and_bounded():
 
 
 def test_config_file_matches_defaults_and_validation():
-    cfg = OmegaConf.load(CONF_DIR / "reflexes" / "default.yaml")
-    assert Reflexes.from_kwargs(**cfg) == Reflexes()
+    # the group file sets only what differs from the code's defaults (Hydra adds the schema)
+    cfg = load_config_file(CONF_DIR / "reflexes" / "default.yaml")
+    r, default = Reflexes.from_kwargs(**cfg), Reflexes()
+    assert all(getattr(r, f.name) == getattr(default, f.name) for f in fields(Reflexes)
+               if f.name not in cfg)
     with pytest.raises(ValueError, match="unknown Reflexes fields"):
         Reflexes.from_kwargs(speed=1)
     with pytest.raises(ValueError, match="unknown sensors"):

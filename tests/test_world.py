@@ -1,8 +1,10 @@
 """Tests of neffer.world: sensor readings against independently computed geometry, contacts,
-motion safety (property test), the target mechanism, batching and determinism."""
+motion safety (property test), the target mechanism, batching, determinism, input checks and
+checkpoints (state_dict / load_state_dict)."""
 
 from __future__ import annotations
 
+import io
 import math
 
 import numpy as np
@@ -10,12 +12,12 @@ import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from omegaconf import OmegaConf
 
-from neffer._layout import CONF_DIR, LayoutError, load_arena, robot_vertices, separation
-from neffer._layout import Obstacle as _Ob
+from neffer.reflexes import Reflexes
 from neffer.sensing import CS_NAMES, OBSTACLE_SENSORS, cs_vector
-from neffer.world import SENSOR_PLACES, World, WorldBatch, WorldConfig
+from neffer.world import SENSOR_PLACES, LayoutError, World, WorldBatch, WorldConfig, load_arena
+from neffer.world.layout import CONF_DIR, load_config_file, robot_vertices, separation
+from neffer.world.layout import Obstacle as _Ob
 
 W, H = 400.0, 300.0
 EMPTY = {"size": [W, H], "targets": [], "start": [200, 150, 0]}
@@ -153,8 +155,9 @@ def test_target_range_proximity_and_scaling():
     assert r.cs[-2:].tolist() == [0.0, 0.0]
     r = World({**EMPTY, "targets": [[230, 150]], "start": [200, 150, 0]}).sense()
     assert r.target_proximity and r.target_distance.item() == pytest.approx(30.0)
+    # eq. (1) has one implementation: the world's CS vector is cs_vector of its readings
     want = cs_vector(r.distance, r.target_distance, r.target_orientation, cfg.scaling)
-    torch.testing.assert_close(r.cs, want)
+    assert torch.equal(r.cs, want)
     assert r.cs.shape == (len(CS_NAMES),)
 
 
@@ -245,6 +248,22 @@ def test_place_robot_rejects_overlap():
         world.place_robot(5, 150, 0)
 
 
+@pytest.mark.parametrize("pose,name", [((math.nan, 150, 0), "x"), ((200, math.inf, 0), "y"),
+                                       ((200, 150, math.nan), "heading_deg"),
+                                       (("a", 150, 0), "x"), ((200, None, 0), "y")])
+def test_place_robot_rejects_non_finite_pose(pose, name):
+    world = World(EMPTY)
+    before = world.pose
+    with pytest.raises(ValueError, match=rf"place_robot: {name} must be a finite number"):
+        world.place_robot(*pose)
+    assert world.pose == before
+    batch = WorldBatch(EMPTY, batch_size=3)
+    with pytest.raises(ValueError, match="place_robot: y must be a finite number"):
+        batch.place_robot([200, 200, 200], [150, math.nan, 150], 0.0)
+    with pytest.raises(ValueError, match="place_robot: heading_deg"):
+        batch.place_robot(200, 150, math.inf, index=1)
+
+
 # ---------------------------------------------------------------- motion safety
 
 
@@ -276,6 +295,19 @@ def test_action_is_clipped():
         world.step((1.0, 2.0, 3.0))
     with pytest.raises(ValueError, match="finite"):
         world.step((math.nan, 0.0))
+
+
+@pytest.mark.parametrize("u", [["a", "b"], "ab", None, (1.0, None), [[1.0], [2.0, 3.0]],
+                               (True, False), {"turn": 1.0}])
+def test_non_numeric_action_rejected(u):
+    msg = r"u must be numeric \(turn_deg, forward_px\) of shape "
+    world = World(EMPTY)
+    with pytest.raises(ValueError, match=msg + r"\(2,\)"):
+        world.step(u)
+    batch = WorldBatch(EMPTY, batch_size=2)
+    with pytest.raises(ValueError, match=msg + r"\(2, 2\)"):
+        batch.step([u, u])
+    assert world.pose == (200.0, 150.0, 0.0)
 
 
 # ---------------------------------------------------------------- batch and determinism
@@ -318,12 +350,126 @@ def test_batch_shapes_and_many_worlds():
     r = b.sense()
     assert r.contact.shape == (12, 7) and r.contact.dtype == torch.bool
     assert r.distance.shape == (12, 7) and r.cs.shape == (12, 9)
+    assert torch.equal(r.cs, cs_vector(r.distance, r.target_distance, r.target_orientation,
+                                       b.config.scaling))
     assert r.target_proximity.shape == r.target_distance.shape == (12,)
     res = b.step(torch.tensor([[10.0, 8.0]]).expand(12, 2))
     assert res.pose.shape == (12, 3) and res.found.shape == (12,)
     assert torch.allclose(res.pose, res.pose[0].expand(12, 3))
     single = World("training")
     assert torch.allclose(res.pose[0], single.step((10.0, 8.0)).pose)
+
+
+# ---------------------------------------------------------------- checkpoints
+
+
+def _reflex_steps(world, reflexes, gen, n, log=None):
+    for _ in range(n):
+        reading = world.sense()
+        res = world.step(reflexes(reading, gen).action)
+        if log is not None:
+            log.append((reading, res))
+
+
+@pytest.mark.parametrize("names", [["training", "heldout_easy", "heldout_hard"],
+                                   ["training", "heldout_easy", "heldout_hard"] * 4],
+                         ids=["B3-attrs", "B12-batch-api"])
+def test_checkpoint_resume_bit_identical(names):
+    # A run checkpoints with s = state_dict(); save(s); load_state_dict(s) and goes on; a resumed
+    # run builds a fresh batch and loads the saved state. Both must step bit-identically.
+    reflexes = Reflexes(turn_noise=30.0)  # noisy escapes: the worlds of a batch diverge
+    gen = torch.Generator().manual_seed(0)
+    run = WorldBatch(names)
+    _reflex_steps(run, reflexes, gen, 60)
+    state = run.state_dict()
+    buf = io.BytesIO()
+    torch.save({"world": state, "gen": gen.get_state()}, buf)
+    if len(names) > 8:
+        assert state["contact"].any()  # some robots touch something at the checkpoint
+    run.load_state_dict(state)
+    buf.seek(0)
+    saved = torch.load(buf)
+    resumed = WorldBatch(names)
+    resumed.load_state_dict(saved["world"])
+    for s in (run.state_dict(), resumed.state_dict()):
+        assert s.keys() == state.keys()
+        assert all(torch.equal(s[k], state[k]) and s[k].dtype == state[k].dtype for k in s)
+    assert state["poses"].dtype == torch.float64 and state["poses"].shape == (len(names), 3)
+    assert state["enabled"].dtype == state["contact"].dtype == torch.bool
+    assert state["contact"].shape == (len(names), 7)
+    logs = {}
+    for key, world in (("run", run), ("resumed", resumed)):
+        g = torch.Generator()
+        g.set_state(saved["gen"])
+        logs[key] = []
+        _reflex_steps(world, reflexes, g, 200, logs[key])
+    collisions = 0
+    for (ra, sa), (rb, sb) in zip(logs["run"], logs["resumed"], strict=True):
+        for f in ("contact", "distance", "target_proximity", "target_distance",
+                  "target_orientation", "cs"):
+            assert torch.equal(getattr(ra, f), getattr(rb, f)), f
+        for f in ("action", "contact", "found_target", "pose"):
+            assert torch.equal(getattr(sa, f), getattr(sb, f)), f
+        collisions += int(sa.collided.sum())
+    assert collisions >= 5  # the continuation hits walls and obstacles
+    assert torch.equal(run.enabled, resumed.enabled)
+
+
+def test_world_checkpoint_and_restored_contacts():
+    world = World("heldout_hard")
+    _reflex_steps(world, Reflexes(), None, 60)
+    state = world.state_dict()
+    assert state["poses"].shape == (1, 3)
+    torch.testing.assert_close(state["poses"][0], torch.tensor(world.pose, dtype=torch.float64),
+                               rtol=0, atol=0)
+    other = World("heldout_hard")
+    other.load_state_dict(state)
+    space = world.batch._space
+    world.load_state_dict(state)
+    assert world.batch._space is not space  # rebuilt: no cached contacts survive
+    for _ in range(100):
+        u = Reflexes()(world.sense()).action
+        assert torch.equal(u, Reflexes()(other.sense()).action)
+        assert torch.equal(world.step(u).pose, other.step(u).pose)
+    # contacts are restored as saved, not recomputed from the pose
+    free = World(EMPTY)
+    state = free.state_dict()
+    state["contact"] = torch.tensor([[True, False, True, False, False, False, True]])
+    free.load_state_dict(state)
+    assert free.sense().contact.tolist() == state["contact"][0].tolist()
+    assert not free.step((0.0, 1.0)).collided  # the next action senses afresh
+
+
+def test_load_state_dict_validates():
+    batch = WorldBatch({**EMPTY, "targets": [[50, 50]]}, batch_size=2)
+    good = batch.state_dict()
+    assert good["enabled"].shape == (2, 1)
+
+    def bad(**changes):
+        return {**good, **changes}
+
+    cases = [
+        ({k: v for k, v in good.items() if k != "contact"}, r"missing \['contact'\]"),
+        (bad(extra=1), r"unknown \['extra'\]"),
+        (bad(poses=good["poses"][:1]), r"state\['poses'\] must have shape \(2, 3\)"),
+        (bad(enabled=torch.ones(2, 2, dtype=torch.bool)), r"'enabled'\] must have shape \(2, 1"),
+        (bad(contact=good["contact"].int()), r"'contact'\] must be bool"),
+        (bad(poses=good["poses"].long()), r"'poses'\] must be floating point"),
+        (bad(poses=torch.full((2, 3), math.nan, dtype=torch.float64)), "must be finite"),
+        ([1, 2], "must be a mapping"),
+    ]
+    for state, msg in cases:
+        with pytest.raises(ValueError, match=msg):
+            batch.load_state_dict(state)
+    # a world with fewer targets than the batch's widest layout has padding columns
+    mixed = WorldBatch([EMPTY, {**EMPTY, "targets": [[50, 50], [300, 50]]}])
+    state = mixed.state_dict()
+    assert state["enabled"].tolist() == [[False, False], [True, True]]
+    state["enabled"] = torch.ones(2, 2, dtype=torch.bool)
+    with pytest.raises(ValueError, match="padding column"):
+        mixed.load_state_dict(state)
+    batch.load_state_dict(good)  # unchanged by the refused loads
+    assert torch.equal(batch.poses, good["poses"])
 
 
 # ---------------------------------------------------------------- configuration
@@ -344,7 +490,7 @@ def test_unknown_config_key():
 
 
 def test_hydra_config_group_matches_defaults():
-    cfg = OmegaConf.load(CONF_DIR / "world" / "default.yaml")
+    cfg = load_config_file(CONF_DIR / "world" / "default.yaml")
     world = World(load_arena("training"), **cfg)
     assert world.config == WorldConfig()
 

@@ -1,26 +1,31 @@
-# neffer: the Hydra entry point (python -m neffer.app). Config groups mirror the paper's blocks.
-# Until the paper's experiment lands, the app runs the perception demo: it settles a batch of
-# sensor-like inputs on the RD-CNN and reports the pattern vocabulary.
+# neffer: `python -m neffer` (make run). Each config group mirrors a block of the paper and is
+# backed by a structured config (neffer/config.py) whose defaults live in the block's code; the
+# group files below name that schema and set only what differs from it.
 defaults:
-  - perception: default
-  - sensing: default
-  - world: default
-  - reflexes: default
-  - arena: training
+  - base_config
+  - task: experiment      # experiment (the paper's, §3) | demo (perception demo)
+  - cnn: handset          # where the templates come from
+  - perception: default   # RD-CNN templates and settle (§2.2)
+  - sensing: default      # sensor-like inputs of the demo (eq. (1) gammas: world.scaling)
+  - world: default        # robot body, sensors, physics (§2.1)
+  - reflexes: default     # unconditioned responses (§2.3)
+  - arena: training       # the training layout (Fig. 3)
+  - reward: default       # the learned reward function, eqs. (2)-(6)
+  - motor_map: default    # the motor map (§2.3)
+  - protocol: default     # phases, evaluation, control, checkpoints (§3)
   - _self_
 
-seed: 0
-demo:
-  n_inputs: 2000     # sensor-like inputs to settle
-  chunk: 250         # inputs per settle call (one progress-bar tick each)
-  gallery: 24        # most frequent patterns drawn in patterns.png
-  top: 10            # most frequent patterns listed on the console
+seed: 0          # an int, or a list of ints: one learner (and one control) per seed, in lockstep
+resume: null     # a run directory: continue it from its last checkpoint (same config)
 
 hydra:
   job:
     chdir: false
   run:
-    dir: outputs/${now:%Y-%m-%d_%H-%M-%S}
+    dir: ${neffer_run_dir:${resume}}   # outputs/<date_time>-<microseconds>-<pid>, or the resumed one
   sweep:
-    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S-%f}
     subdir: ${hydra.job.num}
+  callbacks:
+    check:                             # builds every group before anything is written
+      _target_: neffer.app.ConfigCheck

@@ -1,5 +1,9 @@
 # Held-out layout, easy: open space, three well-separated obstacles of the three kinds, three
 # targets away from everything. Never used for training.
+defaults:
+  - base_arena
+  - _self_
+
 name: heldout_easy
 description: "open 640 x 480 px arena, 3 obstacles (box, circle, triangle), 3 targets"
 size: [640, 480]

@@ -1,6 +1,10 @@
 # Held-out layout, hard: two partition walls leave 60 px doorways (3 robot sides), convex
 # polygons and circles make oblique surfaces, and the targets sit in pockets behind obstacles,
 # so they are often in target-sensor range but not in a straight line. Never used for training.
+defaults:
+  - base_arena
+  - _self_
+
 name: heldout_hard
 description: "640 x 480 px, partitions with doorways, 8 obstacles of all kinds, 4 targets"
 size: [640, 480]

@@ -3,6 +3,10 @@
 # rectangular obstacles spread over it (walls count as obstacles too) and four targets in open
 # areas, each reachable from at least two sides, whose 200 px distance-sensor regions overlap
 # obstacles and each other while their 40 px proximity regions stay clear.
+defaults:
+  - base_arena
+  - _self_
+
 name: training
 description: "Fig. 3 approximation: 640 x 480 px, 6 boxes, 4 targets"
 size: [640, 480]

@@ -2,15 +2,10 @@
 # ratio to dopri5 at batch 1 than the default in benchmarks/turing_sweep.py), but its patterns
 # stay close to a threshold of the input (less spatial fusion than the default's extended
 # Turing patterns, fewer of them; docs/perception.md).
-mu: -0.1
+defaults:
+  - base_perception
+  - _self_
+
 eps: 6.0
 s: 6.1
-d1: 0.1
 d2: 6.0
-size: 5
-settle:
-  t_max: 60.0
-  dt_safety: 0.9
-  method: fast
-  on_unsettled: warn
-  check_every: 16

@@ -1,17 +1,9 @@
-# Reflexes defaults (neffer/reflexes.py): the unconditioned responses of paper §2.3.
-# Used as Reflexes.from_kwargs(**cfg.reflexes). Actions are [turn_deg, forward_px].
-escape:
-  F: [180.0, 6.0]    # hit in front: turn around, drive off
-  FL: [-90.0, 6.0]   # front corners: turn 90 degrees away, drive
-  FR: [90.0, 6.0]
-  L: [-45.0, 6.0]    # sides: veer 45 degrees away
-  R: [45.0, 6.0]
-  BL: [-20.0, 8.0]   # back corners: veer slightly away, drive forward
-  BR: [20.0, 8.0]
-priority: [F, FL, FR, L, R, BL, BR]
-approach_gain: 1.0
-approach_max_turn: 90.0
-approach_forward: 8.0
-approach_align: 45.0
-explore_forward: 8.0
-turn_noise: 0.0
+# The unconditioned responses of §2.3: neffer.reflexes.Reflexes defaults, except as set here.
+defaults:
+  - base_reflexes
+  - _self_
+
+# Escape turns are multiples of 45-90 degrees in an axis-aligned arena: without noise every
+# robot falls into an exactly periodic path (docs/reproduction.md, "loops"). 30 degrees of
+# uniform noise on escape turns breaks them.
+turn_noise: 30.0

@@ -1,6 +1,6 @@
 """Arena layouts (paper §3, Fig. 3): parsing, validation, loading from config, random layouts.
 
-A layout is plain data, as written in ``conf/arena/<name>.yaml`` or built in code::
+A layout is plain data, as written in ``neffer/conf/arena/<name>.yaml`` or built in code::
 
     size: [w, h]                      # arena in pixels, walls on the border, y up
     obstacles:                        # static convex shapes, all inside the arena
@@ -17,6 +17,9 @@ A layout is plain data, as written in ``conf/arena/<name>.yaml`` or built in cod
 Shapes may touch (two boxes sharing an edge make one wall) but not overlap. Checks that need
 the robot's size (the start pose) take it as an argument; :class:`neffer.world.World` passes its
 configured side.
+
+The named arenas ship inside the package (``neffer/conf/arena``) and are found with
+:mod:`importlib.resources`, so a plain (non-editable) wheel install finds them too.
 """
 
 from __future__ import annotations
@@ -24,13 +27,18 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from importlib.resources import files
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-CONF_DIR = Path(__file__).parent / "conf"
-"""The repository's Hydra config root (works for a source checkout / editable install)."""
+if TYPE_CHECKING:
+    from importlib.resources.abc import Traversable
+
+CONF_DIR: Traversable = files("neffer") / "conf"
+"""The package's Hydra config root ``neffer/conf``, as :mod:`importlib.resources` finds it (a
+``pathlib.Path`` for a source checkout and for an editable or a wheel install)."""
 
 MIN_FEATURE_PX = 2.0
 """Thinnest allowed obstacle (box side, circle diameter, polygon width), in pixels. Thinner
@@ -375,20 +383,36 @@ def _parse(data: Any, name: str | None) -> Layout:
 
 
 def arena_names() -> list[str]:
-    """Names of the layouts in ``conf/arena/`` (without ``.yaml``)."""
-    return sorted(p.stem for p in (CONF_DIR / "arena").glob("*.yaml"))
+    """Names of the layouts shipped in ``neffer/conf/arena/`` (without ``.yaml``)."""
+    return sorted(p.name[: -len(".yaml")] for p in (CONF_DIR / "arena").iterdir()
+                  if p.name.endswith(".yaml") and p.is_file())
 
 
-def load_arena(name: str, *, robot_side: float | None = None) -> Layout:
-    """Load and validate ``conf/arena/<name>.yaml`` (or a path to a YAML file)."""
-    from omegaconf import OmegaConf
-
-    path = Path(name)
-    if path.suffix not in (".yaml", ".yml"):
-        path = CONF_DIR / "arena" / f"{name}.yaml"
+def load_arena(name: str | Path, *, robot_side: float | None = None) -> Layout:
+    """Load and validate the shipped arena ``neffer/conf/arena/<name>.yaml``, or a YAML file
+    given by its path (a name ending in ``.yaml`` / ``.yml``)."""
+    if Path(name).suffix in (".yaml", ".yml"):
+        path: Traversable = Path(name)
+        stem = Path(name).stem
+    else:
+        path, stem = CONF_DIR / "arena" / f"{name}.yaml", str(name)
     if not path.is_file():
-        raise FileNotFoundError(f"no arena layout {name!r} ({path}); known: {arena_names()}")
-    return parse_layout(OmegaConf.load(path), robot_side=robot_side, name=path.stem)
+        raise FileNotFoundError(f"no arena layout {str(name)!r} ({path}); known: {arena_names()}")
+    return parse_layout(load_config_file(path), robot_side=robot_side, name=stem)
+
+
+def load_config_file(path: Traversable | str) -> Any:
+    """A config-group YAML file (e.g. ``CONF_DIR / "arena" / "training.yaml"``) as a
+    DictConfig, read directly rather than composed by Hydra: its Hydra ``defaults`` list, if any,
+    is dropped (it names the group's schema, whose defaults are the code's own)."""
+    from omegaconf import DictConfig, OmegaConf
+
+    path = Path(path) if isinstance(path, str) else path
+    with path.open("r", encoding="utf-8") as f:
+        cfg = OmegaConf.load(f)
+    if isinstance(cfg, DictConfig) and "defaults" in cfg:
+        cfg.pop("defaults")
+    return cfg
 
 
 def random_layout(seed: int, *, size: tuple[float, float] = (640.0, 480.0),

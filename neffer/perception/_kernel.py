@@ -2,10 +2,10 @@
 
 At small batches an eager PyTorch op costs ~4-5 us whatever its size, so the 8 ops of one RK3
 step on a 50-cell state cost ~40 us of dispatch and next to nothing of arithmetic. This kernel
-runs the same Shu-Osher SSP-RK3 steps (``perception._fast_settle``) for a whole check interval
-in one call, and returns what the settle criterion's gate needs: each sample's region code,
-whether it equals the previous one, and whether a linear cell with self-gain >= 1 rules the
-certificate out. Private: ``RDCNN.settle`` picks it for CPU batches without autograd.
+runs the same Shu-Osher SSP-RK3 steps (``perception.settle._fast_settle``) for a whole check
+interval in one call, and returns what the settle criterion's gate needs: each sample's region
+code, whether it equals the previous one, and whether a linear cell with self-gain >= 1 rules
+the certificate out. Private: ``RDCNN.settle`` picks it for CPU batches without autograd.
 """
 
 from __future__ import annotations
@@ -109,8 +109,8 @@ def _solve(a, rhs):  # pragma: no cover - compiled
 
 @numba.njit(cache=True)
 def certify(x, region, mt, z):  # pragma: no cover - compiled
-    """The settle certificate of ``perception._certify`` for (b, D) states: returns
-    (ok (b,) bool, x_e (b, D)). Same mathematics, one sample at a time."""
+    """The settle certificate of ``perception._certificate._certify`` for (b, D) states:
+    returns (ok (b,) bool, x_e (b, D)). Same mathematics, one sample at a time."""
     b, d = x.shape
     ok = np.zeros(b, np.bool_)
     x_e = np.empty_like(x)

@@ -1,0 +1,147 @@
+"""Benchmark of the whole sensing-perception-action loop (neffer.loop) in phase-2 mode (motor
+map acting and learning, RF learning): iterations per second at 1 robot and at 64 robots in
+lockstep, against the naive way to run 64 robots (64 separate batch-1 loops, one after the
+other) in the same run, and the share of an iteration spent in each block.
+
+    .venv/bin/python benchmarks/bench_loop.py [--iters 1500] [--batch 64]
+
+Targets (issue 6): at 1 robot, everything but settle, sensing and physics under 20% of an
+iteration; 64 robots in lockstep at least 10x the robot-iterations per second of one robot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+from collections import defaultdict
+
+import torch
+
+from neffer import Loop, Modes, RobotRNG, WorldBatch
+from neffer.config import build, compose_config
+from neffer.sensing import CS_NAMES
+
+_BUCKETS = ("settle", "sensing", "physics", "reflexes", "learning (RF + MM)", "other")
+
+
+class _Timed:
+    """A proxy that adds the time spent in the wrapped object's methods to a bucket."""
+
+    def __init__(self, obj, totals, bucket_of):
+        self._obj, self._totals, self._bucket_of = obj, totals, bucket_of
+
+    def __getattr__(self, name):
+        attr = getattr(self._obj, name)
+        bucket = self._bucket_of(name)
+        if bucket is None or not callable(attr):
+            return attr
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return attr(*args, **kwargs)
+            finally:
+                self._totals[bucket] += time.perf_counter() - t0
+        return timed
+
+    def __call__(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return self._obj(*args, **kwargs)
+        finally:
+            self._totals[self._bucket_of("__call__")] += time.perf_counter() - t0
+
+
+def _make(parts, batch: int, seeds, timed=None):
+    agent = parts.make_agent(batch)
+    rng = RobotRNG(seeds)
+    agent.reward.reset_parameters(uniform=rng.uniform(len(CS_NAMES)))
+    mm = agent.motor_map
+    agent.motor_map.reset_parameters(uniform=rng.uniform(mm.w_in.shape[1]
+                                                         * (mm.w_in.shape[2] + 2)))
+    world = WorldBatch(parts.layout, batch_size=batch, config=parts.world)
+    if timed is not None:
+        world = _Timed(world, timed, {"sense": "sensing", "step": "physics"}.get)
+        world.batch_size = batch
+        agent.net = _Timed(agent.net, timed, {"settle": "settle"}.get)
+        agent.reflexes = _Timed(agent.reflexes, timed, lambda n: "reflexes")
+        agent.reward = _Timed(agent.reward, timed, lambda n: "learning (RF + MM)"
+                              if n in ("value", "delta", "observe", "learn") else None)
+        agent.motor_map = _Timed(agent.motor_map, timed, lambda n: "learning (RF + MM)"
+                                 if n in ("act", "learn") else None)
+    return Loop(world, agent, rng), Modes.fill(batch, learn_rf=True, use_mm=True,
+                                               learn_mm=True, explore_mm=True)
+
+
+def _per_iteration(loop, modes, iters: int, warmup: int = 50) -> float:
+    for _ in range(warmup):
+        loop.step(modes)
+    t0 = time.perf_counter()
+    for _ in range(iters):
+        loop.step(modes)
+    return (time.perf_counter() - t0) / iters
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--iters", type=int, default=1500, help="iterations at batch 1")
+    ap.add_argument("--batch", type=int, default=64)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    parts = build(compose_config())
+    n_big = max(args.iters // 10, 50)
+
+    # one robot, with the time per block
+    totals: dict[str, float] = defaultdict(float)
+    loop1, modes1 = _make(parts, 1, [0], timed=totals)
+    for _ in range(50):
+        loop1.step(modes1)
+    totals.clear()
+    t0 = time.perf_counter()
+    for _ in range(args.iters):
+        loop1.step(modes1)
+    t1_timed = (time.perf_counter() - t0) / args.iters
+    totals["other"] = t1_timed * args.iters - sum(totals.values())
+    # the same without the timing proxies
+    t1 = _per_iteration(*_make(parts, 1, [0]), args.iters)
+    # B robots in lockstep, and the naive baseline: B batch-1 loops in turn
+    tb = _per_iteration(*_make(parts, args.batch, list(range(args.batch))), n_big)
+    loops = [_make(parts, 1, [s]) for s in range(args.batch)]
+    for lp, md in loops:
+        for _ in range(20):
+            lp.step(md)
+    t0 = time.perf_counter()
+    for _ in range(max(n_big // 4, 10)):
+        for lp, md in loops:
+            lp.step(md)
+    t_naive = (time.perf_counter() - t0) / max(n_big // 4, 10)
+
+    print(f"# bench_loop: arena '{parts.layout.name}', phase-2 modes, "
+          f"{platform.processor() or platform.machine()}, torch {torch.__version__}, "
+          f"1 torch thread")
+    print()
+    print("| case | ms / iteration | robot-iterations / s | vs 1 robot |")
+    print("|---|---:|---:|---:|")
+    print(f"| 1 robot | {t1 * 1e3:.3f} | {1 / t1:,.0f} | 1.0x |")
+    print(f"| {args.batch} robots, naive: {args.batch} batch-1 loops in turn | "
+          f"{t_naive * 1e3:.2f} | {args.batch / t_naive:,.0f} | "
+          f"{(args.batch / t_naive) * t1:.1f}x |")
+    print(f"| {args.batch} robots in lockstep (one batched settle) | {tb * 1e3:.2f} | "
+          f"{args.batch / tb:,.0f} | {(args.batch / tb) * t1:.1f}x |")
+    print()
+    print(f"Share of a 1-robot iteration ({t1_timed * 1e3:.3f} ms with the timing proxies):")
+    print()
+    print("| block | us / iteration | share |")
+    print("|---|---:|---:|")
+    for name in _BUCKETS:
+        v = totals.get(name, 0.0) / args.iters
+        print(f"| {name} | {v * 1e6:,.0f} | {v / t1_timed:.1%} |")
+    rest = sum(totals.get(k, 0.0) for k in ("reflexes", "learning (RF + MM)", "other"))
+    print()
+    print(f"everything but settle, sensing and physics: {rest / args.iters / t1_timed:.1%} "
+          f"(target < 20%); lockstep speed-up: {(args.batch / tb) * t1:.1f}x (target >= 10x)")
+
+
+if __name__ == "__main__":
+    main()

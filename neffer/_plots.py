@@ -1,0 +1,90 @@
+"""Plots of an experiment run: the RF weights (the Fig. 4 analogue) and the trajectory."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+
+from neffer._render import _draw_arena  # noqa: E402
+
+# Fig. 4's caption: F red, FR violet, FL cyan, R black, L blue, BR green, BL yellow; target
+# distance yellow, orientation blue. Order of the RF weights (neffer.protocol.RF_KEYS).
+WEIGHT_COLOURS = {"F": "red", "FL": "cyan", "FR": "darkviolet", "L": "blue", "R": "black",
+                  "BL": "gold", "BR": "green", "target_distance": "gold",
+                  "target_orientation": "blue"}
+_OBSTACLE_KEYS = ("F", "FL", "FR", "L", "R", "BL", "BR")
+
+
+def rf_weights_png(path: str | Path, history: np.ndarray, keys: Sequence[str],
+                   switches: Sequence[int], seeds: Sequence[int], title: str = "") -> Path:
+    """Fig. 4 analogue: (a) the obstacle weights k_i, (b) the target weights h and p, against
+    the iteration, one line per weight and seed (all seeds in one figure, as Fig. 4 shows one
+    run); a dotted vertical line marks each seed's switch to phase 2.
+
+    ``history`` (K, n, 1 + 9): iteration and the nine weights of each of the n learners."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    alpha = 1.0 if len(seeds) == 1 else max(0.35, 1.0 / len(seeds) ** 0.5)
+    t = history[:, 0, 0] if len(history) else np.zeros(0)
+    for panel, names in ((0, _OBSTACLE_KEYS), (1, ("target_distance", "target_orientation"))):
+        ax = axes[panel]
+        for name in names:
+            j = 1 + list(keys).index(name)
+            for r in range(len(seeds)):
+                ax.plot(t, history[:, r, j], color=WEIGHT_COLOURS[name], linewidth=0.9,
+                        alpha=alpha, label=name if r == 0 else None)
+        for s in switches:
+            if s >= 0:
+                ax.axvline(s, color="0.4", linestyle=":", linewidth=1)
+        ax.axhline(0, color="0.7", linewidth=0.6)
+        ax.legend(fontsize=7, ncol=4 if panel == 0 else 2, loc="best")
+        ax.set_ylabel("RF weight")
+    axes[0].set_title("(a) obstacle distance sensors k_i" + (f" - {title}" if title else ""),
+                      fontsize=9)
+    axes[1].set_title("(b) target distance h, target orientation p (dotted: phase 2 starts)",
+                      fontsize=9)
+    axes[1].set_xlabel("iteration")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def trajectory_png(path: str | Path, layout, config, trajectory: np.ndarray,
+                   title: str = "") -> Path:
+    """The arena with one learner's path coloured by time (phase 1 in blues, phase 2 in
+    oranges), collisions (x) and found targets (stars) marked.
+
+    ``trajectory`` (T, 5): x, y, phase, collision, found after each iteration."""
+    w, h = layout.size
+    fig, ax = plt.subplots(figsize=(7.5, 7.5 * h / w + 0.4))
+    _draw_arena(ax, layout, config)
+    tr = np.asarray(trajectory, dtype=np.float64)
+    if len(tr) > 1:
+        pts = tr[:, None, :2]
+        segs = np.concatenate([pts[:-1], pts[1:]], axis=1)
+        frac = np.linspace(0.25, 1.0, len(segs))
+        cmap1, cmap2 = plt.get_cmap("Blues"), plt.get_cmap("Oranges")
+        colours = np.where((tr[1:, 2] == 2)[:, None], cmap2(frac), cmap1(frac))
+        ax.add_collection(LineCollection(segs, colors=colours, linewidths=0.6, zorder=6))
+        hits = tr[tr[:, 3] > 0]
+        ax.plot(hits[:, 0], hits[:, 1], "x", color="crimson", markersize=3, alpha=0.5,
+                zorder=7, label=f"collision ({len(hits)})")
+        found = tr[tr[:, 4] > 0]
+        ax.plot(found[:, 0], found[:, 1], "*", color="k", markersize=7, zorder=8,
+                label=f"target found ({len(found)})")
+        ax.plot([], [], color=cmap1(0.8), label="phase 1 (light to dark: time)")
+        ax.plot([], [], color=cmap2(0.8), label="phase 2")
+        ax.legend(fontsize=7, loc="upper right")
+    ax.set_title(title or f"arena '{layout.name}'", fontsize=9)
+    path = Path(path)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path

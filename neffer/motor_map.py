@@ -1,0 +1,357 @@
+"""The motor map (MM) of paper §2.3: the action selection block, in the classic Ritter-Schulten
+form (Ritter, Martinetz & Schulten 1992; design notes §4).
+
+A lattice of ``N = rows * cols`` units; unit ``r`` has an input weight ``w_in_r`` (pattern
+space, ``input_dim`` = the 25 first-layer outputs of the settled RD-CNN), an output weight
+``w_out_r`` (action space, ``(turn_deg, forward_px)``), an exploration amplitude ``amp_r`` and a
+running baseline ``b_r``. One iteration:
+
+1. winner ``s = argmin_r ||v - w_in_r||`` (:meth:`MotorMap.winner`);
+2. action ``u = w_out_s + amp_s * xi``, ``xi`` uniform in [-1, 1) per component, clipped to
+   ``[action_low, action_high]`` (:meth:`MotorMap.act`; "a small random noise", §2.3);
+3. after the action, the RF gives ``DRF`` (eq. (7)); if the gate passes (``DRF > 0``, the
+   paper; or ``DRF > b_s``, the classic form) the winner and its lattice neighbours move toward
+   ``(v, u)`` (:meth:`MotorMap.learn`)::
+
+       w_in_r  += eps(t)     h_rs  (v - w_in_r),   h_rs  = exp(-|r - s|^2 / (2 sigma(t)^2))
+       w_out_r += eps_out(t) h'_rs (u - w_out_r),  h'_rs = exp(-|r - s|^2 / (2 sigma_out(t)^2))
+
+   (the paper writes ``Δw = w + ε h (v − w)``; the evident intent, ``w += ε h (v − w)``, is
+   implemented), and the winner's amplitude shrinks, ``amp_s *= noise_decay``, to a floor.
+
+Rates and widths anneal geometrically in the robot's own count ``t`` of applied updates,
+``x(t) = x_i (x_f / x_i) ^ (min(t, t_max) / t_max)``.
+
+Everything is batched over ``B`` robots (one map each); all state lives in registered buffers,
+so ``state_dict()`` / ``load_state_dict()`` checkpoint and restore a map exactly. Randomness
+comes only from caller-given uniform draws or generators, never the global RNG.
+"""
+
+from __future__ import annotations
+
+import math
+from numbers import Integral, Real
+from typing import Any
+
+import torch
+from torch import nn
+
+_FLOAT_DTYPES = (torch.float16, torch.bfloat16, torch.float32, torch.float64)
+GATES: tuple[str, ...] = ("positive", "baseline")
+"""Values of ``MotorMap.gate``: learn when ``DRF > 0`` (paper) or ``DRF > b_s`` (classic)."""
+
+
+def _bound(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
+    def fmt(x: float) -> str:
+        return "inf" if x == math.inf else "-inf" if x == -math.inf else f"{x:g}"
+
+    return f"{'(' if lo_open or lo == -math.inf else '['}{fmt(lo)}, {fmt(hi)}" \
+           f"{')' if hi_open or hi == math.inf else ']'}"
+
+
+def _check_int(owner: str, name: str, value: Any, lo: int, hi: float = math.inf) -> int:
+    if (isinstance(value, bool) or not isinstance(value, Integral)
+            or not lo <= int(value) <= hi):
+        raise ValueError(f"{owner}.{name} must be an int in {_bound(lo, hi, False, False)}, "
+                         f"got {value!r}")
+    return int(value)
+
+
+def _is_float(value: Any) -> bool:
+    return isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _check_float(owner: str, name: str, value: Any, lo: float = -math.inf,
+                 hi: float = math.inf, lo_open: bool = False, hi_open: bool = False) -> float:
+    ok = _is_float(value)
+    if ok:
+        v = float(value)
+        ok = (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
+    if not ok:
+        raise ValueError(f"{owner}.{name} must be a finite float in "
+                         f"{_bound(lo, hi, lo_open, hi_open)}, got {value!r}")
+    return float(value)
+
+
+def _check_pair(owner: str, name: str, value: Any, lo: float = -math.inf,
+                hi: float = math.inf, lo_open: bool = False,
+                what: str = "(initial, final)") -> tuple[float, float]:
+    try:
+        pair = tuple(value)
+    except TypeError:
+        pair = ()
+    ok = len(pair) == 2 and all(_is_float(x) for x in pair)
+    if ok:
+        ok = all((float(x) > lo if lo_open else float(x) >= lo) and float(x) <= hi
+                 for x in pair)
+    if not ok:
+        raise ValueError(f"{owner}.{name} must be a pair {what} of finite floats in "
+                         f"{_bound(lo, hi, lo_open, False)}, got {value!r}")
+    return float(pair[0]), float(pair[1])
+
+
+class MotorMap(nn.Module):
+    """A batch of ``batch_size`` Ritter-Schulten motor maps (§2.3), one per robot.
+
+    Args (keyword only):
+        batch_size: number of robots ``B``, int >= 1.
+        input_dim: length of the pattern vector ``v`` (25: the 5x5 first layer).
+        rows, cols: lattice shape; ``N = rows * cols`` units, unit ``r = i * cols + j`` at
+            lattice position ``(i, j)`` (unit spacing).
+        action_low, action_high: limits of the action ``(turn_deg, forward_px)``; both
+            components are learned, so the map can slow down or back off, not only steer.
+        eps, eps_out: (initial, final) learning rates of ``w_in`` / ``w_out``, in (0, 1].
+        sigma, sigma_out: (initial, final) neighbourhood widths of ``h`` / ``h'``, lattice
+            units, > 0.
+        t_max: annealing horizon, in learning steps (applied updates) of the robot.
+        noise_init: initial exploration amplitude, fraction of each component's half range
+            ``(action_high - action_low) / 2``, in [0, 1].
+        noise_floor: smallest amplitude, same units, in [0, noise_init].
+        noise_decay: factor applied to the winner's amplitude on every applied update.
+        gate: ``"positive"`` (learn when DRF > 0, the paper) or ``"baseline"`` (learn when
+            DRF > b_s, with ``b_s += baseline_rate * (DRF - b_s)`` on every evaluation).
+        baseline_rate: the rate of the running baseline, in (0, 1].
+        dtype: floating dtype of the weights (default float64). The buffers are built on the
+            CPU; ``.to(device)`` moves them (e.g. to CUDA).
+
+    Buffers: ``w_in`` (B, N, input_dim); ``w_out`` (B, N, 2); ``amp`` (B, N, 2) exploration
+    amplitude in action units; ``b`` (B, N) baselines; ``t`` (B,) int64 updates applied;
+    ``wins`` (B, N) int64 updates applied with that unit as the winner; ``grid`` (N, 2) the
+    lattice positions (constant).
+    """
+
+    w_in: torch.Tensor
+    w_out: torch.Tensor
+    amp: torch.Tensor
+    b: torch.Tensor
+    t: torch.Tensor
+    wins: torch.Tensor
+    grid: torch.Tensor
+
+    def __init__(self, *, batch_size: int, input_dim: int = 25, rows: int = 8, cols: int = 8,
+                 action_low: tuple[float, float] = (-90.0, -4.0),
+                 action_high: tuple[float, float] = (90.0, 10.0),
+                 eps: tuple[float, float] = (0.5, 0.01),
+                 eps_out: tuple[float, float] = (0.5, 0.05),
+                 sigma: tuple[float, float] = (2.0, 0.5),
+                 sigma_out: tuple[float, float] = (2.0, 0.5),
+                 t_max: int = 20000, noise_init: float = 0.5, noise_floor: float = 0.05,
+                 noise_decay: float = 0.99, gate: str = "positive",
+                 baseline_rate: float = 0.1, dtype: torch.dtype = torch.float64) -> None:
+        super().__init__()
+        own = type(self).__name__
+        self.batch_size = _check_int(own, "batch_size", batch_size, 1)
+        self.input_dim = _check_int(own, "input_dim", input_dim, 1)
+        self.rows = _check_int(own, "rows", rows, 1)
+        self.cols = _check_int(own, "cols", cols, 1)
+        self.action_low = _check_pair(own, "action_low", action_low,
+                                      what="(turn_deg, forward_px)")
+        self.action_high = _check_pair(own, "action_high", action_high,
+                                       what="(turn_deg, forward_px)")
+        if not all(lo < hi for lo, hi in zip(self.action_low, self.action_high, strict=True)):
+            raise ValueError(f"{own}.action_high must be > action_low in both components, "
+                             f"got action_low={action_low!r}, action_high={action_high!r}")
+        self.eps = _check_pair(own, "eps", eps, 0.0, 1.0, lo_open=True)
+        self.eps_out = _check_pair(own, "eps_out", eps_out, 0.0, 1.0, lo_open=True)
+        self.sigma = _check_pair(own, "sigma", sigma, 0.0, lo_open=True)
+        self.sigma_out = _check_pair(own, "sigma_out", sigma_out, 0.0, lo_open=True)
+        self.t_max = _check_int(own, "t_max", t_max, 1)
+        self.noise_init = _check_float(own, "noise_init", noise_init, 0.0, 1.0)
+        self.noise_floor = _check_float(own, "noise_floor", noise_floor, 0.0, self.noise_init)
+        self.noise_decay = _check_float(own, "noise_decay", noise_decay, 0.0, 1.0,
+                                        lo_open=True)
+        if gate not in GATES:
+            raise ValueError(f"{own}.gate must be one of {GATES}, got {gate!r}")
+        self.gate = gate
+        self.baseline_rate = _check_float(own, "baseline_rate", baseline_rate, 0.0, 1.0,
+                                          lo_open=True)
+        if dtype not in _FLOAT_DTYPES:
+            raise ValueError(f"{own}.dtype must be a floating torch.dtype (one of "
+                             f"{', '.join(map(str, _FLOAT_DTYPES))}), got {dtype!r}")
+        b, n, d = self.batch_size, self.n_units, self.input_dim
+        kw: dict[str, Any] = {"dtype": dtype}
+        self.register_buffer("w_in", torch.zeros(b, n, d, **kw))
+        self.register_buffer("w_out", torch.zeros(b, n, 2, **kw))
+        self.register_buffer("amp", torch.zeros(b, n, 2, **kw))
+        self.register_buffer("b", torch.zeros(b, n, **kw))
+        self.register_buffer("t", torch.zeros(b, dtype=torch.int64))
+        self.register_buffer("wins", torch.zeros(b, n, dtype=torch.int64))
+        ii, jj = torch.meshgrid(torch.arange(self.rows), torch.arange(self.cols), indexing="ij")
+        self.register_buffer("grid", torch.stack([ii.reshape(-1), jj.reshape(-1)], -1).to(**kw))
+        # constants of the action space; not state, so not in the state_dict
+        self.register_buffer("_low", torch.tensor(self.action_low, **kw), persistent=False)
+        self.register_buffer("_high", torch.tensor(self.action_high, **kw), persistent=False)
+        self.reset_parameters()
+
+    @property
+    def n_units(self) -> int:
+        """Number of lattice units ``N = rows * cols``."""
+        return self.rows * self.cols
+
+    @property
+    def half_range(self) -> torch.Tensor:
+        """(2,) half the action range per component, ``(action_high - action_low) / 2``."""
+        return (self._high - self._low) / 2
+
+    def extra_repr(self) -> str:
+        return (f"batch_size={self.batch_size}, input_dim={self.input_dim}, "
+                f"lattice={self.rows}x{self.cols}, action_low={self.action_low}, "
+                f"action_high={self.action_high}, eps={self.eps}, eps_out={self.eps_out}, "
+                f"sigma={self.sigma}, sigma_out={self.sigma_out}, t_max={self.t_max}, "
+                f"noise=({self.noise_init:g} -> {self.noise_floor:g}, x{self.noise_decay:g}), "
+                f"gate={self.gate!r}")
+
+    # ------------------------------------------------------------------ setup
+    @torch.no_grad()
+    def reset_parameters(self, generator: torch.Generator | None = None,
+                         uniform: torch.Tensor | None = None) -> None:
+        """Random association (§2.3): ``w_in`` uniform in [-1, 1], ``w_out`` uniform in
+        ``[action_low, action_high]``; amplitudes to ``noise_init``, baselines, ``t`` and
+        ``wins`` to 0.
+
+        ``uniform`` (B, N * (input_dim + 2)): caller-drawn values in [0, 1) (e.g. one
+        generator per robot), used as ``N * input_dim`` values for ``w_in`` (unit-major) then
+        ``N * 2`` for ``w_out``; else drawn from ``generator``; with neither, from a fresh
+        generator seeded 0 (deterministic; the global RNG is never used).
+        """
+        b, n, d = self.batch_size, self.n_units, self.input_dim
+        shape = (b, n * (d + 2))
+        if uniform is None:
+            if generator is None:
+                generator = torch.Generator().manual_seed(0)
+            uniform = torch.rand(shape, generator=generator, dtype=torch.float64,
+                                 device=generator.device)
+        else:
+            uniform = torch.as_tensor(uniform)
+            if tuple(uniform.shape) != shape:
+                raise ValueError(f"uniform must have shape {shape}, got {tuple(uniform.shape)}")
+        u = uniform.to(device=self.w_in.device, dtype=self.w_in.dtype)
+        self.w_in.copy_((2 * u[:, :n * d] - 1).reshape(b, n, d))
+        self.w_out.copy_(self._low + (self._high - self._low) * u[:, n * d:].reshape(b, n, 2))
+        self.amp.copy_((self.noise_init * self.half_range).expand(b, n, 2))
+        self.b.zero_()
+        self.t.zero_()
+        self.wins.zero_()
+
+    # ------------------------------------------------------------------ schedules
+    @staticmethod
+    def anneal(start_end: tuple[float, float], t: torch.Tensor, t_max: int) -> torch.Tensor:
+        """``x(t) = x_i (x_f / x_i) ^ (min(t, t_max) / t_max)``, elementwise in ``t``."""
+        x_i, x_f = start_end
+        frac = t.clamp(max=t_max).to(torch.float64) / t_max
+        return x_i * torch.pow(torch.as_tensor(x_f / x_i, dtype=torch.float64,
+                                               device=t.device), frac)
+
+    def rates(self) -> dict[str, torch.Tensor]:
+        """The annealed ``eps``, ``eps_out``, ``sigma``, ``sigma_out`` at each robot's ``t``:
+        a dict of (B,) tensors in the weights' dtype."""
+        return {name: self.anneal(getattr(self, name), self.t, self.t_max).to(self.w_in.dtype)
+                for name in ("eps", "eps_out", "sigma", "sigma_out")}
+
+    # ------------------------------------------------------------------ helpers
+    def _vec(self, x: Any, width: int, name: str) -> torch.Tensor:
+        x = torch.as_tensor(x, device=self.w_in.device, dtype=self.w_in.dtype)
+        if tuple(x.shape) != (self.batch_size, width):
+            raise ValueError(f"{name} must have shape ({self.batch_size}, {width}), "
+                             f"got {tuple(x.shape)}")
+        return x
+
+    def _per_robot(self, x: Any, name: str, dtype: torch.dtype) -> torch.Tensor:
+        x = torch.as_tensor(x, device=self.w_in.device)
+        if tuple(x.shape) != (self.batch_size,):
+            raise ValueError(f"{name} must have shape ({self.batch_size},), "
+                             f"got {tuple(x.shape)}")
+        return x.to(dtype)
+
+    def _rows(self) -> torch.Tensor:
+        return torch.arange(self.batch_size, device=self.w_in.device)
+
+    # ------------------------------------------------------------------ the map
+    def winner(self, v: torch.Tensor) -> torch.Tensor:
+        """The best-matching unit ``s = argmin_r ||v - w_in_r||`` (ties: the lowest index).
+
+        ``v`` (B, input_dim); returns (B,) int64.
+        """
+        v = self._vec(v, self.input_dim, "v")
+        dist2 = (v[:, None, :] - self.w_in).square().sum(-1)  # (B, N)
+        return dist2.argmin(dim=-1)
+
+    @torch.no_grad()
+    def act(self, v: torch.Tensor, noise: torch.Tensor | None = None, explore: bool = True,
+            generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The action ``u = w_out_s + amp_s * xi``, ``xi = 2 * noise - 1``, clipped to the limits.
+
+        ``v`` (B, input_dim); ``noise`` (B, 2) uniform in [0, 1) drawn by the caller (else
+        drawn from ``generator``; one of them is needed when ``explore``). ``explore=False``
+        (frozen evaluation): the greedy ``w_out_s``. Returns ``(action (B, 2), winner (B,))``.
+        """
+        s = self.winner(v)
+        rows = self._rows()
+        u = self.w_out[rows, s]
+        if explore:
+            if noise is None:
+                if generator is None:
+                    raise ValueError("MotorMap.act(explore=True) needs noise (B, 2) uniform in "
+                                     "[0, 1) or a torch.Generator")
+                noise = torch.rand((self.batch_size, 2), generator=generator,
+                                   dtype=torch.float64, device=generator.device)
+            xi = 2 * self._vec(noise, 2, "noise") - 1
+            u = u + self.amp[rows, s] * xi
+        return torch.maximum(torch.minimum(u, self._high), self._low), s
+
+    @torch.no_grad()
+    def learn(self, v: torch.Tensor, u: torch.Tensor, winner: torch.Tensor,
+              drf: torch.Tensor, active: torch.Tensor | None = None) -> torch.Tensor:
+        """One MM learning step (§2.3) for the robots whose gate passes.
+
+        ``v`` (B, input_dim) the pattern the action was chosen on; ``u`` (B, 2) the action
+        performed (from :meth:`act`); ``winner`` (B,) int64 from :meth:`act`; ``drf`` (B,) the
+        DRF (eq. (7)) the action earned; ``active`` (B,) bool (default all; inactive robots do
+        not change).
+
+        Gate: ``drf > 0`` (``gate="positive"``) or ``drf > b_s`` (``"baseline"``, which then
+        updates ``b_s += baseline_rate * (drf - b_s)`` for every active robot, after the
+        comparison). Where it passes, for every unit r (``h_rs = exp(-|r - s|^2 /
+        (2 sigma(t)^2))`` on the lattice):
+
+            w_in_r  += eps(t)     h_rs  (v - w_in_r)
+            w_out_r += eps_out(t) h'_rs (u - w_out_r)
+
+        (the paper's "Δw = w + ε h (v − w)" read as the evident ``w += ε h (v − w)``); the
+        winner's ``amp *= noise_decay``, floored at ``noise_floor * half_range``; ``t += 1``;
+        ``wins[s] += 1``. Returns (B,) bool: where the update was applied.
+        """
+        v = self._vec(v, self.input_dim, "v")
+        u = self._vec(u, 2, "u")
+        s = self._per_robot(winner, "winner", torch.int64)
+        drf = self._per_robot(drf, "drf", self.w_in.dtype)
+        act = (torch.ones(self.batch_size, dtype=torch.bool, device=self.w_in.device)
+               if active is None else self._per_robot(active, "active", torch.bool))
+        rows = self._rows()
+        b_s = self.b[rows, s]
+        passed = drf > (b_s if self.gate == "baseline" else 0)
+        upd = act & passed
+        if self.gate == "baseline":
+            self.b[rows, s] = torch.where(act, b_s + self.baseline_rate * (drf - b_s), b_s)
+        r = self.rates()
+        d2 = (self.grid[None, :, :] - self.grid[s][:, None, :]).square().sum(-1)  # (B, N)
+        h_in = torch.exp(-d2 / (2 * r["sigma"][:, None] ** 2))
+        h_out = torch.exp(-d2 / (2 * r["sigma_out"][:, None] ** 2))
+        g_in = (r["eps"][:, None] * h_in)[..., None]
+        g_out = (r["eps_out"][:, None] * h_out)[..., None]
+        sel = upd[:, None, None]
+        self.w_in.copy_(torch.where(sel, self.w_in + g_in * (v[:, None, :] - self.w_in),
+                                    self.w_in))
+        self.w_out.copy_(torch.where(sel, self.w_out + g_out * (u[:, None, :] - self.w_out),
+                                     self.w_out))
+        a_s = self.amp[rows, s]
+        shrunk = torch.maximum(a_s * self.noise_decay, self.noise_floor * self.half_range)
+        self.amp[rows, s] = torch.where(upd[:, None], shrunk, a_s)
+        step = upd.to(torch.int64)
+        self.t.add_(step)
+        self.wins[rows, s] += step
+        return upd
+
+    def distinct_winners(self) -> torch.Tensor:
+        """(B,) int64: how many units have been updated as the winner at least once."""
+        return (self.wins > 0).sum(-1)

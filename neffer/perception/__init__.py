@@ -1,0 +1,42 @@
+"""The perception block (paper §2.2): a two-layer reaction-diffusion CNN that settles to a
+Turing pattern.
+
+The RD-CNN is the Chua-Yang CNN in its general space-invariant form (DESIGN.md §2)::
+
+    dx/dt = -x + A * y + z,        y = clamp(x, -1, 1) = 0.5 (|x + 1| - |x - 1|)
+
+on a two-layer N x N grid, with one 3x3 feedback template per layer pair (A11, A12, A21, A22)
+and one bias per layer, zero-flux (Neumann) boundaries: the edge cell is copied into the ghost
+cell. The hand-set Turing templates (Goras & Chua) are the instance
+
+    dx1/dt = -x1 + (1 + mu + eps) y1 - s y2 + D1 lap(y1)
+    dx2/dt = -x2 + s y1 + (1 + mu - eps) y2 + D2 lap(y2)
+
+One module per concept:
+
+- ``rdcnn``: ``RDCNN`` (the vector field, ``forward(t, x)``, usable as is with
+  ``torchdiffeq.odeint``; ``settle``), ``Settled``, ``NotSettledError``;
+- ``settle``: the settle drivers and their option objects ``FastSettle`` (the project's
+  SSP-RK3 settle, the default) and ``OdeintSettle`` (a torchdiffeq solver);
+- ``turing``: the Turing templates and the check of the Turing conditions;
+- ``gradients``: the gradient modes of the settled state (implicit, adjoint);
+- ``_certificate``: the settle criterion; ``_kernel``: the compiled CPU inner loop.
+
+Usage: ``RDCNN().settle(x0, solver=OdeintSettle(method="rk4"), grad="implicit")``.
+"""
+
+from neffer.perception.rdcnn import RDCNN, NotSettledError, Settled
+from neffer.perception.settle import FastSettle, OdeintSettle
+from neffer.perception.turing import (
+    DEFAULT_TURING,
+    TemplateError,
+    TuringParams,
+    TuringReport,
+    turing_analysis,
+    turing_templates,
+)
+
+__all__ = [
+    "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
+    "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle", "OdeintSettle",
+]

@@ -1,0 +1,67 @@
+"""The settle certificate of ``RDCNN.settle``: a proof that a state's pattern cannot change.
+
+The clamp ``y = clamp(x, -1, 1)`` splits state space into regions (each cell saturated high,
+saturated low, or linear). Inside one region the flattened field ``f(x) = -x + y @ MT + z`` is
+affine, ``dx/dt = J x + b`` with ``J = -I + MT^T diag(linear)``, and has the region equilibrium
+``x_e = x - J^-1 f(x)``. Let ``Jhat`` be J with its off-diagonal entries replaced by their
+magnitudes. If ``-Jhat`` is a nonsingular M-matrix (``w = (-Jhat)^-1 1 > 0``), the weighted
+distance ``|x(t) - x_e|_w = max_i |x_i - x_e,i| / w_i`` never grows along the flow; if moreover
+the box ``x_e +- w |x - x_e|_w`` lies inside the region, the trajectory never leaves it and
+converges to ``x_e``.
+
+The region helpers live here (the lowest layer of the package) because the certificate, the
+settle drivers and the equilibrium gradients all use them. Private.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def _field_flat(x: torch.Tensor, mt: torch.Tensor, zf: torch.Tensor) -> torch.Tensor:
+    """(b, D) flattened vector field ``f(x) = -x + y @ MT + z`` of (b, D) states, with ``MT``
+    (D, D) from ``RDCNN.operator`` and ``z`` (D,) the bias per cell."""
+    return torch.addmm(zf, x.clamp(-1.0, 1.0), mt) - x
+
+
+def _region(x: torch.Tensor) -> torch.Tensor:
+    """(b, D) int8 region code of (b, D) states: +1 saturated high, -1 saturated low,
+    0 linear."""
+    return (x >= 1).to(torch.int8) - (x <= -1).to(torch.int8)
+
+
+def _region_jacobian(mt: torch.Tensor, region: torch.Tensor) -> torch.Tensor:
+    """(b, D, D) Jacobian of the affine field in each of the (b, D) regions:
+    ``J = -I + MT^T diag(linear)``."""
+    lin = (region == 0).to(mt.dtype)
+    eye = torch.eye(mt.shape[0], dtype=mt.dtype, device=mt.device)
+    return mt.T.unsqueeze(0) * lin.unsqueeze(1) - eye
+
+
+def _certify(x: torch.Tensor, region: torch.Tensor, mt: torch.Tensor,
+             zf: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The settle certificate (module docstring) for (b, D) states in the given (b, D) regions.
+
+    Returns ``ok`` (b,) bool and ``x_e`` (b, D), the region equilibria (``x`` itself where
+    ``f(x) == 0`` exactly, which is an equilibrium and certified too).
+    """
+    b, d = x.shape
+    f = _field_flat(x, mt, zf)
+    jac = _region_jacobian(mt, region)
+    eye = torch.eye(d, dtype=x.dtype, device=x.device)
+    # -Jhat: the negated Metzler majorant of J (off-diagonal entries replaced by magnitudes).
+    neg_jhat = -(jac.abs() * (1 - eye) + jac * eye)
+    sol, info = torch.linalg.solve_ex(torch.cat([jac, neg_jhat]),
+                                      torch.cat([f, torch.ones_like(f)]).unsqueeze(-1))
+    sol = sol.squeeze(-1)
+    x_e, w = x - sol[:b], sol[b:]
+    # w > 0 makes -Jhat a nonsingular M-matrix (and rules out a failed solve, which gives
+    # garbage or non-finite values with info != 0).
+    valid = (info.view(2, b) == 0).all(0) & (w > 0).all(1) & torch.isfinite(x_e).all(1)
+    # Distance of each cell's equilibrium to the border of its region: the box x_e +- w r,
+    # r = |x - x_e|_w, must fit inside it.
+    margin = torch.where(region == 0, 1 - x_e.abs(), x_e * region - 1)
+    r = ((x - x_e).abs() / w).amax(1, keepdim=True)
+    ok = valid & (w * r <= margin).all(1)
+    exact = (f == 0).all(1)  # an exact equilibrium (e.g. the zero input) cannot move
+    return ok | exact, torch.where(exact.unsqueeze(1), x, x_e)

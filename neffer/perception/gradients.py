@@ -1,0 +1,110 @@
+"""Gradients through the settled state: the ``grad`` modes of ``RDCNN.settle``.
+
+At a settled equilibrium ``f(x*, theta) = 0`` (theta = the templates ``A`` and biases ``z``)
+with Jacobian ``J``, the implicit function theorem gives ``dx*/dtheta = -J^-1 df/dtheta``. The
+modes differ in how ``J^-1`` is applied:
+
+- ``"implicit"``: a direct batched (D x D) solve;
+- ``"adjoint"``: the steady state of the adjoint ODE ``da/dtau = J^T a + g`` (torchdiffeq
+  dopri5);
+- ``"unrolled"``: no equilibrium solve at all: autograd through the fast settle's RK3 steps,
+  which run on past the settle (``neffer.perception.settle``).
+
+``_GRAD_MODES`` maps each mode to its equilibrium solve (None: the driver handles it). Private.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import torch
+
+from neffer.perception._certificate import _field_flat, _region, _region_jacobian
+
+if TYPE_CHECKING:
+    from neffer.perception.rdcnn import RDCNN
+
+
+def _implicit_solve(jac: torch.Tensor, f: torch.Tensor, tol: float) -> torch.Tensor:
+    """(b, D) ``J^-1 f`` for (b, D, D) ``jac`` and (b, D) ``f`` by a direct solve."""
+    return torch.linalg.solve(jac, f)
+
+
+def _adjoint_solve(jac: torch.Tensor, f: torch.Tensor, tol: float) -> torch.Tensor:
+    """(b, D) ``J^-1 f`` whose backward integrates the adjoint ODE (``_AdjointSolve``)."""
+    return _AdjointSolve.apply(jac, f, tol)
+
+
+_GRAD_MODES: dict[str, Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor] | None] = {
+    "implicit": _implicit_solve,
+    "unrolled": None,  # backprop through the fast settle's steps: nothing to attach
+    "adjoint": _adjoint_solve,
+}
+
+
+def _attach_equilibrium_grad(net: RDCNN, x0: torch.Tensor, state: torch.Tensor,
+                             conv: torch.Tensor, mode: str, tol: float) -> torch.Tensor:
+    """Make the settled states differentiable by the implicit function theorem.
+
+    Args:
+        net: the RD-CNN whose ``A``, ``z`` the gradient flows to.
+        x0: (B, 2, N, N) initial states (connected with a zero derivative).
+        state: (B, D) settled states, D = 2 N^2 (detached).
+        conv: (B,) bool, the certified samples (only these get the equilibrium gradient).
+        mode: ``"implicit"`` or ``"adjoint"`` (a key of ``_GRAD_MODES`` with a solve).
+        tol: tolerance of the adjoint integration.
+
+    Returns (B, D) states equal to ``state`` whose derivative is ``dx*/dtheta``.
+
+    At an equilibrium ``f(x*, theta) = 0`` with Jacobian J, ``dx*/dtheta = -J^-1 df/dtheta``.
+    The Newton step ``x* - J^-1 f(x*, theta)`` (J held constant) has the value x* and exactly
+    that derivative; ``mode`` says whether ``J^-1`` is a direct solve ("implicit") or the
+    steady state of the adjoint ODE ("adjoint")."""
+    mt, zf = net._flat(x0.dtype)
+    b = state.shape[0]
+    x_star = state.detach()
+    idx = conv.nonzero().squeeze(1)
+    xs = x_star[idx]
+    jac = _region_jacobian(mt.detach(), _region(xs))
+    f = _field_flat(xs, mt, zf)
+    step = _GRAD_MODES[mode](jac, f, tol)
+    out = x_star.index_put((idx,), xs - step)
+    # The equilibrium is locally independent of x0: connect x0 with an exactly-zero derivative
+    # so that autograd returns zeros for dL/dx0 rather than failing on an unused input.
+    if x0.requires_grad:
+        out = out + 0.0 * x0.reshape(b, -1)
+    return out
+
+
+class _AdjointSolve(torch.autograd.Function):
+    """``J^-1 f`` for (b, D, D) ``J`` and (b, D) ``f``, whose backward gets ``J^-T g`` from the
+    adjoint ODE ``da/dtau = J^T a + g``, integrated with torchdiffeq's dopri5 to its steady
+    state ``a = -J^-T g``."""
+
+    @staticmethod
+    def forward(ctx, jac: torch.Tensor, f: torch.Tensor, tol: float) -> torch.Tensor:
+        ctx.save_for_backward(jac)
+        ctx.tol = tol
+        return torch.linalg.solve(jac, f)
+
+    @staticmethod
+    def backward(ctx, g: torch.Tensor):
+        from torchdiffeq import odeint
+
+        (jac,) = ctx.saved_tensors
+        jt = jac.transpose(1, 2)
+        # J is Hurwitz on a certified region, so a(tau) -> -J^-T g; the slowest decay rate sets
+        # how long the pseudo-time integration must run to reach the tolerance.
+        rate = float((-torch.linalg.eigvals(jac).real).amin())
+        horizon = math.log(1.0 / ctx.tol) / max(rate, 1e-3)
+
+        def adjoint_field(tau, a):
+            return torch.bmm(jt, a.unsqueeze(-1)).squeeze(-1) + g
+
+        tau = torch.tensor([0.0, horizon], dtype=g.dtype, device=g.device)
+        a = odeint(adjoint_field, torch.zeros_like(g), tau, method="dopri5",
+                   rtol=ctx.tol, atol=ctx.tol)[-1]
+        # a = -J^-T g, and d(J^-1 f)/df^T g = J^-T g = -a
+        return None, -a, None

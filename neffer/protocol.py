@@ -1,0 +1,556 @@
+"""The experimental protocol of paper §3: two learning phases, a frozen evaluation and the
+reflex-only control, for B seeds in lockstep, with checkpoints and resume.
+
+1. **Phase 1**, learning of the RF weights only: the robot explores (forward moves) and its
+   reflexes fire on USs; every US updates the RF (eqs. (3)-(6)). A robot leaves phase 1 after
+   ``phase1_rf_updates`` RF updates (§2.3: "after a prefixed number of RF weight updates"), or
+   at ``phase1_max_iterations`` (then flagged in the summary).
+2. **Phase 2**, refinement of the RF and learning of the motor map, for
+   ``phase2_iterations``: where no US is sensed the motor map acts, and learns from DRF.
+3. **Evaluation**, learning frozen, on the training arena and on each held-out arena, for
+   ``eval_iterations`` from the arena's start pose; the motor map acts greedily unless
+   ``eval_explore``.
+
+The **control** is a reflex-only robot per seed (phase-1 behaviour continued for as many
+iterations as its learner's phases 1 and 2, the same seed, so that its phase 1 is its
+learner's), evaluated the same way. Learners and controls run in one batch: robot ``r`` is
+the learner of ``seeds[r]``, robot ``n + r`` its control.
+
+Every ``checkpoint_every`` iterations the whole state (world, learners, random streams, the
+records so far) is saved, and the world is rebuilt from it, in every run, so that a run
+resumed from any checkpoint repeats the uninterrupted run bit for bit.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import signal
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from neffer._rng import RobotRNG
+from neffer.loop import Agent, Iteration, Loop, Modes
+from neffer.sensing import CS_NAMES, OBSTACLE_SENSORS
+from neffer.world import Layout, WorldBatch, WorldConfig
+
+__all__ = ["CLAIMS", "Experiment", "Interrupted", "ProtocolConfig", "RF_KEYS", "ResumeError",
+           "claims_hold"]
+
+RF_KEYS: tuple[str, ...] = OBSTACLE_SENSORS + ("target_distance", "target_orientation")
+"""Names of the nine RF weights of eq. (2) in the summary: k_F .. k_BR, h, p."""
+
+CLAIMS: dict[str, str] = {
+    "all_k_positive": "all k_i > 0",
+    "k_F_largest": "k_F the largest obstacle weight",
+    "h_negative": "h < 0",
+    "p_negative": "p < 0",
+    "abs_h_gt_abs_p": "|h| > |p|",
+}
+"""The claims of Fig. 4 / §3 about the learned RF weights."""
+
+CHECKPOINT = "checkpoint.pt"
+METRICS = "metrics.csv"
+_METRIC_COLUMNS = (["stage", "iteration", "seed", "robot", "phase", "collisions", "targets",
+                    "rf", "drf"] + [f"m_{k}" for k in RF_KEYS] + ["winner", "settle_time"])
+
+
+class Interrupted(RuntimeError):
+    """The run was interrupted (SIGINT/SIGTERM); its last checkpoint is on disk."""
+
+
+class ResumeError(ValueError):
+    """A run cannot be resumed: no checkpoint, or a config that differs from its own."""
+
+
+def _check_int(name: str, value: Any, lo: int, hi: int) -> None:
+    if not (isinstance(value, int) and not isinstance(value, bool) and lo <= value <= hi):
+        raise ValueError(f"ProtocolConfig.{name} must be an int in [{lo}, {hi}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class ProtocolConfig:
+    """The protocol's lengths and switches (defaults: the ``protocol`` config group)."""
+
+    phase1_rf_updates: int = 100
+    """RF updates (USs) after which a robot enters phase 2."""
+    phase1_max_iterations: int = 20000
+    """Phase 1 ends here even if the updates were not reached (flagged)."""
+    phase2_iterations: int = 20000
+    """Iterations of phase 2."""
+    eval_iterations: int = 2000
+    """Iterations of each frozen evaluation."""
+    eval_arenas: tuple[str, ...] = ("heldout_easy", "heldout_hard")
+    """Held-out arenas (names in ``conf/arena``) of the evaluation, beside the training one."""
+    eval_explore: bool = False
+    """Keep the motor map's exploration noise in the evaluation."""
+    control: bool = True
+    """Run the reflex-only control robot beside each learner."""
+    log_every: int = 10
+    """A row of ``metrics.csv`` per robot every this many iterations."""
+    checkpoint_every: int = 1000
+    """Iterations between two checkpoints."""
+
+    def __post_init__(self) -> None:
+        _check_int("phase1_rf_updates", self.phase1_rf_updates, 0, 10**7)
+        _check_int("phase1_max_iterations", self.phase1_max_iterations, 1, 10**8)
+        _check_int("phase2_iterations", self.phase2_iterations, 0, 10**8)
+        _check_int("eval_iterations", self.eval_iterations, 0, 10**8)
+        _check_int("log_every", self.log_every, 1, 10**6)
+        _check_int("checkpoint_every", self.checkpoint_every, 1, 10**8)
+        arenas = self.eval_arenas
+        if isinstance(arenas, str) or not all(isinstance(a, str) for a in arenas):
+            raise ValueError(f"ProtocolConfig.eval_arenas must be a list of arena names, "
+                             f"got {arenas!r}")
+        object.__setattr__(self, "eval_arenas", tuple(arenas))
+        for name in ("eval_explore", "control"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"ProtocolConfig.{name} must be true or false, "
+                                 f"got {getattr(self, name)!r}")
+
+
+def claims_hold(weights: Mapping[str, float]) -> dict[str, bool]:
+    """Which claims of :data:`CLAIMS` a set of RF weights (keys :data:`RF_KEYS`) satisfies."""
+    k = [weights[n] for n in OBSTACLE_SENSORS]
+    h, p = weights["target_distance"], weights["target_orientation"]
+    return {"all_k_positive": all(v > 0 for v in k),
+            "k_F_largest": all(weights["F"] > v for v in k[1:]),
+            "h_negative": h < 0, "p_negative": p < 0, "abs_h_gt_abs_p": abs(h) > abs(p)}
+
+
+# ---------------------------------------------------------------------------------- records
+_COUNTS = ("iterations", "collisions", "targets", "settle_sum", "settle_max", "unsettled",
+           "rf_updates", "mm_updates", "wall")
+
+
+class _Records:
+    """Per segment (phase_1, phase_2, control, eval_<arena>, control_eval_<arena>) and robot:
+    counts, contacts per sensor, distinct patterns; the learners' trajectories and the RF
+    weight history for the plots. Everything here is checkpointed."""
+
+    def __init__(self, segments: Sequence[str], batch_size: int) -> None:
+        self.segments = list(segments)
+        s, b = len(segments), batch_size
+        self.acc = {k: torch.zeros(s, b, dtype=torch.float64) for k in _COUNTS}
+        self.contacts = torch.zeros(s, b, len(OBSTACLE_SENSORS), dtype=torch.int64)
+        self.patterns: list[list[set[bytes]]] = [[set() for _ in range(b)] for _ in range(s)]
+        self.interval = torch.zeros(2, b, dtype=torch.int64)  # collisions, targets since log
+        self.trajectory: list[np.ndarray] = []  # blocks (T, n_learners, 5): x y phase hit found
+        self._rows: list[np.ndarray] = []
+        self.weights: list[np.ndarray] = []  # (n_robots, 1 + 9): iteration, RF weights
+
+    def add(self, seg: torch.Tensor, active: torch.Tensor, it: Iteration, wall: float) -> None:
+        """Accumulate one iteration: robot r into segment ``seg[r]`` where ``active[r]``."""
+        b = seg.shape[0]
+        cols = torch.arange(b)
+        a = active.to(torch.float64)
+        acc = self.acc
+        acc["iterations"].index_put_((seg, cols), a, accumulate=True)
+        acc["collisions"].index_put_((seg, cols), it.collision * a, accumulate=True)
+        acc["targets"].index_put_((seg, cols), it.found * a, accumulate=True)
+        acc["rf_updates"].index_put_((seg, cols), it.rf_updated * a, accumulate=True)
+        acc["mm_updates"].index_put_((seg, cols), it.mm_updated * a, accumulate=True)
+        acc["wall"].index_put_((seg, cols), a * wall, accumulate=True)
+        self.contacts.index_put_((seg, cols), it.reading.contact.to(torch.int64)
+                                 * active[:, None], accumulate=True)
+        self.interval += torch.stack([it.collision & active, it.found & active])
+        if it.settle_time is not None:
+            st = it.settle_time.to(torch.float64)
+            acc["settle_sum"].index_put_((seg, cols), st * a, accumulate=True)
+            acc["unsettled"].index_put_((seg, cols), (~it.converged) * a, accumulate=True)
+            cur = acc["settle_max"][seg, cols]
+            acc["settle_max"][seg, cols] = torch.where(active, torch.maximum(cur, st), cur)
+            keys = it.pattern.sign().to(torch.int8).reshape(b, -1).numpy()
+            segs = seg.tolist()
+            for r in active.nonzero().squeeze(1).tolist():
+                self.patterns[segs[r]][r].add(keys[r].tobytes())
+
+    def state_dict(self) -> dict[str, Any]:
+        self._flush()
+        return {k: getattr(self, k) for k in ("acc", "contacts", "patterns", "interval",
+                                              "trajectory", "weights")}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        for k, v in state.items():
+            setattr(self, k, v)
+        self._rows = []
+
+    def track(self, row: np.ndarray) -> None:
+        """One iteration of the learners' trajectory (n, 5)."""
+        self._rows.append(row)
+
+    def _flush(self) -> None:
+        if self._rows:
+            self.trajectory.append(np.stack(self._rows))
+            self._rows = []
+
+    def trajectory_array(self) -> np.ndarray:
+        """(T, n_learners, 5) float32: x, y, phase (1, 2), collision, found."""
+        self._flush()
+        return np.concatenate(self.trajectory) if self.trajectory else np.zeros((0, 0, 5))
+
+    def segment(self, name: str, r: int) -> dict[str, Any]:
+        """The summary statistics of robot ``r`` in one segment."""
+        s = self.segments.index(name)
+        n = float(self.acc["iterations"][s, r])
+        per = 1000.0 / n if n else math.nan
+        return {
+            "iterations": int(n),
+            "targets": int(self.acc["targets"][s, r]),
+            "collisions": int(self.acc["collisions"][s, r]),
+            "targets_per_1000": float(self.acc["targets"][s, r]) * per,
+            "collisions_per_1000": float(self.acc["collisions"][s, r]) * per,
+            "distinct_patterns": len(self.patterns[s][r]),
+            "settle_time_mean": float(self.acc["settle_sum"][s, r]) / n if n else math.nan,
+            "settle_time_max": float(self.acc["settle_max"][s, r]),
+            "unsettled": int(self.acc["unsettled"][s, r]),
+            "rf_updates": int(self.acc["rf_updates"][s, r]),
+            "mm_updates": int(self.acc["mm_updates"][s, r]),
+            "contacts_per_sensor": dict(zip(OBSTACLE_SENSORS,
+                                            self.contacts[s, r].tolist(), strict=True)),
+            "wall_time_s": float(self.acc["wall"][s, r]),
+        }
+
+
+# ------------------------------------------------------------------------------- experiment
+@dataclass
+class _Progress:
+    """Where the run stands: the stage, the iteration in it, and each robot's phase."""
+
+    stage: int = 0
+    t: int = 0
+    phase: torch.Tensor | None = None  # (B,) 1 or 2 (controls stay 1)
+    switch: torch.Tensor | None = None  # (B,) iteration of the switch to phase 2 (-1: none)
+    end: torch.Tensor | None = None  # (B,) iteration at which the robot's training ends
+    reached: torch.Tensor | None = None  # (B,) bool: phase 1 reached its RF updates
+
+    def state_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+class Experiment:
+    """The protocol for ``seeds`` (one learner, and one control if ``protocol.control``, per
+    seed), built from its parts.
+
+    Args:
+        make_agent: ``make_agent(batch_size)`` -> :class:`~neffer.loop.Agent` with a reward
+            function and a motor map for that many robots (initialised by the experiment
+            from the robots' random streams).
+        world_config: the world's :class:`~neffer.world.WorldConfig`.
+        layout: the training arena; ``eval_layouts`` the held-out ones by name.
+        seeds: one int per learner.
+        protocol: the :class:`ProtocolConfig`.
+        run_dir: where ``metrics.csv`` and ``checkpoint.pt`` go (None: nothing written).
+        fingerprint: a plain dict identifying the run's config, saved in each checkpoint and
+            compared on resume.
+    """
+
+    def __init__(self, *, make_agent: Callable[[int], Agent], world_config: WorldConfig,
+                 layout: Layout, eval_layouts: Mapping[str, Layout], seeds: Sequence[int],
+                 protocol: ProtocolConfig, run_dir: str | Path | None = None,
+                 fingerprint: Mapping[str, Any] | None = None) -> None:
+        self.seeds = [int(s) for s in seeds]
+        if not self.seeds:
+            raise ValueError("seed: at least one seed is needed")
+        if len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"seed: the seeds must differ, got {self.seeds}")
+        self.protocol = protocol
+        self.n = len(self.seeds)
+        self.batch_size = self.n * (2 if protocol.control else 1)
+        self.world_config, self.layout = world_config, layout
+        self.eval_layouts = {"training": layout, **dict(eval_layouts)}
+        self.run_dir = Path(run_dir) if run_dir is not None else None
+        self.fingerprint = dict(fingerprint or {})
+        self.agent = make_agent(self.batch_size)
+        if self.agent.reward is None or self.agent.motor_map is None or self.agent.net is None:
+            raise ValueError("the experiment needs an Agent with net, reward and motor_map")
+        robot_seeds = self.seeds * (2 if protocol.control else 1)
+        self.rng = RobotRNG(robot_seeds)
+        # initial weights from each robot's own stream: a control starts as its learner
+        self.agent.reward.reset_parameters(uniform=self.rng.uniform(len(CS_NAMES)))
+        mm = self.agent.motor_map
+        self.agent.motor_map.reset_parameters(
+            uniform=self.rng.uniform(mm.w_in.shape[1] * (mm.w_in.shape[2] + 2)))
+        self.stages = ["train"] + [f"eval_{a}" for a in self.eval_layouts]
+        segs = ["phase_1", "phase_2", "control"]
+        for a in self.eval_layouts:
+            segs += [f"eval_{a}", f"control_eval_{a}"]
+        self.records = _Records(segs, self.batch_size)
+        self.learner = torch.arange(self.batch_size) < self.n
+        b = self.batch_size
+        self.progress = _Progress(phase=torch.ones(b, dtype=torch.int64),
+                                  switch=torch.full((b,), -1, dtype=torch.int64),
+                                  end=torch.full((b,), -1, dtype=torch.int64),
+                                  reached=torch.zeros(b, dtype=torch.bool))
+        self.loop: Loop | None = None
+        self._csv_rows = 0
+        self._stop: str | None = None
+
+    # ------------------------------------------------------------------------ running
+    def run(self, *, resume: bool = False, progress_bar: bool = True) -> list[dict[str, Any]]:
+        """Run (or resume from ``run_dir/checkpoint.pt``) to the end; return one summary per
+        seed. SIGINT/SIGTERM stop the run at the end of the iteration under way and raise
+        :class:`Interrupted`; the last checkpoint stays on disk for ``resume``."""
+        if resume:
+            self._load_checkpoint()
+        elif self.run_dir is not None:  # a new run: nothing of an older one in its files
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            for name in (METRICS, CHECKPOINT):
+                (self.run_dir / name).unlink(missing_ok=True)
+        old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            for s in old:
+                signal.signal(s, self._on_signal)
+        except ValueError:  # not the main thread: no signal handling
+            old = {}
+        try:
+            while self.progress.stage < len(self.stages):
+                self._run_stage(progress_bar)
+                if self._stop:
+                    raise Interrupted(f"run interrupted by {self._stop}")
+                self.progress.stage += 1
+                self.progress.t = 0
+                self.loop = None
+            self._checkpoint()
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+        return self.summaries()
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        if self._stop:  # a second signal: stop now
+            raise KeyboardInterrupt
+        self._stop = signal.Signals(signum).name
+
+    def _stage_world(self) -> WorldBatch:
+        name = self.stages[self.progress.stage]
+        layout = self.layout if name == "train" else self.eval_layouts[name[len("eval_"):]]
+        return WorldBatch(layout, batch_size=self.batch_size, config=self.world_config)
+
+    def _run_stage(self, progress_bar: bool) -> None:
+        from tqdm import tqdm
+
+        stage = self.stages[self.progress.stage]
+        p = self.protocol
+        if self.loop is None:
+            self.loop = Loop(self._stage_world(), self.agent, self.rng)
+            if self.progress.stage == 0 and self.progress.t == 0:
+                self._checkpoint()  # an interrupt before the first periodic one restarts here
+        total = (p.phase1_max_iterations + p.phase2_iterations if stage == "train"
+                 else p.eval_iterations)
+        seg_index = {s: i for i, s in enumerate(self.records.segments)}
+        bar = tqdm(total=total, initial=self.progress.t, desc=stage, unit="it",
+                   disable=not progress_bar, leave=False, dynamic_ncols=True)
+        try:
+            while not self._stage_done(stage):
+                modes, seg, active = self._modes(stage, seg_index)
+                t0 = time.perf_counter()
+                it = self.loop.step(modes)
+                wall = time.perf_counter() - t0
+                self.records.add(seg, active, it, wall)
+                if stage == "train":
+                    self._track(it)
+                self.progress.t += 1
+                if stage == "train":
+                    self._advance_phases()
+                if self.progress.t % p.log_every == 0:
+                    self._log(stage, it, active)
+                bar.update(1)
+                if self.progress.t % p.checkpoint_every == 0:
+                    self._checkpoint()
+                if self._stop:
+                    return
+        finally:
+            bar.close()
+
+    def _stage_done(self, stage: str) -> bool:
+        t = self.progress.t
+        if stage != "train":
+            return t >= self.protocol.eval_iterations
+        end = self.progress.end
+        return bool(((end >= 0) & (t >= end)).all())
+
+    def _modes(self, stage: str, seg_index: Mapping[str, int]
+               ) -> tuple[Modes, torch.Tensor, torch.Tensor]:
+        b, lr = self.batch_size, self.learner
+        none = torch.zeros(b, dtype=torch.bool)
+        if stage == "train":
+            end = self.progress.end
+            active = (end < 0) | (self.progress.t < end)
+            phase2 = lr & (self.progress.phase == 2) & active
+            modes = Modes(learn_rf=active, use_mm=phase2, learn_mm=phase2, explore_mm=phase2)
+            seg = torch.where(lr, torch.where(self.progress.phase == 2, seg_index["phase_2"],
+                                              seg_index["phase_1"]), seg_index["control"])
+            return modes, seg, active
+        arena = stage[len("eval_"):]
+        explore = lr if self.protocol.eval_explore else none
+        modes = Modes(learn_rf=none, use_mm=lr, learn_mm=none, explore_mm=explore)
+        seg = torch.where(lr, seg_index[f"eval_{arena}"], seg_index[f"control_eval_{arena}"])
+        return modes, seg, torch.ones(b, dtype=torch.bool)
+
+    def _advance_phases(self) -> None:
+        """Learners that reached the RF updates (or the cap) switch to phase 2; their controls
+        get the same end."""
+        pr, p, t = self.progress, self.protocol, self.progress.t
+        updates = self.agent.reward.n_updates
+        due = self.learner & (pr.phase == 1) & ((updates >= p.phase1_rf_updates)
+                                                 | (t >= p.phase1_max_iterations))
+        if not bool(due.any()):
+            return
+        pr.reached |= due & (updates >= p.phase1_rf_updates)
+        pr.phase = torch.where(due, 2, pr.phase)
+        pr.switch = torch.where(due, t, pr.switch)
+        pr.end = torch.where(due, t + p.phase2_iterations, pr.end)
+        if p.control:
+            pr.end[self.n:] = pr.end[:self.n]
+
+    def _track(self, it: Iteration) -> None:
+        n = self.n
+        pose = it.result.pose[:n]
+        row = np.empty((n, 5), dtype=np.float32)
+        row[:, 0:2] = pose[:, :2].numpy()
+        row[:, 2] = self.progress.phase[:n].numpy()
+        row[:, 3] = it.result.collided[:n].numpy()
+        row[:, 4] = it.result.found[:n].numpy()
+        self.records.track(row)
+
+    def _log(self, stage: str, it: Iteration, active: torch.Tensor) -> None:
+        """Rows of metrics.csv for the robots active now; also the RF weight history."""
+        m = self.agent.reward.m
+        t = self.progress.t
+        if stage == "train":
+            w = np.concatenate([np.full((self.batch_size, 1), t), m.numpy()], axis=1)
+            self.records.weights.append(w.astype(np.float64))
+        if self.run_dir is None:
+            self.records.interval.zero_()
+            return
+        interval = self.records.interval
+        rows = []
+        for r in active.nonzero().squeeze(1).tolist():
+            learner = r < self.n
+            if stage == "train":
+                phase = f"phase_{int(self.progress.phase[r])}" if learner else "control"
+            else:
+                phase = stage if learner else f"control_{stage}"
+            rows.append([stage, t, self.seeds[r % self.n], "learner" if learner else "control",
+                         phase, int(interval[0, r]), int(interval[1, r]),
+                         f"{float(it.rf[r]):.6g}", f"{float(it.drf[r]):.6g}",
+                         *(f"{v:.6g}" for v in m[r].tolist()), int(it.winner[r]),
+                         f"{float(it.settle_time[r]):.4g}"])
+        interval.zero_()
+        path = self.run_dir / METRICS
+        new = not path.exists()
+        with path.open("a", newline="") as fh:
+            writer = csv.writer(fh)
+            if new:
+                writer.writerow(_METRIC_COLUMNS)
+            writer.writerows(rows)
+        self._csv_rows += len(rows)
+
+    # ---------------------------------------------------------------------- checkpoints
+    def _checkpoint(self) -> None:
+        """Save everything (when there is a run_dir) and rebuild the world from the saved
+        state: resumed and uninterrupted runs then continue from the same state."""
+        state = {"fingerprint": self.fingerprint, "seeds": self.seeds,
+                 "progress": self.progress.state_dict(), "records": self.records.state_dict(),
+                 "csv_rows": self._csv_rows,
+                 "loop": self.loop.state_dict() if self.loop is not None else None,
+                 "agent": {"reward": self.agent.reward.state_dict(),
+                           "motor_map": self.agent.motor_map.state_dict()},
+                 "rng": self.rng.get_state()}
+        if self.run_dir is not None:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            tmp = self.run_dir / (CHECKPOINT + ".tmp")
+            torch.save(state, tmp)
+            os.replace(tmp, self.run_dir / CHECKPOINT)
+        if self.loop is not None:
+            self.loop.load_state_dict(state["loop"])
+
+    def _load_checkpoint(self) -> None:
+        if self.run_dir is None or not (self.run_dir / CHECKPOINT).exists():
+            raise ResumeError(f"resume: no {CHECKPOINT} in {self.run_dir}")
+        state = torch.load(self.run_dir / CHECKPOINT, weights_only=False)
+        diff = _diff_keys(state["fingerprint"], self.fingerprint)
+        if diff:
+            raise ResumeError(f"resume: the config differs from the checkpoint's in {diff}; "
+                             f"resume with the same config (or start a new run)")
+        for k, v in state["progress"].items():
+            setattr(self.progress, k, v)
+        self.records.load_state_dict(state["records"])
+        self.agent.reward.load_state_dict(state["agent"]["reward"])
+        self.agent.motor_map.load_state_dict(state["agent"]["motor_map"])
+        self.rng.set_state(state["rng"])
+        self._csv_rows = state["csv_rows"]
+        _truncate_csv(self.run_dir / METRICS, self._csv_rows)
+        if state["loop"] is not None and self.progress.stage < len(self.stages):
+            self.loop = Loop(self._stage_world(), self.agent, self.rng)
+            self.loop.load_state_dict(state["loop"])
+
+    # ------------------------------------------------------------------------- summaries
+    def summaries(self) -> list[dict[str, Any]]:
+        """One summary per seed (see the README for the keys)."""
+        out = []
+        rec, pr = self.records, self.progress
+        m = self.agent.reward.m
+        for i, seed in enumerate(self.seeds):
+            weights = dict(zip(RF_KEYS, m[i].tolist(), strict=True))
+            s: dict[str, Any] = {
+                "seed": seed,
+                "rf_weights": weights,
+                "claims": claims_hold(weights),
+                "phase_switch_iteration": int(pr.switch[i]),
+                "phase1_reached_rf_updates": bool(pr.reached[i]),
+                "phase_1": rec.segment("phase_1", i),
+                "phase_2": rec.segment("phase_2", i),
+            }
+            for a in self.eval_layouts:
+                s[f"eval_{a}"] = rec.segment(f"eval_{a}", i)
+            if self.protocol.control:
+                c = self.n + i
+                cw = dict(zip(RF_KEYS, m[c].tolist(), strict=True))
+                s["control"] = {**rec.segment("control", c), "rf_weights": cw,
+                                "claims": claims_hold(cw)}
+                for a in self.eval_layouts:
+                    s[f"control_eval_{a}"] = rec.segment(f"control_eval_{a}", c)
+            s["motor_map_winners"] = int((self.agent.motor_map.wins[i] > 0).sum())
+            out.append(s)
+        return out
+
+    def weight_history(self) -> np.ndarray:
+        """(K, B, 10): iteration and the nine RF weights of every robot at each log point of
+        the training stage."""
+        if not self.records.weights:
+            return np.zeros((0, self.batch_size, 1 + len(RF_KEYS)))
+        return np.stack(self.records.weights)
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _diff_keys(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[str]:
+    fa, fb = _flatten(a), _flatten(b)
+    return sorted(k for k in set(fa) | set(fb) if fa.get(k, "<absent>") != fb.get(k, "<absent>"))
+
+
+def _truncate_csv(path: Path, rows: int) -> None:
+    """Keep the header and the first ``rows`` data rows of a metrics file."""
+    if not path.exists():
+        return
+    with path.open(newline="") as fh:
+        kept = [line for _, line in zip(range(rows + 1), fh, strict=False)]
+    path.write_text("".join(kept))

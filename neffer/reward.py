@@ -1,0 +1,328 @@
+"""The reward function (RF) block of paper §2.3 and its learning rule, eqs. (2)-(6).
+
+The RF is linear in the nine scaled conditioned stimuli (CSs) ``y`` (order
+:data:`neffer.sensing.CS_NAMES`: seven obstacle distances, target distance, target
+orientation), eq. (2)::
+
+    RF = -sum_i k_i y_obs,i - h y_tar - p y_or = -(m * y).sum(-1),   m = (k_F..k_BR, h, p)
+
+Its weights are learned from the unconditioned stimuli (USs): every iteration the
+distance-dependent sensitivity S of each CS is recorded, eq. (3); when a US is sensed the last
+``window`` S values are summed, eq. (4), and ``m += c * S_hat``, eq. (5), with ``c`` from
+eq. (6) (collision / target found). After ``quiet_before_decay`` iterations without a US the
+weights decay, ``m *= decay``.
+
+Choices the paper leaves open (see ``docs/learners.md``):
+
+* **Window timing.** The loop calls :meth:`RewardFunction.observe` with the reading taken
+  *after* the action, then :meth:`RewardFunction.learn` with the USs of that action. That
+  reading already shows the consequence of the US: after a find the target is disabled, so
+  ``y_tar`` and ``y_or`` drop to 0 and, with ``c_target < 0``, would push ``h`` and ``p``
+  positive. By default the window therefore ends at the S *before* the current reading,
+  ``S(t-1) .. S(t-window)``; ``include_us_reading=True`` takes eq. (4) literally,
+  ``S(t) .. S(t-window+1)``. Fewer S values than ``window``: the ones there are are summed.
+* **Both USs in one iteration.** Each US drives the learning once: ``c = c_collision +
+  c_target``.
+* **Decay.** Every quiet (US-free) iteration from the ``quiet_before_decay + 1``-th
+  consecutive one on decays the weights; a US resets the count.
+* **DRF** (eq. (7)) is taken with the *current* weights on both readings: it measures the
+  change of the situation, not the change of the weights.
+
+Everything is batched over ``B`` robots; all state (weights and histories) lives in registered
+buffers, so ``state_dict()`` / ``load_state_dict()`` checkpoint and restore a run exactly.
+Randomness comes only from caller-given generators or uniform draws, never the global RNG.
+"""
+
+from __future__ import annotations
+
+import math
+from numbers import Integral, Real
+from typing import Any
+
+import torch
+from torch import nn
+
+from neffer.sensing import CS_NAMES
+
+N_CS = len(CS_NAMES)
+"""Number of conditioned stimuli (9): the width of ``y``, ``S`` and ``m``."""
+
+WEIGHT_NAMES: tuple[str, ...] = CS_NAMES[:-2] + ("target_distance", "target_orientation")
+"""Names of the RF weights in the order of ``m``: ``k_F .. k_BR``, ``h``, ``p``."""
+
+_FLOAT_DTYPES = (torch.float16, torch.bfloat16, torch.float32, torch.float64)
+
+
+def _bound(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
+    def fmt(x: float) -> str:
+        return "inf" if x == math.inf else "-inf" if x == -math.inf else f"{x:g}"
+
+    return f"{'(' if lo_open or lo == -math.inf else '['}{fmt(lo)}, {fmt(hi)}" \
+           f"{')' if hi_open or hi == math.inf else ']'}"
+
+
+def _check_int(owner: str, name: str, value: Any, lo: int, hi: float = math.inf) -> int:
+    if (isinstance(value, bool) or not isinstance(value, Integral)
+            or not lo <= int(value) <= hi):
+        raise ValueError(f"{owner}.{name} must be an int in {_bound(lo, hi, False, False)}, "
+                         f"got {value!r}")
+    return int(value)
+
+
+def _check_float(owner: str, name: str, value: Any, lo: float = -math.inf,
+                 hi: float = math.inf, lo_open: bool = False, hi_open: bool = False) -> float:
+    ok = isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
+    if ok:
+        v = float(value)
+        ok = (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
+    if not ok:
+        raise ValueError(f"{owner}.{name} must be a finite float in "
+                         f"{_bound(lo, hi, lo_open, hi_open)}, got {value!r}")
+    return float(value)
+
+
+def _check_dtype(owner: str, dtype: Any) -> torch.dtype:
+    if dtype not in _FLOAT_DTYPES:
+        raise ValueError(f"{owner}.dtype must be a floating torch.dtype (one of "
+                         f"{', '.join(map(str, _FLOAT_DTYPES))}), got {dtype!r}")
+    return dtype
+
+
+class RewardFunction(nn.Module):
+    """The learned reward function of eqs. (2)-(6) for ``batch_size`` robots.
+
+    Args (keyword only):
+        batch_size: number of robots ``B``, int >= 1.
+        window: number of S values summed when a US is sensed, eq. (4) (paper: 5).
+        c_collision: ``c`` of eq. (6) on a collision (paper: 1).
+        c_target: ``c`` of eq. (6) on a target found (paper: -10).
+        init_range: initial weights uniform in ``[-init_range, init_range]`` (paper: 0.01).
+        decay: the decay factor (paper: 0.9999), in (0, 1].
+        quiet_before_decay: quiet iterations tolerated before decaying (paper: 10).
+        dt: the ``Δt`` of eq. (3), > 0.
+        include_us_reading: sum ``S(t) .. S(t-window+1)`` (eq. (4) literally) instead of the
+            default ``S(t-1) .. S(t-window)`` that leaves out the reading taken after the US.
+        dtype: floating dtype of the weights and histories (default float64). The buffers
+            are built on the CPU; ``.to(device)`` moves them (e.g. to CUDA).
+
+    Buffers (``B`` robots, 9 CSs in the order of ``CS_NAMES``):
+        ``m`` (B, 9) weights ``k_F..k_BR, h, p``; ``y_prev`` (B, 9) last reading;
+        ``has_prev`` (B,) bool; ``s_hist`` (B, window+1, 9) shifted history of S, newest at
+        index 0; ``n_s`` (B,) int64 S values seen; ``quiet`` (B,) int64 consecutive
+        iterations without a US; ``n_updates`` (B,) int64 US-driven updates done.
+
+    Per iteration, call ``S = rf.observe(y)`` and then ``rf.learn(collision, found)``.
+    """
+
+    m: torch.Tensor
+    y_prev: torch.Tensor
+    has_prev: torch.Tensor
+    s_hist: torch.Tensor
+    n_s: torch.Tensor
+    quiet: torch.Tensor
+    n_updates: torch.Tensor
+
+    def __init__(self, *, batch_size: int, window: int = 5, c_collision: float = 1.0,
+                 c_target: float = -10.0, init_range: float = 0.01, decay: float = 0.9999,
+                 quiet_before_decay: int = 10, dt: float = 1.0,
+                 include_us_reading: bool = False, dtype: torch.dtype = torch.float64) -> None:
+        super().__init__()
+        own = type(self).__name__
+        self.batch_size = _check_int(own, "batch_size", batch_size, 1)
+        self.window = _check_int(own, "window", window, 1, 100)
+        self.c_collision = _check_float(own, "c_collision", c_collision)
+        self.c_target = _check_float(own, "c_target", c_target)
+        self.init_range = _check_float(own, "init_range", init_range, 0.0)
+        self.decay = _check_float(own, "decay", decay, 0.0, 1.0, lo_open=True)
+        self.quiet_before_decay = _check_int(own, "quiet_before_decay", quiet_before_decay, 0)
+        self.dt = _check_float(own, "dt", dt, 0.0, lo_open=True)
+        if not isinstance(include_us_reading, bool):
+            raise ValueError(f"{own}.include_us_reading must be a bool (True or False), "
+                             f"got {include_us_reading!r}")
+        self.include_us_reading = include_us_reading
+        dtype = _check_dtype(own, dtype)
+        b, w = self.batch_size, self.window
+        kw: dict[str, Any] = {"dtype": dtype}
+        self.register_buffer("m", torch.zeros(b, N_CS, **kw))
+        self.register_buffer("y_prev", torch.zeros(b, N_CS, **kw))
+        self.register_buffer("has_prev", torch.zeros(b, dtype=torch.bool))
+        self.register_buffer("s_hist", torch.zeros(b, w + 1, N_CS, **kw))
+        self.register_buffer("n_s", torch.zeros(b, dtype=torch.int64))
+        self.register_buffer("quiet", torch.zeros(b, dtype=torch.int64))
+        self.register_buffer("n_updates", torch.zeros(b, dtype=torch.int64))
+        self.reset_parameters()
+
+    # ------------------------------------------------------------------ setup
+    def extra_repr(self) -> str:
+        return (f"batch_size={self.batch_size}, window={self.window}, "
+                f"c_collision={self.c_collision:g}, c_target={self.c_target:g}, "
+                f"init_range={self.init_range:g}, decay={self.decay:g}, "
+                f"quiet_before_decay={self.quiet_before_decay}, dt={self.dt:g}, "
+                f"include_us_reading={self.include_us_reading}")
+
+    @torch.no_grad()
+    def reset_parameters(self, generator: torch.Generator | None = None,
+                         uniform: torch.Tensor | None = None) -> None:
+        """Draw the weights ``m`` uniform in ``[-init_range, init_range]`` (§2.3).
+
+        ``uniform`` (B, 9): values in [0, 1) drawn by the caller (e.g. one generator per
+        robot, so a robot's weights do not depend on the batch it runs in); else they are
+        drawn from ``generator``; with neither, from a fresh generator seeded 0 (deterministic;
+        the global RNG is never used). Histories are left alone (see :meth:`reset_state`).
+        """
+        shape = (self.batch_size, N_CS)
+        if uniform is None:
+            if generator is None:
+                generator = torch.Generator().manual_seed(0)
+            uniform = torch.rand(shape, generator=generator, dtype=torch.float64,
+                                 device=generator.device)
+        else:
+            uniform = torch.as_tensor(uniform)
+            if tuple(uniform.shape) != shape:
+                raise ValueError(f"uniform must have shape {shape}, got {tuple(uniform.shape)}")
+        u = uniform.to(device=self.m.device, dtype=self.m.dtype)
+        self.m.copy_(self.init_range * (2 * u - 1))
+
+    @torch.no_grad()
+    def reset_state(self, mask: torch.Tensor | None = None) -> None:
+        """Forget the reading and S history and the quiet count (weights kept).
+
+        ``mask`` (B,) bool selects robots (default all), e.g. a robot placed anew: its next
+        :meth:`observe` gives S = 0 again.
+        """
+        mask = self._mask(mask, "mask")
+        self.has_prev.masked_fill_(mask, False)
+        self.y_prev.masked_fill_(mask[:, None], 0)
+        self.s_hist.masked_fill_(mask[:, None, None], 0)
+        self.n_s.masked_fill_(mask, 0)
+        self.quiet.masked_fill_(mask, 0)
+
+    # ------------------------------------------------------------------ helpers
+    def _mask(self, mask: torch.Tensor | None, name: str) -> torch.Tensor:
+        if mask is None:
+            return torch.ones(self.batch_size, dtype=torch.bool, device=self.m.device)
+        mask = torch.as_tensor(mask, device=self.m.device)
+        if tuple(mask.shape) != (self.batch_size,):
+            raise ValueError(f"{name} must have shape ({self.batch_size},), "
+                             f"got {tuple(mask.shape)}")
+        return mask.to(torch.bool)
+
+    def _cs(self, y: torch.Tensor, name: str = "y") -> torch.Tensor:
+        y = torch.as_tensor(y, device=self.m.device, dtype=self.m.dtype)
+        if tuple(y.shape[-2:]) != (self.batch_size, N_CS):
+            raise ValueError(f"{name} must have shape (..., {self.batch_size}, {N_CS}) in the "
+                             f"order {CS_NAMES}, got {tuple(y.shape)}")
+        return y
+
+    # ------------------------------------------------------------------ the RF
+    @property
+    def k(self) -> torch.Tensor:
+        """(B, 7) obstacle weights ``k_F .. k_BR`` of eq. (2) (a view of ``m``)."""
+        return self.m[:, :-2]
+
+    @property
+    def h(self) -> torch.Tensor:
+        """(B,) target distance weight ``h`` of eq. (2) (a view of ``m``)."""
+        return self.m[:, -2]
+
+    @property
+    def p(self) -> torch.Tensor:
+        """(B,) target orientation weight ``p`` of eq. (2) (a view of ``m``)."""
+        return self.m[:, -1]
+
+    def value(self, y: torch.Tensor) -> torch.Tensor:
+        """Eq. (2): ``RF = -sum_i k_i y_obs,i - h y_tar - p y_or = -(m * y).sum(-1)``.
+
+        ``y`` (B, 9) scaled CSs in [0, 1] (leading dims allowed: (..., B, 9)); returns (B,)
+        (or (..., B)).
+        """
+        return -(self.m * self._cs(y)).sum(-1)
+
+    forward = value
+
+    def delta(self, y: torch.Tensor, y_prev: torch.Tensor | None = None) -> torch.Tensor:
+        """Eq. (7): ``DRF = RF(y) - RF(y_prev)``, both with the *current* weights.
+
+        The same weights on both readings make DRF measure the change of the situation, not a
+        change of the weights between the two iterations. ``y``, ``y_prev`` (B, 9); returns
+        (B,). Without ``y_prev`` the stored previous reading is used (call before
+        :meth:`observe`); robots without one get DRF = 0.
+        """
+        y = self._cs(y)
+        if y_prev is not None:
+            return self.value(y) - self.value(y_prev)
+        d = self.value(y) - self.value(self.y_prev)
+        return torch.where(self.has_prev, d, torch.zeros_like(d))
+
+    # ------------------------------------------------------------------ learning
+    @torch.no_grad()
+    def observe(self, y: torch.Tensor, active: torch.Tensor | None = None) -> torch.Tensor:
+        """Eq. (3): ``S(t) = (y(t) - y(t-Δt)) / Δt * max(y(t), y(t-Δt))`` per CS.
+
+        ``y`` (B, 9) the reading of this iteration, in the order of ``CS_NAMES``. A robot's
+        first observation gives S = 0. S is pushed into ``s_hist`` and ``y`` becomes
+        ``y_prev``. ``active`` (B,) bool (default all): inactive robots keep their state and
+        get S = 0. Returns S (B, 9).
+        """
+        y = self._cs(y)
+        if y.dim() != 2:
+            raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
+                             f"got {tuple(y.shape)}")
+        act = self._mask(active, "active")
+        s = (y - self.y_prev) / self.dt * torch.maximum(y, self.y_prev)
+        s = torch.where((self.has_prev & act)[:, None], s, torch.zeros_like(s))
+        pushed = torch.cat([s[:, None], self.s_hist[:, :-1]], dim=1)
+        self.s_hist.copy_(torch.where(act[:, None, None], pushed, self.s_hist))
+        self.y_prev.copy_(torch.where(act[:, None], y, self.y_prev))
+        self.has_prev.logical_or_(act)
+        self.n_s.add_(act.to(torch.int64))
+        return s
+
+    def s_hat(self) -> torch.Tensor:
+        """Eq. (4): the sum of the last ``window`` S values, (B, 9).
+
+        Default window ``S(t-1) .. S(t-window)`` (the reading after the US left out);
+        ``include_us_reading``: ``S(t) .. S(t-window+1)``. Missing values count as 0.
+        """
+        lo = 0 if self.include_us_reading else 1
+        return self.s_hist[:, lo:lo + self.window].sum(dim=1)
+
+    @torch.no_grad()
+    def learn(self, collision: torch.Tensor, found: torch.Tensor,
+              active: torch.Tensor | None = None) -> torch.Tensor:
+        """Eqs. (4)-(6) and the decay, for one iteration (after :meth:`observe`).
+
+        ``collision`` (B,) bool: an aversive US (any contact sensor); ``found`` (B,) bool: an
+        appetitive US (target found). For the ``active`` robots (B,) bool, default all:
+
+        * a US: ``m += c * S_hat`` (eqs. (4)-(5)) with ``c`` = ``c_collision`` on a collision,
+          ``c_target`` on a find, their sum when both happen in the same iteration (eq. (6):
+          each US drives the learning once); ``n_updates += 1``; ``quiet = 0``;
+        * no US: ``quiet += 1``, and if ``quiet > quiet_before_decay``: ``m *= decay``.
+
+        Inactive robots do not change (frozen evaluation). Returns (B,) bool: the robots whose
+        weights a US updated.
+        """
+        act = self._mask(active, "active")
+        col = self._mask(collision, "collision")
+        fnd = self._mask(found, "found")
+        us = col | fnd
+        upd = act & us
+        c = col.to(self.m.dtype) * self.c_collision + fnd.to(self.m.dtype) * self.c_target
+        learned = self.m + c[:, None] * self.s_hat()
+        quiet = torch.where(act & ~us, self.quiet + 1, self.quiet)
+        quiet = torch.where(upd, torch.zeros_like(quiet), quiet)
+        decays = act & ~us & (quiet > self.quiet_before_decay)
+        m = torch.where(upd[:, None], learned, self.m)
+        m = torch.where(decays[:, None], self.m * self.decay, m)
+        self.m.copy_(m)
+        self.quiet.copy_(quiet)
+        self.n_updates.add_(upd.to(torch.int64))
+        return upd
+
+    # ------------------------------------------------------------------ reporting
+    def weights_dict(self, i: int) -> dict[str, float]:
+        """Robot ``i``'s weights by name: ``F FL FR L R BL BR target_distance
+        target_orientation`` (``k_F .. k_BR``, ``h``, ``p``)."""
+        row = self.m[i].detach().cpu().tolist()
+        return dict(zip(WEIGHT_NAMES, row, strict=True))

@@ -1,0 +1,131 @@
+"""World configuration (paper §2.1, §3): :class:`WorldConfig`, the robot's physical and sensor
+parameters, with range checks that name the offending field.
+
+Defaults are those of ``neffer/conf/world/default.yaml``; ``docs/world.md`` explains why.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+
+from neffer.sensing import OBSTACLE_SENSORS, Scaling
+
+__all__ = ["WorldConfig"]
+
+
+def _check_range(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False,
+                 integer: bool = False, unit: str = "") -> None:
+    kind = "an int" if integer else "a number"
+    ok = (isinstance(value, (int, np.integer)) if integer
+          else isinstance(value, (int, float, np.integer, np.floating)))
+    ok = ok and not isinstance(value, bool) and math.isfinite(float(value))
+    ok = ok and (value > lo if lo_open else value >= lo) and value <= hi
+    if not ok:
+        bracket = "(" if lo_open else "["
+        raise ValueError(f"WorldConfig.{name} must be {kind} in {bracket}{lo:g}, {hi:g}]"
+                         f"{' ' + unit if unit else ''}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Physical and sensor parameters of the world (paper §2.1, §3; defaults:
+    ``neffer/conf/world/default.yaml``).
+
+    Lengths in pixels, angles in degrees. See :mod:`neffer.world` for what each sensor does
+    and ``docs/world.md`` for why the defaults are what they are.
+    """
+
+    robot_side: float = 20.0
+    """Side of the square robot."""
+    max_turn: float = 180.0
+    """Largest turn of one action, either way."""
+    max_forward: float = 10.0
+    """Largest forward step of one action."""
+    max_back: float = 10.0
+    """Largest backward step of one action (``forward`` is clipped to ``[-max_back, ...]``)."""
+    obstacle_range: float = 80.0
+    """Range of the obstacle distance sensors, from their place on the body."""
+    cone_half_angle: float = 15.0
+    """Half-angle of each obstacle sensor's cone (its limited angular resolution)."""
+    rays_per_cone: int = 5
+    """Rays spread evenly over each cone, edges included (1: a single ray on the axis)."""
+    target_range: float = 200.0
+    """Range of the target distance and orientation sensors, from the robot's centre."""
+    proximity_range: float = 40.0
+    """Range of the binary target proximity sensor, from the robot's centre."""
+    found_radius: float = 12.0
+    """A target is found when the robot's centre passes this close to it."""
+    contact_margin: float = 1.0
+    """An obstacle this close to the body at the end of an action is a (resting) contact."""
+    max_substep_px: float = 2.0
+    """Largest distance any point of the robot moves in one physics substep."""
+    settle_substeps: int = 1
+    """Zero-velocity substeps after the move, letting the solver push out residual overlap."""
+    friction: float = 0.0
+    """Robot-obstacle friction: 0 slides along obstacles, larger values make it stick."""
+    broken_contacts: tuple[str, ...] = ()
+    """Contact sensors that are broken and never fire (the sensor fault of §2.3)."""
+    scaling: Scaling | None = None
+    """The gammas of eq. (1) per sensor kind (a mapping is converted); None derives them from
+    the sensor ranges (``Scaling.for_ranges``), so that they follow the ranges."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.scaling, Mapping):
+            object.__setattr__(self, "scaling", Scaling(**dict(self.scaling)))
+        elif not isinstance(self.scaling, Scaling | None):
+            raise ValueError(f"WorldConfig.scaling must be a neffer.sensing.Scaling or a mapping "
+                             f"with keys obstacle, target, orientation; got {self.scaling!r}")
+        broken = tuple(self.broken_contacts)
+        if not set(broken) <= set(OBSTACLE_SENSORS) or len(set(broken)) != len(broken):
+            raise ValueError(f"WorldConfig.broken_contacts must list distinct contact sensors "
+                             f"from {OBSTACLE_SENSORS}, got {list(broken)}")
+        object.__setattr__(self, "broken_contacts", broken)
+        _check_range("robot_side", self.robot_side, 0, 200, lo_open=True, unit="px")
+        _check_range("max_turn", self.max_turn, 0, 180, lo_open=True, unit="degrees")
+        _check_range("max_forward", self.max_forward, 0, 100, lo_open=True, unit="px")
+        _check_range("max_back", self.max_back, 0, 100, unit="px")
+        _check_range("obstacle_range", self.obstacle_range, 0, 1e4, lo_open=True, unit="px")
+        _check_range("cone_half_angle", self.cone_half_angle, 0, 45, unit="degrees")
+        _check_range("rays_per_cone", self.rays_per_cone, 1, 64, integer=True)
+        _check_range("target_range", self.target_range, 0, 1e4, lo_open=True, unit="px")
+        _check_range("proximity_range", self.proximity_range, 0, self.target_range,
+                     lo_open=True, unit="px (at most target_range)")
+        _check_range("found_radius", self.found_radius, 0, self.proximity_range,
+                     lo_open=True, unit="px (at most proximity_range)")
+        _check_range("contact_margin", self.contact_margin, 0.2, self.robot_side / 4,
+                     unit="px (above the solver's 0.1 px slop, at most robot_side / 4)")
+        _check_range("max_substep_px", self.max_substep_px, 0.05, self.robot_side / 4,
+                     unit="px (at most robot_side / 4)")
+        _check_range("settle_substeps", self.settle_substeps, 0, 100, integer=True)
+        _check_range("friction", self.friction, 0, 10)
+        if self.scaling is None:  # after the range checks: the gammas follow the ranges
+            object.__setattr__(self, "scaling", Scaling.for_ranges(
+                float(self.obstacle_range), float(self.target_range)))
+
+    @classmethod
+    def from_kwargs(cls, config: WorldConfig | None = None, **kwargs: Any) -> WorldConfig:
+        """Build from keyword arguments (e.g. ``**cfg.world``), optionally overriding ``config``;
+        an unknown key raises ``ValueError`` listing the known ones."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(kwargs) - known
+        if unknown:
+            raise ValueError(f"unknown WorldConfig fields {sorted(unknown)}; "
+                             f"known: {sorted(known)}")
+        if "scaling" in kwargs and not isinstance(kwargs["scaling"], Scaling):
+            kwargs["scaling"] = _plain_mapping(kwargs["scaling"])
+        return replace(config or cls(), **kwargs)
+
+
+def _plain_mapping(value: Any) -> Any:
+    try:
+        from omegaconf import DictConfig, OmegaConf
+    except ImportError:  # pragma: no cover
+        return value
+    return OmegaConf.to_container(value, resolve=True) if isinstance(value, DictConfig) else value
+
+

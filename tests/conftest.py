@@ -1,0 +1,31 @@
+"""Shared fixtures: composing the packaged Hydra config, and a tiny experiment."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import neffer.app  # noqa: F401  (registers the structured configs and resolvers)
+from neffer.config import compose_config
+
+ROOT = Path(__file__).resolve().parent.parent
+CONF = ROOT / "neffer" / "conf"
+
+TINY = ("protocol.phase1_rf_updates=3", "protocol.phase1_max_iterations=300",
+        "protocol.phase2_iterations=120", "protocol.eval_iterations=40",
+        "protocol.eval_arenas=[heldout_easy]", "protocol.checkpoint_every=50",
+        "protocol.log_every=10")
+"""Overrides of a short experiment (a few seconds): what the tests run."""
+
+
+@pytest.fixture
+def cfg_with():
+    return compose_config
+
+
+@pytest.fixture
+def tiny_cfg():
+    def make(*overrides: str):
+        return compose_config(*TINY, *overrides)
+    return make

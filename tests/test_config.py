@@ -1,0 +1,88 @@
+"""Structured configs: every group option composes and builds; bad values name the key."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+from conftest import CONF, compose_config
+from hydra.errors import ConfigCompositionException
+from omegaconf.errors import ConfigKeyError, ValidationError
+
+from neffer import FastSettle, Reflexes, WorldConfig
+from neffer.config import SCHEMAS, ConfigError, build
+
+GROUP_OPTIONS = sorted((g.name, p.stem) for g in CONF.iterdir() if g.is_dir()
+                       and not g.name.startswith("_") for p in g.glob("*.yaml"))
+
+
+def test_every_block_has_a_group_with_a_schema():
+    groups = {g for g, _ in GROUP_OPTIONS}
+    assert groups == set(SCHEMAS) | {"task"}
+
+
+@pytest.mark.parametrize("group, option", GROUP_OPTIONS)
+def test_every_group_option_composes_and_builds(group, option):
+    cfg = compose_config(f"{group}={option}")
+    parts = build(cfg)
+    assert parts.make_agent(2).motor_map.batch_size == 2
+
+
+def test_defaults_come_from_the_code():
+    parts = build(compose_config())
+    assert parts.world == WorldConfig()
+    assert parts.settle["solver"] == FastSettle()
+    # the one documented difference of the experiment's reflexes (loops, docs/reproduction.md)
+    assert parts.reflexes == dataclasses.replace(Reflexes(), turn_noise=30.0)
+
+
+def test_gammas_follow_the_sensor_ranges():
+    parts = build(compose_config("world.obstacle_range=120", "world.target_range=300"))
+    assert parts.world.scaling.obstacle == pytest.approx(3 / 120)
+    assert parts.world.scaling.target == pytest.approx(3 / 300)
+
+
+@pytest.mark.parametrize("override, key", [
+    ("world.robot_side=-1", "world: WorldConfig.robot_side"),
+    ("reflexes.turn_noise=-1", "reflexes: Reflexes.turn_noise"),
+    ("perception.d1=-1", "perception: "),
+    ("perception.settle.fast.dt_safety=3", "perception.settle.fast: FastSettle.dt_safety"),
+    ("perception.settle.solver=magic", "perception.settle.solver"),
+    ("protocol.phase2_iterations=-5", "protocol: ProtocolConfig.phase2_iterations"),
+    ("protocol.eval_arenas=[nowhere]", "protocol.eval_arenas: unknown arena 'nowhere'"),
+    ("reward.window=0", "reward: RewardFunction.window"),
+    ("motor_map.rows=0", "motor_map: MotorMap.rows"),
+    ("motor_map.action_high=[90,30]", "motor_map.action_low/action_high"),
+    ("seed=-3", "seed must be an int >= 0"),
+    ("seed=[1,1]", "seed: the seeds of one run must differ"),
+    ("cnn.templates=learned", "cnn.templates must be one of"),
+    ("+world.nonexistent=1", "world: "),  # Hydra lets '+' add the key; the build refuses it
+])
+def test_bad_values_fail_at_build_naming_the_key(override, key):
+    cfg = compose_config(override)
+    with pytest.raises(ConfigError) as err:
+        build(cfg)
+    assert str(err.value).startswith(key)
+
+
+@pytest.mark.parametrize("override, key", [
+    ("perception.settle.fast.check_every=often", "check_every"),
+    ("perception.d2=abc", "d2"),
+    ("world.rays_per_cone=2.5", "rays_per_cone"),
+])
+def test_unknown_keys_and_wrong_types_fail_at_composition(override, key):
+    with pytest.raises((ConfigCompositionException, ValidationError, ConfigKeyError)) as err:
+        compose_config(override)
+    assert key in str(err.value) + str(err.value.__cause__)
+
+
+def test_solver_options_belong_to_their_solver():
+    parts = build(compose_config("perception.settle.fast.kernel=torch"))
+    assert parts.settle["solver"] == FastSettle(kernel="torch")
+    parts = build(compose_config("perception.settle.solver=odeint",
+                                 "perception.settle.odeint.method=rk4"))
+    assert parts.settle["solver"].method == "rk4"
+
+
+def test_seed_list_runs_robots_in_lockstep():
+    assert build(compose_config("seed=[3,1,2]")).seeds == [3, 1, 2]

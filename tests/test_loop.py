@@ -1,0 +1,92 @@
+"""The one sensing-perception-action loop: reflex-only robots, overrides, learning, state."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from conftest import compose_config
+
+from neffer import Agent, Loop, Modes, Reflexes, RobotRNG, WorldBatch, load_arena
+from neffer.config import build
+from neffer.reflexes import US_NONE
+
+
+def _agent_and_world(batch: int = 2, seeds=(0, 1)):
+    parts = build(compose_config())
+    agent = parts.make_agent(batch)
+    rng = RobotRNG(seeds)
+    agent.reward.reset_parameters(uniform=rng.uniform(9))
+    world = WorldBatch(parts.layout, batch_size=batch, config=parts.world)
+    return parts, agent, world, rng
+
+
+def test_reflex_only_loop_is_sense_reflex_step():
+    world_a = WorldBatch("training", batch_size=1)
+    world_b = WorldBatch("training", batch_size=1)
+    loop = Loop(world_a, Agent(Reflexes()))
+    for _ in range(150):
+        it = loop.step()
+        action = Reflexes()(world_b.sense()).action
+        res = world_b.step(action)
+        assert torch.equal(it.action, action) and torch.equal(it.result.pose, res.pose)
+    assert it.pattern is None and it.rf is None
+
+
+def test_reflexes_override_the_motor_map_and_control_never_uses_it():
+    _, agent, world, rng = _agent_and_world()
+    world.place_robot(600.0, 240.0, 0.0)  # close to the right wall: USs come soon
+    loop = Loop(world, agent, rng)
+    modes = Modes(learn_rf=torch.tensor([True, True]), use_mm=torch.tensor([True, False]),
+                  learn_mm=torch.tensor([True, False]), explore_mm=torch.tensor([True, False]))
+    seen_us = False
+    for _ in range(300):
+        it = loop.step(modes)
+        us = it.us != US_NONE
+        seen_us |= bool(us[0])
+        assert not it.used_mm[us].any()  # a US: the reflex acts
+        assert torch.equal(it.used_mm[0], ~us[0])  # else the motor map, on robot 0
+        assert not it.used_mm[1] and int(it.winner[1]) == -1  # the control never uses it
+        assert not it.mm_updated[1]
+    assert seen_us
+    assert int(agent.motor_map.t[0]) > 0 and int(agent.motor_map.t[1]) == 0
+
+
+def test_rf_learns_only_where_switched_on():
+    _, agent, world, rng = _agent_and_world()
+    loop = Loop(world, agent, rng)
+    m0 = agent.reward.m.clone()
+    modes = Modes(learn_rf=torch.tensor([True, False]), use_mm=torch.tensor([False, False]),
+                  learn_mm=torch.tensor([False, False]), explore_mm=torch.tensor([False, False]))
+    updated = torch.zeros(2, dtype=torch.bool)
+    for _ in range(400):
+        updated |= loop.step(modes).rf_updated
+    assert updated.tolist() == [True, False]
+    assert not torch.equal(agent.reward.m[0], m0[0]) and torch.equal(agent.reward.m[1], m0[1])
+
+
+def test_state_dict_continues_bit_for_bit():
+    _, agent, world, rng = _agent_and_world()
+    modes = Modes.fill(2, learn_rf=True, use_mm=True, learn_mm=True, explore_mm=True)
+    loop = Loop(world, agent, rng)
+    for _ in range(80):
+        loop.step(modes)
+    saved = loop.state_dict()
+    a = [loop.step(modes) for _ in range(120)]
+    _, agent2, world2, rng2 = _agent_and_world()
+    loop2 = Loop(world2, agent2, rng2)
+    loop2.load_state_dict(saved)
+    b = [loop2.step(modes) for _ in range(120)]
+    for x, y in zip(a, b, strict=True):
+        assert torch.equal(x.action, y.action) and torch.equal(x.result.pose, y.result.pose)
+        assert torch.equal(x.drf, y.drf)
+    assert torch.equal(agent.motor_map.w_out, agent2.motor_map.w_out)
+
+
+def test_mismatched_parts_are_refused():
+    parts, agent, world, rng = _agent_and_world()
+    with pytest.raises(ValueError, match="rng has 3 streams"):
+        Loop(world, agent, RobotRNG([0, 1, 2]))
+    with pytest.raises(ValueError, match="built for 2 robots"):
+        Loop(WorldBatch(load_arena("training"), batch_size=3), agent)
+    with pytest.raises(ValueError, match="motor_map needs"):
+        Loop(world, Agent(parts.reflexes, motor_map=agent.motor_map))

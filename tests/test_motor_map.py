@@ -1,0 +1,259 @@
+"""The Ritter-Schulten motor map of §2.3: winner, gated neighbourhood update, noise, schedules."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import pytest
+import torch
+
+from neffer.motor_map import MotorMap
+
+DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+
+
+def _line_map(batch_size=1, device="cpu", **kw) -> MotorMap:
+    """A 1 x 4 lattice over 3-d inputs with hand-set input weights."""
+    kw = {"input_dim": 3, "rows": 1, "cols": 4, **kw}
+    mm = MotorMap(batch_size=batch_size, **kw).to(device)
+    w = torch.tensor([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=torch.float64)
+    mm.w_in.copy_(w.to(mm.w_in.device).expand_as(mm.w_in))
+    return mm
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_winner_is_the_nearest_input_weight_lowest_index_on_ties(device):
+    mm = _line_map(batch_size=4, device=device)
+    v = torch.tensor([[0.1, 0, 0], [0.9, 0.2, 0], [0, 0.2, 0.9], [0.75, 0.75, 0]],
+                     dtype=torch.float64, device=device)
+    # the last one is equidistant from units 1 and 2 (and farther from 0 and 3): lowest index
+    assert mm.winner(v).cpu().tolist() == [0, 1, 3, 1]
+    assert mm.winner(v).dtype == torch.int64
+
+
+def _one_step(device, drf, active=None):
+    mm = _line_map(batch_size=2, eps=(0.5, 0.5), eps_out=(0.25, 0.25), sigma=(1.0, 1.0),
+                   sigma_out=(2.0, 2.0), device=device)
+    mm.w_out.copy_(torch.tensor([[-40.0, 0], [-20, 2], [20, 4], [40, 6]],
+                                dtype=torch.float64, device=device).expand_as(mm.w_out))
+    v = torch.tensor([[1.0, 0.5, 0.0]] * 2, dtype=torch.float64, device=device)
+    u = torch.tensor([[-10.0, 8.0]] * 2, dtype=torch.float64, device=device)
+    s = mm.winner(v)
+    before = copy.deepcopy(mm.state_dict())
+    upd = mm.learn(v, u, s, torch.tensor(drf, dtype=torch.float64, device=device),
+                   active=None if active is None else torch.tensor(active, device=device))
+    return mm, before, v, u, s, upd
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_one_step_matches_hand_computed_values(device):
+    mm, before, v, u, s, upd = _one_step(device, [1.0, 0.5])
+    assert s.cpu().tolist() == [1, 1] and upd.cpu().tolist() == [True, True]
+    w_in0 = before["w_in"][0].cpu()
+    w_out0 = before["w_out"][0].cpu()
+    for r in range(4):
+        d2 = (r - 1) ** 2  # lattice distance to the winner (unit 1) on the 1 x 4 line
+        h = math.exp(-d2 / (2 * 1.0 ** 2))
+        h_out = math.exp(-d2 / (2 * 2.0 ** 2))
+        exp_in = w_in0[r] + 0.5 * h * (v[0].cpu() - w_in0[r])
+        exp_out = w_out0[r] + 0.25 * h_out * (u[0].cpu() - w_out0[r])
+        torch.testing.assert_close(mm.w_in[0, r].cpu(), exp_in, rtol=1e-14, atol=1e-14)
+        torch.testing.assert_close(mm.w_out[0, r].cpu(), exp_out, rtol=1e-14, atol=1e-14)
+    # the winner, e.g.: w_in_1 = (1,0,0) + 0.5 * ((1,.5,0) - (1,0,0)) = (1, .25, 0)
+    assert mm.w_in[0, 1].cpu().tolist() == [1.0, 0.25, 0.0]
+    # w_out_1 = (-20, 2) + 0.25 * ((-10, 8) - (-20, 2)) = (-17.5, 3.5)
+    assert mm.w_out[0, 1].cpu().tolist() == [-17.5, 3.5]
+    # the winner moves a larger fraction of its way to v than its neighbours, which move more
+    # than the far unit 3
+    old = before["w_in"][0].cpu()
+    frac = ((mm.w_in[0].cpu() - old).norm(dim=-1) / (v[0].cpu() - old).norm(dim=-1))
+    assert frac[1] > frac[0] > 0 and frac[1] > frac[2] > frac[3] > 0
+    torch.testing.assert_close(frac, 0.5 * torch.exp(-torch.tensor([1.0, 0, 1, 4]) / 2).double())
+    assert mm.t.cpu().tolist() == [1, 1]
+    assert mm.wins[0].cpu().tolist() == [0, 1, 0, 0]
+
+
+@pytest.mark.parametrize("drf, active, expect", [
+    ([1.0, 1.0], None, [True, True]),
+    ([0.0, -1.0], None, [False, False]),  # DRF > 0 strictly
+    ([1e-12, -1e-12], None, [True, False]),
+    ([1.0, 1.0], [False, True], [False, True]),  # inactive robots never learn
+])
+def test_update_only_when_drf_positive_and_active(drf, active, expect):
+    mm, before, v, u, s, upd = _one_step("cpu", drf, active)
+    assert upd.tolist() == expect
+    after = mm.state_dict()
+    for i, changed in enumerate(expect):
+        for k in ("w_in", "w_out", "amp", "t", "wins"):
+            same = torch.equal(after[k][i], before[k][i])
+            assert same != changed, (k, i)
+
+
+def test_noise_bounds_greedy_and_limits():
+    g = torch.Generator().manual_seed(0)
+    mm = MotorMap(batch_size=400, noise_init=0.75)
+    mm.reset_parameters(generator=g)
+    v = torch.where(torch.rand(400, 25, generator=g) < 0.5, -1.0, 1.0).double()
+    noise = torch.rand(400, 2, generator=g, dtype=torch.float64)
+    u, s = mm.act(v, noise)
+    rows = torch.arange(400)
+    base, amp = mm.w_out[rows, s], mm.amp[rows, s]
+    low = torch.tensor(mm.action_low, dtype=torch.float64)
+    high = torch.tensor(mm.action_high, dtype=torch.float64)
+    assert torch.equal(amp, (0.75 * (high - low) / 2).expand_as(amp))
+    assert (u >= base - amp).all() and (u <= base + amp).all()
+    assert (u >= low).all() and (u <= high).all()
+    assert ((u == low) | (u == high)).any()  # some actions were clipped
+    torch.testing.assert_close(u, (base + amp * (2 * noise - 1)).clamp(low, high))
+    greedy, s2 = mm.act(v, explore=False)
+    assert torch.equal(s2, s) and torch.equal(greedy, base)
+    # noise 0 gives the lower edge w_out - amp (clipped); a generator may replace the tensor
+    u0, _ = mm.act(v, torch.zeros(400, 2, dtype=torch.float64))
+    assert torch.equal(u0, torch.maximum(base - amp, low))
+    ug, _ = mm.act(v, generator=torch.Generator().manual_seed(1))
+    un, _ = mm.act(v, torch.rand(400, 2, generator=torch.Generator().manual_seed(1),
+                                 dtype=torch.float64))
+    assert torch.equal(ug, un)
+    with pytest.raises(ValueError, match="noise"):
+        mm.act(v)
+
+
+def test_schedules():
+    mm = MotorMap(batch_size=4, t_max=1000)
+    mm.t.copy_(torch.tensor([0, 500, 1000, 5000]))
+    r = mm.rates()
+    for name, (x_i, x_f) in (("eps", (0.5, 0.01)), ("eps_out", (0.5, 0.05)),
+                             ("sigma", (2.0, 0.5)), ("sigma_out", (2.0, 0.5))):
+        expect = torch.tensor([x_i, math.sqrt(x_i * x_f), x_f, x_f], dtype=torch.float64)
+        torch.testing.assert_close(r[name], expect, rtol=1e-12, atol=0)
+        assert r[name][0].item() == x_i
+
+
+def test_amplitude_decays_on_wins_down_to_the_floor():
+    mm = _line_map(noise_init=0.5, noise_floor=0.1, noise_decay=0.5)
+    half = torch.tensor([90.0, 7.0], dtype=torch.float64)  # (high - low) / 2 of the defaults
+    v = torch.tensor([[1.0, 0, 0]], dtype=torch.float64)
+    u = torch.tensor([[0.0, 0.0]], dtype=torch.float64)
+    expected = [0.25, 0.125, 0.1, 0.1]  # 0.5 * 0.5^k, floored at 0.1 (fractions of half range)
+    for frac in expected:
+        s = mm.winner(v)
+        assert s.item() == 1
+        mm.learn(v, u, s, torch.tensor([1.0], dtype=torch.float64))
+        torch.testing.assert_close(mm.amp[0, 1], frac * half, rtol=1e-15, atol=0)
+    # the other units keep their initial amplitude; a rejected step does not shrink it
+    assert torch.equal(mm.amp[0, [0, 2, 3]], (0.5 * half).expand(3, 2))
+    mm.learn(v, u, torch.tensor([0]), torch.tensor([-1.0], dtype=torch.float64))
+    assert torch.equal(mm.amp[0, 0], 0.5 * half)
+    assert mm.wins[0].tolist() == [0, 4, 0, 0] and mm.distinct_winners().tolist() == [1]
+
+
+def test_baseline_gate():
+    mm = _line_map(batch_size=2, gate="baseline", baseline_rate=0.1)
+    v = torch.tensor([[1.0, 0, 0]] * 2, dtype=torch.float64)
+    u = torch.zeros(2, 2, dtype=torch.float64)
+    s = mm.winner(v)  # unit 1 for both robots
+    d = lambda *x: torch.tensor(x, dtype=torch.float64)  # noqa: E731
+    # b_1 = 0: DRF 0.5 > 0 passes, b_1 -> 0 + 0.1 * 0.5 = 0.05; robot 1 is inactive
+    upd = mm.learn(v, u, s, d(0.5, 0.5), active=torch.tensor([True, False]))
+    assert upd.tolist() == [True, False]
+    torch.testing.assert_close(mm.b[:, 1], d(0.05, 0.0), rtol=1e-15, atol=0)
+    # DRF 0.04 > 0 but not > b_1 = 0.05: rejected, b_1 still tracks it: 0.05 + 0.1 * (-0.01)
+    upd = mm.learn(v, u, s, d(0.04, 0.04))
+    assert upd.tolist() == [False, True]
+    torch.testing.assert_close(mm.b[:, 1], d(0.049, 0.004), rtol=1e-12, atol=0)
+    assert mm.t.tolist() == [1, 1]
+    # the positive gate leaves the baselines alone
+    mp = _line_map(gate="positive")
+    mp.learn(v[:1], u[:1], s[:1], d(0.5))
+    assert torch.equal(mp.b, torch.zeros_like(mp.b))
+
+
+def test_state_dict_round_trip_continues_bit_identically():
+    def run(mm, g, n):
+        for _ in range(n):
+            v = torch.where(torch.rand(3, 25, generator=g) < 0.5, -1.0, 1.0).double()
+            u, s = mm.act(v, generator=g)
+            drf = torch.randn(3, generator=g, dtype=torch.float64)
+            mm.learn(v, u, s, drf, active=torch.rand(3, generator=g) < 0.8)
+
+    kw = {"batch_size": 3, "gate": "baseline", "t_max": 50}
+    a = MotorMap(**kw)
+    a.reset_parameters(generator=torch.Generator().manual_seed(1))
+    g = torch.Generator().manual_seed(2)
+    run(a, g, 30)
+    saved = copy.deepcopy(a.state_dict())
+    assert set(saved) == {"w_in", "w_out", "amp", "b", "t", "wins", "grid"}
+    g_state = g.get_state()
+    run(a, g, 40)
+    b = MotorMap(**kw)
+    b.reset_parameters(generator=torch.Generator().manual_seed(7))
+    b.load_state_dict(saved)
+    g.set_state(g_state)
+    run(b, g, 40)
+    for k, v in a.state_dict().items():
+        assert torch.equal(v, b.state_dict()[k]), k
+
+
+def test_reset_parameters_ranges_and_uniform():
+    mm = MotorMap(batch_size=2, rows=2, cols=3, input_dim=4)
+    assert mm.grid.tolist() == [[0, 0], [0, 1], [0, 2], [1, 0], [1, 1], [1, 2]]
+    assert mm.w_in.min() >= -1 and mm.w_in.max() <= 1
+    low = torch.tensor(mm.action_low, dtype=torch.float64)
+    high = torch.tensor(mm.action_high, dtype=torch.float64)
+    assert (mm.w_out >= low).all() and (mm.w_out <= high).all()
+    n = 6 * (4 + 2)
+    uni = torch.zeros(2, n, dtype=torch.float64)
+    uni[1] = 0.5
+    mm.reset_parameters(uniform=uni)
+    assert (mm.w_in[0] == -1).all() and (mm.w_in[1] == 0).all()
+    assert torch.equal(mm.w_out[0], low.expand(6, 2))
+    assert torch.equal(mm.w_out[1], ((low + high) / 2).expand(6, 2))
+    with pytest.raises(ValueError, match="uniform"):
+        mm.reset_parameters(uniform=torch.zeros(2, n - 1))
+    m32 = MotorMap(batch_size=1, dtype=torch.float32)
+    assert m32.w_in.dtype == m32.w_out.dtype == m32.amp.dtype == torch.float32
+    assert m32.act(torch.ones(1, 25), explore=False)[0].dtype == torch.float32
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_toy_contextual_bandit_learns_the_turn_signs(seed):
+    # 2 input patterns; DRF = +1 when the turn has the sign wanted for the pattern, else -1.
+    # noise_init = 1: every unit can try both signs, so the positive gate cannot lock a unit
+    # whose initial turn is wrong (with 0.5 a unit farther than 45 degrees on the wrong side
+    # never sees DRF > 0 unless a neighbour's updates drag it across).
+    g = torch.Generator().manual_seed(seed)
+    mm = MotorMap(batch_size=1, noise_init=1.0)
+    mm.reset_parameters(generator=g)
+    pats = torch.ones(2, 25, dtype=torch.float64)
+    pats[1, 1::2] = -1.0
+    want = torch.tensor([1.0, -1.0], dtype=torch.float64)
+    for i in range(300):
+        k = i % 2
+        u, s = mm.act(pats[k:k + 1], generator=g)
+        drf = torch.where(torch.sign(u[:, 0]) == want[k], 1.0, -1.0).double()
+        mm.learn(pats[k:k + 1], u, s, drf)
+    assert mm.t.item() > 150
+    for k in range(2):
+        u, s = mm.act(pats[k:k + 1], explore=False)
+        assert torch.sign(mm.w_out[0, s.item(), 0]) == want[k] == torch.sign(u[0, 0])
+
+
+@pytest.mark.parametrize("field, value", [
+    ("batch_size", 0), ("input_dim", 0), ("rows", 0), ("cols", 1.5),
+    ("action_low", (-90.0,)), ("action_low", (float("nan"), 0.0)),
+    ("action_high", (-100.0, 10.0)),  # not above action_low
+    ("eps", (0.0, 0.1)), ("eps", (0.5, 1.5)), ("eps", 0.5),
+    ("eps_out", (0.5, -0.1)),
+    ("sigma", (0.0, 1.0)), ("sigma_out", (2.0, float("inf"))),
+    ("t_max", 0), ("t_max", 10.0),
+    ("noise_init", -0.1), ("noise_init", 1.5),
+    ("noise_floor", 0.6),  # above noise_init
+    ("noise_decay", 0.0), ("noise_decay", 1.01),
+    ("gate", "greedy"),
+    ("baseline_rate", 0.0),
+    ("dtype", torch.int32),
+])
+def test_bad_args_raise_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=rf"MotorMap\.{field} must"):
+        MotorMap(**{"batch_size": 2, field: value})

@@ -1,0 +1,106 @@
+"""The two-phase protocol: phase switch, control, evaluation, reproducibility, resume."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+from conftest import compose_config
+
+import neffer.protocol as protocol_module
+from neffer import Experiment, Interrupted, ProtocolConfig
+from neffer.app import strip_timing
+from neffer.config import build
+
+TINY = dict(phase1_rf_updates=3, phase1_max_iterations=300, phase2_iterations=120,
+            eval_iterations=40, eval_arenas=("heldout_easy",), checkpoint_every=50,
+            log_every=10)
+
+
+def make(tmp_path=None, seeds=(0,), **protocol):
+    parts = build(compose_config())
+    cfg = ProtocolConfig(**{**TINY, **protocol})
+    return Experiment(make_agent=parts.make_agent, world_config=parts.world,
+                      layout=parts.layout, eval_layouts=parts.eval_layouts, seeds=list(seeds),
+                      protocol=cfg, run_dir=tmp_path, fingerprint={"protocol": str(cfg)})
+
+
+def test_phase_switch_after_the_set_number_of_rf_updates():
+    exp = make(phase1_rf_updates=4)
+    (s,) = exp.run(progress_bar=False)
+    assert s["phase1_reached_rf_updates"]
+    assert s["phase_1"]["rf_updates"] == 4  # the fourth update ends phase 1
+    assert s["phase_1"]["iterations"] == s["phase_switch_iteration"]
+    assert s["phase_2"]["iterations"] == TINY["phase2_iterations"]
+    assert s["phase_1"]["mm_updates"] == 0 and s["phase_2"]["mm_updates"] > 0
+    # the control runs as long as its learner, on reflexes only
+    assert s["control"]["iterations"] == s["phase_1"]["iterations"] + s["phase_2"]["iterations"]
+    assert s["control"]["mm_updates"] == 0
+    for arena in ("training", "heldout_easy"):
+        assert s[f"eval_{arena}"]["iterations"] == TINY["eval_iterations"]
+        assert s[f"eval_{arena}"]["rf_updates"] == 0  # learning frozen
+
+
+def test_phase_1_cap_is_flagged():
+    (s,) = make(phase1_rf_updates=10**6, phase1_max_iterations=60).run(progress_bar=False)
+    assert not s["phase1_reached_rf_updates"] and s["phase_switch_iteration"] == 60
+
+
+def test_control_robot_never_uses_the_motor_map(tmp_path):
+    make(tmp_path).run(progress_bar=False)
+    with (tmp_path / "metrics.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    control = [r for r in rows if r["robot"] == "control"]
+    learner2 = [r for r in rows if r["phase"] == "phase_2"]
+    assert control and all(r["winner"] == "-1" for r in control)
+    assert any(r["winner"] != "-1" for r in learner2)
+
+
+def test_same_seed_same_result():
+    a = make(seeds=(5,)).run(progress_bar=False)
+    b = make(seeds=(5,)).run(progress_bar=False)
+    c = make(seeds=(6,)).run(progress_bar=False)
+    assert strip_timing(a) == strip_timing(b)
+    assert a[0]["rf_weights"] != c[0]["rf_weights"]
+
+
+def test_lockstep_seeds_match_their_single_runs():
+    both = make(seeds=(0, 1)).run(progress_bar=False)
+    alone = make(seeds=(1,)).run(progress_bar=False)
+    assert strip_timing(both[1]) == strip_timing(alone[0])
+
+
+@pytest.mark.parametrize("stop_at", [37, 260, 330])  # phase 1 / phase 2 / evaluation
+def test_interrupted_run_resumes_to_the_same_summary(tmp_path, monkeypatch, stop_at):
+    reference = make(tmp_path / "ref").run(progress_bar=False)
+    exp = make(tmp_path / "run")
+    calls = {"n": 0}
+    step = protocol_module.Loop.step
+
+    def counting(self, modes=None):
+        calls["n"] += 1
+        if calls["n"] == stop_at:
+            exp._on_signal(2, None)  # SIGINT
+        return step(self, modes)
+
+    monkeypatch.setattr(protocol_module.Loop, "step", counting)
+    with pytest.raises(Interrupted):
+        exp.run(progress_bar=False)
+    monkeypatch.setattr(protocol_module.Loop, "step", step)
+    resumed = make(tmp_path / "run").run(resume=True, progress_bar=False)
+    assert strip_timing(resumed) == strip_timing(reference)
+    ref_rows = (tmp_path / "ref" / "metrics.csv").read_text()
+    assert (tmp_path / "run" / "metrics.csv").read_text() == ref_rows
+
+
+def test_resume_with_another_config_is_refused(tmp_path):
+    make(tmp_path, eval_iterations=10).run(progress_bar=False)
+    with pytest.raises(ValueError, match=r"config differs .* \['protocol'\]"):
+        make(tmp_path, eval_iterations=20).run(resume=True, progress_bar=False)
+
+
+@pytest.mark.parametrize("field, value", [("phase2_iterations", -1), ("log_every", 0),
+                                          ("eval_arenas", "heldout_easy"), ("control", 1)])
+def test_bad_protocol_values_name_the_field(field, value):
+    with pytest.raises(ValueError, match=f"ProtocolConfig.{field}"):
+        ProtocolConfig(**{field: value})
