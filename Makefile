@@ -7,18 +7,18 @@ STAMP   := $(VENV)/.installed
 # Elsewhere, `make TORCH=torch test` takes whatever build pip finds.
 TORCH   ?= torch==2.13.0
 
-.PHONY: setup run test lint bench pictures clean
+.PHONY: setup run test lint bench pictures reproduce clean
 
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[dev]"
+	$(BIN)/pip install -q -e ".[dev,study]"
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/python -m neffer.app
+	$(BIN)/python -m neffer
 
 test: $(STAMP)
 	$(BIN)/ruff check .
@@ -30,9 +30,13 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_settle.py --odeint-adjoint
 	$(BIN)/python benchmarks/bench_world.py
+	$(BIN)/python benchmarks/bench_loop.py
 
 pictures: $(STAMP)
 	$(BIN)/python experiments/pictures.py --arena training --steps 300 --seed 0 --out outputs/pictures
+
+reproduce: $(STAMP)
+	$(BIN)/python experiments/reproduce.py --seeds 10 --doc docs/reproduction.md
 
 clean:
 	rm -rf $(VENV) outputs multirun .pytest_cache .ruff_cache *.egg-info

@@ -18,7 +18,7 @@ import time
 
 import torch
 
-from neffer.reflexes import Reflexes
+from neffer import Agent, Loop, Reflexes, RobotRNG
 from neffer.sensing import afferent_map
 from neffer.world import World, WorldBatch
 
@@ -34,10 +34,10 @@ def _timeit(fn, iters: int, repeats: int = 3) -> float:
     return best
 
 
-def _loop(world, reflexes: Reflexes):
-    def one() -> None:
-        world.step(reflexes(world.sense()).action)
-    return one
+def _loop(world: WorldBatch, reflexes: Reflexes, seed: int | None = None):
+    """One iteration of the reflex-only robot (phase 1), through the agent loop."""
+    rng = None if seed is None else RobotRNG(range(seed, seed + world.batch_size))
+    return Loop(world, Agent(reflexes), rng).step
 
 
 def main() -> None:
@@ -49,14 +49,13 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     reflexes = Reflexes(turn_noise=15.0)
-    gen = torch.Generator().manual_seed(0)
     rows = []
 
     world = World(args.arena)
-    reflexes_1 = _loop(world, Reflexes())
+    warm = _loop(world.batch, reflexes, seed=0)
     for _ in range(50):  # warm-up, and leave the start pose
-        world.step(reflexes(world.sense(), gen).action)
-    t_iter1 = _timeit(reflexes_1, args.iters)
+        warm()
+    t_iter1 = _timeit(_loop(world.batch, Reflexes()), args.iters)
     t_sense1 = _timeit(world.sense, args.iters)
     t_np = _timeit(world.batch.distance_numpy, args.iters)
     t_pm = _timeit(world.distance_pymunk, max(args.iters // 10, 20))
@@ -64,8 +63,9 @@ def main() -> None:
     rows.append(("1 world: sense only (Reading)", t_sense1, 1))
 
     batch = WorldBatch(args.arena, batch_size=64)
+    warm = _loop(batch, reflexes, seed=0)
     for _ in range(20):
-        batch.step(reflexes(batch.sense(), gen).action)
+        warm()
     t_iter64 = _timeit(_loop(batch, Reflexes()), max(args.iters // 20, 20))
     rows.append(("64 worlds: sense + reflex + step", t_iter64, 64))
 
@@ -89,13 +89,12 @@ def main() -> None:
     # settle each of its readings alone.
     from neffer.perception import RDCNN
 
-    run, rec_gen = World(args.arena), torch.Generator().manual_seed(1)
+    record = _loop(World(args.arena).batch, reflexes, seed=1)
     actions, readings = [], []
     for _ in range(args.trajectory):
-        reading = run.sense()
-        actions.append(reflexes(reading, rec_gen).action)
-        readings.append(reading.cs)
-        run.step(actions[-1])
+        it = record()
+        actions.append(it.action[0])
+        readings.append(it.reading.cs[0])
     best = float("inf")
     for _ in range(3):
         replay = World(args.arena)

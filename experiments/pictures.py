@@ -15,11 +15,9 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-import torch
 
+from neffer import Agent, Loop, Reflexes, RobotRNG, World, load_arena, random_layout
 from neffer._render import arena_png, run_gif
-from neffer.reflexes import Reflexes
-from neffer.world import World, load_arena, random_layout
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -35,19 +33,16 @@ def main(argv: list[str] | None = None) -> None:
 
     layout = random_layout(args.seed) if args.arena == "random" else load_arena(args.arena)
     world = World(layout)
-    reflexes = Reflexes(turn_noise=args.noise)
-    gen = torch.Generator().manual_seed(args.seed)
+    loop = Loop(world.batch, Agent(Reflexes(turn_noise=args.noise)), RobotRNG([args.seed]))
     poses, dists, enabled, found = [world.pose], [], [], []
     collisions = 0
     for _ in range(args.steps):
-        reading = world.sense()
-        dists.append(reading.distance.numpy())
         enabled.append(world.enabled.numpy())
-        action, _us = reflexes(reading, gen)
-        res = world.step(action)
-        collisions += int(res.collided)
-        if res.found:
-            found.append(res.pose[:2].numpy())
+        it = loop.step()
+        dists.append(it.reading.distance[0].numpy())
+        collisions += int(it.result.collided[0])
+        if it.result.found[0]:
+            found.append(it.result.pose[0, :2].numpy())
         poses.append(world.pose)
     dists.append(world.sense().distance.numpy())
     enabled.append(world.enabled.numpy())

@@ -499,6 +499,7 @@ class Experiment:
         out = []
         rec, pr = self.records, self.progress
         m = self.agent.reward.m
+        traj = rec.trajectory_array()
         for i, seed in enumerate(self.seeds):
             weights = dict(zip(RF_KEYS, m[i].tolist(), strict=True))
             s: dict[str, Any] = {
@@ -510,6 +511,8 @@ class Experiment:
                 "phase_1": rec.segment("phase_1", i),
                 "phase_2": rec.segment("phase_2", i),
             }
+            for phase in (1, 2):  # how much of the arena the learner covered
+                s[f"phase_{phase}"]["cells_visited"] = _cells_visited(traj, i, phase)
             for a in self.eval_layouts:
                 s[f"eval_{a}"] = rec.segment(f"eval_{a}", i)
             if self.protocol.control:
@@ -529,6 +532,19 @@ class Experiment:
         if not self.records.weights:
             return np.zeros((0, self.batch_size, 1 + len(RF_KEYS)))
         return np.stack(self.records.weights)
+
+
+CELL_PX = 20.0
+"""Side of the grid cells counted by ``cells_visited`` (one robot side)."""
+
+
+def _cells_visited(traj: np.ndarray, robot: int, phase: int) -> int:
+    """Distinct ``CELL_PX`` cells the centre of learner ``robot`` visited in a phase."""
+    if traj.size == 0:
+        return 0
+    rows = traj[:, robot]
+    xy = np.floor(rows[rows[:, 2] == phase, :2] / CELL_PX).astype(np.int64)
+    return len(np.unique(xy, axis=0)) if len(xy) else 0
 
 
 def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -7,6 +7,7 @@ from dataclasses import dataclass, fields
 import pytest
 import torch
 
+from neffer import Agent, Loop
 from neffer.reflexes import US_NONE, US_PROXIMITY, Reflexes
 from neffer.sensing import OBSTACLE_SENSORS
 from neffer.world import World
@@ -112,11 +113,8 @@ def test_config_file_matches_defaults_and_validation():
 
 def test_with_world_escape_clears_contact():
     world = World({"size": [400, 300], "start": [389.5, 150, 0]})
-    reflexes = Reflexes()
-    r = world.sense()
-    assert r.contact[0]
-    out = reflexes(r)
-    world.step(out.action)
-    assert not world.sense().contact.any()
-    # reflexes take World readings directly, and the robot then explores
-    assert int(reflexes(world.sense()).us) == US_NONE
+    loop = Loop(world.batch, Agent(Reflexes()))
+    first = loop.step()  # touching the wall ahead: the front escape
+    assert first.reading.contact[0, 0] and int(first.us[0]) == 0
+    second = loop.step()  # free again: the robot explores
+    assert not second.reading.contact.any() and int(second.us[0]) == US_NONE

@@ -1,0 +1,268 @@
+"""Reproduction of Fig. 4 with the numbers, the study of what decides each claim, and the
+sensor fault (``make reproduce`` -> ``docs/reproduction.md``).
+
+    .venv/bin/python experiments/reproduce.py [--seeds 10] [--out outputs/reproduce]
+        [--doc docs/reproduction.md] [--study all | none | name,name] [extra overrides...]
+
+1. **Main run**: ``python -m neffer`` with the default config and ``seed=[0..N-1]`` (one learner
+   and one reflex-only control per seed, in lockstep). For each claim of Fig. 4 the fraction of
+   seeds where it holds; the final RF weights; and whether learning pays: targets and
+   collisions per 1000 iterations in the frozen evaluation, learner against control, on the
+   training arena and on the held-out ones, mean and sd over seeds, the paired difference with
+   a bootstrap 95% interval, a paired t-test and a Wilcoxon signed-rank test (scipy).
+2. **Study**: a Hydra multirun, ``python -m neffer --multirun +study=<variants>`` (the
+   variants are ``neffer/conf/study/*.yaml``: sensor cones, ranges, gamma, reflex rules, step
+   sizes, the eq. (4) window, the arena), the same seeds, learners only, and for each variant
+   the fraction of seeds where each claim holds.
+3. **Sensor fault**: the ``fault_F`` variant (front contact sensor broken) against the
+   baseline: is k_F still learned?
+
+Extra arguments are Hydra overrides applied to every run (the tests use them for a tiny run).
+The hand-written discussion below the ``<!-- discussion -->`` marker of an existing doc is kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy import stats
+
+from neffer.protocol import CLAIMS, RF_KEYS
+
+ROOT = Path(__file__).resolve().parent.parent
+STUDY_DIR = ROOT / "neffer" / "conf" / "study"
+MARKER = "<!-- discussion -->"
+ARENAS = ("training", "heldout_easy", "heldout_hard")
+
+
+def _neffer(*args: str) -> None:
+    cmd = [sys.executable, "-m", "neffer", *args]
+    print("$", " ".join(cmd), flush=True)
+    subprocess.run(cmd, cwd=ROOT, check=True)
+
+
+def _runs(summary_path: Path) -> list[dict]:
+    s = json.loads(summary_path.read_text())
+    return s["runs"] if "runs" in s else [s]
+
+
+def _ms(x) -> str:
+    x = np.asarray(x, dtype=float)
+    return f"{x.mean():.3g} ± {x.std(ddof=1) if len(x) > 1 else 0.0:.2g}"
+
+
+def _cell(text: str) -> str:
+    """Text for a markdown table cell (a literal | would end the cell)."""
+    return text.replace("|", "\\|")
+
+
+def paired(a, b, n_boot: int = 10000) -> dict[str, float]:
+    """Paired comparison over seeds: mean difference a - b, its bootstrap 95% interval, the
+    paired t-test and the Wilcoxon signed-rank p-values (nan where all differences are 0)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    d = a - b
+    rng = np.random.default_rng(0)
+    boot = rng.choice(d, size=(n_boot, len(d)), replace=True).mean(axis=1)
+    lo, hi = np.percentile(boot, [2.5, 97.5])
+    if len(d) > 1 and np.any(d != 0):
+        t_p = float(stats.ttest_rel(a, b).pvalue)
+        w_p = float(stats.wilcoxon(a, b).pvalue)
+    else:
+        t_p = w_p = float("nan")
+    return {"diff": float(d.mean()), "lo": float(lo), "hi": float(hi), "t_p": t_p, "w_p": w_p}
+
+
+def _claims_table(runs: list[dict], key: str = "claims") -> list[str]:
+    lines = ["| claim (Fig. 4) | learner: seeds where it holds | reflex-only control's RF |",
+             "|---|---:|---:|"]
+    n = len(runs)
+    for k, text in CLAIMS.items():
+        lr = sum(r["claims"][k] for r in runs)
+        cr = sum(r["control"]["claims"][k] for r in runs) if "control" in runs[0] else None
+        lines.append(f"| {_cell(text)} | {lr}/{n} | {'' if cr is None else f'{cr}/{n}'} |")
+    return lines
+
+
+def _weights_table(runs: list[dict]) -> list[str]:
+    lines = ["| weight | learner, mean ± sd | control, mean ± sd | largest obstacle weight in |",
+             "|---|---:|---:|---:|"]
+    largest = [max(RF_KEYS[:7], key=lambda k, r=r: r["rf_weights"][k]) for r in runs]
+    for k in RF_KEYS:
+        lw = [r["rf_weights"][k] for r in runs]
+        cw = [r["control"]["rf_weights"][k] for r in runs] if "control" in runs[0] else []
+        big = f"{largest.count(k)}/{len(runs)}" if k in RF_KEYS[:7] else ""
+        lines.append(f"| {k} | {_ms(lw)} | {_ms(cw) if cw else ''} | {big} |")
+    return lines
+
+
+def _pays_table(runs: list[dict]) -> list[str]:
+    lines = ["| arena | measure (per 1000 iterations) | learner | reflex-only control | "
+             "difference [95% CI] | paired t p | Wilcoxon p |", "|---|---|---:|---:|---:|---:|---:|"]
+    for arena in ARENAS:
+        key = f"eval_{arena}"
+        if key not in runs[0]:
+            continue
+        for m in ("targets_per_1000", "collisions_per_1000"):
+            a = [r[key][m] for r in runs]
+            b = [r[f"control_{key}"][m] for r in runs]
+            c = paired(a, b)
+            lines.append(f"| {arena} | {m.split('_per')[0]} | {_ms(a)} | {_ms(b)} | "
+                         f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}] | {c['t_p']:.3g} | "
+                         f"{c['w_p']:.3g} |")
+    return lines
+
+
+def _phase_table(runs: list[dict]) -> list[str]:
+    lines = ["| segment | iterations | targets / 1000 | collisions / 1000 | distinct patterns | "
+             "cells visited | settle time (CNN units) | wall time (s) |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for seg in ("phase_1", "phase_2", "control"):
+        rows = [r[seg] for r in runs]
+        cells = _ms([x["cells_visited"] for x in rows]) if "cells_visited" in rows[0] else ""
+        lines.append(f"| {seg} | {_ms([x['iterations'] for x in rows])} | "
+                     f"{_ms([x['targets_per_1000'] for x in rows])} | "
+                     f"{_ms([x['collisions_per_1000'] for x in rows])} | "
+                     f"{_ms([x['distinct_patterns'] for x in rows])} | {cells} | "
+                     f"{_ms([x['settle_time_mean'] for x in rows])} | "
+                     f"{_ms([x['wall_time_s'] for x in rows])} |")
+    return lines
+
+
+def _contacts_table(runs: list[dict]) -> list[str]:
+    names = list(runs[0]["phase_1"]["contacts_per_sensor"])
+    lines = ["| segment | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
+    for seg in ("phase_1", "phase_2"):
+        tot = {n: sum(r[seg]["contacts_per_sensor"][n] for r in runs) for n in names}
+        lines.append(f"| {seg} (all seeds) | " + " | ".join(str(tot[n]) for n in names) + " |")
+    return lines
+
+
+def _study_rows(study_dir: Path) -> dict[str, list[dict]]:
+    out = {}
+    for job in sorted(study_dir.glob("*/summary.json"), key=lambda p: int(p.parent.name)):
+        overrides = yaml.safe_load((job.parent / ".hydra" / "overrides.yaml").read_text())
+        name = next(o.split("=", 1)[1] for o in overrides if o.startswith("+study="))
+        out[name] = _runs(job)
+    return out
+
+
+def _study_table(study: dict[str, list[dict]]) -> list[str]:
+    head = "| variant | what changes | " + " | ".join(map(_cell, CLAIMS.values())) + \
+        " | k_F / max other k | abs(h) / abs(p) | phase-1 side+back contacts |"
+    lines = [head, "|---|---|" + "---:|" * (len(CLAIMS) + 3)]
+    for name, runs in study.items():
+        doc = (STUDY_DIR / f"{name}.yaml").read_text().splitlines()[1].lstrip("# ").strip()
+        n = len(runs)
+        frac = [f"{sum(r['claims'][k] for r in runs)}/{n}" for k in CLAIMS]
+        ratio_k = [r["rf_weights"]["F"] / max(r["rf_weights"][k] for k in RF_KEYS[1:7])
+                   for r in runs]
+        ratio_h = [abs(r["rf_weights"]["target_distance"])
+                   / max(abs(r["rf_weights"]["target_orientation"]), 1e-12) for r in runs]
+        side = sum(sum(r["phase_1"]["contacts_per_sensor"][k] for k in ("L", "R", "BL", "BR"))
+                   for r in runs)
+        lines.append(f"| {name} | {doc} | " + " | ".join(frac)
+                     + f" | {np.median(ratio_k):.2f} | {np.median(ratio_h):.2f} | {side} |")
+    return lines
+
+
+def _fault_lines(study: dict[str, list[dict]]) -> list[str]:
+    if "fault_F" not in study or "baseline" not in study:
+        return ["(the study did not include both `baseline` and `fault_F`)"]
+    lines = ["| | k_F mean ± sd | k_F > 0 | k_F rank among the k_i (median) | F contacts sensed |",
+             "|---|---:|---:|---:|---:|"]
+    for name in ("baseline", "fault_F"):
+        runs = study[name]
+        kf = [r["rf_weights"]["F"] for r in runs]
+        rank = [1 + sorted((r["rf_weights"][k] for k in RF_KEYS[:7]), reverse=True).index(
+            r["rf_weights"]["F"]) for r in runs]
+        hits = sum(r["phase_1"]["contacts_per_sensor"]["F"] + r["phase_2"]["contacts_per_sensor"]
+                   ["F"] for r in runs)
+        lines.append(f"| {name} | {_ms(kf)} | {sum(k > 0 for k in kf)}/{len(kf)} | "
+                     f"{np.median(rank):.0f} | {hits} |")
+    return lines
+
+
+def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
+              wall: float) -> None:
+    """Write ``doc`` from the runs' summaries (keeping the discussion below the marker)."""
+    runs = _runs(main_dir / "summary.json")
+    figures = doc.parent / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    for name in ("rf_weights.png", "trajectory.png"):
+        if (main_dir / name).exists():
+            shutil.copy(main_dir / name, figures / f"reproduction_{name}")
+    study = _study_rows(study_dir) if study_dir is not None and study_dir.exists() else {}
+    first = runs[0]
+    text = [
+        "# Reproduction of Fig. 4", "",
+        f"Generated by `{command}` ({len(runs)} seeds, {wall / 60:.1f} min on this machine); "
+        "every number below comes from that run. Default config (`python -m neffer`), "
+        f"phase 1 until {first['phase_1']['rf_updates']} RF updates (median switch at "
+        f"iteration {int(np.median([r['phase_switch_iteration'] for r in runs]))}), phase 2 "
+        f"{first['phase_2']['iterations']} iterations, frozen evaluations of "
+        f"{first['eval_training']['iterations']} iterations from each arena's start.", "",
+        "## The claims of Fig. 4", "", *_claims_table(runs), "",
+        "Final RF weights over the seeds (eq. (2); the control robot learns its RF with the "
+        "phase-1 behaviour for as many iterations):", "", *_weights_table(runs), "",
+        "![RF weights of all seeds](figures/reproduction_rf_weights.png)", "",
+        "## Does learning pay?", "",
+        "Frozen evaluation (no learning, greedy motor map), learner against the reflex-only "
+        "control of the same seed:", "", *_pays_table(runs), "",
+        "The runs themselves (mean ± sd over seeds):", "", *_phase_table(runs), "",
+        "Contact sensors that fired (iterations with the sensor on):", "",
+        *_contacts_table(runs), "",
+        "![trajectory of seed 0](figures/reproduction_trajectory.png)", "",
+    ]
+    if study:
+        n = len(next(iter(study.values())))
+        text += ["## What decides each claim", "",
+                 f"`python -m neffer --multirun +study=...` over `neffer/conf/study/`, {n} "
+                 "seeds each, learners only; cells give the seeds where the claim holds, then "
+                 "medians over seeds of k_F / max(other k_i) and |h| / |p| and the total of "
+                 "side and back contacts (L, R, BL, BR) in phase 1.", "",
+                 *_study_table(study), "",
+                 "## Sensor fault: a broken front contact sensor", "", *_fault_lines(study), ""]
+    old = doc.read_text() if doc.exists() else ""
+    discussion = old.split(MARKER, 1)[1] if MARKER in old else "\n(no discussion yet)\n"
+    doc.write_text("\n".join(text) + f"\n{MARKER}{discussion}")
+    print(f"wrote {doc}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--out", default="outputs/reproduce")
+    ap.add_argument("--doc", default="docs/reproduction.md")
+    ap.add_argument("--study", default="all", help="all, none, or variant names (comma list)")
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides for every run")
+    args = ap.parse_args(argv)
+    out = Path(args.out).resolve()
+    seeds = "seed=[" + ",".join(str(s) for s in range(args.seeds)) + "]"
+    t0 = time.perf_counter()
+    main_dir = out / "main"
+    _neffer(seeds, f"hydra.run.dir={main_dir}", *args.overrides)
+    study_dir = None
+    if args.study != "none":
+        names = (sorted(p.stem for p in STUDY_DIR.glob("*.yaml")) if args.study == "all"
+                 else args.study.split(","))
+        names = ["baseline"] + [n for n in names if n != "baseline"]
+        study_dir = out / "study"
+        shutil.rmtree(study_dir, ignore_errors=True)
+        _neffer("--multirun", f"+study={','.join(names)}", seeds, "protocol.control=false",
+                "protocol.eval_iterations=0", "protocol.eval_arenas=[]",
+                f"hydra.sweep.dir={study_dir}", *args.overrides)
+    command = "make reproduce" if argv is None and len(sys.argv) == 1 else \
+        "python experiments/reproduce.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    write_doc(Path(args.doc), main_dir, study_dir, command, time.perf_counter() - t0)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,3 @@
+# @package _global_
+# The default config (the reference row of the study).
+{}
