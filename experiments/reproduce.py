@@ -105,7 +105,8 @@ def _weights_table(runs: list[dict]) -> list[str]:
 
 def _pays_table(runs: list[dict]) -> list[str]:
     lines = ["| arena | measure (per 1000 iterations) | learner | reflex-only control | "
-             "difference [95% CI] | paired t p | Wilcoxon p |", "|---|---|---:|---:|---:|---:|---:|"]
+             "difference [95% CI] | paired t p | Wilcoxon p |",
+             "|---|---|---:|---:|---:|---:|---:|"]
     for arena in ARENAS:
         key = f"eval_{arena}"
         if key not in runs[0]:
