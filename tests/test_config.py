@@ -16,14 +16,18 @@ GROUP_OPTIONS = sorted((g.name, p.stem) for g in CONF.iterdir() if g.is_dir()
                        and not g.name.startswith("_") for p in g.glob("*.yaml"))
 
 
+# groups that are not a block: the task, and the study's variants (added with +study=...)
+EXTRA_GROUPS = {"task", "study"}
+
+
 def test_every_block_has_a_group_with_a_schema():
     groups = {g for g, _ in GROUP_OPTIONS}
-    assert groups == set(SCHEMAS) | {"task"}
+    assert groups == set(SCHEMAS) | EXTRA_GROUPS
 
 
 @pytest.mark.parametrize("group, option", GROUP_OPTIONS)
 def test_every_group_option_composes_and_builds(group, option):
-    cfg = compose_config(f"{group}={option}")
+    cfg = compose_config(f"{'+' if group == 'study' else ''}{group}={option}")
     parts = build(cfg)
     assert parts.make_agent(2).motor_map.batch_size == 2
 

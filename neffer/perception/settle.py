@@ -20,7 +20,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-import numpy as np
 import torch
 
 from neffer.perception._certificate import _certify, _region
@@ -207,12 +206,9 @@ class _Tracker:
         self.prev: torch.Tensor | None = None
         self.earliest = 0.0
 
-    def check(self, x: torch.Tensor, t: float,
-              gate: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
-              certify=None) -> torch.Tensor:
+    def check(self, x: torch.Tensor, t: float) -> torch.Tensor:
         """Finalise the samples of ``x`` (b, D) (the active ones) that settled; return the rest
-        (b', D). ``gate`` = (region, same, hopeless) and ``certify`` come from the compiled
-        kernel when it runs the loop (default: computed here, ``_certify``)."""
+        (b', D)."""
         if t < self.earliest:
             return x
         done, values = [], []
@@ -222,23 +218,18 @@ class _Tracker:
         # MT_ii >= 1 (every linear first-layer cell of the Turing templates) rules the
         # certificate out without a solve too. Only the zero state (an equilibrium when z = 0,
         # e.g. an input that sensed nothing) can then still have settled.
-        if gate is None:
-            region = _region(x.detach())
-            same = (region == self.prev).all(1) if self.prev is not None else None
-            if same is not None:
-                hopeless = ((region == 0) & self.gain_ge1).any(1)
-                if self.zero_settles:
-                    hopeless &= (x.detach() != 0).any(1)
-        else:
-            region, same, hopeless = gate
-            same = same if self.prev is not None else None
+        region = _region(x.detach())
+        same = (region == self.prev).all(1) if self.prev is not None else None
+        if same is not None:
+            hopeless = ((region == 0) & self.gain_ge1).any(1)
+            if self.zero_settles:
+                hopeless &= (x.detach() != 0).any(1)
         self.prev = region
         cand = (same & ~hopeless & (self.next_try <= t)).nonzero().squeeze(1) \
             if same is not None and t <= self.t_max else None
         if cand is not None and cand.numel():
             with torch.no_grad():
-                ok, x_e = (certify or _certify)(x.detach()[cand], region[cand], self.mt,
-                                                self.zf)
+                ok, x_e = _certify(x.detach()[cand], region[cand], self.mt, self.zf)
             # A failed try mostly means the region's equilibrium lies outside it (the region
             # must still change): back off by a fraction of t; detection is late by at most that.
             self.next_try[cand] = t + _BACKOFF * t
@@ -288,6 +279,8 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
     ``u1 = E(x)``, ``u2 = 3/4 x + 1/4 E(u1)``, ``x' = 1/3 x + 2/3 E(u2)``.
 
     Returns (state (B, D), time (B,), converged (B,))."""
+    if kernel == "numba":
+        return _fast_settle_numba(net, x0, dt, t_max, check_every)
     mt, zf = net._flat(x0.dtype)
     b, d = x0.shape[0], mt.shape[0]
     x = x0.reshape(b, d)
@@ -300,8 +293,6 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
     # changes a few percent of them (benchmarks/bench_schemes.py measures it).
     w, c = dt * mt, dt * zf
     n_steps = max(1, math.ceil(t_max / dt))
-    if kernel == "numba":
-        return _fast_settle_numba(x, w, c, dt, t_max, n_steps, check_every, tracker)
     biased = zf.requires_grad or bool((zf != 0).any())
     for step in range(1, n_steps + 1):
         e1 = torch.addmm(x, x.clamp(-1.0, 1.0), w, beta=1.0 - dt)
@@ -318,37 +309,41 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
     return tracker.result(x)
 
 
-def _fast_settle_numba(x, w, c, dt, t_max, n_steps, check_every, tracker):
-    """The loop of ``_fast_settle`` with the steps and the gate in
-    ``neffer.perception._kernel``: ``x`` (B, D), ``w = dt MT`` (D, D), ``c = dt z`` (D,)."""
-    from neffer.perception._kernel import advance, certify
+def _numba_operands(net: RDCNN, dtype: torch.dtype, dt: float) -> tuple:
+    """What ``_kernel.settle_loop`` needs of the templates, as numpy arrays: ``w = dt MT`` by
+    column (ptr, rows, values; ``_kernel.csr_columns``), ``c = dt z``, ``MT`` and ``z`` in
+    float64 for the certificate, the gate's constants (the ``_Tracker``'s). Built once per
+    templates, dtype and step (cached on the module like ``RDCNN.operator``)."""
+    key = (net.A._version, net.A.data_ptr(), net.z._version, net.z.data_ptr(), dtype, dt)
+    if net._cache.get("numba_key") != key:
+        from neffer.perception._kernel import csr_columns
 
-    mt64, z64 = tracker.mt.double().numpy(), tracker.zf.double().numpy()
+        with torch.no_grad():
+            mt, zf = net._flat(dtype)
+            mt, zf = mt.detach(), zf.detach()
+            # the same tensors as the torch loop's (dt * MT, dt * z in x's dtype)
+            w, c = (dt * mt).numpy(), (dt * zf).numpy()
+            ops = (*csr_columns(w), c, mt.double().numpy(), zf.double().numpy(),
+                   (mt.diagonal() >= 1).numpy(), not bool(zf.any()))
+        net._cache.update(numba_key=key, numba=ops)
+    return net._cache["numba"]
 
-    def certify_np(xs, region, _mt, _zf):
-        ok, x_e = certify(xs.numpy(), region.numpy(), mt64, z64)
-        return torch.from_numpy(ok), torch.from_numpy(x_e)
 
-    x_np = x.detach().numpy().copy()
-    w_np, c_np = w.detach().numpy(), c.detach().numpy()
-    gain_ge1 = tracker.gain_ge1.numpy()
-    step = 0
-    while step < n_steps:
-        k = min(check_every, n_steps - step)
-        prev = tracker.prev.numpy() if tracker.prev is not None else \
-            np.full(x_np.shape, 2, np.int8)
-        region, same, hopeless = advance(x_np, w_np, c_np, dt, k, prev, gain_ge1,
-                                         tracker.zero_settles)
-        step += k
-        if tracker.prev is not None and step < n_steps and not (same & ~hopeless).any():
-            tracker.prev = torch.from_numpy(region)  # no candidate: skip the tensor bookkeeping
-            continue
-        gate = (torch.from_numpy(region), torch.from_numpy(same), torch.from_numpy(hopeless))
-        x = tracker.check(torch.from_numpy(x_np), min(step * dt, t_max), gate, certify_np)
-        if x.shape[0] == 0:
-            break
-        x_np = x.numpy()  # compaction made a fresh, contiguous tensor (or kept x_np itself)
-    return tracker.result(torch.from_numpy(x_np) if x.shape[0] else x)
+def _fast_settle_numba(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float,
+                       check_every: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``_fast_settle`` in one compiled call (``_kernel.settle_loop``): the same steps, with
+    the template map as a sparse matrix, and the same check schedule and certificate as the
+    ``_Tracker``, on CPU without autograd through the steps.
+
+    Returns (state (B, D), time (B,), converged (B,))."""
+    from neffer.perception._kernel import settle_loop
+
+    ptr, rows, vals, c, mt64, z64, gain_ge1, zero_settles = _numba_operands(net, x0.dtype, dt)
+    x = x0.detach().reshape(x0.shape[0], -1).numpy().copy()
+    n_steps = max(1, math.ceil(t_max / dt))
+    time, conv = settle_loop(x, ptr, rows, vals, c, dt, x.dtype.type(dt), n_steps, check_every,
+                             float(t_max), _BACKOFF, mt64, z64, gain_ge1, zero_settles)
+    return torch.from_numpy(x), torch.from_numpy(time), torch.from_numpy(conv)
 
 
 def _odeint_settle(net: RDCNN, x0: torch.Tensor, method: str, t_max: float, rtol: float,
