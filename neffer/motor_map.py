@@ -30,6 +30,7 @@ comes only from caller-given uniform draws or generators, never the global RNG.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from numbers import Integral, Real
 from typing import Any
 
@@ -37,6 +38,8 @@ import torch
 from torch import nn
 
 _FLOAT_DTYPES = (torch.float16, torch.bfloat16, torch.float32, torch.float64)
+_RATES: tuple[str, ...] = ("eps", "eps_out", "sigma", "sigma_out")
+_TABLE_MAX_T = 1 << 16
 GATES: tuple[str, ...] = ("positive", "baseline")
 """Values of ``MotorMap.gate``: learn when ``DRF > 0`` (paper) or ``DRF > b_s`` (classic)."""
 
@@ -55,6 +58,11 @@ def _check_int(owner: str, name: str, value: Any, lo: int, hi: float = math.inf)
         raise ValueError(f"{owner}.{name} must be an int in {_bound(lo, hi, False, False)}, "
                          f"got {value!r}")
     return int(value)
+
+
+def _count(mask: torch.Tensor) -> int:
+    """How many entries of a bool tensor are set (one entry: no reduction needed)."""
+    return int(mask) if mask.numel() == 1 else int(mask.sum())
 
 
 def _is_float(value: Any) -> bool:
@@ -181,6 +189,9 @@ class MotorMap(nn.Module):
         # constants of the action space; not state, so not in the state_dict
         self.register_buffer("_low", torch.tensor(self.action_low, **kw), persistent=False)
         self.register_buffer("_high", torch.tensor(self.action_high, **kw), persistent=False)
+        # constants of the learning step built once per device and dtype (lattice distances,
+        # the rate schedule, ...): learn and act run every iteration of the robot loop
+        self._cache: dict[tuple[Any, ...], torch.Tensor] = {}
         self.reset_parameters()
 
     @property
@@ -245,26 +256,108 @@ class MotorMap(nn.Module):
     def rates(self) -> dict[str, torch.Tensor]:
         """The annealed ``eps``, ``eps_out``, ``sigma``, ``sigma_out`` at each robot's ``t``:
         a dict of (B,) tensors in the weights' dtype."""
-        return {name: self.anneal(getattr(self, name), self.t, self.t_max).to(self.w_in.dtype)
-                for name in ("eps", "eps_out", "sigma", "sigma_out")}
+        r = self._rates_at(self.t)[:, :len(_RATES)].T.contiguous()
+        return dict(zip(_RATES, r.unbind(0), strict=True))
+
+    def _schedule(self, ts: Iterable[int]) -> torch.Tensor:
+        """(len(ts), 4) float64: ``eps, eps_out, sigma, sigma_out`` at the counts ``ts``.
+
+        Scalar ``math.pow``, i.e. the values :meth:`anneal` gives for one robot, whatever the
+        batch (a vectorised ``torch.pow`` may differ from it in the last bit)."""
+        t_max = self.t_max
+        pairs = [getattr(self, name) for name in _RATES]
+        return torch.tensor([[x_i * math.pow(x_f / x_i, min(t, t_max) / t_max)
+                              for x_i, x_f in pairs] for t in ts], dtype=torch.float64)
+
+    def _with_denominators(self, r: torch.Tensor) -> torch.Tensor:
+        """(K, 4) float64 rates -> (K, 6) in the weights' dtype: the rates, then the
+        denominators ``2 sigma^2``, ``2 sigma_out^2`` of ``h`` and ``h'``."""
+        r = r.to(device=self.w_in.device, dtype=self.w_in.dtype)
+        return torch.cat([r, 2 * r[:, 2:] ** 2], dim=1)
+
+    def _rates_at(self, t: torch.Tensor) -> torch.Tensor:
+        """(K, 6) rows of :meth:`_with_denominators` at the counts ``t`` (K,) int64.
+
+        Up to ``t_max = 2**16`` the whole schedule is tabulated once (per device and dtype), so
+        a learning step costs one lookup instead of four ``pow`` chains."""
+        table = self._rate_table()
+        if table is None:
+            return self._with_denominators(self._schedule(t.tolist()))
+        return table.index_select(0, t.clamp(max=self.t_max))
+
+    def _rate_table(self) -> torch.Tensor | None:
+        """The tabulated schedule, (t_max + 1, 6) (None above ``t_max = 2**16``)."""
+        if self.t_max > _TABLE_MAX_T:
+            return None
+        w = self._buffers["w_in"]
+        key = ("rates", w.device, w.dtype)
+        params = (self.t_max, *(getattr(self, name) for name in _RATES))
+        hit = self._cache.get(key)
+        if hit is None or hit[0] != params:
+            hit = self._cache[key] = (params, self._with_denominators(
+                self._schedule(range(self.t_max + 1))))
+        return hit[1]
 
     # ------------------------------------------------------------------ helpers
-    def _vec(self, x: Any, width: int, name: str) -> torch.Tensor:
-        x = torch.as_tensor(x, device=self.w_in.device, dtype=self.w_in.dtype)
-        if tuple(x.shape) != (self.batch_size, width):
+    # The buffers are read through ``self._buffers``: ``self.w_in`` goes through
+    # ``nn.Module.__getattr__``, which costs more than many of the small ops here.
+    def _vec(self, x: Any, width: int, name: str, like: torch.Tensor | None = None
+             ) -> torch.Tensor:
+        like = self._buffers["w_in"] if like is None else like
+        if not (isinstance(x, torch.Tensor) and x.dtype == like.dtype
+                and x.device == like.device):
+            x = torch.as_tensor(x, device=like.device, dtype=like.dtype)
+        if x.shape != (self.batch_size, width):
             raise ValueError(f"{name} must have shape ({self.batch_size}, {width}), "
                              f"got {tuple(x.shape)}")
         return x
 
-    def _per_robot(self, x: Any, name: str, dtype: torch.dtype) -> torch.Tensor:
-        x = torch.as_tensor(x, device=self.w_in.device)
-        if tuple(x.shape) != (self.batch_size,):
+    def _per_robot(self, x: Any, name: str, dtype: torch.dtype,
+                   like: torch.Tensor | None = None) -> torch.Tensor:
+        like = self._buffers["w_in"] if like is None else like
+        if not (isinstance(x, torch.Tensor) and x.device == like.device):
+            x = torch.as_tensor(x, device=like.device)
+        if x.shape != (self.batch_size,):
             raise ValueError(f"{name} must have shape ({self.batch_size},), "
                              f"got {tuple(x.shape)}")
-        return x.to(dtype)
+        return x if x.dtype == dtype else x.to(dtype)
 
-    def _rows(self) -> torch.Tensor:
-        return torch.arange(self.batch_size, device=self.w_in.device)
+    def _flat(self, s: torch.Tensor) -> torch.Tensor:
+        """(B,) index of each robot's unit ``s`` in the (B * N, ...) view of a buffer."""
+        if self.batch_size == 1:
+            return s
+        key = ("offsets", s.device)
+        offsets = self._cache.get(key)
+        if offsets is None:
+            offsets = self._cache[key] = torch.arange(self.batch_size,
+                                                      device=s.device) * self.n_units
+        return s + offsets
+
+    @staticmethod
+    def _at_winner(buf: torch.Tensor, index: int | torch.Tensor) -> torch.Tensor:
+        """(B, k) each robot's row of ``buf`` (B, N, k) at its winner: ``index`` is the unit
+        (an int, B = 1: a view) or the (B,) flat index of :meth:`_flat` (a copy)."""
+        if isinstance(index, int):
+            return buf[:, index]
+        return buf.view(-1, buf.shape[-1]).index_select(0, index)
+
+    def _neg_d2(self) -> torch.Tensor:
+        """(N, N) ``-|r - s|^2`` on the lattice, row ``s``, column ``r`` (cached)."""
+        g = self._buffers["grid"]
+        key = ("neg_d2", g.device, g.dtype, g._version)
+        nd2 = self._cache.get(key)
+        if nd2 is None:
+            nd2 = self._cache[key] = -(g[None, :, :] - g[:, None, :]).square().sum(-1)
+        return nd2
+
+    def _amp_floor(self) -> torch.Tensor:
+        """(2,) ``noise_floor * half_range`` (cached)."""
+        low = self._buffers["_low"]
+        key = ("amp_floor", low.device, low.dtype, self.noise_floor)
+        floor = self._cache.get(key)
+        if floor is None:
+            floor = self._cache[key] = self.noise_floor * self.half_range
+        return floor
 
     # ------------------------------------------------------------------ the map
     def winner(self, v: torch.Tensor) -> torch.Tensor:
@@ -272,8 +365,9 @@ class MotorMap(nn.Module):
 
         ``v`` (B, input_dim); returns (B,) int64.
         """
-        v = self._vec(v, self.input_dim, "v")
-        dist2 = (v[:, None, :] - self.w_in).square().sum(-1)  # (B, N)
+        w_in = self._buffers["w_in"]
+        v = self._vec(v, self.input_dim, "v", w_in)
+        dist2 = (v[:, None, :] - w_in).square_().sum(-1)  # (B, N)
         return dist2.argmin(dim=-1)
 
     @torch.no_grad()
@@ -285,9 +379,8 @@ class MotorMap(nn.Module):
         drawn from ``generator``; one of them is needed when ``explore``). ``explore=False``
         (frozen evaluation): the greedy ``w_out_s``. Returns ``(action (B, 2), winner (B,))``.
         """
+        bufs = self._buffers
         s = self.winner(v)
-        rows = self._rows()
-        u = self.w_out[rows, s]
         if explore:
             if noise is None:
                 if generator is None:
@@ -295,9 +388,33 @@ class MotorMap(nn.Module):
                                      "[0, 1) or a torch.Generator")
                 noise = torch.rand((self.batch_size, 2), generator=generator,
                                    dtype=torch.float64, device=generator.device)
-            xi = 2 * self._vec(noise, 2, "noise") - 1
-            u = u + self.amp[rows, s] * xi
-        return torch.maximum(torch.minimum(u, self._high), self._low), s
+            noise = self._vec(noise, 2, "noise", bufs["w_in"])
+        if self.batch_size == 1:
+            i = int(s)
+            if bufs["w_out"].dtype == torch.float64:
+                return self._act_one(i, noise if explore else None), s
+            index: int | torch.Tensor = i
+        else:
+            index = self._flat(s)
+        u = self._at_winner(bufs["w_out"], index)
+        if explore:
+            u = u + self._at_winner(bufs["amp"], index) * noise.mul(2).sub_(1)
+        return torch.maximum(torch.minimum(u, bufs["_high"]), bufs["_low"]), s
+
+    def _act_one(self, i: int, noise: torch.Tensor | None) -> torch.Tensor:
+        """The action of :meth:`act` for one robot (float64) with winner ``i``, in Python
+        floats: ``w_out + amp * (2 noise - 1)`` and the clip are exact float64 operations, the
+        same bits as the tensor code at a fraction of its cost (the robot loop acts every
+        iteration)."""
+        bufs = self._buffers
+        u = bufs["w_out"][0, i].tolist()
+        if noise is not None:
+            amp = bufs["amp"][0, i].tolist()
+            u = [w + a * (2 * x - 1) for w, a, x in zip(u, amp, noise[0].tolist(), strict=True)]
+        # torch.maximum(torch.minimum(u, high), low), as the tensor code
+        u = [max(min(x, hi), lo) for x, lo, hi in zip(u, self.action_low, self.action_high,
+                                                      strict=True)]
+        return torch.tensor([u], dtype=torch.float64, device=bufs["w_out"].device)
 
     @torch.no_grad()
     def learn(self, v: torch.Tensor, u: torch.Tensor, winner: torch.Tensor,
@@ -321,35 +438,77 @@ class MotorMap(nn.Module):
         winner's ``amp *= noise_decay``, floored at ``noise_floor * half_range``; ``t += 1``;
         ``wins[s] += 1``. Returns (B,) bool: where the update was applied.
         """
-        v = self._vec(v, self.input_dim, "v")
-        u = self._vec(u, 2, "u")
-        s = self._per_robot(winner, "winner", torch.int64)
-        drf = self._per_robot(drf, "drf", self.w_in.dtype)
-        act = (torch.ones(self.batch_size, dtype=torch.bool, device=self.w_in.device)
-               if active is None else self._per_robot(active, "active", torch.bool))
-        rows = self._rows()
-        b_s = self.b[rows, s]
-        passed = drf > (b_s if self.gate == "baseline" else 0)
-        upd = act & passed
+        bufs = self._buffers
+        w_in, w_out, n_units = bufs["w_in"], bufs["w_out"], self.n_units
+        v = self._vec(v, self.input_dim, "v", w_in)
+        u = self._vec(u, 2, "u", w_in)
+        s = self._per_robot(winner, "winner", torch.int64, w_in)
+        drf = self._per_robot(drf, "drf", w_in.dtype, w_in)
+        act = None if active is None else self._per_robot(active, "active", torch.bool, w_in)
+        # a negative winner counts from the end, as an index does (the loop passes -1 for the
+        # robots that did not act, which are inactive here)
+        one = self.batch_size == 1
+        if one:
+            i = int(s) % n_units
+        else:
+            s = s.remainder(n_units)
+            flat = self._flat(s)
         if self.gate == "baseline":
-            self.b[rows, s] = torch.where(act, b_s + self.baseline_rate * (drf - b_s), b_s)
-        r = self.rates()
-        d2 = (self.grid[None, :, :] - self.grid[s][:, None, :]).square().sum(-1)  # (B, N)
-        h_in = torch.exp(-d2 / (2 * r["sigma"][:, None] ** 2))
-        h_out = torch.exp(-d2 / (2 * r["sigma_out"][:, None] ** 2))
-        g_in = (r["eps"][:, None] * h_in)[..., None]
-        g_out = (r["eps_out"][:, None] * h_out)[..., None]
-        sel = upd[:, None, None]
-        self.w_in.copy_(torch.where(sel, self.w_in + g_in * (v[:, None, :] - self.w_in),
-                                    self.w_in))
-        self.w_out.copy_(torch.where(sel, self.w_out + g_out * (u[:, None, :] - self.w_out),
-                                     self.w_out))
-        a_s = self.amp[rows, s]
-        shrunk = torch.maximum(a_s * self.noise_decay, self.noise_floor * self.half_range)
-        self.amp[rows, s] = torch.where(upd[:, None], shrunk, a_s)
-        step = upd.to(torch.int64)
-        self.t.add_(step)
-        self.wins[rows, s] += step
+            if one:
+                b_s = bufs["b"][:, i]
+                upd = drf > b_s
+                if act is None or bool(act):
+                    b_s.add_(self.baseline_rate * (drf - b_s))
+            else:
+                b = bufs["b"].view(-1)
+                b_s = b.index_select(0, flat)
+                upd = drf > b_s
+                b_new = b_s + self.baseline_rate * (drf - b_s)
+                b.index_copy_(0, flat, b_new if act is None else torch.where(act, b_new, b_s))
+        else:
+            upd = drf > 0
+        if act is not None:
+            upd = upd.logical_and_(act)
+        n = _count(upd)
+        if n == 0:  # the gate shut everywhere (about every other phase-2 iteration)
+            return upd
+        t = bufs["t"]
+        table = self._rate_table()
+        rows = None
+        if one:
+            k = min(int(t), self.t_max)
+            r = table[k:k + 1] if table is not None and k >= 0 else \
+                self._with_denominators(self._schedule([k]))
+            nd2 = self._neg_d2()[i:i + 1]
+        else:
+            if n < self.batch_size:  # only the rows that learn are gathered, updated, written
+                rows = upd.nonzero().squeeze(1)
+                v, u, s, flat = (x.index_select(0, rows) for x in (v, u, s, flat))
+            t_k = t if rows is None else t.index_select(0, rows)
+            r = (self._with_denominators(self._schedule(t_k.tolist())) if table is None
+                 else table.index_select(0, t_k.clamp(max=self.t_max)))
+            nd2 = self._neg_d2().index_select(0, s)
+        # h and h' of all units in one go: (K, 2, N), then times eps and eps_out
+        g = (nd2[:, None, :] / r[:, 4:, None]).exp_().mul_(r[:, :2, None])
+        for w, x, c in ((w_in, v, 0), (w_out, u, 1)):
+            if rows is None:
+                w.add_((x[:, None, :] - w).mul_(g[:, c, :, None]))
+            else:
+                w_k = w.index_select(0, rows)
+                w_k.add_((x[:, None, :] - w_k).mul_(g[:, c, :, None]))
+                w.index_copy_(0, rows, w_k)
+        floor = self._amp_floor()
+        if one:
+            a_s = bufs["amp"][0, i]
+            torch.maximum(a_s.mul_(self.noise_decay), floor, out=a_s)
+            t.add_(1)
+            bufs["wins"][:, i].add_(1)
+        else:
+            amp = bufs["amp"].view(-1, 2)
+            a_s = amp.index_select(0, flat).mul_(self.noise_decay)
+            amp.index_copy_(0, flat, torch.maximum(a_s, floor))
+            t.add_(1 if rows is None else upd)
+            bufs["wins"].view(-1).index_add_(0, flat, torch.ones_like(flat))
         return upd
 
     def distinct_winners(self) -> torch.Tensor:

@@ -146,12 +146,33 @@ class Reflexes:
         _check("approach_align", self.approach_align, 0, 180)
         _check("explore_forward", self.explore_forward, 0, 100)
         _check("turn_noise", self.turn_noise, 0, 180)
-        # constant tensors of __call__, built once: it runs every iteration of the robot loop
-        object.__setattr__(self, "_order",
-                           torch.tensor([OBSTACLE_SENSORS.index(n) for n in self.priority]))
-        object.__setattr__(self, "_table", self.escape_table())
-        object.__setattr__(self, "_explore",
-                           torch.tensor([0.0, self.explore_forward], dtype=torch.float64))
+        # constant tensors of __call__, built once: it runs every iteration of the robot loop.
+        # A robot's case is its contact sensors as bits 1..7 (OBSTACLE_SENSORS order) and the
+        # proximity sensor as bit 0; per case, the US code and the action (the first fired
+        # sensor in priority order escapes, else approach (filled in per call), else explore).
+        n = len(OBSTACLE_SENSORS)
+        object.__setattr__(self, "_bits", torch.tensor([2 << k for k in range(n)]))
+        order = [OBSTACLE_SENSORS.index(name) for name in self.priority]
+        codes, actions = [], []
+        for case in range(2 << n):
+            fired = [k for k in order if case >> (k + 1) & 1]
+            if fired:
+                turn, fwd = esc[OBSTACLE_SENSORS[fired[0]]]
+                # the noise is added to the turn as (noise, 0): keep the sum's + 0.0 on fwd
+                codes.append(fired[0])
+                actions.append((turn, fwd + 0.0 if self.turn_noise > 0 else fwd))
+            elif case & 1:
+                codes.append(US_PROXIMITY)
+                actions.append((0.0, 0.0))
+            else:
+                codes.append(US_NONE)
+                actions.append((0.0, self.explore_forward))
+        object.__setattr__(self, "_us_table", torch.tensor(codes, dtype=torch.int64))
+        object.__setattr__(self, "_action_table", torch.tensor(actions, dtype=torch.float64))
+        # the same tables as Python lists, for one robot (see _call_one)
+        object.__setattr__(self, "_bit_list", [2 << k for k in range(n)])
+        object.__setattr__(self, "_us_list", codes)
+        object.__setattr__(self, "_action_list", [tuple(map(float, a)) for a in actions])
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> Reflexes:
@@ -184,15 +205,19 @@ class Reflexes:
         run does not depend on the batch it runs in), else from ``generator``."""
         contact = torch.as_tensor(reading.contact, dtype=torch.bool)
         prox = torch.as_tensor(reading.target_proximity, dtype=torch.bool)
-        t_dist = torch.as_tensor(reading.target_distance, dtype=torch.float64)
-        t_or = torch.as_tensor(reading.target_orientation, dtype=torch.float64)
         batch = contact.shape[:-1]
-        # escape: the first fired sensor in priority order
-        order = self._order
-        fired = contact[..., order]
-        any_contact = fired.any(dim=-1)
-        first = order[fired.to(torch.uint8).argmax(dim=-1)]
-        esc = self._table[first]  # (..., 2)
+        if contact.shape[-1:] != (len(OBSTACLE_SENSORS),):
+            raise ValueError(f"contact must have shape (..., {len(OBSTACLE_SENSORS)}), "
+                             f"got {tuple(contact.shape)}")
+        if len(batch) <= 1 and contact.numel() == len(OBSTACLE_SENSORS) and \
+                (noise is None or noise.dtype == torch.float64):
+            return self._call_one(reading, contact, prox, batch, generator, noise)
+        # the case of each robot, (contact bits, proximity bit), picks its US code and its
+        # action from the tables built in __post_init__: the first fired sensor's escape, the
+        # explore move, or (approach) a placeholder replaced below
+        case = (contact * self._bits).sum(-1) + prox
+        us = self._us_table.take(case)
+        action = self._action_table.index_select(0, case.reshape(-1)).reshape(*batch, 2)
         if self.turn_noise > 0:
             if noise is None:
                 if generator is None:
@@ -202,20 +227,62 @@ class Reflexes:
             elif tuple(noise.shape) != tuple(batch):
                 raise ValueError(f"noise must have the batch shape {tuple(batch)} of the "
                                  f"reading, got {tuple(noise.shape)}")
-            esc = esc + torch.stack([(2 * noise - 1) * self.turn_noise,
-                                     torch.zeros_like(noise)], dim=-1)
-        # approach: turn toward the target, drive once it is roughly ahead
-        safe_or = torch.where(prox, t_or, torch.zeros_like(t_or))
-        turn = (self.approach_gain * safe_or).clamp(-self.approach_max_turn,
-                                                    self.approach_max_turn)
-        aligned = (safe_or - turn).abs() <= self.approach_align
-        safe_dist = torch.where(prox, t_dist, torch.zeros_like(t_dist))
-        fwd = torch.where(aligned, safe_dist.clamp(max=self.approach_forward),
-                          torch.zeros_like(turn))
-        appr = torch.stack([turn, fwd], dim=-1)
-        explore = self._explore.expand(*batch, 2)
-        action = torch.where(any_contact[..., None], esc,
-                             torch.where(prox[..., None], appr, explore))
-        us = torch.where(any_contact, first, torch.where(
-            prox, torch.full_like(first, US_PROXIMITY), torch.full_like(first, US_NONE)))
+            # only the escape cases (a contact bit set: case > 1) take the noise
+            turn = action.select(-1, 0)
+            if case.numel() == 1:
+                if int(case) > 1:
+                    turn.add_((2 * noise - 1) * self.turn_noise)
+            else:
+                escape = case > 1
+                if bool(escape.any()):
+                    turn.add_(torch.where(escape, (2 * noise - 1) * self.turn_noise, 0.0))
+        # approach: turn toward the target, drive once it is roughly ahead (only the approach
+        # cases keep these values, and they have a target in proximity)
+        if bool(prox) if prox.numel() == 1 else bool(prox.any()):
+            t_dist = torch.as_tensor(reading.target_distance, dtype=torch.float64)
+            t_or = torch.as_tensor(reading.target_orientation, dtype=torch.float64)
+            turn = (self.approach_gain * t_or).clamp(-self.approach_max_turn,
+                                                     self.approach_max_turn)
+            aligned = (t_or - turn).abs() <= self.approach_align
+            fwd = torch.where(aligned, t_dist.clamp(max=self.approach_forward), 0.0)
+            action = torch.where((us == US_PROXIMITY)[..., None],
+                                 torch.stack([turn, fwd], dim=-1), action)
         return ReflexAction(action=action, us=us)
+
+    def _call_one(self, reading: Any, contact: torch.Tensor, prox: torch.Tensor,
+                  batch: torch.Size, generator: torch.Generator | None,
+                  noise: torch.Tensor | None) -> ReflexAction:
+        """:meth:`__call__` for one robot (batch shape () or (1,)) in Python floats.
+
+        The robot loop at one robot calls the reflexes every iteration, and the tensor code
+        costs about a dozen small ops. The float64 arithmetic here (``+ - *``, ``min``/``max``
+        as ``clamp`` computes them, ``abs``, comparisons) gives the same bits as the tensor
+        code; only float64 noise (or none) takes this path."""
+        bits = contact.tolist()
+        case = sum(b for b, on in zip(self._bit_list, bits[0] if batch else bits, strict=True)
+                   if on) + bool(prox)
+        us = self._us_list[case]
+        turn, fwd = self._action_list[case]
+        if self.turn_noise > 0:
+            if noise is None:
+                if generator is None:
+                    raise ValueError("Reflexes.turn_noise > 0 needs a torch.Generator (or "
+                                     "noise values) for reproducible noise")
+                noise = torch.rand(batch, generator=generator, dtype=torch.float64)
+            elif tuple(noise.shape) != tuple(batch):
+                raise ValueError(f"noise must have the batch shape {tuple(batch)} of the "
+                                 f"reading, got {tuple(noise.shape)}")
+            if case > 1:
+                turn = turn + (2 * float(noise) - 1) * self.turn_noise
+        if us == US_PROXIMITY:
+            t_or = float(torch.as_tensor(reading.target_orientation, dtype=torch.float64))
+            t_dist = float(torch.as_tensor(reading.target_distance, dtype=torch.float64))
+            turn = min(max(self.approach_gain * t_or, -self.approach_max_turn),
+                       self.approach_max_turn)
+            aligned = abs(t_or - turn) <= self.approach_align
+            fwd = min(t_dist, self.approach_forward) if aligned else 0.0
+        if batch:
+            return ReflexAction(action=torch.tensor([[turn, fwd]], dtype=torch.float64),
+                                us=torch.tensor([us], dtype=torch.int64))
+        return ReflexAction(action=torch.tensor([turn, fwd], dtype=torch.float64),
+                            us=torch.tensor(us, dtype=torch.int64))

@@ -81,6 +81,11 @@ def _check_float(owner: str, name: str, value: Any, lo: float = -math.inf,
     return float(value)
 
 
+def _count(mask: torch.Tensor) -> int:
+    """How many entries of a bool tensor are set (one entry: no reduction needed)."""
+    return int(mask) if mask.numel() == 1 else int(mask.sum())
+
+
 def _check_dtype(owner: str, dtype: Any) -> torch.dtype:
     if dtype not in _FLOAT_DTYPES:
         raise ValueError(f"{owner}.dtype must be a floating torch.dtype (one of "
@@ -198,17 +203,23 @@ class RewardFunction(nn.Module):
         self.quiet.masked_fill_(mask, 0)
 
     # ------------------------------------------------------------------ helpers
+    # The buffers are read through ``self._buffers`` in the per-iteration methods: ``self.m``
+    # goes through ``nn.Module.__getattr__``, which costs more than many of the small ops here.
     def _mask(self, mask: torch.Tensor | None, name: str) -> torch.Tensor:
+        device = self._buffers["m"].device
         if mask is None:
-            return torch.ones(self.batch_size, dtype=torch.bool, device=self.m.device)
-        mask = torch.as_tensor(mask, device=self.m.device)
-        if tuple(mask.shape) != (self.batch_size,):
+            return torch.ones(self.batch_size, dtype=torch.bool, device=device)
+        if not (isinstance(mask, torch.Tensor) and mask.device == device):
+            mask = torch.as_tensor(mask, device=device)
+        if mask.shape != (self.batch_size,):
             raise ValueError(f"{name} must have shape ({self.batch_size},), "
                              f"got {tuple(mask.shape)}")
-        return mask.to(torch.bool)
+        return mask if mask.dtype == torch.bool else mask.to(torch.bool)
 
     def _cs(self, y: torch.Tensor, name: str = "y") -> torch.Tensor:
-        y = torch.as_tensor(y, device=self.m.device, dtype=self.m.dtype)
+        m = self._buffers["m"]
+        if not (isinstance(y, torch.Tensor) and y.dtype == m.dtype and y.device == m.device):
+            y = torch.as_tensor(y, device=m.device, dtype=m.dtype)
         if tuple(y.shape[-2:]) != (self.batch_size, N_CS):
             raise ValueError(f"{name} must have shape (..., {self.batch_size}, {N_CS}) in the "
                              f"order {CS_NAMES}, got {tuple(y.shape)}")
@@ -236,7 +247,7 @@ class RewardFunction(nn.Module):
         ``y`` (B, 9) scaled CSs in [0, 1] (leading dims allowed: (..., B, 9)); returns (B,)
         (or (..., B)).
         """
-        return -(self.m * self._cs(y)).sum(-1)
+        return (self._buffers["m"] * self._cs(y)).sum(-1).neg_()
 
     forward = value
 
@@ -248,11 +259,14 @@ class RewardFunction(nn.Module):
         (B,). Without ``y_prev`` the stored previous reading is used (call before
         :meth:`observe`); robots without one get DRF = 0.
         """
+        bufs = self._buffers
+        m = bufs["m"]
         y = self._cs(y)
+        # -(m y).sum() - -(m y_prev).sum() is exactly (m y_prev).sum() - (m y).sum()
         if y_prev is not None:
-            return self.value(y) - self.value(y_prev)
-        d = self.value(y) - self.value(self.y_prev)
-        return torch.where(self.has_prev, d, torch.zeros_like(d))
+            return (m * self._cs(y_prev)).sum(-1) - (m * y).sum(-1)
+        d = (m * bufs["y_prev"]).sum(-1) - (m * y).sum(-1)
+        return torch.where(bufs["has_prev"], d, 0.0)
 
     # ------------------------------------------------------------------ learning
     @torch.no_grad()
@@ -268,14 +282,32 @@ class RewardFunction(nn.Module):
         if y.dim() != 2:
             raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
                              f"got {tuple(y.shape)}")
-        act = self._mask(active, "active")
-        s = (y - self.y_prev) / self.dt * torch.maximum(y, self.y_prev)
-        s = torch.where((self.has_prev & act)[:, None], s, torch.zeros_like(s))
-        pushed = torch.cat([s[:, None], self.s_hist[:, :-1]], dim=1)
-        self.s_hist.copy_(torch.where(act[:, None, None], pushed, self.s_hist))
-        self.y_prev.copy_(torch.where(act[:, None], y, self.y_prev))
-        self.has_prev.logical_or_(act)
-        self.n_s.add_(act.to(torch.int64))
+        act = None if active is None else self._mask(active, "active")
+        n_act = self.batch_size if act is None else _count(act)
+        bufs = self._buffers
+        y_prev, s_hist, has_prev = bufs["y_prev"], bufs["s_hist"], bufs["has_prev"]
+        if n_act == 0:
+            return torch.zeros_like(y)
+        s = y - y_prev
+        if self.dt != 1.0:  # x / 1 is x: skip the division
+            s.div_(self.dt)
+        s.mul_(torch.maximum(y, y_prev))
+        if n_act == self.batch_size:  # every robot observes: no selection of rows
+            all_prev = _count(has_prev) == self.batch_size
+            if not all_prev:
+                s = torch.where(has_prev[:, None], s, 0.0)
+            s_hist.copy_(torch.cat([s[:, None], s_hist[:, :-1]], dim=1))
+            y_prev.copy_(y)
+            if not all_prev:
+                has_prev.fill_(True)
+            bufs["n_s"].add_(1)
+            return s
+        s = torch.where((has_prev & act)[:, None], s, 0.0)
+        pushed = torch.cat([s[:, None], s_hist[:, :-1]], dim=1)
+        s_hist.copy_(torch.where(act[:, None, None], pushed, s_hist))
+        y_prev.copy_(torch.where(act[:, None], y, y_prev))
+        has_prev.logical_or_(act)
+        bufs["n_s"].add_(act)
         return s
 
     def s_hat(self) -> torch.Tensor:
@@ -303,21 +335,44 @@ class RewardFunction(nn.Module):
         Inactive robots do not change (frozen evaluation). Returns (B,) bool: the robots whose
         weights a US updated.
         """
-        act = self._mask(active, "active")
+        act = None if active is None else self._mask(active, "active")
         col = self._mask(collision, "collision")
         fnd = self._mask(found, "found")
         us = col | fnd
-        upd = act & us
-        c = col.to(self.m.dtype) * self.c_collision + fnd.to(self.m.dtype) * self.c_target
-        learned = self.m + c[:, None] * self.s_hat()
-        quiet = torch.where(act & ~us, self.quiet + 1, self.quiet)
-        quiet = torch.where(upd, torch.zeros_like(quiet), quiet)
-        decays = act & ~us & (quiet > self.quiet_before_decay)
-        m = torch.where(upd[:, None], learned, self.m)
-        m = torch.where(decays[:, None], self.m * self.decay, m)
-        self.m.copy_(m)
-        self.quiet.copy_(quiet)
-        self.n_updates.add_(upd.to(torch.int64))
+        bufs = self._buffers
+        m, quiet = bufs["m"], bufs["quiet"]
+        if _count(us) == 0:  # the usual iteration: no US anywhere, nothing to learn
+            upd, calm = us, act
+        else:
+            upd = us if act is None else act & us
+            calm = ~us if act is None else act & ~us
+            n_upd = _count(upd)
+            if n_upd:
+                c = col.to(m.dtype) * self.c_collision + fnd.to(m.dtype) * self.c_target
+                learned = m + c[:, None] * self.s_hat()
+                m.copy_(learned if n_upd == self.batch_size
+                        else torch.where(upd[:, None], learned, m))
+                quiet.masked_fill_(upd, 0)
+                bufs["n_updates"].add_(upd)
+        # the robots without a US (``calm``; None: all) count a quiet iteration; upd and calm
+        # are disjoint, so the decay below never meets a row just learned
+        if self.batch_size == 1:  # one robot: the decisions need no tensor ops
+            if calm is None or bool(calm):
+                quiet.add_(1)
+                if int(quiet) > self.quiet_before_decay:
+                    m.mul_(self.decay)
+            return upd
+        if calm is None:
+            quiet.add_(1)
+            decays = quiet > self.quiet_before_decay
+        else:
+            quiet.add_(calm)
+            decays = calm & (quiet > self.quiet_before_decay)
+        n_dec = _count(decays)
+        if n_dec == self.batch_size:
+            m.mul_(self.decay)
+        elif n_dec:
+            m.copy_(torch.where(decays[:, None], m * self.decay, m))
         return upd
 
     # ------------------------------------------------------------------ reporting

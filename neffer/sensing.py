@@ -70,6 +70,7 @@ class Scaling:
         object.__setattr__(self, "_gammas", torch.tensor(
             [self.obstacle] * len(OBSTACLE_SENSORS) + [self.target, self.orientation],
             dtype=torch.float64))
+        object.__setattr__(self, "_neg_by_dtype", {})
 
     @classmethod
     def for_ranges(cls, obstacle_range: float, target_range: float) -> Scaling:
@@ -81,6 +82,13 @@ class Scaling:
     def gammas(self, dtype: torch.dtype | None = None) -> torch.Tensor:
         """(9,) the gammas of the CS vector's entries, in the order of ``CS_NAMES``."""
         return self._gammas.to(dtype or torch.get_default_dtype())
+
+    def _neg_gammas(self, dtype: torch.dtype) -> torch.Tensor:
+        """``-gammas(dtype)``, cached per dtype (eq. (1) multiplies by it every iteration)."""
+        neg = self._neg_by_dtype.get(dtype)
+        if neg is None:
+            neg = self._neg_by_dtype[dtype] = -self.gammas(dtype)
+        return neg
 
 
 def scale(out: torch.Tensor, gamma: float) -> torch.Tensor:
@@ -109,9 +117,11 @@ def cs_vector(distance: torch.Tensor, target_distance: torch.Tensor,
                          f"got {tuple(distance.shape)}")
     out = torch.cat([distance, torch.as_tensor(target_distance).to(distance).unsqueeze(-1),
                      torch.as_tensor(target_orientation).to(distance).unsqueeze(-1)], dim=-1)
-    if torch.isnan(out).any():
+    y = out.abs().mul_(scaling._neg_gammas(out.dtype)).exp_()
+    # y is in [0, 1] but where out is NaN: its sum is NaN exactly when a reading is
+    if math.isnan((y.detach() if y.requires_grad else y).sum()):
         raise ValueError("sensor reading is NaN; 'none' must be given as inf")
-    return torch.exp(out.abs() * -scaling.gammas(out.dtype))
+    return y
 
 
 _DEFAULT_SCALING = Scaling()
@@ -130,12 +140,27 @@ def afferent_map(cs: torch.Tensor, size: int = 5) -> torch.Tensor:
                          f"got {tuple(cs.shape)}")
     if not isinstance(size, int) or size < 5:
         raise ValueError(f"size must be an int >= 5 to hold the 11 afferent cells, got {size!r}")
-    x0 = cs.new_zeros(cs.shape[:-1] + (2, size, size))
-    stretch = (size - 1) / 4
-    for i, name in enumerate(CS_NAMES):
-        for r, c in AFFERENT_CELLS[name]:
-            x0[..., 0, round(r * stretch), round(c * stretch)] = cs[..., i]
-    return x0
+    # one gather from the CS vector padded with a 0: every cell names its CS or the 0
+    x0 = torch.constant_pad_nd(cs, (0, 1)).index_select(-1, _afferent_index(size, cs.device))
+    return x0.view(cs.shape[:-1] + (2, size, size))
+
+
+_AFFERENT_INDEX: dict[tuple[int, torch.device], torch.Tensor] = {}
+
+
+def _afferent_index(size: int, device: torch.device) -> torch.Tensor:
+    """For :func:`afferent_map` on a ``size`` grid: (2 * size * size,) for each cell of the
+    state its CS index, or ``len(CS_NAMES)`` (the padding 0) (cached per size and device)."""
+    key = (size, device)
+    index = _AFFERENT_INDEX.get(key)
+    if index is None:
+        stretch = (size - 1) / 4
+        cells = [len(CS_NAMES)] * (2 * size * size)
+        for i, name in enumerate(CS_NAMES):
+            for r, c in AFFERENT_CELLS[name]:
+                cells[round(r * stretch) * size + round(c * stretch)] = i
+        index = _AFFERENT_INDEX[key] = torch.tensor(cells, device=device)
+    return index
 
 
 def sensor_like(n: int, generator: torch.Generator | None = None, p_none: float = 0.5,

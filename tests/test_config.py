@@ -36,8 +36,8 @@ def test_defaults_come_from_the_code():
     parts = build(compose_config())
     assert parts.world == WorldConfig()
     assert parts.settle["solver"] == FastSettle()
-    # the one documented difference of the experiment's reflexes (loops, docs/reproduction.md)
-    assert parts.reflexes == dataclasses.replace(Reflexes(), turn_noise=30.0)
+    # the two documented choices of the experiment's reflexes (docs/reproduction.md)
+    assert parts.reflexes == dataclasses.replace(Reflexes(), turn_noise=30.0, approach_gain=0.5)
 
 
 def test_gammas_follow_the_sensor_ranges():

@@ -5,17 +5,26 @@ step on a 50-cell state cost ~40 us of dispatch and next to nothing of arithmeti
 tracker's tensor bookkeeping between check intervals costs as much again. ``settle_loop`` runs
 the whole settle of ``perception.settle._fast_settle`` in one call: the Shu-Osher SSP-RK3
 steps, the region gate, the certificate tries and their back-off schedule, and the retirement
-of settled samples, with exactly the schedule of ``perception.settle._Tracker`` (so the
-torch-free path returns what the tracker-driven loop returned, bit for bit).
+of settled samples, on the schedule of the tracker-driven loop it replaces
+(``perception.settle._Tracker`` around a per-interval step kernel), so that it returns the same
+states, times and flags, bit for bit.
 
 The template map is applied as a sparse matrix: every row of ``MT`` has at most 18 nonzeros
 (two layers x 3 x 3 taps), 6 for the Turing templates, against D = 2 N^2 = 50 dense columns.
-``csr_columns`` stores ``w = dt MT`` column by column, row indices ascending, so each output
-cell sums its nonzero terms in the order of the dense column-order loop; the skipped terms are
-exact zeros (``y_k * 0``), which do not change a float sum (they could only turn a ``-0.0``
-into ``+0.0``, and an Euler stage's sum starts from ``(1 - dt) x + dt z``, which is ``-0.0``
-only where ``z`` is ``-0.0``). Private: ``RDCNN.settle`` picks it for CPU batches without
-autograd through the steps.
+Each output cell adds its terms ``y_k (dt MT)[k, j]`` in ascending k, the order of the dense
+loop ``out += y_k w[k]``, to the initial value ``(1 - dt) x_j + dt z_j`` rounded to the
+dtype; the terms left out, and the zero-weight padding, are exact zeros ``y_k * 0``, which do
+not change a float sum (they could only turn a ``-0.0`` sum into ``+0.0``, and the sum never
+is ``-0.0`` unless ``z`` holds a ``-0.0``). Two layouts of the nonzeros:
+
+- ``template_slots``: per column, in row order (ELL), for blocks of up to ``_LANES`` samples
+  stored cell-major, (D, lanes), whose inner loops run over the samples in SIMD lanes (the same
+  operations in the same order for every sample);
+- ``template_diagonals``: by diagonal ``k - j`` (DIA, 7 diagonals for the Turing templates),
+  for one sample at a time, whose inner loops run over the cells in SIMD lanes; used while
+  fewer than ``_MIN_BLOCK`` samples are active (the last, slow samples of a batch, batch 1).
+
+Private: ``RDCNN.settle`` picks it for CPU batches without autograd through the steps.
 """
 
 from __future__ import annotations
@@ -23,48 +32,145 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+_GROUP = 6  # template terms summed per pass over a block (the Turing templates' count)
+_LANES = 64  # samples per block at most: its four (D, lanes) float32 buffers stay in L1
+_MIN_BLOCK = 16  # fewer active samples than this run one at a time
+_VEC = 8  # SIMD width (floats) that block lanes and padded cells are rounded up to
 
-def csr_columns(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The nonzeros of the (D, D) matrix ``w`` by column: (ptr (D + 1,), rows (nnz,),
-    values (nnz,)), column j's entries ``w[rows[p], j]`` for p in ``ptr[j]:ptr[j + 1]``, rows
-    ascending (the order in which ``y @ w`` sums them in a column-order loop)."""
-    cols, rows = np.nonzero(w.T)  # row-major over w.T: by column of w, rows ascending
-    ptr = np.zeros(w.shape[1] + 1, np.int64)
-    np.cumsum(np.bincount(cols, minlength=w.shape[1]), out=ptr[1:])
-    return ptr, rows.astype(np.int64), np.ascontiguousarray(w[rows, cols])
+
+def template_slots(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The nonzeros of the (D, D) matrix ``w`` column by column, in row order, padded with
+    zero weights to a common count W (a multiple of ``_GROUP``): (rows (W, D) int64,
+    values (W, D)), column j's q-th term ``values[q, j] * y[rows[q, j]]``."""
+    d = w.shape[1]
+    width = max(_GROUP, -(-int((w != 0).sum(0).max()) // _GROUP) * _GROUP)
+    rows = np.zeros((width, d), np.int64)
+    vals = np.zeros((width, d), w.dtype)
+    for j in range(d):
+        nz = np.flatnonzero(w[:, j])
+        rows[:len(nz), j], vals[:len(nz), j] = nz, w[nz, j]
+        rows[len(nz):, j] = nz[-1] if len(nz) else 0  # padding: weight 0 on a valid row
+    return rows, vals
+
+
+def template_diagonals(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """The nonzero diagonals of the (D, D) matrix ``w``, ascending offset ``o = k - j``, on
+    cells padded to Dp (a multiple of ``_VEC``): (starts (n,) uint64, values (n, Dp),
+    margin M): column j's term on diagonal q is ``values[q, j] * y_pad[starts[q] + j]``, with
+    ``y_pad`` (Dp + 2 M,) holding ``y`` at ``M:M + D`` and zeros elsewhere (``starts = M + o``).
+    """
+    d = w.shape[0]
+    k, j = np.nonzero(w)
+    offsets = np.unique(k - j)
+    margin = int(np.abs(offsets).max()) if len(offsets) else 0
+    dp = -(-d // _VEC) * _VEC
+    vals = np.zeros((len(offsets), dp), w.dtype)
+    for q, o in enumerate(offsets):
+        cols = np.arange(max(0, -o), min(d, d - o))
+        vals[q, cols] = w[cols + o, cols]
+    return (margin + offsets).astype(np.uint64), vals, margin
 
 
 @numba.njit(cache=True, inline="always")
-def _euler(v, ptr, rows, vals, c, one, y, out):  # pragma: no cover - compiled
-    # out = (1 - dt) v + clamp(v) @ (dt MT) + dt z: one explicit Euler stage, the matrix
-    # product summed over each column's nonzeros in row order
-    d = v.shape[0]
-    for j in range(d):
-        y[j] = min(max(v[j], -1.0), 1.0)
-    for j in range(d):
+def _euler_one(v, starts, dia, c, one, y_pad, margin, out):  # pragma: no cover - compiled
+    # out = (1 - dt) v + clamp(v) @ (dt MT) + dt z: one explicit Euler stage of one sample, on
+    # padded cells (Dp,), each cell's terms added by ascending diagonal (ascending k); the
+    # indices are unsigned so that the loops compile to SIMD code without wraparound checks
+    dp = numba.uint64(v.shape[0])
+    mu = numba.uint64(margin)
+    for j in range(dp):
+        y_pad[mu + j] = min(max(v[j], -1.0), 1.0)
         out[j] = one * v[j] + c[j]
-        for p in range(ptr[j], ptr[j + 1]):
-            out[j] += y[rows[p]] * vals[p]
+    for q in range(starts.shape[0]):
+        base = starts[q]
+        for j in range(dp):
+            out[j] += y_pad[base + j] * dia[q, j]
+
+
+@numba.njit(cache=True)
+def _rk3_one(x, i, starts, dia, c, one, margin, n, xp, y_pad, e, u):  # pragma: no cover
+    # n Shu-Osher SSP-RK3 steps of the sample x[i], in place, in the padded buffers xp, e, u
+    # (Dp,) and y_pad (Dp + 2 margin,), whose padding cells hold zeros (and keep them: their
+    # c and weights are 0)
+    d, dp = x.shape[1], xp.shape[0]
+    for j in range(d):
+        xp[j] = x[i, j]
+    for _ in range(n):
+        _euler_one(xp, starts, dia, c, one, y_pad, margin, e)
+        _euler_one(e, starts, dia, c, one, y_pad, margin, u)
+        for j in range(dp):
+            u[j] = xp[j] + 0.25 * (u[j] - xp[j])
+        _euler_one(u, starts, dia, c, one, y_pad, margin, e)
+        for j in range(dp):
+            xp[j] = xp[j] + (2.0 / 3.0) * (e[j] - xp[j])
+    for j in range(d):
+        x[i, j] = xp[j]
 
 
 @numba.njit(cache=True, inline="always")
-def _rk3(xi, ptr, rows, vals, c, one, n, y, e, u):  # pragma: no cover - compiled
-    # n Shu-Osher SSP-RK3 steps of the state xi, in place
-    d = xi.shape[0]
+def _euler_block(v, v_flat, rows, vals, c, one, y, y_flat, out):  # pragma: no cover
+    # _euler_one for a block: v, y, out (D, lanes), v_flat, y_flat flat views of v and y, the
+    # terms by column slots (template_slots); the loops over the lanes are the SIMD ones
+    d, nb = v.shape
+    for m in range(d * nb):
+        y_flat[m] = min(max(v_flat[m], -1.0), 1.0)
+    for j in range(d):
+        for q0 in range(0, rows.shape[0], _GROUP):
+            k0, k1, k2 = rows[q0, j], rows[q0 + 1, j], rows[q0 + 2, j]
+            k3, k4, k5 = rows[q0 + 3, j], rows[q0 + 4, j], rows[q0 + 5, j]
+            w0, w1, w2 = vals[q0, j], vals[q0 + 1, j], vals[q0 + 2, j]
+            w3, w4, w5 = vals[q0 + 3, j], vals[q0 + 4, j], vals[q0 + 5, j]
+            if q0 == 0:
+                cj = c[j]
+                for s in range(nb):
+                    out[j, s] = one * v[j, s] + cj
+            for s in range(nb):
+                a = out[j, s]  # in the dtype
+                a += y[k0, s] * w0
+                a += y[k1, s] * w1
+                a += y[k2, s] * w2
+                a += y[k3, s] * w3
+                a += y[k4, s] * w4
+                a += y[k5, s] * w5
+                out[j, s] = a
+
+
+@numba.njit(cache=True)
+def _rk3_block(x, active, rows, vals, c, one, n):  # pragma: no cover - compiled
+    # n SSP-RK3 steps of the samples x[active], in place, as one block of lanes rounded up to
+    # a multiple of _VEC (the extra lanes run copies of the last sample, then are dropped)
+    d, m = x.shape[1], active.shape[0]
+    nb = -(-m // _VEC) * _VEC
+    xb = np.empty((d, nb), x.dtype)
+    y = np.empty((d, nb), x.dtype)
+    e = np.empty((d, nb), x.dtype)
+    u = np.empty((d, nb), x.dtype)
+    xb_flat, y_flat = xb.reshape(d * nb), y.reshape(d * nb)
+    e_flat, u_flat = e.reshape(d * nb), u.reshape(d * nb)
+    for s in range(nb):
+        i = active[min(s, m - 1)]
+        for j in range(d):
+            xb[j, s] = x[i, j]
     for _ in range(n):
-        _euler(xi, ptr, rows, vals, c, one, y, e)
-        _euler(e, ptr, rows, vals, c, one, y, u)
+        _euler_block(xb, xb_flat, rows, vals, c, one, y, y_flat, e)
+        _euler_block(e, e_flat, rows, vals, c, one, y, y_flat, u)
+        for t in range(d * nb):
+            u_flat[t] = xb_flat[t] + 0.25 * (u_flat[t] - xb_flat[t])
+        _euler_block(u, u_flat, rows, vals, c, one, y, y_flat, e)
+        for t in range(d * nb):
+            xb_flat[t] = xb_flat[t] + (2.0 / 3.0) * (e_flat[t] - xb_flat[t])
+    for s in range(m):
+        i = active[s]
         for j in range(d):
-            u[j] = xi[j] + 0.25 * (u[j] - xi[j])
-        _euler(u, ptr, rows, vals, c, one, y, e)
-        for j in range(d):
-            xi[j] = xi[j] + (2.0 / 3.0) * (e[j] - xi[j])
+            x[i, j] = xb[j, s]
 
 
 @numba.njit(cache=True)
 def _solve(a, rhs):  # pragma: no cover - compiled
     """Solve a x = rhs in place (a (D, D) overwritten) by LU with partial pivoting; returns
-    False when a pivot vanishes (singular)."""
+    False when a pivot vanishes (singular). The region Jacobians are sparse: rows whose
+    multiplier is zero are not updated and zero entries are left out of the back substitution
+    (the same sums without their exact-zero terms)."""
     d = a.shape[0]
     for k in range(d):
         p = k
@@ -77,33 +183,39 @@ def _solve(a, rhs):  # pragma: no cover - compiled
             for j in range(d):
                 a[k, j], a[p, j] = a[p, j], a[k, j]
             rhs[k], rhs[p] = rhs[p], rhs[k]
+        pivot = a[k, k]
         for i in range(k + 1, d):
-            f = a[i, k] / a[k, k]
-            if f != 0.0:
-                for j in range(k, d):
-                    a[i, j] -= f * a[k, j]
-                rhs[i] -= f * rhs[k]
+            if a[i, k] != 0.0:
+                f = a[i, k] / pivot
+                if f != 0.0:
+                    for j in range(k, d):
+                        a[i, j] -= f * a[k, j]
+                    rhs[i] -= f * rhs[k]
     for k in range(d - 1, -1, -1):
         s = rhs[k]
         for j in range(k + 1, d):
-            s -= a[k, j] * rhs[j]
+            if a[k, j] != 0.0:
+                s -= a[k, j] * rhs[j]
         rhs[k] = s / a[k, k]
     return True
 
 
 @numba.njit(cache=True)
-def _certify_one(xn, region, mt, z, x_e, jac, neg_jhat, f, w):  # pragma: no cover - compiled
+def _certify_one(xn, region, mt, mt_t, z, x_e, jac, neg_jhat, f, w):  # pragma: no cover
     """The settle certificate of ``perception._certificate._certify`` for one state ``xn``
-    (D,) in ``region`` (D,): returns ok and writes the region equilibrium into ``x_e`` (D,)
-    (``jac``, ``neg_jhat`` (D, D), ``f``, ``w`` (D,) float64 are scratch)."""
+    (D,) in ``region`` (D,), with ``mt`` = MT and ``mt_t`` = MT^T (D, D) and ``z`` (D,) in
+    float64: returns ok and writes the region equilibrium into ``x_e`` (D,) (``jac``,
+    ``neg_jhat`` (D, D), ``f``, ``w`` (D,) float64 are scratch)."""
     d = xn.shape[0]
+    for i in range(d):  # f = -x + clamp(x) @ MT + z, each f_i summed over k in order
+        f[i] = z[i] - xn[i]
+    for k in range(d):
+        yk = min(max(xn[k], -1.0), 1.0)
+        for i in range(d):
+            f[i] += yk * mt[k, i]
     exact = True
-    for i in range(d):  # f = -x + clamp(x) @ MT + z
-        s = z[i] - xn[i]
-        for k in range(d):
-            s += min(max(xn[k], -1.0), 1.0) * mt[k, i]
-        f[i] = s
-        if s != 0.0:
+    for i in range(d):
+        if f[i] != 0.0:
             exact = False
     if exact:
         for i in range(d):
@@ -111,7 +223,7 @@ def _certify_one(xn, region, mt, z, x_e, jac, neg_jhat, f, w):  # pragma: no cov
         return True
     for i in range(d):  # J[i, k] = MT[k, i] lin_k - delta_ik
         for k in range(d):
-            g = mt[k, i] if region[k] == 0 else 0.0
+            g = mt_t[i, k] if region[k] == 0 else 0.0
             jac[i, k] = g - (1.0 if i == k else 0.0)
             neg_jhat[i, k] = (1.0 - g) if i == k else -abs(g)
         w[i] = 1.0
@@ -136,22 +248,6 @@ def _certify_one(xn, region, mt, z, x_e, jac, neg_jhat, f, w):  # pragma: no cov
     return good
 
 
-@numba.njit(cache=True)
-def certify(x, region, mt, z):  # pragma: no cover - compiled
-    """The settle certificate of ``perception._certificate._certify`` for (b, D) states:
-    returns (ok (b,) bool, x_e (b, D)). Same mathematics, one sample at a time."""
-    b, d = x.shape
-    ok = np.zeros(b, np.bool_)
-    x_e = np.empty_like(x)
-    jac = np.empty((d, d), np.float64)
-    neg_jhat = np.empty((d, d), np.float64)
-    f = np.empty(d, np.float64)
-    w = np.empty(d, np.float64)
-    for n in range(b):
-        ok[n] = _certify_one(x[n], region[n], mt, z, x_e[n], jac, neg_jhat, f, w)
-    return ok, x_e
-
-
 @numba.njit(cache=True, inline="always")
 def _record(prev, region, active, n_active):  # pragma: no cover - compiled
     # prev[i] = region[i] for the active samples
@@ -162,15 +258,20 @@ def _record(prev, region, active, n_active):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def settle_loop(x, ptr, rows, vals, c, dt, dt_f, n_steps, check_every, t_max, backoff,
-                mt, z, gain_ge1, zero_settles):  # pragma: no cover - compiled
-    """The whole fast settle of the (b, D) states ``x``, in place: every ``check_every``
-    SSP-RK3 steps (``w = dt MT`` by column in ``ptr, rows, vals``, ``c = dt z``; ``dt`` the
-    step as a float, ``dt_f`` as x's dtype) the region gate and certificate tries of
-    ``_Tracker.check`` (``mt``, ``z`` float64 for the certificate, ``gain_ge1`` (D,) the cells
-    whose self-gain rules a linear certificate out, ``zero_settles`` whether z = 0). On return
-    the settled rows of ``x`` hold their equilibria and the others their state at ``t_max``;
-    returns (time (b,) in x's dtype, converged (b,) bool)."""
+def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
+                backoff):  # pragma: no cover - compiled
+    """The whole fast settle of the (b, D) states ``x``, in place.
+
+    Every ``check_every`` SSP-RK3 steps (``steps`` = (rows, vals) of ``template_slots`` and
+    (starts, values, margin) of ``template_diagonals`` for ``w = dt MT``, ``c = dt z`` padded
+    to the diagonals' cells; the step ``dt`` as a float and ``dt_f`` in x's dtype) the
+    region gate and the certificate tries of ``_Tracker.check`` (``cert`` = (mt, mt_t, z,
+    gain_ge1, zero_settles): MT, MT^T and z in float64 for the certificate, ``gain_ge1`` (D,) the cells whose self-gain rules a
+    linear certificate out, ``zero_settles`` whether z = 0; a failed try backs off by
+    ``backoff * t``). On return the settled rows of ``x`` hold their equilibria and the others
+    their state at ``t_max``. Returns (time (b,) in x's dtype, converged (b,) bool)."""
+    rows, vals, starts, dia, margin, c = steps
+    mt, mt_t, z, gain_ge1, zero_settles = cert
     b, d = x.shape
     one = 1.0 - dt_f
     cast = np.empty(2, x.dtype)  # rounds times to x's dtype
@@ -182,9 +283,11 @@ def settle_loop(x, ptr, rows, vals, c, dt, dt_f, n_steps, check_every, t_max, ba
     cand = np.zeros(b, np.bool_)
     active = np.arange(b)
     n_active = b
-    y = np.empty(d, x.dtype)
-    e = np.empty(d, x.dtype)
-    u = np.empty(d, x.dtype)
+    dp = dia.shape[1]
+    xp = np.zeros(dp, x.dtype)
+    y_pad = np.zeros(dp + 2 * margin, x.dtype)
+    e = np.zeros(dp, x.dtype)
+    u = np.zeros(dp, x.dtype)
     x_e = np.empty(d, x.dtype)
     jac = np.empty((d, d), np.float64)
     neg_jhat = np.empty((d, d), np.float64)
@@ -195,11 +298,18 @@ def settle_loop(x, ptr, rows, vals, c, dt, dt_f, n_steps, check_every, t_max, ba
     step = 0
     while step < n_steps:
         k = min(check_every, n_steps - step)
+        if n_active < _MIN_BLOCK:
+            for a in range(n_active):
+                _rk3_one(x, active[a], starts, dia, c, one, margin, k, xp, y_pad, e, u)
+        else:  # blocks of at most _LANES samples, of even sizes
+            n_blocks = (n_active + _LANES - 1) // _LANES
+            for blk in range(n_blocks):
+                lo, hi = blk * n_active // n_blocks, (blk + 1) * n_active // n_blocks
+                _rk3_block(x, active[lo:hi], rows, vals, c, one, k)
         any_cand = False
         for a in range(n_active):
             i = active[a]
             xi = x[i]
-            _rk3(xi, ptr, rows, vals, c, one, k, y, e, u)
             # the gate: region codes, unchanged since the last check, not ruled out
             same = have_prev
             blocked = False
@@ -239,7 +349,7 @@ def settle_loop(x, ptr, rows, vals, c, dt, dt_f, n_steps, check_every, t_max, ba
                     # a failed try mostly means the region's equilibrium lies outside it:
                     # back off by a fraction of t
                     next_try[i] = retry
-                    if _certify_one(x[i], region[i], mt, z, x_e, jac, neg_jhat, f, wv):
+                    if _certify_one(x[i], region[i], mt, mt_t, z, x_e, jac, neg_jhat, f, wv):
                         time[i] = t_x
                         conv[i] = True
                         for j in range(d):

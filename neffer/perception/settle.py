@@ -20,6 +20,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import numpy as np
 import torch
 
 from neffer.perception._certificate import _certify, _region
@@ -309,23 +310,29 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
     return tracker.result(x)
 
 
-def _numba_operands(net: RDCNN, dtype: torch.dtype, dt: float) -> tuple:
-    """What ``_kernel.settle_loop`` needs of the templates, as numpy arrays: ``w = dt MT`` by
-    column (ptr, rows, values; ``_kernel.csr_columns``), ``c = dt z``, ``MT`` and ``z`` in
-    float64 for the certificate, the gate's constants (the ``_Tracker``'s). Built once per
-    templates, dtype and step (cached on the module like ``RDCNN.operator``)."""
+def _numba_operands(net: RDCNN, dtype: torch.dtype, dt: float) -> tuple[tuple, tuple]:
+    """What ``_kernel.settle_loop`` needs of the templates, as numpy arrays: for the steps, the
+    nonzeros of ``w = dt MT`` by column and by diagonal (``_kernel.template_slots``,
+    ``_kernel.template_diagonals``) and ``c = dt z``; for the certificate, ``MT``, ``MT^T`` and
+    ``z`` in float64 and the gate's constants (the ``_Tracker``'s). Built once per templates,
+    dtype and step (cached on the module like ``RDCNN.operator``)."""
     key = (net.A._version, net.A.data_ptr(), net.z._version, net.z.data_ptr(), dtype, dt)
     if net._cache.get("numba_key") != key:
-        from neffer.perception._kernel import csr_columns
+        from neffer.perception._kernel import template_diagonals, template_slots
 
         with torch.no_grad():
             mt, zf = net._flat(dtype)
             mt, zf = mt.detach(), zf.detach()
-            # the same tensors as the torch loop's (dt * MT, dt * z in x's dtype)
+            # the tensors of the torch loop: dt * MT and dt * z in x's dtype
             w, c = (dt * mt).numpy(), (dt * zf).numpy()
-            ops = (*csr_columns(w), c, mt.double().numpy(), zf.double().numpy(),
-                   (mt.diagonal() >= 1).numpy(), not bool(zf.any()))
-        net._cache.update(numba_key=key, numba=ops)
+            starts, dia, margin = template_diagonals(w)
+            c_pad = np.zeros(dia.shape[1], c.dtype)  # on the diagonals' padded cells
+            c_pad[:len(c)] = c
+            mt64 = mt.double().numpy()
+            steps = (*template_slots(w), starts, dia, margin, c_pad)
+            cert = (mt64, np.ascontiguousarray(mt64.T), zf.double().numpy(),
+                    (mt.diagonal() >= 1).numpy(), not bool(zf.any()))
+        net._cache.update(numba_key=key, numba=(steps, cert))
     return net._cache["numba"]
 
 
@@ -338,11 +345,11 @@ def _fast_settle_numba(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float,
     Returns (state (B, D), time (B,), converged (B,))."""
     from neffer.perception._kernel import settle_loop
 
-    ptr, rows, vals, c, mt64, z64, gain_ge1, zero_settles = _numba_operands(net, x0.dtype, dt)
+    steps, cert = _numba_operands(net, x0.dtype, dt)
     x = x0.detach().reshape(x0.shape[0], -1).numpy().copy()
     n_steps = max(1, math.ceil(t_max / dt))
-    time, conv = settle_loop(x, ptr, rows, vals, c, dt, x.dtype.type(dt), n_steps, check_every,
-                             float(t_max), _BACKOFF, mt64, z64, gain_ge1, zero_settles)
+    time, conv = settle_loop(x, steps, cert, dt, x.dtype.type(dt), n_steps, check_every,
+                             float(t_max), _BACKOFF)
     return torch.from_numpy(x), torch.from_numpy(time), torch.from_numpy(conv)
 
 

@@ -178,7 +178,7 @@ class WorldBatch:
         space.on_collision(_ROBOT_TYPE, _OBSTACLE_TYPE, post_solve=self._on_post_solve)
         self._space = space
         self._recording = False
-        self._hits: list[tuple[int, float, float]] = []
+        self._hits: list[tuple[int, float, float, float]] = []
         self._use_attrs = self.batch_size <= _ATTR_MAX
         # rows of the robots in pymunk's native body order, for the batch get/set calls
         buf = pmb.Buffer()
@@ -195,7 +195,7 @@ class WorldBatch:
         self._pos_off = off[_F.POSITION]
 
     def _on_post_solve(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
-        # Only pushes during the move phase are collisions (see neffer.world).
+        # Only pushes during the move phase (and the turn, with turn_contacts) are collisions.
         if not self._recording:
             return
         imp = arbiter.total_impulse
@@ -206,7 +206,8 @@ class WorldBatch:
         pts = arbiter.contact_point_set.points
         px = sum(p.point_a.x + p.point_b.x for p in pts) / (2 * len(pts))
         py = sum(p.point_a.y + p.point_b.y for p in pts) / (2 * len(pts))
-        self._hits.append((self._shape_index[robot], px - pos.x, py - pos.y))
+        # the heading at the push: a turn's contacts are placed on the body as it was then
+        self._hits.append((self._shape_index[robot], px - pos.x, py - pos.y, robot.body.angle))
 
     # ---------------------------------------------------------------- pymunk state
 
@@ -396,6 +397,8 @@ class WorldBatch:
                            / self.substep_px)
         n_move = math.ceil(float(np.abs(fwd).max()) / self.substep_px)
         step = self._space.step
+        self._hits.clear()
+        self._recording = cfg.turn_contacts
         if n_turn:
             w = turn_rad / n_turn
             for _ in range(n_turn):
@@ -405,7 +408,6 @@ class WorldBatch:
         # the heading is exactly the commanded one (infinite moment); keep it in [-pi, pi)
         self._angle = (self._angle + turn_rad + math.pi) % (2 * math.pi) - math.pi
         self._set_angles(self._angle)
-        self._hits.clear()
         self._recording = True
         try:
             if n_move:
@@ -421,8 +423,8 @@ class WorldBatch:
             self._recording = False
         self._pos = self._read_positions()
         contact = self._resting_contacts(np.arange(self.batch_size))
-        for i, dx, dy in self._hits:
-            contact[i] |= _classify(dx, dy, self._angle[i])
+        for i, dx, dy, heading in self._hits:
+            contact[i] |= _classify(dx, dy, heading)
         self._hits.clear()
         contact &= self._working
         self._contact = contact

@@ -68,6 +68,9 @@ class WorldConfig:
     """Zero-velocity substeps after the move, letting the solver push out residual overlap."""
     friction: float = 0.0
     """Robot-obstacle friction: 0 slides along obstacles, larger values make it stick."""
+    turn_contacts: bool = False
+    """Count the pushes of the turn phase as contacts too (a side or corner that sweeps into an
+    obstacle while the robot turns in place), not only those of the move phase."""
     broken_contacts: tuple[str, ...] = ()
     """Contact sensors that are broken and never fire (the sensor fault of §2.3)."""
     scaling: Scaling | None = None
@@ -80,6 +83,9 @@ class WorldConfig:
         elif not isinstance(self.scaling, Scaling | None):
             raise ValueError(f"WorldConfig.scaling must be a neffer.sensing.Scaling or a mapping "
                              f"with keys obstacle, target, orientation; got {self.scaling!r}")
+        if not isinstance(self.turn_contacts, bool):
+            raise ValueError(f"WorldConfig.turn_contacts must be true or false, "
+                             f"got {self.turn_contacts!r}")
         broken = tuple(self.broken_contacts)
         if not set(broken) <= set(OBSTACLE_SENSORS) or len(set(broken)) != len(broken):
             raise ValueError(f"WorldConfig.broken_contacts must list distinct contact sensors "
