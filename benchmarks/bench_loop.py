@@ -92,17 +92,8 @@ def main() -> None:
     parts = build(compose_config())
     n_big = max(args.iters // 10, 50)
 
-    # one robot, with the time per block
-    totals: dict[str, float] = defaultdict(float)
-    loop1, modes1 = _make(parts, 1, [0], timed=totals)
-    for _ in range(50):
-        loop1.step(modes1)
-    totals.clear()
-    t0 = time.perf_counter()
-    for _ in range(args.iters):
-        loop1.step(modes1)
-    t1_timed = (time.perf_counter() - t0) / args.iters
-    totals["other"] = t1_timed * args.iters - sum(totals.values())
+    # the time per block, at 1 robot and at B, through timing proxies
+    shares = {1: _shares(parts, 1, args.iters), args.batch: _shares(parts, args.batch, n_big)}
     # the same without the timing proxies
     t1 = _per_iteration(*_make(parts, 1, [0]), args.iters)
     # B robots in lockstep, and the naive baseline: B batch-1 loops in turn
@@ -130,18 +121,37 @@ def main() -> None:
     print(f"| {args.batch} robots in lockstep (one batched settle) | {tb * 1e3:.2f} | "
           f"{args.batch / tb:,.0f} | {(args.batch / tb) * t1:.1f}x |")
     print()
-    print(f"Share of a 1-robot iteration ({t1_timed * 1e3:.3f} ms with the timing proxies):")
+    print("Share of an iteration per block (through timing proxies, which add a little):")
     print()
-    print("| block | us / iteration | share |")
-    print("|---|---:|---:|")
+    print("| block | " + " | ".join(f"{b} robot(s): us / iteration | share" for b in shares)
+          + " |")
+    print("|---|" + "---:|---:|" * len(shares))
     for name in _BUCKETS:
-        v = totals.get(name, 0.0) / args.iters
-        print(f"| {name} | {v * 1e6:,.0f} | {v / t1_timed:.1%} |")
-    rest = sum(totals.get(k, 0.0) for k in ("reflexes", "learning (RF + MM)", "other"))
+        cells = []
+        for totals, per in shares.values():
+            cells += [f"{totals[name] * 1e6:,.0f}", f"{totals[name] / per:.1%}"]
+        print(f"| {name} | " + " | ".join(cells) + " |")
+    totals, per = shares[1]
+    rest = sum(totals[k] for k in ("reflexes", "learning (RF + MM)", "other")) / per
     print()
-    print(f"everything but settle, sensing and physics: {rest / args.iters / t1_timed:.1%} "
-          f"(target < 20%); lockstep speed-up: {(args.batch / tb) * t1:.1f}x (target >= 10x)")
+    print(f"at 1 robot, everything but settle, sensing and physics: {rest:.1%} (target < 20%); "
+          f"lockstep speed-up at {args.batch}: {(args.batch / tb) * t1:.1f}x (target >= 10x)")
 
+
+def _shares(parts, batch: int, iters: int) -> tuple[dict[str, float], float]:
+    """Seconds per iteration in each block, and the whole iteration, for ``batch`` robots."""
+    totals: dict[str, float] = defaultdict(float)
+    loop, modes = _make(parts, batch, list(range(batch)), timed=totals)
+    for _ in range(50):
+        loop.step(modes)
+    totals.clear()
+    t0 = time.perf_counter()
+    for _ in range(iters):
+        loop.step(modes)
+    per = (time.perf_counter() - t0) / iters
+    out = {k: totals.get(k, 0.0) / iters for k in _BUCKETS}
+    out["other"] = per - sum(v for k, v in out.items() if k != "other")
+    return out, per
 
 if __name__ == "__main__":
     main()

@@ -141,13 +141,16 @@ class Loop:
         self.prev_u = torch.zeros(b, 2, dtype=torch.float64)
         self.prev_winner = torch.full((b,), -1, dtype=torch.int64)
         self.prev_mm = torch.zeros(b, dtype=torch.bool)
+        # constants of step(), built once (never written to)
+        self._none = torch.zeros(b, dtype=torch.bool)
+        self._no_winner = torch.full((b,), -1, dtype=torch.int64)
 
     def step(self, modes: Modes | None = None) -> Iteration:
         """One iteration of every robot (see the module docstring)."""
         agent, b = self.agent, self.batch_size
         modes = modes or Modes.fill(b)
         noise = self.rng.uniform(_N_RANDOM) if self.rng is not None else None
-        none = torch.zeros(b, dtype=torch.bool)
+        none = self._none
 
         # sense
         reading = self.world.sense()
@@ -169,7 +172,7 @@ class Loop:
         if agent.reward is not None:
             rf_m = agent.reward
             rf = rf_m.value(y)
-            drf = torch.where(rf_m.has_prev, rf_m.delta(y, rf_m.y_prev), torch.zeros_like(rf))
+            drf = rf_m.delta(y)  # 0 where there is no previous reading
             rf_m.observe(y)
             rf_updated = rf_m.learn(collision, found, active=modes.learn_rf)
             if agent.motor_map is not None:
@@ -182,7 +185,7 @@ class Loop:
         reflex = agent.reflexes(reading, noise=None if noise is None else noise[:, 0])
         action, us = reflex.action, reflex.us
         used_mm = modes.use_mm & (us == US_NONE)
-        winner = torch.full((b,), -1, dtype=torch.int64)
+        winner = self._no_winner
         v = None
         if agent.motor_map is not None and bool(used_mm.any()):
             v = pattern.reshape(b, -1).to(torch.float64)

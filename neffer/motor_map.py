@@ -40,6 +40,7 @@ from torch import nn
 _FLOAT_DTYPES = (torch.float16, torch.bfloat16, torch.float32, torch.float64)
 _RATES: tuple[str, ...] = ("eps", "eps_out", "sigma", "sigma_out")
 _TABLE_MAX_T = 1 << 16
+"""Largest ``t_max`` whose whole rate schedule is tabulated (6 values per step)."""
 GATES: tuple[str, ...] = ("positive", "baseline")
 """Values of ``MotorMap.gate``: learn when ``DRF > 0`` (paper) or ``DRF > b_s`` (classic)."""
 
@@ -191,8 +192,12 @@ class MotorMap(nn.Module):
         self.register_buffer("_high", torch.tensor(self.action_high, **kw), persistent=False)
         # constants of the learning step built once per device and dtype (lattice distances,
         # the rate schedule, ...): learn and act run every iteration of the robot loop
-        self._cache: dict[tuple[Any, ...], torch.Tensor] = {}
+        self._cache: dict[tuple[Any, ...], Any] = {}
         self.reset_parameters()
+
+    def __getstate__(self) -> dict[str, Any]:
+        # the cache is rebuilt on use: keep it out of pickles and deep copies
+        return {**self.__dict__, "_cache": {}}
 
     @property
     def n_units(self) -> int:
@@ -280,13 +285,14 @@ class MotorMap(nn.Module):
 
         Up to ``t_max = 2**16`` the whole schedule is tabulated once (per device and dtype), so
         a learning step costs one lookup instead of four ``pow`` chains."""
-        table = self._rate_table()
-        if table is None:
+        tables = self._rate_tables()
+        if tables is None:
             return self._with_denominators(self._schedule(t.tolist()))
-        return table.index_select(0, t.clamp(max=self.t_max))
+        return tables[0].index_select(0, t.clamp(max=self.t_max))
 
-    def _rate_table(self) -> torch.Tensor | None:
-        """The tabulated schedule, (t_max + 1, 6) (None above ``t_max = 2**16``)."""
+    def _rate_tables(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None:
+        """The tabulated schedule (None above ``t_max = 2**16``): the (t_max + 1, 6) table,
+        and its ``eps, eps_out`` and denominator columns as (t_max + 1, 2, 1, 1) views."""
         if self.t_max > _TABLE_MAX_T:
             return None
         w = self._buffers["w_in"]
@@ -294,9 +300,10 @@ class MotorMap(nn.Module):
         params = (self.t_max, *(getattr(self, name) for name in _RATES))
         hit = self._cache.get(key)
         if hit is None or hit[0] != params:
-            hit = self._cache[key] = (params, self._with_denominators(
-                self._schedule(range(self.t_max + 1))))
-        return hit[1]
+            table = self._with_denominators(self._schedule(range(self.t_max + 1)))
+            hit = self._cache[key] = (params, table, table[:, :2, None, None],
+                                      table[:, 4:, None, None])
+        return hit[1:]
 
     # ------------------------------------------------------------------ helpers
     # The buffers are read through ``self._buffers``: ``self.w_in`` goes through
@@ -341,14 +348,16 @@ class MotorMap(nn.Module):
             return buf[:, index]
         return buf.view(-1, buf.shape[-1]).index_select(0, index)
 
-    def _neg_d2(self) -> torch.Tensor:
-        """(N, N) ``-|r - s|^2`` on the lattice, row ``s``, column ``r`` (cached)."""
+    def _neg_d2(self, col: bool = False) -> torch.Tensor:
+        """(N, N) ``-|r - s|^2`` on the lattice, row ``s``, column ``r``; ``col``: the same as
+        (N, N, 1) (cached)."""
         g = self._buffers["grid"]
         key = ("neg_d2", g.device, g.dtype, g._version)
         nd2 = self._cache.get(key)
         if nd2 is None:
-            nd2 = self._cache[key] = -(g[None, :, :] - g[:, None, :]).square().sum(-1)
-        return nd2
+            nd2 = -(g[None, :, :] - g[:, None, :]).square().sum(-1)
+            nd2 = self._cache[key] = (nd2, nd2[:, :, None])
+        return nd2[1] if col else nd2[0]
 
     def _amp_floor(self) -> torch.Tensor:
         """(2,) ``noise_floor * half_range`` (cached)."""
@@ -367,7 +376,8 @@ class MotorMap(nn.Module):
         """
         w_in = self._buffers["w_in"]
         v = self._vec(v, self.input_dim, "v", w_in)
-        dist2 = (v[:, None, :] - w_in).square_().sum(-1)  # (B, N)
+        # (B, N); at B = 1, v (1, D) broadcasts as (1, 1, D) by itself
+        dist2 = ((v if self.batch_size == 1 else v[:, None, :]) - w_in).square_().sum(-1)
         return dist2.argmin(dim=-1)
 
     @torch.no_grad()
@@ -407,10 +417,10 @@ class MotorMap(nn.Module):
         same bits as the tensor code at a fraction of its cost (the robot loop acts every
         iteration)."""
         bufs = self._buffers
-        u = bufs["w_out"][0, i].tolist()
+        u = bufs["w_out"].select(1, i).tolist()[0]
         if noise is not None:
-            amp = bufs["amp"][0, i].tolist()
-            u = [w + a * (2 * x - 1) for w, a, x in zip(u, amp, noise[0].tolist(), strict=True)]
+            amp = bufs["amp"].select(1, i).tolist()[0]
+            u = [w + a * (2 * x - 1) for w, a, x in zip(u, amp, noise.tolist()[0], strict=True)]
         # torch.maximum(torch.minimum(u, high), low), as the tensor code
         u = [max(min(x, hi), lo) for x, lo, hi in zip(u, self.action_low, self.action_high,
                                                       strict=True)]
@@ -447,24 +457,27 @@ class MotorMap(nn.Module):
         act = None if active is None else self._per_robot(active, "active", torch.bool, w_in)
         # a negative winner counts from the end, as an index does (the loop passes -1 for the
         # robots that did not act, which are inactive here)
-        one = self.batch_size == 1
-        if one:
+        if self.batch_size == 1:  # one robot: the gate is a comparison of two numbers
             i = int(s) % n_units
-        else:
-            s = s.remainder(n_units)
-            flat = self._flat(s)
-        if self.gate == "baseline":
-            if one:
-                b_s = bufs["b"][:, i]
-                upd = drf > b_s
-                if act is None or bool(act):
+            on = act is None or bool(act)
+            bound = 0.0
+            if self.gate == "baseline":
+                b_s = bufs["b"].select(1, i)
+                bound = float(b_s)
+                if on:
                     b_s.add_(self.baseline_rate * (drf - b_s))
-            else:
-                b = bufs["b"].view(-1)
-                b_s = b.index_select(0, flat)
-                upd = drf > b_s
-                b_new = b_s + self.baseline_rate * (drf - b_s)
-                b.index_copy_(0, flat, b_new if act is None else torch.where(act, b_new, b_s))
+            passed = on and float(drf) > bound
+            if passed:
+                self._learn_one(i, v, u)
+            return torch.tensor([passed], device=w_in.device)
+        s = s.remainder(n_units)
+        flat = self._flat(s)
+        if self.gate == "baseline":
+            b = bufs["b"].view(-1)
+            b_s = b.index_select(0, flat)
+            upd = drf > b_s
+            b_new = b_s + self.baseline_rate * (drf - b_s)
+            b.index_copy_(0, flat, b_new if act is None else torch.where(act, b_new, b_s))
         else:
             upd = drf > 0
         if act is not None:
@@ -473,23 +486,14 @@ class MotorMap(nn.Module):
         if n == 0:  # the gate shut everywhere (about every other phase-2 iteration)
             return upd
         t = bufs["t"]
-        table = self._rate_table()
         rows = None
-        if one:
-            k = min(int(t), self.t_max)
-            r = table[k:k + 1] if table is not None and k >= 0 else \
-                self._with_denominators(self._schedule([k]))
-            nd2 = self._neg_d2()[i:i + 1]
-        else:
-            if n < self.batch_size:  # only the rows that learn are gathered, updated, written
-                rows = upd.nonzero().squeeze(1)
-                v, u, s, flat = (x.index_select(0, rows) for x in (v, u, s, flat))
-            t_k = t if rows is None else t.index_select(0, rows)
-            r = (self._with_denominators(self._schedule(t_k.tolist())) if table is None
-                 else table.index_select(0, t_k.clamp(max=self.t_max)))
-            nd2 = self._neg_d2().index_select(0, s)
+        if n < self.batch_size:  # only the rows that learn are gathered, updated, written back
+            rows = upd.nonzero().squeeze(1)
+            v, u, s, flat = (x.index_select(0, rows) for x in (v, u, s, flat))
+        r = self._rates_at(t if rows is None else t.index_select(0, rows))
         # h and h' of all units in one go: (K, 2, N), then times eps and eps_out
-        g = (nd2[:, None, :] / r[:, 4:, None]).exp_().mul_(r[:, :2, None])
+        g = (self._neg_d2().index_select(0, s)[:, None, :] / r[:, 4:, None]).exp_()
+        g.mul_(r[:, :2, None])
         for w, x, c in ((w_in, v, 0), (w_out, u, 1)):
             if rows is None:
                 w.add_((x[:, None, :] - w).mul_(g[:, c, :, None]))
@@ -497,19 +501,35 @@ class MotorMap(nn.Module):
                 w_k = w.index_select(0, rows)
                 w_k.add_((x[:, None, :] - w_k).mul_(g[:, c, :, None]))
                 w.index_copy_(0, rows, w_k)
-        floor = self._amp_floor()
-        if one:
-            a_s = bufs["amp"][0, i]
-            torch.maximum(a_s.mul_(self.noise_decay), floor, out=a_s)
-            t.add_(1)
-            bufs["wins"][:, i].add_(1)
-        else:
-            amp = bufs["amp"].view(-1, 2)
-            a_s = amp.index_select(0, flat).mul_(self.noise_decay)
-            amp.index_copy_(0, flat, torch.maximum(a_s, floor))
-            t.add_(1 if rows is None else upd)
-            bufs["wins"].view(-1).index_add_(0, flat, torch.ones_like(flat))
+        amp = bufs["amp"].view(-1, 2)
+        a_s = amp.index_select(0, flat).mul_(self.noise_decay)
+        amp.index_copy_(0, flat, torch.maximum(a_s, self._amp_floor()))
+        t.add_(1 if rows is None else upd)
+        bufs["wins"].view(-1).index_add_(0, flat, torch.ones_like(flat))
         return upd
+
+    def _learn_one(self, i: int, v: torch.Tensor, u: torch.Tensor) -> None:
+        """The update of :meth:`learn` for one robot (B = 1) whose gate passed, winner ``i``:
+        the same arithmetic as the batched code, on views of the winner's rows instead of
+        gathers (fewer small ops: the robot loop learns every iteration)."""
+        bufs = self._buffers
+        w_in, w_out, t = bufs["w_in"], bufs["w_out"], bufs["t"]
+        k = int(t)
+        tables = self._rate_tables()
+        if tables is not None and k >= 0:
+            k = min(k, self.t_max)
+            eps, den = tables[1][k], tables[2][k]  # (2, 1, 1) each
+        else:
+            r = self._with_denominators(self._schedule([k]))[0]
+            eps, den = r[:2, None, None], r[4:, None, None]
+        # (2, N, 1): eps h and eps_out h' of every unit
+        g_in, g_out = (self._neg_d2(col=True)[i] / den).exp_().mul_(eps).unbind(0)
+        w_in.add_((v - w_in).mul_(g_in))  # v (1, D) broadcasts as (1, 1, D)
+        w_out.add_((u - w_out).mul_(g_out))
+        a_s = bufs["amp"].select(1, i)
+        torch.maximum(a_s.mul_(self.noise_decay), self._amp_floor(), out=a_s)
+        t.add_(1)
+        bufs["wins"].select(1, i).add_(1)
 
     def distinct_winners(self) -> torch.Tensor:
         """(B,) int64: how many units have been updated as the winner at least once."""

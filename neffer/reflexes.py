@@ -21,8 +21,10 @@ whenever an unconditioned stimulus (US) is sensed. Priority, first match wins:
 escape turn, from a caller-given ``torch.Generator``, to break the loops a deterministic rebound
 can fall into in tight corners.
 
-Readings may be single (contact (7,), scalars) or batched (leading dims); the code is plain
-tensor code without Python loops over robots.
+Readings may be single (contact (7,), scalars) or batched (leading dims); a batch is mapped by
+tensor code without Python loops over robots, one robot in Python floats (the same bits: the
+robot loop calls the reflexes every iteration, and at one robot a dozen small tensor ops cost
+more than the arithmetic).
 """
 
 from __future__ import annotations

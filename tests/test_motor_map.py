@@ -257,3 +257,59 @@ def test_toy_contextual_bandit_learns_the_turn_signs(seed):
 def test_bad_args_raise_naming_the_field(field, value):
     with pytest.raises(ValueError, match=rf"MotorMap\.{field} must"):
         MotorMap(**{"batch_size": 2, field: value})
+
+
+@pytest.mark.parametrize("t_max", [1000, 100_000])  # tabulated schedule / computed per step
+def test_rates_are_the_one_robot_schedule_in_any_batch(t_max):
+    # every robot gets the values anneal gives a lone robot, bit for bit, whatever the batch
+    t = torch.tensor([0, 1, 7, 333, 999, 1000, 1001, 5000, t_max - 1, t_max, 3 * t_max] * 6)
+    mm = MotorMap(batch_size=len(t), t_max=t_max)
+    mm.t.copy_(t)
+    r = mm.rates()
+    for name in ("eps", "eps_out", "sigma", "sigma_out"):
+        alone = torch.cat([MotorMap.anneal(getattr(mm, name), t[i:i + 1], t_max)
+                           for i in range(len(t))])
+        assert torch.equal(r[name], alone), name
+
+
+def _run_maps(maps, batch, steps, seed, **act_kw):
+    """Drive ``maps`` (a list: one map of ``batch`` robots, or ``batch`` one-robot maps) with
+    the same random inputs; inactive robots are given winner -1, as the loop does."""
+    g = torch.Generator().manual_seed(seed)
+    d = maps[0].input_dim
+    for _ in range(steps):
+        v = torch.rand(batch, d, generator=g, dtype=torch.float64) * 2 - 1
+        noise = torch.rand(batch, 2, generator=g, dtype=torch.float64)
+        drf = torch.randn(batch, generator=g, dtype=torch.float64)
+        active = torch.rand(batch, generator=g) < 0.7
+        if len(maps) == 1:
+            u, s = maps[0].act(v, noise, **act_kw)
+            maps[0].learn(v, u, torch.where(active, s, -1), drf, active=active)
+            continue
+        for i, mm in enumerate(maps):
+            u, s = mm.act(v[i:i + 1], noise[i:i + 1], **act_kw)
+            mm.learn(v[i:i + 1], u, torch.where(active[i:i + 1], s, -1), drf[i:i + 1],
+                     active=active[i:i + 1])
+
+
+@pytest.mark.parametrize("gate", ["positive", "baseline"])
+@pytest.mark.parametrize("kw", [{}, {"rows": 3, "cols": 5, "input_dim": 4, "t_max": 40},
+                                {"t_max": 100_000}, {"dtype": torch.float32}])
+def test_one_robot_maps_match_the_batched_map_bit_for_bit(gate, kw):
+    # B = 1 has its own code (Python-level gate and views instead of gathers): a batch of
+    # robots must do exactly what as many lone robots do
+    batch = 5
+    kw = {"gate": gate, "noise_init": 1.0, **kw}
+    big = MotorMap(batch_size=batch, **kw)
+    big.reset_parameters(generator=torch.Generator().manual_seed(3))
+    singles = [MotorMap(batch_size=1, **kw) for _ in range(batch)]
+    for i, mm in enumerate(singles):
+        mm.load_state_dict({k: x[i:i + 1] if k != "grid" else x
+                            for k, x in big.state_dict().items()})
+    for explore in (True, False):
+        _run_maps([big], batch, 60, seed=4, explore=explore)
+        _run_maps(singles, batch, 60, seed=4, explore=explore)
+    assert big.t.min() > 0
+    for k, x in big.state_dict().items():
+        if k != "grid":
+            assert torch.equal(x, torch.cat([mm.state_dict()[k] for mm in singles])), k

@@ -118,3 +118,35 @@ def test_with_world_escape_clears_contact():
     assert first.reading.contact[0, 0] and int(first.us[0]) == 0
     second = loop.step()  # free again: the robot explores
     assert not second.reading.contact.any() and int(second.us[0]) == US_NONE
+
+
+@pytest.mark.parametrize("kw", [{}, {"turn_noise": 30.0, "approach_gain": 0.5},
+                                {"turn_noise": 5.0, "approach_forward": 0.0,
+                                 "priority": ("BL", "F", "FL", "FR", "L", "R", "BR")}])
+def test_one_robot_matches_the_batch_bit_for_bit(kw):
+    # a single reading (or a batch of one) is mapped in Python floats, a batch by tensor ops:
+    # the same actions, bit for bit
+    g = torch.Generator().manual_seed(0)
+    n = 400
+    prox = torch.rand(n, generator=g) < 0.4
+    dist = torch.where(prox, torch.rand(n, generator=g) * 40, INF)
+    orient = torch.rand(n, generator=g) * 360 - 180
+    orient[:8] = torch.tensor([0.0, -0.0, 45.0, -45.0, 90.0, 135.0, -135.0, 180.0])
+    batch = R(torch.rand(n, 7, generator=g) < 0.08, prox, dist.float(),
+              torch.where(prox, orient, INF).float())
+    noise = torch.rand(n, generator=g, dtype=torch.float64)
+    r = Reflexes(**kw)
+    out = r(batch, noise=noise)
+    assert out.escape.any() and out.approach.any() and out.explore.any()
+    for i in range(n):
+        for sl in (i, slice(i, i + 1)):  # () and (1,)
+            one = r(R(*(getattr(batch, f.name)[sl] for f in fields(R))), noise=noise[sl])
+            assert one.action.shape == out.action[sl].shape and one.us.shape == out.us[sl].shape
+            assert torch.equal(one.action.view(torch.int64), out.action[sl].view(torch.int64))
+            assert torch.equal(one.us, out.us[sl])
+
+
+def test_contact_width_is_checked():
+    with pytest.raises(ValueError, match="contact"):
+        Reflexes()(R(torch.zeros(3, 6, dtype=torch.bool), torch.zeros(3, dtype=torch.bool),
+                     torch.zeros(3), torch.zeros(3)))

@@ -244,3 +244,32 @@ def test_bad_constructor_values_raise_naming_the_field(field, value):
     kwargs = {"batch_size": 2, field: value}
     with pytest.raises(ValueError, match=rf"RewardFunction\.{field} must be"):
         RewardFunction(**kwargs)
+
+
+@pytest.mark.parametrize("kw", [{}, {"dt": 0.5, "window": 3, "quiet_before_decay": 2,
+                                     "decay": 0.9}, {"dtype": torch.float32}])
+def test_one_robot_matches_the_batch_bit_for_bit(kw):
+    # B = 1 takes its decisions in Python; a batch must do what as many lone robots do
+    batch = 4
+    big = RewardFunction(batch_size=batch, **kw)
+    big.reset_parameters(generator=torch.Generator().manual_seed(1))
+    singles = [RewardFunction(batch_size=1, **kw) for _ in range(batch)]
+    for i, rf in enumerate(singles):
+        rf.load_state_dict({k: x[i:i + 1] for k, x in big.state_dict().items()})
+    g = torch.Generator().manual_seed(2)
+    for it in range(200):
+        y = torch.rand(batch, 9, generator=g, dtype=torch.float64)
+        us = torch.rand(2, batch, generator=g) < (0.5 if it % 9 == 0 else 0.05)
+        active = None if it % 3 else torch.rand(batch, generator=g) < 0.8
+        outs = [big.value(y), big.delta(y, big.y_prev), big.observe(y, active=active),
+                big.learn(us[0], us[1], active=active)]
+        for i, rf in enumerate(singles):
+            a = None if active is None else active[i:i + 1]
+            one = [rf.value(y[i:i + 1]), rf.delta(y[i:i + 1], rf.y_prev),
+                   rf.observe(y[i:i + 1], active=a), rf.learn(us[0, i:i + 1], us[1, i:i + 1],
+                                                              active=a)]
+            for x, z in zip(outs, one, strict=True):
+                assert torch.equal(x[i:i + 1], z) and x.dtype == z.dtype, it
+    assert big.n_updates.min() > 0 and (big.quiet > 2).any()
+    for k, x in big.state_dict().items():
+        assert torch.equal(x, torch.cat([rf.state_dict()[k] for rf in singles])), k

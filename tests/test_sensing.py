@@ -93,3 +93,13 @@ def test_sensor_like_inputs_are_reproducible_and_in_range():
     assert 0.4 < blank < 0.6  # p_none = 0.5
     with pytest.raises(ValueError, match="p_none"):
         sensor_like(3, p_none=1.5)
+
+
+def test_afferent_map_batched_matches_single_and_keeps_dtype():
+    cs = torch.rand(3, 4, 9, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+    x0 = afferent_map(cs, size=7)
+    assert x0.shape == (3, 4, 2, 7, 7) and x0.dtype == torch.float64 and x0.is_contiguous()
+    for i in range(3):
+        for j in range(4):
+            assert torch.equal(x0[i, j], afferent_map(cs[i, j], size=7))
+    assert torch.count_nonzero(x0[..., 1, :, :]) == 0

@@ -43,7 +43,7 @@ _IMPULSE_EPS = 1e-9
 
 _ATTR_MAX = 8  # up to this many worlds, body attributes beat pymunk's batch calls
 
-_STATE_KEYS = ("poses", "enabled", "contact")
+_STATE_KEYS = ("poses", "enabled", "contact", "body")
 
 
 def _wrap_deg(a: np.ndarray) -> np.ndarray:
@@ -307,15 +307,18 @@ class WorldBatch:
 
         ``poses`` (B, 3) float64, each robot's (x, y, heading_deg) as :attr:`poses`;
         ``enabled`` (B, T) bool, the target mask as :attr:`enabled`; ``contact`` (B, 7) bool,
-        the contact sensors of the last action (or placement).
+        the contact sensors of the last action (or placement); ``body`` (B, 3) float64, the
+        pymunk bodies' (x, y, angle_rad) in the shared space, restored exactly.
 
         Restore it with :meth:`load_state_dict` into a batch built from the same layouts and
         config; a run that checkpoints with ``s = w.state_dict(); w.load_state_dict(s)`` and one
         resumed with ``w = WorldBatch(...); w.load_state_dict(s)`` then step bit-identically.
         """
+        body = np.array([(*b.position, b.angle) for b in self._bodies], dtype=np.float64)
         return {"poses": torch.from_numpy(self._pose_np()),
                 "enabled": torch.from_numpy(self._enabled.copy()),
-                "contact": torch.from_numpy(self._contact.copy())}
+                "contact": torch.from_numpy(self._contact.copy()),
+                "body": torch.from_numpy(body)}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Restore a :meth:`state_dict`: rebuild the pymunk space from scratch (no cached
@@ -347,7 +350,17 @@ class WorldBatch:
             raise ValueError("state['enabled'] enables a padding column (a target index beyond "
                              "the world's layout)")
         self._build_space()
+        body = _state_value(state, "body", (n_b, 3), "float",
+                            "pymunk body (x, y, angle_rad) per world, in the shared space")
         self._set_poses(np.arange(n_b), poses[:, 0], poses[:, 1], poses[:, 2])
+        # the bodies exactly as they were: the pose in degrees and each world's own frame
+        # round to other last bits, and a resumed run must step exactly as the original
+        for i, b in enumerate(self._bodies):
+            b.position = (float(body[i, 0]), float(body[i, 1]))
+            b.angle = float(body[i, 2])
+            self._space.reindex_shapes_for_body(b)
+        self._angle = body[:, 2].copy()
+        self._pos = self._read_positions()
         self._enabled = enabled
         self._contact = contact
 
