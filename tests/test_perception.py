@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 
@@ -114,6 +115,74 @@ def test_compiled_and_torch_loops_give_the_same_patterns(net, dtype):
     assert torch.equal(a.pattern.sign(), b.pattern.sign())
     torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=0)
     torch.testing.assert_close(a.time, b.time)
+
+
+def test_compiled_and_torch_loops_agree_on_hundreds_of_sensor_like_inputs(net):
+    x0 = inputs(300, seed=8)
+    with torch.no_grad():
+        a = net.settle(x0, solver=FastSettle(kernel="torch"))
+        b = net.settle(x0, solver=FastSettle(kernel="numba"))
+        alone = [net.settle(x0[i:i + 1], solver=FastSettle(kernel="numba")) for i in range(24)]
+    assert torch.equal(a.converged, b.converged) and b.converged.float().mean() >= 0.99
+    assert torch.equal(a.pattern.sign(), b.pattern.sign())
+    assert torch.equal(a.time, b.time)
+    torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=0)
+    # one sample at a time runs the compiled single-sample steps, a batch its SIMD blocks
+    assert torch.equal(torch.cat([r.state for r in alone]), b.state[:24])
+    assert torch.equal(torch.cat([r.time for r in alone]), b.time[:24])
+
+
+def _dense_rk3(x: np.ndarray, w: np.ndarray, c: np.ndarray, dt: float, n: int) -> np.ndarray:
+    """n SSP-RK3 steps with the arithmetic of a dense column-order loop: each Euler stage's
+    ``(1 - dt) v + dt z`` in float64 rounded to the dtype, then ``+= y_k w[k]`` for every k in
+    order, in the dtype; the two blends in float64."""
+    f64, dtype = np.float64, x.dtype
+    one = 1.0 - f64(dtype.type(dt))
+
+    def euler(v):
+        y = np.clip(v, -1, 1)
+        out = (one * v.astype(f64) + c.astype(f64)).astype(dtype)
+        for k in range(w.shape[0]):
+            out = out + y[:, k:k + 1] * w[k]
+        return out
+
+    for _ in range(n):
+        u = euler(euler(x))
+        u = (x.astype(f64) + 0.25 * (u - x).astype(f64)).astype(dtype)
+        x = (x.astype(f64) + (2.0 / 3.0) * (euler(u) - x).astype(f64)).astype(dtype)
+    return x
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("templates", ["turing", "full 3x3"])
+def test_compiled_sparse_steps_match_a_dense_loop_bit_for_bit(dtype, templates):
+    from neffer.perception import _kernel
+    from neffer.perception.settle import _numba_operands
+
+    gen = torch.Generator().manual_seed(9)
+    net = RDCNN() if templates == "turing" else RDCNN(
+        0.3 * torch.randn(2, 2, 3, 3, generator=gen) + 0.5, torch.tensor([0.1, -0.2]))
+    dt = 0.9 * net.stability_bound()
+    (rows, vals, starts, dia, margin, c), _ = _numba_operands(net, dtype, dt)
+    with torch.no_grad():
+        mt, zf = net._flat(dtype)
+        w, cz = (dt * mt).numpy(), (dt * zf).numpy()
+    assert (w != 0).sum(0).max() == (6 if templates == "turing" else 18)
+    x0 = inputs(40, seed=10, dtype=dtype).reshape(40, -1).numpy()
+    want = _dense_rk3(x0, w, cz, dt, 37)
+    one = 1.0 - float(x0.dtype.type(dt))
+    blocks = x0.copy()  # SIMD over the samples: a block of 33 lanes padded to 40, and of 7
+    _kernel._rk3_block(blocks, np.arange(33), rows, vals, c, one, 37)
+    _kernel._rk3_block(blocks, np.arange(33, 40), rows, vals, c, one, 37)
+    single = x0.copy()  # SIMD over the cells, one sample at a time
+    dp = dia.shape[1]
+    bufs = (np.zeros(dp, x0.dtype), np.zeros(dp + 2 * margin, x0.dtype),
+            np.zeros(dp, x0.dtype), np.zeros(dp, x0.dtype))
+    for i in range(40):
+        _kernel._rk3_one(single, i, starts, dia, c, one, margin, 37, *bufs)
+    bits = np.int32 if dtype == torch.float32 else np.int64
+    assert np.array_equal(blocks.view(bits), want.view(bits))
+    assert np.array_equal(single.view(bits), want.view(bits))
 
 
 def test_unsettled_samples_are_flagged_and_warn_or_raise(net):

@@ -33,7 +33,7 @@ import numba
 import numpy as np
 
 _GROUP = 6  # template terms summed per pass over a block (the Turing templates' count)
-_LANES = 64  # samples per block at most: its four (D, lanes) float32 buffers stay in L1
+_LANES = 64  # samples per block at most (128 runs no faster per sample)
 _MIN_BLOCK = 16  # fewer active samples than this run one at a time
 _VEC = 8  # SIMD width (floats) that block lanes and padded cells are rounded up to
 
@@ -166,31 +166,42 @@ def _rk3_block(x, active, rows, vals, c, one, n):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _solve(a, rhs):  # pragma: no cover - compiled
+def _solve(a, rhs, nz):  # pragma: no cover - compiled
     """Solve a x = rhs in place (a (D, D) overwritten) by LU with partial pivoting; returns
-    False when a pivot vanishes (singular). The region Jacobians are sparse: rows whose
-    multiplier is zero are not updated and zero entries are left out of the back substitution
-    (the same sums without their exact-zero terms)."""
+    False when a pivot vanishes (singular). The region Jacobians are sparse: only the rows with
+    a nonzero entry in the pivot column are updated (their list is gathered in the pivot
+    search, into the int scratch ``nz`` (D,)), and zero entries are left out of the back
+    substitution (the same sums without their exact-zero terms)."""
     d = a.shape[0]
     for k in range(d):
         p = k
+        best = abs(a[k, k])
+        m = 0
         for i in range(k + 1, d):
-            if abs(a[i, k]) > abs(a[p, k]):
-                p = i
-        if a[p, k] == 0.0:
+            v = abs(a[i, k])
+            if v != 0.0:
+                nz[m] = i
+                m += 1
+                if v > best:
+                    best = v
+                    p = i
+        if best == 0.0:
             return False
         if p != k:
             for j in range(d):
                 a[k, j], a[p, j] = a[p, j], a[k, j]
             rhs[k], rhs[p] = rhs[p], rhs[k]
         pivot = a[k, k]
-        for i in range(k + 1, d):
-            if a[i, k] != 0.0:
-                f = a[i, k] / pivot
-                if f != 0.0:
-                    for j in range(k, d):
-                        a[i, j] -= f * a[k, j]
-                    rhs[i] -= f * rhs[k]
+        for t in range(m):
+            i = nz[t]
+            if i == p:  # the pivot row moved to k, and row k (if nonzero there) to p
+                if a[p, k] == 0.0:
+                    continue
+            f = a[i, k] / pivot
+            if f != 0.0:
+                for j in range(k, d):
+                    a[i, j] -= f * a[k, j]
+                rhs[i] -= f * rhs[k]
     for k in range(d - 1, -1, -1):
         s = rhs[k]
         for j in range(k + 1, d):
@@ -201,11 +212,11 @@ def _solve(a, rhs):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _certify_one(xn, region, mt, mt_t, z, x_e, jac, neg_jhat, f, w):  # pragma: no cover
+def _certify_one(xn, region, mt, mt_t, z, x_e, jac, neg_jhat, f, w, nz):  # pragma: no cover
     """The settle certificate of ``perception._certificate._certify`` for one state ``xn``
     (D,) in ``region`` (D,), with ``mt`` = MT and ``mt_t`` = MT^T (D, D) and ``z`` (D,) in
     float64: returns ok and writes the region equilibrium into ``x_e`` (D,) (``jac``,
-    ``neg_jhat`` (D, D), ``f``, ``w`` (D,) float64 are scratch)."""
+    ``neg_jhat`` (D, D), ``f``, ``w`` (D,) float64 and ``nz`` (D,) int64 are scratch)."""
     d = xn.shape[0]
     for i in range(d):  # f = -x + clamp(x) @ MT + z, each f_i summed over k in order
         f[i] = z[i] - xn[i]
@@ -227,7 +238,7 @@ def _certify_one(xn, region, mt, mt_t, z, x_e, jac, neg_jhat, f, w):  # pragma: 
             jac[i, k] = g - (1.0 if i == k else 0.0)
             neg_jhat[i, k] = (1.0 - g) if i == k else -abs(g)
         w[i] = 1.0
-    if not (_solve(jac, f) and _solve(neg_jhat, w)):
+    if not (_solve(jac, f, nz) and _solve(neg_jhat, w, nz)):
         for i in range(d):
             x_e[i] = xn[i]
         return False
@@ -248,7 +259,7 @@ def _certify_one(xn, region, mt, mt_t, z, x_e, jac, neg_jhat, f, w):  # pragma: 
     return good
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _record(prev, region, active, n_active):  # pragma: no cover - compiled
     # prev[i] = region[i] for the active samples
     for a in range(n_active):
@@ -262,14 +273,17 @@ def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
                 backoff):  # pragma: no cover - compiled
     """The whole fast settle of the (b, D) states ``x``, in place.
 
-    Every ``check_every`` SSP-RK3 steps (``steps`` = (rows, vals) of ``template_slots`` and
-    (starts, values, margin) of ``template_diagonals`` for ``w = dt MT``, ``c = dt z`` padded
-    to the diagonals' cells; the step ``dt`` as a float and ``dt_f`` in x's dtype) the
-    region gate and the certificate tries of ``_Tracker.check`` (``cert`` = (mt, mt_t, z,
-    gain_ge1, zero_settles): MT, MT^T and z in float64 for the certificate, ``gain_ge1`` (D,) the cells whose self-gain rules a
-    linear certificate out, ``zero_settles`` whether z = 0; a failed try backs off by
-    ``backoff * t``). On return the settled rows of ``x`` hold their equilibria and the others
-    their state at ``t_max``. Returns (time (b,) in x's dtype, converged (b,) bool)."""
+    ``steps`` = (rows, vals, starts, dia, margin, c): ``w = dt MT`` by column
+    (``template_slots``) and by diagonal (``template_diagonals``), and ``c = dt z`` padded to
+    the diagonals' cells; ``cert`` = (mt, mt_t, z, gain_ge1, zero_settles): MT, MT^T and z in
+    float64 for the certificate, the cells whose self-gain rules a linear certificate out, and
+    whether z = 0. Every ``check_every`` SSP-RK3 steps (of size ``dt``, a float, and ``dt_f``
+    in x's dtype) the region gate and the certificate tries of ``_Tracker.check``, a failed
+    try backing off by ``backoff * t``, up to ``n_steps`` steps (``t_max``); a check without
+    candidates only records the regions, whether or not a try is due. On return the settled
+    rows of ``x`` hold their equilibria and the others their state at ``t_max``.
+
+    Returns (time (b,) in x's dtype, converged (b,) bool)."""
     rows, vals, starts, dia, margin, c = steps
     mt, mt_t, z, gain_ge1, zero_settles = cert
     b, d = x.shape
@@ -293,6 +307,7 @@ def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
     neg_jhat = np.empty((d, d), np.float64)
     f = np.empty(d, np.float64)
     wv = np.empty(d, np.float64)
+    nz = np.empty(d, np.int64)
     have_prev = False
     earliest = 0.0
     step = 0
@@ -309,19 +324,19 @@ def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
         any_cand = False
         for a in range(n_active):
             i = active[a]
-            xi = x[i]
             # the gate: region codes, unchanged since the last check, not ruled out
             same = have_prev
             blocked = False
             nonzero = False
             for j in range(d):
-                r = 1 if xi[j] >= 1.0 else (-1 if xi[j] <= -1.0 else 0)
+                xij = x[i, j]
+                r = 1 if xij >= 1.0 else (-1 if xij <= -1.0 else 0)
                 region[i, j] = r
                 if r != prev[i, j]:
                     same = False
                 if r == 0 and gain_ge1[j]:
                     blocked = True
-                if xi[j] != 0.0:
+                if xij != 0.0:
                     nonzero = True
             cand[i] = same and not (blocked and (nonzero or not zero_settles))
             any_cand = any_cand or cand[i]
@@ -349,7 +364,8 @@ def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
                     # a failed try mostly means the region's equilibrium lies outside it:
                     # back off by a fraction of t
                     next_try[i] = retry
-                    if _certify_one(x[i], region[i], mt, mt_t, z, x_e, jac, neg_jhat, f, wv):
+                    if _certify_one(x[i], region[i], mt, mt_t, z, x_e, jac, neg_jhat, f, wv,
+                                    nz):
                         time[i] = t_x
                         conv[i] = True
                         for j in range(d):

@@ -4,13 +4,14 @@ Each solver is a frozen option object holding only its own parameters (the diffr
 checked when it is built:
 
 - ``FastSettle``: the project's batched Shu-Osher SSP-RK3 settle of the flattened field
-  ``dx/dt = f(x) = -x + y @ MT + z`` (``_fast_settle``), with a torch or a compiled (numba)
-  inner loop;
+  ``dx/dt = f(x) = -x + y @ MT + z`` (``_fast_settle``), as a loop of torch ops or compiled
+  whole (numba, ``_fast_settle_numba``);
 - ``OdeintSettle``: a torchdiffeq solver on a check grid (``_odeint_settle``).
 
 ``_DRIVERS`` maps each option type to its driver (the habit of torchdiffeq's ``SOLVERS``);
 every driver runs a (B, 2, N, N) batch and returns ``(state (B, D), time (B,), converged (B,))``,
-D = 2 N^2, with the settle criterion (``_certificate``) applied by a ``_Tracker``.
+D = 2 N^2, with the settle criterion (``_certificate``) applied by a ``_Tracker`` (the compiled
+settle, ``_kernel.settle_loop``, applies it on the same schedule itself).
 """
 
 from __future__ import annotations
@@ -31,9 +32,14 @@ if TYPE_CHECKING:
 __all__ = ["FastSettle", "OdeintSettle"]
 
 _BACKOFF = 0.15
-# Above this batch the batched BLAS addmm of the torch loop beats the compiled per-sample loop
-# (benchmarks/bench_settle.py measures both).
-_NUMBA_MAX_BATCH = 64
+# kernel="auto" on CPU: the compiled loop runs on one thread at ~0.035 ms per pattern whatever
+# the batch (sensor-like inputs, batches 64 to 16384), the torch loop at ~0.14 on one thread.
+# Torch's ops only spread over threads from ~32k elements (batch ~650) on, and gain ~2x per
+# doubling there (~0.07 at 1024 to 16384 on two threads): the compiled loop is taken up to
+# _NUMBA_MAX_BATCH, and above while torch runs on fewer than _TORCH_MIN_THREADS threads
+# (benchmarks/bench_settle.py measures both loops).
+_NUMBA_MAX_BATCH = 512
+_TORCH_MIN_THREADS = 4
 _KERNELS = ("auto", "torch", "numba")
 _TORCHDIFFEQ_METHODS = ("dopri5", "dopri8", "bosh3", "fehlberg2", "adaptive_heun", "euler",
                         "midpoint", "heun2", "heun3", "rk4", "explicit_adams", "implicit_adams")
@@ -59,8 +65,12 @@ class FastSettle:
             ``dt`` is None).
         check_every: RK3 steps between two checks of the settle criterion, an int >= 1.
         kernel: the inner loop: ``"torch"`` (batched tensor ops, any device, autograd),
-            ``"numba"`` (the same steps compiled, CPU, no autograd through the steps) or
-            ``"auto"``: numba for CPU batches up to 64 unless ``grad="unrolled"``, else torch.
+            ``"numba"`` (the whole settle compiled, the same steps with the templates as a
+            sparse matrix, CPU, one thread, no autograd through the steps) or ``"auto"``:
+            numba on CPU unless ``grad="unrolled"``, for batches up to 512 and for larger
+            ones while torch has fewer than 4 threads (``torch.get_num_threads()``), else
+            torch. Both are deterministic; they agree on patterns, times and flags (but for a
+            sample on a knife edge, which rounding can tip) and on states to rounding.
     """
 
     dt: float | None = None
@@ -133,8 +143,9 @@ def _run_fast(net: RDCNN, x0: torch.Tensor, opts: FastSettle, t_max: float, trac
         horizon = 2 * math.log(1 / grad_tol) if unrolled else None
         kernel = opts.kernel
         if kernel == "auto":
-            kernel = "numba" if (x0.device.type == "cpu" and horizon is None
-                                 and x0.shape[0] <= _NUMBA_MAX_BATCH) else "torch"
+            kernel = "numba" if (x0.device.type == "cpu" and horizon is None and (
+                x0.shape[0] <= _NUMBA_MAX_BATCH
+                or torch.get_num_threads() < _TORCH_MIN_THREADS)) else "torch"
         elif kernel == "numba" and (x0.device.type != "cpu" or horizon is not None):
             raise ValueError("FastSettle(kernel='numba') runs on CPU tensors without autograd "
                              "through the steps (not with grad='unrolled')")
@@ -273,8 +284,9 @@ class _Tracker:
 def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_every: int,
                  horizon: float | None, kernel: str):
     """Batched SSP-RK3 on flattened states (B, D): three ``addmm`` per step for the whole
-    batch (``kernel="torch"``) or the same steps compiled (``"numba"``, CPU, no autograd), the
-    settle criterion every ``check_every`` steps on the samples still active.
+    batch (``kernel="torch"``) or the whole settle compiled (``"numba"``, CPU, no autograd:
+    ``_fast_settle_numba``), the settle criterion every ``check_every`` steps on the samples
+    still active.
 
     One step of the Shu-Osher SSP-RK3 scheme with Euler stages ``E(u) = u + dt f(u)``:
     ``u1 = E(x)``, ``u2 = 3/4 x + 1/4 E(u1)``, ``x' = 1/3 x + 2/3 E(u2)``.
@@ -315,7 +327,7 @@ def _numba_operands(net: RDCNN, dtype: torch.dtype, dt: float) -> tuple[tuple, t
     nonzeros of ``w = dt MT`` by column and by diagonal (``_kernel.template_slots``,
     ``_kernel.template_diagonals``) and ``c = dt z``; for the certificate, ``MT``, ``MT^T`` and
     ``z`` in float64 and the gate's constants (the ``_Tracker``'s). Built once per templates,
-    dtype and step (cached on the module like ``RDCNN.operator``)."""
+    dtype and step (in ``net._cache``, keyed like ``RDCNN.operator``, on ``z`` too)."""
     key = (net.A._version, net.A.data_ptr(), net.z._version, net.z.data_ptr(), dtype, dt)
     if net._cache.get("numba_key") != key:
         from neffer.perception._kernel import template_diagonals, template_slots
@@ -339,8 +351,10 @@ def _numba_operands(net: RDCNN, dtype: torch.dtype, dt: float) -> tuple[tuple, t
 def _fast_settle_numba(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float,
                        check_every: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``_fast_settle`` in one compiled call (``_kernel.settle_loop``): the same steps, with
-    the template map as a sparse matrix, and the same check schedule and certificate as the
-    ``_Tracker``, on CPU without autograd through the steps.
+    the template map as a sparse matrix, and the ``_Tracker``'s gate, certificate and try
+    schedule, on CPU without autograd through the steps. (One difference from the torch loop,
+    kept from the compiled loop's first version: a check with no candidate records the regions
+    for the gate even before the next try is due, where the tracker skips the check.)
 
     Returns (state (B, D), time (B,), converged (B,))."""
     from neffer.perception._kernel import settle_loop
