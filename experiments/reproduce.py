@@ -146,6 +146,24 @@ def _contacts_table(runs: list[dict]) -> list[str]:
     return lines
 
 
+def _motor_map_lines(main_dir: Path, n: int) -> list[str]:
+    """What the learners' motor maps hold at the end (from the run's last checkpoint): the
+    forward step over all units and the action of the unit that wins on the empty pattern
+    (nothing in sensor range: the zero input settles to the zero pattern)."""
+    import torch
+
+    state = torch.load(main_dir / "checkpoint.pt", weights_only=False)["agent"]["motor_map"]
+    w_in, w_out = state["w_in"][:n], state["w_out"][:n]
+    empty = (w_in ** 2).sum(-1).argmin(-1)
+    act = w_out[torch.arange(n), empty]
+    return ["| motor map after phase 2 | mean ± sd over seeds |", "|---|---:|",
+            f"| forward step, mean over the units (px) | {_ms(w_out[..., 1].mean(-1))} |",
+            f"| empty-pattern winner: forward (px) | {_ms(act[:, 1])} |",
+            f"| empty-pattern winner: turn (degrees) | {_ms(act[:, 0])} |",
+            "| initial forward step | uniform over the action range (motor_map.action_low, "
+            "action_high) |"]
+
+
 def _study_rows(study_dir: Path) -> dict[str, list[dict]]:
     out = {}
     for job in sorted(study_dir.glob("*/summary.json"), key=lambda p: int(p.parent.name)):
@@ -221,6 +239,7 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
         "Contact sensors that fired (iterations with the sensor on):", "",
         *_contacts_table(runs), "",
         "![trajectory of seed 0](figures/reproduction_trajectory.png)", "",
+        "What the motor maps learned:", "", *_motor_map_lines(main_dir, len(runs)), "",
     ]
     if study:
         n = len(next(iter(study.values())))
@@ -243,12 +262,19 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", default="outputs/reproduce")
     ap.add_argument("--doc", default="docs/reproduction.md")
     ap.add_argument("--study", default="all", help="all, none, or variant names (comma list)")
+    ap.add_argument("--doc-only", action="store_true",
+                    help="write the doc from the runs already in --out, without running")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for every run")
     args = ap.parse_args(argv)
     out = Path(args.out).resolve()
     seeds = "seed=[" + ",".join(str(s) for s in range(args.seeds)) + "]"
     t0 = time.perf_counter()
     main_dir = out / "main"
+    if args.doc_only:
+        jobs = [main_dir / "summary.json", *(out / "study").glob("*/summary.json")]
+        wall = sum(json.loads(p.read_text())["wall_time_s"] for p in jobs)
+        write_doc(Path(args.doc), main_dir, out / "study", "make reproduce", wall)
+        return
     _neffer(seeds, f"hydra.run.dir={main_dir}", *args.overrides)
     study_dir = None
     if args.study != "none":
