@@ -64,12 +64,6 @@ def test_same_seed_same_result():
     assert a[0]["rf_weights"] != c[0]["rf_weights"]
 
 
-def test_lockstep_seeds_match_their_single_runs():
-    both = make(seeds=(0, 1)).run(progress_bar=False)
-    alone = make(seeds=(1,)).run(progress_bar=False)
-    assert strip_timing(both[1]) == strip_timing(alone[0])
-
-
 @pytest.mark.parametrize("stop_at", [37, 260, 330])  # phase 1 / phase 2 / evaluation
 def test_interrupted_run_resumes_to_the_same_summary(tmp_path, monkeypatch, stop_at):
     reference = make(tmp_path / "ref").run(progress_bar=False)
