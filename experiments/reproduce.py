@@ -175,8 +175,9 @@ def _study_rows(study_dir: Path) -> dict[str, list[dict]]:
 
 def _study_table(study: dict[str, list[dict]]) -> list[str]:
     head = "| variant | what changes | " + " | ".join(map(_cell, CLAIMS.values())) + \
-        " | k_F / max other k | abs(h) / abs(p) | phase-1 side+back contacts |"
-    lines = [head, "|---|---|" + "---:|" * (len(CLAIMS) + 3)]
+        " | k_F / max other k | abs(h) / abs(p) | phase-1 side+back contacts | " \
+        "phase-1 cells visited | phase-1 targets / 1000 |"
+    lines = [head, "|---|---|" + "---:|" * (len(CLAIMS) + 5)]
     for name, runs in study.items():
         doc = (STUDY_DIR / f"{name}.yaml").read_text().splitlines()[1].lstrip("# ").strip()
         n = len(runs)
@@ -187,8 +188,11 @@ def _study_table(study: dict[str, list[dict]]) -> list[str]:
                    / max(abs(r["rf_weights"]["target_orientation"]), 1e-12) for r in runs]
         side = sum(sum(r["phase_1"]["contacts_per_sensor"][k] for k in ("L", "R", "BL", "BR"))
                    for r in runs)
+        cells = np.median([r["phase_1"]["cells_visited"] for r in runs])
+        found = np.mean([r["phase_1"]["targets_per_1000"] for r in runs])
         lines.append(f"| {name} | {doc} | " + " | ".join(frac)
-                     + f" | {np.median(ratio_k):.2f} | {np.median(ratio_h):.2f} | {side} |")
+                     + f" | {np.median(ratio_k):.2f} | {np.median(ratio_h):.2f} | {side} | "
+                     f"{cells:.0f} | {found:.2f} |")
     return lines
 
 
@@ -246,8 +250,10 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
         text += ["## What decides each claim", "",
                  f"`python -m neffer --multirun +study=...` over `neffer/conf/study/`, {n} "
                  "seeds each, learners only; cells give the seeds where the claim holds, then "
-                 "medians over seeds of k_F / max(other k_i) and |h| / |p| and the total of "
-                 "side and back contacts (L, R, BL, BR) in phase 1.", "",
+                 "medians over seeds of k_F / max(other k_i) and |h| / |p|, the total of "
+                 "side and back contacts (L, R, BL, BR) in phase 1, the median number of "
+                 "20-px cells the robot visited in phase 1 and its mean targets found per "
+                 "1000 phase-1 iterations.", "",
                  *_study_table(study), "",
                  "## Sensor fault: a broken front contact sensor", "", *_fault_lines(study), ""]
     old = doc.read_text() if doc.exists() else ""
