@@ -31,72 +31,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from numbers import Integral, Real
 from typing import Any
 
 import torch
 from torch import nn
 
-_FLOAT_DTYPES = (torch.float16, torch.bfloat16, torch.float32, torch.float64)
+from neffer._checks import FLOAT_DTYPES, check_float, check_int, check_pair, count
+
 _RATES: tuple[str, ...] = ("eps", "eps_out", "sigma", "sigma_out")
 _TABLE_MAX_T = 1 << 16
 """Largest ``t_max`` whose whole rate schedule is tabulated (6 values per step)."""
 GATES: tuple[str, ...] = ("positive", "baseline")
 """Values of ``MotorMap.gate``: learn when ``DRF > 0`` (paper) or ``DRF > b_s`` (classic)."""
-
-
-def _bound(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
-    def fmt(x: float) -> str:
-        return "inf" if x == math.inf else "-inf" if x == -math.inf else f"{x:g}"
-
-    return f"{'(' if lo_open or lo == -math.inf else '['}{fmt(lo)}, {fmt(hi)}" \
-           f"{')' if hi_open or hi == math.inf else ']'}"
-
-
-def _check_int(owner: str, name: str, value: Any, lo: int, hi: float = math.inf) -> int:
-    if (isinstance(value, bool) or not isinstance(value, Integral)
-            or not lo <= int(value) <= hi):
-        raise ValueError(f"{owner}.{name} must be an int in {_bound(lo, hi, False, False)}, "
-                         f"got {value!r}")
-    return int(value)
-
-
-def _count(mask: torch.Tensor) -> int:
-    """How many entries of a bool tensor are set (one entry: no reduction needed)."""
-    return int(mask) if mask.numel() == 1 else int(mask.sum())
-
-
-def _is_float(value: Any) -> bool:
-    return isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _check_float(owner: str, name: str, value: Any, lo: float = -math.inf,
-                 hi: float = math.inf, lo_open: bool = False, hi_open: bool = False) -> float:
-    ok = _is_float(value)
-    if ok:
-        v = float(value)
-        ok = (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
-    if not ok:
-        raise ValueError(f"{owner}.{name} must be a finite float in "
-                         f"{_bound(lo, hi, lo_open, hi_open)}, got {value!r}")
-    return float(value)
-
-
-def _check_pair(owner: str, name: str, value: Any, lo: float = -math.inf,
-                hi: float = math.inf, lo_open: bool = False,
-                what: str = "(initial, final)") -> tuple[float, float]:
-    try:
-        pair = tuple(value)
-    except TypeError:
-        pair = ()
-    ok = len(pair) == 2 and all(_is_float(x) for x in pair)
-    if ok:
-        ok = all((float(x) > lo if lo_open else float(x) >= lo) and float(x) <= hi
-                 for x in pair)
-    if not ok:
-        raise ValueError(f"{owner}.{name} must be a pair {what} of finite floats in "
-                         f"{_bound(lo, hi, lo_open, False)}, got {value!r}")
-    return float(pair[0]), float(pair[1])
 
 
 class MotorMap(nn.Module):
@@ -149,34 +95,34 @@ class MotorMap(nn.Module):
                  baseline_rate: float = 0.1, dtype: torch.dtype = torch.float64) -> None:
         super().__init__()
         own = type(self).__name__
-        self.batch_size = _check_int(own, "batch_size", batch_size, 1)
-        self.input_dim = _check_int(own, "input_dim", input_dim, 1)
-        self.rows = _check_int(own, "rows", rows, 1)
-        self.cols = _check_int(own, "cols", cols, 1)
-        self.action_low = _check_pair(own, "action_low", action_low,
+        self.batch_size = check_int(own, "batch_size", batch_size, 1)
+        self.input_dim = check_int(own, "input_dim", input_dim, 1)
+        self.rows = check_int(own, "rows", rows, 1)
+        self.cols = check_int(own, "cols", cols, 1)
+        self.action_low = check_pair(own, "action_low", action_low,
                                       what="(turn_deg, forward_px)")
-        self.action_high = _check_pair(own, "action_high", action_high,
+        self.action_high = check_pair(own, "action_high", action_high,
                                        what="(turn_deg, forward_px)")
         if not all(lo < hi for lo, hi in zip(self.action_low, self.action_high, strict=True)):
             raise ValueError(f"{own}.action_high must be > action_low in both components, "
                              f"got action_low={action_low!r}, action_high={action_high!r}")
-        self.eps = _check_pair(own, "eps", eps, 0.0, 1.0, lo_open=True)
-        self.eps_out = _check_pair(own, "eps_out", eps_out, 0.0, 1.0, lo_open=True)
-        self.sigma = _check_pair(own, "sigma", sigma, 0.0, lo_open=True)
-        self.sigma_out = _check_pair(own, "sigma_out", sigma_out, 0.0, lo_open=True)
-        self.t_max = _check_int(own, "t_max", t_max, 1)
-        self.noise_init = _check_float(own, "noise_init", noise_init, 0.0, 1.0)
-        self.noise_floor = _check_float(own, "noise_floor", noise_floor, 0.0, self.noise_init)
-        self.noise_decay = _check_float(own, "noise_decay", noise_decay, 0.0, 1.0,
+        self.eps = check_pair(own, "eps", eps, 0.0, 1.0, lo_open=True)
+        self.eps_out = check_pair(own, "eps_out", eps_out, 0.0, 1.0, lo_open=True)
+        self.sigma = check_pair(own, "sigma", sigma, 0.0, lo_open=True)
+        self.sigma_out = check_pair(own, "sigma_out", sigma_out, 0.0, lo_open=True)
+        self.t_max = check_int(own, "t_max", t_max, 1)
+        self.noise_init = check_float(own, "noise_init", noise_init, 0.0, 1.0)
+        self.noise_floor = check_float(own, "noise_floor", noise_floor, 0.0, self.noise_init)
+        self.noise_decay = check_float(own, "noise_decay", noise_decay, 0.0, 1.0,
                                         lo_open=True)
         if gate not in GATES:
             raise ValueError(f"{own}.gate must be one of {GATES}, got {gate!r}")
         self.gate = gate
-        self.baseline_rate = _check_float(own, "baseline_rate", baseline_rate, 0.0, 1.0,
+        self.baseline_rate = check_float(own, "baseline_rate", baseline_rate, 0.0, 1.0,
                                           lo_open=True)
-        if dtype not in _FLOAT_DTYPES:
+        if dtype not in FLOAT_DTYPES:
             raise ValueError(f"{own}.dtype must be a floating torch.dtype (one of "
-                             f"{', '.join(map(str, _FLOAT_DTYPES))}), got {dtype!r}")
+                             f"{', '.join(map(str, FLOAT_DTYPES))}), got {dtype!r}")
         b, n, d = self.batch_size, self.n_units, self.input_dim
         kw: dict[str, Any] = {"dtype": dtype}
         self.register_buffer("w_in", torch.zeros(b, n, d, **kw))
@@ -482,7 +428,7 @@ class MotorMap(nn.Module):
             upd = drf > 0
         if act is not None:
             upd = upd.logical_and_(act)
-        n = _count(upd)
+        n = count(upd)
         if n == 0:  # the gate shut everywhere (about every other phase-2 iteration)
             return upd
         t = bufs["t"]

@@ -94,6 +94,21 @@ def _check(name: str, value: Any, lo: float, hi: float, lo_open: bool = False) -
                          f"{hi:g}], got {value!r}")
 
 
+def _turn_noise(noise: torch.Tensor | None, generator: torch.Generator | None,
+                batch: torch.Size) -> torch.Tensor:
+    """The escape-turn noise values (batch shape, uniform in [0, 1)): the given ones, checked,
+    or drawn from ``generator``."""
+    if noise is None:
+        if generator is None:
+            raise ValueError("Reflexes.turn_noise > 0 needs a torch.Generator (or noise "
+                             "values) for reproducible noise")
+        return torch.rand(batch, generator=generator, dtype=torch.float64)
+    if tuple(noise.shape) != tuple(batch):
+        raise ValueError(f"noise must have the batch shape {tuple(batch)} of the reading, "
+                         f"got {tuple(noise.shape)}")
+    return noise
+
+
 @dataclass(frozen=True)
 class Reflexes:
     """The UR rules and their parameters (defaults: ``conf/reflexes/default.yaml``).
@@ -221,14 +236,7 @@ class Reflexes:
         us = self._us_table.take(case)
         action = self._action_table.index_select(0, case.reshape(-1)).reshape(*batch, 2)
         if self.turn_noise > 0:
-            if noise is None:
-                if generator is None:
-                    raise ValueError("Reflexes.turn_noise > 0 needs a torch.Generator (or "
-                                     "noise values) for reproducible noise")
-                noise = torch.rand(batch, generator=generator, dtype=torch.float64)
-            elif tuple(noise.shape) != tuple(batch):
-                raise ValueError(f"noise must have the batch shape {tuple(batch)} of the "
-                                 f"reading, got {tuple(noise.shape)}")
+            noise = _turn_noise(noise, generator, batch)
             # only the escape cases (a contact bit set: case > 1) take the noise
             turn = action.select(-1, 0)
             if case.numel() == 1:
@@ -266,14 +274,7 @@ class Reflexes:
         us = self._us_list[case]
         turn, fwd = self._action_list[case]
         if self.turn_noise > 0:
-            if noise is None:
-                if generator is None:
-                    raise ValueError("Reflexes.turn_noise > 0 needs a torch.Generator (or "
-                                     "noise values) for reproducible noise")
-                noise = torch.rand(batch, generator=generator, dtype=torch.float64)
-            elif tuple(noise.shape) != tuple(batch):
-                raise ValueError(f"noise must have the batch shape {tuple(batch)} of the "
-                                 f"reading, got {tuple(noise.shape)}")
+            noise = _turn_noise(noise, generator, batch)
             if case > 1:
                 turn = turn + (2 * float(noise) - 1) * self.turn_noise
         if us == US_PROXIMITY:

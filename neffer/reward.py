@@ -35,13 +35,12 @@ Randomness comes only from caller-given generators or uniform draws, never the g
 
 from __future__ import annotations
 
-import math
-from numbers import Integral, Real
 from typing import Any
 
 import torch
 from torch import nn
 
+from neffer._checks import check_dtype, check_float, check_int, count
 from neffer.sensing import CS_NAMES
 
 N_CS = len(CS_NAMES)
@@ -50,47 +49,6 @@ N_CS = len(CS_NAMES)
 WEIGHT_NAMES: tuple[str, ...] = CS_NAMES[:-2] + ("target_distance", "target_orientation")
 """Names of the RF weights in the order of ``m``: ``k_F .. k_BR``, ``h``, ``p``."""
 
-_FLOAT_DTYPES = (torch.float16, torch.bfloat16, torch.float32, torch.float64)
-
-
-def _bound(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
-    def fmt(x: float) -> str:
-        return "inf" if x == math.inf else "-inf" if x == -math.inf else f"{x:g}"
-
-    return f"{'(' if lo_open or lo == -math.inf else '['}{fmt(lo)}, {fmt(hi)}" \
-           f"{')' if hi_open or hi == math.inf else ']'}"
-
-
-def _check_int(owner: str, name: str, value: Any, lo: int, hi: float = math.inf) -> int:
-    if (isinstance(value, bool) or not isinstance(value, Integral)
-            or not lo <= int(value) <= hi):
-        raise ValueError(f"{owner}.{name} must be an int in {_bound(lo, hi, False, False)}, "
-                         f"got {value!r}")
-    return int(value)
-
-
-def _check_float(owner: str, name: str, value: Any, lo: float = -math.inf,
-                 hi: float = math.inf, lo_open: bool = False, hi_open: bool = False) -> float:
-    ok = isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
-    if ok:
-        v = float(value)
-        ok = (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
-    if not ok:
-        raise ValueError(f"{owner}.{name} must be a finite float in "
-                         f"{_bound(lo, hi, lo_open, hi_open)}, got {value!r}")
-    return float(value)
-
-
-def _count(mask: torch.Tensor) -> int:
-    """How many entries of a bool tensor are set (one entry: no reduction needed)."""
-    return int(mask) if mask.numel() == 1 else int(mask.sum())
-
-
-def _check_dtype(owner: str, dtype: Any) -> torch.dtype:
-    if dtype not in _FLOAT_DTYPES:
-        raise ValueError(f"{owner}.dtype must be a floating torch.dtype (one of "
-                         f"{', '.join(map(str, _FLOAT_DTYPES))}), got {dtype!r}")
-    return dtype
 
 
 class RewardFunction(nn.Module):
@@ -133,19 +91,19 @@ class RewardFunction(nn.Module):
                  include_us_reading: bool = False, dtype: torch.dtype = torch.float64) -> None:
         super().__init__()
         own = type(self).__name__
-        self.batch_size = _check_int(own, "batch_size", batch_size, 1)
-        self.window = _check_int(own, "window", window, 1, 100)
-        self.c_collision = _check_float(own, "c_collision", c_collision)
-        self.c_target = _check_float(own, "c_target", c_target)
-        self.init_range = _check_float(own, "init_range", init_range, 0.0)
-        self.decay = _check_float(own, "decay", decay, 0.0, 1.0, lo_open=True)
-        self.quiet_before_decay = _check_int(own, "quiet_before_decay", quiet_before_decay, 0)
-        self.dt = _check_float(own, "dt", dt, 0.0, lo_open=True)
+        self.batch_size = check_int(own, "batch_size", batch_size, 1)
+        self.window = check_int(own, "window", window, 1, 100)
+        self.c_collision = check_float(own, "c_collision", c_collision)
+        self.c_target = check_float(own, "c_target", c_target)
+        self.init_range = check_float(own, "init_range", init_range, 0.0)
+        self.decay = check_float(own, "decay", decay, 0.0, 1.0, lo_open=True)
+        self.quiet_before_decay = check_int(own, "quiet_before_decay", quiet_before_decay, 0)
+        self.dt = check_float(own, "dt", dt, 0.0, lo_open=True)
         if not isinstance(include_us_reading, bool):
             raise ValueError(f"{own}.include_us_reading must be a bool (True or False), "
                              f"got {include_us_reading!r}")
         self.include_us_reading = include_us_reading
-        dtype = _check_dtype(own, dtype)
+        dtype = check_dtype(own, dtype)
         b, w = self.batch_size, self.window
         kw: dict[str, Any] = {"dtype": dtype}
         self.register_buffer("m", torch.zeros(b, N_CS, **kw))
@@ -283,7 +241,7 @@ class RewardFunction(nn.Module):
             raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
                              f"got {tuple(y.shape)}")
         act = None if active is None else self._mask(active, "active")
-        n_act = self.batch_size if act is None else _count(act)
+        n_act = self.batch_size if act is None else count(act)
         bufs = self._buffers
         y_prev, s_hist, has_prev = bufs["y_prev"], bufs["s_hist"], bufs["has_prev"]
         if n_act == 0:
@@ -293,7 +251,7 @@ class RewardFunction(nn.Module):
             s.div_(self.dt)
         s.mul_(torch.maximum(y, y_prev))
         if n_act == self.batch_size:  # every robot observes: no selection of rows
-            all_prev = _count(has_prev) == self.batch_size
+            all_prev = count(has_prev) == self.batch_size
             if not all_prev:
                 s = torch.where(has_prev[:, None], s, 0.0)
             s_hist.copy_(torch.cat([s[:, None], s_hist[:, :-1]], dim=1))
@@ -341,12 +299,12 @@ class RewardFunction(nn.Module):
         us = col | fnd
         bufs = self._buffers
         m, quiet = bufs["m"], bufs["quiet"]
-        if _count(us) == 0:  # the usual iteration: no US anywhere, nothing to learn
+        if count(us) == 0:  # the usual iteration: no US anywhere, nothing to learn
             upd, calm = us, act
         else:
             upd = us if act is None else act & us
             calm = ~us if act is None else act & ~us
-            n_upd = _count(upd)
+            n_upd = count(upd)
             if n_upd:
                 c = col.to(m.dtype) * self.c_collision + fnd.to(m.dtype) * self.c_target
                 learned = m + c[:, None] * self.s_hat()
@@ -368,7 +326,7 @@ class RewardFunction(nn.Module):
         else:
             quiet.add_(calm)
             decays = calm & (quiet > self.quiet_before_decay)
-        n_dec = _count(decays)
+        n_dec = count(decays)
         if n_dec == self.batch_size:
             m.mul_(self.decay)
         elif n_dec:

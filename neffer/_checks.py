@@ -1,0 +1,73 @@
+"""Argument checks shared by the learners: each raises ``ValueError`` naming
+``Owner.argument`` and its allowed range."""
+
+from __future__ import annotations
+
+import math
+from numbers import Integral, Real
+from typing import Any
+
+import torch
+
+FLOAT_DTYPES = (torch.float16, torch.bfloat16, torch.float32, torch.float64)
+
+
+def bound(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
+    def fmt(x: float) -> str:
+        return "inf" if x == math.inf else "-inf" if x == -math.inf else f"{x:g}"
+
+    return f"{'(' if lo_open or lo == -math.inf else '['}{fmt(lo)}, {fmt(hi)}" \
+           f"{')' if hi_open or hi == math.inf else ']'}"
+
+
+def check_int(owner: str, name: str, value: Any, lo: int, hi: float = math.inf) -> int:
+    if (isinstance(value, bool) or not isinstance(value, Integral)
+            or not lo <= int(value) <= hi):
+        raise ValueError(f"{owner}.{name} must be an int in {bound(lo, hi, False, False)}, "
+                         f"got {value!r}")
+    return int(value)
+
+
+def count(mask: torch.Tensor) -> int:
+    """How many entries of a bool tensor are set (one entry: no reduction needed)."""
+    return int(mask) if mask.numel() == 1 else int(mask.sum())
+
+
+def is_float(value: Any) -> bool:
+    return isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def check_float(owner: str, name: str, value: Any, lo: float = -math.inf,
+                 hi: float = math.inf, lo_open: bool = False, hi_open: bool = False) -> float:
+    ok = is_float(value)
+    if ok:
+        v = float(value)
+        ok = (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
+    if not ok:
+        raise ValueError(f"{owner}.{name} must be a finite float in "
+                         f"{bound(lo, hi, lo_open, hi_open)}, got {value!r}")
+    return float(value)
+
+
+def check_pair(owner: str, name: str, value: Any, lo: float = -math.inf,
+                hi: float = math.inf, lo_open: bool = False,
+                what: str = "(initial, final)") -> tuple[float, float]:
+    try:
+        pair = tuple(value)
+    except TypeError:
+        pair = ()
+    ok = len(pair) == 2 and all(is_float(x) for x in pair)
+    if ok:
+        ok = all((float(x) > lo if lo_open else float(x) >= lo) and float(x) <= hi
+                 for x in pair)
+    if not ok:
+        raise ValueError(f"{owner}.{name} must be a pair {what} of finite floats in "
+                         f"{bound(lo, hi, lo_open, False)}, got {value!r}")
+    return float(pair[0]), float(pair[1])
+
+
+def check_dtype(owner: str, dtype: Any) -> torch.dtype:
+    if dtype not in FLOAT_DTYPES:
+        raise ValueError(f"{owner}.dtype must be a floating torch.dtype (one of "
+                         f"{', '.join(map(str, FLOAT_DTYPES))}), got {dtype!r}")
+    return dtype
