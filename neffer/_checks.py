@@ -1,5 +1,5 @@
-"""Argument checks shared by the learners: each raises ``ValueError`` naming
-``Owner.argument`` and its allowed range."""
+"""Argument checks shared by the learners (each raises ``ValueError`` naming
+``Owner.argument`` and its allowed range) and their initial random draws."""
 
 from __future__ import annotations
 
@@ -71,3 +71,19 @@ def check_dtype(owner: str, dtype: Any) -> torch.dtype:
         raise ValueError(f"{owner}.dtype must be a floating torch.dtype (one of "
                          f"{', '.join(map(str, FLOAT_DTYPES))}), got {dtype!r}")
     return dtype
+
+
+def uniform_draws(shape: tuple[int, ...], generator: torch.Generator | None,
+                  uniform: torch.Tensor | None) -> torch.Tensor:
+    """The uniform [0, 1) values a learner initialises its weights from: ``uniform`` as given
+    (checked against ``shape``; drawn by the caller, one stream per robot), else drawn from
+    ``generator``, else from a fresh generator seeded 0 (the global RNG is never used)."""
+    if uniform is None:
+        if generator is None:
+            generator = torch.Generator().manual_seed(0)
+        return torch.rand(shape, generator=generator, dtype=torch.float64,
+                          device=generator.device)
+    uniform = torch.as_tensor(uniform)
+    if tuple(uniform.shape) != shape:
+        raise ValueError(f"uniform must have shape {shape}, got {tuple(uniform.shape)}")
+    return uniform

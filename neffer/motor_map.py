@@ -36,7 +36,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from neffer._checks import FLOAT_DTYPES, check_float, check_int, check_pair, count
+from neffer._checks import FLOAT_DTYPES, check_float, check_int, check_pair, count, uniform_draws
 
 _RATES: tuple[str, ...] = ("eps", "eps_out", "sigma", "sigma_out")
 _TABLE_MAX_T = 1 << 16
@@ -178,15 +178,7 @@ class MotorMap(nn.Module):
         """
         b, n, d = self.batch_size, self.n_units, self.input_dim
         shape = (b, n * (d + 2))
-        if uniform is None:
-            if generator is None:
-                generator = torch.Generator().manual_seed(0)
-            uniform = torch.rand(shape, generator=generator, dtype=torch.float64,
-                                 device=generator.device)
-        else:
-            uniform = torch.as_tensor(uniform)
-            if tuple(uniform.shape) != shape:
-                raise ValueError(f"uniform must have shape {shape}, got {tuple(uniform.shape)}")
+        uniform = uniform_draws(shape, generator, uniform)
         u = uniform.to(device=self.w_in.device, dtype=self.w_in.dtype)
         self.w_in.copy_((2 * u[:, :n * d] - 1).reshape(b, n, d))
         self.w_out.copy_(self._low + (self._high - self._low) * u[:, n * d:].reshape(b, n, 2))

@@ -40,7 +40,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from neffer._checks import check_dtype, check_float, check_int, count
+from neffer._checks import check_dtype, check_float, check_int, count, uniform_draws
 from neffer.sensing import CS_NAMES
 
 N_CS = len(CS_NAMES)
@@ -134,15 +134,7 @@ class RewardFunction(nn.Module):
         the global RNG is never used). Histories are left alone (see :meth:`reset_state`).
         """
         shape = (self.batch_size, N_CS)
-        if uniform is None:
-            if generator is None:
-                generator = torch.Generator().manual_seed(0)
-            uniform = torch.rand(shape, generator=generator, dtype=torch.float64,
-                                 device=generator.device)
-        else:
-            uniform = torch.as_tensor(uniform)
-            if tuple(uniform.shape) != shape:
-                raise ValueError(f"uniform must have shape {shape}, got {tuple(uniform.shape)}")
+        uniform = uniform_draws(shape, generator, uniform)
         u = uniform.to(device=self.m.device, dtype=self.m.dtype)
         self.m.copy_(self.init_range * (2 * u - 1))
 
