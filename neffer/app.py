@@ -139,7 +139,7 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True
 def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float) -> None:
     print(f"\nneffer experiment: {len(runs)} seed(s), {wall:.1f} s")
     segs = [k for k in runs[0] if isinstance(runs[0][k], dict) and "targets_per_1000" in
-            runs[0][k]] + (["control"] if "control" in runs[0] else [])
+            runs[0][k]]
     print(f"  {'segment':<26}{'iterations':>11}{'targets/1000':>14}{'collisions/1000':>17}"
           f"{'patterns':>10}")
     for seg in segs:
