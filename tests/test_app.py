@@ -127,3 +127,32 @@ def test_wheel_install_runs(tmp_path):
                f"hydra.run.dir={tmp_path / 'out'}", cwd=tmp_path, env=env)
     assert run.returncode == 0, run.stderr
     assert (tmp_path / "out" / "summary.json").exists()
+
+
+def test_cli_interrupt_then_resume_gives_the_uninterrupted_summary(tmp_path):
+    import signal
+    import time
+
+    args = (*TINY, "protocol.phase2_iterations=1500")
+    ref = _cli(*args, f"hydra.run.dir={tmp_path / 'ref'}")
+    assert ref.returncode == 0, ref.stderr
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "neffer", *args, f"hydra.run.dir={run_dir}"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 240
+    while time.time() < deadline and proc.poll() is None:  # well into phase 2
+        metrics = run_dir / "metrics.csv"
+        if metrics.exists() and metrics.read_text().count("phase_2") > 20:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=240)
+    assert proc.returncode == 130, err
+    assert "resume=" in err
+    assert "interrupted" in json.loads((run_dir / "summary.json").read_text())
+    resumed = _cli(*args, f"resume={run_dir}")
+    assert resumed.returncode == 0, resumed.stderr
+    a = json.loads((tmp_path / "ref" / "summary.json").read_text())
+    b = json.loads((run_dir / "summary.json").read_text())
+    assert strip_timing(a) == strip_timing(b)
+    assert (run_dir / "metrics.csv").read_text() == (tmp_path / "ref" / "metrics.csv").read_text()
