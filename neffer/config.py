@@ -26,6 +26,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 from neffer.loop import Agent
 from neffer.motor_map import MotorMap
 from neffer.perception import RDCNN, FastSettle, OdeintSettle, TuringParams
+from neffer.perception.rdcnn import check_settle_options
 from neffer.protocol import ProtocolConfig
 from neffer.reflexes import Reflexes
 from neffer.reward import RewardFunction
@@ -322,14 +323,7 @@ def build_settle(settle: Mapping[str, Any]) -> dict[str, Any]:
                           f"got {name!r}")
     options = {k: s.pop(k) for k in _SOLVERS}
     solver = checked(f"perception.settle.{name}", lambda: _SOLVERS[name](**options[name]))
-    for key, allowed in (("grad", ("implicit", "unrolled", "adjoint")),
-                         ("on_unsettled", ("warn", "raise", "ignore"))):
-        if s[key] not in allowed:
-            raise ConfigError(f"perception.settle.{key} must be one of {allowed}, "
-                              f"got {s[key]!r}")
-    t_max = s["t_max"]
-    if not (isinstance(t_max, (int, float)) and 0 < t_max < float("inf")):
-        raise ConfigError(f"perception.settle.t_max must be a finite number > 0, got {t_max!r}")
+    checked("perception.settle", lambda: check_settle_options(solver, **s))
     return {"solver": solver, **s}
 
 

@@ -52,6 +52,8 @@ def test_gammas_follow_the_sensor_ranges():
     ("perception.d1=-1", "perception: "),
     ("perception.settle.fast.dt_safety=3", "perception.settle.fast: FastSettle.dt_safety"),
     ("perception.settle.solver=magic", "perception.settle.solver"),
+    ("perception.settle.grad=magic", "perception.settle: grad must be one of"),
+    ("perception.settle.t_max=0", "perception.settle: t_max must be"),
     ("protocol.phase2_iterations=-5", "protocol: ProtocolConfig.phase2_iterations"),
     ("protocol.eval_arenas=[nowhere]", "protocol.eval_arenas: unknown arena 'nowhere'"),
     ("reward.window=0", "reward: RewardFunction.window"),

@@ -253,6 +253,18 @@ def _check_settle_inputs(net: RDCNN, x0: torch.Tensor, solver: FastSettle | Odei
                          f"size={n}), got {tuple(x0.shape)}")
     if not torch.isfinite(x0).all():
         raise ValueError("x0 contains non-finite values (NaN or inf)")
+    solver = check_settle_options(solver, t_max, grad, grad_tol, on_unsettled)
+    if grad_tol is None:
+        grad_tol = 1e-4 if x0.dtype == torch.float32 else 1e-8
+    return solver, grad_tol
+
+
+def check_settle_options(solver: FastSettle | OdeintSettle | None, t_max: float, grad: str,
+                         grad_tol: float | None, on_unsettled: str
+                         ) -> FastSettle | OdeintSettle:
+    """Check the keyword arguments of ``RDCNN.settle`` that do not depend on the input (the
+    option objects checked themselves when they were built); return the solver (None:
+    ``FastSettle()``). Configs are checked with it before any run starts."""
     if solver is None:
         solver = FastSettle()
     elif type(solver) not in _DRIVERS:
@@ -269,9 +281,7 @@ def _check_settle_inputs(net: RDCNN, x0: torch.Tensor, solver: FastSettle | Odei
                          f"got {on_unsettled!r}")
     if not (isinstance(t_max, (int, float)) and math.isfinite(t_max) and t_max > 0):
         raise ValueError(f"t_max must be a finite number > 0, got {t_max!r}")
-    if grad_tol is None:
-        grad_tol = 1e-4 if x0.dtype == torch.float32 else 1e-8
-    elif not (isinstance(grad_tol, (int, float)) and math.isfinite(grad_tol)
-              and 0 < grad_tol < 1):
+    if grad_tol is not None and not (isinstance(grad_tol, (int, float))
+                                     and math.isfinite(grad_tol) and 0 < grad_tol < 1):
         raise ValueError(f"grad_tol must be None or a number in (0, 1), got {grad_tol!r}")
-    return solver, grad_tol
+    return solver
