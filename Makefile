@@ -7,14 +7,14 @@ STAMP   := $(VENV)/.installed
 # Elsewhere, `make TORCH=torch test` takes whatever build pip finds.
 TORCH   ?= torch==2.13.0
 
-.PHONY: setup run test lint bench pictures reproduce clean
+.PHONY: setup run test lint bench pictures reproduce compare clean
 
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[dev,study]"
+	$(BIN)/pip install -q -e ".[dev,study,cluster]"
 	touch $(STAMP)
 
 run: $(STAMP)
@@ -31,12 +31,16 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_settle.py --odeint-adjoint
 	$(BIN)/python benchmarks/bench_world.py
 	$(BIN)/python benchmarks/bench_loop.py
+	$(BIN)/python benchmarks/bench_tuning.py
 
 pictures: $(STAMP)
 	$(BIN)/python experiments/pictures.py --arena training --steps 300 --seed 0 --out outputs/pictures
 
 reproduce: $(STAMP)
 	$(BIN)/python experiments/reproduce.py --seeds 10 --doc docs/reproduction.md
+
+compare: $(STAMP)
+	$(BIN)/python experiments/compare.py --seeds 10 --jobs 2 --doc docs/comparison.md
 
 clean:
 	rm -rf $(VENV) outputs multirun .pytest_cache .ruff_cache *.egg-info

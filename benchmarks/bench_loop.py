@@ -67,7 +67,7 @@ def _make(parts, batch: int, seeds, timed=None):
         agent.net = _Timed(agent.net, timed, {"settle": "settle"}.get)
         agent.reflexes = _Timed(agent.reflexes, timed, lambda n: "reflexes")
         agent.reward = _Timed(agent.reward, timed, lambda n: "learning (RF + MM)"
-                              if n in ("value", "delta", "observe", "learn") else None)
+                              if n in ("step", "value", "delta", "observe", "learn") else None)
         agent.motor_map = _Timed(agent.motor_map, timed, lambda n: "learning (RF + MM)"
                                  if n in ("act", "learn") else None)
     return Loop(world, agent, rng), Modes.fill(batch, learn_rf=True, use_mm=True,

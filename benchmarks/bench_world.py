@@ -1,6 +1,8 @@
 """Benchmark of the world block: iterations per second (sense + act + physics) for 1 and 64
-worlds, the vectorised numpy ray casting against one pymunk ``segment_query_first`` per ray, and
-the ratio of one single-robot iteration to one batch-1 settle of the perception core.
+worlds; the obstacle distance sensors by the compiled ray cast (numba, what ``sense()`` uses)
+against the vectorised numpy ray cast and one pymunk ``segment_query_first`` per ray, at 1 and
+64 worlds in the same run; and the ratio of one single-robot iteration to one batch-1 settle of
+the perception core.
 
     .venv/bin/python benchmarks/bench_world.py [--iters 2000] [--arena training]
 
@@ -40,6 +42,23 @@ def _loop(world: WorldBatch, reflexes: Reflexes, seed: int | None = None):
     return Loop(world, Agent(reflexes), rng).step
 
 
+_RAY_CAST_NAMES = {
+    "compiled": "compiled ray cast, numba (WorldBatch.distance_compiled, as sense() does it)",
+    "numpy": "vectorised numpy ray cast, one matmul (WorldBatch.distance_numpy)",
+    "pymunk": "naive: pymunk segment_query_first per ray (WorldBatch.distance_pymunk)",
+}
+
+
+def _ray_cast_times(batch: WorldBatch, iters: int) -> dict[str, float]:
+    """Seconds per call of the three obstacle distance implementations on ``batch`` as it
+    stands (the pymunk one, ~20x slower, for a tenth of the calls); the compiled one warmed up
+    first (its first call compiles, or loads numba's on-disk cache)."""
+    batch.distance_compiled()
+    return {"compiled": _timeit(batch.distance_compiled, iters),
+            "numpy": _timeit(batch.distance_numpy, iters),
+            "pymunk": _timeit(batch.distance_pymunk, max(iters // 10, 10))}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--iters", type=int, default=2000, help="iterations for one world")
@@ -57,8 +76,7 @@ def main() -> None:
         warm()
     t_iter1 = _timeit(_loop(world.batch, Reflexes()), args.iters)
     t_sense1 = _timeit(world.sense, args.iters)
-    t_np = _timeit(world.batch.distance_numpy, args.iters)
-    t_pm = _timeit(world.distance_pymunk, max(args.iters // 10, 20))
+    rays1 = _ray_cast_times(world.batch, args.iters)
     rows.append(("1 world: sense + reflex + step", t_iter1, 1))
     rows.append(("1 world: sense only (Reading)", t_sense1, 1))
 
@@ -67,7 +85,10 @@ def main() -> None:
     for _ in range(20):
         warm()
     t_iter64 = _timeit(_loop(batch, Reflexes()), max(args.iters // 20, 20))
+    t_sense64 = _timeit(batch.sense, max(args.iters // 10, 20))
+    rays64 = _ray_cast_times(batch, max(args.iters // 20, 20))
     rows.append(("64 worlds: sense + reflex + step", t_iter64, 64))
+    rows.append(("64 worlds: sense only (Reading)", t_sense64, 64))
 
     print(f"# bench_world: arena '{args.arena}', {platform.processor() or platform.machine()}, "
           f"torch {torch.__version__}, 1 torch thread")
@@ -78,11 +99,13 @@ def main() -> None:
         print(f"| {name} | {t * 1e6:,.1f} | {1 / t:,.0f} | {b / t:,.0f} |")
     print()
     n_rays = 7 * world.config.rays_per_cone
-    print(f"| obstacle distance sensors, 1 world, {n_rays} rays | us / call |")
-    print("|---|---:|")
-    print(f"| vectorised numpy ray casting (WorldBatch.distance_numpy) | {t_np * 1e6:.1f} |")
-    print(f"| naive: pymunk segment_query_first per ray (distance_pymunk) | {t_pm * 1e6:.1f} |")
-    print(f"| speed-up | {t_pm / t_np:.1f}x |")
+    print(f"| obstacle distance sensors ({n_rays} rays per world) | 1 world: us / call | "
+          "vs compiled | 64 worlds: us / call | vs compiled |")
+    print("|---|---:|---:|---:|---:|")
+    for key, name in _RAY_CAST_NAMES.items():
+        t1, t64 = rays1[key], rays64[key]
+        print(f"| {name} | {t1 * 1e6:,.1f} | {t1 / rays1['compiled']:.1f}x | {t64 * 1e6:,.1f} "
+              f"| {t64 / rays64['compiled']:.1f}x |")
     print()
     # The target compares sensing + physics with a batch-1 settle of what the robot senses:
     # record a reflex-driven run, replay its actions on a fresh world (sense + step only), and

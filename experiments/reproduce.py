@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from scipy import stats
+from _stats import cell, ms, paired
 
 from neffer.protocol import CLAIMS, RF_KEYS
 
@@ -54,32 +54,6 @@ def _runs(summary_path: Path) -> list[dict]:
     return s["runs"] if "runs" in s else [s]
 
 
-def _ms(x) -> str:
-    x = np.asarray(x, dtype=float)
-    return f"{x.mean():.3g} ± {x.std(ddof=1) if len(x) > 1 else 0.0:.2g}"
-
-
-def _cell(text: str) -> str:
-    """Text for a markdown table cell (a literal | would end the cell)."""
-    return text.replace("|", "\\|")
-
-
-def paired(a, b, n_boot: int = 10000) -> dict[str, float]:
-    """Paired comparison over seeds: mean difference a - b, its bootstrap 95% interval, the
-    paired t-test and the Wilcoxon signed-rank p-values (nan where all differences are 0)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    d = a - b
-    rng = np.random.default_rng(0)
-    boot = rng.choice(d, size=(n_boot, len(d)), replace=True).mean(axis=1)
-    lo, hi = np.percentile(boot, [2.5, 97.5])
-    if len(d) > 1 and np.any(d != 0):
-        t_p = float(stats.ttest_rel(a, b).pvalue)
-        w_p = float(stats.wilcoxon(a, b).pvalue)
-    else:
-        t_p = w_p = float("nan")
-    return {"diff": float(d.mean()), "lo": float(lo), "hi": float(hi), "t_p": t_p, "w_p": w_p}
-
-
 def _claims_table(runs: list[dict], key: str = "claims") -> list[str]:
     lines = ["| claim (Fig. 4) | learner: seeds where it holds | reflex-only control's RF |",
              "|---|---:|---:|"]
@@ -87,7 +61,7 @@ def _claims_table(runs: list[dict], key: str = "claims") -> list[str]:
     for k, text in CLAIMS.items():
         lr = sum(r["claims"][k] for r in runs)
         cr = sum(r["control"]["claims"][k] for r in runs) if "control" in runs[0] else None
-        lines.append(f"| {_cell(text)} | {lr}/{n} | {'' if cr is None else f'{cr}/{n}'} |")
+        lines.append(f"| {cell(text)} | {lr}/{n} | {'' if cr is None else f'{cr}/{n}'} |")
     return lines
 
 
@@ -99,7 +73,7 @@ def _weights_table(runs: list[dict]) -> list[str]:
         lw = [r["rf_weights"][k] for r in runs]
         cw = [r["control"]["rf_weights"][k] for r in runs] if "control" in runs[0] else []
         big = f"{largest.count(k)}/{len(runs)}" if k in RF_KEYS[:7] else ""
-        lines.append(f"| {k} | {_ms(lw)} | {_ms(cw) if cw else ''} | {big} |")
+        lines.append(f"| {k} | {ms(lw)} | {ms(cw) if cw else ''} | {big} |")
     return lines
 
 
@@ -115,7 +89,7 @@ def _pays_table(runs: list[dict]) -> list[str]:
             a = [r[key][m] for r in runs]
             b = [r[f"control_{key}"][m] for r in runs]
             c = paired(a, b)
-            lines.append(f"| {arena} | {m.split('_per')[0]} | {_ms(a)} | {_ms(b)} | "
+            lines.append(f"| {arena} | {m.split('_per')[0]} | {ms(a)} | {ms(b)} | "
                          f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}] | {c['t_p']:.3g} | "
                          f"{c['w_p']:.3g} |")
     return lines
@@ -127,13 +101,13 @@ def _phase_table(runs: list[dict]) -> list[str]:
              "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for seg in ("phase_1", "phase_2", "control"):
         rows = [r[seg] for r in runs]
-        cells = _ms([x["cells_visited"] for x in rows]) if "cells_visited" in rows[0] else ""
-        lines.append(f"| {seg} | {_ms([x['iterations'] for x in rows])} | "
-                     f"{_ms([x['targets_per_1000'] for x in rows])} | "
-                     f"{_ms([x['collisions_per_1000'] for x in rows])} | "
-                     f"{_ms([x['distinct_patterns'] for x in rows])} | {cells} | "
-                     f"{_ms([x['settle_time_mean'] for x in rows])} | "
-                     f"{_ms([x['wall_time_s'] for x in rows])} |")
+        cells = ms([x["cells_visited"] for x in rows]) if "cells_visited" in rows[0] else ""
+        lines.append(f"| {seg} | {ms([x['iterations'] for x in rows])} | "
+                     f"{ms([x['targets_per_1000'] for x in rows])} | "
+                     f"{ms([x['collisions_per_1000'] for x in rows])} | "
+                     f"{ms([x['distinct_patterns'] for x in rows])} | {cells} | "
+                     f"{ms([x['settle_time_mean'] for x in rows])} | "
+                     f"{ms([x['wall_time_s'] for x in rows])} |")
     return lines
 
 
@@ -157,9 +131,9 @@ def _motor_map_lines(main_dir: Path, n: int) -> list[str]:
     empty = (w_in ** 2).sum(-1).argmin(-1)
     act = w_out[torch.arange(n), empty]
     return ["| motor map after phase 2 | mean ± sd over seeds |", "|---|---:|",
-            f"| forward step, mean over the units (px) | {_ms(w_out[..., 1].mean(-1))} |",
-            f"| empty-pattern winner: forward (px) | {_ms(act[:, 1])} |",
-            f"| empty-pattern winner: turn (degrees) | {_ms(act[:, 0])} |",
+            f"| forward step, mean over the units (px) | {ms(w_out[..., 1].mean(-1))} |",
+            f"| empty-pattern winner: forward (px) | {ms(act[:, 1])} |",
+            f"| empty-pattern winner: turn (degrees) | {ms(act[:, 0])} |",
             "| initial forward step | uniform over the action range (motor_map.action_low, "
             "action_high) |"]
 
@@ -174,7 +148,7 @@ def _study_rows(study_dir: Path) -> dict[str, list[dict]]:
 
 
 def _study_table(study: dict[str, list[dict]]) -> list[str]:
-    head = "| variant | what changes | " + " | ".join(map(_cell, CLAIMS.values())) + \
+    head = "| variant | what changes | " + " | ".join(map(cell, CLAIMS.values())) + \
         " | k_F / max other k | abs(h) / abs(p) | phase-1 side+back contacts | " \
         "phase-1 cells visited | phase-1 targets / 1000 |"
     lines = [head, "|---|---|" + "---:|" * (len(CLAIMS) + 5)]
@@ -208,7 +182,7 @@ def _fault_lines(study: dict[str, list[dict]]) -> list[str]:
             r["rf_weights"]["F"]) for r in runs]
         hits = sum(r["phase_1"]["contacts_per_sensor"]["F"] + r["phase_2"]["contacts_per_sensor"]
                    ["F"] for r in runs)
-        lines.append(f"| {name} | {_ms(kf)} | {sum(k > 0 for k in kf)}/{len(kf)} | "
+        lines.append(f"| {name} | {ms(kf)} | {sum(k > 0 for k in kf)}/{len(kf)} | "
                      f"{np.median(rank):.0f} | {hits} |")
     return lines
 

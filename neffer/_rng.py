@@ -23,6 +23,8 @@ class RobotRNG:
 
     def uniform(self, n: int) -> torch.Tensor:
         """(B, n) float64 uniform in [0, 1): row b from robot b's stream."""
+        if len(self._gens) == 1:  # the same numbers without the stack (one robot's loop)
+            return torch.rand((1, n), generator=self._gens[0], dtype=torch.float64)
         return torch.stack([torch.rand(n, generator=g, dtype=torch.float64) for g in self._gens])
 
     def get_state(self) -> list[torch.Tensor]:

@@ -18,6 +18,7 @@ value exits with status 2 and a message naming the key.
 
 from __future__ import annotations
 
+import csv
 import datetime
 import json
 import os
@@ -37,6 +38,7 @@ from neffer.config import ConfigError, build, register_configs, to_plain
 from neffer.perception import turing_analysis
 from neffer.protocol import CLAIMS, RF_KEYS, Experiment, Interrupted, ResumeError
 from neffer.sensing import afferent_map, sensor_like
+from neffer.tuning import TuringScalars, save_templates, unstable_modes
 
 __all__ = ["ConfigCheck", "main", "run_demo", "run_experiment"]
 
@@ -112,6 +114,9 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True
                    "claims_fraction": {k: sum(r["claims"][k] for r in runs) / len(runs)
                                        for k in CLAIMS}}
     summary["wall_time_s"] = wall
+    summary["templates"] = _templates_summary(exp.agent)
+    if exp.agent.tuner is not None:
+        _write_tuning(exp.agent.tuner, out_dir, summary)
     if interrupted:
         summary["interrupted"] = f"{interrupted}; continue with: python -m neffer " \
                                  f"resume={out_dir}"
@@ -134,6 +139,36 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True
               file=sys.stderr)
         sys.exit(EXIT_INTERRUPTED)
     return summary
+
+
+def _templates_summary(agent: Any) -> dict[str, Any]:
+    """What the run's templates were at its end: where they came from, the feature the motor
+    map read, the growing modes of the linear region and the Turing scalars (hand-set: read
+    back from the templates; tuned: the tuner's, where it tunes them; None for full
+    templates)."""
+    tuner = agent.tuner
+    try:
+        turing = TuringScalars(agent.net).turing() if tuner is None else tuner.param.turing()
+    except ValueError:  # not of the Turing form
+        turing = None
+    source = "handset" if tuner is None else {"gradient": "tuned", "blackbox": "blackbox"}[
+        tuner.describe()["method"]]
+    return {"source": source, "feature": agent.feature,
+            "unstable_modes": unstable_modes(agent.net), "turing": turing}
+
+
+def _write_tuning(tuner: Any, out_dir: Path, summary: dict[str, Any]) -> None:
+    """``templates.pt`` (loads with ``neffer.tuning.load_templates``), ``tuning.csv`` (one row
+    per gradient step or black-box trial) and ``summary["tuning"]``."""
+    info = tuner.describe()
+    save_templates(tuner.net, out_dir / "templates.pt", method=info["method"],
+                   parametrisation=info["parametrisation"])
+    if tuner.log:
+        with open(out_dir / "tuning.csv", "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(tuner.log[0]))
+            writer.writeheader()
+            writer.writerows(tuner.log)
+    summary["tuning"] = {**tuner.totals, **info}
 
 
 def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float) -> None:

@@ -12,6 +12,7 @@ at start-up, before it writes anything (``neffer.app``'s start callback).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import inspect
 import types
@@ -26,10 +27,12 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 from neffer.loop import Agent
 from neffer.motor_map import MotorMap
 from neffer.perception import RDCNN, FastSettle, OdeintSettle, TuringParams
+from neffer.perception.features import FEATURES, feature_dim
 from neffer.perception.rdcnn import check_settle_options
 from neffer.protocol import ProtocolConfig
 from neffer.reflexes import Reflexes
 from neffer.reward import RewardFunction
+from neffer.tuning import BlackBoxConfig, BlackBoxTuner, Tuner, TuningConfig
 from neffer.world import Layout, WorldConfig, arena_names, load_arena, parse_layout
 
 __all__ = ["Components", "ConfigError", "SCHEMAS", "build", "compose_config", "register_configs",
@@ -174,12 +177,25 @@ class ArenaSchema:
     description: str = ""
 
 
+TuningSchema = _schema_of(TuningConfig, name="TuningSchema")
+BlackBoxSchema = _schema_of(BlackBoxConfig, name="BlackBoxSchema")
+
+
 @dataclass
 class CNNSchema:
-    """``cnn``: where the templates come from. ``handset``: the Turing templates of
-    ``perception`` (the paper's)."""
+    """``cnn``: where the templates come from and what the motor map reads of their patterns.
+
+    ``templates``: ``handset`` (the Turing templates of ``perception``, the paper's),
+    ``tuned`` (those, tuned by gradient during phase 2 with the ``tuning`` options) or
+    ``blackbox`` (Optuna trials over the Turing scalars during phase 2, the ``blackbox``
+    options: the comparison's third arm); the last two run one seed per run. ``feature``:
+    ``output`` (the paper's first-layer output), ``state`` or ``tanh``
+    (``neffer.perception.features``)."""
 
     templates: str = "handset"
+    feature: str = "output"
+    tuning: Any = field(default_factory=TuningSchema)
+    blackbox: Any = field(default_factory=BlackBoxSchema)
 
 
 @dataclass
@@ -257,7 +273,7 @@ def checked(group: str, build: Callable[[], Any]) -> Any:
 
 
 # ------------------------------------------------------------------------------------ build
-_TEMPLATE_SOURCES = ("handset",)
+_TEMPLATE_SOURCES = ("handset", "tuned", "blackbox")
 _SOLVERS = {"fast": FastSettle, "odeint": OdeintSettle}
 
 
@@ -275,14 +291,32 @@ class Components:
     motor_map: dict[str, Any]
     protocol: ProtocolConfig
     seeds: list[int]
+    feature: str = "output"
+    tuning: TuningConfig | BlackBoxConfig | None = None
+    """The tuning options where ``cnn.templates`` is ``tuned`` or ``blackbox``, else None."""
 
     def make_agent(self, batch_size: int) -> Agent:
-        """A fresh :class:`~neffer.loop.Agent` for ``batch_size`` robots (the RD-CNN and the
-        reflexes are shared; the learners are new)."""
-        return Agent(reflexes=self.reflexes, net=self.net, settle=self.settle,
+        """A fresh :class:`~neffer.loop.Agent` for ``batch_size`` robots (the reflexes are
+        shared; the learners are new; with tuning, the RD-CNN is a copy that its tuner owns,
+        tuning robot 0, else the shared hand-set one)."""
+        net, tuner = self.net, None
+        if self.tuning is not None:
+            net = copy.deepcopy(self.net)
+            tuner = _make_tuner(net, self.tuning, self.feature, self.settle, self.seeds[0])
+        width = feature_dim(self.feature, net.size)
+        return Agent(reflexes=self.reflexes, net=net, settle=self.settle,
                      reward=RewardFunction(batch_size=batch_size, **self.reward),
-                     motor_map=MotorMap(batch_size=batch_size, input_dim=self.net.size ** 2,
-                                        **self.motor_map))
+                     motor_map=MotorMap(batch_size=batch_size, input_dim=width,
+                                        **self.motor_map),
+                     feature=self.feature, tuner=tuner)
+
+
+def _make_tuner(net: RDCNN, options: TuningConfig | BlackBoxConfig, feature: str,
+                settle: dict[str, Any], seed: int) -> Tuner | BlackBoxTuner:
+    """The tuner of robot 0 for ``options`` (gradient or black-box)."""
+    if isinstance(options, BlackBoxConfig):
+        return BlackBoxTuner(net, options, seed=seed, robot=0)
+    return Tuner(net, options, feature=feature, settle=settle, seed=seed, robot=0)
 
 
 def _group(cfg: Any, key: str) -> dict[str, Any]:
@@ -334,9 +368,19 @@ def build(cfg: Any) -> Components:
     if cnn["templates"] not in _TEMPLATE_SOURCES:
         raise ConfigError(f"cnn.templates must be one of {_TEMPLATE_SOURCES}, "
                           f"got {cnn['templates']!r}")
+    if cnn["feature"] not in FEATURES:
+        raise ConfigError(f"cnn.feature must be one of {tuple(FEATURES)}, "
+                          f"got {cnn['feature']!r}")
     perception = _group(cfg, "perception")
     net = build_net(perception)
     settle = build_settle(perception["settle"])
+    # the options are checked in every run (a typo fails even where they are unused)
+    options = {"tuned": checked("cnn", lambda: TuningConfig(**cnn["tuning"])),
+               "blackbox": checked("cnn", lambda: BlackBoxConfig(**_tuples(cnn["blackbox"])))}
+    tuning = options.get(cnn["templates"])
+    if tuning is not None:
+        checked("cnn", lambda: _make_tuner(copy.deepcopy(net), tuning, cnn["feature"], settle,
+                                           0))
     world = checked("world", lambda: WorldConfig(**_tuples(_group(cfg, "world"))))
     layout = checked("arena", lambda: parse_layout(_group(cfg, "arena"),
                                                    robot_side=world.robot_side))
@@ -352,7 +396,8 @@ def build(cfg: Any) -> Components:
     reward = _tuples(_group(cfg, "reward"))
     motor_map = _tuples(_group(cfg, "motor_map"))
     checked("reward", lambda: RewardFunction(batch_size=1, **reward))
-    checked("motor_map", lambda: MotorMap(batch_size=1, input_dim=net.size ** 2, **motor_map))
+    checked("motor_map", lambda: MotorMap(batch_size=1, input_dim=feature_dim(
+        cnn["feature"], net.size), **motor_map))
     lo, hi = motor_map["action_low"], motor_map["action_high"]
     limits = ((-world.max_turn, world.max_turn), (-world.max_back, world.max_forward))
     for k, (name, (wlo, whi)) in enumerate(zip(("turn", "forward"), limits, strict=True)):
@@ -361,9 +406,14 @@ def build(cfg: Any) -> Components:
                               f"[{lo[k]:g}, {hi[k]:g}] must lie within the world's "
                               f"[{wlo:g}, {whi:g}] (world.max_turn, max_back, max_forward)")
     seeds = _seeds(to_plain(cfg.get("seed", 0)))
+    if tuning is not None and len(seeds) > 1:
+        raise ConfigError(f"seed: cnn={cnn['templates']} tunes one robot's templates, so it "
+                          f"runs one seed per run (got {seeds}); sweep the seeds with "
+                          f"-m seed=...")
     return Components(net=net, settle=settle, world=world, layout=layout,
                       eval_layouts=eval_layouts, reflexes=reflexes, reward=reward,
-                      motor_map=motor_map, protocol=protocol, seeds=seeds)
+                      motor_map=motor_map, protocol=protocol, seeds=seeds,
+                      feature=cnn["feature"], tuning=tuning)
 
 
 def compose_config(*overrides: str) -> DictConfig:

@@ -30,9 +30,11 @@ import torch
 from neffer._rng import RobotRNG
 from neffer.motor_map import MotorMap
 from neffer.perception import RDCNN
+from neffer.perception.features import feature_dim, pattern_feature
 from neffer.reflexes import US_NONE, Reflexes
 from neffer.reward import RewardFunction
 from neffer.sensing import afferent_map
+from neffer.tuning import BlackBoxTuner, Tuner
 from neffer.world import Reading, StepResult, WorldBatch
 
 __all__ = ["Agent", "Iteration", "Loop", "Modes"]
@@ -52,6 +54,12 @@ class Agent:
     """Keyword arguments of ``RDCNN.settle``."""
     reward: RewardFunction | None = None
     motor_map: MotorMap | None = None
+    feature: str = "output"
+    """What the motor map reads of the settled pattern (``neffer.perception.features``)."""
+    tuner: Tuner | BlackBoxTuner | None = None
+    """Tuning of ``net``'s templates (``cnn=tuned``: gradient steps from its robot's rated
+    motor-map actions; ``cnn=blackbox``: Optuna trials scored by the robot's RF), ticked once
+    per phase-2 iteration of its robot."""
 
 
 @dataclass
@@ -112,6 +120,17 @@ class Iteration:
     """What the action did (contacts, target found, new poses)."""
 
 
+def _and(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, bool]:
+    """``a & b`` for (B,) bool masks, and whether any entry is set (for one robot from two
+    Python bools: a tensor op costs more than the decision)."""
+    if a.numel() == 1:  # a & b is a where a is unset or b is set, else b (both unset)
+        if not bool(a):
+            return a, False
+        return (a, True) if bool(b) else (b, False)
+    mask = a & b
+    return mask, bool(mask.any())
+
+
 class Loop:
     """B robots in lockstep: ``Loop(world, agent, rng).step(modes)`` runs one iteration.
 
@@ -137,13 +156,16 @@ class Loop:
         self.batch_size = b
         self.found = torch.zeros(b, dtype=torch.bool)
         n = agent.net.size if agent.net is not None else 0
-        self.prev_v = torch.zeros(b, n * n, dtype=torch.float64)
+        width = feature_dim(agent.feature, n) if agent.net is not None else 0
+        self.prev_v = torch.zeros(b, width, dtype=torch.float64)
+        self.prev_x0 = torch.zeros(b, 2, n, n, dtype=agent.net.A.dtype if n else torch.float64)
         self.prev_u = torch.zeros(b, 2, dtype=torch.float64)
         self.prev_winner = torch.full((b,), -1, dtype=torch.int64)
         self.prev_mm = torch.zeros(b, dtype=torch.bool)
         # constants of step(), built once (never written to)
         self._none = torch.zeros(b, dtype=torch.bool)
         self._no_winner = torch.full((b,), -1, dtype=torch.int64)
+        self._half = torch.full((b, 2), 0.5, dtype=torch.float64)
 
     def step(self, modes: Modes | None = None) -> Iteration:
         """One iteration of every robot (see the module docstring)."""
@@ -159,55 +181,66 @@ class Loop:
         found = self.found
 
         # perceive
-        pattern = settle_time = converged = None
+        pattern = settle_time = converged = x0 = res = None
         if agent.net is not None:
+            x0 = afferent_map(y.to(agent.net.A.dtype), size=agent.net.size)
             with torch.no_grad():
-                res = agent.net.settle(afferent_map(y.to(agent.net.A.dtype),
-                                                    size=agent.net.size), **agent.settle)
+                res = agent.net.settle(x0, **agent.settle)
             pattern, settle_time, converged = res.pattern, res.time, res.converged
 
         # learn: the RF from the USs, the motor map from DRF
         rf = drf = None
         rf_updated, mm_updated = none, none
-        if agent.reward is not None:
-            rf_m = agent.reward
-            rf = rf_m.value(y)
-            drf = rf_m.delta(y)  # 0 where there is no previous reading
-            rf_m.observe(y)
-            rf_updated = rf_m.learn(collision, found, active=modes.learn_rf)
+        if agent.reward is not None:  # DRF is 0 where there is no previous reading
+            rf, drf, rf_updated = agent.reward.step(y, collision, found, active=modes.learn_rf)
             if agent.motor_map is not None:
-                active = modes.learn_mm & self.prev_mm
-                if bool(active.any()):
+                active, any_active = _and(modes.learn_mm, self.prev_mm)
+                if any_active:
                     mm_updated = agent.motor_map.learn(self.prev_v, self.prev_u,
                                                        self.prev_winner, drf, active=active)
+                    tuner = agent.tuner
+                    if tuner is not None and bool(active[tuner.robot]):
+                        r = slice(tuner.robot, tuner.robot + 1)
+                        tuner.record(self.prev_x0[r], self.prev_u[r], drf[r])
 
         # choose: reflexes override; else explore, or the motor map where it is on
         reflex = agent.reflexes(reading, noise=None if noise is None else noise[:, 0])
         action, us = reflex.action, reflex.us
-        used_mm = modes.use_mm & (us == US_NONE)
+        used_mm, any_mm = _and(modes.use_mm, us == US_NONE)
         winner = self._no_winner
         v = None
-        if agent.motor_map is not None and bool(used_mm.any()):
-            v = pattern.reshape(b, -1).to(torch.float64)
+        if agent.motor_map is not None and any_mm:
+            v = pattern_feature(res, agent.feature).to(torch.float64)
             # noise 0.5 is xi = 0: the greedy action where exploration is off
-            mm_noise = torch.full((b, 2), 0.5, dtype=torch.float64) if noise is None else \
-                torch.where(modes.explore_mm[:, None], noise[:, 1:3], 0.5)
+            if noise is None:
+                mm_noise = torch.full((b, 2), 0.5, dtype=torch.float64)
+            elif b == 1:  # one robot: a Python decision instead of a select
+                mm_noise = noise[:, 1:3] if bool(modes.explore_mm) else self._half
+            else:
+                mm_noise = torch.where(modes.explore_mm[:, None], noise[:, 1:3], 0.5)
             mm_action, mm_winner = agent.motor_map.act(v, noise=mm_noise, explore=True)
-            action = torch.where(used_mm[:, None], mm_action, action)
-            winner = torch.where(used_mm, mm_winner, winner)
+            if b == 1:  # used_mm is set (any_mm): the motor map's action and winner
+                action, winner = mm_action, mm_winner
+            else:
+                action = torch.where(used_mm[:, None], mm_action, action)
+                winner = torch.where(used_mm, mm_winner, winner)
 
         # act
         result = self.world.step(action)
-        self.found = result.found.clone()
+        self.found = result.found  # a fresh tensor of this step (Iteration's are read-only)
         self.prev_mm = used_mm
         if v is not None:
             self.prev_v, self.prev_u, self.prev_winner = v, action.clone(), winner
+            if agent.tuner is not None:
+                self.prev_x0 = x0
+        if agent.tuner is not None and bool(modes.learn_mm[agent.tuner.robot]):
+            agent.tuner.tick(agent.motor_map, rf)
         return Iteration(reading=reading, pattern=pattern, settle_time=settle_time,
                          converged=converged, rf=rf, drf=drf, rf_updated=rf_updated,
                          mm_updated=mm_updated, collision=collision, found=found, us=us,
                          used_mm=used_mm, winner=winner, action=action, result=result)
 
-    _STATE = ("found", "prev_v", "prev_u", "prev_winner", "prev_mm")
+    _STATE = ("found", "prev_v", "prev_u", "prev_winner", "prev_mm", "prev_x0")
 
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue bit for bit: the loop's links between iterations,
@@ -218,6 +251,8 @@ class Loop:
             module = getattr(self.agent, name)
             if module is not None:  # copies: the buffers are updated in place
                 state[name] = {k: v.clone() for k, v in module.state_dict().items()}
+        if self.agent.tuner is not None:
+            state["tuner"] = self.agent.tuner.checkpoint()
         if self.rng is not None:
             state["rng"] = self.rng.get_state()
         return state
@@ -231,6 +266,8 @@ class Loop:
             module = getattr(self.agent, name)
             if module is not None:
                 module.load_state_dict(state[name])
+        if self.agent.tuner is not None:
+            self.agent.tuner.restore(state["tuner"])
         if self.rng is not None:
             self.rng.set_state(state["rng"])
 

@@ -29,13 +29,16 @@ comes only from caller-given uniform draws or generators, never the global RNG.
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
+from neffer import _motor_map_kernel as _kernel
 from neffer._checks import FLOAT_DTYPES, check_float, check_int, check_pair, count, uniform_draws
 
 _RATES: tuple[str, ...] = ("eps", "eps_out", "sigma", "sigma_out")
@@ -43,6 +46,77 @@ _TABLE_MAX_T = 1 << 16
 """Largest ``t_max`` whose whole rate schedule is tabulated (6 values per step)."""
 GATES: tuple[str, ...] = ("positive", "baseline")
 """Values of ``MotorMap.gate``: learn when ``DRF > 0`` (paper) or ``DRF > b_s`` (classic)."""
+_KERNELS: tuple[str, ...] = ("auto", "numba", "torch")
+"""Values of ``MotorMap._kernel``: the compiled code for CPU float64 buffers, else torch
+(``"auto"``); the compiled code (an error on other buffers); the torch code."""
+_VIEWED: tuple[str, ...] = ("w_in", "w_out", "amp", "b", "t", "wins", "_low", "_high")
+"""The buffers the compiled code reads and writes through numpy views (in this order)."""
+_NO_NOISE = np.zeros((0, 2))
+"""The noise the compiled ``act`` is given when it does not explore (it reads none)."""
+_GAINS_MAX = 1 << 22
+"""Most entries (float64) of the table of gains ``eps h`` of the compiled learning step
+(``t_max + 1`` rows of 2 x the distinct lattice distances; 1.4M for the defaults); above, the
+gains are computed for each step."""
+
+
+@functools.cache
+def _sum_lanes() -> int:
+    """The float64 vector width of torch's CPU ``sum`` here, as the compiled winner search
+    needs it to add the squared distances in torch's order: found by summing probes both ways.
+
+    4 on the AVX512 CPU of the tests with torch 2.13 (its sum kernel runs the AVX2 build); 4
+    if no width reproduces the probes (a near tie, distances equal but for the last bit, may
+    then go to another unit than in the torch code)."""
+    g = torch.Generator().manual_seed(0)
+    probes = []
+    for d in (3, 7, 50, 300, 2100):
+        v = torch.rand(d, generator=g, dtype=torch.float64) * 2 - 1
+        scale = 10.0 ** (16 * torch.rand(16, d, generator=g, dtype=torch.float64) - 8)
+        w = (torch.rand(16, d, generator=g, dtype=torch.float64) * 2 - 1) * scale
+        probes.append((v.numpy(), w.numpy(), (v - w).square_().sum(-1).numpy()))
+    for lanes in (4, 8, 2, 16):
+        if all(np.array_equal(_kernel.dist2(v, w, lanes), ref) for v, w, ref in probes):
+            return lanes
+    return 4
+
+
+@functools.cache
+def _compiled() -> tuple[int, Callable[..., None], Callable[..., None]]:
+    """``(lanes, winners, act)``: the vector width of :func:`_sum_lanes` and the compiled
+    winner search and action for it (``_motor_map_kernel.kernels``)."""
+    lanes = _sum_lanes()
+    return (lanes, *_kernel.kernels(lanes))
+
+
+def _np(x: torch.Tensor) -> np.ndarray:
+    """The numpy view of a CPU tensor (detached)."""
+    return (x.detach() if x.requires_grad else x).numpy()
+
+
+def _same_device(x: torch.Tensor, y: torch.Tensor) -> bool:
+    """Whether two tensors are on the same device (the CPU test first: it costs less)."""
+    return (x.is_cpu and y.is_cpu) or x.device == y.device
+
+
+class _GainTable:
+    """The gains of the compiled learning step for one lattice and schedule (``key``, of
+    ``grid``, kept so that its id is not reused): the distinct ``-|r - s|^2`` ``d2`` (C,) (a
+    tensor like ``grid``) and the class of each pair of units ``classes`` (N, N) int64; the
+    table ``full`` (t_max + 1, 2, C) (None until first filled) and its first ``filled`` rows
+    ``view``, unless the gains are computed per robot on each call (``per_robot``). See
+    ``MotorMap._gains``."""
+
+    __slots__ = ("classes", "d2", "filled", "full", "grid", "key", "per_robot", "view")
+
+    def __init__(self, key: tuple[Any, ...], grid: torch.Tensor, neg_d2: torch.Tensor,
+                 t_max: int) -> None:
+        self.key, self.grid = key, grid
+        self.d2, classes = torch.unique(neg_d2, return_inverse=True)
+        self.classes = classes.numpy()
+        self.per_robot = t_max > _TABLE_MAX_T or (t_max + 1) * 2 * self.d2.numel() > _GAINS_MAX
+        self.full: np.ndarray | None = None
+        self.filled = 0
+        self.view = np.empty((0, 2, self.d2.numel()))
 
 
 class MotorMap(nn.Module):
@@ -73,6 +147,12 @@ class MotorMap(nn.Module):
     amplitude in action units; ``b`` (B, N) baselines; ``t`` (B,) int64 updates applied;
     ``wins`` (B, N) int64 updates applied with that unit as the winner; ``grid`` (N, 2) the
     lattice positions (constant).
+
+    On CPU float64 buffers (the default) :meth:`winner`, :meth:`act` and :meth:`learn` run
+    compiled (``neffer._motor_map_kernel``: one call each instead of tens of small torch ops),
+    with the torch code's results bit for bit; elsewhere the torch code runs. The private
+    ``_kernel`` (class or instance attribute) picks: ``"auto"``, ``"numba"`` (an error unless
+    the buffers are CPU float64) or ``"torch"``.
     """
 
     w_in: torch.Tensor
@@ -82,6 +162,7 @@ class MotorMap(nn.Module):
     t: torch.Tensor
     wins: torch.Tensor
     grid: torch.Tensor
+    _kernel: str = "auto"
 
     def __init__(self, *, batch_size: int, input_dim: int = 25, rows: int = 8, cols: int = 8,
                  action_low: tuple[float, float] = (-90.0, -4.0),
@@ -223,14 +304,14 @@ class MotorMap(nn.Module):
 
         Up to ``t_max = 2**16`` the whole schedule is tabulated once (per device and dtype), so
         a learning step costs one lookup instead of four ``pow`` chains."""
-        tables = self._rate_tables()
-        if tables is None:
+        table = self._rate_table()
+        if table is None:
             return self._with_denominators(self._schedule(t.tolist()))
-        return tables[0].index_select(0, t.clamp(max=self.t_max))
+        return table.index_select(0, t.clamp(max=self.t_max))
 
-    def _rate_tables(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None:
-        """The tabulated schedule (None above ``t_max = 2**16``): the (t_max + 1, 6) table,
-        and its ``eps, eps_out`` and denominator columns as (t_max + 1, 2, 1, 1) views."""
+    def _rate_table(self) -> torch.Tensor | None:
+        """The tabulated schedule, (t_max + 1, 6) rows of :meth:`_with_denominators` (None
+        above ``t_max = 2**16``)."""
         if self.t_max > _TABLE_MAX_T:
             return None
         w = self._buffers["w_in"]
@@ -239,9 +320,8 @@ class MotorMap(nn.Module):
         hit = self._cache.get(key)
         if hit is None or hit[0] != params:
             table = self._with_denominators(self._schedule(range(self.t_max + 1)))
-            hit = self._cache[key] = (params, table, table[:, :2, None, None],
-                                      table[:, 4:, None, None])
-        return hit[1:]
+            hit = self._cache[key] = (params, table)
+        return hit[1]
 
     # ------------------------------------------------------------------ helpers
     # The buffers are read through ``self._buffers``: ``self.w_in`` goes through
@@ -249,8 +329,7 @@ class MotorMap(nn.Module):
     def _vec(self, x: Any, width: int, name: str, like: torch.Tensor | None = None
              ) -> torch.Tensor:
         like = self._buffers["w_in"] if like is None else like
-        if not (isinstance(x, torch.Tensor) and x.dtype == like.dtype
-                and x.device == like.device):
+        if not (isinstance(x, torch.Tensor) and x.dtype == like.dtype and _same_device(x, like)):
             x = torch.as_tensor(x, device=like.device, dtype=like.dtype)
         if x.shape != (self.batch_size, width):
             raise ValueError(f"{name} must have shape ({self.batch_size}, {width}), "
@@ -260,7 +339,7 @@ class MotorMap(nn.Module):
     def _per_robot(self, x: Any, name: str, dtype: torch.dtype,
                    like: torch.Tensor | None = None) -> torch.Tensor:
         like = self._buffers["w_in"] if like is None else like
-        if not (isinstance(x, torch.Tensor) and x.device == like.device):
+        if not (isinstance(x, torch.Tensor) and _same_device(x, like)):
             x = torch.as_tensor(x, device=like.device)
         if x.shape != (self.batch_size,):
             raise ValueError(f"{name} must have shape ({self.batch_size},), "
@@ -279,23 +358,19 @@ class MotorMap(nn.Module):
         return s + offsets
 
     @staticmethod
-    def _at_winner(buf: torch.Tensor, index: int | torch.Tensor) -> torch.Tensor:
-        """(B, k) each robot's row of ``buf`` (B, N, k) at its winner: ``index`` is the unit
-        (an int, B = 1: a view) or the (B,) flat index of :meth:`_flat` (a copy)."""
-        if isinstance(index, int):
-            return buf[:, index]
+    def _at_winner(buf: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+        """(B, k) each robot's row of ``buf`` (B, N, k) at its winner, ``index`` the (B,)
+        flat index of :meth:`_flat`."""
         return buf.view(-1, buf.shape[-1]).index_select(0, index)
 
-    def _neg_d2(self, col: bool = False) -> torch.Tensor:
-        """(N, N) ``-|r - s|^2`` on the lattice, row ``s``, column ``r``; ``col``: the same as
-        (N, N, 1) (cached)."""
+    def _neg_d2(self) -> torch.Tensor:
+        """(N, N) ``-|r - s|^2`` on the lattice, row ``s``, column ``r`` (cached)."""
         g = self._buffers["grid"]
         key = ("neg_d2", g.device, g.dtype, g._version)
         nd2 = self._cache.get(key)
         if nd2 is None:
-            nd2 = -(g[None, :, :] - g[:, None, :]).square().sum(-1)
-            nd2 = self._cache[key] = (nd2, nd2[:, :, None])
-        return nd2[1] if col else nd2[0]
+            nd2 = self._cache[key] = -(g[None, :, :] - g[:, None, :]).square().sum(-1)
+        return nd2
 
     def _amp_floor(self) -> torch.Tensor:
         """(2,) ``noise_floor * half_range`` (cached)."""
@@ -306,6 +381,97 @@ class MotorMap(nn.Module):
             floor = self._cache[key] = self.noise_floor * self.half_range
         return floor
 
+    # ------------------------------------------------------------------ compiled path
+    def _views(self) -> tuple[np.ndarray, ...] | None:
+        """Numpy views of the buffers ``_VIEWED``, sharing their memory, when the compiled
+        code runs on them (``_kernel`` and the buffers: contiguous CPU float64, int64 counts),
+        else None. Cached while the buffers are the same tensors on the same memory (a
+        ``.to()`` or ``load_state_dict(assign=True)`` makes new ones, ``share_memory_()``
+        moves one)."""
+        mode = self._kernel
+        if mode == "torch":
+            return None
+        # the cache holds the tensors it was made of, so no new buffer can be allocated where
+        # one of them lies: the same data pointers are the same tensors' memory
+        tensors = tuple(map(self._buffers.__getitem__, _VIEWED))
+        key = (mode, *map(torch.Tensor.data_ptr, tensors))
+        hit = self._cache.get("views")
+        if hit is not None and hit[0] == key:
+            return hit[2]
+        if mode not in _KERNELS:
+            raise ValueError(f"MotorMap._kernel must be one of {_KERNELS}, got {mode!r}")
+        ok = all(x.device.type == "cpu" and x.is_contiguous() and not x.requires_grad
+                 and x.dtype == (torch.int64 if name in ("t", "wins") else torch.float64)
+                 for name, x in zip(_VIEWED, tensors, strict=True))
+        if not ok and mode == "numba":
+            w_in = tensors[0]
+            raise ValueError("MotorMap._kernel='numba' needs contiguous CPU float64 buffers, "
+                             f"got w_in {w_in.dtype} on {w_in.device}")
+        views = tuple(x.numpy() for x in tensors) if ok else None
+        self._cache["views"] = (key, tensors, views)
+        return views
+
+    def _gains(self, need: int = -1) -> tuple[np.ndarray, np.ndarray, bool]:
+        """The gains of the compiled learning step: ``(gains (K, 2, C), classes (N, N) int64,
+        per_robot)``: ``gains[k, :, c]`` = ``eps, eps_out`` times ``h, h'`` at the c-th of the
+        C distinct lattice distances, ``classes[s, r]`` the one of units s and r, computed
+        by the torch code's own operations (``exp`` included), so they are its values.
+
+        Row k is the schedule at ``t = k``, the table filled on demand (rows up to ``need``
+        at least; from t_max + 1 entries of 2 C: 1.4M for the defaults); where it would hold
+        more than ``_GAINS_MAX`` entries, or the schedule is not tabulated, row k is robot
+        k's at its own count ``t`` (``per_robot``, K = B, computed on every call)."""
+        g = self._buffers["grid"]
+        key = (id(g), g._version, self.t_max, self.eps, self.eps_out, self.sigma,
+               self.sigma_out)
+        table = self._cache.get("gains")
+        if table is None or table.key != key:
+            table = self._cache["gains"] = _GainTable(key, g, self._neg_d2(), self.t_max)
+        d2 = table.d2
+        if table.per_robot:
+            r = self._rates_at(self._buffers["t"])
+            return (d2 / r[:, 4:, None]).exp_().mul_(r[:, :2, None]).numpy(), table.classes, True
+        if table.filled and need < table.filled:
+            return table.view, table.classes, False
+        rates = self._rate_table()
+        assert rates is not None  # tabulated up to t_max = _TABLE_MAX_T
+        if table.full is None:  # memory is only taken as rows are filled
+            table.full = np.empty((self.t_max + 1, 2, d2.numel()))
+        lo = table.filled
+        hi = min(self.t_max + 1, max(need + 1, 2 * lo, 256))
+        r = rates[lo:hi]
+        # the torch code's (-d2 / (2 sigma^2)).exp_().mul_(eps), on the distinct d2
+        table.full[lo:hi] = (d2 / r[:, 4:, None]).exp_().mul_(r[:, :2, None]).numpy()
+        table.filled, table.view = hi, table.full[:hi]
+        return table.view, table.classes, False
+
+    def _learn_compiled(self, views: tuple[np.ndarray, ...], v: torch.Tensor, u: torch.Tensor,
+                        s: torch.Tensor, drf: torch.Tensor, act: torch.Tensor | None
+                        ) -> torch.Tensor:
+        """:meth:`learn` by ``_motor_map_kernel.learn`` on the buffers' numpy ``views``, the
+        inputs checked and converted."""
+        w_in, w_out, amp, b, t, wins = views[:6]
+        if act is None:
+            active = self._cache.get("all_active")
+            if active is None:
+                active = self._cache["all_active"] = np.ones(self.batch_size, np.bool_)
+        else:
+            active = _np(act)
+        key = ("amp_floor_np", self.noise_floor)
+        floor = self._cache.get(key)
+        if floor is None:
+            floor = self._cache[key] = _np(self._amp_floor())
+        args = (_np(v), _np(u), _np(s), _np(drf), active, w_in, w_out, amp, b, t, wins)
+        upd = np.empty(self.batch_size, np.bool_)
+        need = -1
+        while True:  # twice when the gains table is short of a row (nothing changed then)
+            gains, classes, per_robot = self._gains(need)
+            need = _kernel.learn(*args, gains, classes, per_robot, self.t_max,
+                                 self.gate == "baseline", self.baseline_rate, self.noise_decay,
+                                 floor, upd)
+            if need < 0:
+                return torch.from_numpy(upd)
+
     # ------------------------------------------------------------------ the map
     def winner(self, v: torch.Tensor) -> torch.Tensor:
         """The best-matching unit ``s = argmin_r ||v - w_in_r||`` (ties: the lowest index).
@@ -314,11 +480,16 @@ class MotorMap(nn.Module):
         """
         w_in = self._buffers["w_in"]
         v = self._vec(v, self.input_dim, "v", w_in)
+        views = self._views()
+        if views is not None:
+            lanes, winners, _ = _compiled()
+            s = np.empty(self.batch_size, np.int64)
+            winners(_np(v), views[0], lanes, s)
+            return torch.from_numpy(s)
         # (B, N); at B = 1, v (1, D) broadcasts as (1, 1, D) by itself
         dist2 = ((v if self.batch_size == 1 else v[:, None, :]) - w_in).square_().sum(-1)
         return dist2.argmin(dim=-1)
 
-    @torch.no_grad()
     def act(self, v: torch.Tensor, noise: torch.Tensor | None = None, explore: bool = True,
             generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """The action ``u = w_out_s + amp_s * xi``, ``xi = 2 * noise - 1``, clipped to the limits.
@@ -327,8 +498,8 @@ class MotorMap(nn.Module):
         drawn from ``generator``; one of them is needed when ``explore``). ``explore=False``
         (frozen evaluation): the greedy ``w_out_s``. Returns ``(action (B, 2), winner (B,))``.
         """
-        bufs = self._buffers
-        s = self.winner(v)
+        w_in = self._buffers["w_in"]
+        v = self._vec(v, self.input_dim, "v", w_in)
         if explore:
             if noise is None:
                 if generator is None:
@@ -336,35 +507,28 @@ class MotorMap(nn.Module):
                                      "[0, 1) or a torch.Generator")
                 noise = torch.rand((self.batch_size, 2), generator=generator,
                                    dtype=torch.float64, device=generator.device)
-            noise = self._vec(noise, 2, "noise", bufs["w_in"])
-        if self.batch_size == 1:
-            i = int(s)
-            if bufs["w_out"].dtype == torch.float64:
-                return self._act_one(i, noise if explore else None), s
-            index: int | torch.Tensor = i
-        else:
-            index = self._flat(s)
+            noise = self._vec(noise, 2, "noise", w_in)
+        views = self._views()
+        if views is None:
+            return self._act_torch(v, noise if explore else None)
+        lanes, _, act = _compiled()
+        u, s = np.empty((self.batch_size, 2)), np.empty(self.batch_size, np.int64)
+        act(_np(v), views[0], views[1], views[2], _np(noise) if explore else _NO_NOISE, explore,
+            views[6], views[7], lanes, u, s)
+        return torch.from_numpy(u), torch.from_numpy(s)
+
+    @torch.no_grad()
+    def _act_torch(self, v: torch.Tensor, noise: torch.Tensor | None
+                   ) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`act` in torch ops (``noise`` None: greedy), the inputs checked."""
+        bufs = self._buffers
+        s = self.winner(v)
+        index = self._flat(s)
         u = self._at_winner(bufs["w_out"], index)
-        if explore:
+        if noise is not None:
             u = u + self._at_winner(bufs["amp"], index) * noise.mul(2).sub_(1)
         return torch.maximum(torch.minimum(u, bufs["_high"]), bufs["_low"]), s
 
-    def _act_one(self, i: int, noise: torch.Tensor | None) -> torch.Tensor:
-        """The action of :meth:`act` for one robot (float64) with winner ``i``, in Python
-        floats: ``w_out + amp * (2 noise - 1)`` and the clip are exact float64 operations, the
-        same bits as the tensor code at a fraction of its cost (the robot loop acts every
-        iteration)."""
-        bufs = self._buffers
-        u = bufs["w_out"].select(1, i).tolist()[0]
-        if noise is not None:
-            amp = bufs["amp"].select(1, i).tolist()[0]
-            u = [w + a * (2 * x - 1) for w, a, x in zip(u, amp, noise.tolist()[0], strict=True)]
-        # torch.maximum(torch.minimum(u, high), low), as the tensor code
-        u = [max(min(x, hi), lo) for x, lo, hi in zip(u, self.action_low, self.action_high,
-                                                      strict=True)]
-        return torch.tensor([u], dtype=torch.float64, device=bufs["w_out"].device)
-
-    @torch.no_grad()
     def learn(self, v: torch.Tensor, u: torch.Tensor, winner: torch.Tensor,
               drf: torch.Tensor, active: torch.Tensor | None = None) -> torch.Tensor:
         """One MM learning step (§2.3) for the robots whose gate passes.
@@ -384,31 +548,28 @@ class MotorMap(nn.Module):
 
         (the paper's "Δw = w + ε h (v − w)" read as the evident ``w += ε h (v − w)``); the
         winner's ``amp *= noise_decay``, floored at ``noise_floor * half_range``; ``t += 1``;
-        ``wins[s] += 1``. Returns (B,) bool: where the update was applied.
+        ``wins[s] += 1``. A negative winner counts from the end, as an index does (the loop
+        passes -1 for the robots that did not act, which are inactive here). Returns (B,)
+        bool: where the update was applied.
         """
-        bufs = self._buffers
-        w_in, w_out, n_units = bufs["w_in"], bufs["w_out"], self.n_units
+        w_in = self._buffers["w_in"]
         v = self._vec(v, self.input_dim, "v", w_in)
         u = self._vec(u, 2, "u", w_in)
         s = self._per_robot(winner, "winner", torch.int64, w_in)
         drf = self._per_robot(drf, "drf", w_in.dtype, w_in)
         act = None if active is None else self._per_robot(active, "active", torch.bool, w_in)
-        # a negative winner counts from the end, as an index does (the loop passes -1 for the
-        # robots that did not act, which are inactive here)
-        if self.batch_size == 1:  # one robot: the gate is a comparison of two numbers
-            i = int(s) % n_units
-            on = act is None or bool(act)
-            bound = 0.0
-            if self.gate == "baseline":
-                b_s = bufs["b"].select(1, i)
-                bound = float(b_s)
-                if on:
-                    b_s.add_(self.baseline_rate * (drf - b_s))
-            passed = on and float(drf) > bound
-            if passed:
-                self._learn_one(i, v, u)
-            return torch.tensor([passed], device=w_in.device)
-        s = s.remainder(n_units)
+        views = self._views()
+        if views is None:
+            return self._learn_torch(v, u, s, drf, act)
+        return self._learn_compiled(views, v, u, s, drf, act)
+
+    @torch.no_grad()
+    def _learn_torch(self, v: torch.Tensor, u: torch.Tensor, s: torch.Tensor,
+                     drf: torch.Tensor, act: torch.Tensor | None) -> torch.Tensor:
+        """:meth:`learn` in torch ops, the inputs checked and converted."""
+        bufs = self._buffers
+        w_in, w_out = bufs["w_in"], bufs["w_out"]
+        s = s.remainder(self.n_units)
         flat = self._flat(s)
         if self.gate == "baseline":
             b = bufs["b"].view(-1)
@@ -445,29 +606,6 @@ class MotorMap(nn.Module):
         t.add_(1 if rows is None else upd)
         bufs["wins"].view(-1).index_add_(0, flat, torch.ones_like(flat))
         return upd
-
-    def _learn_one(self, i: int, v: torch.Tensor, u: torch.Tensor) -> None:
-        """The update of :meth:`learn` for one robot (B = 1) whose gate passed, winner ``i``:
-        the same arithmetic as the batched code, on views of the winner's rows instead of
-        gathers (fewer small ops: the robot loop learns every iteration)."""
-        bufs = self._buffers
-        w_in, w_out, t = bufs["w_in"], bufs["w_out"], bufs["t"]
-        k = int(t)
-        tables = self._rate_tables()
-        if tables is not None and k >= 0:
-            k = min(k, self.t_max)
-            eps, den = tables[1][k], tables[2][k]  # (2, 1, 1) each
-        else:
-            r = self._with_denominators(self._schedule([k]))[0]
-            eps, den = r[:2, None, None], r[4:, None, None]
-        # (2, N, 1): eps h and eps_out h' of every unit
-        g_in, g_out = (self._neg_d2(col=True)[i] / den).exp_().mul_(eps).unbind(0)
-        w_in.add_((v - w_in).mul_(g_in))  # v (1, D) broadcasts as (1, 1, D)
-        w_out.add_((u - w_out).mul_(g_out))
-        a_s = bufs["amp"].select(1, i)
-        torch.maximum(a_s.mul_(self.noise_decay), self._amp_floor(), out=a_s)
-        t.add_(1)
-        bufs["wins"].select(1, i).add_(1)
 
     def distinct_winners(self) -> torch.Tensor:
         """(B,) int64: how many units have been updated as the winner at least once."""

@@ -315,6 +315,8 @@ class Experiment:
                 self._run_stage(progress_bar)
                 if self._stop:
                     raise Interrupted(f"run interrupted by {self._stop}")
+                if self.stages[self.progress.stage] == "train" and self.agent.tuner is not None:
+                    self.agent.tuner.finish()  # phase 2 is over: the templates to evaluate
                 self.progress.stage += 1
                 self.progress.t = 0
                 self.loop = None
@@ -463,7 +465,9 @@ class Experiment:
                  "csv_rows": self._csv_rows,
                  "loop": self.loop.state_dict() if self.loop is not None else None,
                  "agent": {"reward": self.agent.reward.state_dict(),
-                           "motor_map": self.agent.motor_map.state_dict()},
+                           "motor_map": self.agent.motor_map.state_dict(),
+                           "tuner": (self.agent.tuner.checkpoint()
+                                     if self.agent.tuner is not None else None)},
                  "rng": self.rng.get_state()}
         if self.run_dir is not None:
             self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -486,6 +490,8 @@ class Experiment:
         self.records.load_state_dict(state["records"])
         self.agent.reward.load_state_dict(state["agent"]["reward"])
         self.agent.motor_map.load_state_dict(state["agent"]["motor_map"])
+        if self.agent.tuner is not None:
+            self.agent.tuner.restore(state["agent"]["tuner"])
         self.rng.set_state(state["rng"])
         self._csv_rows = state["csv_rows"]
         _truncate_csv(self.run_dir / METRICS, self._csv_rows)

@@ -41,6 +41,7 @@ import torch
 from torch import nn
 
 from neffer._checks import check_dtype, check_float, check_int, count, uniform_draws
+from neffer._reward_kernel import reward_step
 from neffer.sensing import CS_NAMES
 
 N_CS = len(CS_NAMES)
@@ -76,6 +77,10 @@ class RewardFunction(nn.Module):
 
     Per iteration, call ``S = rf.observe(y)`` and then ``rf.learn(collision, found)``.
     """
+
+    _kernel = "auto"
+    """``"auto"``: :meth:`step` runs compiled on CPU float64 buffers; ``"torch"``: always as
+    the four methods (the reference the compiled path is tested against)."""
 
     m: torch.Tensor
     y_prev: torch.Tensor
@@ -113,6 +118,7 @@ class RewardFunction(nn.Module):
         self.register_buffer("n_s", torch.zeros(b, dtype=torch.int64))
         self.register_buffer("quiet", torch.zeros(b, dtype=torch.int64))
         self.register_buffer("n_updates", torch.zeros(b, dtype=torch.int64))
+        self._all = torch.ones(b, dtype=torch.bool)  # never written to
         self.reset_parameters()
 
     # ------------------------------------------------------------------ setup
@@ -324,6 +330,45 @@ class RewardFunction(nn.Module):
         elif n_dec:
             m.copy_(torch.where(decays[:, None], m * self.decay, m))
         return upd
+
+    # ------------------------------------------------------------------ one iteration
+    def step(self, y: torch.Tensor, collision: torch.Tensor, found: torch.Tensor,
+             active: torch.Tensor | None = None
+             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One iteration of the loop: ``rf = value(y)``, ``drf = delta(y)``, ``observe(y)``
+        and ``learn(collision, found, active)``, in that order.
+
+        ``y`` (B, 9) this iteration's reading; ``collision``, ``found`` (B,) bool its USs;
+        ``active`` (B,) bool, default all: the robots that learn (every robot observes).
+        Returns ``(rf (B,), drf (B,), updated (B,) bool)``. On CPU float64 buffers the four
+        run as one compiled call (``neffer._reward_kernel``; equal to the four methods up to
+        rounding in the sums), else as the four methods.
+        """
+        m = self._buffers["m"]
+        y = self._cs(y)
+        if y.dim() != 2:
+            raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
+                             f"got {tuple(y.shape)}")
+        col = self._mask(collision, "collision")
+        fnd = self._mask(found, "found")
+        act = None if active is None else self._mask(active, "active")
+        if self._kernel == "torch" or m.device.type != "cpu" or m.dtype != torch.float64:
+            rf, drf = self.value(y), self.delta(y)
+            self.observe(y)
+            return rf, drf, self.learn(col, fnd, active=act)
+        if act is None:
+            act = self._all
+        b = self._buffers
+        rf = torch.empty(self.batch_size, dtype=torch.float64)
+        drf = torch.empty(self.batch_size, dtype=torch.float64)
+        updated = torch.empty(self.batch_size, dtype=torch.bool)
+        reward_step(b["m"].numpy(), b["y_prev"].numpy(), b["has_prev"].numpy(),
+                    b["s_hist"].numpy(), b["n_s"].numpy(), b["quiet"].numpy(),
+                    b["n_updates"].numpy(), y.contiguous().numpy(), col.numpy(), fnd.numpy(),
+                    act.numpy(), 0 if self.include_us_reading else 1, self.window, self.dt,
+                    self.c_collision, self.c_target, self.quiet_before_decay, self.decay,
+                    rf.numpy(), drf.numpy(), updated.numpy())
+        return rf, drf, updated
 
     # ------------------------------------------------------------------ reporting
     def weights_dict(self, i: int) -> dict[str, float]:

@@ -10,10 +10,13 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 from conftest import ROOT, TINY
 
+from neffer import RDCNN
 from neffer.app import run_demo, run_experiment, strip_timing
 from neffer.protocol import CLAIMS, RF_KEYS
+from neffer.tuning import TuringScalars, load_templates
 
 OUTPUTS = ("metrics.csv", "summary.json", "rf_weights.png", "trajectory.png")
 
@@ -156,3 +159,20 @@ def test_cli_interrupt_then_resume_gives_the_uninterrupted_summary(tmp_path):
     b = json.loads((run_dir / "summary.json").read_text())
     assert strip_timing(a) == strip_timing(b)
     assert (run_dir / "metrics.csv").read_text() == (tmp_path / "ref" / "metrics.csv").read_text()
+
+
+def test_cli_tuned_run_writes_templates_that_load_back(tmp_path):
+    run = _cli(*TINY, "cnn=tuned", "cnn.tuning.every=10", "cnn.tuning.min_samples=16",
+               "protocol.phase2_iterations=200", f"hydra.run.dir={tmp_path}")
+    assert run.returncode == 0, run.stderr[-2000:]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["templates"]["source"] == "tuned" and summary["tuning"]["steps"] >= 5
+    rows = (tmp_path / "tuning.csv").read_text().splitlines()
+    assert rows[0].startswith("step,iteration,loss") and len(rows) == summary["tuning"]["steps"] + 1
+    net = load_templates(tmp_path / "templates.pt")
+    assert isinstance(net, RDCNN)
+    hand = RDCNN()
+    assert not torch.allclose(net.A.float(), hand.A)  # tuning moved them
+    turing = summary["templates"]["turing"]
+    # the run settles in float32: templates.pt holds those, the summary the float64 scalars
+    assert TuringScalars(net).turing()["mu"] == pytest.approx(turing["mu"], rel=1e-5)

@@ -62,6 +62,9 @@ def test_gammas_follow_the_sensor_ranges():
     ("seed=-3", "seed must be an int >= 0"),
     ("seed=[1,1]", "seed: the seeds of one run must differ"),
     ("cnn.templates=learned", "cnn.templates must be one of"),
+    ("cnn.feature=pixels", "cnn.feature must be one of"),
+    ("cnn.tuning.lr=0", "cnn: tuning.lr must be"),
+    ("cnn.tuning.every=0", "cnn: tuning.every must be"),
     ("+world.nonexistent=1", "world: "),  # Hydra lets '+' add the key; the build refuses it
 ])
 def test_bad_values_fail_at_build_naming_the_key(override, key):
@@ -92,3 +95,31 @@ def test_solver_options_belong_to_their_solver():
 
 def test_seed_list_runs_robots_in_lockstep():
     assert build(compose_config("seed=[3,1,2]")).seeds == [3, 1, 2]
+
+
+@pytest.mark.parametrize("grad", ["implicit", "unrolled", "adjoint"])
+@pytest.mark.parametrize("par", ["turing", "full"])
+@pytest.mark.parametrize("obj", ["policy", "readout"])
+def test_tuned_composes_with_every_gradient_mode_and_parametrisation(grad, par, obj):
+    parts = build(compose_config("cnn=tuned", f"perception.settle.grad={grad}",
+                                 f"cnn.tuning.parametrisation={par}",
+                                 f"cnn.tuning.objective={obj}"))
+    agent = parts.make_agent(2)
+    assert agent.tuner is not None and agent.tuner.config.parametrisation == par
+    assert agent.settle["grad"] == grad and agent.feature == "tanh"
+    assert agent.motor_map.w_in.shape[-1] == 50  # tanh of both layers' 25 cells
+    assert agent.net is not parts.net  # the tuner's own copy: the hand-set one stays
+
+
+def test_tuned_refuses_the_saturated_feature_and_lockstep_seeds():
+    with pytest.raises(ConfigError, match="perception.feature must be 'state' or 'tanh'"):
+        build(compose_config("cnn=tuned", "cnn.feature=output"))
+    with pytest.raises(ConfigError, match="one seed per run"):
+        build(compose_config("cnn=tuned", "seed=[0,1]"))
+
+
+def test_handset_on_the_tuned_feature_differs_only_in_the_templates():
+    hand = build(compose_config("cnn.feature=tanh"))
+    tuned = build(compose_config("cnn=tuned"))
+    assert hand.feature == tuned.feature and hand.tuning is None
+    assert hand.make_agent(1).motor_map.w_in.shape == tuned.make_agent(1).motor_map.w_in.shape

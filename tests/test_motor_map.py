@@ -1,4 +1,5 @@
-"""The Ritter-Schulten motor map of §2.3: winner, gated neighbourhood update, noise, schedules."""
+"""The Ritter-Schulten motor map of §2.3: winner, gated neighbourhood update, noise, schedules;
+its compiled CPU path against the torch code."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import math
 import pytest
 import torch
 
-from neffer.motor_map import MotorMap
+from neffer.motor_map import GATES, MotorMap
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
@@ -296,8 +297,8 @@ def _run_maps(maps, batch, steps, seed, **act_kw):
 @pytest.mark.parametrize("kw", [{}, {"rows": 3, "cols": 5, "input_dim": 4, "t_max": 40},
                                 {"t_max": 100_000}, {"dtype": torch.float32}])
 def test_one_robot_maps_match_the_batched_map_bit_for_bit(gate, kw):
-    # B = 1 has its own code (Python-level gate and views instead of gathers): a batch of
-    # robots must do exactly what as many lone robots do
+    # a batch of robots must do exactly what as many lone robots do (the compiled path, and
+    # the torch code for float32)
     batch = 5
     kw = {"gate": gate, "noise_init": 1.0, **kw}
     big = MotorMap(batch_size=batch, **kw)
@@ -313,3 +314,113 @@ def test_one_robot_maps_match_the_batched_map_bit_for_bit(gate, kw):
     for k, x in big.state_dict().items():
         if k != "grid":
             assert torch.equal(x, torch.cat([mm.state_dict()[k] for mm in singles])), k
+
+
+def _drive(mm, batch, steps, seed, explore=True, masks=True):
+    """``steps`` act/learn steps of ``mm`` on random inputs (inactive robots given winner -1,
+    as the loop does): the (action, winner, applied) of each step."""
+    g = torch.Generator().manual_seed(seed)
+    out = []
+    for _ in range(steps):
+        v = torch.rand(batch, mm.input_dim, generator=g, dtype=torch.float64) * 2 - 1
+        noise = torch.rand(batch, 2, generator=g, dtype=torch.float64)
+        drf = torch.randn(batch, generator=g, dtype=torch.float64)
+        active = torch.rand(batch, generator=g) < 0.7 if masks else None
+        u, s = mm.act(v, noise, explore=explore)
+        upd = mm.learn(v, u, s if active is None else torch.where(active, s, -1), drf,
+                       active=active)
+        out.append((u, s, upd))
+    return out
+
+
+def _compiled_and_torch(batch, **kw):
+    """The same map twice: forced onto the compiled path and onto the torch code."""
+    a = MotorMap(batch_size=batch, noise_init=1.0, **kw)
+    a.reset_parameters(generator=torch.Generator().manual_seed(3))
+    a._kernel = "numba"
+    b = copy.deepcopy(a)
+    b._kernel = "torch"
+    return a, b
+
+
+def _assert_same_run(a, b, batch, steps, **drive_kw):
+    ra, rb = _drive(a, batch, steps, 4, **drive_kw), _drive(b, batch, steps, 4, **drive_kw)
+    for (ua, sa, fa), (ub, sb, fb) in zip(ra, rb, strict=True):
+        assert torch.equal(sa, sb) and torch.equal(fa, fb)
+        torch.testing.assert_close(ua, ub, rtol=1e-12, atol=1e-12)
+    assert a._views() is not None and b._views() is None  # each ran on its own path
+    for k, x in a.state_dict().items():
+        if x.dtype.is_floating_point:
+            torch.testing.assert_close(x, b.state_dict()[k], rtol=1e-12, atol=1e-12)
+        else:
+            assert torch.equal(x, b.state_dict()[k]), k
+    return ra
+
+
+@pytest.mark.parametrize("batch", [1, 5])
+@pytest.mark.parametrize("gate", GATES)
+@pytest.mark.parametrize("masks", [False, True])
+@pytest.mark.parametrize("explore", [True, False])
+def test_compiled_path_matches_the_torch_code(batch, gate, masks, explore):
+    a, b = _compiled_and_torch(batch, gate=gate, input_dim=50)
+    runs = _assert_same_run(a, b, batch, 300, explore=explore, masks=masks)
+    applied = torch.stack([upd for _, _, upd in runs])
+    assert applied.any() and not applied.all()  # both branches of the gate were taken
+
+
+@pytest.mark.parametrize("gate", GATES)
+@pytest.mark.parametrize("kw", [{"rows": 3, "cols": 5, "input_dim": 4, "t_max": 40},
+                                {"rows": 1, "cols": 4, "input_dim": 3},
+                                {"input_dim": 300, "t_max": 100},
+                                {"t_max": 100_000}])  # gains computed on each step
+def test_compiled_path_matches_the_torch_code_on_other_shapes(gate, kw):
+    a, b = _compiled_and_torch(5, gate=gate, **kw)
+    _assert_same_run(a, b, 5, 150)
+
+
+def test_compiled_path_is_the_torch_code_bit_for_bit():
+    # the squared distances are summed in torch's order, the gains are computed by torch's
+    # own ops: the two paths give the same bits (not only numbers within 1e-12)
+    for batch, gate in ((1, "positive"), (5, "baseline")):
+        a, b = _compiled_and_torch(batch, gate=gate, input_dim=50)
+        for (ua, sa, fa), (ub, sb, fb) in zip(_drive(a, batch, 300, 5),
+                                              _drive(b, batch, 300, 5), strict=True):
+            assert torch.equal(ua, ub) and torch.equal(sa, sb) and torch.equal(fa, fb)
+        for k, x in a.state_dict().items():
+            assert torch.equal(x, b.state_dict()[k]), k
+
+
+@pytest.mark.parametrize("t_max", [1000, 100_000])
+def test_compiled_learn_at_any_count(t_max):
+    # counts anywhere in the schedule, past t_max too (the gains table is filled on demand)
+    t = torch.tensor([0, 1, 255, 256, 700, t_max - 1, t_max, 3 * t_max])
+    a, b = _compiled_and_torch(len(t), t_max=t_max, gate="baseline")
+    for mm in (a, b):
+        mm.t.copy_(t)
+    _assert_same_run(a, b, len(t), 20)
+
+
+def test_compiled_path_follows_the_buffers():
+    mm = MotorMap(batch_size=2)
+    v, u = torch.zeros(2, 25, dtype=torch.float64), torch.zeros(2, 2, dtype=torch.float64)
+    drf = torch.ones(2, dtype=torch.float64)
+    mm.learn(v, u, mm.winner(v), drf)
+    # new tensors (load_state_dict(assign=True)), then buffers moved in memory
+    saved = copy.deepcopy(mm.state_dict())
+    mm.load_state_dict(saved, assign=True)
+    mm.learn(v, u, mm.winner(v), drf)
+    assert mm.t is saved["t"] and saved["t"].tolist() == [2, 2]
+    mm.share_memory()
+    mm.learn(v, u, mm.winner(v), drf)
+    assert mm.t.tolist() == [3, 3]
+    # other dtypes run the torch code; "numba" insists, other values are refused
+    mm.float()
+    assert mm._views() is None
+    mm.learn(v, u, mm.winner(v), drf)
+    assert mm.t.tolist() == [4, 4]
+    mm._kernel = "numba"
+    with pytest.raises(ValueError, match="_kernel='numba' needs"):
+        mm.learn(v, u, mm.winner(v), drf)
+    mm._kernel = "fast"
+    with pytest.raises(ValueError, match="_kernel must be one of"):
+        mm.act(v, explore=False)

@@ -17,8 +17,8 @@ TINY = dict(phase1_rf_updates=3, phase1_max_iterations=300, phase2_iterations=12
             log_every=10)
 
 
-def make(tmp_path=None, seeds=(0,), **protocol):
-    parts = build(compose_config())
+def make(tmp_path=None, seeds=(0,), overrides=(), **protocol):
+    parts = build(compose_config(*overrides))
     cfg = ProtocolConfig(**{**TINY, **protocol})
     return Experiment(make_agent=parts.make_agent, world_config=parts.world,
                       layout=parts.layout, eval_layouts=parts.eval_layouts, seeds=list(seeds),
@@ -98,3 +98,35 @@ def test_resume_with_another_config_is_refused(tmp_path):
 def test_bad_protocol_values_name_the_field(field, value):
     with pytest.raises(ValueError, match=f"ProtocolConfig.{field}"):
         ProtocolConfig(**{field: value})
+
+
+TUNED = {"tuned": ("cnn=tuned", "cnn.tuning.every=10", "cnn.tuning.min_samples=16"),
+         "blackbox": ("cnn=blackbox", "cnn.blackbox.segment=20")}
+
+
+@pytest.mark.parametrize("arm", sorted(TUNED))
+def test_tuned_run_interrupted_in_phase_2_resumes_to_the_same_templates(tmp_path, monkeypatch,
+                                                                        arm):
+    kw = dict(overrides=TUNED[arm], phase2_iterations=200)
+    ref = make(tmp_path / "ref", **kw)
+    reference = ref.run(progress_bar=False)
+    assert len(ref.agent.tuner.log) >= 5  # it did tune
+    exp = make(tmp_path / "run", **kw)
+    calls = {"n": 0}
+    step = protocol_module.Loop.step
+
+    def counting(self, modes=None):
+        calls["n"] += 1
+        if calls["n"] == reference[0]["phase_switch_iteration"] + 130:
+            exp._on_signal(2, None)
+        return step(self, modes)
+
+    monkeypatch.setattr(protocol_module.Loop, "step", counting)
+    with pytest.raises(Interrupted):
+        exp.run(progress_bar=False)
+    monkeypatch.setattr(protocol_module.Loop, "step", step)
+    again = make(tmp_path / "run", **kw)
+    assert strip_timing(again.run(resume=True, progress_bar=False)) == strip_timing(reference)
+    assert again.agent.tuner.log == ref.agent.tuner.log
+    assert (again.agent.net.A == ref.agent.net.A).all()
+    assert not (ref.agent.net.A == build(compose_config()).net.A).all()  # templates moved

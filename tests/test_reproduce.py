@@ -7,6 +7,7 @@ import sys
 
 from conftest import ROOT
 
+sys.path.insert(0, str(ROOT / "experiments"))  # the scripts' shared _stats module
 spec = importlib.util.spec_from_file_location("reproduce", ROOT / "experiments" / "reproduce.py")
 reproduce = importlib.util.module_from_spec(spec)
 sys.modules["reproduce"] = reproduce

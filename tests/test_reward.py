@@ -273,3 +273,52 @@ def test_one_robot_matches_the_batch_bit_for_bit(kw):
     assert big.n_updates.min() > 0 and (big.quiet > 2).any()
     for k, x in big.state_dict().items():
         assert torch.equal(x, torch.cat([rf.state_dict()[k] for rf in singles])), k
+
+
+@pytest.mark.parametrize("batch", [1, 4])
+@pytest.mark.parametrize("kw", [{}, {"dt": 0.5, "window": 3, "quiet_before_decay": 2,
+                                     "decay": 0.9, "include_us_reading": True}])
+def test_compiled_step_matches_the_four_methods(batch, kw, monkeypatch):
+    # step() runs value, delta, observe and learn as one compiled call on CPU float64; the
+    # reference is the four tensor methods (sums may round differently: 1e-12)
+    fast, ref = RewardFunction(batch_size=batch, **kw), RewardFunction(batch_size=batch, **kw)
+    fast.reset_parameters(generator=torch.Generator().manual_seed(3))
+    ref.load_state_dict(fast.state_dict())
+    monkeypatch.setattr(ref, "_kernel", "torch")
+    g = torch.Generator().manual_seed(4)
+    max_quiet = 0
+    for it in range(300):
+        y = torch.rand(batch, 9, generator=g, dtype=torch.float64)
+        us = torch.rand(2, batch, generator=g) < (0.5 if it % 9 == 0 else 0.05)
+        active = None if it % 3 else torch.rand(batch, generator=g) < 0.8
+        got, want = fast.step(y, us[0], us[1], active), ref.step(y, us[0], us[1], active)
+        torch.testing.assert_close(got[:2], want[:2], rtol=1e-12, atol=1e-12)
+        assert torch.equal(got[2], want[2]), it
+        max_quiet = max(max_quiet, int(fast.quiet.max()))
+    for k, x in fast.state_dict().items():
+        torch.testing.assert_close(x, ref.state_dict()[k], rtol=1e-12, atol=1e-12)
+    assert fast.n_updates.min() > 0 and max_quiet > fast.quiet_before_decay  # both branches
+
+
+def test_compiled_step_gives_the_hand_computed_weights():
+    y, col, fnd = _readings()
+    rf = RewardFunction(batch_size=2, window=3, init_range=0.25)
+    rf.reset_parameters(uniform=torch.tensor([[0.5] * 9, [0.75] * 9]))
+    for t in range(8):
+        _, drf, upd = rf.step(y[t], torch.tensor(col[t]), torch.tensor(fnd[t]))
+        assert upd.tolist() == [col[t][0] or fnd[t][0], col[t][1] or fnd[t][1]]
+        if t == 0:
+            assert drf.tolist() == [0.0, 0.0]  # no previous reading
+    assert rf.m[0, [F, TAR, ORI]].tolist() == [3.4375, 2.0625, 2.5]
+    assert rf.m[1, [L, R]].tolist() == [2.5, 5.375]
+    assert rf.n_updates.tolist() == [3, 2] and rf.quiet.tolist() == [0, 1]
+
+
+def test_step_refuses_a_wrong_shape():
+    rf = RewardFunction(batch_size=2)
+    with pytest.raises(ValueError, match=r"y must have shape"):
+        rf.step(torch.zeros(3, 9, dtype=torch.float64), torch.zeros(2, dtype=torch.bool),
+                torch.zeros(2, dtype=torch.bool))
+    with pytest.raises(ValueError, match=r"collision must have shape"):
+        rf.step(torch.zeros(2, 9, dtype=torch.float64), torch.zeros(3, dtype=torch.bool),
+                torch.zeros(2, dtype=torch.bool))

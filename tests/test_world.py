@@ -131,6 +131,159 @@ def test_numpy_rays_match_pymunk_queries():
                                    world.distance_pymunk().numpy(), rtol=1e-5, atol=1e-3)
 
 
+# ---------------------------------------------------------------- the compiled sensing kernel
+
+ARENAS = ["training", "heldout_easy", "heldout_hard"]
+
+
+def _place_randomly(batch, rng, worlds=None):
+    """Random valid poses (uniform over each world's arena, any heading) for ``worlds``."""
+    for i in range(batch.batch_size) if worlds is None else worlds:
+        w, h = batch.layouts[i].size
+        while True:
+            try:
+                batch.place_robot(rng.uniform(10, w - 10), rng.uniform(10, h - 10),
+                                  rng.uniform(-180, 180), index=i)
+                break
+            except LayoutError:
+                continue
+
+
+def _random_enabled(batch, rng):
+    """Random target masks (some worlds see none); padding columns stay off."""
+    enabled = (rng.random(batch._enabled.shape) < 0.6) & batch._geom.target_valid
+    enabled[0] = False
+    batch._enabled = enabled
+
+
+def _check_sensors(batch, pymunk=True):
+    """The compiled float sensors against the numpy reference (to rounding) and the obstacle
+    distances against the per-ray pymunk queries."""
+    got = batch._sense_np()[2]
+    np.testing.assert_allclose(got, batch._sense_np_numpy(), rtol=1e-9, atol=1e-9)
+    torch.testing.assert_close(batch.distance_compiled(),
+                               torch.from_numpy(got[:, :7]).to(torch.get_default_dtype()))
+    if pymunk:
+        np.testing.assert_allclose(got[:, :7], batch.distance_pymunk().double().numpy(),
+                                   rtol=1e-5, atol=1e-3)
+
+
+@pytest.mark.parametrize("arena", ARENAS)
+def test_compiled_cast_matches_numpy_cast(arena):
+    # rays from anywhere (inside obstacles and walls too) in any direction, rays aimed at every
+    # corner, and rays along every edge (exact arithmetic: axis-aligned edges, integer origins)
+    from neffer.world._raycast import _Geometry
+
+    lay = load_arena(arena)
+    geom = _Geometry([lay] * 4)
+    w, h = lay.size
+    rng = np.random.default_rng(sum(map(ord, arena)))
+    o = rng.uniform(-60, w + 60, (4, 500)) + 1j * rng.uniform(-60, h + 60, (4, 500))
+    d = np.exp(1j * rng.uniform(-np.pi, np.pi, (4, 500)))
+    want, got = geom.cast(o, d), geom.cast_compiled(o, d)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+    assert np.isfinite(got).mean() > 0.9
+
+    corners = geom.edges[:, 0] + 1j * geom.edges[:, 1]  # every polygon vertex, walls included
+    o = rng.uniform(0, w, (4, len(corners))) + 1j * rng.uniform(0, h, (4, len(corners)))
+    d = (corners - o) / np.abs(corners - o)
+    want, got = geom.cast(o, d), geom.cast_compiled(o, d)
+    # a ray through a corner that only touches its polygon may be seen by one and not the
+    # other; then the one that saw it reads the distance to the corner
+    same = np.isclose(got, want, rtol=1e-9, atol=1e-9)
+    assert same.mean() > 0.9
+    np.testing.assert_allclose(np.minimum(got, want)[~same], np.abs(corners - o)[~same],
+                               rtol=1e-9)
+
+    ax = geom.edges[:, :2]
+    e = geom.edges[:, 2:]
+    axis = (e == 0).any(axis=1)
+    start = (ax[axis, 0] + 1j * ax[axis, 1])[None]
+    step = ((e[axis, 0] + 1j * e[axis, 1]) / np.abs(e[axis, 0] + 1j * e[axis, 1]))[None]
+    o = np.repeat(start - 5.0 * step, 4, axis=0)  # 5 px before each edge's start, along it:
+    d = np.repeat(step, 4, axis=0)  # it meets the corner at the start
+    want, got = geom.cast(o, d), geom.cast_compiled(o, d)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+    assert (got <= 5.0 + 1e-9).all()
+
+
+@pytest.mark.parametrize("arena", ARENAS)
+def test_compiled_sensors_match_numpy_and_pymunk(arena):
+    batch = WorldBatch(arena, batch_size=16)
+    rng = np.random.default_rng(sum(map(ord, arena)) + 1)
+    for _ in range(4):
+        _place_randomly(batch, rng)
+        _random_enabled(batch, rng)
+        _check_sensors(batch)
+
+
+def test_compiled_sensors_of_mixed_layouts_in_one_batch():
+    lay = {**EMPTY, "obstacles": [{"circle": [100, 100, 15]}, {"box": [250, 60, 30, 120]}],
+           "targets": [[300, 250]]}
+    names = [*ARENAS, EMPTY, lay, *ARENAS[::-1], lay]
+    batch = WorldBatch(names)
+    singles = [WorldBatch([n]) for n in names]
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        _place_randomly(batch, rng)
+        _random_enabled(batch, rng)
+        _check_sensors(batch)
+        got = batch._sense_np()[2]
+        for i, single in enumerate(singles):  # each world reads as it would alone
+            x, y, hd = batch._pose_np()[i]
+            single.place_robot(x, y, hd)
+            single._enabled = batch._enabled[i:i + 1, :single._enabled.shape[1]].copy()
+            np.testing.assert_allclose(single._sense_np()[2][0], got[i], rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("rays,half", [(1, 0.0), (2, 10.0), (9, 30.0)])
+def test_compiled_sensors_other_ray_fans(rays, half):
+    batch = WorldBatch("heldout_hard", batch_size=6, rays_per_cone=rays, cone_half_angle=half)
+    rng = np.random.default_rng(rays)
+    for _ in range(3):
+        _place_randomly(batch, rng)
+        _check_sensors(batch)
+
+
+@pytest.mark.parametrize("gap", [-1.0, -0.4, -0.1, 0.0, 0.4, 1.0, 2.5])
+def test_obstacle_within_the_ray_backoff(gap):
+    # rays start _RAY_BACKOFF (1 px) inside the body: an obstacle closer than that, or
+    # overlapping the front by up to 1 px (the solver leaves ~0.1 px), reads 0 at F
+    world = World(EMPTY)
+    world.batch._set_poses(np.array([0]), np.array([W - 10.0 - gap]), np.array([150.0]),
+                           np.array([0.0]))
+    got = world.batch._sense_np()[2][0]
+    assert got[IDX["F"]] == pytest.approx(max(gap, 0.0), abs=1e-9)
+    np.testing.assert_allclose(got, world.batch._sense_np_numpy()[0], rtol=1e-9, atol=1e-9)
+    if gap > -0.5:  # deeper, the corner sensors' rays start inside the wall: they read its
+        # far side (the ray cast sees the edge it leaves through), pymunk reads 0
+        np.testing.assert_allclose(got[:7], world.distance_pymunk().double().numpy(),
+                                   atol=1e-3)
+
+
+@pytest.mark.parametrize("y", [150.0, 160.0, 170.0])
+def test_ray_along_an_edge_hits_the_corner(y):
+    # heading 0 and integer coordinates: the F sensor's middle ray runs exactly along the
+    # box's bottom (y = 150) or top (y = 170) edge, parallel to it (a miss), and meets the
+    # left edge at its end (u = 0 or 1, a hit)
+    lay = {**EMPTY, "obstacles": [{"box": [200, 150, 20, 20]}], "start": [150, y, 0]}
+    world = World(lay)
+    got = world.batch._sense_np()[2][0]
+    assert got[IDX["F"]] == 40.0
+    np.testing.assert_allclose(got, world.batch._sense_np_numpy()[0], rtol=1e-9, atol=1e-9)
+
+
+def test_compiled_target_orientation_corners():
+    lay = {**EMPTY, "targets": [[100, 150], [200, 150], [300, 150]], "start": [200, 150, 0]}
+    batch = WorldBatch(lay)
+    batch._enabled[:] = [[True, False, False]]  # straight behind: +180, not -180
+    assert batch._sense_np()[2][0, 7:].tolist() == [100.0, 180.0]
+    batch._enabled[:] = [[True, True, True]]  # at the centre: distance 0, orientation 0
+    assert batch._sense_np()[2][0, 7:].tolist() == [0.0, 0.0]
+    batch._enabled[:] = False
+    assert batch._sense_np()[2][0, 7:].tolist() == [math.inf, math.inf]
+
+
 # ---------------------------------------------------------------- target sensors
 
 

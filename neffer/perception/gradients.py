@@ -44,6 +44,25 @@ _GRAD_MODES: dict[str, Callable[[torch.Tensor, torch.Tensor, float], torch.Tenso
 }
 
 
+def _stable(net: RDCNN, state: torch.Tensor, conv: torch.Tensor) -> torch.Tensor:
+    """(B,) bool: the settled sample is a *stable* equilibrium (False where not settled).
+
+    A sample certified by the M-matrix test has a Hurwitz region Jacobian (its Metzler
+    majorant is Hurwitz), so it is stable. The one other way to be certified is an exact
+    equilibrium, ``f(x) == 0`` (the all-zero input: the uniform state, which the Turing
+    templates make unstable, that being the Turing instability); there the eigenvalues of the
+    region Jacobian decide. ``state`` (B, D) detached."""
+    with torch.no_grad():  # the cached operator, not a differentiable rebuild
+        mt, zf = net._flat(state.dtype)
+    stable = conv.clone()
+    exact = conv & (_field_flat(state, mt, zf) == 0).all(1)
+    idx = exact.nonzero().squeeze(1)
+    if len(idx):
+        jac = _region_jacobian(mt, _region(state[idx]))
+        stable[idx] = torch.linalg.eigvals(jac).real.amax(1) < 0
+    return stable
+
+
 def _attach_equilibrium_grad(net: RDCNN, x0: torch.Tensor, state: torch.Tensor,
                              conv: torch.Tensor, mode: str, tol: float) -> torch.Tensor:
     """Make the settled states differentiable by the implicit function theorem.
@@ -52,7 +71,9 @@ def _attach_equilibrium_grad(net: RDCNN, x0: torch.Tensor, state: torch.Tensor,
         net: the RD-CNN whose ``A``, ``z`` the gradient flows to.
         x0: (B, 2, N, N) initial states (connected with a zero derivative).
         state: (B, D) settled states, D = 2 N^2 (detached).
-        conv: (B,) bool, the certified samples (only these get the equilibrium gradient).
+        conv: (B,) bool, the samples that get the equilibrium gradient: the certified
+            *stable* ones (``_stable``); an unstable equilibrium has no meaningful
+            derivative (and the adjoint ODE diverges there).
         mode: ``"implicit"`` or ``"adjoint"`` (a key of ``_GRAD_MODES`` with a solve).
         tol: tolerance of the adjoint integration.
 

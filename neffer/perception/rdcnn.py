@@ -20,7 +20,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from neffer.perception.gradients import _GRAD_MODES, _attach_equilibrium_grad
+from neffer.perception.gradients import _GRAD_MODES, _attach_equilibrium_grad, _stable
 from neffer.perception.settle import _DRIVERS, FastSettle, OdeintSettle, _rk3_bound
 from neffer.perception.turing import DEFAULT_TURING, TemplateError, turing_templates
 
@@ -61,12 +61,20 @@ class Settled:
             first-layer pattern the motor map reads.
         time: (B,) time at which each sample stopped (``t_max`` where it did not settle).
         converged: (B,) bool, True where the settle criterion held.
+        stable: (B,) bool where the settle was differentiable (autograd on, something
+            requiring grad), else None: True where the sample settled to a *stable*
+            equilibrium. Only these carry the equilibrium gradient; a settled but unstable
+            one (the all-zero input is the uniform state, an exact equilibrium that the
+            Turing templates destabilise) and an unsettled one get none from the
+            ``implicit`` and ``adjoint`` modes, and a loss should leave both out (the
+            ``unrolled`` mode differentiates the steps whatever they reached).
     """
 
     state: torch.Tensor
     output: torch.Tensor
     time: torch.Tensor
     converged: torch.Tensor
+    stable: torch.Tensor | None = None
 
     @property
     def pattern(self) -> torch.Tensor:
@@ -223,8 +231,11 @@ class RDCNN(nn.Module):
             x0.requires_grad or self.A.requires_grad or self.z.requires_grad)
         state, time, conv = _DRIVERS[type(solver)](self, x0, solver, t_max, tracking, grad,
                                                    grad_tol)
-        if tracking and _GRAD_MODES[grad] is not None:
-            state = _attach_equilibrium_grad(self, x0, state, conv, grad, grad_tol)
+        stable = None
+        if tracking:
+            stable = _stable(self, state.detach().reshape(len(conv), -1), conv)
+            if _GRAD_MODES[grad] is not None:
+                state = _attach_equilibrium_grad(self, x0, state, stable, grad, grad_tol)
 
         n_bad = int((~conv).sum())
         if n_bad:
@@ -234,7 +245,7 @@ class RDCNN(nn.Module):
                 warnings.warn(_unsettled_message(n_bad, len(conv), t_max, "warn"),
                               stacklevel=2)
         state = state.reshape(x0.shape)
-        return Settled(state, state.clamp(-1.0, 1.0), time, conv)
+        return Settled(state, state.clamp(-1.0, 1.0), time, conv, stable)
 
 
 def _check_settle_inputs(net: RDCNN, x0: torch.Tensor, solver: FastSettle | OdeintSettle | None,

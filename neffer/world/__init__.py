@@ -36,9 +36,11 @@ A target is **found** when the robot's centre passes within ``found_radius`` of 
 action. The found target is disabled (invisible to the target sensors) until another target is
 found, which re-enables it (§3).
 
-Obstacle rays are cast in vectorised numpy against the static convex geometry (walls, boxes,
-polygons, circles), batched over worlds; :meth:`WorldBatch.distance_pymunk` is the per-ray pymunk
-``segment_query_first`` reference it is tested and benchmarked against. The CS vector is eq. (1)
+Obstacle rays are cast by a compiled (numba) kernel against the static convex geometry (walls,
+boxes, polygons, circles), batched over worlds, with the target sensors in the same call;
+:meth:`WorldBatch.distance_numpy` (the vectorised numpy cast) and
+:meth:`WorldBatch.distance_pymunk` (one pymunk ``segment_query_first`` per ray) are the
+references it is tested and benchmarked against. The CS vector is eq. (1)
 of the readings by :func:`neffer.sensing.cs_vector`. Motion and contacts come from pymunk. A
 :class:`WorldBatch` keeps B worlds side by side in one pymunk space (far enough apart never to
 interact) so one solver step moves all robots; :meth:`WorldBatch.state_dict` /
@@ -51,7 +53,8 @@ Modules:
   (``neffer/conf/arena``), random layouts;
 * :mod:`neffer.world.sensors`: :data:`SENSOR_PLACES`, :class:`Reading`, :class:`StepResult`,
   contact classification and the sensor computations;
-* ``neffer.world._raycast``: the vectorised ray casting;
+* ``neffer.world._raycast``: the ray-casting geometry and the vectorised numpy cast;
+* ``neffer.world._kernel``: the compiled sensing (ray cast and target sensors, numba);
 * :mod:`neffer.world.batch`: :class:`WorldBatch` (pymunk space, stepping, targets found,
   checkpoints) and :class:`World`.
 """

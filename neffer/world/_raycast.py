@@ -1,9 +1,11 @@
-"""Vectorised obstacle ray casting (paper §2.1, the obstacle distance sensors of Fig. 2a).
+"""Obstacle ray casting (paper §2.1, the obstacle distance sensors of Fig. 2a): the geometry.
 
 :class:`_Geometry` holds the static convex geometry of B arenas (border walls, boxes, polygons,
-circles) so that every ray of every world is cast against every edge and circle with one
-matmul; :func:`_wall_boxes` gives the border walls. ``WorldBatch.distance_pymunk`` is the
-per-ray pymunk reference this is tested and benchmarked against.
+circles) twice: as plain per-world arrays for the compiled ray cast of
+:mod:`neffer.world._kernel` (what :meth:`WorldBatch.sense` uses), and as the coefficients of
+the vectorised numpy cast :meth:`_Geometry.cast` (every ray of every world against every edge
+and circle with one matmul), the kernel's reference; :func:`_wall_boxes` gives the border
+walls. ``WorldBatch.distance_pymunk`` is the per-ray pymunk reference of both.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from neffer.world import _kernel
 from neffer.world.layout import Layout
 
 WALL_THICKNESS = 50.0
@@ -19,11 +22,17 @@ WALL_THICKNESS = 50.0
 
 
 class _Geometry:
-    """Static geometry of B layouts, arranged for vectorised ray casting with one matmul.
+    """Static geometry of B layouts, arranged for the compiled and the numpy ray cast.
 
-    Every polygon edge (walls, boxes, polygons) is a segment ``a + u e``, ``u`` in [0, 1]; every
-    circle ``(c, r)``. For a ray ``o + t d`` the quantities that decide a hit are linear in the
-    ray features ``f = (dx, dy, ox, oy, 1, o.d, o x d, |o|^2)``:
+    For the kernels (:mod:`neffer.world._kernel`), each distinct layout once: ``edges``
+    (E, 4) float64 ``(ax, ay, ex, ey)``, ``circles`` (C, 3) float64 ``(cx, cy, r)`` and
+    ``spans`` (B, 4) int64, world b's edges ``edges[spans[b, 0]:spans[b, 1]]`` and circles
+    ``circles[spans[b, 2]:spans[b, 3]]``; ``target_xy`` (B, T, 2) float64 is a view of
+    ``targets``.
+
+    For the numpy cast: every polygon edge (walls, boxes, polygons) is a segment ``a + u e``,
+    ``u`` in [0, 1]; every circle ``(c, r)``. For a ray ``o + t d`` the quantities that decide a
+    hit are linear in the ray features ``f = (dx, dy, ox, oy, 1, o.d, o x d, |o|^2)``:
 
     * edge: ``den = d x e``, ``t den = (a - o) x e``, ``u den = (a - o) x d``;
     * circle: ``b = (o - c).d`` and ``q = |o - c|^2 - r^2``, hit at ``t = -b - sqrt(b^2 - q)``.
@@ -43,6 +52,7 @@ class _Geometry:
             b = np.concatenate([np.roll(p, -1, axis=0) for p in polys])
             edges.append((a, b - a))
             circles.append([o.circle for o in lay.obstacles if o.kind == "circle"])
+        self._flat_arrays(layouts, edges, circles)
         n_b = len(layouts)
         n_e = max(len(a) for a, _ in edges)
         n_c = max(len(c) for c in circles)
@@ -71,10 +81,44 @@ class _Geometry:
             t = lay.target_array
             self.targets[i, : len(t)] = t[:, 0] + 1j * t[:, 1]
             self.target_valid[i, : len(t)] = True
+        self.target_xy = self.targets.view(np.float64).reshape(n_b, n_t, 2)
+
+    def _flat_arrays(self, layouts: Sequence[Layout],
+                     edges: list[tuple[np.ndarray, np.ndarray]],
+                     circles: list[list[tuple[float, float, float]]]) -> None:
+        """``edges``, ``circles`` and ``spans`` of the kernels, each distinct layout (by
+        identity) stored once; ``edges[i]`` = (starts (E_i, 2), vectors (E_i, 2)) and
+        ``circles[i]`` the circles of ``layouts[i]``."""
+        first: dict[int, int] = {}
+        e_rows, c_rows = [], []
+        spans = np.zeros((len(layouts), 4), dtype=np.int64)
+        n_e = n_c = 0
+        for i, lay in enumerate(layouts):
+            j = first.setdefault(id(lay), i)
+            if j < i:
+                spans[i] = spans[j]
+                continue
+            (a, e), clist = edges[i], circles[i]
+            e_rows.append(np.concatenate([a, e], axis=1))
+            c_rows.append(np.array(clist, dtype=np.float64).reshape(-1, 3))
+            spans[i] = n_e, n_e + len(a), n_c, n_c + len(clist)
+            n_e, n_c = n_e + len(a), n_c + len(clist)
+        self.edges = np.ascontiguousarray(np.concatenate(e_rows), dtype=np.float64)
+        self.circles = np.ascontiguousarray(np.concatenate(c_rows), dtype=np.float64)
+        self.spans = spans
+
+    def cast_compiled(self, origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """:meth:`cast` by the compiled kernel ``_kernel.cast_rays``: distance (B, R) along
+        unit rays from ``origins`` to the first obstacle or wall boundary crossed (``inf`` if
+        none); origins and directions are complex (B, R)."""
+        def xy(z: np.ndarray) -> np.ndarray:
+            return np.ascontiguousarray(np.stack([z.real, z.imag], axis=-1), dtype=np.float64)
+        return _kernel.cast_rays(xy(origins), xy(dirs), self.edges, self.circles, self.spans)
 
     def cast(self, origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
         """Distance (B, R) along unit rays from ``origins`` to the first obstacle or wall
-        boundary crossed (``inf`` if none); origins and directions are complex (B, R)."""
+        boundary crossed (``inf`` if none); origins and directions are complex (B, R). The
+        vectorised numpy reference of the compiled kernels."""
         n_b, n_r = origins.shape
         f = np.empty((n_b, n_r, 8))
         f[..., 0:2] = dirs.view(np.float64).reshape(n_b, n_r, 2)

@@ -19,6 +19,7 @@ import pymunk.batch as pmb
 import torch
 
 from neffer.sensing import OBSTACLE_SENSORS
+from neffer.world import _kernel
 from neffer.world._raycast import WALL_THICKNESS, _Geometry, _wall_boxes
 from neffer.world.config import WorldConfig
 from neffer.world.layout import Layout, check_robot_pose, load_arena, parse_layout
@@ -27,6 +28,7 @@ from neffer.world.sensors import (
     Reading,
     StepResult,
     _classify,
+    _fan_array,
     _obstacle_distances,
     _ray_fan,
     _reading,
@@ -119,6 +121,7 @@ class WorldBatch:
         self._ray_angle, self._ray_origin = _ray_fan(cfg)
         self._ray_origin_c = self._ray_origin[:, 0] + 1j * self._ray_origin[:, 1]
         self._ray_dir_c = np.exp(1j * self._ray_angle)
+        self._fan = _fan_array(self._ray_angle, self._ray_origin)  # (R, 4) for the kernels
         self._rows_b = np.arange(self.batch_size)
         self._pos = np.zeros((self.batch_size, 2))
         self._angle = np.zeros(self.batch_size)
@@ -367,6 +370,17 @@ class WorldBatch:
     def _sense_np(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(contact (B, 7) bool, proximity (B,) bool, floats (B, 9)): the float block holds
         distance (7), target distance and target orientation."""
+        cfg, g = self.config, self._geom
+        out = np.empty((self.batch_size, 9))
+        # one compiled call: obstacle distances (ray cast) and target sensors of all worlds
+        _kernel.sense_all(self._pos, self._angle, self._fan, g.edges, g.circles, g.spans,
+                          g.target_xy, self._enabled, _RAY_BACKOFF, float(cfg.obstacle_range),
+                          float(cfg.target_range), out)
+        return self._contact.copy(), out[:, 7] <= cfg.proximity_range, out
+
+    def _sense_np_numpy(self) -> np.ndarray:
+        """The float block (B, 9) of :meth:`_sense_np` by the numpy reference implementations
+        (``_obstacle_distances``, ``_target_sensors``): for tests."""
         cfg = self.config
         rot = np.exp(1j * self._angle)[:, None]  # (B, 1)
         centre = (self._pos[:, 0] + 1j * self._pos[:, 1])[:, None]
@@ -375,10 +389,21 @@ class WorldBatch:
                             cfg.obstacle_range, out[:, :7])
         out[:, 7], out[:, 8] = _target_sensors(self._geom.targets, self._enabled, rot, centre,
                                                cfg.target_range, self._rows_b)
-        return self._contact.copy(), out[:, 7] <= cfg.proximity_range, out
+        return out
+
+    def distance_compiled(self) -> torch.Tensor:
+        """The obstacle distance sensors (B, 7) alone, as :meth:`sense` computes them (the
+        compiled ray cast of ``neffer.world._kernel``)."""
+        g = self._geom
+        out = np.empty((self.batch_size, len(OBSTACLE_SENSORS)))
+        _kernel.obstacle_sensors(self._pos, self._angle, self._fan, g.edges, g.circles, g.spans,
+                                 _RAY_BACKOFF, float(self.config.obstacle_range), out)
+        return torch.from_numpy(out).to(torch.get_default_dtype())
 
     def distance_numpy(self) -> torch.Tensor:
-        """The obstacle distance sensors (B, 7) alone, as :meth:`sense` computes them."""
+        """Obstacle distance sensors (B, 7) by the vectorised numpy ray cast (one matmul over
+        all edges and circles, ``_Geometry.cast``): the reference of the compiled kernel that
+        :meth:`sense` uses, to rounding; for tests and the benchmark."""
         rot = np.exp(1j * self._angle)[:, None]
         centre = (self._pos[:, 0] + 1j * self._pos[:, 1])[:, None]
         out = _obstacle_distances(self._geom, rot, centre, self._ray_origin_c, self._ray_dir_c,

@@ -8,8 +8,12 @@ over B worlds:
 * contact (US): :func:`_classify` maps the direction of a contact from the robot's centre to
   the contact sensor(s) of its 45-degree sector (the contact points come from pymunk);
 * obstacle distance (CS): :func:`_ray_fan` lays out the rays of the seven cones in the robot
-  frame and :func:`_obstacle_distances` casts them (``neffer.world._raycast``);
-* target proximity (US), target distance and orientation (CS): :func:`_target_sensors`;
+  frame (:func:`_fan_array` for the kernels); the compiled ``neffer.world._kernel.sense_all``
+  casts them, with the target sensors, in one call per ``sense()``;
+  :func:`_obstacle_distances` is the vectorised numpy version (``_Geometry.cast`` of
+  ``neffer.world._raycast``), the kernel's reference;
+* target proximity (US), target distance and orientation (CS): in the same kernel;
+  :func:`_target_sensors` is their numpy reference;
 * the CS vector of eq. (1): :func:`_reading` calls :func:`neffer.sensing.cs_vector` on the
   distances, the one implementation of eq. (1).
 
@@ -138,10 +142,18 @@ def _ray_fan(config: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
     return angle, origin
 
 
+def _fan_array(angle: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """The ray fan of :func:`_ray_fan` (``angle`` (R,) radians, ``origin`` (R, 2) pixels) as
+    the kernels take it: (R, 4) float64 rows ``(ox, oy, dx, dy)`` in the robot frame."""
+    return np.ascontiguousarray(np.column_stack([origin, np.cos(angle), np.sin(angle)]),
+                                dtype=np.float64)
+
+
 def _obstacle_distances(geom: _Geometry, rot: np.ndarray, centre: np.ndarray,
                         ray_origin: np.ndarray, ray_dir: np.ndarray, obstacle_range: float,
                         out: np.ndarray) -> np.ndarray:
-    """The seven obstacle distance sensors (B, 7) into ``out`` and returned.
+    """The seven obstacle distance sensors (B, 7) into ``out`` and returned, by the numpy ray
+    cast (the reference of the compiled ``_kernel.obstacle_sensors``).
 
     ``rot`` = exp(i heading) and ``centre`` = x + iy, both complex (B, 1); ``ray_origin`` and
     ``ray_dir`` the complex robot-frame rays (R,) of :func:`_ray_fan`. Each sensor reads its
@@ -160,7 +172,8 @@ def _obstacle_distances(geom: _Geometry, rot: np.ndarray, centre: np.ndarray,
 def _target_sensors(targets: np.ndarray, enabled: np.ndarray, rot: np.ndarray,
                     centre: np.ndarray, target_range: float, rows: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """Target distance and orientation sensors, both (B,) float64.
+    """Target distance and orientation sensors, both (B,) float64, in numpy (the reference of
+    the compiled ``_kernel.sense_all``).
 
     ``targets`` (B, T) complex positions, ``enabled`` (B, T) bool, ``rot`` and ``centre``
     complex (B, 1), ``rows`` = ``arange(B)``. The nearest enabled target within

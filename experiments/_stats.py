@@ -1,0 +1,40 @@
+"""Statistics and table cells shared by the experiment scripts (reproduce, compare)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import stats
+
+
+def ms(x) -> str:
+    """``mean ± sd`` (sample sd) of a sequence, 3 significant digits."""
+    x = np.asarray(x, dtype=float)
+    return f"{x.mean():.3g} ± {x.std(ddof=1) if len(x) > 1 else 0.0:.2g}"
+
+
+def cell(text: str) -> str:
+    """Text for a markdown table cell (a literal | would end the cell)."""
+    return text.replace("|", "\\|")
+
+
+def bootstrap_ci(x, n_boot: int = 10000) -> tuple[float, float]:
+    """95% bootstrap interval of the mean of ``x`` (seeded: the same data, the same CI)."""
+    x = np.asarray(x, float)
+    rng = np.random.default_rng(0)
+    boot = rng.choice(x, size=(n_boot, len(x)), replace=True).mean(axis=1)
+    lo, hi = np.percentile(boot, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def paired(a, b, n_boot: int = 10000) -> dict[str, float]:
+    """Paired comparison over seeds: mean difference a - b, its bootstrap 95% interval, the
+    paired t-test and the Wilcoxon signed-rank p-values (nan where all differences are 0)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    d = a - b
+    lo, hi = bootstrap_ci(d, n_boot)
+    if len(d) > 1 and np.any(d != 0):
+        t_p = float(stats.ttest_rel(a, b).pvalue)
+        w_p = float(stats.wilcoxon(a, b).pvalue)
+    else:
+        t_p = w_p = float("nan")
+    return {"diff": float(d.mean()), "lo": lo, "hi": hi, "t_p": t_p, "w_p": w_p}

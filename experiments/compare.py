@@ -1,0 +1,284 @@
+"""Is the gradient worth it? Hand-set, gradient-tuned and black-box-searched templates on the same
+seeds and budget (``make compare`` -> ``docs/comparison.md``).
+
+    .venv/bin/python experiments/compare.py [--seeds 10] [--jobs 2] [--out outputs/compare]
+        [--doc docs/comparison.md] [--launcher joblib] [--doc-only] [extra overrides...]
+
+1. **Runs**: one Hydra multirun, ``python -m neffer --multirun seed=0..N-1
+   cnn=handset,tuned,blackbox cnn.feature=tanh hydra/launcher=joblib``: three arms x N seeds,
+   one job each, ``--jobs`` in parallel. All three arms read the same feature of the settled
+   state (``cnn.feature=tanh``), so only the templates differ: the hand-set Turing templates
+   (paper), the same tuned by gradient during phase 2 (``neffer.tuning.Tuner``), and the best
+   of an Optuna search over the Turing scalars during phase 2 (``neffer.tuning.BlackBoxTuner``);
+   every arm has the same phases, iterations and seeds.
+2. **Aggregation**: targets and collisions per 1000 iterations in the frozen evaluations
+   (training arena and both held-out arenas), mean ± sd, bootstrap 95% intervals, and the
+   paired difference of each tuned arm from the hand-set one with a paired t-test and a
+   Wilcoxon signed-rank test (scipy); final RF weights; pattern vocabulary, settle time,
+   growing modes and Turing scalars of the final templates; wall time. Figures: learning
+   curves with bands over seeds (phase-2 collisions and targets, the gradient arm's loss) and
+   per-seed points of the evaluation.
+
+Extra arguments are Hydra overrides applied to every job (the tests use them for a tiny run).
+The hand-written discussion below the ``<!-- discussion -->`` marker of an existing doc is kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from _stats import bootstrap_ci, ms, paired
+
+from neffer.protocol import RF_KEYS
+
+ROOT = Path(__file__).resolve().parent.parent
+MARKER = "<!-- discussion -->"
+ARMS = ("handset", "tuned", "blackbox")
+ARENAS = ("training", "heldout_easy", "heldout_hard")
+MEASURES = ("targets_per_1000", "collisions_per_1000")
+
+
+# ---------------------------------------------------------------------------- the runs
+def run_sweep(out: Path, seeds: int, jobs: int, launcher: str, overrides: list[str]) -> None:
+    """The multirun over seeds x arms; each job writes ``out/runs/<arm>_seed<k>/``."""
+    seed_list = ",".join(str(s) for s in range(seeds))
+    cmd = [sys.executable, "-m", "neffer", "--multirun", f"seed={seed_list}",
+           f"cnn={','.join(ARMS)}", "cnn.feature=tanh", f"hydra/launcher={launcher}",
+           f"hydra.sweep.dir={out / 'runs'}", "hydra.sweep.subdir=${cnn.templates}_seed${seed}",
+           *overrides]
+    if launcher == "joblib":
+        cmd.append(f"hydra.launcher.n_jobs={jobs}")
+    print("$", " ".join(cmd), flush=True)
+    subprocess.run(cmd, cwd=ROOT, check=True)
+
+
+def load_runs(out: Path) -> dict[str, list[dict]]:
+    """Arm -> summaries (sorted by seed), each with its run directory under ``"_dir"``."""
+    arms: dict[str, list[dict]] = {a: [] for a in ARMS}
+    for path in sorted((out / "runs").glob("*/summary.json")):
+        s = json.loads(path.read_text())
+        s["_dir"] = path.parent
+        arms[s["templates"]["source"]].append(s)
+    for runs in arms.values():
+        runs.sort(key=lambda r: r["seed"])
+    seeds = {a: [r["seed"] for r in runs] for a, runs in arms.items()}
+    if len({tuple(v) for v in seeds.values()}) != 1 or not seeds["handset"]:
+        raise SystemExit(f"compare: the arms must have the same seeds, got {seeds}")
+    return arms
+
+
+# ---------------------------------------------------------------------------- tables
+def _eval_table(arms: dict[str, list[dict]]) -> list[str]:
+    lines = ["| arena | per 1000 iterations | " + " | ".join(
+        f"{a}: mean ± sd [95% CI]" for a in ARMS) + " | tuned − handset [95% CI], t p, "
+        "Wilcoxon p | blackbox − handset [95% CI], t p, Wilcoxon p |",
+        "|---|---|" + "---:|" * (len(ARMS) + 2)]
+    for arena in ARENAS:
+        key = f"eval_{arena}"
+        if key not in arms["handset"][0]:
+            continue
+        for m in MEASURES:
+            vals = {a: [r[key][m] for r in arms[a]] for a in ARMS}
+            cells = []
+            for a in ARMS:
+                lo, hi = bootstrap_ci(vals[a])
+                cells.append(f"{ms(vals[a])} [{lo:.3g}, {hi:.3g}]")
+            for a in ("tuned", "blackbox"):
+                c = paired(vals[a], vals["handset"])
+                cells.append(f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}], "
+                             f"{c['t_p']:.2g}, {c['w_p']:.2g}")
+            lines.append(f"| {arena} | {m.split('_per')[0]} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _weights_table(arms: dict[str, list[dict]]) -> list[str]:
+    lines = ["| RF weight | " + " | ".join(ARMS) + " |", "|---|" + "---:|" * len(ARMS)]
+    for k in RF_KEYS:
+        lines.append(f"| {k} | " + " | ".join(ms([r["rf_weights"][k] for r in arms[a]])
+                                             for a in ARMS) + " |")
+    return lines
+
+
+def _perception_table(arms: dict[str, list[dict]]) -> list[str]:
+    rows = {
+        "distinct patterns, phase 2": lambda r: r["phase_2"]["distinct_patterns"],
+        "distinct patterns, evaluation (training arena)":
+            lambda r: r["eval_training"]["distinct_patterns"],
+        "settle time, phase 2 (CNN time units)": lambda r: r["phase_2"]["settle_time_mean"],
+        "settle time, evaluation (training arena)":
+            lambda r: r["eval_training"]["settle_time_mean"],
+        "growing modes of the final templates": lambda r: r["templates"]["unstable_modes"],
+        "Turing conditions hold at the end (fraction)":
+            lambda r: (r["templates"]["turing"] or {}).get("conditions_ok", float("nan")),
+        **{f"final {k}": (lambda r, k=k: (r["templates"]["turing"] or {}).get(k, float("nan")))
+           for k in ("mu", "eps", "s", "d1", "d2")},
+        "phase-2 collisions / 1000": lambda r: r["phase_2"]["collisions_per_1000"],
+        "phase-2 targets / 1000": lambda r: r["phase_2"]["targets_per_1000"],
+        "wall time of the run (s)": lambda r: r["wall_time_s"],
+    }
+    lines = ["| measure | " + " | ".join(ARMS) + " |", "|---|" + "---:|" * len(ARMS)]
+    for name, get in rows.items():
+        lines.append(f"| {name} | " + " | ".join(ms([get(r) for r in arms[a]]) for a in ARMS)
+                     + " |")
+    return lines
+
+
+def _tuning_lines(arms: dict[str, list[dict]]) -> list[str]:
+    tuned = [r["tuning"] for r in arms["tuned"]]
+    black = [r["tuning"] for r in arms["blackbox"]]
+    out = []
+    if tuned:
+        first = [t["first_loss"] for t in tuned if t["first_loss"] is not None]
+        last = [t["last_loss"] for t in tuned if t["last_loss"] is not None]
+        out.append(f"- gradient arm: {ms([t['steps'] for t in tuned])} steps per run "
+                   f"({tuned[0]['parametrisation']} parametrisation, {tuned[0]['objective']} "
+                   f"objective, grad={tuned[0]['grad']}); loss {ms(first)} at the first step, "
+                   f"{ms(last)} at the last; samples left out per run: "
+                   f"{ms([t['unsettled'] for t in tuned])} unsettled, "
+                   f"{ms([t['unstable'] for t in tuned])} on an unstable equilibrium, of "
+                   f"{ms([t['samples'] for t in tuned])} drawn.")
+    if black:
+        best = ms([t["best_score"] for t in black])
+        out.append(f"- black-box arm: {ms([t['trials'] for t in black])} trials per run "
+                   f"(Optuna TPE), {ms([t['rejected'] for t in black])} proposals outside the "
+                   f"Turing regime rejected; best trial's mean RF {best}.")
+    return out
+
+
+# ---------------------------------------------------------------------------- figures
+def _curve(run_dir: Path, column: str, bins: np.ndarray) -> np.ndarray:
+    """Per-bin sum of ``column`` over the learner's phase-2 rows of ``metrics.csv``, per 1000
+    iterations (the phase-2 iteration counted from the switch)."""
+    its, vals = [], []
+    with open(run_dir / "metrics.csv") as fh:
+        for row in csv.DictReader(fh):
+            if row["robot"] == "learner" and row["phase"] == "phase_2":
+                its.append(int(row["iteration"]))
+                vals.append(float(row[column]))
+    if not its:
+        return np.full(len(bins) - 1, np.nan)
+    its_a = np.asarray(its) - its[0]
+    sums, _ = np.histogram(its_a, bins=bins, weights=np.asarray(vals))
+    return sums * 1000.0 / np.diff(bins)
+
+
+def figures(arms: dict[str, list[dict]], fig_dir: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    colours = {"handset": "tab:blue", "tuned": "tab:red", "blackbox": "tab:green"}
+    n2 = arms["handset"][0]["phase_2"]["iterations"]
+    bins = np.linspace(0, n2, min(21, max(n2 // 10, 2)) + 1)
+    mid = (bins[1:] + bins[:-1]) / 2
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    for ax, column, title in ((axes[0], "collisions", "phase-2 collisions / 1000"),
+                              (axes[1], "targets", "phase-2 targets / 1000")):
+        for a in ARMS:
+            curves = np.array([_curve(r["_dir"], column, bins) for r in arms[a]])
+            m, sd = np.nanmean(curves, 0), np.nanstd(curves, 0)
+            ax.plot(mid, m, color=colours[a], label=a)
+            ax.fill_between(mid, m - sd, m + sd, color=colours[a], alpha=0.2)
+        ax.set(title=title + " (mean ± sd over seeds)", xlabel="phase-2 iteration")
+        ax.legend()
+    ax = axes[2]
+    losses = []
+    for r in arms["tuned"]:
+        path = r["_dir"] / "tuning.csv"
+        if path.exists():
+            with open(path) as fh:
+                losses.append([float(x["loss"]) for x in csv.DictReader(fh)])
+    if losses:
+        k = min(len(x) for x in losses)
+        arr = np.array([x[:k] for x in losses])
+        m, sd = np.nanmean(arr, 0), np.nanstd(arr, 0)
+        ax.plot(np.arange(k), m, color=colours["tuned"])
+        ax.fill_between(np.arange(k), m - sd, m + sd, color=colours["tuned"], alpha=0.2)
+    ax.set(title="gradient arm: tuning loss (mean ± sd)", xlabel="tuning step")
+    fig.tight_layout()
+    fig.savefig(fig_dir / "comparison_curves.png", dpi=90)
+    plt.close(fig)
+
+    arenas = [a for a in ARENAS if f"eval_{a}" in arms["handset"][0]]
+    fig, axes = plt.subplots(len(MEASURES), len(arenas), figsize=(4 * len(arenas), 6),
+                             squeeze=False)
+    for j, arena in enumerate(arenas):
+        for i, m in enumerate(MEASURES):
+            ax = axes[i][j]
+            for x, a in enumerate(ARMS):
+                v = [r[f"eval_{arena}"][m] for r in arms[a]]
+                jitter = np.linspace(-0.15, 0.15, len(v))
+                ax.scatter(x + jitter, v, color=colours[a], s=14)
+                ax.hlines(np.mean(v), x - 0.3, x + 0.3, color="k")
+            ax.set_xticks(range(len(ARMS)), ARMS)
+            ax.set_title(f"eval {arena}: {m.replace('_', ' ')}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(fig_dir / "comparison_points.png", dpi=90)
+    plt.close(fig)
+    return ["![learning curves](figures/comparison_curves.png)", "",
+            "![per-seed evaluation](figures/comparison_points.png)"]
+
+
+# ---------------------------------------------------------------------------- the doc
+def write_doc(doc: Path, out: Path, command: str, wall: float) -> None:
+    """Write ``doc`` from the runs in ``out`` (keeping the discussion below the marker)."""
+    arms = load_runs(out)
+    n = len(arms["handset"])
+    first = arms["handset"][0]
+    text = [
+        "# Hand-set, gradient-tuned and black-box templates", "",
+        f"Generated by `{command}` ({n} seeds x {len(ARMS)} arms, {wall / 60:.1f} min on this "
+        "machine); every number below comes from that run. All arms: the default config with "
+        "`cnn.feature=tanh` (the motor map reads tanh of both layers' settled state), phase 1 "
+        f"until {first['phase_1']['rf_updates']} RF updates, phase 2 "
+        f"{first['phase_2']['iterations']} iterations (where the two tuned arms tune), frozen "
+        f"evaluations of {first['eval_training']['iterations']} iterations per arena. Arms: "
+        "`handset` (`cnn=handset`, the paper's templates), `tuned` (`cnn=tuned`, gradient "
+        "tuning, `neffer.tuning.Tuner`), `blackbox` (`cnn=blackbox`, Optuna over the five "
+        "Turing scalars, `neffer.tuning.BlackBoxTuner`).", "",
+        "## Frozen evaluation", "", *_eval_table(arms), "",
+        "## Final RF weights (mean ± sd)", "", *_weights_table(arms), "",
+        "## What tuning did to the perception", "", *_perception_table(arms), "",
+        *_tuning_lines(arms), "",
+        "## Figures", "", *figures(arms, doc.parent / "figures"), "",
+    ]
+    old = doc.read_text() if doc.exists() else ""
+    discussion = old.split(MARKER, 1)[1] if MARKER in old else "\n(no discussion yet)\n"
+    doc.write_text("\n".join(text) + f"\n{MARKER}{discussion}")
+    print(f"wrote {doc}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--jobs", type=int, default=2, help="parallel jobs (joblib launcher)")
+    ap.add_argument("--launcher", default="joblib", help="hydra/launcher of the sweep")
+    ap.add_argument("--out", default="outputs/compare")
+    ap.add_argument("--doc", default="docs/comparison.md")
+    ap.add_argument("--doc-only", action="store_true",
+                    help="write the doc from the runs already in --out, without running")
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides for every job")
+    args = ap.parse_args(argv)
+    out = Path(args.out).resolve()
+    t0 = time.perf_counter()
+    if not args.doc_only:
+        run_sweep(out, args.seeds, args.jobs, args.launcher, args.overrides)
+    wall = time.perf_counter() - t0
+    if args.doc_only:
+        wall = sum(r["wall_time_s"] for runs in load_runs(out).values() for r in runs)
+    command = "make compare" if argv is None and len(sys.argv) == 1 else \
+        "python experiments/compare.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    write_doc(Path(args.doc), out, command, wall)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,39 @@
+"""Gradient tuning of the RD-CNN's templates through the settled pattern (``cnn=tuned``).
+
+One module per concept:
+
+- ``parametrisation``: what is tuned, ``FullTemplates`` (A, z) or ``TuringScalars``
+  (mu, eps, s, D1, D2);
+- ``objectives``: the losses, ``PolicyObjective`` (the motor map as a soft-winner policy,
+  DRF-weighted likelihood of its actions; the default) and ``ReadoutObjective`` (predict DRF);
+- ``replay``: the ``ReplayBuffer`` of phase-2 motor-map actions;
+- ``tuner``: the ``Tuner`` that steps the templates during phase 2, its ``TuningConfig``, and
+  ``save_templates`` / ``load_templates`` (``templates.pt``);
+- ``blackbox``: the comparison's black-box arm, ``BlackBoxTuner`` (Optuna trials over the
+  Turing scalars during phase 2, same budget) and its ``BlackBoxConfig``.
+"""
+
+from neffer.tuning.blackbox import BlackBoxConfig, BlackBoxTuner
+from neffer.tuning.objectives import OBJECTIVES, PolicyObjective, ReadoutObjective
+from neffer.tuning.parametrisation import (
+    PARAMETRISATIONS,
+    FullTemplates,
+    TuringScalars,
+    unstable_modes,
+)
+from neffer.tuning.replay import ReplayBuffer
+from neffer.tuning.tuner import (
+    PolicyOptions,
+    ReadoutOptions,
+    Tuner,
+    TuningConfig,
+    load_templates,
+    save_templates,
+)
+
+__all__ = [
+    "BlackBoxConfig", "BlackBoxTuner", "OBJECTIVES", "PARAMETRISATIONS", "FullTemplates",
+    "PolicyObjective", "PolicyOptions",
+    "ReadoutObjective", "ReadoutOptions", "ReplayBuffer", "Tuner", "TuningConfig",
+    "TuringScalars", "load_templates", "save_templates", "unstable_modes",
+]
