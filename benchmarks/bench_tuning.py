@@ -83,7 +83,6 @@ def main() -> None:
     state = tuner.checkpoint()
     for grad in ("implicit", "unrolled", "adjoint"):
         tuner.settle_kwargs["grad"] = grad
-        tuner.config = tuner.config  # same options
 
         def one() -> None:
             tuner.restore(state)  # every repetition steps from the same templates

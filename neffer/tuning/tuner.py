@@ -16,7 +16,12 @@ entries, one optimizer step (Adam):
    ``turing_penalty`` times the parametrisation's penalty (the Turing conditions, for
    ``parametrisation=turing``);
 5. the gradient reaches the templates ``A``, ``z`` of the RD-CNN and, by the chain rule, the
-   parametrisation's parameters; the step's new templates are written back into the RD-CNN.
+   parametrisation's parameters; the step's new templates are written back into the RD-CNN;
+6. the settle guard: ``guard_samples`` of the batch are settled with the new templates, and
+   the step is undone (parameters and Adam's moments) where markedly fewer of them settle
+   than settled with the starting templates. Without it, tuning walks into templates that satisfy the Turing
+   conditions but whose patterns no longer settle by ``t_max``; there the loss has no
+   samples, the gradient is 0 and the templates stay stuck (docs/tuning.md).
 
 Each step logs its loss, the samples used and left out, the growing modes of the linear
 region, the settle time, the pattern vocabulary of the batch and the Turing scalars.
@@ -70,8 +75,8 @@ class TuningConfig:
     """``policy`` (DRF-weighted likelihood of the actions) or ``readout`` (predict DRF)."""
     lr: float = 0.003
     """Adam's learning rate."""
-    every: int = 50
-    """Iterations of phase 2 between two steps."""
+    every: int = 100
+    """Iterations of phase 2 between two steps (200 steps in the default 20000)."""
     batch_size: int = 256
     """Replay entries per step."""
     capacity: int = 4096
@@ -80,6 +85,17 @@ class TuningConfig:
     """Entries the buffer must hold before the first step."""
     turing_penalty: float = 10.0
     """Weight of the Turing-regime penalty (0: none; ``full`` has no penalty)."""
+    guard_samples: int = 32
+    """Samples of the step's batch settled again with the new templates (0: no guard)."""
+    min_settled: float = 0.95
+    """A step is undone when the fraction of the guard samples that settle falls below
+    ``min_settled`` times the fraction of the first step's batch that settled with the
+    starting templates (the Turing conditions can hold where patterns no longer settle by
+    ``t_max``, and there the loss has no samples left)."""
+    max_settle_growth: float = 1.25
+    """A step is also undone when the guard samples' mean settle time exceeds this many times
+    the first batch's with the starting templates (a default chosen to bound what tuning
+    adds to every later settle of the loop: docs/tuning.md measures it; ``.inf``: no bound)."""
     policy: PolicyOptions = field(default_factory=PolicyOptions)
     readout: ReadoutOptions = field(default_factory=ReadoutOptions)
 
@@ -92,6 +108,17 @@ class TuningConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise ValueError(f"tuning.{name} must be an int >= {lo}, got {v!r}")
+        if isinstance(self.guard_samples, bool) or not isinstance(self.guard_samples, int) or \
+                self.guard_samples < 0:
+            raise ValueError(f"tuning.guard_samples must be an int >= 0, "
+                             f"got {self.guard_samples!r}")
+        if not (isinstance(self.max_settle_growth, (int, float))
+                and self.max_settle_growth >= 1):
+            raise ValueError(f"tuning.max_settle_growth must be a number >= 1 (or .inf), "
+                             f"got {self.max_settle_growth!r}")
+        if not (isinstance(self.min_settled, (int, float)) and 0 <= self.min_settled <= 1):
+            raise ValueError(f"tuning.min_settled must be a number in [0, 1], "
+                             f"got {self.min_settled!r}")
         for name in ("lr", "turing_penalty"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0) or (
@@ -130,6 +157,8 @@ class Tuner(nn.Module):
                              "its gradient is 0)")
         self.net, self.config, self.feature, self.robot = net, config, feature, robot
         self.iterations = 0  # phase-2 iterations of the tuned robot seen by tick()
+        # the guard's reference: settled fraction and mean settle time of the first batch
+        self.settled_ref: tuple[float, float] | None = None
         self.settle_kwargs = {**settle, "on_unsettled": "ignore"}  # counted, not warned
         self.param = PARAMETRISATIONS[config.parametrisation](net)
         dim = feature_dim(feature, net.size)
@@ -140,7 +169,7 @@ class Tuner(nn.Module):
         params = list(self.param.parameters()) + list(self.objective.parameters())
         self.optimizer = torch.optim.Adam(params, lr=config.lr)
         self.log: list[dict[str, float]] = []
-        self.totals = {"steps": 0, "samples": 0, "unsettled": 0, "unstable": 0}
+        self.totals = {"steps": 0, "samples": 0, "unsettled": 0, "unstable": 0, "undone": 0}
         self._write()
 
     # ------------------------------------------------------------------ data
@@ -211,8 +240,18 @@ class Tuner(nn.Module):
                 penalty.backward()
         grad_norm = math.sqrt(sum(float(p.grad.square().sum()) for p in self.param.parameters()
                                   if p.grad is not None))
+        before = [p.detach().clone() for p in self.optimizer.param_groups[0]["params"]]
+        opt_before = copy.deepcopy(self.optimizer.state_dict())
         self.optimizer.step()
         self._write()
+        undone = self._guard(x0, res)
+        if undone:  # back to the templates (and Adam's moments) before the step
+            with torch.no_grad():
+                for p, old in zip(self.optimizer.param_groups[0]["params"], before,
+                                  strict=True):
+                    p.copy_(old)
+            self.optimizer.load_state_dict(opt_before)
+            self._write()
         n = x0.shape[0]
         n_unsettled = int((~res.converged).sum())
         n_unstable = int((res.converged & ~stable).sum())
@@ -225,6 +264,7 @@ class Tuner(nn.Module):
             "unstable_modes": unstable_modes(net),
             "settle_time": float(res.time.mean()),
             "vocabulary": _vocabulary(res.output[:, 0]),
+            "undone": int(undone),
         }
         turing = self.param.turing()
         if turing is not None:
@@ -233,8 +273,28 @@ class Tuner(nn.Module):
         self.totals["samples"] += n
         self.totals["unsettled"] += n_unsettled
         self.totals["unstable"] += n_unstable
+        self.totals["undone"] += int(undone)
         self.log.append(entry)
         return entry
+
+    @torch.no_grad()
+    def _guard(self, x0: torch.Tensor, before: Any) -> bool:
+        """Whether the step just taken must be undone: on the first ``guard_samples`` of the
+        batch, the new templates settle a fraction below ``min_settled`` times, or take a
+        mean settle time above ``max_settle_growth`` times, what the first step's batch did
+        with the starting templates (``before``, the step's own settle, gives that reference
+        once: a fixed reference, so that small losses cannot add up step after step)."""
+        cfg = self.config
+        k = min(cfg.guard_samples, x0.shape[0])
+        if k == 0:
+            return False
+        if self.settled_ref is None:
+            self.settled_ref = (float(before.converged.float().mean()),
+                                float(before.time.mean()))
+        new = self.net.settle(x0[:k].to(self.net.A.dtype), **self.settle_kwargs)
+        frac, time_ = float(new.converged.float().mean()), float(new.time.mean())
+        return (frac < cfg.min_settled * self.settled_ref[0]
+                or time_ > cfg.max_settle_growth * self.settled_ref[1])
 
     @torch.no_grad()
     def _write(self) -> None:
@@ -255,7 +315,7 @@ class Tuner(nn.Module):
                 "optimizer": copy.deepcopy(self.optimizer.state_dict()),
                 "rng": self.generator.get_state(),
                 "log": [dict(e) for e in self.log], "totals": dict(self.totals),
-                "iterations": self.iterations}
+                "iterations": self.iterations, "settled_ref": self.settled_ref}
 
     def restore(self, state: dict[str, Any]) -> None:
         """Restore a :meth:`checkpoint` (the RD-CNN's templates are rewritten from it)."""
@@ -265,6 +325,7 @@ class Tuner(nn.Module):
         self.log = [dict(e) for e in state["log"]]
         self.totals = dict(state["totals"])
         self.iterations = int(state["iterations"])
+        self.settled_ref = state["settled_ref"]
         self._write()
 
 
