@@ -10,6 +10,8 @@ One module per block of the paper (Fig. 1):
 - ``neffer.motor_map``: the motor map that associates patterns with actions (§2.3)
 - ``neffer.loop``: one sensing-perception-action iteration of B robots (§2, Fig. 1)
 - ``neffer.protocol``: the two-phase experiment, evaluation and control (§3)
+- ``neffer.tuning``: gradient tuning of the RD-CNN's templates through the settled pattern,
+  and the black-box (Optuna) arm it is compared with (docs/tuning.md)
 - ``neffer.config`` / ``neffer.app``: structured configs and the Hydra entry point
 """
 
@@ -29,6 +31,7 @@ from neffer.perception import (
     turing_analysis,
     turing_templates,
 )
+from neffer.perception.features import FEATURES, feature_dim, pattern_feature
 from neffer.protocol import (
     CLAIMS,
     RF_KEYS,
@@ -50,6 +53,19 @@ from neffer.sensing import (
     cs_vector,
     scale,
     sensor_like,
+)
+from neffer.tuning import (
+    BlackBoxConfig,
+    BlackBoxTuner,
+    FullTemplates,
+    PolicyObjective,
+    ReadoutObjective,
+    ReplayBuffer,
+    Tuner,
+    TuningConfig,
+    TuringScalars,
+    load_templates,
+    save_templates,
 )
 from neffer.world import (
     SENSOR_PLACES,
@@ -74,6 +90,7 @@ __all__ = [
     # perception
     "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
     "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle", "OdeintSettle",
+    "FEATURES", "feature_dim", "pattern_feature",
     # world
     "World", "WorldBatch", "WorldConfig", "Reading", "StepResult", "SENSOR_PLACES",
     "LayoutError", "load_arena", "parse_layout", "random_layout", "arena_names",
@@ -84,4 +101,8 @@ __all__ = [
     # loop and protocol
     "Agent", "Iteration", "Loop", "Modes", "RobotRNG", "Experiment", "ProtocolConfig",
     "Interrupted", "ResumeError", "CLAIMS", "RF_KEYS", "claims_hold",
+    # tuning
+    "Tuner", "TuningConfig", "FullTemplates", "TuringScalars", "PolicyObjective",
+    "ReadoutObjective", "ReplayBuffer", "BlackBoxTuner", "BlackBoxConfig", "save_templates",
+    "load_templates",
 ]

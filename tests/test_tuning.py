@@ -8,9 +8,11 @@ import pytest
 import torch
 
 from neffer import RDCNN, MotorMap
-from neffer.perception import FastSettle, turing_templates
+from neffer.perception import FastSettle, turing_analysis, turing_templates
 from neffer.sensing import afferent_map
 from neffer.tuning import (
+    BlackBoxConfig,
+    BlackBoxTuner,
     Tuner,
     TuningConfig,
     TuringScalars,
@@ -153,3 +155,42 @@ def test_bad_tuning_options_are_refused(field, value, match):
 def test_the_saturated_output_feature_is_refused():
     with pytest.raises(ValueError, match="perception.feature must be 'state' or 'tanh'"):
         Tuner(RDCNN(), TuningConfig(), feature="output", settle={})
+
+
+def test_the_guard_undoes_a_step_that_stops_the_settling():
+    net, mm, tuner = _tuner("turing", "policy", "implicit", lr=0.5)  # a wild step
+    tuner.config = TuningConfig(parametrisation="turing", lr=0.5, batch_size=64, min_samples=1,
+                                min_settled=1.0, max_settle_growth=1.0)
+    a0 = net.A.detach().clone()
+    entry = tuner.step(mm.w_in[0], mm.w_out[0], mm.amp[0])
+    assert entry["undone"] == 1 and tuner.totals["undone"] == 1
+    assert torch.equal(net.A.detach(), a0)  # the templates before the step
+
+
+@pytest.mark.parametrize("segment", [5, 11])
+def test_blackbox_trials_score_the_rf_and_keep_the_best(segment):
+    net = RDCNN().double()
+    bb = BlackBoxTuner(net, BlackBoxConfig(segment=segment), seed=3)
+    a_handset = net.A.detach().clone()
+    scores = []
+    for _ in range(8 * segment):
+        rf = torch.tensor([float(net.A[0, 0, 1, 1])])  # a score that depends on the templates
+        entry = bb.tick(None, rf)
+        if entry is not None:
+            scores.append(entry["score"])
+    assert len(bb.log) == 8 and bb.log[0]["mu"] == pytest.approx(-0.1, abs=1e-6)  # hand-set
+    assert not torch.equal(net.A.detach(), a_handset)  # later trials settle with others
+    for e in bb.log:
+        assert turing_analysis(*(e[k] for k in ("mu", "eps", "s", "d1", "d2"))).ok
+    bb.finish()
+    best = max(bb.log, key=lambda e: e["score"])
+    assert float(bb.param.theta[0]) == pytest.approx(best["mu"])
+    assert bb.describe()["best_score"] == pytest.approx(best["score"])
+
+
+def test_blackbox_options_are_checked():
+    with pytest.raises(ValueError, match="blackbox.segment must be an int >= 1"):
+        BlackBoxConfig(segment=0)
+    with pytest.raises(ValueError, match="blackbox.ranges.mu must be"):
+        BlackBoxConfig(ranges={"mu": (0.0, -1.0), "eps": (0.7, 1.5), "s": (0.8, 1.6),
+                               "d1": (0.02, 0.3), "d2": (1.5, 5.0)})

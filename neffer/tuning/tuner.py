@@ -18,10 +18,11 @@ entries, one optimizer step (Adam):
 5. the gradient reaches the templates ``A``, ``z`` of the RD-CNN and, by the chain rule, the
    parametrisation's parameters; the step's new templates are written back into the RD-CNN;
 6. the settle guard: ``guard_samples`` of the batch are settled with the new templates, and
-   the step is undone (parameters and Adam's moments) where markedly fewer of them settle
-   than settled with the starting templates. Without it, tuning walks into templates that satisfy the Turing
-   conditions but whose patterns no longer settle by ``t_max``; there the loss has no
-   samples, the gradient is 0 and the templates stay stuck (docs/tuning.md).
+   the step is undone (parameters and Adam's moments) where fewer of them settle, or they
+   settle much slower, than the first batch did with the starting templates. Without it,
+   tuning walks into templates that satisfy the Turing conditions but whose patterns no
+   longer settle by ``t_max``; there the loss has no samples, the gradient is 0 and the
+   templates stay stuck (docs/tuning.md).
 
 Each step logs its loss, the samples used and left out, the growing modes of the linear
 region, the settle time, the pattern vocabulary of the batch and the Turing scalars.

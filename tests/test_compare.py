@@ -1,0 +1,45 @@
+"""The comparison script (make compare) on a tiny multirun: 2 seeds x the three arms through the
+joblib launcher, aggregated into the doc's tables and figures."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+
+import pytest
+from conftest import ROOT
+
+sys.path.insert(0, str(ROOT / "experiments"))  # the scripts' shared _stats module
+spec = importlib.util.spec_from_file_location("compare", ROOT / "experiments" / "compare.py")
+compare = importlib.util.module_from_spec(spec)
+sys.modules["compare"] = compare
+spec.loader.exec_module(compare)
+
+TINY = ["protocol.phase1_rf_updates=3", "protocol.phase1_max_iterations=200",
+        "protocol.phase2_iterations=150", "protocol.eval_iterations=20",
+        "protocol.checkpoint_every=100", "cnn.tuning.every=10", "cnn.tuning.min_samples=16",
+        "cnn.blackbox.segment=20"]
+
+
+@pytest.mark.skipif(importlib.util.find_spec("hydra_plugins.hydra_joblib_launcher") is None,
+                    reason="hydra-joblib-launcher is not installed: pip install 'neffer[study]'")
+def test_compare_runs_the_arms_and_writes_the_doc(tmp_path):
+    doc = tmp_path / "docs" / "comparison.md"
+    doc.parent.mkdir()
+    doc.write_text("old\n<!-- discussion -->\nkept by hand\n")
+    compare.main(["--seeds", "2", "--jobs", "2", "--out", str(tmp_path / "out"), "--doc",
+                  str(doc), *TINY])
+    arms = compare.load_runs(tmp_path / "out")
+    assert {a: [r["seed"] for r in runs] for a, runs in arms.items()} == \
+        {"handset": [0, 1], "tuned": [0, 1], "blackbox": [0, 1]}
+    assert all(r["templates"]["feature"] == "tanh" for runs in arms.values() for r in runs)
+    text = doc.read_text()
+    for head in ("## Frozen evaluation", "## Final RF weights", "## What tuning did"):
+        assert head in text
+    assert "| heldout_hard | collisions |" in text and "tuned − handset" in text
+    assert text.endswith("<!-- discussion -->\nkept by hand\n")
+    for name in ("comparison_curves.png", "comparison_points.png"):
+        assert (doc.parent / "figures" / name).stat().st_size > 5000
+    # the doc regenerates from the runs alone
+    compare.main(["--doc-only", "--out", str(tmp_path / "out"), "--doc", str(doc)])
+    assert "## Frozen evaluation" in doc.read_text()
