@@ -5,11 +5,12 @@ seeds and budget (``make compare`` -> ``docs/comparison.md``).
         [--doc docs/comparison.md] [--launcher joblib] [--doc-only] [extra overrides...]
 
 1. **Runs**: one Hydra multirun, ``python -m neffer --multirun seed=0..N-1
-   cnn=handset,tuned,blackbox cnn.feature=tanh hydra/launcher=joblib``: three arms x N seeds,
-   one job each, ``--jobs`` in parallel. All three arms read the same feature of the settled
-   state (``cnn.feature=tanh``), so only the templates differ: the hand-set Turing templates
-   (paper), the same tuned by gradient during phase 2 (``neffer.tuning.Tuner``), and the best
-   of an Optuna search over the Turing scalars during phase 2 (``neffer.tuning.BlackBoxTuner``);
+   cnn=handset,tuned,tuned_readout,blackbox cnn.feature=tanh hydra/launcher=joblib``: four
+   arms x N seeds, one job each, ``--jobs`` in parallel. All arms read the same feature of the
+   settled state (``cnn.feature=tanh``), so only the templates differ: the hand-set Turing templates
+   (paper), the same tuned by gradient during phase 2 (``neffer.tuning.Tuner``; the default
+   policy objective, and the readout objective as ``tuned_readout``), and the best of an
+   Optuna search over the Turing scalars during phase 2 (``neffer.tuning.BlackBoxTuner``);
    every arm has the same phases, iterations and seeds.
 2. **Aggregation**: targets and collisions per 1000 iterations in the frozen evaluations
    (training arena and both held-out arenas), mean ± sd, bootstrap 95% intervals, and the
@@ -28,30 +29,36 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import shutil
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 from _stats import bootstrap_ci, ms, paired
 
 from neffer.protocol import RF_KEYS
 
 ROOT = Path(__file__).resolve().parent.parent
 MARKER = "<!-- discussion -->"
-ARMS = ("handset", "tuned", "blackbox")
+ARMS = ("handset", "tuned", "tuned_readout", "blackbox")
+"""The arms: options of the ``cnn`` config group (``neffer/conf/cnn/``)."""
+TUNED_ARMS = ARMS[1:]
 ARENAS = ("training", "heldout_easy", "heldout_hard")
 MEASURES = ("targets_per_1000", "collisions_per_1000")
 
 
 # ---------------------------------------------------------------------------- the runs
 def run_sweep(out: Path, seeds: int, jobs: int, launcher: str, overrides: list[str]) -> None:
-    """The multirun over seeds x arms; each job writes ``out/runs/<arm>_seed<k>/``."""
+    """The multirun over seeds x arms; each job writes ``out/runs/<job number>/`` (its arm
+    and seed are in its ``.hydra/overrides.yaml``)."""
     seed_list = ",".join(str(s) for s in range(seeds))
+    shutil.rmtree(out / "runs", ignore_errors=True)  # no job of an older sweep in the tables
     cmd = [sys.executable, "-m", "neffer", "--multirun", f"seed={seed_list}",
            f"cnn={','.join(ARMS)}", "cnn.feature=tanh", f"hydra/launcher={launcher}",
-           f"hydra.sweep.dir={out / 'runs'}", "hydra.sweep.subdir=${cnn.templates}_seed${seed}",
+           f"hydra.sweep.dir={out / 'runs'}",
            *overrides]
     if launcher == "joblib":
         cmd.append(f"hydra.launcher.n_jobs={jobs}")
@@ -65,7 +72,9 @@ def load_runs(out: Path) -> dict[str, list[dict]]:
     for path in sorted((out / "runs").glob("*/summary.json")):
         s = json.loads(path.read_text())
         s["_dir"] = path.parent
-        arms[s["templates"]["source"]].append(s)
+        overrides = yaml.safe_load((path.parent / ".hydra" / "overrides.yaml").read_text())
+        arm = next(o.split("=", 1)[1] for o in overrides if o.startswith("cnn="))
+        arms[arm].append(s)
     for runs in arms.values():
         runs.sort(key=lambda r: r["seed"])
     seeds = {a: [r["seed"] for r in runs] for a, runs in arms.items()}
@@ -77,9 +86,9 @@ def load_runs(out: Path) -> dict[str, list[dict]]:
 # ---------------------------------------------------------------------------- tables
 def _eval_table(arms: dict[str, list[dict]]) -> list[str]:
     lines = ["| arena | per 1000 iterations | " + " | ".join(
-        f"{a}: mean ± sd [95% CI]" for a in ARMS) + " | tuned − handset [95% CI], t p, "
-        "Wilcoxon p | blackbox − handset [95% CI], t p, Wilcoxon p |",
-        "|---|---|" + "---:|" * (len(ARMS) + 2)]
+        f"{a}: mean ± sd [95% CI]" for a in ARMS) + " | " + " | ".join(
+        f"{a} − handset [95% CI], t p, Wilcoxon p" for a in TUNED_ARMS) + " |",
+        "|---|---|" + "---:|" * (len(ARMS) + len(TUNED_ARMS))]
     for arena in ARENAS:
         key = f"eval_{arena}"
         if key not in arms["handset"][0]:
@@ -90,7 +99,7 @@ def _eval_table(arms: dict[str, list[dict]]) -> list[str]:
             for a in ARMS:
                 lo, hi = bootstrap_ci(vals[a])
                 cells.append(f"{ms(vals[a])} [{lo:.3g}, {hi:.3g}]")
-            for a in ("tuned", "blackbox"):
+            for a in TUNED_ARMS:
                 c = paired(vals[a], vals["handset"])
                 cells.append(f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}], "
                              f"{c['t_p']:.2g}, {c['w_p']:.2g}")
@@ -131,22 +140,25 @@ def _perception_table(arms: dict[str, list[dict]]) -> list[str]:
 
 
 def _tuning_lines(arms: dict[str, list[dict]]) -> list[str]:
-    tuned = [r["tuning"] for r in arms["tuned"]]
     black = [r["tuning"] for r in arms["blackbox"]]
     out = []
-    if tuned:
+    for arm in ("tuned", "tuned_readout"):
+        tuned = [r["tuning"] for r in arms[arm]]
+        if not tuned:
+            continue
         first = [t["first_loss"] for t in tuned if t["first_loss"] is not None]
         last = [t["last_loss"] for t in tuned if t["last_loss"] is not None]
-        out.append(f"- gradient arm: {ms([t['steps'] for t in tuned])} steps per run "
+        out.append(f"- `{arm}`: {ms([t['steps'] for t in tuned])} steps per run "
                    f"({tuned[0]['parametrisation']} parametrisation, {tuned[0]['objective']} "
-                   f"objective, grad={tuned[0]['grad']}); loss {ms(first)} at the first step, "
-                   f"{ms(last)} at the last; samples left out per run: "
-                   f"{ms([t['unsettled'] for t in tuned])} unsettled, "
+                   f"objective, grad={tuned[0]['grad']}), "
+                   f"{ms([t['undone'] for t in tuned])} undone by the settle guard; loss "
+                   f"{ms(first)} at the first step, {ms(last)} at the last; samples left out "
+                   f"per run: {ms([t['unsettled'] for t in tuned])} unsettled, "
                    f"{ms([t['unstable'] for t in tuned])} on an unstable equilibrium, of "
                    f"{ms([t['samples'] for t in tuned])} drawn.")
     if black:
         best = ms([t["best_score"] for t in black])
-        out.append(f"- black-box arm: {ms([t['trials'] for t in black])} trials per run "
+        out.append(f"- `blackbox`: {ms([t['trials'] for t in black])} trials per run "
                    f"(Optuna TPE), {ms([t['rejected'] for t in black])} proposals outside the "
                    f"Turing regime rejected; best trial's mean RF {best}.")
     return out
@@ -176,7 +188,8 @@ def figures(arms: dict[str, list[dict]], fig_dir: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     fig_dir.mkdir(parents=True, exist_ok=True)
-    colours = {"handset": "tab:blue", "tuned": "tab:red", "blackbox": "tab:green"}
+    colours = {"handset": "tab:blue", "tuned": "tab:red", "tuned_readout": "tab:orange",
+               "blackbox": "tab:green"}
     n2 = arms["handset"][0]["phase_2"]["iterations"]
     bins = np.linspace(0, n2, min(21, max(n2 // 10, 2)) + 1)
     mid = (bins[1:] + bins[:-1]) / 2
@@ -191,19 +204,21 @@ def figures(arms: dict[str, list[dict]], fig_dir: Path) -> list[str]:
         ax.set(title=title + " (mean ± sd over seeds)", xlabel="phase-2 iteration")
         ax.legend()
     ax = axes[2]
-    losses = []
-    for r in arms["tuned"]:
-        path = r["_dir"] / "tuning.csv"
-        if path.exists():
-            with open(path) as fh:
-                losses.append([float(x["loss"]) for x in csv.DictReader(fh)])
-    if losses:
-        k = min(len(x) for x in losses)
-        arr = np.array([x[:k] for x in losses])
-        m, sd = np.nanmean(arr, 0), np.nanstd(arr, 0)
-        ax.plot(np.arange(k), m, color=colours["tuned"])
-        ax.fill_between(np.arange(k), m - sd, m + sd, color=colours["tuned"], alpha=0.2)
-    ax.set(title="gradient arm: tuning loss (mean ± sd)", xlabel="tuning step")
+    for arm in ("tuned", "tuned_readout"):
+        losses = []
+        for r in arms[arm]:
+            path = r["_dir"] / "tuning.csv"
+            if path.exists():
+                with open(path) as fh:
+                    losses.append([float(x["loss"]) for x in csv.DictReader(fh)])
+        if losses:
+            k = min(len(x) for x in losses)
+            arr = np.array([x[:k] for x in losses])
+            m, sd = np.nanmean(arr, 0), np.nanstd(arr, 0)
+            ax.plot(np.arange(k), m, color=colours[arm], label=arm)
+            ax.fill_between(np.arange(k), m - sd, m + sd, color=colours[arm], alpha=0.2)
+    ax.set(title="gradient arms: tuning loss (mean ± sd)", xlabel="tuning step")
+    ax.legend()
     fig.tight_layout()
     fig.savefig(fig_dir / "comparison_curves.png", dpi=90)
     plt.close(fig)
@@ -244,7 +259,9 @@ def write_doc(doc: Path, out: Path, command: str, wall: float) -> None:
         f"evaluations of {first['eval_training']['iterations']} iterations per arena. Arms: "
         "`handset` (`cnn=handset`, the paper's templates), `tuned` (`cnn=tuned`, gradient "
         "tuning, `neffer.tuning.Tuner`), `blackbox` (`cnn=blackbox`, Optuna over the five "
-        "Turing scalars, `neffer.tuning.BlackBoxTuner`).", "",
+        "Turing scalars, `neffer.tuning.BlackBoxTuner`), and `tuned_readout` "
+        "(`cnn=tuned_readout`: gradient tuning with the alternative objective, a readout "
+        "that predicts DRF).", "",
         "## Frozen evaluation", "", *_eval_table(arms), "",
         "## Final RF weights (mean ± sd)", "", *_weights_table(arms), "",
         "## What tuning did to the perception", "", *_perception_table(arms), "",

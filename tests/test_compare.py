@@ -31,7 +31,7 @@ def test_compare_runs_the_arms_and_writes_the_doc(tmp_path):
                   str(doc), *TINY])
     arms = compare.load_runs(tmp_path / "out")
     assert {a: [r["seed"] for r in runs] for a, runs in arms.items()} == \
-        {"handset": [0, 1], "tuned": [0, 1], "blackbox": [0, 1]}
+        {"handset": [0, 1], "tuned": [0, 1], "tuned_readout": [0, 1], "blackbox": [0, 1]}
     assert all(r["templates"]["feature"] == "tanh" for runs in arms.values() for r in runs)
     text = doc.read_text()
     for head in ("## Frozen evaluation", "## Final RF weights", "## What tuning did"):
