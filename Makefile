@@ -14,7 +14,7 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[dev,study,cluster]"
+	$(BIN)/pip install -q -e ".[dev,study,cluster,rl]"
 	touch $(STAMP)
 
 run: $(STAMP)

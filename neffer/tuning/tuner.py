@@ -19,7 +19,7 @@ entries, one optimizer step (Adam):
    parametrisation's parameters; the step's new templates are written back into the RD-CNN;
 6. the settle guard: ``guard_samples`` of the batch are settled with the new templates, and
    the step is undone (parameters and Adam's moments) where fewer of them settle, or they
-   settle much slower, than the first batch did with the starting templates. Without it,
+   settle much slower, than they do with the starting templates. Without it,
    tuning walks into templates that satisfy the Turing conditions but whose patterns no
    longer settle by ``t_max``; there the loss has no samples, the gradient is 0 and the
    templates stay stuck (docs/tuning.md).
@@ -90,12 +90,12 @@ class TuningConfig:
     """Samples of the step's batch settled again with the new templates (0: no guard)."""
     min_settled: float = 0.95
     """A step is undone when the fraction of the guard samples that settle falls below
-    ``min_settled`` times the fraction of the first step's batch that settled with the
-    starting templates (the Turing conditions can hold where patterns no longer settle by
-    ``t_max``, and there the loss has no samples left)."""
+    ``min_settled`` times the fraction that settle with the starting templates (the Turing
+    conditions can hold where patterns no longer settle by ``t_max``, and there the loss has
+    no samples left)."""
     max_settle_growth: float = 1.25
     """A step is also undone when the guard samples' mean settle time exceeds this many times
-    the first batch's with the starting templates (a default chosen to bound what tuning
+    their mean settle time with the starting templates (a default chosen to bound what tuning
     adds to every later settle of the loop: docs/tuning.md measures it; ``.inf``: no bound)."""
     policy: PolicyOptions = field(default_factory=PolicyOptions)
     readout: ReadoutOptions = field(default_factory=ReadoutOptions)
@@ -158,8 +158,8 @@ class Tuner(nn.Module):
                              "its gradient is 0)")
         self.net, self.config, self.feature, self.robot = net, config, feature, robot
         self.iterations = 0  # phase-2 iterations of the tuned robot seen by tick()
-        # the guard's reference: settled fraction and mean settle time of the first batch
-        self.settled_ref: tuple[float, float] | None = None
+        # the guard's reference: the RD-CNN with the starting templates (never tuned)
+        self.start_net = copy.deepcopy(net).requires_grad_(False)
         self.settle_kwargs = {**settle, "on_unsettled": "ignore"}  # counted, not warned
         self.param = PARAMETRISATIONS[config.parametrisation](net)
         dim = feature_dim(feature, net.size)
@@ -245,7 +245,7 @@ class Tuner(nn.Module):
         opt_before = copy.deepcopy(self.optimizer.state_dict())
         self.optimizer.step()
         self._write()
-        undone = self._guard(x0, res)
+        undone = self._guard(x0)
         if undone:  # back to the templates (and Adam's moments) before the step
             with torch.no_grad():
                 for p, old in zip(self.optimizer.param_groups[0]["params"], before,
@@ -279,23 +279,23 @@ class Tuner(nn.Module):
         return entry
 
     @torch.no_grad()
-    def _guard(self, x0: torch.Tensor, before: Any) -> bool:
-        """Whether the step just taken must be undone: on the first ``guard_samples`` of the
-        batch, the new templates settle a fraction below ``min_settled`` times, or take a
-        mean settle time above ``max_settle_growth`` times, what the first step's batch did
-        with the starting templates (``before``, the step's own settle, gives that reference
-        once: a fixed reference, so that small losses cannot add up step after step)."""
+    def _guard(self, x0: torch.Tensor) -> bool:
+        """Whether the step just taken must be undone: the first ``guard_samples`` of the
+        batch, settled with the new templates and with the starting ones, settle a fraction
+        below ``min_settled`` times, or take a mean settle time above ``max_settle_growth``
+        times, the starting templates' on the same samples (a fixed reference on the same
+        inputs: small losses cannot add up step after step, and a batch with more zero
+        inputs, which settle at once, does not pass for a faster settle)."""
         cfg = self.config
         k = min(cfg.guard_samples, x0.shape[0])
         if k == 0:
             return False
-        if self.settled_ref is None:
-            self.settled_ref = (float(before.converged.float().mean()),
-                                float(before.time.mean()))
-        new = self.net.settle(x0[:k].to(self.net.A.dtype), **self.settle_kwargs)
-        frac, time_ = float(new.converged.float().mean()), float(new.time.mean())
-        return (frac < cfg.min_settled * self.settled_ref[0]
-                or time_ > cfg.max_settle_growth * self.settled_ref[1])
+        xk = x0[:k].to(self.net.A.dtype)
+        new = self.net.settle(xk, **self.settle_kwargs)
+        ref = self.start_net.settle(xk, **self.settle_kwargs)
+        return (float(new.converged.float().mean()) < cfg.min_settled
+                * float(ref.converged.float().mean())
+                or float(new.time.mean()) > cfg.max_settle_growth * float(ref.time.mean()))
 
     @torch.no_grad()
     def _write(self) -> None:
@@ -311,12 +311,12 @@ class Tuner(nn.Module):
     def checkpoint(self) -> dict[str, Any]:
         """Everything needed to continue bit for bit."""
         return {"modules": {k: v.clone() for k, v in self.state_dict().items()
-                            if not k.startswith("net.")},
+                            if not k.startswith(("net.", "start_net."))},
                 # a copy: Adam updates its moment tensors in place
                 "optimizer": copy.deepcopy(self.optimizer.state_dict()),
                 "rng": self.generator.get_state(),
                 "log": [dict(e) for e in self.log], "totals": dict(self.totals),
-                "iterations": self.iterations, "settled_ref": self.settled_ref}
+                "iterations": self.iterations}
 
     def restore(self, state: dict[str, Any]) -> None:
         """Restore a :meth:`checkpoint` (the RD-CNN's templates are rewritten from it)."""
@@ -326,7 +326,6 @@ class Tuner(nn.Module):
         self.log = [dict(e) for e in state["log"]]
         self.totals = dict(state["totals"])
         self.iterations = int(state["iterations"])
-        self.settled_ref = state["settled_ref"]
         self._write()
 
 

@@ -1,0 +1,294 @@
+"""The options of the navigation environment (``neffer/Navigation-v0``): what it observes, how
+it is driven, how it is rewarded, and the experiment's blocks it is built from.
+
+:class:`NavigationOptions` is the one place the options are checked (a bad value raises
+``ValueError`` naming the option and its allowed values or range) and turned into Gymnasium
+spaces:
+
+* observations: the CS vector of eq. (1) (paper §2.1), ``Box(0, 1, (9,))`` in the order of
+  :data:`neffer.sensing.CS_NAMES`; the settled Turing pattern of the RD-CNN's first layer
+  (§2.2), ``Box(-1, 1, (N, N))``; or both, as a ``Dict``;
+* actions: ``(turn_deg, forward_px)`` in the world's limits (``Box``), the same scaled to
+  ``[-1, 1]`` (``normalized``), or one of a set of turns with a fixed forward step
+  (``Discrete``);
+* the blocks: the world, reflexes, RD-CNN, settle and RF options of the packaged experiment
+  config (``neffer.config.build(compose_config(*overrides))``), so the environment is the
+  experiment's world, sensors and reflexes unless an override says otherwise.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from neffer._checks import check_float, is_float
+from neffer.reward import N_CS
+from neffer.sensing import CS_NAMES
+from neffer.world import Layout, arena_names, load_arena, parse_layout
+
+__all__ = ["ACTIONS", "DEFAULT_MAX_EPISODE_STEPS", "DEFAULT_TURNS", "OBSERVATIONS", "STARTS",
+           "NavigationOptions"]
+
+OBSERVATIONS: tuple[str, ...] = ("cs", "pattern", "both")
+"""``observation``: the CS vector (eq. (1)), the settled pattern (§2.2), or both (a Dict)."""
+ACTIONS: tuple[str, ...] = ("continuous", "normalized", "discrete")
+"""``action``: (turn_deg, forward_px) in world units, the same scaled to [-1, 1], or a turn
+from ``turns`` with the forward step ``forward``."""
+STARTS: tuple[str, ...] = ("layout", "random")
+"""``start``: every episode at the arena's start pose (the experiment's), or at a random
+free pose drawn from the environment's seeded generator."""
+DEFAULT_TURNS: tuple[float, ...] = (-90.0, -45.0, -15.0, 0.0, 15.0, 45.0, 90.0)
+"""The turns (degrees) of the discrete actions."""
+DEFAULT_MAX_EPISODE_STEPS = 1000
+"""Episode length (actions) of ``gymnasium.make("neffer/Navigation-v0")`` (``TimeLimit``)."""
+
+_OWNER = "NavigationEnv"
+_START_TRIES = 10_000  # random start poses tried before giving up (a nearly full arena)
+
+
+@functools.lru_cache(maxsize=16)
+def _build(overrides: tuple[str, ...]) -> Any:
+    """The experiment's validated blocks for ``overrides`` (Hydra composition costs ~0.3 s, so
+    the envs of one process share them: every block is immutable or only read here)."""
+    from hydra.errors import HydraException
+
+    from neffer.config import build, compose_config
+
+    try:
+        return build(compose_config(*overrides))
+    except (HydraException, ValueError) as exc:
+        raise ValueError(f"{_OWNER}.overrides {list(overrides)} are not valid for the "
+                         f"experiment config: {exc}") from exc
+
+
+def _one_of(name: str, value: Any, allowed: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value not in allowed:
+        raise ValueError(f"{_OWNER}.{name} must be one of {allowed}, got {value!r}")
+    return value
+
+
+def _bool(name: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{_OWNER}.{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+@dataclass(frozen=True)
+class NavigationOptions:
+    """The environment's options (keyword arguments of ``gymnasium.make("neffer/Navigation-v0",
+    ...)``, :class:`~neffer.envs.NavigationEnv` and :class:`~neffer.envs.NavigationVectorEnv`);
+    see ``docs/envs.md``. Checked when built; derived blocks are attributes (``layout``,
+    ``world``, ``reflex_rules``, ``net``, ``settle``, ``reward_kwargs``, ``turn_table``)."""
+
+    arena: Any = "training"
+    """An arena name from :func:`neffer.arena_names` (training, heldout_easy, heldout_hard), or
+    a layout (a :class:`~neffer.world.Layout` or a mapping in the arena YAML format)."""
+    observation: str = "cs"
+    """One of :data:`OBSERVATIONS`."""
+    action: str = "continuous"
+    """One of :data:`ACTIONS`."""
+    turns: tuple[float, ...] = DEFAULT_TURNS
+    """Turns (degrees, within ``±world.max_turn``) of the discrete actions."""
+    forward: float | None = None
+    """Forward step (px, within ``[-world.max_back, world.max_forward]``) of the discrete
+    actions; None: the reflexes' explorative step (``reflexes.explore_forward``, 8 px)."""
+    reflexes: bool = True
+    """The unconditioned responses of §2.3 override the agent's action wherever a US is sensed
+    (a contact sensor fired: escape; a target in proximity: approach), as in the paper's loop."""
+    start: str = "layout"
+    """One of :data:`STARTS`."""
+    target_reward: float = 1.0
+    """Task reward per target found (>= 0)."""
+    collision_penalty: float = 1.0
+    """Task penalty per action after which a contact sensor fires (>= 0)."""
+    drf_weight: float = 0.0
+    """Weight of the paper's DRF (eq. (7)) added to the task reward."""
+    rf_weights: tuple[float, ...] | None = None
+    """Fixed RF weights ``(k_F .. k_BR, h, p)`` of eq. (2), in the order of ``CS_NAMES``; None:
+    the RF learns online on the USs as in the paper (eqs. (3)-(6))."""
+    overrides: tuple[str, ...] = ()
+    """Hydra overrides of the packaged experiment config (e.g. ``"world.max_forward=5"``,
+    ``"reflexes.turn_noise=0"``); ``arena`` picks the layout."""
+
+    layout: Layout = field(init=False, repr=False, compare=False)
+    world: Any = field(init=False, repr=False, compare=False)
+    reflex_rules: Any = field(init=False, repr=False, compare=False)
+    net: Any = field(init=False, repr=False, compare=False)
+    settle: dict[str, Any] = field(init=False, repr=False, compare=False)
+    reward_kwargs: dict[str, Any] = field(init=False, repr=False, compare=False)
+    turn_table: np.ndarray = field(init=False, repr=False, compare=False)
+
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> NavigationOptions:
+        """Build from keyword arguments; an unknown name raises ``ValueError`` listing the known
+        ones."""
+        known = [f.name for f in fields(cls) if f.init]
+        unknown = sorted(set(kwargs) - set(known))
+        if unknown:
+            raise ValueError(f"unknown {_OWNER} options {unknown}; known: {known}")
+        return cls(**kwargs)
+
+    def __post_init__(self) -> None:
+        put = functools.partial(object.__setattr__, self)
+        _one_of("observation", self.observation, OBSERVATIONS)
+        _one_of("action", self.action, ACTIONS)
+        _one_of("start", self.start, STARTS)
+        put("reflexes", _bool("reflexes", self.reflexes))
+        if isinstance(self.overrides, str) or not all(
+                isinstance(o, str) for o in _seq(self.overrides)):
+            raise ValueError(f"{_OWNER}.overrides must be a sequence of Hydra override "
+                             f"strings, got {self.overrides!r}")
+        put("overrides", tuple(self.overrides))
+        parts = _build(self.overrides)
+        wc = parts.world
+        put("layout", _layout(self.arena, wc.robot_side))
+        put("world", wc)
+        put("reflex_rules", parts.reflexes)
+        put("net", parts.net)
+        put("settle", dict(parts.settle))
+        put("reward_kwargs", dict(parts.reward))
+        for name in ("target_reward", "collision_penalty"):
+            put(name, check_float(_OWNER, name, getattr(self, name), 0.0))
+        put("drf_weight", check_float(_OWNER, "drf_weight", self.drf_weight))
+        if self.rf_weights is not None:
+            w = _seq(self.rf_weights)
+            if w is None or len(w) != N_CS or not all(is_float(x) for x in w):
+                raise ValueError(f"{_OWNER}.rf_weights must be None or {N_CS} finite floats "
+                                 f"in the order {CS_NAMES}, got {self.rf_weights!r}")
+            put("rf_weights", tuple(float(x) for x in w))
+        turns = _seq(self.turns)
+        if (not turns or not all(is_float(t) for t in turns)
+                or not all(abs(float(t)) <= wc.max_turn for t in turns)):
+            raise ValueError(f"{_OWNER}.turns must be a non-empty sequence of finite turns in "
+                             f"[-{wc.max_turn:g}, {wc.max_turn:g}] degrees (world.max_turn), "
+                             f"got {self.turns!r}")
+        put("turns", tuple(float(t) for t in turns))
+        fwd = self.reflex_rules.explore_forward if self.forward is None else self.forward
+        fwd = check_float(_OWNER, "forward", fwd, -wc.max_back, wc.max_forward)
+        put("turn_table", np.array([[t, fwd] for t in self.turns], dtype=np.float64))
+
+    # ------------------------------------------------------------------ spaces
+
+    @property
+    def pattern(self) -> bool:
+        """Whether observations need the settled pattern (one batched settle per step)."""
+        return self.observation != "cs"
+
+    def observation_space(self) -> spaces.Space:
+        """``Box(0, 1, (9,), float32)`` (cs), ``Box(-1, 1, (N, N), float32)`` (pattern) or a
+        ``Dict`` of both (keys ``cs``, ``pattern``)."""
+        n = self.net.size
+        cs = spaces.Box(0.0, 1.0, (N_CS,), dtype=np.float32)
+        pattern = spaces.Box(-1.0, 1.0, (n, n), dtype=np.float32)
+        if self.observation == "cs":
+            return cs
+        if self.observation == "pattern":
+            return pattern
+        return spaces.Dict({"cs": cs, "pattern": pattern})
+
+    def action_space(self) -> spaces.Space:
+        """``Box([-max_turn, -max_back], [max_turn, max_forward], float32)`` (continuous),
+        ``Box(-1, 1, (2,), float32)`` (normalized) or ``Discrete(len(turns))``."""
+        wc = self.world
+        if self.action == "continuous":
+            return spaces.Box(np.array([-wc.max_turn, -wc.max_back], dtype=np.float32),
+                              np.array([wc.max_turn, wc.max_forward], dtype=np.float32),
+                              dtype=np.float32)
+        if self.action == "normalized":
+            return spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        return spaces.Discrete(len(self.turns))
+
+    # ------------------------------------------------------------------ actions
+
+    def world_actions(self, action: Any, batch: int | None) -> np.ndarray:
+        """The agent's action(s) as world actions ``(turn_deg, forward_px)``, float64 (batch, 2)
+        (``batch`` None: one action, (2,)). Raises ``ValueError`` for a wrong shape, a
+        non-finite value or a discrete action out of range. The world clips to its limits."""
+        shape = () if batch is None else (batch,)
+        if self.action == "discrete":
+            a = np.asarray(action)
+            if a.shape == (1,) and batch is None:
+                a = a.reshape(())
+            n = len(self.turns)
+            if (a.shape != shape or a.dtype.kind not in "iu"
+                    or not ((a >= 0) & (a < n)).all()):
+                raise ValueError(f"action must be an int in [0, {n}) (a turn of "
+                                 f"{_OWNER}.turns) of shape {shape}, got {_short(action)}")
+            return self.turn_table[a].copy()  # an int scalar index would give a view
+        try:
+            u = np.array(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            u = None
+        if u is None or u.shape != shape + (2,) or not np.isfinite(u).all():
+            raise ValueError(f"action must be finite (turn, forward) of shape {shape + (2,)}, "
+                             f"got {_short(action)}")
+        if self.action == "normalized":
+            wc = self.world
+            np.clip(u, -1.0, 1.0, out=u)
+            u[..., 0] *= wc.max_turn
+            u[..., 1] *= np.where(u[..., 1] < 0, wc.max_back, wc.max_forward)
+        return u
+
+    # ------------------------------------------------------------------ starts
+
+    def start_pose(self, rng: np.random.Generator) -> tuple[float, float, float]:
+        """An episode's start pose ``(x, y, heading_deg)``: the layout's, or (``start="random"``)
+        uniform over the arena and headings, redrawn until the robot touches no obstacle
+        and no target is within ``proximity_range`` (so no episode starts on a US)."""
+        if self.start == "layout":
+            return tuple(float(v) for v in self.layout.start)  # type: ignore[return-value]
+        from neffer.world.layout import check_robot_pose
+
+        wc, lay = self.world, self.layout
+        w, h = lay.size
+        margin = wc.robot_side * math.sqrt(0.5)
+        targets = lay.target_array
+        for _ in range(_START_TRIES):
+            x = float(rng.uniform(margin, w - margin))
+            y = float(rng.uniform(margin, h - margin))
+            heading = float(rng.uniform(-180.0, 180.0))
+            if len(targets) and (np.hypot(targets[:, 0] - x, targets[:, 1] - y)
+                                 <= wc.proximity_range).any():
+                continue
+            try:
+                check_robot_pose(lay, x, y, heading, wc.robot_side)
+            except ValueError:
+                continue
+            return x, y, heading
+        raise RuntimeError(f"no free start pose found in {_START_TRIES} draws in arena "
+                           f"{lay.name!r}")
+
+
+def _seq(value: Any) -> tuple | None:
+    if isinstance(value, (str, bytes, Mapping)):
+        return None
+    try:
+        return tuple(value)
+    except TypeError:
+        return None
+
+
+def _short(value: Any, n: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def _layout(arena: Any, robot_side: float) -> Layout:
+    if isinstance(arena, str):
+        names = tuple(arena_names())
+        if arena not in names:
+            raise ValueError(f"{_OWNER}.arena must be one of {names} or a layout, got {arena!r}")
+        return load_arena(arena, robot_side=robot_side)
+    if isinstance(arena, (Layout, Mapping)) or hasattr(arena, "keys"):
+        try:
+            return parse_layout(arena, robot_side=robot_side)
+        except ValueError as exc:
+            raise ValueError(f"{_OWNER}.arena: {exc}") from exc
+    raise ValueError(f"{_OWNER}.arena must be one of {tuple(arena_names())} or a layout, "
+                     f"got {_short(arena)}")
