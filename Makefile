@@ -32,6 +32,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_world.py
 	$(BIN)/python benchmarks/bench_loop.py
 	$(BIN)/python benchmarks/bench_tuning.py
+	$(BIN)/python benchmarks/bench_env.py
 
 pictures: $(STAMP)
 	$(BIN)/python experiments/pictures.py --arena training --steps 300 --seed 0 --out outputs/pictures

@@ -22,6 +22,7 @@ import time
 import warnings
 
 import torch
+from bench_settle import median_s
 
 from neffer.config import build, compose_config
 from neffer.protocol import Experiment
@@ -47,15 +48,6 @@ def _timed_steps(exp: Experiment) -> list[float]:
             spent.append(time.perf_counter() - t0)
     tuner.step = timed
     return spent
-
-
-def _median(fn, reps: int) -> float:
-    times = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return sorted(times)[len(times) // 2]
 
 
 def main() -> None:
@@ -86,7 +78,7 @@ def main() -> None:
     print("|---|---:|---:|---:|")
     with torch.no_grad():
         net.settle(x0, **tuner.settle_kwargs)
-        fwd = _median(lambda: net.settle(x0, **tuner.settle_kwargs), args.reps)
+        fwd = median_s(lambda: net.settle(x0, **tuner.settle_kwargs), args.reps)
     state = tuner.checkpoint()
     for grad in ("implicit", "unrolled", "adjoint"):
         tuner.settle_kwargs["grad"] = grad
@@ -96,7 +88,7 @@ def main() -> None:
             tuner.step(mm.w_in[0], mm.w_out[0], mm.amp[0])
         one()
         reps = args.reps if grad == "implicit" else max(2, args.reps // 2)
-        t = _median(one, reps)
+        t = median_s(one, reps)
         print(f"| {grad} | {fwd * 1e3:.1f} | {t * 1e3:.1f} | {t / fwd:.1f}x |")
 
     print(f"\nTable 2: the default experiment, {args.phase2} phase-2 iterations, seed 0")
@@ -134,7 +126,7 @@ def guard_study(phase2: int) -> None:
     common = (f"protocol.phase2_iterations={phase2}", "protocol.eval_arenas=[]",
               "protocol.eval_iterations=1")
     for name, guard in (("off", ("cnn.tuning.guard_samples=0",)),
-                        ("settled fraction only", ("cnn.tuning.max_settle_growth=.inf",)),
+                        ("settled fraction only", ("cnn.tuning.max_settle_growth=inf",)),
                         ("settled fraction and settle time (default)", ())):
         exp = _experiment("cnn=tuned", *common, *guard)
         t0 = time.perf_counter()

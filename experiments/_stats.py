@@ -1,6 +1,9 @@
-"""Statistics and table cells shared by the experiment scripts (reproduce, compare)."""
+"""Statistics, table cells and doc writing shared by the experiment scripts (reproduce,
+compare)."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 from scipy import stats
@@ -38,3 +41,16 @@ def paired(a, b, n_boot: int = 10000) -> dict[str, float]:
     else:
         t_p = w_p = float("nan")
     return {"diff": float(d.mean()), "lo": lo, "hi": hi, "t_p": t_p, "w_p": w_p}
+
+
+MARKER = "<!-- discussion -->"
+"""Below this line a generated doc holds its hand-written discussion, kept on regeneration."""
+
+
+def write_doc_keeping_discussion(doc: Path, lines: list[str]) -> None:
+    """Write the generated ``lines`` to ``doc``, keeping the discussion below :data:`MARKER`
+    of the doc already there."""
+    old = doc.read_text() if doc.exists() else ""
+    discussion = old.split(MARKER, 1)[1] if MARKER in old else "\n(no discussion yet)\n"
+    doc.write_text("\n".join(lines) + f"\n{MARKER}{discussion}")
+    print(f"wrote {doc}")

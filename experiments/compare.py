@@ -37,12 +37,11 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from _stats import bootstrap_ci, ms, paired
+from _stats import bootstrap_ci, ms, paired, write_doc_keeping_discussion
 
 from neffer.protocol import RF_KEYS
 
 ROOT = Path(__file__).resolve().parent.parent
-MARKER = "<!-- discussion -->"
 ARMS = ("handset", "tuned", "tuned_readout", "blackbox")
 """The arms: options of the ``cnn`` config group (``neffer/conf/cnn/``)."""
 TUNED_ARMS = ARMS[1:]
@@ -115,6 +114,21 @@ def _weights_table(arms: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
+def _motor_map(r: dict) -> dict[str, float]:
+    """The learner's motor map at the end of the run (its last checkpoint): the forward step
+    over all units, and the action of the unit that wins on the zero input (a robot that
+    senses nothing)."""
+    if "_mm" not in r:
+        import torch
+
+        state = torch.load(r["_dir"] / "checkpoint.pt", weights_only=False)["agent"]
+        w_in, w_out = state["motor_map"]["w_in"][0], state["motor_map"]["w_out"][0]
+        empty = int((w_in ** 2).sum(-1).argmin())
+        r["_mm"] = {"forward": float(w_out[:, 1].mean()), "empty_forward": float(w_out[empty, 1]),
+                    "empty_turn": float(w_out[empty, 0])}
+    return r["_mm"]
+
+
 def _perception_table(arms: dict[str, list[dict]]) -> list[str]:
     rows = {
         "distinct patterns, phase 2": lambda r: r["phase_2"]["distinct_patterns"],
@@ -130,6 +144,10 @@ def _perception_table(arms: dict[str, list[dict]]) -> list[str]:
            for k in ("mu", "eps", "s", "d1", "d2")},
         "phase-2 collisions / 1000": lambda r: r["phase_2"]["collisions_per_1000"],
         "phase-2 targets / 1000": lambda r: r["phase_2"]["targets_per_1000"],
+        "motor map: forward step, mean over the units (px)":
+            lambda r: _motor_map(r)["forward"],
+        "motor map: zero-input winner's forward step (px)":
+            lambda r: _motor_map(r)["empty_forward"],
         "wall time of the run (s)": lambda r: r["wall_time_s"],
     }
     lines = ["| measure | " + " | ".join(ARMS) + " |", "|---|" + "---:|" * len(ARMS)]
@@ -264,14 +282,12 @@ def write_doc(doc: Path, out: Path, command: str, wall: float) -> None:
         "that predicts DRF).", "",
         "## Frozen evaluation", "", *_eval_table(arms), "",
         "## Final RF weights (mean ± sd)", "", *_weights_table(arms), "",
-        "## What tuning did to the perception", "", *_perception_table(arms), "",
+        "## What tuning did to the perception (and what the motor map learned)", "",
+        *_perception_table(arms), "",
         *_tuning_lines(arms), "",
         "## Figures", "", *figures(arms, doc.parent / "figures"), "",
     ]
-    old = doc.read_text() if doc.exists() else ""
-    discussion = old.split(MARKER, 1)[1] if MARKER in old else "\n(no discussion yet)\n"
-    doc.write_text("\n".join(text) + f"\n{MARKER}{discussion}")
-    print(f"wrote {doc}")
+    write_doc_keeping_discussion(doc, text)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -287,13 +303,19 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     out = Path(args.out).resolve()
     t0 = time.perf_counter()
-    if not args.doc_only:
-        run_sweep(out, args.seeds, args.jobs, args.launcher, args.overrides)
-    wall = time.perf_counter() - t0
-    if args.doc_only:
-        wall = sum(r["wall_time_s"] for runs in load_runs(out).values() for r in runs)
     command = "make compare" if argv is None and len(sys.argv) == 1 else \
         "python experiments/compare.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    if args.doc_only:  # the sweep's own record, where it left one
+        record = out / "sweep.json"
+        if record.exists():
+            sweep = json.loads(record.read_text())
+            command, wall = sweep["command"], sweep["wall_s"]
+        else:
+            wall = sum(r["wall_time_s"] for runs in load_runs(out).values() for r in runs)
+    else:
+        run_sweep(out, args.seeds, args.jobs, args.launcher, args.overrides)
+        wall = time.perf_counter() - t0
+        (out / "sweep.json").write_text(json.dumps({"command": command, "wall_s": wall}))
     write_doc(Path(args.doc), out, command, wall)
 
 

@@ -33,13 +33,12 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from _stats import cell, ms, paired
+from _stats import cell, ms, paired, write_doc_keeping_discussion
 
 from neffer.protocol import CLAIMS, RF_KEYS
 
 ROOT = Path(__file__).resolve().parent.parent
 STUDY_DIR = ROOT / "neffer" / "conf" / "study"
-MARKER = "<!-- discussion -->"
 ARENAS = ("training", "heldout_easy", "heldout_hard")
 
 
@@ -230,10 +229,7 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
                  "1000 phase-1 iterations.", "",
                  *_study_table(study), "",
                  "## Sensor fault: a broken front contact sensor", "", *_fault_lines(study), ""]
-    old = doc.read_text() if doc.exists() else ""
-    discussion = old.split(MARKER, 1)[1] if MARKER in old else "\n(no discussion yet)\n"
-    doc.write_text("\n".join(text) + f"\n{MARKER}{discussion}")
-    print(f"wrote {doc}")
+    write_doc_keeping_discussion(doc, text)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -340,12 +340,15 @@ def _follow_vector_world(vec: NavigationVectorEnv, singles) -> None:
     docs/envs.md). Everything else the env computes is per row; to compare that exactly, each
     single env's ``world.step`` checks that it is asked for row i's action and then loads row
     i's state after the batched step (pose, heading, target mask, contacts) and returns row
-    i's result. Call ``vec.step`` before the singles' step."""
+    i's result; before that it checks that its world stood where row i stood (so resets,
+    placements and the target mask are compared too). Call ``vec.step`` before the singles'
+    step."""
     vworld = vec.core.world
     if "step" not in vars(vworld):  # not yet followed
         batched_step, record = vworld.step, {}
 
         def recorded_step(u):
+            record["before"] = vworld.state_dict()
             record["u"] = np.asarray(u).copy()
             record["result"] = batched_step(u)
             record["state"] = vworld.state_dict()
@@ -359,6 +362,11 @@ def _follow_vector_world(vec: NavigationVectorEnv, singles) -> None:
             continue
 
         def row_step(u, i=i, world=world):
+            # the single world stands where row i stood (targets, contacts), asked to do what
+            # row i did
+            mine, before = world.state_dict(), record["before"]
+            for key in ("poses", "enabled", "contact"):
+                assert torch.equal(mine[key][0], before[key][i]), key
             np.testing.assert_array_equal(np.asarray(u), record["u"][i:i + 1])
             s = record["state"]
             # the body in a world of its own: the pose's (x, y) is the body's position less

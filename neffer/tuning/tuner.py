@@ -96,7 +96,7 @@ class TuningConfig:
     max_settle_growth: float = 1.25
     """A step is also undone when the guard samples' mean settle time exceeds this many times
     their mean settle time with the starting templates (a default chosen to bound what tuning
-    adds to every later settle of the loop: docs/tuning.md measures it; ``.inf``: no bound)."""
+    adds to every later settle of the loop: docs/tuning.md measures it; ``inf``: no bound)."""
     policy: PolicyOptions = field(default_factory=PolicyOptions)
     readout: ReadoutOptions = field(default_factory=ReadoutOptions)
 
