@@ -34,6 +34,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -261,10 +262,112 @@ def figures(arms: dict[str, list[dict]], fig_dir: Path) -> list[str]:
             "![per-seed evaluation](figures/comparison_points.png)"]
 
 
+# ---------------------------------------------------------------------------- standard RL
+RL_ALGOS = ("ppo", "dqn", "random")
+
+
+def load_rl(rl_out: Path) -> dict[str, list[dict]]:
+    """``experiments/rl_baseline.py``'s runs: algorithm -> summaries (sorted by seed); empty
+    where that script has not been run."""
+    algos: dict[str, list[dict]] = {a: [] for a in RL_ALGOS}
+    for path in sorted((rl_out / "runs").glob("*/summary.json")):
+        s = json.loads(path.read_text())
+        algos.setdefault(s["algo"], []).append(s)
+    for runs in algos.values():
+        runs.sort(key=lambda r: r["seed"])
+    return {a: runs for a, runs in algos.items() if runs}
+
+
+def _rl_rows(arms: dict[str, list[dict]], rl: dict[str, list[dict]]
+             ) -> dict[str, list[dict[str, Any]]]:
+    """Row name -> per-seed evaluation dicts (``eval_<arena>`` -> measures) of every agent:
+    the paper's learners (each arm), the reflex-only control, and the RL runs."""
+    rows: dict[str, list[dict[str, Any]]] = {
+        f"paper's learners, {a} templates": [{k: r[k] for k in r if k.startswith("eval_")}
+                                            for r in arms[a]] for a in ARMS}
+    rows["reflex-only control"] = [{k[len("control_"):]: r[k] for k in r
+                                    if k.startswith("control_eval_")} for r in arms["handset"]]
+    for algo, runs in rl.items():
+        name = {"ppo": "PPO (stable-baselines3, continuous)",
+                "dqn": "DQN (stable-baselines3, discrete turns)",
+                "random": "random policy"}.get(algo, algo)
+        rows[name] = [{k: r[k] for k in r if k.startswith("eval_")} for r in runs]
+    return rows
+
+
+def _rl_table(arms: dict[str, list[dict]], rl: dict[str, list[dict]]) -> list[str]:
+    rows = _rl_rows(arms, rl)
+    arenas = [a for a in ARENAS if f"eval_{a}" in arms["handset"][0]]
+    lines = ["| agent | seeds | " + " | ".join(
+        f"{a}: {m.split('_per')[0]} / 1000 [95% CI]" for a in arenas for m in MEASURES) + " |",
+        "|---|---:|" + "---:|" * (len(arenas) * len(MEASURES))]
+    for name, evals in rows.items():
+        cells = []
+        for a in arenas:
+            for m in MEASURES:
+                v = [e[f"eval_{a}"][m] for e in evals]
+                lo, hi = bootstrap_ci(v)
+                cells.append(f"{ms(v)} [{lo:.3g}, {hi:.3g}]")
+        lines.append(f"| {name} | {len(evals)} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _train_curve(run_dir: Path, column: str, bins: np.ndarray) -> np.ndarray:
+    """The paper's learner over its whole training (phases 1 and 2), per 1000 iterations."""
+    its, vals = [], []
+    with open(run_dir / "metrics.csv") as fh:
+        for row in csv.DictReader(fh):
+            if row["robot"] == "learner" and row["stage"] == "train":
+                its.append(int(row["iteration"]))
+                vals.append(float(row[column]))
+    sums, _ = np.histogram(np.asarray(its), bins=bins, weights=np.asarray(vals))
+    return sums * 1000.0 / np.diff(bins)
+
+
+def rl_figure(arms: dict[str, list[dict]], rl: dict[str, list[dict]], fig_dir: Path
+              ) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = max((r["train_steps"] for runs in rl.values() for r in runs), default=0)
+    if not steps:
+        return []
+    bins = np.linspace(0, steps, 23)
+    mid = (bins[1:] + bins[:-1]) / 2
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, col, k in ((axes[0], "collisions", 2), (axes[1], "targets", 1)):
+        curves = {"paper's learner (hand-set)":
+                  np.array([_train_curve(r["_dir"], col, bins) for r in arms["handset"]])}
+        for algo in ("ppo", "dqn"):
+            if algo in rl:
+                rows = []
+                for r in rl[algo]:
+                    c = np.asarray(r["curve"], float)
+                    rows.append(np.interp(mid, c[:, 0], c[:, k]) if len(c) else
+                                np.full(len(mid), np.nan))
+                curves[algo.upper()] = np.array(rows)
+        for name, arr in curves.items():
+            m, sd = np.nanmean(arr, 0), np.nanstd(arr, 0)
+            ax.plot(mid, m, label=name)
+            ax.fill_between(mid, m - sd, m + sd, alpha=0.2)
+        ax.set(title=f"training: {col} / 1000 (mean ± sd over seeds)",
+               xlabel="robot iteration")
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(fig_dir / "comparison_rl_curves.png", dpi=90)
+    plt.close(fig)
+    return ["![training curves of the RL baselines](figures/comparison_rl_curves.png)"]
+
+
 # ---------------------------------------------------------------------------- the doc
-def write_doc(doc: Path, out: Path, command: str, wall: float) -> None:
-    """Write ``doc`` from the runs in ``out`` (keeping the discussion below the marker)."""
+def write_doc(doc: Path, out: Path, command: str, wall: float,
+              rl_out: Path | None = None) -> None:
+    """Write ``doc`` from the runs in ``out`` and, where ``rl_out`` holds them, the RL
+    baseline's runs (keeping the discussion below the marker)."""
     arms = load_runs(out)
+    rl = load_rl(rl_out) if rl_out is not None else {}
     n = len(arms["handset"])
     first = arms["handset"][0]
     text = [
@@ -287,6 +390,16 @@ def write_doc(doc: Path, out: Path, command: str, wall: float) -> None:
         *_tuning_lines(arms), "",
         "## Figures", "", *figures(arms, doc.parent / "figures"), "",
     ]
+    if rl:
+        text += [
+            "## Standard RL on the same task", "",
+            "`experiments/rl_baseline.py` (stable-baselines3 on `neffer/Navigation-v0`: the "
+            "same world, sensors and reflexes, the CS vector as observation, the task reward; "
+            "docs/envs.md) for the same budget of robot iterations as the paper's protocol, "
+            "then the same frozen evaluation (2000 iterations from each arena's start, "
+            "reflexes on), beside the paper's learners and the reflex-only control of the "
+            "runs above, and a random policy:", "",
+            *_rl_table(arms, rl), "", *rl_figure(arms, rl, doc.parent / "figures"), ""]
     write_doc_keeping_discussion(doc, text)
 
 
@@ -297,6 +410,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--launcher", default="joblib", help="hydra/launcher of the sweep")
     ap.add_argument("--out", default="outputs/compare")
     ap.add_argument("--doc", default="docs/comparison.md")
+    ap.add_argument("--rl-out", default="outputs/rl",
+                    help="experiments/rl_baseline.py's output folder (its runs join the doc)")
     ap.add_argument("--doc-only", action="store_true",
                     help="write the doc from the runs already in --out, without running")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for every job")
@@ -316,7 +431,7 @@ def main(argv: list[str] | None = None) -> None:
         run_sweep(out, args.seeds, args.jobs, args.launcher, args.overrides)
         wall = time.perf_counter() - t0
         (out / "sweep.json").write_text(json.dumps({"command": command, "wall_s": wall}))
-    write_doc(Path(args.doc), out, command, wall)
+    write_doc(Path(args.doc), out, command, wall, Path(args.rl_out).resolve())
 
 
 if __name__ == "__main__":

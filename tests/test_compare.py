@@ -4,6 +4,7 @@ joblib launcher, aggregated into the doc's tables and figures."""
 from __future__ import annotations
 
 import importlib.util
+import json
 import sys
 
 import pytest
@@ -28,7 +29,7 @@ def test_compare_runs_the_arms_and_writes_the_doc(tmp_path):
     doc.parent.mkdir()
     doc.write_text("old\n<!-- discussion -->\nkept by hand\n")
     compare.main(["--seeds", "2", "--jobs", "2", "--out", str(tmp_path / "out"), "--doc",
-                  str(doc), *TINY])
+                  str(doc), "--rl-out", str(tmp_path / "no_rl"), *TINY])
     arms = compare.load_runs(tmp_path / "out")
     assert {a: [r["seed"] for r in runs] for a, runs in arms.items()} == \
         {"handset": [0, 1], "tuned": [0, 1], "tuned_readout": [0, 1], "blackbox": [0, 1]}
@@ -40,6 +41,20 @@ def test_compare_runs_the_arms_and_writes_the_doc(tmp_path):
     assert text.endswith("<!-- discussion -->\nkept by hand\n")
     for name in ("comparison_curves.png", "comparison_points.png"):
         assert (doc.parent / "figures" / name).stat().st_size > 5000
-    # the doc regenerates from the runs alone
-    compare.main(["--doc-only", "--out", str(tmp_path / "out"), "--doc", str(doc)])
-    assert "## Frozen evaluation" in doc.read_text()
+    assert "## Standard RL" not in text  # no RL runs yet
+    # the doc regenerates from the runs alone, with the RL baseline's runs where there are any
+    ev = {"iterations": 20, "targets_per_1000": 0.0, "collisions_per_1000": 50.0}
+    for algo, seed in (("ppo", 0), ("ppo", 1), ("random", 0)):
+        run = tmp_path / "rl" / "runs" / f"{algo}_seed{seed}"
+        run.mkdir(parents=True)
+        (run / "summary.json").write_text(json.dumps({
+            "algo": algo, "seed": seed, "train_steps": 300 if algo == "ppo" else 0,
+            "wall_time_s": 1.0, "curve": [[100, 0.0, 10.0], [300, 0.0, 5.0]],
+            **{f"eval_{a}": ev for a in ("training", "heldout_easy", "heldout_hard")}}))
+    compare.main(["--doc-only", "--out", str(tmp_path / "out"), "--doc", str(doc),
+                  "--rl-out", str(tmp_path / "rl")])
+    text = doc.read_text()
+    assert "## Frozen evaluation" in text and "## Standard RL on the same task" in text
+    assert "| PPO (stable-baselines3, continuous) | 2 |" in text
+    assert "| reflex-only control | 2 |" in text and "| random policy | 1 |" in text
+    assert (doc.parent / "figures" / "comparison_rl_curves.png").stat().st_size > 5000
