@@ -41,6 +41,7 @@ reproduce: $(STAMP)
 	$(BIN)/python experiments/reproduce.py --seeds 10 --doc docs/reproduction.md
 
 compare: $(STAMP)
+	$(BIN)/python experiments/rl_baseline.py --seeds 10 --jobs 2
 	$(BIN)/python experiments/compare.py --seeds 10 --jobs 2 --doc docs/comparison.md
 
 clean:

@@ -295,6 +295,13 @@ def _rl_rows(arms: dict[str, list[dict]], rl: dict[str, list[dict]]
     return rows
 
 
+def _rl_summary(rl: dict[str, list[dict]]) -> str:
+    """Runs, steps and wall time per run of each RL algorithm, for the doc's text."""
+    return ", ".join(f"{a}: {len(runs)} seeds x {runs[0]['train_steps']} training steps, "
+                     f"{np.mean([r['wall_time_s'] for r in runs]):.1f} s per run"
+                     for a, runs in rl.items())
+
+
 def _rl_table(arms: dict[str, list[dict]], rl: dict[str, list[dict]]) -> list[str]:
     rows = _rl_rows(arms, rl)
     arenas = [a for a in ARENAS if f"eval_{a}" in arms["handset"][0]]
@@ -393,7 +400,8 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
     if rl:
         text += [
             "## Standard RL on the same task", "",
-            "`experiments/rl_baseline.py` (stable-baselines3 on `neffer/Navigation-v0`: the "
+            "`experiments/rl_baseline.py` (run by `make compare` before this script: "
+            f"{_rl_summary(rl)}; stable-baselines3 on `neffer/Navigation-v0`: the "
             "same world, sensors and reflexes, the CS vector as observation, the task reward; "
             "docs/envs.md) for the same budget of robot iterations as the paper's protocol, "
             "then the same frozen evaluation (2000 iterations from each arena's start, "

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
+import sys
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
@@ -11,6 +14,18 @@ from neffer.config import compose_config
 
 ROOT = Path(__file__).resolve().parent.parent
 CONF = ROOT / "neffer" / "conf"
+
+
+def load_experiment(name: str) -> ModuleType:
+    """The script ``experiments/<name>.py`` imported as a module (with the scripts' shared
+    ``_stats`` module importable), for the tests that run it on a tiny budget."""
+    if str(ROOT / "experiments") not in sys.path:
+        sys.path.insert(0, str(ROOT / "experiments"))
+    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
 
 TINY = ("protocol.phase1_rf_updates=3", "protocol.phase1_max_iterations=300",
         "protocol.phase2_iterations=120", "protocol.eval_iterations=40",

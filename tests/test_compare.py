@@ -5,16 +5,11 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import sys
 
 import pytest
-from conftest import ROOT
+from conftest import load_experiment
 
-sys.path.insert(0, str(ROOT / "experiments"))  # the scripts' shared _stats module
-spec = importlib.util.spec_from_file_location("compare", ROOT / "experiments" / "compare.py")
-compare = importlib.util.module_from_spec(spec)
-sys.modules["compare"] = compare
-spec.loader.exec_module(compare)
+compare = load_experiment("compare")
 
 TINY = ["protocol.phase1_rf_updates=3", "protocol.phase1_max_iterations=200",
         "protocol.phase2_iterations=150", "protocol.eval_iterations=20",

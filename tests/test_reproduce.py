@@ -2,16 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
+from conftest import load_experiment
 
-from conftest import ROOT
-
-sys.path.insert(0, str(ROOT / "experiments"))  # the scripts' shared _stats module
-spec = importlib.util.spec_from_file_location("reproduce", ROOT / "experiments" / "reproduce.py")
-reproduce = importlib.util.module_from_spec(spec)
-sys.modules["reproduce"] = reproduce
-spec.loader.exec_module(reproduce)
+reproduce = load_experiment("reproduce")
 
 TINY = ["protocol.phase1_rf_updates=3", "protocol.phase1_max_iterations=200",
         "protocol.phase2_iterations=60", "protocol.eval_iterations=30",
