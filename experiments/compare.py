@@ -184,18 +184,21 @@ def _tuning_lines(arms: dict[str, list[dict]]) -> list[str]:
 
 
 # ---------------------------------------------------------------------------- figures
-def _curve(run_dir: Path, column: str, bins: np.ndarray) -> np.ndarray:
-    """Per-bin sum of ``column`` over the learner's phase-2 rows of ``metrics.csv``, per 1000
-    iterations (the phase-2 iteration counted from the switch)."""
+def _curve(run_dir: Path, column: str, bins: np.ndarray, phase: str | None = "phase_2"
+           ) -> np.ndarray:
+    """Per-bin sum of ``column`` over the learner's training rows of ``metrics.csv``, per 1000
+    iterations: those of ``phase`` (counted from its first row), or of the whole training
+    (``phase=None``, counted from the start)."""
     its, vals = [], []
     with open(run_dir / "metrics.csv") as fh:
         for row in csv.DictReader(fh):
-            if row["robot"] == "learner" and row["phase"] == "phase_2":
+            if row["robot"] == "learner" and row["stage"] == "train" and (
+                    phase is None or row["phase"] == phase):
                 its.append(int(row["iteration"]))
                 vals.append(float(row[column]))
     if not its:
         return np.full(len(bins) - 1, np.nan)
-    its_a = np.asarray(its) - its[0]
+    its_a = np.asarray(its) - (its[0] if phase is not None else 0)
     sums, _ = np.histogram(its_a, bins=bins, weights=np.asarray(vals))
     return sums * 1000.0 / np.diff(bins)
 
@@ -319,18 +322,6 @@ def _rl_table(arms: dict[str, list[dict]], rl: dict[str, list[dict]]) -> list[st
     return lines
 
 
-def _train_curve(run_dir: Path, column: str, bins: np.ndarray) -> np.ndarray:
-    """The paper's learner over its whole training (phases 1 and 2), per 1000 iterations."""
-    its, vals = [], []
-    with open(run_dir / "metrics.csv") as fh:
-        for row in csv.DictReader(fh):
-            if row["robot"] == "learner" and row["stage"] == "train":
-                its.append(int(row["iteration"]))
-                vals.append(float(row[column]))
-    sums, _ = np.histogram(np.asarray(its), bins=bins, weights=np.asarray(vals))
-    return sums * 1000.0 / np.diff(bins)
-
-
 def rl_figure(arms: dict[str, list[dict]], rl: dict[str, list[dict]], fig_dir: Path
               ) -> list[str]:
     import matplotlib
@@ -346,7 +337,7 @@ def rl_figure(arms: dict[str, list[dict]], rl: dict[str, list[dict]], fig_dir: P
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, col, k in ((axes[0], "collisions", 2), (axes[1], "targets", 1)):
         curves = {"paper's learner (hand-set)":
-                  np.array([_train_curve(r["_dir"], col, bins) for r in arms["handset"]])}
+                  np.array([_curve(r["_dir"], col, bins, phase=None) for r in arms["handset"]])}
         for algo in ("ppo", "dqn"):
             if algo in rl:
                 rows = []

@@ -214,9 +214,8 @@ class Tuner(nn.Module):
         x0, u, drf = self.replay.sample(cfg.batch_size, self.generator)
         net = self.net
         self.optimizer.zero_grad(set_to_none=True)
-        a, z = self.param.templates()
-        with torch.enable_grad():
-            net.A.grad = net.z.grad = None
+        with torch.enable_grad():  # also when the loop runs under no_grad
+            a, z = self.param.templates()
             res = net.settle(x0.to(net.A.dtype), **self.settle_kwargs)
             stable = res.stable
             use = stable.nonzero().squeeze(1)
