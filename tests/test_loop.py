@@ -90,3 +90,27 @@ def test_mismatched_parts_are_refused():
         Loop(WorldBatch(load_arena("training"), batch_size=3), agent)
     with pytest.raises(ValueError, match="motor_map needs"):
         Loop(world, Agent(parts.reflexes, motor_map=agent.motor_map))
+
+
+@pytest.mark.parametrize("sizes", [[3] * 70, [9, 3, 1, 200, 3, 3], [192, 192, 5]])
+def test_robot_rng_draws_ahead_without_changing_the_numbers(sizes):
+    # each row is its robot's torch stream, as if drawn call by call; a state saved anywhere
+    # continues with the same numbers
+    seeds = [4, 11, 0]
+    rng = RobotRNG(seeds)
+    gens = [torch.Generator().manual_seed(s) for s in seeds]
+    saved = None
+    for k, n in enumerate(sizes):
+        if k == len(sizes) // 2:
+            saved = (rng.get_state(), [g.get_state() for g in gens])
+        want = torch.stack([torch.rand(n, generator=g, dtype=torch.float64) for g in gens])
+        assert torch.equal(rng.uniform(n), want)
+    again = RobotRNG([99, 98, 97])
+    again.set_state(saved[0])
+    for g, s in zip(gens, saved[1], strict=True):
+        g.set_state(s)
+    for n in sizes[len(sizes) // 2:]:
+        want = torch.stack([torch.rand(n, generator=g, dtype=torch.float64) for g in gens])
+        assert torch.equal(again.uniform(n), want)
+    with pytest.raises(ValueError, match="3 saved states for 2 robots"):
+        RobotRNG([0, 1]).set_state(saved[0])

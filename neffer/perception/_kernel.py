@@ -108,12 +108,14 @@ def _rk3_one(x, i, starts, dia, c, one, margin, n, xp, y_pad, e, u):  # pragma: 
 
 
 @numba.njit(cache=True, inline="always")
-def _euler_block(v, v_flat, rows, vals, c, one, y, y_flat, out):  # pragma: no cover
-    # _euler_one for a block: v, y, out (D, lanes), v_flat, y_flat flat views of v and y, the
-    # terms by column slots (template_slots); the loops over the lanes are the SIMD ones
-    d, nb = v.shape
-    for m in range(d * nb):
-        y_flat[m] = min(max(v_flat[m], -1.0), 1.0)
+def _euler_block(v, rows, vals, c, one, lo, hi, y, out, nb):  # pragma: no cover - compiled
+    # _euler_one for a block: v, y, out (D, lanes), the terms by column slots
+    # (template_slots); the loops over the first nb lanes are the SIMD ones (``lo``, ``hi``:
+    # -1 and 1 in the dtype, so that the clamp stays in it)
+    d = v.shape[0]
+    for j in range(d):
+        for s in range(nb):
+            y[j, s] = min(max(v[j, s], lo), hi)
     for j in range(d):
         for q0 in range(0, rows.shape[0], _GROUP):
             k0, k1, k2 = rows[q0, j], rows[q0 + 1, j], rows[q0 + 2, j]
@@ -123,42 +125,67 @@ def _euler_block(v, v_flat, rows, vals, c, one, y, y_flat, out):  # pragma: no c
             if q0 == 0:
                 cj = c[j]
                 for s in range(nb):
-                    out[j, s] = one * v[j, s] + cj
+                    out[j, s] = one * v[j, s] + cj  # rounded to the dtype (one is float64)
+                    a = out[j, s]
+                    a += y[k0, s] * w0
+                    a += y[k1, s] * w1
+                    a += y[k2, s] * w2
+                    a += y[k3, s] * w3
+                    a += y[k4, s] * w4
+                    a += y[k5, s] * w5
+                    out[j, s] = a
+            else:
+                for s in range(nb):
+                    a = out[j, s]
+                    a += y[k0, s] * w0
+                    a += y[k1, s] * w1
+                    a += y[k2, s] * w2
+                    a += y[k3, s] * w3
+                    a += y[k4, s] * w4
+                    a += y[k5, s] * w5
+                    out[j, s] = a
+
+
+@numba.njit(cache=True, inline="always")
+def _rk3_lanes(xb, rows, vals, c, one, lo, hi, y, e, u, n, nb):  # pragma: no cover
+    # n SSP-RK3 steps of the first nb lanes of the block xb (D, lanes), in place
+    d = xb.shape[0]
+    for _ in range(n):
+        _euler_block(xb, rows, vals, c, one, lo, hi, y, e, nb)
+        _euler_block(e, rows, vals, c, one, lo, hi, y, u, nb)
+        for j in range(d):
             for s in range(nb):
-                a = out[j, s]  # in the dtype
-                a += y[k0, s] * w0
-                a += y[k1, s] * w1
-                a += y[k2, s] * w2
-                a += y[k3, s] * w3
-                a += y[k4, s] * w4
-                a += y[k5, s] * w5
-                out[j, s] = a
+                u[j, s] = xb[j, s] + 0.25 * (u[j, s] - xb[j, s])
+        _euler_block(u, rows, vals, c, one, lo, hi, y, e, nb)
+        for j in range(d):
+            for s in range(nb):
+                xb[j, s] = xb[j, s] + (2.0 / 3.0) * (e[j, s] - xb[j, s])
 
 
 @numba.njit(cache=True)
 def _rk3_block(x, active, rows, vals, c, one, n):  # pragma: no cover - compiled
-    # n SSP-RK3 steps of the samples x[active], in place, as one block of lanes rounded up to
-    # a multiple of _VEC (the extra lanes run copies of the last sample, then are dropped)
+    # n SSP-RK3 steps of the samples x[active], in place, as one block of lanes: the full
+    # _LANES where more than 5/8 of them are active (a trip count known at compile time runs
+    # ~1.3x faster per lane than a runtime one, which pays for the idle lanes), else the
+    # active count rounded up to a multiple of _VEC (the extra lanes run copies of the last
+    # sample, then are dropped)
     d, m = x.shape[1], active.shape[0]
-    nb = -(-m // _VEC) * _VEC
+    nb = _LANES if m > _LANES * 5 // 8 else -(-m // _VEC) * _VEC
     xb = np.empty((d, nb), x.dtype)
     y = np.empty((d, nb), x.dtype)
     e = np.empty((d, nb), x.dtype)
     u = np.empty((d, nb), x.dtype)
-    xb_flat, y_flat = xb.reshape(d * nb), y.reshape(d * nb)
-    e_flat, u_flat = e.reshape(d * nb), u.reshape(d * nb)
+    bounds = np.empty(2, x.dtype)
+    bounds[0], bounds[1] = -1.0, 1.0
+    lo, hi = bounds[0], bounds[1]
     for s in range(nb):
         i = active[min(s, m - 1)]
         for j in range(d):
             xb[j, s] = x[i, j]
-    for _ in range(n):
-        _euler_block(xb, xb_flat, rows, vals, c, one, y, y_flat, e)
-        _euler_block(e, e_flat, rows, vals, c, one, y, y_flat, u)
-        for t in range(d * nb):
-            u_flat[t] = xb_flat[t] + 0.25 * (u_flat[t] - xb_flat[t])
-        _euler_block(u, u_flat, rows, vals, c, one, y, y_flat, e)
-        for t in range(d * nb):
-            xb_flat[t] = xb_flat[t] + (2.0 / 3.0) * (e_flat[t] - xb_flat[t])
+    if nb == _LANES:  # the same steps, with the lane count a constant
+        _rk3_lanes(xb, rows, vals, c, one, lo, hi, y, e, u, n, _LANES)
+    else:
+        _rk3_lanes(xb, rows, vals, c, one, lo, hi, y, e, u, n, nb)
     for s in range(m):
         i = active[s]
         for j in range(d):
@@ -212,11 +239,20 @@ def _solve(a, rhs, nz):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _certify_one(xn, region, mt, mt_t, z, x_e, jac, neg_jhat, f, w, nz):  # pragma: no cover
+def _certify_one(xn, region, mt, mt_t, z, x_e, jac, neg_jhat, f, w, nz,
+                 lin):  # pragma: no cover - compiled
     """The settle certificate of ``perception._certificate._certify`` for one state ``xn``
     (D,) in ``region`` (D,), with ``mt`` = MT and ``mt_t`` = MT^T (D, D) and ``z`` (D,) in
     float64: returns ok and writes the region equilibrium into ``x_e`` (D,) (``jac``,
-    ``neg_jhat`` (D, D), ``f``, ``w`` (D,) float64 and ``nz`` (D,) int64 are scratch)."""
+    ``neg_jhat`` (D * D,), ``f``, ``w`` (D,) float64, ``nz`` and ``lin`` (D,) int64 are
+    scratch).
+
+    The region Jacobian ``J = MT^T diag(linear) - I`` has the column ``-e_k`` for every
+    saturated cell k, and ``-Jhat`` the column ``e_k``: ordered linear cells first, both are
+    block lower triangular with an identity block on the saturated cells. So both solves run
+    on the L x L block of the L linear cells (about half the cells once the first layer has
+    saturated, an eighth of the full solve's work) and the saturated cells' unknowns follow
+    from the linear ones; either matrix is singular exactly where its linear block is."""
     d = xn.shape[0]
     for i in range(d):  # f = -x + clamp(x) @ MT + z, each f_i summed over k in order
         f[i] = z[i] - xn[i]
@@ -232,16 +268,43 @@ def _certify_one(xn, region, mt, mt_t, z, x_e, jac, neg_jhat, f, w, nz):  # prag
         for i in range(d):
             x_e[i] = xn[i]
         return True
-    for i in range(d):  # J[i, k] = MT[k, i] lin_k - delta_ik
-        for k in range(d):
-            g = mt_t[i, k] if region[k] == 0 else 0.0
-            jac[i, k] = g - (1.0 if i == k else 0.0)
-            neg_jhat[i, k] = (1.0 - g) if i == k else -abs(g)
-        w[i] = 1.0
-    if not (_solve(jac, f, nz) and _solve(neg_jhat, w, nz)):
+    n_l = 0
+    for k in range(d):
+        if region[k] == 0:
+            lin[n_l] = k
+            n_l += 1
+    a_j = jac[:n_l * n_l].reshape(n_l, n_l)
+    a_h = neg_jhat[:n_l * n_l].reshape(n_l, n_l)
+    f_l = np.empty(n_l, np.float64)
+    w_l = np.empty(n_l, np.float64)
+    for a in range(n_l):  # the linear block: J_LL = MT^T_LL - I, -Jhat_LL
+        i = lin[a]
+        for b in range(n_l):
+            g = mt_t[i, lin[b]]
+            a_j[a, b] = g - (1.0 if a == b else 0.0)
+            a_h[a, b] = (1.0 - g) if a == b else -abs(g)
+        f_l[a] = f[i]
+        w_l[a] = 1.0
+    if not (_solve(a_j, f_l, nz) and _solve(a_h, w_l, nz)):
         for i in range(d):
             x_e[i] = xn[i]
         return False
+    # the saturated rows: -delta_i + sum_L MT^T[i, k] delta_k = f_i and
+    # w_i - sum_L |MT^T[i, k]| w_k = 1
+    for i in range(d):
+        w[i] = 1.0
+    for a in range(n_l):
+        i = lin[a]
+        f[i], w[i] = f_l[a], w_l[a]
+    for i in range(d):
+        if region[i] != 0:
+            s, t = -f[i], 1.0
+            for a in range(n_l):
+                g = mt_t[i, lin[a]]
+                if g != 0.0:
+                    s += g * f_l[a]
+                    t += abs(g) * w_l[a]
+            f[i], w[i] = s, t
     r = 0.0
     good = True
     for i in range(d):
@@ -303,11 +366,12 @@ def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
     e = np.zeros(dp, x.dtype)
     u = np.zeros(dp, x.dtype)
     x_e = np.empty(d, x.dtype)
-    jac = np.empty((d, d), np.float64)
-    neg_jhat = np.empty((d, d), np.float64)
+    jac = np.empty(d * d, np.float64)
+    neg_jhat = np.empty(d * d, np.float64)
     f = np.empty(d, np.float64)
     wv = np.empty(d, np.float64)
     nz = np.empty(d, np.int64)
+    lin = np.empty(d, np.int64)
     have_prev = False
     earliest = 0.0
     step = 0
@@ -365,7 +429,7 @@ def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
                     # back off by a fraction of t
                     next_try[i] = retry
                     if _certify_one(x[i], region[i], mt, mt_t, z, x_e, jac, neg_jhat, f, wv,
-                                    nz):
+                                    nz, lin):
                         time[i] = t_x
                         conv[i] = True
                         for j in range(d):
