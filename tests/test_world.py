@@ -666,3 +666,44 @@ def test_pictures(tmp_path):
     assert Image.open(png).format == "PNG"
     with Image.open(gif) as im:
         assert im.format == "GIF" and im.n_frames == 4
+
+
+def test_contact_prefilter_misses_no_contact(monkeypatch):
+    # robots placed within the contact margin of walls and obstacles (and a little farther):
+    # the resting-contact queries, prefiltered by the distance to the nearest obstacle, find
+    # every contact that querying every robot finds
+    from neffer.world import _kernel
+
+    full = _kernel.near_obstacles
+
+    def everyone_near(pos, edges, circles, spans, reach, out):
+        out[:] = True
+
+    world = WorldBatch("training", batch_size=1)
+    lay, half = world.layouts[0], world.config.robot_side / 2
+    w, h = lay.size
+    polys = [np.array([[0, 0], [w, 0], [w, h], [0, h]], float)[::-1]]  # walls: inside out
+    polys += [o.vertices for o in lay.obstacles if o.kind != "circle"]
+    rng = np.random.default_rng(0)
+    placed = fired = 0
+    for _ in range(1500):
+        poly = polys[rng.integers(len(polys))]
+        k = rng.integers(len(poly))
+        a, b = poly[k], poly[(k + 1) % len(poly)]
+        normal = np.array([b[1] - a[1], a[0] - b[0]]) / np.hypot(*(b - a))  # outward (ccw)
+        heading = rng.choice([0.0, 90.0, rng.uniform(-180, 180)])
+        reach = half * (1 if heading % 90 == 0 else math.sqrt(2))
+        p = a + rng.uniform(0, 1) * (b - a) + normal * (reach + rng.uniform(0.0, 2.5))
+        contacts = []
+        for near in (full, everyone_near):
+            monkeypatch.setattr(_kernel, "near_obstacles", near)
+            try:
+                world.place_robot(float(p[0]), float(p[1]), float(heading))
+            except (LayoutError, ValueError):
+                break
+            contacts.append(world.sense().contact)
+        if len(contacts) == 2:
+            placed += 1
+            fired += bool(contacts[1].any())
+            assert torch.equal(contacts[0], contacts[1]), (p, heading)
+    assert placed > 500 and fired > 100

@@ -208,3 +208,30 @@ def sense_all(pos: np.ndarray, angle: np.ndarray, fan: np.ndarray, edges: np.nda
                          ox, oy, dx, dy, best)
         out[b, n_s], out[b, n_s + 1] = _targets_world(b, pos, angle, targets, enabled,
                                                       target_range)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def near_obstacles(pos: np.ndarray, edges: np.ndarray, circles: np.ndarray, spans: np.ndarray,
+                   reach: float, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``out[b]`` (B,) bool: some edge or circle of world b comes within ``reach`` of the
+    point ``pos[b]`` (B, 2) (the edges and circles of :func:`sense_all`)."""
+    r2 = reach * reach
+    for b in range(pos.shape[0]):
+        px, py = pos[b, 0], pos[b, 1]
+        near = False
+        for k in range(spans[b, 0], spans[b, 1]):
+            ax, ay, ex, ey = edges[k, 0], edges[k, 1], edges[k, 2], edges[k, 3]
+            ee = ex * ex + ey * ey
+            t = ((px - ax) * ex + (py - ay) * ey) / ee if ee > 0.0 else 0.0
+            t = min(max(t, 0.0), 1.0)
+            qx, qy = px - (ax + t * ex), py - (ay + t * ey)
+            if qx * qx + qy * qy <= r2:
+                near = True
+                break
+        if not near:
+            for k in range(spans[b, 2], spans[b, 3]):
+                cx, cy, rad = circles[k, 0], circles[k, 1], circles[k, 2]
+                if math.hypot(px - cx, py - cy) - rad <= reach:
+                    near = True
+                    break
+        out[b] = near

@@ -110,6 +110,7 @@ class WorldBatch:
         self.batch_size = len(self.layouts)
         self._geom = _Geometry(self.layouts)
         self._half = cfg.robot_side / 2.0
+        self._probe_reach = (self._half + cfg.contact_margin) * math.sqrt(2.0) + 1.0
         # Tunnel-proof substeps: no point of the robot moves more than a quarter of the thinnest
         # thing it could hit (an obstacle, or the robot itself) within one substep.
         thinnest = min([cfg.robot_side] + [o.thickness for lay in self.layouts
@@ -471,9 +472,16 @@ class WorldBatch:
 
     def _resting_contacts(self, worlds: np.ndarray) -> np.ndarray:
         """(len(worlds), 7) bool: obstacles within ``contact_margin`` of each robot's body, by a
-        pymunk shape query with the grown probe (about 1 us when nothing is near)."""
+        pymunk shape query with the grown probe, for the robots with an obstacle within the
+        probe's circumradius (plus a pixel) of their centre (``_kernel.near_obstacles``): the
+        others' queries would find nothing, and 64 of them cost ~130 us."""
         out = np.zeros((len(worlds), len(OBSTACLE_SENSORS)), dtype=bool)
-        for k, i in enumerate(worlds):
+        g = self._geom
+        near = np.empty(len(worlds), dtype=bool)
+        _kernel.near_obstacles(self._pos[worlds], g.edges, g.circles, g.spans[worlds],
+                               self._probe_reach, near)
+        for k in np.flatnonzero(near):
+            i = worlds[k]
             infos = self._space.shape_query(self._probes[i])
             if not infos:
                 continue
