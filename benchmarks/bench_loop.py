@@ -1,7 +1,8 @@
 """Benchmark of the whole sensing-perception-action loop (neffer.loop) in phase-2 mode (motor
 map acting and learning, RF learning): iterations per second at 1 robot and at 64 robots in
 lockstep, against the naive way to run 64 robots (64 separate batch-1 loops, one after the
-other) in the same run, and the share of an iteration spent in each block.
+other) in the same run, and the share of an iteration spent in each block. The three cases
+run in turn over several rounds, and each reports its median.
 
     .venv/bin/python benchmarks/bench_loop.py [--iters 1500] [--batch 64]
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import platform
+import statistics
 import time
 from collections import defaultdict
 
@@ -25,32 +27,27 @@ from neffer.sensing import CS_NAMES
 _BUCKETS = ("settle", "sensing", "physics", "reflexes", "learning (RF + MM)", "other")
 
 
-class _Timed:
-    """A proxy that adds the time spent in the wrapped object's methods to a bucket."""
+def _timed(fn, totals, bucket):
+    """``fn`` that adds its time to ``totals[bucket]``."""
+    clock = time.perf_counter
 
-    def __init__(self, obj, totals, bucket_of):
-        self._obj, self._totals, self._bucket_of = obj, totals, bucket_of
+    def timed(*args, **kwargs):
+        t0 = clock()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            totals[bucket] += clock() - t0
+    return timed
 
-    def __getattr__(self, name):
-        attr = getattr(self._obj, name)
-        bucket = self._bucket_of(name)
-        if bucket is None or not callable(attr):
-            return attr
 
-        def timed(*args, **kwargs):
-            t0 = time.perf_counter()
-            try:
-                return attr(*args, **kwargs)
-            finally:
-                self._totals[bucket] += time.perf_counter() - t0
-        return timed
+class _TimedCall:
+    """A callable (the reflexes) whose calls add their time to a bucket."""
+
+    def __init__(self, obj, totals, bucket):
+        self._call = _timed(obj, totals, bucket)
 
     def __call__(self, *args, **kwargs):
-        t0 = time.perf_counter()
-        try:
-            return self._obj(*args, **kwargs)
-        finally:
-            self._totals[self._bucket_of("__call__")] += time.perf_counter() - t0
+        return self._call(*args, **kwargs)
 
 
 def _make(parts, batch: int, seeds, timed=None):
@@ -62,21 +59,20 @@ def _make(parts, batch: int, seeds, timed=None):
                                                          * (mm.w_in.shape[2] + 2)))
     world = WorldBatch(parts.layout, batch_size=batch, config=parts.world)
     if timed is not None:
-        world = _Timed(world, timed, {"sense": "sensing", "step": "physics"}.get)
-        world.batch_size = batch
-        agent.net = _Timed(agent.net, timed, {"settle": "settle"}.get)
-        agent.reflexes = _Timed(agent.reflexes, timed, lambda n: "reflexes")
-        agent.reward = _Timed(agent.reward, timed, lambda n: "learning (RF + MM)"
-                              if n in ("step", "value", "delta", "observe", "learn") else None)
-        agent.motor_map = _Timed(agent.motor_map, timed, lambda n: "learning (RF + MM)"
-                                 if n in ("act", "learn") else None)
+        # the timed methods are set on the instances (no proxy: other attributes are read
+        # as fast as in an untimed loop)
+        for obj, name, bucket in ((world, "sense", "sensing"), (world, "step", "physics"),
+                                  (agent.net, "settle", "settle"),
+                                  (agent.reward, "step", "learning (RF + MM)"),
+                                  (agent.motor_map, "act", "learning (RF + MM)"),
+                                  (agent.motor_map, "learn", "learning (RF + MM)")):
+            setattr(obj, name, _timed(getattr(obj, name), timed, bucket))
+        agent.reflexes = _TimedCall(agent.reflexes, timed, "reflexes")
     return Loop(world, agent, rng), Modes.fill(batch, learn_rf=True, use_mm=True,
                                                learn_mm=True, explore_mm=True)
 
 
-def _per_iteration(loop, modes, iters: int, warmup: int = 50) -> float:
-    for _ in range(warmup):
-        loop.step(modes)
+def _per_iteration(loop, modes, iters: int) -> float:
     t0 = time.perf_counter()
     for _ in range(iters):
         loop.step(modes)
@@ -87,26 +83,36 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--iters", type=int, default=1500, help="iterations at batch 1")
     ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--rounds", type=int, default=5,
+                    help="rounds of the three cases in turn; each case's time is its median")
     args = ap.parse_args()
     torch.set_num_threads(1)
     parts = build(compose_config())
-    n_big = max(args.iters // 10, 50)
+    n_big = max(args.iters // 5, 50)
 
-    # the time per block, at 1 robot and at B, through timing proxies
+    # the time per block, at 1 robot and at B, through the timing wrappers
     shares = {1: _shares(parts, 1, args.iters), args.batch: _shares(parts, args.batch, n_big)}
-    # the same without the timing proxies
-    t1 = _per_iteration(*_make(parts, 1, [0]), args.iters)
-    # B robots in lockstep, and the naive baseline: B batch-1 loops in turn
-    tb = _per_iteration(*_make(parts, args.batch, list(range(args.batch))), n_big)
+    # the same without them: 1 robot; B robots in lockstep; the naive baseline, B batch-1
+    # loops in turn. The cases take turns, round by round, so that a slow spell of the
+    # (shared) machine falls on all three; the medians over the rounds are reported.
+    one = _make(parts, 1, [0])
+    lockstep = _make(parts, args.batch, list(range(args.batch)))
     loops = [_make(parts, 1, [s]) for s in range(args.batch)]
-    for lp, md in loops:
-        for _ in range(20):
+    for lp, md in [one, lockstep, *loops]:  # warm-up
+        for _ in range(50):
             lp.step(md)
-    t0 = time.perf_counter()
-    for _ in range(max(n_big // 4, 10)):
-        for lp, md in loops:
-            lp.step(md)
-    t_naive = (time.perf_counter() - t0) / max(n_big // 4, 10)
+    n_naive = max(n_big // 4, 10)
+    times: dict[str, list[float]] = defaultdict(list)
+    for _ in range(args.rounds):
+        times["one"].append(_per_iteration(*one, max(args.iters // args.rounds, 50)))
+        times["lockstep"].append(_per_iteration(*lockstep, max(n_big // args.rounds, 10)))
+        t0 = time.perf_counter()
+        for _ in range(max(n_naive // args.rounds, 3)):
+            for lp, md in loops:
+                lp.step(md)
+        times["naive"].append((time.perf_counter() - t0) / max(n_naive // args.rounds, 3))
+    t1, tb, t_naive = (statistics.median(times[k]) for k in ("one", "lockstep", "naive"))
+    ratios = [args.batch * a / b for a, b in zip(times["one"], times["lockstep"], strict=True)]
 
     print(f"# bench_loop: arena '{parts.layout.name}', phase-2 modes, "
           f"{platform.processor() or platform.machine()}, torch {torch.__version__}, "
@@ -121,7 +127,8 @@ def main() -> None:
     print(f"| {args.batch} robots in lockstep (one batched settle) | {tb * 1e3:.2f} | "
           f"{args.batch / tb:,.0f} | {(args.batch / tb) * t1:.1f}x |")
     print()
-    print("Share of an iteration per block (through timing proxies, which add a little):")
+    print("Share of an iteration per block (timed by wrappers of the blocks' methods, which add "
+          "~0.5 us per call):")
     print()
     print("| block | " + " | ".join(f"{b} robot(s): us / iteration | share" for b in shares)
           + " |")
@@ -135,7 +142,8 @@ def main() -> None:
     rest = sum(totals[k] for k in ("reflexes", "learning (RF + MM)", "other")) / per
     print()
     print(f"at 1 robot, everything but settle, sensing and physics: {rest:.1%} (target < 20%); "
-          f"lockstep speed-up at {args.batch}: {(args.batch / tb) * t1:.1f}x (target >= 10x)")
+          f"lockstep speed-up at {args.batch}: {(args.batch / tb) * t1:.1f}x (target >= 10x; "
+          f"{min(ratios):.1f}x to {max(ratios):.1f}x over the {args.rounds} rounds)")
 
 
 def _shares(parts, batch: int, iters: int) -> tuple[dict[str, float], float]:

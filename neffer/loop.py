@@ -183,7 +183,7 @@ class Loop:
         # perceive
         pattern = settle_time = converged = x0 = res = None
         if agent.net is not None:
-            x0 = afferent_map(y.to(agent.net.A.dtype), size=agent.net.size)
+            x0 = afferent_map(y, size=agent.net.size, dtype=agent.net.A.dtype)
             with torch.no_grad():
                 res = agent.net.settle(x0, **agent.settle)
             pattern, settle_time, converged = res.pattern, res.time, res.converged

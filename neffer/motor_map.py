@@ -558,6 +558,11 @@ class MotorMap(nn.Module):
         s = self._per_robot(winner, "winner", torch.int64, w_in)
         drf = self._per_robot(drf, "drf", w_in.dtype, w_in)
         act = None if active is None else self._per_robot(active, "active", torch.bool, w_in)
+        if self.batch_size == 1 and self.gate == "positive" and not (
+                float(drf) > 0 and (act is None or bool(act))):
+            # one robot whose gate is shut (about every other phase-2 iteration): nothing
+            # changes, as in both learning steps, without their set-up
+            return torch.zeros(1, dtype=torch.bool, device=w_in.device)
         views = self._views()
         if views is None:
             return self._learn_torch(v, u, s, drf, act)

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -50,6 +51,16 @@ N_CS = len(CS_NAMES)
 WEIGHT_NAMES: tuple[str, ...] = CS_NAMES[:-2] + ("target_distance", "target_orientation")
 """Names of the RF weights in the order of ``m``: ``k_F .. k_BR``, ``h``, ``p``."""
 
+
+
+_KERNEL_BUFFERS = ("m", "y_prev", "has_prev", "s_hist", "n_s", "quiet", "n_updates")
+"""The buffers ``neffer._reward_kernel.reward_step`` updates, in its argument order."""
+
+
+def _is_mask(x: Any, b: int, like: torch.Tensor) -> bool:
+    """``x`` is already a (b,) bool tensor on ``like``'s device (no conversion needed)."""
+    return (type(x) is torch.Tensor and x.dtype == torch.bool and x.shape == (b,)
+            and x.device == like.device)
 
 
 class RewardFunction(nn.Module):
@@ -119,6 +130,7 @@ class RewardFunction(nn.Module):
         self.register_buffer("quiet", torch.zeros(b, dtype=torch.int64))
         self.register_buffer("n_updates", torch.zeros(b, dtype=torch.int64))
         self._all = torch.ones(b, dtype=torch.bool)  # never written to
+        self._views_cache: tuple | None = None
         self.reset_parameters()
 
     # ------------------------------------------------------------------ setup
@@ -345,30 +357,49 @@ class RewardFunction(nn.Module):
         rounding in the sums), else as the four methods.
         """
         m = self._buffers["m"]
-        y = self._cs(y)
-        if y.dim() != 2:
-            raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
-                             f"got {tuple(y.shape)}")
-        col = self._mask(collision, "collision")
-        fnd = self._mask(found, "found")
-        act = None if active is None else self._mask(active, "active")
-        if self._kernel == "torch" or m.device.type != "cpu" or m.dtype != torch.float64:
+        b = self.batch_size
+        # the loop's inputs pass as they are: (B, 9) float64 CPU, (B,) bool
+        if not (type(y) is torch.Tensor and y.dtype == m.dtype and y.shape == (b, N_CS)
+                and y.device == m.device):
+            y = self._cs(y)
+            if y.dim() != 2:
+                raise ValueError(f"y must have shape ({b}, {N_CS}), got {tuple(y.shape)}")
+        col = collision if _is_mask(collision, b, m) else self._mask(collision, "collision")
+        fnd = found if _is_mask(found, b, m) else self._mask(found, "found")
+        if active is None:
+            act = self._all
+        else:
+            act = active if _is_mask(active, b, m) else self._mask(active, "active")
+        views = None if self._kernel == "torch" else self._views()
+        if views is None:
             rf, drf = self.value(y), self.delta(y)
             self.observe(y)
-            return rf, drf, self.learn(col, fnd, active=act)
-        if act is None:
-            act = self._all
-        b = self._buffers
-        rf = torch.empty(self.batch_size, dtype=torch.float64)
-        drf = torch.empty(self.batch_size, dtype=torch.float64)
-        updated = torch.empty(self.batch_size, dtype=torch.bool)
-        reward_step(b["m"].numpy(), b["y_prev"].numpy(), b["has_prev"].numpy(),
-                    b["s_hist"].numpy(), b["n_s"].numpy(), b["quiet"].numpy(),
-                    b["n_updates"].numpy(), y.contiguous().numpy(), col.numpy(), fnd.numpy(),
-                    act.numpy(), 0 if self.include_us_reading else 1, self.window, self.dt,
+            return rf, drf, self.learn(col, fnd, active=None if active is None else act)
+        rf, drf, updated = np.empty(b), np.empty(b), np.empty(b, np.bool_)
+        reward_step(*views, y.contiguous().numpy(), col.numpy(), fnd.numpy(), act.numpy(),
+                    0 if self.include_us_reading else 1, self.window, self.dt,
                     self.c_collision, self.c_target, self.quiet_before_decay, self.decay,
-                    rf.numpy(), drf.numpy(), updated.numpy())
-        return rf, drf, updated
+                    rf, drf, updated)
+        return torch.from_numpy(rf), torch.from_numpy(drf), torch.from_numpy(updated)
+
+    def _views(self) -> tuple[np.ndarray, ...] | None:
+        """Numpy views of the buffers the compiled step updates (``m y_prev has_prev s_hist
+        n_s quiet n_updates``), sharing their memory, when they are CPU float64 (the
+        compiled step's case), else None. Cached while the buffers are the same tensors on
+        the same memory (a ``.to()`` or ``load_state_dict(assign=True)`` makes new ones)."""
+        tensors = tuple(map(self._buffers.__getitem__, _KERNEL_BUFFERS))
+        key = tuple(map(torch.Tensor.data_ptr, tensors))
+        hit = self._views_cache
+        if hit is not None and hit[0] == key:
+            return hit[2]
+        m = tensors[0]
+        ok = (m.device.type == "cpu" and m.dtype == torch.float64
+              and all(t.is_contiguous() and not t.requires_grad for t in tensors))
+        views = tuple(t.numpy() for t in tensors) if ok else None
+        # the tensors are kept with their views, so none of their memory can be reused by a
+        # new buffer while the key names it
+        self._views_cache = (key, tensors, views)
+        return views
 
     # ------------------------------------------------------------------ reporting
     def weights_dict(self, i: int) -> dict[str, float]:

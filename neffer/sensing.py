@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 OBSTACLE_SENSORS: tuple[str, ...] = ("F", "FL", "FR", "L", "R", "BL", "BR")
@@ -127,12 +128,14 @@ def cs_vector(distance: torch.Tensor, target_distance: torch.Tensor,
 _DEFAULT_SCALING = Scaling()
 
 
-def afferent_map(cs: torch.Tensor, size: int = 5) -> torch.Tensor:
+def afferent_map(cs: torch.Tensor, size: int = 5, dtype: torch.dtype | None = None
+                  ) -> torch.Tensor:
     """The afferent layer of Fig. 2b: CS vector -> initial state of the RD-CNN.
 
-    ``cs`` (..., 9) in the order of ``CS_NAMES``; returns ``x0`` (..., 2, size, size) with the
-    CS values on their first-layer cells and zeros elsewhere. For ``size > 5`` the 5x5 places
-    are stretched over the grid (corners stay corners).
+    ``cs`` (..., 9) in the order of ``CS_NAMES``; returns ``x0`` (..., 2, size, size) in
+    ``dtype`` (default: cs's) with the CS values on their first-layer cells and zeros
+    elsewhere. For ``size > 5`` the 5x5 places are stretched over the grid (corners stay
+    corners).
     """
     cs = torch.as_tensor(cs)
     if cs.shape[-1:] != (len(CS_NAMES),):
@@ -140,27 +143,59 @@ def afferent_map(cs: torch.Tensor, size: int = 5) -> torch.Tensor:
                          f"got {tuple(cs.shape)}")
     if not isinstance(size, int) or size < 5:
         raise ValueError(f"size must be an int >= 5 to hold the 11 afferent cells, got {size!r}")
+    dtype = cs.dtype if dtype is None else dtype
+    shape = cs.shape[:-1] + (2, size, size)
+    np_dtype = _NUMPY_FLOATS.get(dtype)
+    if np_dtype is not None and cs.device.type == "cpu" and not cs.requires_grad:
+        # the loop's case: a numpy scatter, the same values (the cast rounds as .to() does)
+        # for a fraction of the torch ops' dispatch
+        cells, src = _afferent_scatter(size)
+        x0 = np.zeros(shape, dtype=np_dtype)
+        x0.reshape(-1, 2 * size * size)[:, cells] = cs.detach().numpy().reshape(-1, len(
+            CS_NAMES))[:, src]
+        return torch.from_numpy(x0)
     # one gather from the CS vector padded with a 0: every cell names its CS or the 0
-    x0 = torch.constant_pad_nd(cs, (0, 1)).index_select(-1, _afferent_index(size, cs.device))
-    return x0.view(cs.shape[:-1] + (2, size, size))
+    x0 = torch.constant_pad_nd(cs.to(dtype), (0, 1)).index_select(
+        -1, _afferent_index(size, cs.device))
+    return x0.view(shape)
 
 
 _AFFERENT_INDEX: dict[tuple[int, torch.device], torch.Tensor] = {}
+_NUMPY_FLOATS = {torch.float16: np.float16, torch.float32: np.float32,
+                 torch.float64: np.float64}
+_AFFERENT_SCATTER: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _afferent_cells(size: int) -> list[int]:
+    """For a ``size`` grid: (2 * size * size,) for each cell of the state its CS index, or
+    ``len(CS_NAMES)`` (no CS: the cell starts at 0)."""
+    stretch = (size - 1) / 4
+    cells = [len(CS_NAMES)] * (2 * size * size)
+    for i, name in enumerate(CS_NAMES):
+        for r, c in AFFERENT_CELLS[name]:
+            cells[round(r * stretch) * size + round(c * stretch)] = i
+    return cells
 
 
 def _afferent_index(size: int, device: torch.device) -> torch.Tensor:
-    """For :func:`afferent_map` on a ``size`` grid: (2 * size * size,) for each cell of the
-    state its CS index, or ``len(CS_NAMES)`` (the padding 0) (cached per size and device)."""
+    """:func:`_afferent_cells` as a tensor on ``device``, for the gather of
+    :func:`afferent_map` from the CS vector padded with a 0 (cached per size and device)."""
     key = (size, device)
     index = _AFFERENT_INDEX.get(key)
     if index is None:
-        stretch = (size - 1) / 4
-        cells = [len(CS_NAMES)] * (2 * size * size)
-        for i, name in enumerate(CS_NAMES):
-            for r, c in AFFERENT_CELLS[name]:
-                cells[round(r * stretch) * size + round(c * stretch)] = i
-        index = _AFFERENT_INDEX[key] = torch.tensor(cells, device=device)
+        index = _AFFERENT_INDEX[key] = torch.tensor(_afferent_cells(size), device=device)
     return index
+
+
+def _afferent_scatter(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """(cells, CS indices) of the cells that take a CS, for the numpy scatter of
+    :func:`afferent_map` (cached per size)."""
+    hit = _AFFERENT_SCATTER.get(size)
+    if hit is None:
+        cells = np.array(_afferent_cells(size))
+        taken = np.flatnonzero(cells < len(CS_NAMES))
+        hit = _AFFERENT_SCATTER[size] = (taken, cells[taken])
+    return hit
 
 
 def sensor_like(n: int, generator: torch.Generator | None = None, p_none: float = 0.5,

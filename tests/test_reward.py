@@ -322,3 +322,16 @@ def test_step_refuses_a_wrong_shape():
     with pytest.raises(ValueError, match=r"collision must have shape"):
         rf.step(torch.zeros(2, 9, dtype=torch.float64), torch.zeros(3, dtype=torch.bool),
                 torch.zeros(2, dtype=torch.bool))
+
+
+def test_compiled_step_follows_buffers_replaced_by_assign():
+    # the compiled step's cached numpy views must follow new buffer tensors
+    rf, other = RewardFunction(batch_size=2), RewardFunction(batch_size=2)
+    other.reset_parameters(generator=torch.Generator().manual_seed(7))
+    y, hit = torch.rand(2, 9, dtype=torch.float64), torch.tensor([True, False])
+    rf.step(y, hit, ~hit)
+    rf.load_state_dict({k: v.clone() for k, v in other.state_dict().items()}, assign=True)
+    for _ in range(3):
+        got, want = rf.step(y, hit, ~hit), other.step(y, hit, ~hit)
+        assert all(torch.equal(a, b) for a, b in zip(got, want, strict=True))
+    assert torch.equal(rf.m, other.m) and rf.m.data_ptr() != other.m.data_ptr()

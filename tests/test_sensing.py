@@ -103,3 +103,20 @@ def test_afferent_map_batched_matches_single_and_keeps_dtype():
         for j in range(4):
             assert torch.equal(x0[i, j], afferent_map(cs[i, j], size=7))
     assert torch.count_nonzero(x0[..., 1, :, :]) == 0
+
+
+@pytest.mark.parametrize("size", [5, 7])
+@pytest.mark.parametrize("dtype", [None, torch.float32, torch.float64])
+@pytest.mark.parametrize("grad", [False, True])
+def test_afferent_map_casts_like_to_and_keeps_autograd(size, dtype, grad):
+    # the numpy scatter (CPU, no autograd) and the torch gather give the same cells and the
+    # same rounding as casting the CS vector first; with autograd the map stays differentiable
+    cs = torch.rand(3, 4, 9, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    cs.requires_grad_(grad)
+    x0 = afferent_map(cs, size=size, dtype=dtype)
+    want = afferent_map(cs.detach().to(dtype or cs.dtype).requires_grad_(), size=size)  # gather
+    assert x0.dtype == (dtype or torch.float64) and x0.shape == (3, 4, 2, size, size)
+    assert torch.equal(x0.detach(), want.detach())
+    if grad:
+        x0.sum().backward()
+        assert torch.equal(cs.grad.sum(-1), torch.full((3, 4), 11.0, dtype=torch.float64))

@@ -223,7 +223,7 @@ class NavigationCore:
         pattern = converged = None
         if opt.pattern:
             net = opt.net
-            x0 = afferent_map(cs.to(net.A.dtype), size=net.size)
+            x0 = afferent_map(cs, size=net.size, dtype=net.A.dtype)
             with torch.no_grad():
                 res = net.settle(x0, **opt.settle)
             pattern = res.pattern.to(torch.float32).numpy()
