@@ -168,21 +168,54 @@ def test_compiled_sparse_steps_match_a_dense_loop_bit_for_bit(dtype, templates):
         mt, zf = net._flat(dtype)
         w, cz = (dt * mt).numpy(), (dt * zf).numpy()
     assert (w != 0).sum(0).max() == (6 if templates == "turing" else 18)
-    x0 = inputs(40, seed=10, dtype=dtype).reshape(40, -1).numpy()
+    x0 = inputs(150, seed=10, dtype=dtype).reshape(150, -1).numpy()
     want = _dense_rk3(x0, w, cz, dt, 37)
     one = 1.0 - float(x0.dtype.type(dt))
-    blocks = x0.copy()  # SIMD over the samples: a block of 33 lanes padded to 40, and of 7
-    _kernel._rk3_block(blocks, np.arange(33), rows, vals, c, one, 37)
-    _kernel._rk3_block(blocks, np.arange(33, 40), rows, vals, c, one, 37)
+    blocks = x0.copy()  # SIMD over the samples: full blocks of 64 lanes (64 active, and 45
+    # padded to 64), a block of 33 lanes padded to 40, and one of 8
+    for lo, hi in ((0, 64), (64, 109), (109, 142), (142, 150)):
+        _kernel._rk3_block(blocks, np.arange(lo, hi), rows, vals, c, one, 37)
     single = x0.copy()  # SIMD over the cells, one sample at a time
     dp = dia.shape[1]
     bufs = (np.zeros(dp, x0.dtype), np.zeros(dp + 2 * margin, x0.dtype),
             np.zeros(dp, x0.dtype), np.zeros(dp, x0.dtype))
-    for i in range(40):
+    for i in range(150):
         _kernel._rk3_one(single, i, starts, dia, c, one, margin, 37, *bufs)
     bits = np.int32 if dtype == torch.float32 else np.int64
     assert np.array_equal(blocks.view(bits), want.view(bits))
     assert np.array_equal(single.view(bits), want.view(bits))
+
+
+@pytest.mark.parametrize("templates", ["turing", "full 3x3"])
+@pytest.mark.parametrize("scale", [1e-4, 3e-2, 0.3])
+def test_compiled_certificate_is_the_torch_certificate(templates, scale):
+    # the compiled certificate solves on the linear cells only; it must accept and reject
+    # the same states as the full solves of the torch certificate, with the same equilibria
+    from neffer.perception import _kernel
+    from neffer.perception._certificate import _certify, _region
+    from neffer.perception.settle import _numba_operands
+
+    gen = torch.Generator().manual_seed(11)
+    net = RDCNN() if templates == "turing" else RDCNN(
+        0.3 * torch.randn(2, 2, 3, 3, generator=gen) + 0.5, torch.tensor([0.1, -0.2]))
+    with torch.no_grad():
+        settled = net.settle(inputs(200, seed=12, dtype=torch.float64), on_unsettled="ignore")
+        x = settled.state.reshape(200, -1)
+        x = x + scale * torch.randn(x.shape, generator=gen, dtype=torch.float64)
+        region = _region(x)
+        mt, zf = net._flat(torch.float64)
+        ok, x_e = _certify(x, region, mt, zf)
+    _, (mt64, mt_t, z, _, _) = _numba_operands(net, torch.float64, 0.01)
+    d = x.shape[1]
+    scratch = (np.empty(d * d), np.empty(d * d), np.empty(d), np.empty(d),
+               np.empty(d, np.int64), np.empty(d, np.int64))
+    got_ok, got_xe = np.empty(200, bool), np.empty((200, d))
+    for i in range(200):
+        got_ok[i] = _kernel._certify_one(x[i].numpy(), region[i].numpy(), mt64, mt_t, z,
+                                         got_xe[i], *scratch)
+    assert np.array_equal(got_ok, ok.numpy())
+    assert got_ok.mean() > 0.9 if scale == 1e-4 else got_ok.sum() < 200  # both outcomes
+    np.testing.assert_allclose(got_xe[got_ok], x_e[ok].numpy(), rtol=0, atol=1e-9)
 
 
 def test_unsettled_samples_are_flagged_and_warn_or_raise(net):
