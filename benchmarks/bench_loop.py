@@ -40,16 +40,6 @@ def _timed(fn, totals, bucket):
     return timed
 
 
-class _TimedCall:
-    """A callable (the reflexes) whose calls add their time to a bucket."""
-
-    def __init__(self, obj, totals, bucket):
-        self._call = _timed(obj, totals, bucket)
-
-    def __call__(self, *args, **kwargs):
-        return self._call(*args, **kwargs)
-
-
 def _make(parts, batch: int, seeds, timed=None):
     agent = parts.make_agent(batch)
     rng = RobotRNG(seeds)
@@ -60,14 +50,15 @@ def _make(parts, batch: int, seeds, timed=None):
     world = WorldBatch(parts.layout, batch_size=batch, config=parts.world)
     if timed is not None:
         # the timed methods are set on the instances (no proxy: other attributes are read
-        # as fast as in an untimed loop)
+        # as fast as in an untimed loop); the loop calls the learners and the reflexes by
+        # their array-level entry points
         for obj, name, bucket in ((world, "sense", "sensing"), (world, "step", "physics"),
                                   (agent.net, "settle", "settle"),
-                                  (agent.reward, "step", "learning (RF + MM)"),
-                                  (agent.motor_map, "act", "learning (RF + MM)"),
-                                  (agent.motor_map, "learn", "learning (RF + MM)")):
-            setattr(obj, name, _timed(getattr(obj, name), timed, bucket))
-        agent.reflexes = _TimedCall(agent.reflexes, timed, "reflexes")
+                                  (agent.reward, "_step_arrays", "learning (RF + MM)"),
+                                  (agent.motor_map, "_act_arrays", "learning (RF + MM)"),
+                                  (agent.motor_map, "_learn_arrays", "learning (RF + MM)"),
+                                  (agent.reflexes, "_decide", "reflexes")):
+            object.__setattr__(obj, name, _timed(getattr(obj, name), timed, bucket))
     return Loop(world, agent, rng), Modes.fill(batch, learn_rf=True, use_mm=True,
                                                learn_mm=True, explore_mm=True)
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 import torch
 
 # Values drawn from each stream at once. ``torch.rand`` on a CPU generator gives the same
@@ -26,6 +27,7 @@ class RobotRNG:
         self.seeds = seeds
         self._gens = [torch.Generator().manual_seed(s) for s in seeds]
         self._buf = torch.empty(len(seeds), 0, dtype=torch.float64)  # (B, drawn ahead)
+        self._buf_np = self._buf.numpy()
         self._pos = 0  # the first value of the buffer not yet handed out
 
     def __len__(self) -> int:
@@ -34,13 +36,18 @@ class RobotRNG:
     def uniform(self, n: int) -> torch.Tensor:
         """(B, n) float64 uniform in [0, 1): row b the next n values of robot b's stream (a
         read-only view)."""
-        if self._pos + n > self._buf.shape[1]:
+        return torch.from_numpy(self._uniform_array(n))
+
+    def _uniform_array(self, n: int) -> np.ndarray:
+        """:meth:`uniform` as a numpy view (the loop's entry point)."""
+        if self._pos + n > self._buf_np.shape[1]:
             size = max(_CHUNK, n)
             fresh = torch.stack([torch.rand(size, generator=g, dtype=torch.float64)
                                  for g in self._gens])
             self._buf = torch.cat([self._buf[:, self._pos:], fresh], dim=1)
+            self._buf_np = self._buf.numpy()
             self._pos = 0
-        out = self._buf[:, self._pos:self._pos + n]
+        out = self._buf_np[:, self._pos:self._pos + n]
         self._pos += n
         return out
 
@@ -58,3 +65,4 @@ class RobotRNG:
         for g, s in zip(self._gens, gens, strict=True):
             g.set_state(s)
         self._buf, self._pos = ahead.clone(), 0
+        self._buf_np = self._buf.numpy()

@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import torch
 
 from neffer._rng import RobotRNG
@@ -120,13 +121,13 @@ class Iteration:
     """What the action did (contacts, target found, new poses)."""
 
 
-def _and(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, bool]:
-    """``a & b`` for (B,) bool masks, and whether any entry is set (for one robot from two
-    Python bools: a tensor op costs more than the decision)."""
-    if a.numel() == 1:  # a & b is a where a is unset or b is set, else b (both unset)
-        if not bool(a):
+def _and(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``a & b`` for (B,) bool arrays, and whether any entry is set (for one robot from two
+    Python bools: an array op costs more than the decision)."""
+    if a.shape[0] == 1:  # a & b is a where a is unset or b is set, else b (both unset)
+        if not a[0]:
             return a, False
-        return (a, True) if bool(b) else (b, False)
+        return (a, True) if b[0] else (b, False)
     mask = a & b
     return mask, bool(mask.any())
 
@@ -152,38 +153,48 @@ class Loop:
             if module is not None and module.batch_size != b:
                 raise ValueError(f"Agent.{name} is built for {module.batch_size} robots, the "
                                  f"world has {b}")
+        if rng is None and agent.reflexes.turn_noise > 0:
+            raise ValueError("Reflexes.turn_noise > 0 needs the loop's random streams: pass "
+                             "rng=RobotRNG(seeds)")
         self.world, self.agent, self.rng = world, agent, rng
         self.batch_size = b
-        self.found = torch.zeros(b, dtype=torch.bool)
+        # The loop's own state, as numpy arrays: between the blocks an iteration stays in
+        # arrays (each block's array-level entry point, e.g. ``RewardFunction._step_arrays``),
+        # and tensors are made for the ``Iteration`` record only.
         n = agent.net.size if agent.net is not None else 0
         width = feature_dim(agent.feature, n) if agent.net is not None else 0
-        self.prev_v = torch.zeros(b, width, dtype=torch.float64)
+        self.found = np.zeros(b, dtype=np.bool_)
+        self.prev_v = np.zeros((b, width))
         self.prev_x0 = torch.zeros(b, 2, n, n, dtype=agent.net.A.dtype if n else torch.float64)
-        self.prev_u = torch.zeros(b, 2, dtype=torch.float64)
-        self.prev_winner = torch.full((b,), -1, dtype=torch.int64)
-        self.prev_mm = torch.zeros(b, dtype=torch.bool)
+        self.prev_u = np.zeros((b, 2))
+        self.prev_winner = np.full(b, -1, dtype=np.int64)
+        self.prev_mm = np.zeros(b, dtype=np.bool_)
         # constants of step(), built once (never written to)
-        self._none = torch.zeros(b, dtype=torch.bool)
-        self._no_winner = torch.full((b,), -1, dtype=torch.int64)
-        self._half = torch.full((b, 2), 0.5, dtype=torch.float64)
+        self._none = np.zeros(b, dtype=np.bool_)
+        self._all = np.ones(b, dtype=np.bool_)
+        self._no_winner = np.full(b, -1, dtype=np.int64)
+        self._half = np.full((b, 2), 0.5)
 
     def step(self, modes: Modes | None = None) -> Iteration:
         """One iteration of every robot (see the module docstring)."""
         agent, b = self.agent, self.batch_size
         modes = modes or Modes.fill(b)
-        noise = self.rng.uniform(_N_RANDOM) if self.rng is not None else None
+        learn_rf, use_mm = modes.learn_rf.numpy(), modes.use_mm.numpy()
+        learn_mm, explore_mm = modes.learn_mm.numpy(), modes.explore_mm.numpy()
+        noise = self.rng._uniform_array(_N_RANDOM) if self.rng is not None else None
         none = self._none
 
         # sense
         reading = self.world.sense()
-        y = reading.cs.to(torch.float64)
-        collision = reading.contact.any(dim=-1)
+        contact = reading.contact.numpy()
+        collision = contact.any(axis=1)
         found = self.found
 
         # perceive
         pattern = settle_time = converged = x0 = res = None
+        y = reading.cs.numpy().astype(np.float64)
         if agent.net is not None:
-            x0 = afferent_map(y, size=agent.net.size, dtype=agent.net.A.dtype)
+            x0 = afferent_map(reading.cs, size=agent.net.size, dtype=agent.net.A.dtype)
             with torch.no_grad():
                 res = agent.net.settle(x0, **agent.settle)
             pattern, settle_time, converged = res.pattern, res.time, res.converged
@@ -192,60 +203,73 @@ class Loop:
         rf = drf = None
         rf_updated, mm_updated = none, none
         if agent.reward is not None:  # DRF is 0 where there is no previous reading
-            rf, drf, rf_updated = agent.reward.step(y, collision, found, active=modes.learn_rf)
+            rf, drf, rf_updated = agent.reward._step_arrays(y, collision, found, learn_rf)
             if agent.motor_map is not None:
-                active, any_active = _and(modes.learn_mm, self.prev_mm)
+                active, any_active = _and(learn_mm, self.prev_mm)
                 if any_active:
-                    mm_updated = agent.motor_map.learn(self.prev_v, self.prev_u,
-                                                       self.prev_winner, drf, active=active)
+                    mm_updated = agent.motor_map._learn_arrays(
+                        self.prev_v, self.prev_u, self.prev_winner, drf, active)
                     tuner = agent.tuner
-                    if tuner is not None and bool(active[tuner.robot]):
+                    if tuner is not None and active[tuner.robot]:
                         r = slice(tuner.robot, tuner.robot + 1)
-                        tuner.record(self.prev_x0[r], self.prev_u[r], drf[r])
+                        tuner.record(self.prev_x0[r], torch.from_numpy(self.prev_u[r]),
+                                     torch.from_numpy(drf[r]))
 
         # choose: reflexes override; else explore, or the motor map where it is on
-        reflex = agent.reflexes(reading, noise=None if noise is None else noise[:, 0])
-        action, us = reflex.action, reflex.us
-        used_mm, any_mm = _and(modes.use_mm, us == US_NONE)
+        action, us = agent.reflexes._decide(contact, reading.target_proximity.numpy(),
+                                            reading.target_distance,
+                                            reading.target_orientation,
+                                            None if agent.reflexes.turn_noise == 0
+                                            else noise[:, 0])
+        used_mm, any_mm = _and(use_mm, us == US_NONE)
         winner = self._no_winner
         v = None
         if agent.motor_map is not None and any_mm:
-            v = pattern_feature(res, agent.feature).to(torch.float64)
+            v = np.ascontiguousarray(pattern_feature(res, agent.feature).to(torch.float64))
             # noise 0.5 is xi = 0: the greedy action where exploration is off
             if noise is None:
-                mm_noise = torch.full((b, 2), 0.5, dtype=torch.float64)
+                mm_noise = self._half
             elif b == 1:  # one robot: a Python decision instead of a select
-                mm_noise = noise[:, 1:3] if bool(modes.explore_mm) else self._half
+                mm_noise = noise[:, 1:3] if explore_mm[0] else self._half
             else:
-                mm_noise = torch.where(modes.explore_mm[:, None], noise[:, 1:3], 0.5)
-            mm_action, mm_winner = agent.motor_map.act(v, noise=mm_noise, explore=True)
+                mm_noise = np.where(explore_mm[:, None], noise[:, 1:3], 0.5)
+            mm_action, mm_winner = agent.motor_map._act_arrays(v, mm_noise)
             if b == 1:  # used_mm is set (any_mm): the motor map's action and winner
                 action, winner = mm_action, mm_winner
             else:
-                action = torch.where(used_mm[:, None], mm_action, action)
-                winner = torch.where(used_mm, mm_winner, winner)
+                action = np.where(used_mm[:, None], mm_action, action)
+                winner = np.where(used_mm, mm_winner, winner)
 
         # act
         result = self.world.step(action)
-        self.found = result.found  # a fresh tensor of this step (Iteration's are read-only)
+        self.found = result.found.numpy()  # a fresh array of this step
         self.prev_mm = used_mm
         if v is not None:
-            self.prev_v, self.prev_u, self.prev_winner = v, action.clone(), winner
+            self.prev_v, self.prev_u, self.prev_winner = v, action.copy(), winner
             if agent.tuner is not None:
                 self.prev_x0 = x0
-        if agent.tuner is not None and bool(modes.learn_mm[agent.tuner.robot]):
-            agent.tuner.tick(agent.motor_map, rf)
+        rf_t = None if rf is None else torch.from_numpy(rf)
+        if agent.tuner is not None and learn_mm[agent.tuner.robot]:
+            agent.tuner.tick(agent.motor_map, rf_t)
         return Iteration(reading=reading, pattern=pattern, settle_time=settle_time,
-                         converged=converged, rf=rf, drf=drf, rf_updated=rf_updated,
-                         mm_updated=mm_updated, collision=collision, found=found, us=us,
-                         used_mm=used_mm, winner=winner, action=action, result=result)
+                         converged=converged, rf=rf_t,
+                         drf=None if drf is None else torch.from_numpy(drf),
+                         rf_updated=torch.from_numpy(rf_updated),
+                         mm_updated=torch.from_numpy(mm_updated),
+                         collision=torch.from_numpy(collision), found=torch.from_numpy(found),
+                         us=torch.from_numpy(us), used_mm=torch.from_numpy(used_mm),
+                         winner=torch.from_numpy(winner), action=torch.from_numpy(action),
+                         result=result)
 
-    _STATE = ("found", "prev_v", "prev_u", "prev_winner", "prev_mm", "prev_x0")
+    _STATE = ("found", "prev_v", "prev_u", "prev_winner", "prev_mm")
+    """The loop's links between iterations kept as arrays (``prev_x0`` is a tensor)."""
 
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue bit for bit: the loop's links between iterations,
         the world, the learners and the random streams."""
-        state: dict[str, Any] = {k: getattr(self, k).clone() for k in self._STATE}
+        state: dict[str, Any] = {k: torch.from_numpy(getattr(self, k).copy())
+                                 for k in self._STATE}
+        state["prev_x0"] = self.prev_x0.clone()
         state["world"] = self.world.state_dict()
         for name in ("reward", "motor_map"):
             module = getattr(self.agent, name)
@@ -260,7 +284,8 @@ class Loop:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore a :meth:`state_dict` (the world's pymunk space is rebuilt)."""
         for k in self._STATE:
-            setattr(self, k, state[k].clone())
+            setattr(self, k, state[k].numpy().copy())
+        self.prev_x0 = state["prev_x0"].clone()
         self.world.load_state_dict(state["world"])
         for name in ("reward", "motor_map"):
             module = getattr(self.agent, name)

@@ -445,33 +445,6 @@ class MotorMap(nn.Module):
         table.filled, table.view = hi, table.full[:hi]
         return table.view, table.classes, False
 
-    def _learn_compiled(self, views: tuple[np.ndarray, ...], v: torch.Tensor, u: torch.Tensor,
-                        s: torch.Tensor, drf: torch.Tensor, act: torch.Tensor | None
-                        ) -> torch.Tensor:
-        """:meth:`learn` by ``_motor_map_kernel.learn`` on the buffers' numpy ``views``, the
-        inputs checked and converted."""
-        w_in, w_out, amp, b, t, wins = views[:6]
-        if act is None:
-            active = self._cache.get("all_active")
-            if active is None:
-                active = self._cache["all_active"] = np.ones(self.batch_size, np.bool_)
-        else:
-            active = _np(act)
-        key = ("amp_floor_np", self.noise_floor)
-        floor = self._cache.get(key)
-        if floor is None:
-            floor = self._cache[key] = _np(self._amp_floor())
-        args = (_np(v), _np(u), _np(s), _np(drf), active, w_in, w_out, amp, b, t, wins)
-        upd = np.empty(self.batch_size, np.bool_)
-        need = -1
-        while True:  # twice when the gains table is short of a row (nothing changed then)
-            gains, classes, per_robot = self._gains(need)
-            need = _kernel.learn(*args, gains, classes, per_robot, self.t_max,
-                                 self.gate == "baseline", self.baseline_rate, self.noise_decay,
-                                 floor, upd)
-            if need < 0:
-                return torch.from_numpy(upd)
-
     # ------------------------------------------------------------------ the map
     def winner(self, v: torch.Tensor) -> torch.Tensor:
         """The best-matching unit ``s = argmin_r ||v - w_in_r||`` (ties: the lowest index).
@@ -508,14 +481,27 @@ class MotorMap(nn.Module):
                 noise = torch.rand((self.batch_size, 2), generator=generator,
                                    dtype=torch.float64, device=generator.device)
             noise = self._vec(noise, 2, "noise", w_in)
+        if self._views() is None:
+            return self._act_torch(v, noise if explore else None)
+        u, s = self._act_arrays(_np(v), _np(noise) if explore else None)
+        return torch.from_numpy(u), torch.from_numpy(s)
+
+    def _act_arrays(self, v: np.ndarray, noise: np.ndarray | None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`act` on numpy arrays, unchecked (the loop's entry point): ``v`` (B,
+        input_dim) float64, ``noise`` (B, 2) float64 or None (greedy). Returns (action (B, 2),
+        winner (B,)): the compiled call where :meth:`act` takes it, else the torch code."""
         views = self._views()
         if views is None:
-            return self._act_torch(v, noise if explore else None)
+            like = self._buffers["w_in"]
+            u, s = self._act_torch(torch.from_numpy(v).to(like),
+                                   None if noise is None else torch.from_numpy(noise).to(like))
+            return u.cpu().numpy(), s.cpu().numpy()
         lanes, _, act = _compiled()
         u, s = np.empty((self.batch_size, 2)), np.empty(self.batch_size, np.int64)
-        act(_np(v), views[0], views[1], views[2], _np(noise) if explore else _NO_NOISE, explore,
-            views[6], views[7], lanes, u, s)
-        return torch.from_numpy(u), torch.from_numpy(s)
+        act(v, views[0], views[1], views[2], _NO_NOISE if noise is None else noise,
+            noise is not None, views[6], views[7], lanes, u, s)
+        return u, s
 
     @torch.no_grad()
     def _act_torch(self, v: torch.Tensor, noise: torch.Tensor | None
@@ -558,15 +544,51 @@ class MotorMap(nn.Module):
         s = self._per_robot(winner, "winner", torch.int64, w_in)
         drf = self._per_robot(drf, "drf", w_in.dtype, w_in)
         act = None if active is None else self._per_robot(active, "active", torch.bool, w_in)
-        if self.batch_size == 1 and self.gate == "positive" and not (
-                float(drf) > 0 and (act is None or bool(act))):
-            # one robot whose gate is shut (about every other phase-2 iteration): nothing
-            # changes, as in both learning steps, without their set-up
-            return torch.zeros(1, dtype=torch.bool, device=w_in.device)
         views = self._views()
         if views is None:
             return self._learn_torch(v, u, s, drf, act)
-        return self._learn_compiled(views, v, u, s, drf, act)
+        return torch.from_numpy(self._learn_arrays(_np(v), _np(u), _np(s), _np(drf),
+                                                   None if act is None else _np(act)))
+
+    def _learn_arrays(self, v: np.ndarray, u: np.ndarray, winner: np.ndarray, drf: np.ndarray,
+                      active: np.ndarray | None) -> np.ndarray:
+        """:meth:`learn` on numpy arrays, unchecked (the loop's entry point): ``v`` (B,
+        input_dim), ``u`` (B, 2), ``drf`` (B,) float64, ``winner`` (B,) int64, ``active`` (B,)
+        bool or None. Returns (B,) bool, where the update was applied: the compiled call where
+        :meth:`learn` takes it, else the torch code."""
+        b = self.batch_size
+        if b == 1 and self.gate == "positive" and not (
+                drf[0] > 0 and (active is None or active[0])):
+            # one robot whose gate is shut (about every other phase-2 iteration): nothing
+            # changes, as in both learning steps, without their set-up
+            return np.zeros(1, np.bool_)
+        views = self._views()
+        if views is None:
+            like = self._buffers["w_in"]
+            return self._learn_torch(
+                torch.from_numpy(v).to(like), torch.from_numpy(u).to(like),
+                torch.from_numpy(winner).to(like.device), torch.from_numpy(drf).to(like),
+                None if active is None else torch.from_numpy(active).to(like.device)
+            ).cpu().numpy()
+        w_in, w_out, amp, bs, t, wins = views[:6]
+        if active is None:
+            active = self._cache.get("all_active")
+            if active is None:
+                active = self._cache["all_active"] = np.ones(b, np.bool_)
+        key = ("amp_floor_np", self.noise_floor)
+        floor = self._cache.get(key)
+        if floor is None:
+            floor = self._cache[key] = _np(self._amp_floor())
+        args = (v, u, winner, drf, active, w_in, w_out, amp, bs, t, wins)
+        upd = np.empty(b, np.bool_)
+        need = -1
+        while True:  # twice when the gains table is short of a row (nothing changed then)
+            gains, classes, per_robot = self._gains(need)
+            need = _kernel.learn(*args, gains, classes, per_robot, self.t_max,
+                                 self.gate == "baseline", self.baseline_rate, self.noise_decay,
+                                 floor, upd)
+            if need < 0:
+                return upd
 
     @torch.no_grad()
     def _learn_torch(self, v: torch.Tensor, u: torch.Tensor, s: torch.Tensor,

@@ -34,6 +34,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+import numpy as np
 import torch
 
 from neffer.sensing import OBSTACLE_SENSORS
@@ -92,6 +93,14 @@ def _check(name: str, value: Any, lo: float, hi: float, lo_open: bool = False) -
     if not ok:
         raise ValueError(f"Reflexes.{name} must be a number in {'(' if lo_open else '['}{lo:g}, "
                          f"{hi:g}], got {value!r}")
+
+
+def _array(x: Any, dtype: Any) -> np.ndarray:
+    """``x`` (a CPU tensor, array or number) as a numpy array of ``dtype`` (None: its own),
+    without a copy where it already is one."""
+    if isinstance(x, torch.Tensor):
+        x = x.detach().cpu().numpy()
+    return np.asarray(x, dtype=dtype)
 
 
 def _turn_noise(noise: torch.Tensor | None, generator: torch.Generator | None,
@@ -168,7 +177,7 @@ class Reflexes:
         # proximity sensor as bit 0; per case, the US code and the action (the first fired
         # sensor in priority order escapes, else approach (filled in per call), else explore).
         n = len(OBSTACLE_SENSORS)
-        object.__setattr__(self, "_bits", torch.tensor([2 << k for k in range(n)]))
+        object.__setattr__(self, "_bits", np.array([2 << k for k in range(n)]))
         order = [OBSTACLE_SENSORS.index(name) for name in self.priority]
         codes, actions = [], []
         for case in range(2 << n):
@@ -184,9 +193,9 @@ class Reflexes:
             else:
                 codes.append(US_NONE)
                 actions.append((0.0, self.explore_forward))
-        object.__setattr__(self, "_us_table", torch.tensor(codes, dtype=torch.int64))
-        object.__setattr__(self, "_action_table", torch.tensor(actions, dtype=torch.float64))
-        # the same tables as Python lists, for one robot (see _call_one)
+        object.__setattr__(self, "_us_table", np.array(codes, dtype=np.int64))
+        object.__setattr__(self, "_action_table", np.array(actions, dtype=np.float64))
+        # the same tables as Python lists, for one robot (see _decide)
         object.__setattr__(self, "_bit_list", [2 << k for k in range(n)])
         object.__setattr__(self, "_us_list", codes)
         object.__setattr__(self, "_action_list", [tuple(map(float, a)) for a in actions])
@@ -220,72 +229,67 @@ class Reflexes:
         The escape-turn noise (``turn_noise > 0``) comes from ``noise`` (...) uniform in [0, 1)
         when given (the agent loop draws it from one generator per robot, so that a robot's
         run does not depend on the batch it runs in), else from ``generator``."""
-        contact = torch.as_tensor(reading.contact, dtype=torch.bool)
-        prox = torch.as_tensor(reading.target_proximity, dtype=torch.bool)
+        contact = _array(reading.contact, np.bool_)
+        prox = _array(reading.target_proximity, np.bool_)
         batch = contact.shape[:-1]
         if contact.shape[-1:] != (len(OBSTACLE_SENSORS),):
             raise ValueError(f"contact must have shape (..., {len(OBSTACLE_SENSORS)}), "
                              f"got {tuple(contact.shape)}")
-        if len(batch) <= 1 and contact.numel() == len(OBSTACLE_SENSORS) and \
-                (noise is None or noise.dtype == torch.float64):
-            return self._call_one(reading, contact, prox, batch, generator, noise)
-        # the case of each robot, (contact bits, proximity bit), picks its US code and its
-        # action from the tables built in __post_init__: the first fired sensor's escape, the
-        # explore move, or (approach) a placeholder replaced below
-        case = (contact * self._bits).sum(-1) + prox
-        us = self._us_table.take(case)
-        action = self._action_table.index_select(0, case.reshape(-1)).reshape(*batch, 2)
         if self.turn_noise > 0:
-            noise = _turn_noise(noise, generator, batch)
+            noise = _array(_turn_noise(noise, generator, torch.Size(batch)), None).reshape(-1)
+        else:
+            noise = None
+        action, us = self._decide(contact.reshape(-1, len(OBSTACLE_SENSORS)),
+                                  prox.reshape(-1), reading.target_distance,
+                                  reading.target_orientation, noise)
+        return ReflexAction(action=torch.from_numpy(action.reshape(*batch, 2)),
+                            us=torch.from_numpy(us.reshape(batch)))
+
+    def _decide(self, contact: np.ndarray, prox: np.ndarray, target_distance: Any,
+                target_orientation: Any, noise: np.ndarray | None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`__call__` on arrays, unchecked (the loop calls it every iteration):
+        ``contact`` (B, 7) bool, ``prox`` (B,) bool, the target distance and orientation
+        (B,) (read only where a target is in proximity), ``noise`` (B,) in [0, 1) or None
+        (no turn noise). Returns (action (B, 2) float64, us (B,) int64).
+
+        The case of each robot, (contact bits, proximity bit), picks its US code and its
+        action from the tables built in __post_init__: the first fired sensor's escape, the
+        explore move, or (approach) a placeholder replaced below. One robot is decided in
+        Python floats: its ``+ - *``, ``min``/``max`` as ``clip`` computes them, ``abs`` and
+        comparisons give the bits of the array code (hence only float64 noise, or none)."""
+        if contact.shape[0] == 1 and (noise is None or noise.dtype == np.float64):
+            bits = contact[0].tolist()
+            case = sum(b for b, on in zip(self._bit_list, bits, strict=True) if on) + bool(prox[0])
+            us = self._us_list[case]
+            turn, fwd = self._action_list[case]
+            if noise is not None and case > 1:
+                turn = turn + (2 * float(noise[0]) - 1) * self.turn_noise
+            if us == US_PROXIMITY:
+                t_or = float(_array(target_orientation, np.float64).reshape(-1)[0])
+                t_dist = float(_array(target_distance, np.float64).reshape(-1)[0])
+                turn = min(max(self.approach_gain * t_or, -self.approach_max_turn),
+                           self.approach_max_turn)
+                aligned = abs(t_or - turn) <= self.approach_align
+                fwd = min(t_dist, self.approach_forward) if aligned else 0.0
+            return np.array([[turn, fwd]]), np.array([us], dtype=np.int64)
+        case = (contact * self._bits).sum(-1) + prox
+        us = self._us_table[case]
+        action = self._action_table[case]
+        if noise is not None:
             # only the escape cases (a contact bit set: case > 1) take the noise
-            turn = action.select(-1, 0)
-            if case.numel() == 1:
-                if int(case) > 1:
-                    turn.add_((2 * noise - 1) * self.turn_noise)
-            else:
-                escape = case > 1
-                if bool(escape.any()):
-                    turn.add_(torch.where(escape, (2 * noise - 1) * self.turn_noise, 0.0))
+            escape = case > 1
+            if escape.any():
+                action[:, 0] += np.where(escape, (2 * noise - 1) * self.turn_noise, 0.0)
         # approach: turn toward the target, drive once it is roughly ahead (only the approach
         # cases keep these values, and they have a target in proximity)
-        if bool(prox) if prox.numel() == 1 else bool(prox.any()):
-            t_dist = torch.as_tensor(reading.target_distance, dtype=torch.float64)
-            t_or = torch.as_tensor(reading.target_orientation, dtype=torch.float64)
-            turn = (self.approach_gain * t_or).clamp(-self.approach_max_turn,
-                                                     self.approach_max_turn)
-            aligned = (t_or - turn).abs() <= self.approach_align
-            fwd = torch.where(aligned, t_dist.clamp(max=self.approach_forward), 0.0)
-            action = torch.where((us == US_PROXIMITY)[..., None],
-                                 torch.stack([turn, fwd], dim=-1), action)
-        return ReflexAction(action=action, us=us)
-
-    def _call_one(self, reading: Any, contact: torch.Tensor, prox: torch.Tensor,
-                  batch: torch.Size, generator: torch.Generator | None,
-                  noise: torch.Tensor | None) -> ReflexAction:
-        """:meth:`__call__` for one robot (batch shape () or (1,)) in Python floats.
-
-        The robot loop at one robot calls the reflexes every iteration, and the tensor code
-        costs about a dozen small ops. The float64 arithmetic here (``+ - *``, ``min``/``max``
-        as ``clamp`` computes them, ``abs``, comparisons) gives the same bits as the tensor
-        code; only float64 noise (or none) takes this path."""
-        bits = contact.tolist()
-        case = sum(b for b, on in zip(self._bit_list, bits[0] if batch else bits, strict=True)
-                   if on) + bool(prox)
-        us = self._us_list[case]
-        turn, fwd = self._action_list[case]
-        if self.turn_noise > 0:
-            noise = _turn_noise(noise, generator, batch)
-            if case > 1:
-                turn = turn + (2 * float(noise) - 1) * self.turn_noise
-        if us == US_PROXIMITY:
-            t_or = float(torch.as_tensor(reading.target_orientation, dtype=torch.float64))
-            t_dist = float(torch.as_tensor(reading.target_distance, dtype=torch.float64))
-            turn = min(max(self.approach_gain * t_or, -self.approach_max_turn),
-                       self.approach_max_turn)
-            aligned = abs(t_or - turn) <= self.approach_align
-            fwd = min(t_dist, self.approach_forward) if aligned else 0.0
-        if batch:
-            return ReflexAction(action=torch.tensor([[turn, fwd]], dtype=torch.float64),
-                                us=torch.tensor([us], dtype=torch.int64))
-        return ReflexAction(action=torch.tensor([turn, fwd], dtype=torch.float64),
-                            us=torch.tensor(us, dtype=torch.int64))
+        if prox.any():
+            t_dist = _array(target_distance, np.float64).reshape(-1)
+            t_or = _array(target_orientation, np.float64).reshape(-1)
+            turn = np.minimum(np.maximum(self.approach_gain * t_or, -self.approach_max_turn),
+                              self.approach_max_turn)
+            aligned = np.abs(t_or - turn) <= self.approach_align
+            fwd = np.where(aligned, np.minimum(t_dist, self.approach_forward), 0.0)
+            action = np.where((us == US_PROXIMITY)[:, None], np.stack([turn, fwd], axis=-1),
+                              action)
+        return action, us

@@ -370,17 +370,42 @@ class RewardFunction(nn.Module):
             act = self._all
         else:
             act = active if _is_mask(active, b, m) else self._mask(active, "active")
-        views = None if self._kernel == "torch" else self._views()
-        if views is None:
+        if self._compiled_views() is None:
             rf, drf = self.value(y), self.delta(y)
             self.observe(y)
             return rf, drf, self.learn(col, fnd, active=None if active is None else act)
+        rf, drf, updated = self._step_arrays(y.contiguous().numpy(), col.numpy(), fnd.numpy(),
+                                             act.numpy())
+        return torch.from_numpy(rf), torch.from_numpy(drf), torch.from_numpy(updated)
+
+    def _step_arrays(self, y: np.ndarray, collision: np.ndarray, found: np.ndarray,
+                     active: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`step` on numpy arrays, unchecked (the loop's entry point): ``y`` (B, 9)
+        float64, ``collision``, ``found``, ``active`` (B,) bool. Returns (rf, drf, updated)
+        (B,) arrays. The compiled call where :meth:`step` takes it, else the four tensor
+        methods on the buffers' device."""
+        views = self._compiled_views()
+        if views is None:
+            dev, dt = self._buffers["m"].device, self._buffers["m"].dtype
+            y_t = torch.from_numpy(y).to(dev, dt)
+            rf, drf = self.value(y_t), self.delta(y_t)
+            self.observe(y_t)
+            upd = self.learn(torch.from_numpy(collision).to(dev),
+                             torch.from_numpy(found).to(dev),
+                             active=torch.from_numpy(active).to(dev))
+            return rf.detach().cpu().numpy(), drf.detach().cpu().numpy(), upd.cpu().numpy()
+        b = self.batch_size
         rf, drf, updated = np.empty(b), np.empty(b), np.empty(b, np.bool_)
-        reward_step(*views, y.contiguous().numpy(), col.numpy(), fnd.numpy(), act.numpy(),
+        reward_step(*views, y, collision, found, active,
                     0 if self.include_us_reading else 1, self.window, self.dt,
                     self.c_collision, self.c_target, self.quiet_before_decay, self.decay,
                     rf, drf, updated)
-        return torch.from_numpy(rf), torch.from_numpy(drf), torch.from_numpy(updated)
+        return rf, drf, updated
+
+    def _compiled_views(self) -> tuple[np.ndarray, ...] | None:
+        """The buffers' numpy views where the compiled step runs (``_kernel`` not "torch" and
+        the buffers CPU float64), else None."""
+        return None if self._kernel == "torch" else self._views()
 
     def _views(self) -> tuple[np.ndarray, ...] | None:
         """Numpy views of the buffers the compiled step updates (``m y_prev has_prev s_hist
