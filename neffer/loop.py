@@ -31,10 +31,10 @@ import torch
 from neffer._rng import RobotRNG
 from neffer.motor_map import MotorMap
 from neffer.perception import RDCNN
-from neffer.perception.features import feature_dim, pattern_feature
+from neffer.perception.features import _feature_array, feature_dim
 from neffer.reflexes import US_NONE, Reflexes
 from neffer.reward import RewardFunction
-from neffer.sensing import afferent_map
+from neffer.sensing import _afferent_array
 from neffer.tuning import BlackBoxTuner, Tuner
 from neffer.world import Reading, StepResult, WorldBatch
 
@@ -174,6 +174,7 @@ class Loop:
         self._all = np.ones(b, dtype=np.bool_)
         self._no_winner = np.full(b, -1, dtype=np.int64)
         self._half = np.full((b, 2), 0.5)
+        self._x0_dtype = self.prev_x0.numpy().dtype  # the net's dtype, for the afferent map
 
     def step(self, modes: Modes | None = None) -> Iteration:
         """One iteration of every robot (see the module docstring)."""
@@ -192,9 +193,10 @@ class Loop:
 
         # perceive
         pattern = settle_time = converged = x0 = res = None
-        y = reading.cs.numpy().astype(np.float64)
+        cs = reading.cs.numpy()
+        y = cs.astype(np.float64)
         if agent.net is not None:
-            x0 = afferent_map(reading.cs, size=agent.net.size, dtype=agent.net.A.dtype)
+            x0 = torch.from_numpy(_afferent_array(cs, agent.net.size, self._x0_dtype))
             with torch.no_grad():
                 res = agent.net.settle(x0, **agent.settle)
             pattern, settle_time, converged = res.pattern, res.time, res.converged
@@ -225,7 +227,7 @@ class Loop:
         winner = self._no_winner
         v = None
         if agent.motor_map is not None and any_mm:
-            v = np.ascontiguousarray(pattern_feature(res, agent.feature).to(torch.float64))
+            v = _feature_array(res, agent.feature)
             # noise 0.5 is xi = 0: the greedy action where exploration is off
             if noise is None:
                 mm_noise = self._half

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from neffer._reflex_kernel import decide
 from neffer.sensing import OBSTACLE_SENSORS
 
 US_NONE = -1
@@ -195,10 +196,10 @@ class Reflexes:
                 actions.append((0.0, self.explore_forward))
         object.__setattr__(self, "_us_table", np.array(codes, dtype=np.int64))
         object.__setattr__(self, "_action_table", np.array(actions, dtype=np.float64))
-        # the same tables as Python lists, for one robot (see _decide)
-        object.__setattr__(self, "_bit_list", [2 << k for k in range(n)])
-        object.__setattr__(self, "_us_list", codes)
-        object.__setattr__(self, "_action_list", [tuple(map(float, a)) for a in actions])
+        object.__setattr__(self, "_no_noise", np.zeros(0))
+        object.__setattr__(self, "_params", np.array(
+            [self.turn_noise, self.approach_gain, self.approach_max_turn, self.approach_forward,
+             self.approach_align], dtype=np.float64))
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> Reflexes:
@@ -255,24 +256,24 @@ class Reflexes:
 
         The case of each robot, (contact bits, proximity bit), picks its US code and its
         action from the tables built in __post_init__: the first fired sensor's escape, the
-        explore move, or (approach) a placeholder replaced below. One robot is decided in
-        Python floats: its ``+ - *``, ``min``/``max`` as ``clip`` computes them, ``abs`` and
-        comparisons give the bits of the array code (hence only float64 noise, or none)."""
-        if contact.shape[0] == 1 and (noise is None or noise.dtype == np.float64):
-            bits = contact[0].tolist()
-            case = sum(b for b, on in zip(self._bit_list, bits, strict=True) if on) + bool(prox[0])
-            us = self._us_list[case]
-            turn, fwd = self._action_list[case]
-            if noise is not None and case > 1:
-                turn = turn + (2 * float(noise[0]) - 1) * self.turn_noise
-            if us == US_PROXIMITY:
-                t_or = float(_array(target_orientation, np.float64).reshape(-1)[0])
-                t_dist = float(_array(target_distance, np.float64).reshape(-1)[0])
-                turn = min(max(self.approach_gain * t_or, -self.approach_max_turn),
-                           self.approach_max_turn)
-                aligned = abs(t_or - turn) <= self.approach_align
-                fwd = min(t_dist, self.approach_forward) if aligned else 0.0
-            return np.array([[turn, fwd]]), np.array([us], dtype=np.int64)
+        explore move, or (approach) a placeholder replaced below. With float64 noise (or
+        none) the compiled decision (``neffer._reflex_kernel``) does it robot by robot, with
+        the same arithmetic; other noise dtypes keep theirs in the array code."""
+        if noise is None or noise.dtype == np.float64:
+            b = contact.shape[0]
+            action, us = np.empty((b, 2)), np.empty(b, np.int64)
+            t_dist = _array(target_distance, None).reshape(-1)
+            t_or = _array(target_orientation, None).reshape(-1)
+            decide(contact, prox, t_dist, t_or, self._no_noise if noise is None else noise,
+                   self._bits, self._us_table, self._action_table, self._params, action, us)
+            return action, us
+        return self._decide_numpy(contact, prox, target_distance, target_orientation, noise)
+
+    def _decide_numpy(self, contact: np.ndarray, prox: np.ndarray, target_distance: Any,
+                      target_orientation: Any, noise: np.ndarray | None
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_decide` in numpy array code (for noise of another dtype than float64,
+        whose arithmetic stays in it, and the reference of the compiled decision)."""
         case = (contact * self._bits).sum(-1) + prox
         us = self._us_table[case]
         action = self._action_table[case]

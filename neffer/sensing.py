@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -149,15 +150,20 @@ def afferent_map(cs: torch.Tensor, size: int = 5, dtype: torch.dtype | None = No
     if np_dtype is not None and cs.device.type == "cpu" and not cs.requires_grad:
         # the loop's case: a numpy scatter, the same values (the cast rounds as .to() does)
         # for a fraction of the torch ops' dispatch
-        cells, src = _afferent_scatter(size)
-        x0 = np.zeros(shape, dtype=np_dtype)
-        x0.reshape(-1, 2 * size * size)[:, cells] = cs.detach().numpy().reshape(-1, len(
-            CS_NAMES))[:, src]
-        return torch.from_numpy(x0)
+        return torch.from_numpy(_afferent_array(cs.detach().numpy(), size, np_dtype))
     # one gather from the CS vector padded with a 0: every cell names its CS or the 0
     x0 = torch.constant_pad_nd(cs.to(dtype), (0, 1)).index_select(
         -1, _afferent_index(size, cs.device))
     return x0.view(shape)
+
+
+def _afferent_array(cs: np.ndarray, size: int, dtype: Any) -> np.ndarray:
+    """:func:`afferent_map` on a numpy CS array (..., 9), unchecked (the loop's entry point):
+    ``x0`` (..., 2, size, size) of numpy ``dtype``."""
+    cells, src = _afferent_scatter(size)
+    x0 = np.zeros(cs.shape[:-1] + (2, size, size), dtype=dtype)
+    x0.reshape(-1, 2 * size * size)[:, cells] = cs.reshape(-1, len(CS_NAMES))[:, src]
+    return x0
 
 
 _AFFERENT_INDEX: dict[tuple[int, torch.device], torch.Tensor] = {}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
+import numpy as np
 import pytest
 import torch
 
@@ -150,3 +151,22 @@ def test_contact_width_is_checked():
     with pytest.raises(ValueError, match="contact"):
         Reflexes()(R(torch.zeros(3, 6, dtype=torch.bool), torch.zeros(3, dtype=torch.bool),
                      torch.zeros(3), torch.zeros(3)))
+
+
+@pytest.mark.parametrize("turn_noise", [0.0, 30.0])
+def test_compiled_decision_is_the_array_code_bit_for_bit(turn_noise):
+    # random readings with every case: contacts, a target in proximity (aligned or not),
+    # nothing; the compiled decision against the numpy array code
+    gen = np.random.default_rng(5)
+    n = 4000
+    contact = gen.random((n, 7)) < 0.08
+    prox = gen.random(n) < 0.3
+    t_dist = np.where(prox, gen.uniform(0, 40, n), np.inf).astype(np.float32)
+    t_or = np.where(prox, gen.uniform(-180, 180, n), np.inf).astype(np.float32)
+    noise = gen.random(n) if turn_noise else None
+    r = Reflexes(turn_noise=turn_noise, approach_gain=0.7)
+    got = r._decide(contact, prox, t_dist, t_or, noise)
+    want = r._decide_numpy(contact, prox, t_dist, t_or, noise)
+    assert np.array_equal(got[1], want[1])
+    assert np.array_equal(got[0].view(np.int64), want[0].view(np.int64))
+    assert len(np.unique(got[1])) == 9  # every US code and the explore move occur

@@ -147,15 +147,19 @@ def _euler_block(v, rows, vals, c, one, lo, hi, y, out, nb):  # pragma: no cover
 
 
 @numba.njit(cache=True, inline="always")
-def _rk3_lanes(xb, rows, vals, c, one, lo, hi, y, e, u, n, nb):  # pragma: no cover
-    # n SSP-RK3 steps of the first nb lanes of the block xb (D, lanes), in place
+def _rk3_lanes(xb, rows, vals, c, one, lo, hi, quarter, y, e, u, n, nb):  # pragma: no cover
+    # n SSP-RK3 steps of the first nb lanes of the block xb (D, lanes), in place. The first
+    # blend is in the dtype (``quarter`` = 0.25 in it): 0.25 (u - x) is exact, and x plus it
+    # rounds once to the dtype as the float64 sum rounded to the dtype does (that sum is
+    # exact unless the addend is below 2^-29 of x, where both give x), so the bits are those
+    # of the float64 blend of _rk3_one
     d = xb.shape[0]
     for _ in range(n):
         _euler_block(xb, rows, vals, c, one, lo, hi, y, e, nb)
         _euler_block(e, rows, vals, c, one, lo, hi, y, u, nb)
         for j in range(d):
             for s in range(nb):
-                u[j, s] = xb[j, s] + 0.25 * (u[j, s] - xb[j, s])
+                u[j, s] = xb[j, s] + quarter * (u[j, s] - xb[j, s])
         _euler_block(u, rows, vals, c, one, lo, hi, y, e, nb)
         for j in range(d):
             for s in range(nb):
@@ -175,17 +179,17 @@ def _rk3_block(x, active, rows, vals, c, one, n):  # pragma: no cover - compiled
     y = np.empty((d, nb), x.dtype)
     e = np.empty((d, nb), x.dtype)
     u = np.empty((d, nb), x.dtype)
-    bounds = np.empty(2, x.dtype)
-    bounds[0], bounds[1] = -1.0, 1.0
-    lo, hi = bounds[0], bounds[1]
+    bounds = np.empty(3, x.dtype)
+    bounds[0], bounds[1], bounds[2] = -1.0, 1.0, 0.25
+    lo, hi, quarter = bounds[0], bounds[1], bounds[2]
     for s in range(nb):
         i = active[min(s, m - 1)]
         for j in range(d):
             xb[j, s] = x[i, j]
     if nb == _LANES:  # the same steps, with the lane count a constant
-        _rk3_lanes(xb, rows, vals, c, one, lo, hi, y, e, u, n, _LANES)
+        _rk3_lanes(xb, rows, vals, c, one, lo, hi, quarter, y, e, u, n, _LANES)
     else:
-        _rk3_lanes(xb, rows, vals, c, one, lo, hi, y, e, u, n, nb)
+        _rk3_lanes(xb, rows, vals, c, one, lo, hi, quarter, y, e, u, n, nb)
     for s in range(m):
         i = active[s]
         for j in range(d):
@@ -193,12 +197,14 @@ def _rk3_block(x, active, rows, vals, c, one, n):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _solve(a, rhs, nz):  # pragma: no cover - compiled
+def _solve(a, rhs, nz, ext):  # pragma: no cover - compiled
     """Solve a x = rhs in place (a (D, D) overwritten) by LU with partial pivoting; returns
     False when a pivot vanishes (singular). The region Jacobians are sparse: only the rows with
     a nonzero entry in the pivot column are updated (their list is gathered in the pivot
-    search, into the int scratch ``nz`` (D,)), and zero entries are left out of the back
-    substitution (the same sums without their exact-zero terms)."""
+    search, into the int scratch ``nz`` (D,)), each only up to the pivot row's extent
+    ``ext[k]`` (D,) int64, one past its last nonzero column, given on entry and kept as rows
+    fill in; zero entries are left out of the back substitution (the same sums without their
+    exact-zero terms)."""
     d = a.shape[0]
     for k in range(d):
         p = k
@@ -218,7 +224,9 @@ def _solve(a, rhs, nz):  # pragma: no cover - compiled
             for j in range(d):
                 a[k, j], a[p, j] = a[p, j], a[k, j]
             rhs[k], rhs[p] = rhs[p], rhs[k]
+            ext[k], ext[p] = ext[p], ext[k]
         pivot = a[k, k]
+        end = ext[k]
         for t in range(m):
             i = nz[t]
             if i == p:  # the pivot row moved to k, and row k (if nonzero there) to p
@@ -226,12 +234,13 @@ def _solve(a, rhs, nz):  # pragma: no cover - compiled
                     continue
             f = a[i, k] / pivot
             if f != 0.0:
-                for j in range(k, d):
+                for j in range(k, end):
                     a[i, j] -= f * a[k, j]
                 rhs[i] -= f * rhs[k]
+                ext[i] = max(ext[i], end)
     for k in range(d - 1, -1, -1):
         s = rhs[k]
-        for j in range(k + 1, d):
+        for j in range(k + 1, ext[k]):
             if a[k, j] != 0.0:
                 s -= a[k, j] * rhs[j]
         rhs[k] = s / a[k, k]
@@ -277,15 +286,21 @@ def _certify_one(xn, region, mt, mt_t, z, x_e, jac, neg_jhat, f, w, nz,
     a_h = neg_jhat[:n_l * n_l].reshape(n_l, n_l)
     f_l = np.empty(n_l, np.float64)
     w_l = np.empty(n_l, np.float64)
+    ext_j = np.empty(n_l, np.int64)
+    ext_h = np.empty(n_l, np.int64)
     for a in range(n_l):  # the linear block: J_LL = MT^T_LL - I, -Jhat_LL
         i = lin[a]
+        last = a  # the diagonal is nonzero in -Jhat_LL, and taken as such in J_LL
         for b in range(n_l):
             g = mt_t[i, lin[b]]
             a_j[a, b] = g - (1.0 if a == b else 0.0)
             a_h[a, b] = (1.0 - g) if a == b else -abs(g)
+            if g != 0.0:
+                last = max(last, b)
+        ext_j[a] = ext_h[a] = last + 1
         f_l[a] = f[i]
         w_l[a] = 1.0
-    if not (_solve(a_j, f_l, nz) and _solve(a_h, w_l, nz)):
+    if not (_solve(a_j, f_l, nz, ext_j) and _solve(a_h, w_l, nz, ext_h)):
         for i in range(d):
             x_e[i] = xn[i]
         return False
