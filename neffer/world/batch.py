@@ -217,18 +217,31 @@ class WorldBatch:
 
     def _drive(self, v: np.ndarray | None, w: np.ndarray | None) -> None:
         """Set every robot's velocity (B, 2) and angular velocity (B,); None means zero."""
+        self._apply_velocities(self._velocities(v, w), v, w)
+
+    def _velocities(self, v: np.ndarray | None, w: np.ndarray | None) -> pmb.Buffer | None:
+        """The pymunk batch buffer that sets these velocities (None where bodies are set by
+        attribute), built once for the substeps that all set the same ones."""
         if self._use_attrs:
-            for i, body in enumerate(self._bodies):
-                body.velocity = (0.0, 0.0) if v is None else (float(v[i, 0]), float(v[i, 1]))
-                body.angular_velocity = 0.0 if w is None else float(w[i])
-            return
+            return None
         rec = self._vel_rec
         ov, ow = self._vel_off
         rec[self._rows, ov:ov + 2] = 0.0 if v is None else v
         rec[self._rows, ow] = 0.0 if w is None else w
         buf = pmb.Buffer()
         buf.set_float_buf(rec.tobytes())
-        pmb.set_space_bodies(self._space, _VEL, buf)
+        return buf
+
+    def _apply_velocities(self, buf: pmb.Buffer | None, v: np.ndarray | None,
+                          w: np.ndarray | None) -> None:
+        """Set the velocities of :meth:`_velocities` (its buffer, or ``v``, ``w`` by
+        attribute)."""
+        if buf is not None:
+            pmb.set_space_bodies(self._space, _VEL, buf)
+            return
+        for i, body in enumerate(self._bodies):
+            body.velocity = (0.0, 0.0) if v is None else (float(v[i, 0]), float(v[i, 1]))
+            body.angular_velocity = 0.0 if w is None else float(w[i])
 
     def _set_angles(self, angle: np.ndarray) -> None:
         if self._use_attrs:
@@ -440,9 +453,10 @@ class WorldBatch:
         self._recording = cfg.turn_contacts
         if n_turn:
             w = turn_rad / n_turn
+            turning = self._velocities(None, w)
             for _ in range(n_turn):
                 # reset each substep: a push off an obstacle during a turn must not persist
-                self._drive(None, w)
+                self._apply_velocities(turning, None, w)
                 step(1.0)
         # the heading is exactly the commanded one (infinite moment); keep it in [-pi, pi)
         self._angle = (self._angle + turn_rad + math.pi) % (2 * math.pi) - math.pi
