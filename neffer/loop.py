@@ -18,6 +18,13 @@ Per-robot switches (:class:`Modes`) say which robots learn the RF, use and learn
 and explore with it, so the two phases of the protocol, the frozen evaluation and the
 reflex-only control robot are the same loop (``neffer.protocol``). All random numbers come
 from one stream per robot (``RobotRNG``). The loop has no Python loop over robots.
+
+Between the blocks an iteration stays in numpy arrays: the loop calls each block's
+array-level entry point (``RewardFunction._step_arrays``, ``MotorMap._act_arrays`` and
+``_learn_arrays``, ``Reflexes._decide``, the afferent map's ``_afferent_array``), which the
+blocks' checked tensor methods call too, so both give the same numbers; tensors are made for
+the :class:`Iteration` record. At one robot the checks and conversions of a dozen tensor
+calls cost more than the blocks' arithmetic (docs/performance.md).
 """
 
 from __future__ import annotations

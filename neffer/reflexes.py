@@ -21,10 +21,10 @@ whenever an unconditioned stimulus (US) is sensed. Priority, first match wins:
 escape turn, from a caller-given ``torch.Generator``, to break the loops a deterministic rebound
 can fall into in tight corners.
 
-Readings may be single (contact (7,), scalars) or batched (leading dims); a batch is mapped by
-tensor code without Python loops over robots, one robot in Python floats (the same bits: the
-robot loop calls the reflexes every iteration, and at one robot a dozen small tensor ops cost
-more than the arithmetic).
+Readings may be single (contact (7,), scalars) or batched (leading dims). The decision is one
+compiled call for the whole batch (``neffer._reflex_kernel``, the bits of the numpy array code
+it replaces: the robot loop calls the reflexes every iteration, where a dozen small array ops
+cost more than the arithmetic); the loop calls it on arrays (``Reflexes._decide``).
 """
 
 from __future__ import annotations

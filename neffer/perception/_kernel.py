@@ -122,28 +122,18 @@ def _euler_block(v, rows, vals, c, one, lo, hi, y, out, nb):  # pragma: no cover
             k3, k4, k5 = rows[q0 + 3, j], rows[q0 + 4, j], rows[q0 + 5, j]
             w0, w1, w2 = vals[q0, j], vals[q0 + 1, j], vals[q0 + 2, j]
             w3, w4, w5 = vals[q0 + 3, j], vals[q0 + 4, j], vals[q0 + 5, j]
-            if q0 == 0:
-                cj = c[j]
-                for s in range(nb):
+            first, cj = q0 == 0, c[j]
+            for s in range(nb):
+                if first:  # the first group starts from the rest of the stage
                     out[j, s] = one * v[j, s] + cj  # rounded to the dtype (one is float64)
-                    a = out[j, s]
-                    a += y[k0, s] * w0
-                    a += y[k1, s] * w1
-                    a += y[k2, s] * w2
-                    a += y[k3, s] * w3
-                    a += y[k4, s] * w4
-                    a += y[k5, s] * w5
-                    out[j, s] = a
-            else:
-                for s in range(nb):
-                    a = out[j, s]
-                    a += y[k0, s] * w0
-                    a += y[k1, s] * w1
-                    a += y[k2, s] * w2
-                    a += y[k3, s] * w3
-                    a += y[k4, s] * w4
-                    a += y[k5, s] * w5
-                    out[j, s] = a
+                a = out[j, s]
+                a += y[k0, s] * w0
+                a += y[k1, s] * w1
+                a += y[k2, s] * w2
+                a += y[k3, s] * w3
+                a += y[k4, s] * w4
+                a += y[k5, s] * w5
+                out[j, s] = a
 
 
 @numba.njit(cache=True, inline="always")
