@@ -393,21 +393,20 @@ def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
         any_cand = False
         for a in range(n_active):
             i = active[a]
-            # the gate: region codes, unchanged since the last check, not ruled out
-            same = have_prev
-            blocked = False
-            nonzero = False
+            # the gate: region codes, unchanged since the last check, not ruled out (the
+            # flags as or-reductions of 0/1 codes, which compile to SIMD code)
+            changed = 0
+            blocked = 0
+            nonzero = 0
             for j in range(d):
                 xij = x[i, j]
-                r = 1 if xij >= 1.0 else (-1 if xij <= -1.0 else 0)
+                r = np.int8(xij >= 1.0) - np.int8(xij <= -1.0)
                 region[i, j] = r
-                if r != prev[i, j]:
-                    same = False
-                if r == 0 and gain_ge1[j]:
-                    blocked = True
-                if xij != 0.0:
-                    nonzero = True
-            cand[i] = same and not (blocked and (nonzero or not zero_settles))
+                changed |= np.int8(r != prev[i, j])
+                blocked |= np.int8(r == 0) & gain_ge1[j]
+                nonzero |= np.int8(xij != 0.0)
+            same = have_prev and changed == 0
+            cand[i] = same and not (blocked != 0 and (nonzero != 0 or not zero_settles))
             any_cand = any_cand or cand[i]
         step += k
         if have_prev and step < n_steps and not any_cand:
