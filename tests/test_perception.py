@@ -205,14 +205,14 @@ def test_compiled_certificate_is_the_torch_certificate(templates, scale):
         region = _region(x)
         mt, zf = net._flat(torch.float64)
         ok, x_e = _certify(x, region, mt, zf)
-    _, (mt64, mt_t, z, _, _) = _numba_operands(net, torch.float64, 0.01)
+    _, (mt_rows, mt_vals, z, _, _) = _numba_operands(net, torch.float64, 0.01)
     d = x.shape[1]
     scratch = (np.empty(d * d), np.empty(d * d), np.empty(d), np.empty(d),
                np.empty(d, np.int64), np.empty(d, np.int64))
     got_ok, got_xe = np.empty(200, bool), np.empty((200, d))
     for i in range(200):
-        got_ok[i] = _kernel._certify_one(x[i].numpy(), region[i].numpy(), mt64, mt_t, z,
-                                         got_xe[i], *scratch)
+        got_ok[i] = _kernel._certify_one(x[i].numpy(), region[i].numpy(), mt_rows, mt_vals,
+                                         z, got_xe[i], *scratch)
     assert np.array_equal(got_ok, ok.numpy())
     assert got_ok.mean() > 0.9 if scale == 1e-4 else got_ok.sum() < 200  # both outcomes
     np.testing.assert_allclose(got_xe[got_ok], x_e[ok].numpy(), rtol=0, atol=1e-9)

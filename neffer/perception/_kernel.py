@@ -238,30 +238,34 @@ def _solve(a, rhs, nz, ext):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _certify_one(xn, region, mt, mt_t, z, x_e, jac, neg_jhat, f, w, nz,
-                 lin):  # pragma: no cover - compiled
+def _certify_one(xn, region, mt_rows, mt_vals, z, x_e, jac, neg_jhat, f, w, nz,
+                 pos):  # pragma: no cover - compiled
     """The settle certificate of ``perception._certificate._certify`` for one state ``xn``
-    (D,) in ``region`` (D,), with ``mt`` = MT and ``mt_t`` = MT^T (D, D) and ``z`` (D,) in
-    float64: returns ok and writes the region equilibrium into ``x_e`` (D,) (``jac``,
-    ``neg_jhat`` (D * D,), ``f``, ``w`` (D,) float64, ``nz`` and ``lin`` (D,) int64 are
-    scratch).
+    (D,) in ``region`` (D,), with MT's nonzeros by column (``template_slots`` of MT in
+    float64: column i's q-th term ``mt_vals[q, i]`` at row ``mt_rows[q, i]``, rows ascending,
+    zero weights as padding; column i of MT is row i of MT^T) and ``z`` (D,) float64: returns
+    ok and writes the region equilibrium into ``x_e`` (D,) (``jac``, ``neg_jhat`` (D * D,),
+    ``f``, ``w`` (D,) float64, ``nz`` and ``pos`` (D,) int64 are scratch).
 
     The region Jacobian ``J = MT^T diag(linear) - I`` has the column ``-e_k`` for every
     saturated cell k, and ``-Jhat`` the column ``e_k``: ordered linear cells first, both are
     block lower triangular with an identity block on the saturated cells. So both solves run
     on the L x L block of the L linear cells (about half the cells once the first layer has
     saturated, an eighth of the full solve's work) and the saturated cells' unknowns follow
-    from the linear ones; either matrix is singular exactly where its linear block is."""
+    from the linear ones; either matrix is singular exactly where its linear block is. Every
+    sum runs over ascending k as the dense loops do, without their exact-zero terms."""
     d = xn.shape[0]
-    for i in range(d):  # f = -x + clamp(x) @ MT + z, each f_i summed over k in order
-        f[i] = z[i] - xn[i]
+    n_q = mt_rows.shape[0]
+    y = w  # scratch until w is filled below
     for k in range(d):
-        yk = min(max(xn[k], -1.0), 1.0)
-        for i in range(d):
-            f[i] += yk * mt[k, i]
+        y[k] = min(max(xn[k], -1.0), 1.0)
     exact = True
-    for i in range(d):
-        if f[i] != 0.0:
+    for i in range(d):  # f = -x + clamp(x) @ MT + z, each f_i summed over k in order
+        s = z[i] - xn[i]
+        for q in range(n_q):
+            s += y[mt_rows[q, i]] * mt_vals[q, i]
+        f[i] = s
+        if s != 0.0:
             exact = False
     if exact:
         for i in range(d):
@@ -270,22 +274,32 @@ def _certify_one(xn, region, mt, mt_t, z, x_e, jac, neg_jhat, f, w, nz,
     n_l = 0
     for k in range(d):
         if region[k] == 0:
-            lin[n_l] = k
+            pos[k] = n_l
             n_l += 1
+        else:
+            pos[k] = -1
     a_j = jac[:n_l * n_l].reshape(n_l, n_l)
     a_h = neg_jhat[:n_l * n_l].reshape(n_l, n_l)
     f_l = np.empty(n_l, np.float64)
     w_l = np.empty(n_l, np.float64)
     ext_j = np.empty(n_l, np.int64)
     ext_h = np.empty(n_l, np.int64)
-    for a in range(n_l):  # the linear block: J_LL = MT^T_LL - I, -Jhat_LL
-        i = lin[a]
+    for i in range(d):  # the linear block: J_LL = MT^T_LL - I, -Jhat_LL
+        a = pos[i]
+        if a < 0:
+            continue
+        for b in range(n_l):  # the entries of a zero g: 0 - 0 and -|0|
+            a_j[a, b] = 0.0
+            a_h[a, b] = -0.0
+        a_j[a, a] = -1.0
+        a_h[a, a] = 1.0
         last = a  # the diagonal is nonzero in -Jhat_LL, and taken as such in J_LL
-        for b in range(n_l):
-            g = mt_t[i, lin[b]]
-            a_j[a, b] = g - (1.0 if a == b else 0.0)
-            a_h[a, b] = (1.0 - g) if a == b else -abs(g)
-            if g != 0.0:
+        for q in range(n_q):
+            b = pos[mt_rows[q, i]]
+            g = mt_vals[q, i]
+            if b >= 0 and g != 0.0:
+                a_j[a, b] = g - (1.0 if a == b else 0.0)
+                a_h[a, b] = (1.0 - g) if a == b else -abs(g)
                 last = max(last, b)
         ext_j[a] = ext_h[a] = last + 1
         f_l[a] = f[i]
@@ -297,19 +311,18 @@ def _certify_one(xn, region, mt, mt_t, z, x_e, jac, neg_jhat, f, w, nz,
     # the saturated rows: -delta_i + sum_L MT^T[i, k] delta_k = f_i and
     # w_i - sum_L |MT^T[i, k]| w_k = 1
     for i in range(d):
-        w[i] = 1.0
-    for a in range(n_l):
-        i = lin[a]
-        f[i], w[i] = f_l[a], w_l[a]
-    for i in range(d):
-        if region[i] != 0:
-            s, t = -f[i], 1.0
-            for a in range(n_l):
-                g = mt_t[i, lin[a]]
-                if g != 0.0:
-                    s += g * f_l[a]
-                    t += abs(g) * w_l[a]
-            f[i], w[i] = s, t
+        a = pos[i]
+        if a >= 0:
+            f[i], w[i] = f_l[a], w_l[a]
+            continue
+        s, t = -f[i], 1.0
+        for q in range(n_q):
+            b = pos[mt_rows[q, i]]
+            g = mt_vals[q, i]
+            if b >= 0 and g != 0.0:
+                s += g * f_l[b]
+                t += abs(g) * w_l[b]
+        f[i], w[i] = s, t
     r = 0.0
     good = True
     for i in range(d):
@@ -343,17 +356,18 @@ def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
 
     ``steps`` = (rows, vals, starts, dia, margin, c): ``w = dt MT`` by column
     (``template_slots``) and by diagonal (``template_diagonals``), and ``c = dt z`` padded to
-    the diagonals' cells; ``cert`` = (mt, mt_t, z, gain_ge1, zero_settles): MT, MT^T and z in
-    float64 for the certificate, the cells whose self-gain rules a linear certificate out, and
-    whether z = 0. Every ``check_every`` SSP-RK3 steps (of size ``dt``, a float, and ``dt_f``
-    in x's dtype) the region gate and the certificate tries of ``_Tracker.check``, a failed
-    try backing off by ``backoff * t``, up to ``n_steps`` steps (``t_max``); a check without
-    candidates only records the regions, whether or not a try is due. On return the settled
-    rows of ``x`` hold their equilibria and the others their state at ``t_max``.
+    the diagonals' cells; ``cert`` = (mt_rows, mt_vals, z, gain_ge1, zero_settles): MT by
+    column (``template_slots``) and z in float64 for the certificate, the cells whose
+    self-gain rules a linear certificate out, and whether z = 0. Every ``check_every``
+    SSP-RK3 steps (of size ``dt``, a float, and ``dt_f`` in x's dtype) the region gate and the
+    certificate tries of ``_Tracker.check``, a failed try backing off by ``backoff * t``, up
+    to ``n_steps`` steps (``t_max``); a check without candidates only records the regions,
+    whether or not a try is due. On return the settled rows of ``x`` hold their equilibria
+    and the others their state at ``t_max``.
 
     Returns (time (b,) in x's dtype, converged (b,) bool)."""
     rows, vals, starts, dia, margin, c = steps
-    mt, mt_t, z, gain_ge1, zero_settles = cert
+    mt_rows, mt_vals, z, gain_ge1, zero_settles = cert
     b, d = x.shape
     one = 1.0 - dt_f
     cast = np.empty(2, x.dtype)  # rounds times to x's dtype
@@ -376,7 +390,7 @@ def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
     f = np.empty(d, np.float64)
     wv = np.empty(d, np.float64)
     nz = np.empty(d, np.int64)
-    lin = np.empty(d, np.int64)
+    pos = np.empty(d, np.int64)
     have_prev = False
     earliest = 0.0
     step = 0
@@ -432,8 +446,8 @@ def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
                     # a failed try mostly means the region's equilibrium lies outside it:
                     # back off by a fraction of t
                     next_try[i] = retry
-                    if _certify_one(x[i], region[i], mt, mt_t, z, x_e, jac, neg_jhat, f, wv,
-                                    nz, lin):
+                    if _certify_one(x[i], region[i], mt_rows, mt_vals, z, x_e, jac, neg_jhat,
+                                    f, wv, nz, pos):
                         time[i] = t_x
                         conv[i] = True
                         for j in range(d):

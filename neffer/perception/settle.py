@@ -325,9 +325,10 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
 def _numba_operands(net: RDCNN, dtype: torch.dtype, dt: float) -> tuple[tuple, tuple]:
     """What ``_kernel.settle_loop`` needs of the templates, as numpy arrays: for the steps, the
     nonzeros of ``w = dt MT`` by column and by diagonal (``_kernel.template_slots``,
-    ``_kernel.template_diagonals``) and ``c = dt z``; for the certificate, ``MT``, ``MT^T`` and
-    ``z`` in float64 and the gate's constants (the ``_Tracker``'s). Built once per templates,
-    dtype and step (in ``net._cache``, keyed like ``RDCNN.operator``, on ``z`` too)."""
+    ``_kernel.template_diagonals``) and ``c = dt z``; for the certificate, the nonzeros of
+    ``MT`` by column and ``z`` in float64 and the gate's constants (the ``_Tracker``'s). Built
+    once per templates, dtype and step (in ``net._cache``, keyed like ``RDCNN.operator``, on
+    ``z`` too)."""
     key = (net.A._version, net.A.data_ptr(), net.z._version, net.z.data_ptr(), dtype, dt)
     if net._cache.get("numba_key") != key:
         from neffer.perception._kernel import template_diagonals, template_slots
@@ -342,7 +343,7 @@ def _numba_operands(net: RDCNN, dtype: torch.dtype, dt: float) -> tuple[tuple, t
             c_pad[:len(c)] = c
             mt64 = mt.double().numpy()
             steps = (*template_slots(w), starts, dia, margin, c_pad)
-            cert = (mt64, np.ascontiguousarray(mt64.T), zf.double().numpy(),
+            cert = (*template_slots(mt64), zf.double().numpy(),
                     (mt.diagonal() >= 1).numpy(), not bool(zf.any()))
         net._cache.update(numba_key=key, numba=(steps, cert))
     return net._cache["numba"]
