@@ -74,7 +74,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--iters", type=int, default=1500, help="iterations at batch 1")
     ap.add_argument("--batch", type=int, default=64)
-    ap.add_argument("--rounds", type=int, default=5,
+    ap.add_argument("--rounds", type=int, default=11,
                     help="rounds of the three cases in turn; each case's time is its median")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -134,7 +134,8 @@ def main() -> None:
     print()
     print(f"at 1 robot, everything but settle, sensing and physics: {rest:.1%} (target < 20%); "
           f"lockstep speed-up at {args.batch}: {(args.batch / tb) * t1:.1f}x (target >= 10x; "
-          f"{min(ratios):.1f}x to {max(ratios):.1f}x over the {args.rounds} rounds)")
+          f"{min(ratios):.1f}x to {max(ratios):.1f}x over the {args.rounds} rounds, median of "
+          f"the rounds' own ratios {statistics.median(ratios):.1f}x)")
 
 
 def _shares(parts, batch: int, iters: int) -> tuple[dict[str, float], float]:
