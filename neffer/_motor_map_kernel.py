@@ -52,6 +52,16 @@ def _ceil_log2(x: int) -> int:  # pragma: no cover - compiled
     return n
 
 
+@numba.njit(cache=True, inline="always")
+def _add_row(v: Array, w: Array, i: int, lanes: int, acc: Array) -> None:  # pragma: no cover
+    # row i of _ILP vectors of (v - w)^2 into the first level of the cascade's accumulators
+    for k in range(_ILP):
+        base = (i * _ILP + k) * lanes
+        for m in range(lanes):
+            x = v[base + m] - w[base + m]
+            acc[0, k, m] += x * x
+
+
 @numba.njit(cache=True)
 def _dist2_cascade(v: Array, w: Array, lanes: int, acc: Array) -> float:  # pragma: no cover
     # the general case of _dist2 (a vector row of more than 4 * 16 vectors: cascade levels):
@@ -67,11 +77,7 @@ def _dist2_cascade(v: Array, w: Array, lanes: int, acc: Array) -> float:  # prag
     i = 0
     while i + step <= rows:
         for _ in range(step):
-            for k in range(_ILP):
-                base = (i * _ILP + k) * lanes
-                for m in range(lanes):
-                    x = v[base + m] - w[base + m]
-                    acc[0, k, m] += x * x
+            _add_row(v, w, i, lanes, acc)
             i += 1
         for j in range(1, _LEVELS):
             for k in range(_ILP):
@@ -81,11 +87,7 @@ def _dist2_cascade(v: Array, w: Array, lanes: int, acc: Array) -> float:  # prag
             if (i & (mask << (j * power))) != 0:
                 break
     while i < rows:
-        for k in range(_ILP):
-            base = (i * _ILP + k) * lanes
-            for m in range(lanes):
-                x = v[base + m] - w[base + m]
-                acc[0, k, m] += x * x
+        _add_row(v, w, i, lanes, acc)
         i += 1
     for j in range(1, _LEVELS):
         for k in range(_ILP):

@@ -26,8 +26,7 @@ class RobotRNG:
             raise ValueError("RobotRNG needs at least one seed")
         self.seeds = seeds
         self._gens = [torch.Generator().manual_seed(s) for s in seeds]
-        self._buf = torch.empty(len(seeds), 0, dtype=torch.float64)  # (B, drawn ahead)
-        self._buf_np = self._buf.numpy()
+        self._buf = np.empty((len(seeds), 0))  # (B, drawn ahead) float64
         self._pos = 0  # the first value of the buffer not yet handed out
 
     def __len__(self) -> int:
@@ -40,14 +39,13 @@ class RobotRNG:
 
     def _uniform_array(self, n: int) -> np.ndarray:
         """:meth:`uniform` as a numpy view (the loop's entry point)."""
-        if self._pos + n > self._buf_np.shape[1]:
+        if self._pos + n > self._buf.shape[1]:
             size = max(_CHUNK, n)
             fresh = torch.stack([torch.rand(size, generator=g, dtype=torch.float64)
-                                 for g in self._gens])
-            self._buf = torch.cat([self._buf[:, self._pos:], fresh], dim=1)
-            self._buf_np = self._buf.numpy()
+                                 for g in self._gens]).numpy()
+            self._buf = np.concatenate([self._buf[:, self._pos:], fresh], axis=1)
             self._pos = 0
-        out = self._buf_np[:, self._pos:self._pos + n]
+        out = self._buf[:, self._pos:self._pos + n]
         self._pos += n
         return out
 
@@ -55,7 +53,7 @@ class RobotRNG:
         """The streams' states and the values drawn ahead but not handed out (for a
         checkpoint)."""
         return {"generators": [g.get_state() for g in self._gens],
-                "ahead": self._buf[:, self._pos:].clone()}
+                "ahead": torch.from_numpy(self._buf[:, self._pos:].copy())}
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state saved by :meth:`get_state`."""
@@ -64,5 +62,4 @@ class RobotRNG:
             raise ValueError(f"RobotRNG: {len(gens)} saved states for {len(self._gens)} robots")
         for g, s in zip(self._gens, gens, strict=True):
             g.set_state(s)
-        self._buf, self._pos = ahead.clone(), 0
-        self._buf_np = self._buf.numpy()
+        self._buf, self._pos = ahead.numpy().copy(), 0

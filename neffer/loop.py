@@ -178,7 +178,6 @@ class Loop:
         self.prev_mm = np.zeros(b, dtype=np.bool_)
         # constants of step(), built once (never written to)
         self._none = np.zeros(b, dtype=np.bool_)
-        self._all = np.ones(b, dtype=np.bool_)
         self._no_winner = np.full(b, -1, dtype=np.int64)
         self._half = np.full((b, 2), 0.5)
         self._x0_dtype = self.prev_x0.numpy().dtype  # the net's dtype, for the afferent map

@@ -481,17 +481,20 @@ class MotorMap(nn.Module):
                 noise = torch.rand((self.batch_size, 2), generator=generator,
                                    dtype=torch.float64, device=generator.device)
             noise = self._vec(noise, 2, "noise", w_in)
-        if self._views() is None:
+        views = self._views()
+        if views is None:
             return self._act_torch(v, noise if explore else None)
-        u, s = self._act_arrays(_np(v), _np(noise) if explore else None)
+        u, s = self._act_arrays(_np(v), _np(noise) if explore else None, views)
         return torch.from_numpy(u), torch.from_numpy(s)
 
-    def _act_arrays(self, v: np.ndarray, noise: np.ndarray | None
+    def _act_arrays(self, v: np.ndarray, noise: np.ndarray | None,
+                    views: tuple[np.ndarray, ...] | None = None
                     ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`act` on numpy arrays, unchecked (the loop's entry point): ``v`` (B,
-        input_dim) float64, ``noise`` (B, 2) float64 or None (greedy). Returns (action (B, 2),
-        winner (B,)): the compiled call where :meth:`act` takes it, else the torch code."""
-        views = self._views()
+        input_dim) float64, ``noise`` (B, 2) float64 or None (greedy); ``views`` those of
+        :meth:`_views` where the caller has them. Returns (action (B, 2), winner (B,)): the
+        compiled call where :meth:`act` takes it, else the torch code."""
+        views = self._views() if views is None else views
         if views is None:
             like = self._buffers["w_in"]
             u, s = self._act_torch(torch.from_numpy(v).to(like),
@@ -548,21 +551,23 @@ class MotorMap(nn.Module):
         if views is None:
             return self._learn_torch(v, u, s, drf, act)
         return torch.from_numpy(self._learn_arrays(_np(v), _np(u), _np(s), _np(drf),
-                                                   None if act is None else _np(act)))
+                                                   None if act is None else _np(act), views))
 
     def _learn_arrays(self, v: np.ndarray, u: np.ndarray, winner: np.ndarray, drf: np.ndarray,
-                      active: np.ndarray | None) -> np.ndarray:
+                      active: np.ndarray | None, views: tuple[np.ndarray, ...] | None = None
+                      ) -> np.ndarray:
         """:meth:`learn` on numpy arrays, unchecked (the loop's entry point): ``v`` (B,
         input_dim), ``u`` (B, 2), ``drf`` (B,) float64, ``winner`` (B,) int64, ``active`` (B,)
-        bool or None. Returns (B,) bool, where the update was applied: the compiled call where
-        :meth:`learn` takes it, else the torch code."""
+        bool or None; ``views`` those of :meth:`_views` where the caller has them. Returns
+        (B,) bool, where the update was applied: the compiled call where :meth:`learn` takes
+        it, else the torch code."""
         b = self.batch_size
         if b == 1 and self.gate == "positive" and not (
                 drf[0] > 0 and (active is None or active[0])):
             # one robot whose gate is shut (about every other phase-2 iteration): nothing
             # changes, as in both learning steps, without their set-up
             return np.zeros(1, np.bool_)
-        views = self._views()
+        views = self._views() if views is None else views
         if views is None:
             like = self._buffers["w_in"]
             return self._learn_torch(

@@ -57,12 +57,6 @@ _KERNEL_BUFFERS = ("m", "y_prev", "has_prev", "s_hist", "n_s", "quiet", "n_updat
 """The buffers ``neffer._reward_kernel.reward_step`` updates, in its argument order."""
 
 
-def _is_mask(x: Any, b: int, like: torch.Tensor) -> bool:
-    """``x`` is already a (b,) bool tensor on ``like``'s device (no conversion needed)."""
-    return (type(x) is torch.Tensor and x.dtype == torch.bool and x.shape == (b,)
-            and x.device == like.device)
-
-
 class RewardFunction(nn.Module):
     """The learned reward function of eqs. (2)-(6) for ``batch_size`` robots.
 
@@ -356,35 +350,31 @@ class RewardFunction(nn.Module):
         run as one compiled call (``neffer._reward_kernel``; equal to the four methods up to
         rounding in the sums), else as the four methods.
         """
-        m = self._buffers["m"]
-        b = self.batch_size
-        # the loop's inputs pass as they are: (B, 9) float64 CPU, (B,) bool
-        if not (type(y) is torch.Tensor and y.dtype == m.dtype and y.shape == (b, N_CS)
-                and y.device == m.device):
-            y = self._cs(y)
-            if y.dim() != 2:
-                raise ValueError(f"y must have shape ({b}, {N_CS}), got {tuple(y.shape)}")
-        col = collision if _is_mask(collision, b, m) else self._mask(collision, "collision")
-        fnd = found if _is_mask(found, b, m) else self._mask(found, "found")
-        if active is None:
-            act = self._all
-        else:
-            act = active if _is_mask(active, b, m) else self._mask(active, "active")
-        if self._compiled_views() is None:
+        y = self._cs(y)
+        if y.dim() != 2:
+            raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
+                             f"got {tuple(y.shape)}")
+        col = self._mask(collision, "collision")
+        fnd = self._mask(found, "found")
+        act = self._all if active is None else self._mask(active, "active")
+        views = self._compiled_views()
+        if views is None:
             rf, drf = self.value(y), self.delta(y)
             self.observe(y)
             return rf, drf, self.learn(col, fnd, active=None if active is None else act)
         rf, drf, updated = self._step_arrays(y.contiguous().numpy(), col.numpy(), fnd.numpy(),
-                                             act.numpy())
+                                             act.numpy(), views)
         return torch.from_numpy(rf), torch.from_numpy(drf), torch.from_numpy(updated)
 
     def _step_arrays(self, y: np.ndarray, collision: np.ndarray, found: np.ndarray,
-                     active: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     active: np.ndarray, views: tuple[np.ndarray, ...] | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`step` on numpy arrays, unchecked (the loop's entry point): ``y`` (B, 9)
-        float64, ``collision``, ``found``, ``active`` (B,) bool. Returns (rf, drf, updated)
-        (B,) arrays. The compiled call where :meth:`step` takes it, else the four tensor
-        methods on the buffers' device."""
-        views = self._compiled_views()
+        float64, ``collision``, ``found``, ``active`` (B,) bool; ``views`` those of
+        :meth:`_compiled_views` where the caller has them. Returns (rf, drf, updated) (B,)
+        arrays. The compiled call where :meth:`step` takes it, else the four tensor methods on
+        the buffers' device."""
+        views = self._compiled_views() if views is None else views
         if views is None:
             dev, dt = self._buffers["m"].device, self._buffers["m"].dtype
             y_t = torch.from_numpy(y).to(dev, dt)

@@ -207,8 +207,8 @@ def test_compiled_certificate_is_the_torch_certificate(templates, scale):
         ok, x_e = _certify(x, region, mt, zf)
     _, (mt_rows, mt_vals, z, _, _) = _numba_operands(net, torch.float64, 0.01)
     d = x.shape[1]
-    scratch = (np.empty(d * d), np.empty(d * d), np.empty(d), np.empty(d),
-               np.empty(d, np.int64), np.empty(d, np.int64))
+    scratch = (np.empty(d * d), np.empty(d * d), np.empty(d), np.empty(d), np.empty((2, d)),
+               np.empty(d, np.int64), np.empty(d, np.int64), np.empty((2, d), np.int64))
     got_ok, got_xe = np.empty(200, bool), np.empty((200, d))
     for i in range(200):
         got_ok[i] = _kernel._certify_one(x[i].numpy(), region[i].numpy(), mt_rows, mt_vals,

@@ -238,14 +238,15 @@ def _solve(a, rhs, nz, ext):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _certify_one(xn, region, mt_rows, mt_vals, z, x_e, jac, neg_jhat, f, w, nz,
-                 pos):  # pragma: no cover - compiled
+def _certify_one(xn, region, mt_rows, mt_vals, z, x_e, jac, neg_jhat, f, w, fw_l, nz, pos,
+                 ext):  # pragma: no cover - compiled
     """The settle certificate of ``perception._certificate._certify`` for one state ``xn``
     (D,) in ``region`` (D,), with MT's nonzeros by column (``template_slots`` of MT in
     float64: column i's q-th term ``mt_vals[q, i]`` at row ``mt_rows[q, i]``, rows ascending,
     zero weights as padding; column i of MT is row i of MT^T) and ``z`` (D,) float64: returns
     ok and writes the region equilibrium into ``x_e`` (D,) (``jac``, ``neg_jhat`` (D * D,),
-    ``f``, ``w`` (D,) float64, ``nz`` and ``pos`` (D,) int64 are scratch).
+    ``f``, ``w`` (D,) and ``fw_l`` (2, D) float64, ``nz``, ``pos`` (D,) and ``ext`` (2, D)
+    int64 are scratch).
 
     The region Jacobian ``J = MT^T diag(linear) - I`` has the column ``-e_k`` for every
     saturated cell k, and ``-Jhat`` the column ``e_k``: ordered linear cells first, both are
@@ -280,10 +281,8 @@ def _certify_one(xn, region, mt_rows, mt_vals, z, x_e, jac, neg_jhat, f, w, nz,
             pos[k] = -1
     a_j = jac[:n_l * n_l].reshape(n_l, n_l)
     a_h = neg_jhat[:n_l * n_l].reshape(n_l, n_l)
-    f_l = np.empty(n_l, np.float64)
-    w_l = np.empty(n_l, np.float64)
-    ext_j = np.empty(n_l, np.int64)
-    ext_h = np.empty(n_l, np.int64)
+    f_l, w_l = fw_l[0, :n_l], fw_l[1, :n_l]
+    ext_j, ext_h = ext[0, :n_l], ext[1, :n_l]
     for i in range(d):  # the linear block: J_LL = MT^T_LL - I, -Jhat_LL
         a = pos[i]
         if a < 0:
@@ -391,6 +390,8 @@ def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
     wv = np.empty(d, np.float64)
     nz = np.empty(d, np.int64)
     pos = np.empty(d, np.int64)
+    fw_l = np.empty((2, d), np.float64)
+    ext = np.empty((2, d), np.int64)
     have_prev = False
     earliest = 0.0
     step = 0
@@ -447,7 +448,7 @@ def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
                     # back off by a fraction of t
                     next_try[i] = retry
                     if _certify_one(x[i], region[i], mt_rows, mt_vals, z, x_e, jac, neg_jhat,
-                                    f, wv, nz, pos):
+                                    f, wv, fw_l, nz, pos, ext):
                         time[i] = t_x
                         conv[i] = True
                         for j in range(d):

@@ -65,9 +65,5 @@ def pattern_feature(settled: Settled, name: str = "output") -> torch.Tensor:
 
 def _feature_array(settled: Settled, name: str) -> np.ndarray:
     """:func:`pattern_feature` of a settle without autograd as a float64 numpy array (B,
-    feature_dim), unchecked (the loop's entry point): the same values, the cast to float64
-    exact."""
-    if name == "tanh":  # torch's tanh, whose bits numpy's need not have
-        return _tanh(settled).numpy().astype(np.float64)
-    x = (settled.output[:, 0] if name == "output" else settled.state).numpy()
-    return x.reshape(x.shape[0], -1).astype(np.float64)
+    feature_dim) (the loop's entry point): the same values, the cast to float64 exact."""
+    return pattern_feature(settled, name).numpy().astype(np.float64)
