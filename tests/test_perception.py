@@ -154,36 +154,58 @@ def _dense_rk3(x: np.ndarray, w: np.ndarray, c: np.ndarray, dt: float, n: int) -
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-@pytest.mark.parametrize("templates", ["turing", "full 3x3"])
+@pytest.mark.parametrize("templates", ["turing", "full 3x3", "full 3x3, z = 0"])
 def test_compiled_sparse_steps_match_a_dense_loop_bit_for_bit(dtype, templates):
     from neffer.perception import _kernel
     from neffer.perception.settle import _numba_operands
 
     gen = torch.Generator().manual_seed(9)
-    net = RDCNN() if templates == "turing" else RDCNN(
-        0.3 * torch.randn(2, 2, 3, 3, generator=gen) + 0.5, torch.tensor([0.1, -0.2]))
+    a = 0.3 * torch.randn(2, 2, 3, 3, generator=gen) + 0.5
+    net = (RDCNN() if templates == "turing" else RDCNN(a) if templates.endswith("z = 0")
+           else RDCNN(a, torch.tensor([0.1, -0.2])))
     dt = 0.9 * net.stability_bound()
-    (rows, vals, starts, dia, margin, c), _ = _numba_operands(net, dtype, dt)
+    (rows, vals, starts, dia, margin, c, lin), _ = _numba_operands(net, dtype, dt)
+    # float32 without a bias: the blocks' first term is the fma (stage_constants)
+    assert lin[2] == (dtype == torch.float32 and templates != "full 3x3")
     with torch.no_grad():
         mt, zf = net._flat(dtype)
         w, cz = (dt * mt).numpy(), (dt * zf).numpy()
     assert (w != 0).sum(0).max() == (6 if templates == "turing" else 18)
     x0 = inputs(150, seed=10, dtype=dtype).reshape(150, -1).numpy()
+    x0[:3, :4] = [[0.0, -0.0, 1e-40, -1e-40]] * 3  # signed zeros and subnormals
     want = _dense_rk3(x0, w, cz, dt, 37)
-    one = 1.0 - float(x0.dtype.type(dt))
     blocks = x0.copy()  # SIMD over the samples: full blocks of 64 lanes (64 active, and 45
     # padded to 64), a block of 33 lanes padded to 40, and one of 8
     for lo, hi in ((0, 64), (64, 109), (109, 142), (142, 150)):
-        _kernel._rk3_block(blocks, np.arange(lo, hi), rows, vals, c, one, 37)
+        _kernel._rk3_block(blocks, np.arange(lo, hi), rows, vals, c, lin, 37)
     single = x0.copy()  # SIMD over the cells, one sample at a time
     dp = dia.shape[1]
     bufs = (np.zeros(dp, x0.dtype), np.zeros(dp + 2 * margin, x0.dtype),
             np.zeros(dp, x0.dtype), np.zeros(dp, x0.dtype))
     for i in range(150):
-        _kernel._rk3_one(single, i, starts, dia, c, one, margin, 37, *bufs)
+        _kernel._rk3_one(single, i, starts, dia, c, lin, margin, 37, *bufs)
     bits = np.int32 if dtype == torch.float32 else np.int64
     assert np.array_equal(blocks.view(bits), want.view(bits))
     assert np.array_equal(single.view(bits), want.view(bits))
+
+
+@pytest.mark.parametrize(("dtype", "dt", "z", "fused"), [
+    (np.float32, 0.0856, 0.0, True), (np.float32, 2.0**-6, 0.0, True),
+    (np.float32, 0.003, 0.0, False),  # 1 - dt_f needs more than 29 bits
+    (np.float32, 0.0856, -0.0, False), (np.float32, 0.0856, 1e-3, False),
+    (np.float64, 0.0856, 0.0, False)])
+def test_stage_constants_fuse_only_where_the_fma_is_exact(dtype, dt, z, fused):
+    from neffer.perception._kernel import stage_constants
+
+    c = np.full(50, dtype(dt) * dtype(z), dtype)
+    one, mdt, got = stage_constants(np.dtype(dtype), dt, c)
+    assert got == fused and one == 1.0 - float(dtype(dt)) and mdt == -dtype(dt)
+    if fused:  # the fma's claim: the float64 term rounded to float32, for any v
+        v = np.random.default_rng(0).standard_normal(10**5).astype(np.float32)
+        v[:4] = [0.0, -0.0, 1e-40, -1e-40]
+        f64 = (one * v.astype(np.float64) + 0.0).astype(np.float32)
+        fma = (v.astype(np.float64) * float(mdt) + v.astype(np.float64)).astype(np.float32)
+        assert np.array_equal(f64.view(np.int32), fma.view(np.int32))
 
 
 @pytest.mark.parametrize("templates", ["turing", "full 3x3"])

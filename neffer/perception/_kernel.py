@@ -29,13 +29,49 @@ Private: ``RDCNN.settle`` picks it for CPU batches without autograd through the 
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
+from numba.core import types
+from numba.extending import intrinsic
 
 _GROUP = 6  # template terms summed per pass over a block (the Turing templates' count)
 _LANES = 64  # samples per block at most (128 runs no faster per sample)
 _MIN_BLOCK = 16  # fewer active samples than this run one at a time
 _VEC = 8  # SIMD width (floats) that block lanes and padded cells are rounded up to
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):  # pragma: no cover - compiled
+    # a * b + c rounded once (LLVM's fma, which the loop vectorizer keeps as a SIMD fma)
+    if not (isinstance(a, types.Float) and a == b == c):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+    return a(a, b, c), codegen
+
+
+def stage_constants(dtype: np.dtype, dt: float, c: np.ndarray) -> tuple[float, float, bool]:
+    """The constants of an Euler stage's first term ``(1 - dt) v + dt z`` for states of numpy
+    ``dtype`` with the step ``dt`` (``c = dt z`` in that dtype): ``(one, mdt, fused)`` with
+    ``one = 1 - dt_f`` in float64 (``dt_f``: dt rounded to the dtype) and ``mdt = -dt_f``.
+
+    The stages compute that term in float64 and round it to the dtype. Where ``fused`` is
+    True they compute it as the single-rounding ``fma(mdt, v, v)`` in the dtype instead, with
+    the same bits: the states are float32, ``z = +0.0``, and ``one`` has at most 29 significant
+    bits (so for ``dt_f >= 2^-6``), so that the float64 product ``one * v`` of a 24-bit ``v``
+    is exact, ``+ 0.0`` leaves it so (a ``-0.0`` product becomes ``+0.0``, as the fma's
+    ``-dt_f * -0.0 + -0.0`` does) and the value rounded to float32 is the exact
+    ``v - dt_f v`` rounded once, which is the fma's. The fma runs in float32 SIMD lanes where
+    the float64 term needs conversions and lanes of half the width."""
+    dt_f = dtype.type(dt)
+    one = 1.0 - float(dt_f)
+    mantissa = math.frexp(one)[0]
+    fused = (dtype == np.float32 and not c.any() and not np.signbit(c).any()
+             and mantissa * 2.0**29 == math.floor(mantissa * 2.0**29))
+    return one, -dt_f, fused
 
 
 def template_slots(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -72,10 +108,13 @@ def template_diagonals(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
 
 
 @numba.njit(cache=True, inline="always")
-def _euler_one(v, starts, dia, c, one, y_pad, margin, out):  # pragma: no cover - compiled
+def _euler_one(v, starts, dia, c, lin, y_pad, margin, out):  # pragma: no cover - compiled
     # out = (1 - dt) v + clamp(v) @ (dt MT) + dt z: one explicit Euler stage of one sample, on
     # padded cells (Dp,), each cell's terms added by ascending diagonal (ascending k); the
-    # indices are unsigned so that the loops compile to SIMD code without wraparound checks
+    # indices are unsigned so that the loops compile to SIMD code without wraparound checks;
+    # lin = stage_constants(...): the first term stays in float64 here, where the clamp
+    # converts v anyway (its fma form runs slower on one sample's cells)
+    one = lin[0]
     dp = numba.uint64(v.shape[0])
     mu = numba.uint64(margin)
     for j in range(dp):
@@ -88,7 +127,7 @@ def _euler_one(v, starts, dia, c, one, y_pad, margin, out):  # pragma: no cover 
 
 
 @numba.njit(cache=True)
-def _rk3_one(x, i, starts, dia, c, one, margin, n, xp, y_pad, e, u):  # pragma: no cover
+def _rk3_one(x, i, starts, dia, c, lin, margin, n, xp, y_pad, e, u):  # pragma: no cover
     # n Shu-Osher SSP-RK3 steps of the sample x[i], in place, in the padded buffers xp, e, u
     # (Dp,) and y_pad (Dp + 2 margin,), whose padding cells hold zeros (and keep them: their
     # c and weights are 0)
@@ -96,11 +135,11 @@ def _rk3_one(x, i, starts, dia, c, one, margin, n, xp, y_pad, e, u):  # pragma: 
     for j in range(d):
         xp[j] = x[i, j]
     for _ in range(n):
-        _euler_one(xp, starts, dia, c, one, y_pad, margin, e)
-        _euler_one(e, starts, dia, c, one, y_pad, margin, u)
+        _euler_one(xp, starts, dia, c, lin, y_pad, margin, e)
+        _euler_one(e, starts, dia, c, lin, y_pad, margin, u)
         for j in range(dp):
             u[j] = xp[j] + 0.25 * (u[j] - xp[j])
-        _euler_one(u, starts, dia, c, one, y_pad, margin, e)
+        _euler_one(u, starts, dia, c, lin, y_pad, margin, e)
         for j in range(dp):
             xp[j] = xp[j] + (2.0 / 3.0) * (e[j] - xp[j])
     for j in range(d):
@@ -108,10 +147,23 @@ def _rk3_one(x, i, starts, dia, c, one, margin, n, xp, y_pad, e, u):  # pragma: 
 
 
 @numba.njit(cache=True, inline="always")
-def _euler_block(v, rows, vals, c, one, lo, hi, y, out, nb):  # pragma: no cover - compiled
+def _add_group(a, y, s, k0, k1, k2, k3, k4, k5, w0, w1, w2, w3, w4, w5):  # pragma: no cover
+    # a plus the group's six terms y[k, s] * w, added one at a time in slot order
+    a += y[k0, s] * w0
+    a += y[k1, s] * w1
+    a += y[k2, s] * w2
+    a += y[k3, s] * w3
+    a += y[k4, s] * w4
+    a += y[k5, s] * w5
+    return a
+
+
+@numba.njit(cache=True, inline="always")
+def _euler_block(v, rows, vals, c, lin, lo, hi, y, out, nb):  # pragma: no cover - compiled
     # _euler_one for a block: v, y, out (D, lanes), the terms by column slots
     # (template_slots); the loops over the first nb lanes are the SIMD ones (``lo``, ``hi``:
     # -1 and 1 in the dtype, so that the clamp stays in it)
+    one, mdt, fused = lin
     d = v.shape[0]
     for j in range(d):
         for s in range(nb):
@@ -122,22 +174,24 @@ def _euler_block(v, rows, vals, c, one, lo, hi, y, out, nb):  # pragma: no cover
             k3, k4, k5 = rows[q0 + 3, j], rows[q0 + 4, j], rows[q0 + 5, j]
             w0, w1, w2 = vals[q0, j], vals[q0 + 1, j], vals[q0 + 2, j]
             w3, w4, w5 = vals[q0 + 3, j], vals[q0 + 4, j], vals[q0 + 5, j]
-            first, cj = q0 == 0, c[j]
-            for s in range(nb):
-                if first:  # the first group starts from the rest of the stage
+            if q0 > 0:
+                for s in range(nb):
+                    out[j, s] = _add_group(out[j, s], y, s, k0, k1, k2, k3, k4, k5,
+                                           w0, w1, w2, w3, w4, w5)
+            elif fused:  # the first group starts from the rest of the stage
+                for s in range(nb):
+                    out[j, s] = _add_group(_fma(mdt, v[j, s], v[j, s]), y, s,
+                                           k0, k1, k2, k3, k4, k5, w0, w1, w2, w3, w4, w5)
+            else:
+                cj = c[j]
+                for s in range(nb):
                     out[j, s] = one * v[j, s] + cj  # rounded to the dtype (one is float64)
-                a = out[j, s]
-                a += y[k0, s] * w0
-                a += y[k1, s] * w1
-                a += y[k2, s] * w2
-                a += y[k3, s] * w3
-                a += y[k4, s] * w4
-                a += y[k5, s] * w5
-                out[j, s] = a
+                    out[j, s] = _add_group(out[j, s], y, s, k0, k1, k2, k3, k4, k5,
+                                           w0, w1, w2, w3, w4, w5)
 
 
 @numba.njit(cache=True, inline="always")
-def _rk3_lanes(xb, rows, vals, c, one, lo, hi, quarter, y, e, u, n, nb):  # pragma: no cover
+def _rk3_lanes(xb, rows, vals, c, lin, lo, hi, quarter, y, e, u, n, nb):  # pragma: no cover
     # n SSP-RK3 steps of the first nb lanes of the block xb (D, lanes), in place. The first
     # blend is in the dtype (``quarter`` = 0.25 in it): 0.25 (u - x) is exact, and x plus it
     # rounds once to the dtype as the float64 sum rounded to the dtype does (that sum is
@@ -145,19 +199,19 @@ def _rk3_lanes(xb, rows, vals, c, one, lo, hi, quarter, y, e, u, n, nb):  # prag
     # of the float64 blend of _rk3_one
     d = xb.shape[0]
     for _ in range(n):
-        _euler_block(xb, rows, vals, c, one, lo, hi, y, e, nb)
-        _euler_block(e, rows, vals, c, one, lo, hi, y, u, nb)
+        _euler_block(xb, rows, vals, c, lin, lo, hi, y, e, nb)
+        _euler_block(e, rows, vals, c, lin, lo, hi, y, u, nb)
         for j in range(d):
             for s in range(nb):
                 u[j, s] = xb[j, s] + quarter * (u[j, s] - xb[j, s])
-        _euler_block(u, rows, vals, c, one, lo, hi, y, e, nb)
+        _euler_block(u, rows, vals, c, lin, lo, hi, y, e, nb)
         for j in range(d):
             for s in range(nb):
                 xb[j, s] = xb[j, s] + (2.0 / 3.0) * (e[j, s] - xb[j, s])
 
 
 @numba.njit(cache=True)
-def _rk3_block(x, active, rows, vals, c, one, n):  # pragma: no cover - compiled
+def _rk3_block(x, active, rows, vals, c, lin, n):  # pragma: no cover - compiled
     # n SSP-RK3 steps of the samples x[active], in place, as one block of lanes: the full
     # _LANES where more than 5/8 of them are active (a trip count known at compile time runs
     # ~1.3x faster per lane than a runtime one, which pays for the idle lanes), else the
@@ -177,9 +231,9 @@ def _rk3_block(x, active, rows, vals, c, one, n):  # pragma: no cover - compiled
         for j in range(d):
             xb[j, s] = x[i, j]
     if nb == _LANES:  # the same steps, with the lane count a constant
-        _rk3_lanes(xb, rows, vals, c, one, lo, hi, quarter, y, e, u, n, _LANES)
+        _rk3_lanes(xb, rows, vals, c, lin, lo, hi, quarter, y, e, u, n, _LANES)
     else:
-        _rk3_lanes(xb, rows, vals, c, one, lo, hi, quarter, y, e, u, n, nb)
+        _rk3_lanes(xb, rows, vals, c, lin, lo, hi, quarter, y, e, u, n, nb)
     for s in range(m):
         i = active[s]
         for j in range(d):
@@ -349,26 +403,25 @@ def _record(prev, region, active, n_active):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
+def settle_loop(x, steps, cert, dt, n_steps, check_every, t_max,
                 backoff):  # pragma: no cover - compiled
     """The whole fast settle of the (b, D) states ``x``, in place.
 
-    ``steps`` = (rows, vals, starts, dia, margin, c): ``w = dt MT`` by column
-    (``template_slots``) and by diagonal (``template_diagonals``), and ``c = dt z`` padded to
-    the diagonals' cells; ``cert`` = (mt_rows, mt_vals, z, gain_ge1, zero_settles): MT by
-    column (``template_slots``) and z in float64 for the certificate, the cells whose
-    self-gain rules a linear certificate out, and whether z = 0. Every ``check_every``
-    SSP-RK3 steps (of size ``dt``, a float, and ``dt_f`` in x's dtype) the region gate and the
+    ``steps`` = (rows, vals, starts, dia, margin, c, lin): ``w = dt MT`` by column
+    (``template_slots``) and by diagonal (``template_diagonals``), ``c = dt z`` padded to
+    the diagonals' cells and the stages' ``stage_constants``; ``cert`` = (mt_rows, mt_vals,
+    z, gain_ge1, zero_settles): MT by column (``template_slots``) and z in float64 for the
+    certificate, the cells whose self-gain rules a linear certificate out, and whether z = 0.
+    Every ``check_every`` SSP-RK3 steps (of size ``dt``, a float) the region gate and the
     certificate tries of ``_Tracker.check``, a failed try backing off by ``backoff * t``, up
     to ``n_steps`` steps (``t_max``); a check without candidates only records the regions,
     whether or not a try is due. On return the settled rows of ``x`` hold their equilibria
     and the others their state at ``t_max``.
 
     Returns (time (b,) in x's dtype, converged (b,) bool)."""
-    rows, vals, starts, dia, margin, c = steps
+    rows, vals, starts, dia, margin, c, lin = steps
     mt_rows, mt_vals, z, gain_ge1, zero_settles = cert
     b, d = x.shape
-    one = 1.0 - dt_f
     cast = np.empty(2, x.dtype)  # rounds times to x's dtype
     time = np.full(b, t_max, x.dtype)
     conv = np.zeros(b, np.bool_)
@@ -399,12 +452,12 @@ def settle_loop(x, steps, cert, dt, dt_f, n_steps, check_every, t_max,
         k = min(check_every, n_steps - step)
         if n_active < _MIN_BLOCK:
             for a in range(n_active):
-                _rk3_one(x, active[a], starts, dia, c, one, margin, k, xp, y_pad, e, u)
+                _rk3_one(x, active[a], starts, dia, c, lin, margin, k, xp, y_pad, e, u)
         else:  # blocks of at most _LANES samples, of even sizes
             n_blocks = (n_active + _LANES - 1) // _LANES
             for blk in range(n_blocks):
                 lo, hi = blk * n_active // n_blocks, (blk + 1) * n_active // n_blocks
-                _rk3_block(x, active[lo:hi], rows, vals, c, one, k)
+                _rk3_block(x, active[lo:hi], rows, vals, c, lin, k)
         any_cand = False
         for a in range(n_active):
             i = active[a]

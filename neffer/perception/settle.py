@@ -325,13 +325,14 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
 def _numba_operands(net: RDCNN, dtype: torch.dtype, dt: float) -> tuple[tuple, tuple]:
     """What ``_kernel.settle_loop`` needs of the templates, as numpy arrays: for the steps, the
     nonzeros of ``w = dt MT`` by column and by diagonal (``_kernel.template_slots``,
-    ``_kernel.template_diagonals``) and ``c = dt z``; for the certificate, the nonzeros of
+    ``_kernel.template_diagonals``), ``c = dt z`` and the stages' constants
+    (``_kernel.stage_constants``); for the certificate, the nonzeros of
     ``MT`` by column and ``z`` in float64 and the gate's constants (the ``_Tracker``'s). Built
     once per templates, dtype and step (in ``net._cache``, keyed like ``RDCNN.operator``, on
     ``z`` too)."""
     key = (net.A._version, net.A.data_ptr(), net.z._version, net.z.data_ptr(), dtype, dt)
     if net._cache.get("numba_key") != key:
-        from neffer.perception._kernel import template_diagonals, template_slots
+        from neffer.perception._kernel import stage_constants, template_diagonals, template_slots
 
         with torch.no_grad():
             mt, zf = net._flat(dtype)
@@ -342,7 +343,8 @@ def _numba_operands(net: RDCNN, dtype: torch.dtype, dt: float) -> tuple[tuple, t
             c_pad = np.zeros(dia.shape[1], c.dtype)  # on the diagonals' padded cells
             c_pad[:len(c)] = c
             mt64 = mt.double().numpy()
-            steps = (*template_slots(w), starts, dia, margin, c_pad)
+            steps = (*template_slots(w), starts, dia, margin, c_pad,
+                     stage_constants(w.dtype, dt, c))
             cert = (*template_slots(mt64), zf.double().numpy(),
                     (mt.diagonal() >= 1).numpy(), not bool(zf.any()))
         net._cache.update(numba_key=key, numba=(steps, cert))
@@ -363,8 +365,7 @@ def _fast_settle_numba(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float,
     steps, cert = _numba_operands(net, x0.dtype, dt)
     x = x0.detach().reshape(x0.shape[0], -1).numpy().copy()
     n_steps = max(1, math.ceil(t_max / dt))
-    time, conv = settle_loop(x, steps, cert, dt, x.dtype.type(dt), n_steps, check_every,
-                             float(t_max), _BACKOFF)
+    time, conv = settle_loop(x, steps, cert, dt, n_steps, check_every, float(t_max), _BACKOFF)
     return torch.from_numpy(x), torch.from_numpy(time), torch.from_numpy(conv)
 
 
