@@ -24,7 +24,8 @@ from neffer import Loop, Modes, RobotRNG, WorldBatch
 from neffer.config import build, compose_config
 from neffer.sensing import CS_NAMES
 
-_BUCKETS = ("settle", "sensing", "physics", "reflexes", "learning (RF + MM)", "other")
+_BUCKETS = ("settle", "sensing", "physics", "choice (reflexes, motor-map action)",
+            "learning (RF, motor map)", "other")
 
 
 def _timed(fn, totals, bucket):
@@ -48,19 +49,21 @@ def _make(parts, batch: int, seeds, timed=None):
     agent.motor_map.reset_parameters(uniform=rng.uniform(mm.w_in.shape[1]
                                                          * (mm.w_in.shape[2] + 2)))
     world = WorldBatch(parts.layout, batch_size=batch, config=parts.world)
+    loop = Loop(world, agent, rng)
     if timed is not None:
         # the timed methods are set on the instances (no proxy: other attributes are read
-        # as fast as in an untimed loop); the loop calls the learners and the reflexes by
-        # their array-level entry points
-        for obj, name, bucket in ((world, "sense", "sensing"), (world, "step", "physics"),
+        # as fast as in an untimed loop); the loop calls the learners by their array-level
+        # entry points, and makes its choice (reflexes, then the motor map) in _choose
+        learning = _BUCKETS[4]
+        for obj, name, bucket in ((world, "_sense_arrays", "sensing"),
+                                  (world, "_step_arrays", "physics"),
                                   (agent.net, "settle", "settle"),
-                                  (agent.reward, "_step_arrays", "learning (RF + MM)"),
-                                  (agent.motor_map, "_act_arrays", "learning (RF + MM)"),
-                                  (agent.motor_map, "_learn_arrays", "learning (RF + MM)"),
-                                  (agent.reflexes, "_decide", "reflexes")):
+                                  (agent.reward, "_step_arrays", learning),
+                                  (agent.motor_map, "_learn_arrays", learning),
+                                  (loop, "_choose", _BUCKETS[3])):
             object.__setattr__(obj, name, _timed(getattr(obj, name), timed, bucket))
-    return Loop(world, agent, rng), Modes.fill(batch, learn_rf=True, use_mm=True,
-                                               learn_mm=True, explore_mm=True)
+    return loop, Modes.fill(batch, learn_rf=True, use_mm=True, learn_mm=True,
+                            explore_mm=True)
 
 
 def _per_iteration(loop, modes, iters: int) -> float:
@@ -81,28 +84,32 @@ def main() -> None:
     parts = build(compose_config())
     n_big = max(args.iters // 5, 50)
 
-    # the time per block, at 1 robot and at B, through the timing wrappers
-    shares = {1: _shares(parts, 1, args.iters), args.batch: _shares(parts, args.batch, n_big)}
-    # the same without them: 1 robot; B robots in lockstep; the naive baseline, B batch-1
-    # loops in turn. The cases take turns, round by round, so that a slow spell of the
-    # (shared) machine falls on all three; the medians over the rounds are reported.
+    # 1 robot; B robots in lockstep; the naive baseline, B batch-1 loops in turn; and the
+    # time per block, at 1 robot and at B, through the timing wrappers (in loops of their
+    # own). The cases take turns, round by round, so that a slow spell of the (shared)
+    # machine falls on all of them; the medians over the rounds are reported.
     one = _make(parts, 1, [0])
     lockstep = _make(parts, args.batch, list(range(args.batch)))
     loops = [_make(parts, 1, [s]) for s in range(args.batch)]
-    for lp, md in [one, lockstep, *loops]:  # warm-up
-        for _ in range(50):
+    timed = {b: _Timed(parts, b) for b in (1, args.batch)}
+    for lp, md in [one, lockstep, *loops, *((t.loop, t.modes) for t in timed.values())]:
+        for _ in range(50):  # warm-up
             lp.step(md)
-    n_naive = max(n_big // 4, 10)
+    n_one, n_lock = max(args.iters // args.rounds, 50), max(n_big // args.rounds, 10)
+    n_naive = max(n_big // 4 // args.rounds, 3)
     times: dict[str, list[float]] = defaultdict(list)
     for _ in range(args.rounds):
-        times["one"].append(_per_iteration(*one, max(args.iters // args.rounds, 50)))
-        times["lockstep"].append(_per_iteration(*lockstep, max(n_big // args.rounds, 10)))
+        times["one"].append(_per_iteration(*one, n_one))
+        times["lockstep"].append(_per_iteration(*lockstep, n_lock))
         t0 = time.perf_counter()
-        for _ in range(max(n_naive // args.rounds, 3)):
+        for _ in range(n_naive):
             for lp, md in loops:
                 lp.step(md)
-        times["naive"].append((time.perf_counter() - t0) / max(n_naive // args.rounds, 3))
+        times["naive"].append((time.perf_counter() - t0) / n_naive)
+        timed[1].round(n_one)
+        timed[args.batch].round(n_lock)
     t1, tb, t_naive = (statistics.median(times[k]) for k in ("one", "lockstep", "naive"))
+    shares = {b: t.medians() for b, t in timed.items()}
     ratios = [args.batch * a / b for a, b in zip(times["one"], times["lockstep"], strict=True)]
 
     print(f"# bench_loop: arena '{parts.layout.name}', phase-2 modes, "
@@ -119,39 +126,55 @@ def main() -> None:
           f"{args.batch / tb:,.0f} | {(args.batch / tb) * t1:.1f}x |")
     print()
     print("Share of an iteration per block (timed by wrappers of the blocks' methods, which add "
-          "~0.5 us per call):")
+          "~0.5 us per call; medians over the rounds):")
     print()
     print("| block | " + " | ".join(f"{b} robot(s): us / iteration | share" for b in shares)
           + " |")
     print("|---|" + "---:|---:|" * len(shares))
     for name in _BUCKETS:
         cells = []
-        for totals, per in shares.values():
-            cells += [f"{totals[name] * 1e6:,.0f}", f"{totals[name] / per:.1%}"]
+        for per_block, share in shares.values():
+            cells += [f"{per_block[name] * 1e6:,.0f}", f"{share[name]:.1%}"]
         print(f"| {name} | " + " | ".join(cells) + " |")
-    totals, per = shares[1]
-    rest = sum(totals[k] for k in ("reflexes", "learning (RF + MM)", "other")) / per
+    rests = timed[1].rests()
     print()
-    print(f"at 1 robot, everything but settle, sensing and physics: {rest:.1%} (target < 20%); "
-          f"lockstep speed-up at {args.batch}: {(args.batch / tb) * t1:.1f}x (target >= 10x; "
-          f"{min(ratios):.1f}x to {max(ratios):.1f}x over the {args.rounds} rounds, median of "
-          f"the rounds' own ratios {statistics.median(ratios):.1f}x)")
+    print(f"at 1 robot, everything but settle, sensing and physics: "
+          f"{statistics.median(rests):.1%} (target < 20%; {min(rests):.1%} to {max(rests):.1%} "
+          f"over the rounds); lockstep speed-up at {args.batch}: {(args.batch / tb) * t1:.1f}x "
+          f"(target >= 10x; {min(ratios):.1f}x to {max(ratios):.1f}x over the {args.rounds} "
+          f"rounds, median of the rounds' own ratios {statistics.median(ratios):.1f}x)")
 
 
-def _shares(parts, batch: int, iters: int) -> tuple[dict[str, float], float]:
-    """Seconds per iteration in each block, and the whole iteration, for ``batch`` robots."""
-    totals: dict[str, float] = defaultdict(float)
-    loop, modes = _make(parts, batch, list(range(batch)), timed=totals)
-    for _ in range(50):
-        loop.step(modes)
-    totals.clear()
-    t0 = time.perf_counter()
-    for _ in range(iters):
-        loop.step(modes)
-    per = (time.perf_counter() - t0) / iters
-    out = {k: totals.get(k, 0.0) / iters for k in _BUCKETS}
-    out["other"] = per - sum(v for k, v in out.items() if k != "other")
-    return out, per
+_REST = _BUCKETS[3:]
+
+
+class _Timed:
+    """A loop of ``batch`` robots whose blocks add their times to per-round totals."""
+
+    def __init__(self, parts, batch: int) -> None:
+        self.totals: dict[str, float] = defaultdict(float)
+        self.loop, self.modes = _make(parts, batch, list(range(batch)), timed=self.totals)
+        self.rounds: list[dict[str, float]] = []
+
+    def round(self, iters: int) -> None:
+        """Run ``iters`` iterations; keep each block's seconds per iteration ("other": the
+        rest of the iteration) and the whole ("total")."""
+        self.totals.clear()
+        per = _per_iteration(self.loop, self.modes, iters)
+        out = {k: self.totals.get(k, 0.0) / iters for k in _BUCKETS}
+        out["other"] = per - sum(v for k, v in out.items() if k != "other")
+        out["total"] = per
+        self.rounds.append(out)
+
+    def rests(self) -> list[float]:
+        """Per round: the share of reflexes, learning and the rest of the loop."""
+        return [sum(r[k] for k in _REST) / r["total"] for r in self.rounds]
+
+    def medians(self) -> tuple[dict[str, float], dict[str, float]]:
+        """Per block: the median seconds per iteration, and the median share."""
+        return ({k: statistics.median(r[k] for r in self.rounds) for k in _BUCKETS},
+                {k: statistics.median(r[k] / r["total"] for r in self.rounds)
+                 for k in _BUCKETS})
 
 if __name__ == "__main__":
     main()

@@ -35,10 +35,11 @@ from typing import Any
 import numpy as np
 import torch
 
+from neffer._choice_kernel import choose
 from neffer._rng import RobotRNG
 from neffer.motor_map import MotorMap
 from neffer.perception import RDCNN
-from neffer.perception.features import _feature_array, feature_dim
+from neffer.perception.features import _feature_array, _feature_source, feature_dim
 from neffer.reflexes import US_NONE, Reflexes
 from neffer.reward import RewardFunction
 from neffer.sensing import _afferent_array
@@ -171,6 +172,7 @@ class Loop:
         n = agent.net.size if agent.net is not None else 0
         width = feature_dim(agent.feature, n) if agent.net is not None else 0
         self.found = np.zeros(b, dtype=np.bool_)
+        self._found_t = torch.from_numpy(self.found)
         self.prev_v = np.zeros((b, width))
         self.prev_x0 = torch.zeros(b, 2, n, n, dtype=agent.net.A.dtype if n else torch.float64)
         self.prev_u = np.zeros((b, 2))
@@ -181,6 +183,7 @@ class Loop:
         self._no_winner = np.full(b, -1, dtype=np.int64)
         self._half = np.full((b, 2), 0.5)
         self._x0_dtype = self.prev_x0.numpy().dtype  # the net's dtype, for the afferent map
+        self._no_noise = np.zeros((0, _N_RANDOM))
 
     def step(self, modes: Modes | None = None) -> Iteration:
         """One iteration of every robot (see the module docstring)."""
@@ -192,31 +195,32 @@ class Loop:
         none = self._none
 
         # sense
-        reading = self.world.sense()
-        contact = reading.contact.numpy()
+        reading, contact, prox, floats = self.world._sense_arrays()
         collision = contact.any(axis=1)
-        found = self.found
+        found, found_t = self.found, self._found_t
 
         # perceive
-        pattern = settle_time = converged = x0 = res = None
+        pattern = settle_time = converged = x0 = res = output = None
         cs = reading.cs.numpy()
-        y = cs.astype(np.float64)
         if agent.net is not None:
             x0 = torch.from_numpy(_afferent_array(cs, agent.net.size, self._x0_dtype))
             with torch.no_grad():
                 res = agent.net.settle(x0, **agent.settle)
-            pattern, settle_time, converged = res.pattern, res.time, res.converged
+            output = res.output.numpy()  # the pattern and the motor map's feature read it
+            pattern, settle_time, converged = (torch.from_numpy(output[:, 0]), res.time,
+                                               res.converged)
 
         # learn: the RF from the USs, the motor map from DRF
-        rf = drf = None
+        rf = drf = mm_views = None
         rf_updated, mm_updated = none, none
         if agent.reward is not None:  # DRF is 0 where there is no previous reading
-            rf, drf, rf_updated = agent.reward._step_arrays(y, collision, found, learn_rf)
+            rf, drf, rf_updated = agent.reward._step_arrays(cs, collision, found, learn_rf)
             if agent.motor_map is not None:
                 active, any_active = _and(learn_mm, self.prev_mm)
                 if any_active:
+                    mm_views = agent.motor_map._views()  # for the choice too
                     mm_updated = agent.motor_map._learn_arrays(
-                        self.prev_v, self.prev_u, self.prev_winner, drf, active)
+                        self.prev_v, self.prev_u, self.prev_winner, drf, active, mm_views)
                     tuner = agent.tuner
                     if tuner is not None and active[tuner.robot]:
                         r = slice(tuner.robot, tuner.robot + 1)
@@ -224,33 +228,13 @@ class Loop:
                                      torch.from_numpy(drf[r]))
 
         # choose: reflexes override; else explore, or the motor map where it is on
-        action, us = agent.reflexes._decide(contact, reading.target_proximity.numpy(),
-                                            reading.target_distance,
-                                            reading.target_orientation,
-                                            None if agent.reflexes.turn_noise == 0
-                                            else noise[:, 0])
-        used_mm, any_mm = _and(use_mm, us == US_NONE)
-        winner = self._no_winner
-        v = None
-        if agent.motor_map is not None and any_mm:
-            v = _feature_array(res, agent.feature)
-            # noise 0.5 is xi = 0: the greedy action where exploration is off
-            if noise is None:
-                mm_noise = self._half
-            elif b == 1:  # one robot: a Python decision instead of a select
-                mm_noise = noise[:, 1:3] if explore_mm[0] else self._half
-            else:
-                mm_noise = np.where(explore_mm[:, None], noise[:, 1:3], 0.5)
-            mm_action, mm_winner = agent.motor_map._act_arrays(v, mm_noise)
-            if b == 1:  # used_mm is set (any_mm): the motor map's action and winner
-                action, winner = mm_action, mm_winner
-            else:
-                action = np.where(used_mm[:, None], mm_action, action)
-                winner = np.where(used_mm, mm_winner, winner)
+        action, us, used_mm, winner, v = self._choose(contact, prox, floats[:, 7], floats[:, 8],
+                                                      res, output, noise, use_mm, explore_mm,
+                                                      mm_views)
 
         # act
-        result = self.world.step(action)
-        self.found = result.found.numpy()  # a fresh array of this step
+        result, self.found = self.world._step_arrays(action)  # found: a fresh array
+        self._found_t = result.found  # its tensor, the next Iteration's
         self.prev_mm = used_mm
         if v is not None:
             self.prev_v, self.prev_u, self.prev_winner = v, action.copy(), winner
@@ -264,10 +248,60 @@ class Loop:
                          drf=None if drf is None else torch.from_numpy(drf),
                          rf_updated=torch.from_numpy(rf_updated),
                          mm_updated=torch.from_numpy(mm_updated),
-                         collision=torch.from_numpy(collision), found=torch.from_numpy(found),
+                         collision=torch.from_numpy(collision), found=found_t,
                          us=torch.from_numpy(us), used_mm=torch.from_numpy(used_mm),
                          winner=torch.from_numpy(winner), action=torch.from_numpy(action),
                          result=result)
+
+    def _choose(self, contact: np.ndarray, prox: np.ndarray, t_dist: np.ndarray,
+                t_or: np.ndarray, res: Any, output: np.ndarray | None,
+                noise: np.ndarray | None, use_mm: np.ndarray, explore_mm: np.ndarray,
+                mm_views: tuple[np.ndarray, ...] | None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """Step 4 of an iteration: every robot's reflex action and US code, replaced by the
+        motor map's action where ``use_mm`` is set and no US is sensed (with its exploration
+        noise where ``explore_mm`` is set). The reading: ``contact`` (B, 7), ``prox``, the
+        target distance and orientation (B,); ``res`` the settle and ``output`` the numpy
+        view of its output; ``noise`` (B, 3) the iteration's uniforms; ``mm_views`` the motor
+        map's buffer views where the step has looked them up.
+
+        Returns (action (B, 2), us (B,) int64, used_mm (B,) bool, winner (B,) int64, -1
+        where the motor map did not act, and v (B, feature_dim) float64, its input, or None
+        where no robot used it). Where both blocks run their compiled code and the feature
+        is a selection of the settle's tensors, one compiled call does it
+        (``_choice_kernel.choose``); else the blocks' array entry points, with the same
+        numbers."""
+        agent, b = self.agent, self.batch_size
+        reflexes, mm = agent.reflexes, agent.motor_map
+        turn = None if reflexes.turn_noise == 0 else noise[:, 0]
+        views = mm_views if mm_views is not None or mm is None else mm._views()
+        source = None if views is None else _feature_source(res, agent.feature, output)
+        operands = None if source is None else reflexes._operands(turn)
+        if operands is not None:
+            action, us = np.empty((b, 2)), np.empty(b, np.int64)
+            winner, used_mm = np.empty(b, np.int64), np.empty(b, np.bool_)
+            v = np.empty((b, source[1]))
+            any_mm = choose(contact, prox, t_dist, t_or, operands, use_mm, explore_mm,
+                            self._no_noise if noise is None else noise, *source,
+                            mm._act_operands(views), action, us, winner, used_mm, v)
+            return action, us, used_mm, winner, v if any_mm else None
+        action, us = reflexes._decide(contact, prox, t_dist, t_or, turn)
+        used_mm, any_mm = _and(use_mm, us == US_NONE)
+        if mm is None or not any_mm:
+            return action, us, used_mm, self._no_winner, None
+        v = _feature_array(res, agent.feature)
+        # noise 0.5 is xi = 0: the greedy action where exploration is off
+        if noise is None:
+            mm_noise = self._half
+        elif b == 1:  # one robot: a Python decision instead of a select
+            mm_noise = noise[:, 1:3] if explore_mm[0] else self._half
+        else:
+            mm_noise = np.where(explore_mm[:, None], noise[:, 1:3], 0.5)
+        mm_action, mm_winner = mm._act_arrays(v, mm_noise)
+        if b == 1:  # used_mm is set (any_mm): the motor map's action and winner
+            return mm_action, us, used_mm, mm_winner, v
+        return (np.where(used_mm[:, None], mm_action, action), us, used_mm,
+                np.where(used_mm, mm_winner, self._no_winner), v)
 
     _STATE = ("found", "prev_v", "prev_u", "prev_winner", "prev_mm")
     """The loop's links between iterations kept as arrays (``prev_x0`` is a tensor)."""
@@ -293,6 +327,7 @@ class Loop:
         """Restore a :meth:`state_dict` (the world's pymunk space is rebuilt)."""
         for k in self._STATE:
             setattr(self, k, state[k].numpy().copy())
+        self._found_t = torch.from_numpy(self.found)
         self.prev_x0 = state["prev_x0"].clone()
         self.world.load_state_dict(state["world"])
         for name in ("reward", "motor_map"):

@@ -500,11 +500,18 @@ class MotorMap(nn.Module):
             u, s = self._act_torch(torch.from_numpy(v).to(like),
                                    None if noise is None else torch.from_numpy(noise).to(like))
             return u.cpu().numpy(), s.cpu().numpy()
-        lanes, _, act = _compiled()
+        w_in, w_out, amp, low, high, lanes = self._act_operands(views)
         u, s = np.empty((self.batch_size, 2)), np.empty(self.batch_size, np.int64)
-        act(v, views[0], views[1], views[2], _NO_NOISE if noise is None else noise,
-            noise is not None, views[6], views[7], lanes, u, s)
+        _compiled()[2](v, w_in, w_out, amp, _NO_NOISE if noise is None else noise,
+                       noise is not None, low, high, lanes, u, s)
         return u, s
+
+    @staticmethod
+    def _act_operands(views: tuple[np.ndarray, ...]) -> tuple[Any, ...]:
+        """What the compiled action reads of the buffers' ``views`` (:meth:`_views`):
+        ``(w_in, w_out, amp, low, high, lanes)``, with the vector width of its winner search
+        (the ``lanes`` of ``_compiled``)."""
+        return views[0], views[1], views[2], views[6], views[7], _compiled()[0]
 
     @torch.no_grad()
     def _act_torch(self, v: torch.Tensor, noise: torch.Tensor | None

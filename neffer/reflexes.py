@@ -241,33 +241,41 @@ class Reflexes:
         else:
             noise = None
         action, us = self._decide(contact.reshape(-1, len(OBSTACLE_SENSORS)),
-                                  prox.reshape(-1), reading.target_distance,
-                                  reading.target_orientation, noise)
+                                  prox.reshape(-1),
+                                  _array(reading.target_distance, None).reshape(-1),
+                                  _array(reading.target_orientation, None).reshape(-1), noise)
         return ReflexAction(action=torch.from_numpy(action.reshape(*batch, 2)),
                             us=torch.from_numpy(us.reshape(batch)))
 
-    def _decide(self, contact: np.ndarray, prox: np.ndarray, target_distance: Any,
-                target_orientation: Any, noise: np.ndarray | None
+    def _decide(self, contact: np.ndarray, prox: np.ndarray, target_distance: np.ndarray,
+                target_orientation: np.ndarray, noise: np.ndarray | None
                 ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`__call__` on arrays, unchecked (the loop calls it every iteration):
         ``contact`` (B, 7) bool, ``prox`` (B,) bool, the target distance and orientation
-        (B,) (read only where a target is in proximity), ``noise`` (B,) in [0, 1) or None
-        (no turn noise). Returns (action (B, 2) float64, us (B,) int64).
+        (B,) float arrays (read only where a target is in proximity), ``noise`` (B,) in
+        [0, 1) or None (no turn noise). Returns (action (B, 2) float64, us (B,) int64).
 
         The case of each robot, (contact bits, proximity bit), picks its US code and its
         action from the tables built in __post_init__: the first fired sensor's escape, the
         explore move, or (approach) a placeholder replaced below. With float64 noise (or
         none) the compiled decision (``neffer._reflex_kernel``) does it robot by robot, with
         the same arithmetic; other noise dtypes keep theirs in the array code."""
-        if noise is None or noise.dtype == np.float64:
+        operands = self._operands(noise)
+        if operands is not None:
             b = contact.shape[0]
             action, us = np.empty((b, 2)), np.empty(b, np.int64)
-            t_dist = _array(target_distance, None).reshape(-1)
-            t_or = _array(target_orientation, None).reshape(-1)
-            decide(contact, prox, t_dist, t_or, self._no_noise if noise is None else noise,
-                   self._bits, self._us_table, self._action_table, self._params, action, us)
+            decide(contact, prox, target_distance, target_orientation, *operands, action, us)
             return action, us
         return self._decide_numpy(contact, prox, target_distance, target_orientation, noise)
+
+    def _operands(self, noise: np.ndarray | None) -> tuple[np.ndarray, ...] | None:
+        """What the compiled decision takes after the readings: (noise, or an empty array
+        for none; the case bits; the US codes and actions of the cases; the approach
+        parameters), or None where it does not run (noise of another dtype than float64)."""
+        if noise is not None and noise.dtype != np.float64:
+            return None
+        return (self._no_noise if noise is None else noise, self._bits, self._us_table,
+                self._action_table, self._params)
 
     def _decide_numpy(self, contact: np.ndarray, prox: np.ndarray, target_distance: Any,
                       target_orientation: Any, noise: np.ndarray | None

@@ -370,7 +370,8 @@ class RewardFunction(nn.Module):
                      active: np.ndarray, views: tuple[np.ndarray, ...] | None = None
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`step` on numpy arrays, unchecked (the loop's entry point): ``y`` (B, 9)
-        float64, ``collision``, ``found``, ``active`` (B,) bool; ``views`` those of
+        float64 or float32 (the compiled step reads each value as float64, exactly),
+        ``collision``, ``found``, ``active`` (B,) bool; ``views`` those of
         :meth:`_compiled_views` where the caller has them. Returns (rf, drf, updated) (B,)
         arrays. The compiled call where :meth:`step` takes it, else the four tensor methods on
         the buffers' device."""

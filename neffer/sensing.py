@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from neffer._afferent_kernel import scatter
+
 OBSTACLE_SENSORS: tuple[str, ...] = ("F", "FL", "FR", "L", "R", "BL", "BR")
 """Obstacle distance / contact sensor places on the robot (Fig. 2a), in the order used
 everywhere: readings, CS vectors, RF weights."""
@@ -159,11 +161,19 @@ def afferent_map(cs: torch.Tensor, size: int = 5, dtype: torch.dtype | None = No
 
 def _afferent_array(cs: np.ndarray, size: int, dtype: Any) -> np.ndarray:
     """:func:`afferent_map` on a numpy CS array (..., 9), unchecked (the loop's entry point):
-    ``x0`` (..., 2, size, size) of numpy ``dtype``."""
+    ``x0`` (..., 2, size, size) of numpy ``dtype``; compiled (``_afferent_kernel``) for
+    float32 and float64 states, the numpy scatter (same values) for other dtypes."""
     cells, src = _afferent_scatter(size)
     x0 = np.zeros(cs.shape[:-1] + (2, size, size), dtype=dtype)
-    x0.reshape(-1, 2 * size * size)[:, cells] = cs.reshape(-1, len(CS_NAMES))[:, src]
+    flat, rows = x0.reshape(-1, 2 * size * size), cs.reshape(-1, len(CS_NAMES))
+    if x0.dtype in _COMPILED_DTYPES and rows.dtype in _COMPILED_DTYPES:
+        scatter(rows, cells, src, flat)
+    else:
+        flat[:, cells] = rows[:, src]
     return x0
+
+
+_COMPILED_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 _AFFERENT_INDEX: dict[tuple[int, torch.device], torch.Tensor] = {}

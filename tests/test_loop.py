@@ -114,3 +114,45 @@ def test_robot_rng_draws_ahead_without_changing_the_numbers(sizes):
         assert torch.equal(again.uniform(n), want)
     with pytest.raises(ValueError, match="3 saved states for 2 robots"):
         RobotRNG([0, 1]).set_state(saved[0])
+
+
+@pytest.mark.parametrize(("batch", "turn_noise", "feature"), [
+    (1, 0.0, "output"), (1, 30.0, "state"), (5, 30.0, "output"), (5, 0.0, "state")])
+def test_compiled_choice_is_the_blocks_entry_points(monkeypatch, batch, turn_noise, feature):
+    # the loop's one-call choice (reflexes, then the motor map) against the blocks' own array
+    # entry points, forced by withholding the feature's source: the same iterations, bit for
+    # bit, with robots on and off the motor map and its exploration
+    import neffer.loop
+
+    def run(force_blocks: bool):
+        parts = build(compose_config(f"cnn.feature={feature}",
+                                     f"reflexes.turn_noise={turn_noise}"))
+        agent = parts.make_agent(batch)
+        rng = RobotRNG(list(range(batch)))
+        agent.reward.reset_parameters(uniform=rng.uniform(9))
+        mm = agent.motor_map
+        mm.reset_parameters(uniform=rng.uniform(mm.w_in.shape[1] * (mm.w_in.shape[2] + 2)))
+        loop = Loop(WorldBatch(parts.layout, batch_size=batch, config=parts.world), agent,
+                    rng)
+        flip = torch.arange(batch) % 2 == 1
+        out = []
+        with monkeypatch.context() as m:
+            if force_blocks:
+                m.setattr(neffer.loop, "_feature_source", lambda *a: None)
+            for t in range(400):
+                on = torch.full((batch,), t >= 100) ^ (flip & (t % 150 < 75))
+                modes = Modes(learn_rf=torch.ones(batch, dtype=torch.bool), use_mm=on,
+                              learn_mm=on, explore_mm=on & (torch.arange(batch) != 2))
+                out.append(loop.step(modes))
+        return out, loop
+
+    (compiled, a), (blocks, b) = run(False), run(True)
+    used = 0
+    for x, y in zip(compiled, blocks, strict=True):
+        for name in ("action", "us", "used_mm", "winner", "mm_updated", "drf"):
+            assert torch.equal(getattr(x, name), getattr(y, name)), name
+        assert torch.equal(x.result.pose, y.result.pose)
+        used += int(x.used_mm.sum())
+    assert 0 < used < 400 * batch
+    for k in ("prev_v", "prev_u", "prev_winner", "prev_mm"):
+        assert (getattr(a, k) == getattr(b, k)).all(), k

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 
+import numpy as np
 import pytest
 import torch
 
@@ -298,6 +299,25 @@ def test_compiled_step_matches_the_four_methods(batch, kw, monkeypatch):
     for k, x in fast.state_dict().items():
         torch.testing.assert_close(x, ref.state_dict()[k], rtol=1e-12, atol=1e-12)
     assert fast.n_updates.min() > 0 and max_quiet > fast.quiet_before_decay  # both branches
+
+
+def test_the_loops_entry_point_reads_float32_readings_as_their_float64_values():
+    # the loop hands the compiled step the CS vector as sensed (float32): the same numbers as
+    # the float64 values of those readings
+    a, b = RewardFunction(batch_size=3), RewardFunction(batch_size=3)
+    a.reset_parameters(generator=torch.Generator().manual_seed(5))
+    b.load_state_dict(a.state_dict())
+    gen = np.random.default_rng(6)
+    for it in range(200):
+        y = gen.random((3, 9)).astype(np.float32)
+        col, fnd, act = gen.random((3, 3)).T < [[0.1], [0.05], [0.9]]
+        got = a._step_arrays(y, col, fnd, act)
+        want = b._step_arrays(y.astype(np.float64), col, fnd, act)
+        for x, z in zip(got, want, strict=True):
+            assert np.array_equal(x, z), it
+    assert int(a.n_updates.min()) > 0
+    for k, x in a.state_dict().items():
+        assert torch.equal(x, b.state_dict()[k]), k
 
 
 def test_compiled_step_gives_the_hand_computed_weights():

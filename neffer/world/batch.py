@@ -427,7 +427,15 @@ class WorldBatch:
     def sense(self) -> Reading:
         """All sensors of all worlds (batched :class:`Reading`, leading dim B); ``cs`` is
         eq. (1) of the distances by :func:`neffer.sensing.cs_vector`."""
-        return _reading(*self._sense_np(), self.config.scaling)
+        return self._sense_arrays()[0]
+
+    def _sense_arrays(self) -> tuple[Reading, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`sense` and the numpy arrays its tensors are made of (the loop's entry
+        point): (reading, contact (B, 7) bool, proximity (B,) bool, floats (B, 9) in the
+        reading's float dtype: distance (7), target distance, target orientation)."""
+        contact, proximity, floats = self._sense_np()
+        reading, floats = _reading(contact, proximity, floats, self.config.scaling)
+        return reading, contact, proximity, floats
 
     def step(self, u: Any) -> StepResult:
         """Apply one action per world, ``u`` (B, 2) = (turn_deg, forward_px), through pymunk.
@@ -436,6 +444,11 @@ class WorldBatch:
         :class:`StepResult` (contacts, target found, new poses). Raises ``ValueError`` if ``u``
         is not numeric, not of shape (B, 2), or not finite.
         """
+        return self._step_arrays(u)[0]
+
+    def _step_arrays(self, u: Any) -> tuple[StepResult, np.ndarray]:
+        """:meth:`step`, and the result's ``found`` as the numpy bool array (B,) its tensor is
+        a view of (the loop's entry point)."""
         return _step_result(*self._step_np(_as_actions(u, (self.batch_size, 2))))
 
     def _step_np(self, u: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -665,14 +678,14 @@ class World:
     def sense(self) -> Reading:
         """All sensors (:class:`Reading` with shapes (7,), (7,), (), (), (), (9,))."""
         contact, proximity, floats = self._batch._sense_np()
-        return _reading(contact[0], proximity[0], floats[0], self.config.scaling)
+        return _reading(contact[0], proximity[0], floats[0], self.config.scaling)[0]
 
     def step(self, u: Any) -> StepResult:
         """Apply one action ``u = (turn_deg, forward_px)``, shape (2,); returns the
         :class:`StepResult`. Raises ``ValueError`` if ``u`` is not numeric, of shape (2,) and
         finite."""
         arr = _as_actions(u, (2,))
-        return _step_result(*(a[0] for a in self._batch._step_np(arr[None])))
+        return _step_result(*(a[0] for a in self._batch._step_np(arr[None])))[0]
 
     def state_dict(self) -> dict[str, torch.Tensor]:
         """The batch's :meth:`WorldBatch.state_dict`: ``poses`` (1, 3) float64, ``enabled``

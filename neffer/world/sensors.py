@@ -195,24 +195,27 @@ def _target_sensors(targets: np.ndarray, enabled: np.ndarray, rot: np.ndarray,
 
 
 def _reading(contact: np.ndarray, proximity: np.ndarray, floats: np.ndarray, scaling: Scaling
-             ) -> Reading:
+             ) -> tuple[Reading, np.ndarray]:
     """The :class:`Reading` of contact (..., 7) bool, proximity (...) bool and ``floats``
     (..., 9) = distance (7), target distance, target orientation; the CS vector is eq. (1) by
-    :func:`neffer.sensing.cs_vector`."""
+    :func:`neffer.sensing.cs_vector`. Also returns ``floats`` in the reading's float dtype
+    (torch's default), the numpy array its float tensors are views of."""
     f = torch.from_numpy(floats).to(torch.get_default_dtype())
     distance, t_dist, t_orient = f[..., :7], f[..., 7], f[..., 8]
     return Reading(contact=torch.from_numpy(contact), distance=distance,
                    target_proximity=torch.from_numpy(np.asarray(proximity)),
                    target_distance=t_dist, target_orientation=t_orient,
-                   cs=cs_vector(distance, t_dist, t_orient, scaling))
+                   cs=cs_vector(distance, t_dist, t_orient, scaling)), f.numpy()
 
 
 def _step_result(action: np.ndarray, contact: np.ndarray, found: np.ndarray, pose: np.ndarray
-                 ) -> StepResult:
+                 ) -> tuple[StepResult, np.ndarray]:
     """The :class:`StepResult` of action (..., 2), contact (..., 7), found target (...) int64
-    (-1: none) and pose (..., 3)."""
+    (-1: none) and pose (..., 3). Also returns its ``found`` as the numpy bool array (...)
+    the tensor is a view of."""
     found = np.asarray(found)
+    hit = np.asarray(found >= 0)
     return StepResult(action=torch.from_numpy(action), contact=torch.from_numpy(contact),
                       collided=torch.from_numpy(np.asarray(contact.any(axis=-1))),
-                      found=torch.from_numpy(np.asarray(found >= 0)),
-                      found_target=torch.from_numpy(found), pose=torch.from_numpy(pose))
+                      found=torch.from_numpy(hit), found_target=torch.from_numpy(found),
+                      pose=torch.from_numpy(pose)), hit
