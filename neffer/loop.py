@@ -29,6 +29,7 @@ calls cost more than the blocks' arithmetic (docs/performance.md).
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -83,6 +84,20 @@ class Modes:
     """Update the motor map where DRF passes its gate (phase 2)."""
     explore_mm: torch.Tensor
     """Add the motor map's exploration noise to its actions (phase 2)."""
+
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The four switches as numpy views ``(learn_rf, use_mm, learn_mm, explore_mm)``,
+        which share their memory (an in-place change shows), kept while the fields are the
+        same tensors on the same memory: a loop run with the same modes reads them without a
+        conversion per iteration."""
+        tensors = (self.learn_rf, self.use_mm, self.learn_mm, self.explore_mm)
+        key = tuple(map(torch.Tensor.data_ptr, tensors))
+        hit = self.__dict__.get("_views")
+        if hit is not None and hit[0] == key and all(map(operator.is_, hit[1], tensors)):
+            return hit[2]
+        views = tuple(t.numpy() for t in tensors)
+        self.__dict__["_views"] = (key, tensors, views)  # the tensors hold their memory
+        return views
 
     @classmethod
     def fill(cls, batch_size: int, *, learn_rf: bool = False, use_mm: bool = False,
@@ -189,14 +204,12 @@ class Loop:
         """One iteration of every robot (see the module docstring)."""
         agent, b = self.agent, self.batch_size
         modes = modes or Modes.fill(b)
-        learn_rf, use_mm = modes.learn_rf.numpy(), modes.use_mm.numpy()
-        learn_mm, explore_mm = modes.learn_mm.numpy(), modes.explore_mm.numpy()
+        learn_rf, use_mm, learn_mm, explore_mm = modes._arrays()
         noise = self.rng._uniform_array(_N_RANDOM) if self.rng is not None else None
         none = self._none
 
         # sense
-        reading, contact, prox, floats = self.world._sense_arrays()
-        collision = contact.any(axis=1)
+        reading, contact, collision, prox, floats = self.world._sense_arrays()
         found, found_t = self.found, self._found_t
 
         # perceive

@@ -166,14 +166,11 @@ def _afferent_array(cs: np.ndarray, size: int, dtype: Any) -> np.ndarray:
     cells, src = _afferent_scatter(size)
     x0 = np.zeros(cs.shape[:-1] + (2, size, size), dtype=dtype)
     flat, rows = x0.reshape(-1, 2 * size * size), cs.reshape(-1, len(CS_NAMES))
-    if x0.dtype in _COMPILED_DTYPES and rows.dtype in _COMPILED_DTYPES:
+    if x0.dtype.char in "fd" and rows.dtype.char in "fd":  # float32, float64
         scatter(rows, cells, src, flat)
     else:
         flat[:, cells] = rows[:, src]
     return x0
-
-
-_COMPILED_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 _AFFERENT_INDEX: dict[tuple[int, torch.device], torch.Tensor] = {}

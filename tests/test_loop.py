@@ -156,3 +156,17 @@ def test_compiled_choice_is_the_blocks_entry_points(monkeypatch, batch, turn_noi
     assert 0 < used < 400 * batch
     for k in ("prev_v", "prev_u", "prev_winner", "prev_mm"):
         assert (getattr(a, k) == getattr(b, k)).all(), k
+
+
+def test_modes_arrays_follow_their_tensors():
+    # the loop reads a Modes by numpy views kept on it: in-place changes show, and a field
+    # set to another tensor is read anew
+    modes = Modes.fill(3, use_mm=True)
+    first = modes._arrays()
+    assert [a.tolist() for a in first] == [[False] * 3, [True] * 3, [False] * 3, [False] * 3]
+    modes.use_mm[1] = False
+    assert modes._arrays() is first and first[1].tolist() == [True, False, True]
+    modes.learn_rf = torch.tensor([True, False, True])
+    assert modes._arrays()[0].tolist() == [True, False, True]
+    modes.explore_mm.set_(torch.ones(3, dtype=torch.bool))  # the same tensor, new memory
+    assert modes._arrays()[3].tolist() == [True] * 3

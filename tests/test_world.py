@@ -159,8 +159,16 @@ def _random_enabled(batch, rng):
 def _check_sensors(batch, pymunk=True):
     """The compiled float sensors against the numpy reference (to rounding) and the obstacle
     distances against the per-ray pymunk queries."""
-    got = batch._sense_np()[2]
+    contact, proximity, got, collided = batch._sense_np()
     np.testing.assert_allclose(got, batch._sense_np_numpy(), rtol=1e-9, atol=1e-9)
+    # the USs of the same call: proximity by the target distance, collided by the contacts
+    assert np.array_equal(proximity, got[:, 7] <= batch.config.proximity_range)
+    assert np.array_equal(collided, contact.any(axis=1))
+    saved = batch._contact.copy()
+    batch._contact[::2, 5] = True  # every other world touching at BL
+    assert batch._sense_np()[3].tolist() == (batch._contact.any(axis=1)).tolist()
+    assert batch._sense_np()[3][::2].all()
+    batch._contact[:] = saved
     torch.testing.assert_close(batch.distance_compiled(),
                                torch.from_numpy(got[:, :7]).to(torch.get_default_dtype()))
     if pymunk:

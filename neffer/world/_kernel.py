@@ -189,13 +189,17 @@ def _targets_world(b: int, pos: np.ndarray, angle: np.ndarray, targets: np.ndarr
 @numba.njit(cache=True, error_model="numpy")
 def sense_all(pos: np.ndarray, angle: np.ndarray, fan: np.ndarray, edges: np.ndarray,
               circles: np.ndarray, spans: np.ndarray, targets: np.ndarray, enabled: np.ndarray,
-              backoff: float, obstacle_range: float, target_range: float, out: np.ndarray
+              backoff: float, obstacle_range: float, target_range: float, out: np.ndarray,
+              contact: np.ndarray, proximity_range: float, flags: np.ndarray
               ) -> None:  # pragma: no cover - compiled
     """The float sensors of B robots into ``out`` (B, S + 2): the S obstacle distance sensors
     of :func:`obstacle_sensors` (same arguments), then the target distance (pixels) and
     orientation (degrees in (-180, 180], positive to the robot's left) of the nearest enabled
     target within ``target_range`` of the centre, ``inf`` for both if none (they see through
-    obstacles). ``targets`` (B, T, 2) positions, ``enabled`` (B, T) bool."""
+    obstacles). ``targets`` (B, T, 2) positions, ``enabled`` (B, T) bool. The USs into
+    ``flags`` (2, B) bool: the target proximity sensor (target distance <=
+    ``proximity_range``) and the aversive US (any of the robot's ``contact`` (B, S)
+    sensors)."""
     n_r = fan.shape[0]
     n_s = out.shape[1] - 2
     ox, oy, dx, dy = np.empty(n_r), np.empty(n_r), np.empty(n_r), np.empty(n_r)
@@ -208,6 +212,11 @@ def sense_all(pos: np.ndarray, angle: np.ndarray, fan: np.ndarray, edges: np.nda
                          ox, oy, dx, dy, best)
         out[b, n_s], out[b, n_s + 1] = _targets_world(b, pos, angle, targets, enabled,
                                                       target_range)
+        flags[0, b] = out[b, n_s] <= proximity_range
+        hit = False
+        for k in range(contact.shape[1]):
+            hit = hit or contact[b, k]
+        flags[1, b] = hit
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -381,16 +381,20 @@ class WorldBatch:
         self._enabled = enabled
         self._contact = contact
 
-    def _sense_np(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(contact (B, 7) bool, proximity (B,) bool, floats (B, 9)): the float block holds
-        distance (7), target distance and target orientation."""
+    def _sense_np(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(contact (B, 7) bool, proximity (B,) bool, floats (B, 9), collided (B,) bool): the
+        float block holds distance (7), target distance and target orientation; collided is
+        the aversive US, any contact sensor."""
         cfg, g = self.config, self._geom
         out = np.empty((self.batch_size, 9))
-        # one compiled call: obstacle distances (ray cast) and target sensors of all worlds
+        flags = np.empty((2, self.batch_size), np.bool_)
+        # one compiled call: obstacle distances (ray cast), target sensors and the USs of all
+        # worlds
         _kernel.sense_all(self._pos, self._angle, self._fan, g.edges, g.circles, g.spans,
                           g.target_xy, self._enabled, _RAY_BACKOFF, float(cfg.obstacle_range),
-                          float(cfg.target_range), out)
-        return self._contact.copy(), out[:, 7] <= cfg.proximity_range, out
+                          float(cfg.target_range), out, self._contact,
+                          float(cfg.proximity_range), flags)
+        return self._contact.copy(), flags[0], out, flags[1]
 
     def _sense_np_numpy(self) -> np.ndarray:
         """The float block (B, 9) of :meth:`_sense_np` by the numpy reference implementations
@@ -429,13 +433,14 @@ class WorldBatch:
         eq. (1) of the distances by :func:`neffer.sensing.cs_vector`."""
         return self._sense_arrays()[0]
 
-    def _sense_arrays(self) -> tuple[Reading, np.ndarray, np.ndarray, np.ndarray]:
+    def _sense_arrays(self) -> tuple[Reading, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`sense` and the numpy arrays its tensors are made of (the loop's entry
-        point): (reading, contact (B, 7) bool, proximity (B,) bool, floats (B, 9) in the
-        reading's float dtype: distance (7), target distance, target orientation)."""
-        contact, proximity, floats = self._sense_np()
+        point): (reading, contact (B, 7) bool, collided (B,) bool, the aversive US, any
+        contact sensor, proximity (B,) bool, floats (B, 9) in the reading's float dtype:
+        distance (7), target distance, target orientation)."""
+        contact, proximity, floats, collided = self._sense_np()
         reading, floats = _reading(contact, proximity, floats, self.config.scaling)
-        return reading, contact, proximity, floats
+        return reading, contact, collided, proximity, floats
 
     def step(self, u: Any) -> StepResult:
         """Apply one action per world, ``u`` (B, 2) = (turn_deg, forward_px), through pymunk.
@@ -677,7 +682,7 @@ class World:
 
     def sense(self) -> Reading:
         """All sensors (:class:`Reading` with shapes (7,), (7,), (), (), (), (9,))."""
-        contact, proximity, floats = self._batch._sense_np()
+        contact, proximity, floats, _ = self._batch._sense_np()
         return _reading(contact[0], proximity[0], floats[0], self.config.scaling)[0]
 
     def step(self, u: Any) -> StepResult:
