@@ -20,11 +20,14 @@ reflex-only control robot are the same loop (``neffer.protocol``). All random nu
 from one stream per robot (``RobotRNG``). The loop has no Python loop over robots.
 
 Between the blocks an iteration stays in numpy arrays: the loop calls each block's
-array-level entry point (``RewardFunction._step_arrays``, ``MotorMap._act_arrays`` and
-``_learn_arrays``, ``Reflexes._decide``, the afferent map's ``_afferent_array``), which the
-blocks' checked tensor methods call too, so both give the same numbers; tensors are made for
-the :class:`Iteration` record. At one robot the checks and conversions of a dozen tensor
-calls cost more than the blocks' arithmetic (docs/performance.md).
+array-level entry point (``WorldBatch._sense_arrays`` and ``_step_arrays``, which hand over
+the arrays their tensors are made of, ``RewardFunction._step_arrays``,
+``MotorMap._learn_arrays``, the afferent map's ``_afferent_array``), which the blocks' checked
+tensor methods call too, so both give the same numbers; the choice (step 4) runs the
+reflexes' and the motor map's compiled code in one call (``neffer._choice_kernel``) where
+both have it, else their entry points ``Reflexes._decide`` and ``MotorMap._act_arrays``;
+tensors are made for the :class:`Iteration` record. At one robot the checks and conversions
+of a dozen tensor calls cost more than the blocks' arithmetic (docs/performance.md).
 """
 
 from __future__ import annotations

@@ -511,7 +511,7 @@ class MotorMap(nn.Module):
         """What the compiled action reads of the buffers' ``views`` (:meth:`_views`):
         ``(w_in, w_out, amp, low, high, lanes)``, with the vector width of its winner search
         (the ``lanes`` of ``_compiled``)."""
-        return views[0], views[1], views[2], views[6], views[7], _compiled()[0]
+        return views[0], views[1], views[2], views[6], views[7], _sum_lanes()
 
     @torch.no_grad()
     def _act_torch(self, v: torch.Tensor, noise: torch.Tensor | None
