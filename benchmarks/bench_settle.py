@@ -55,7 +55,7 @@ def settle_table(net: RDCNN, batches: list[int], seed: int) -> None:
             timed = {}
             for kernel in ("auto", "torch", "numba"):
                 solver = FastSettle(kernel=kernel)
-                net.settle(x0[:1], solver=solver)  # compile / warm up
+                net.settle(x0, solver=solver)  # compile / warm up, at the batch timed
                 if b == 1:  # a different input each repetition, as in the robot loop
                     it = iter(range(10**9))
                     timed[kernel] = median_s(lambda: net.settle(
