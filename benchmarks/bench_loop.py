@@ -1,8 +1,10 @@
 """Benchmark of the whole sensing-perception-action loop (neffer.loop) in phase-2 mode (motor
 map acting and learning, RF learning): iterations per second at 1 robot and at 64 robots in
 lockstep, against the naive way to run 64 robots (64 separate batch-1 loops, one after the
-other) in the same run, and the share of an iteration spent in each block. The three cases
-run in turn over several rounds, and each reports its median.
+other) in the same run, and the share of an iteration spent in each block (the choice,
+reflexes then motor map, is one compiled call; a second table times its two blocks apart in
+loops that call their entry points). The cases run in turn over several rounds, and each
+reports its median.
 
     .venv/bin/python benchmarks/bench_loop.py [--iters 1500] [--batch 64]
 
@@ -26,6 +28,8 @@ from neffer.sensing import CS_NAMES
 
 _BUCKETS = ("settle", "sensing", "physics", "choice (reflexes, motor-map action)",
             "learning (RF, motor map)", "other")
+_SPLIT = ("reflexes", "motor-map action")
+"""The choice's two blocks, timed apart in loops whose choice calls their entry points."""
 
 
 def _timed(fn, totals, bucket):
@@ -41,7 +45,12 @@ def _timed(fn, totals, bucket):
     return timed
 
 
-def _make(parts, batch: int, seeds, timed=None):
+def _make(parts, batch: int, seeds, timed=None, blocks: str = "all"):
+    """A loop of ``batch`` robots and its phase-2 modes; with ``timed`` (a dict), wrappers
+    that add the blocks' times to it: ``blocks`` "all" (every block, the choice as one),
+    "split" (every block, the choice calling the reflexes' and the motor map's entry points,
+    timed apart) or "core" (settle, sensing and physics only: the least instrumentation for
+    the share outside them)."""
     agent = parts.make_agent(batch)
     rng = RobotRNG(seeds)
     agent.reward.reset_parameters(uniform=rng.uniform(len(CS_NAMES)))
@@ -55,12 +64,18 @@ def _make(parts, batch: int, seeds, timed=None):
         # as fast as in an untimed loop); the loop calls the learners by their array-level
         # entry points, and makes its choice (reflexes, then the motor map) in _choose
         learning = _BUCKETS[4]
-        for obj, name, bucket in ((world, "_sense_arrays", "sensing"),
-                                  (world, "_step_arrays", "physics"),
-                                  (agent.net, "settle", "settle"),
-                                  (agent.reward, "_step_arrays", learning),
-                                  (agent.motor_map, "_learn_arrays", learning),
-                                  (loop, "_choose", _BUCKETS[3])):
+        wrapped = [(world, "_sense_arrays", "sensing"), (world, "_step_arrays", "physics"),
+                   (agent.net, "settle", "settle")]
+        if blocks != "core":
+            wrapped += [(agent.reward, "_step_arrays", learning),
+                        (agent.motor_map, "_learn_arrays", learning)]
+        if blocks == "all":
+            wrapped.append((loop, "_choose", _BUCKETS[3]))
+        elif blocks == "split":
+            loop._compiled_choice = False
+            wrapped += [(agent.reflexes, "_decide", _SPLIT[0]),
+                        (agent.motor_map, "_act_arrays", _SPLIT[1])]
+        for obj, name, bucket in wrapped:
             object.__setattr__(obj, name, _timed(getattr(obj, name), timed, bucket))
     return loop, Modes.fill(batch, learn_rf=True, use_mm=True, learn_mm=True,
                             explore_mm=True)
@@ -92,7 +107,10 @@ def main() -> None:
     lockstep = _make(parts, args.batch, list(range(args.batch)))
     loops = [_make(parts, 1, [s]) for s in range(args.batch)]
     timed = {b: _Timed(parts, b) for b in (1, args.batch)}
-    for lp, md in [one, lockstep, *loops, *((t.loop, t.modes) for t in timed.values())]:
+    split = {b: _Timed(parts, b, "split") for b in (1, args.batch)}
+    core = _Timed(parts, 1, "core")
+    for lp, md in [one, lockstep, *loops, *((t.loop, t.modes) for t in
+                                            (*timed.values(), *split.values(), core))]:
         for _ in range(50):  # warm-up
             lp.step(md)
     n_one, n_lock = max(args.iters // args.rounds, 50), max(n_big // args.rounds, 10)
@@ -106,8 +124,10 @@ def main() -> None:
             for lp, md in loops:
                 lp.step(md)
         times["naive"].append((time.perf_counter() - t0) / n_naive)
-        timed[1].round(n_one)
-        timed[args.batch].round(n_lock)
+        for t in (timed, split):
+            t[1].round(n_one)
+            t[args.batch].round(n_lock)
+        core.round(n_one)
     t1, tb, t_naive = (statistics.median(times[k]) for k in ("one", "lockstep", "naive"))
     shares = {b: t.medians() for b, t in timed.items()}
     ratios = [args.batch * a / b for a, b in zip(times["one"], times["lockstep"], strict=True)]
@@ -126,7 +146,7 @@ def main() -> None:
           f"{args.batch / tb:,.0f} | {(args.batch / tb) * t1:.1f}x |")
     print()
     print("Share of an iteration per block (timed by wrappers of the blocks' methods, which add "
-          "~0.5 us per call; medians over the rounds):")
+          "to 'other' part of their own cost; medians over the rounds):")
     print()
     print("| block | " + " | ".join(f"{b} robot(s): us / iteration | share" for b in shares)
           + " |")
@@ -136,24 +156,40 @@ def main() -> None:
         for per_block, share in shares.values():
             cells += [f"{per_block[name] * 1e6:,.0f}", f"{share[name]:.1%}"]
         print(f"| {name} | " + " | ".join(cells) + " |")
-    rests = timed[1].rests()
+    print()
+    print("The choice's two blocks timed apart, in loops whose choice calls their entry points "
+          "(Reflexes._decide, MotorMap._act_arrays) instead of the one compiled call:")
+    print()
+    print("| block | " + " | ".join(f"{b} robot(s): us / iteration | share" for b in split)
+          + " |")
+    print("|---|" + "---:|---:|" * len(split))
+    for name in _SPLIT:
+        cells = []
+        for per_block, share in (t.medians() for t in split.values()):
+            cells += [f"{per_block[name] * 1e6:,.1f}", f"{share[name]:.1%}"]
+        print(f"| {name} | " + " | ".join(cells) + " |")
+    # the target's share: in a loop that times settle, sensing and physics only (a wrapper's
+    # own cost falls partly outside the block it times); the table's loop gives it too
+    rests, table = core.rests(), timed[1].rests()
     print()
     print(f"at 1 robot, everything but settle, sensing and physics: "
           f"{statistics.median(rests):.1%} (target < 20%; {min(rests):.1%} to {max(rests):.1%} "
-          f"over the rounds); lockstep speed-up at {args.batch}: {(args.batch / tb) * t1:.1f}x "
-          f"(target >= 10x; {min(ratios):.1f}x to {max(ratios):.1f}x over the {args.rounds} "
-          f"rounds, median of the rounds' own ratios {statistics.median(ratios):.1f}x)")
-
-
-_REST = _BUCKETS[3:]
+          f"over the rounds, in a loop with those three blocks timed; "
+          f"{statistics.median(table):.1%} with every block timed); lockstep speed-up at "
+          f"{args.batch}: {(args.batch / tb) * t1:.1f}x (target >= 10x; {min(ratios):.1f}x to "
+          f"{max(ratios):.1f}x over the {args.rounds} rounds, median of the rounds' own ratios "
+          f"{statistics.median(ratios):.1f}x)")
 
 
 class _Timed:
     """A loop of ``batch`` robots whose blocks add their times to per-round totals."""
 
-    def __init__(self, parts, batch: int) -> None:
+    def __init__(self, parts, batch: int, blocks: str = "all") -> None:
         self.totals: dict[str, float] = defaultdict(float)
-        self.loop, self.modes = _make(parts, batch, list(range(batch)), timed=self.totals)
+        self.loop, self.modes = _make(parts, batch, list(range(batch)), timed=self.totals,
+                                      blocks=blocks)
+        self.buckets = {"all": _BUCKETS, "split": (*_BUCKETS[:3], *_SPLIT, *_BUCKETS[4:]),
+                        "core": (*_BUCKETS[:3], "other")}[blocks]
         self.rounds: list[dict[str, float]] = []
 
     def round(self, iters: int) -> None:
@@ -161,20 +197,20 @@ class _Timed:
         rest of the iteration) and the whole ("total")."""
         self.totals.clear()
         per = _per_iteration(self.loop, self.modes, iters)
-        out = {k: self.totals.get(k, 0.0) / iters for k in _BUCKETS}
+        out = {k: self.totals.get(k, 0.0) / iters for k in self.buckets}
         out["other"] = per - sum(v for k, v in out.items() if k != "other")
         out["total"] = per
         self.rounds.append(out)
 
     def rests(self) -> list[float]:
-        """Per round: the share of reflexes, learning and the rest of the loop."""
-        return [sum(r[k] for k in _REST) / r["total"] for r in self.rounds]
+        """Per round: the share of the iteration outside settle, sensing and physics."""
+        return [1 - sum(r[k] for k in _BUCKETS[:3]) / r["total"] for r in self.rounds]
 
     def medians(self) -> tuple[dict[str, float], dict[str, float]]:
         """Per block: the median seconds per iteration, and the median share."""
-        return ({k: statistics.median(r[k] for r in self.rounds) for k in _BUCKETS},
+        return ({k: statistics.median(r[k] for r in self.rounds) for k in self.buckets},
                 {k: statistics.median(r[k] / r["total"] for r in self.rounds)
-                 for k in _BUCKETS})
+                 for k in self.buckets})
 
 if __name__ == "__main__":
     main()

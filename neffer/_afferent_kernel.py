@@ -17,8 +17,9 @@ import numpy as np
 @numba.njit(cache=True)
 def scatter(cs: np.ndarray, cells: np.ndarray, src: np.ndarray,
             out: np.ndarray) -> None:  # pragma: no cover - compiled
-    """``out[b, cells[q]] = cs[b, src[q]]`` for every robot b and afferent cell q: ``cs``
-    (B, 9), ``cells`` and ``src`` (Q,) int64, ``out`` (B, D) zeros."""
+    """``out[b].flat[cells[q]] = cs[b, src[q]]`` for every robot b and afferent cell q: ``cs``
+    (B, 9), ``cells`` and ``src`` (Q,) int64, ``out`` (B, 2, N, N) zeros, C-contiguous."""
+    flat = out.reshape(out.shape[0], -1)
     for b in range(cs.shape[0]):
         for q in range(cells.shape[0]):
-            out[b, cells[q]] = cs[b, src[q]]
+            flat[b, cells[q]] = cs[b, src[q]]

@@ -32,7 +32,6 @@ of a dozen tensor calls cost more than the blocks' arithmetic (docs/performance.
 
 from __future__ import annotations
 
-import operator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -94,12 +93,14 @@ class Modes:
         same tensors on the same memory: a loop run with the same modes reads them without a
         conversion per iteration."""
         tensors = (self.learn_rf, self.use_mm, self.learn_mm, self.explore_mm)
-        key = tuple(map(torch.Tensor.data_ptr, tensors))
+        # the same objects (the cache holds them, so no other can take their ids) on the same
+        # memory
+        key = (*map(id, tensors), *map(torch.Tensor.data_ptr, tensors))
         hit = self.__dict__.get("_views")
-        if hit is not None and hit[0] == key and all(map(operator.is_, hit[1], tensors)):
+        if hit is not None and hit[0] == key:
             return hit[2]
         views = tuple(t.numpy() for t in tensors)
-        self.__dict__["_views"] = (key, tensors, views)  # the tensors hold their memory
+        self.__dict__["_views"] = (key, tensors, views)
         return views
 
     @classmethod
@@ -291,7 +292,8 @@ class Loop:
         reflexes, mm = agent.reflexes, agent.motor_map
         turn = None if reflexes.turn_noise == 0 else noise[:, 0]
         views = mm_views if mm_views is not None or mm is None else mm._views()
-        source = None if views is None else _feature_source(res, agent.feature, output)
+        source = (_feature_source(res, agent.feature, output)
+                  if views is not None and self._compiled_choice else None)
         operands = None if source is None else reflexes._operands(turn)
         if operands is not None:
             action, us = np.empty((b, 2)), np.empty(b, np.int64)
@@ -318,6 +320,11 @@ class Loop:
             return mm_action, us, used_mm, mm_winner, v
         return (np.where(used_mm[:, None], mm_action, action), us, used_mm,
                 np.where(used_mm, mm_winner, self._no_winner), v)
+
+    _compiled_choice = True
+    """Whether :meth:`_choose` may make the choice in one compiled call; False has it call the
+    blocks' entry points (for the test that compares the two and the benchmark that times the
+    reflexes and the motor map apart)."""
 
     _STATE = ("found", "prev_v", "prev_u", "prev_winner", "prev_mm")
     """The loop's links between iterations kept as arrays (``prev_x0`` is a tensor)."""

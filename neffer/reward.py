@@ -375,7 +375,8 @@ class RewardFunction(nn.Module):
         :meth:`_compiled_views` where the caller has them. Returns (rf, drf, updated) (B,)
         arrays. The compiled call where :meth:`step` takes it, else the four tensor methods on
         the buffers' device."""
-        views = self._compiled_views() if views is None else views
+        if views is None and self._kernel != "torch":  # _compiled_views, inline
+            views = self._views()
         if views is None:
             dev, dt = self._buffers["m"].device, self._buffers["m"].dtype
             y_t = torch.from_numpy(y).to(dev, dt)

@@ -161,15 +161,15 @@ def afferent_map(cs: torch.Tensor, size: int = 5, dtype: torch.dtype | None = No
 
 def _afferent_array(cs: np.ndarray, size: int, dtype: Any) -> np.ndarray:
     """:func:`afferent_map` on a numpy CS array (..., 9), unchecked (the loop's entry point):
-    ``x0`` (..., 2, size, size) of numpy ``dtype``; compiled (``_afferent_kernel``) for
-    float32 and float64 states, the numpy scatter (same values) for other dtypes."""
+    ``x0`` (..., 2, size, size) of numpy ``dtype``; compiled (``_afferent_kernel``) for a
+    batch (B, 9) of float32 or float64 CSs and states, else the numpy scatter (same values)."""
     cells, src = _afferent_scatter(size)
+    if cs.ndim == 2 and cs.dtype.char in "fd" and np.dtype(dtype).char in "fd":
+        x0 = np.zeros((cs.shape[0], 2, size, size), dtype=dtype)  # float32, float64
+        scatter(cs, cells, src, x0)
+        return x0
     x0 = np.zeros(cs.shape[:-1] + (2, size, size), dtype=dtype)
-    flat, rows = x0.reshape(-1, 2 * size * size), cs.reshape(-1, len(CS_NAMES))
-    if x0.dtype.char in "fd" and rows.dtype.char in "fd":  # float32, float64
-        scatter(rows, cells, src, flat)
-    else:
-        flat[:, cells] = rows[:, src]
+    x0.reshape(-1, 2 * size * size)[:, cells] = cs.reshape(-1, len(CS_NAMES))[:, src]
     return x0
 
 

@@ -118,13 +118,11 @@ def test_robot_rng_draws_ahead_without_changing_the_numbers(sizes):
 
 @pytest.mark.parametrize(("batch", "turn_noise", "feature"), [
     (1, 0.0, "output"), (1, 30.0, "state"), (5, 30.0, "output"), (5, 0.0, "state")])
-def test_compiled_choice_is_the_blocks_entry_points(monkeypatch, batch, turn_noise, feature):
+def test_compiled_choice_is_the_blocks_entry_points(batch, turn_noise, feature):
     # the loop's one-call choice (reflexes, then the motor map) against the blocks' own array
-    # entry points, forced by withholding the feature's source: the same iterations, bit for
-    # bit, with robots on and off the motor map and its exploration
-    import neffer.loop
-
-    def run(force_blocks: bool):
+    # entry points: the same iterations, bit for bit, with robots on and off the motor map
+    # and its exploration
+    def run(compiled: bool):
         parts = build(compose_config(f"cnn.feature={feature}",
                                      f"reflexes.turn_noise={turn_noise}"))
         agent = parts.make_agent(batch)
@@ -134,19 +132,22 @@ def test_compiled_choice_is_the_blocks_entry_points(monkeypatch, batch, turn_noi
         mm.reset_parameters(uniform=rng.uniform(mm.w_in.shape[1] * (mm.w_in.shape[2] + 2)))
         loop = Loop(WorldBatch(parts.layout, batch_size=batch, config=parts.world), agent,
                     rng)
+        loop._compiled_choice = compiled
+        calls = []  # the reflexes' own entry point: not called by the compiled choice
+        decide = agent.reflexes._decide
+        object.__setattr__(agent.reflexes, "_decide",
+                           lambda *a: calls.append(1) or decide(*a))
         flip = torch.arange(batch) % 2 == 1
         out = []
-        with monkeypatch.context() as m:
-            if force_blocks:
-                m.setattr(neffer.loop, "_feature_source", lambda *a: None)
-            for t in range(400):
-                on = torch.full((batch,), t >= 100) ^ (flip & (t % 150 < 75))
-                modes = Modes(learn_rf=torch.ones(batch, dtype=torch.bool), use_mm=on,
-                              learn_mm=on, explore_mm=on & (torch.arange(batch) != 2))
-                out.append(loop.step(modes))
+        for t in range(400):
+            on = torch.full((batch,), t >= 100) ^ (flip & (t % 150 < 75))
+            modes = Modes(learn_rf=torch.ones(batch, dtype=torch.bool), use_mm=on,
+                          learn_mm=on, explore_mm=on & (torch.arange(batch) != 2))
+            out.append(loop.step(modes))
+        assert len(calls) == (0 if compiled else 400)
         return out, loop
 
-    (compiled, a), (blocks, b) = run(False), run(True)
+    (compiled, a), (blocks, b) = run(True), run(False)
     used = 0
     for x, y in zip(compiled, blocks, strict=True):
         for name in ("action", "us", "used_mm", "winner", "mm_updated", "drf"):
