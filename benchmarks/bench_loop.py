@@ -147,27 +147,11 @@ def main() -> None:
     print()
     print("Share of an iteration per block (timed by wrappers of the blocks' methods, which add "
           "to 'other' part of their own cost; medians over the rounds):")
-    print()
-    print("| block | " + " | ".join(f"{b} robot(s): us / iteration | share" for b in shares)
-          + " |")
-    print("|---|" + "---:|---:|" * len(shares))
-    for name in _BUCKETS:
-        cells = []
-        for per_block, share in shares.values():
-            cells += [f"{per_block[name] * 1e6:,.0f}", f"{share[name]:.1%}"]
-        print(f"| {name} | " + " | ".join(cells) + " |")
+    _print_shares(shares, _BUCKETS, "{:,.0f}")
     print()
     print("The choice's two blocks timed apart, in loops whose choice calls their entry points "
           "(Reflexes._decide, MotorMap._act_arrays) instead of the one compiled call:")
-    print()
-    print("| block | " + " | ".join(f"{b} robot(s): us / iteration | share" for b in split)
-          + " |")
-    print("|---|" + "---:|---:|" * len(split))
-    for name in _SPLIT:
-        cells = []
-        for per_block, share in (t.medians() for t in split.values()):
-            cells += [f"{per_block[name] * 1e6:,.1f}", f"{share[name]:.1%}"]
-        print(f"| {name} | " + " | ".join(cells) + " |")
+    _print_shares({b: t.medians() for b, t in split.items()}, _SPLIT, "{:,.1f}")
     # the target's share: in a loop that times settle, sensing and physics only (a wrapper's
     # own cost falls partly outside the block it times); the table's loop gives it too
     rests, table = core.rests(), timed[1].rests()
@@ -179,6 +163,20 @@ def main() -> None:
           f"{args.batch}: {(args.batch / tb) * t1:.1f}x (target >= 10x; {min(ratios):.1f}x to "
           f"{max(ratios):.1f}x over the {args.rounds} rounds, median of the rounds' own ratios "
           f"{statistics.median(ratios):.1f}x)")
+
+
+def _print_shares(shares, names, fmt: str) -> None:
+    """The table of ``names``' us per iteration and shares, a column pair per batch size
+    (``shares``: batch -> ``_Timed.medians()``)."""
+    print()
+    print("| block | " + " | ".join(f"{b} robot(s): us / iteration | share" for b in shares)
+          + " |")
+    print("|---|" + "---:|---:|" * len(shares))
+    for name in names:
+        cells = []
+        for per_block, share in shares.values():
+            cells += [fmt.format(per_block[name] * 1e6), f"{share[name]:.1%}"]
+        print(f"| {name} | " + " | ".join(cells) + " |")
 
 
 class _Timed:
