@@ -93,7 +93,7 @@ def main() -> None:
     ap.add_argument("--iters", type=int, default=1500, help="iterations at batch 1")
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--rounds", type=int, default=11,
-                    help="rounds of the three cases in turn; each case's time is its median")
+                    help="rounds of the cases in turn; each case's time is its median")
     args = ap.parse_args()
     torch.set_num_threads(1)
     parts = build(compose_config())

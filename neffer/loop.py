@@ -213,7 +213,7 @@ class Loop:
         none = self._none
 
         # sense
-        reading, contact, collision, prox, floats = self.world._sense_arrays()
+        reading, contact, prox, floats, collision = self.world._sense_arrays()
         found, found_t = self.found, self._found_t
 
         # perceive

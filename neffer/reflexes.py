@@ -255,11 +255,9 @@ class Reflexes:
         (B,) float arrays (read only where a target is in proximity), ``noise`` (B,) in
         [0, 1) or None (no turn noise). Returns (action (B, 2) float64, us (B,) int64).
 
-        The case of each robot, (contact bits, proximity bit), picks its US code and its
-        action from the tables built in __post_init__: the first fired sensor's escape, the
-        explore move, or (approach) a placeholder replaced below. With float64 noise (or
-        none) the compiled decision (``neffer._reflex_kernel``) does it robot by robot, with
-        the same arithmetic; other noise dtypes keep theirs in the array code."""
+        With float64 noise (or none) the compiled decision (``neffer._reflex_kernel``) does
+        it robot by robot, with the arithmetic of :meth:`_decide_numpy`; other noise dtypes
+        keep theirs in the array code."""
         operands = self._operands(noise)
         if operands is not None:
             b = contact.shape[0]
@@ -281,7 +279,11 @@ class Reflexes:
                       target_orientation: Any, noise: np.ndarray | None
                       ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_decide` in numpy array code (for noise of another dtype than float64,
-        whose arithmetic stays in it, and the reference of the compiled decision)."""
+        whose arithmetic stays in it, and the reference of the compiled decision).
+
+        The case of each robot, (contact bits, proximity bit), picks its US code and its
+        action from the tables built in __post_init__: the first fired sensor's escape, the
+        explore move, or (approach) a placeholder replaced below."""
         case = (contact * self._bits).sum(-1) + prox
         us = self._us_table[case]
         action = self._action_table[case]

@@ -357,7 +357,7 @@ class RewardFunction(nn.Module):
         col = self._mask(collision, "collision")
         fnd = self._mask(found, "found")
         act = self._all if active is None else self._mask(active, "active")
-        views = self._compiled_views()
+        views = self._views()
         if views is None:
             rf, drf = self.value(y), self.delta(y)
             self.observe(y)
@@ -371,12 +371,11 @@ class RewardFunction(nn.Module):
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`step` on numpy arrays, unchecked (the loop's entry point): ``y`` (B, 9)
         float64 or float32 (the compiled step reads each value as float64, exactly),
-        ``collision``, ``found``, ``active`` (B,) bool; ``views`` those of
-        :meth:`_compiled_views` where the caller has them. Returns (rf, drf, updated) (B,)
+        ``collision``, ``found``, ``active`` (B,) bool; ``views`` those of :meth:`_views`
+        where the caller has them. Returns (rf, drf, updated) (B,)
         arrays. The compiled call where :meth:`step` takes it, else the four tensor methods on
         the buffers' device."""
-        if views is None and self._kernel != "torch":  # _compiled_views, inline
-            views = self._views()
+        views = self._views() if views is None else views
         if views is None:
             dev, dt = self._buffers["m"].device, self._buffers["m"].dtype
             y_t = torch.from_numpy(y).to(dev, dt)
@@ -394,16 +393,14 @@ class RewardFunction(nn.Module):
                     rf, drf, updated)
         return rf, drf, updated
 
-    def _compiled_views(self) -> tuple[np.ndarray, ...] | None:
-        """The buffers' numpy views where the compiled step runs (``_kernel`` not "torch" and
-        the buffers CPU float64), else None."""
-        return None if self._kernel == "torch" else self._views()
-
     def _views(self) -> tuple[np.ndarray, ...] | None:
         """Numpy views of the buffers the compiled step updates (``m y_prev has_prev s_hist
-        n_s quiet n_updates``), sharing their memory, when they are CPU float64 (the
-        compiled step's case), else None. Cached while the buffers are the same tensors on
-        the same memory (a ``.to()`` or ``load_state_dict(assign=True)`` makes new ones)."""
+        n_s quiet n_updates``), sharing their memory, where the compiled step runs
+        (``_kernel`` not "torch" and the buffers CPU float64), else None. Cached while the
+        buffers are the same tensors on the same memory (a ``.to()`` or
+        ``load_state_dict(assign=True)`` makes new ones)."""
+        if self._kernel == "torch":
+            return None
         tensors = tuple(map(self._buffers.__getitem__, _KERNEL_BUFFERS))
         key = tuple(map(torch.Tensor.data_ptr, tensors))
         hit = self._views_cache

@@ -434,13 +434,12 @@ class WorldBatch:
         return self._sense_arrays()[0]
 
     def _sense_arrays(self) -> tuple[Reading, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`sense` and the numpy arrays its tensors are made of (the loop's entry
-        point): (reading, contact (B, 7) bool, collided (B,) bool, the aversive US, any
-        contact sensor, proximity (B,) bool, floats (B, 9) in the reading's float dtype:
-        distance (7), target distance, target orientation)."""
+        """:meth:`sense` and, as :meth:`_sense_np` gives them, the numpy arrays its tensors
+        are made of (the loop's entry point): (reading, contact, proximity, floats in the
+        reading's float dtype, collided)."""
         contact, proximity, floats, collided = self._sense_np()
         reading, floats = _reading(contact, proximity, floats, self.config.scaling)
-        return reading, contact, collided, proximity, floats
+        return reading, contact, proximity, floats, collided
 
     def step(self, u: Any) -> StepResult:
         """Apply one action per world, ``u`` (B, 2) = (turn_deg, forward_px), through pymunk.
