@@ -16,7 +16,7 @@ One module per block of the paper (Fig. 1):
 """
 
 from neffer._rng import RobotRNG
-from neffer.loop import Agent, Iteration, Loop, Modes
+from neffer.loop import Agent, Iteration, Loop, Modes, Perception
 from neffer.motor_map import MotorMap
 from neffer.perception import (
     DEFAULT_TURING,
@@ -99,7 +99,7 @@ __all__ = [
     # reward function and motor map
     "RewardFunction", "MotorMap",
     # loop and protocol
-    "Agent", "Iteration", "Loop", "Modes", "RobotRNG", "Experiment", "ProtocolConfig",
+    "Agent", "Iteration", "Loop", "Modes", "Perception", "RobotRNG", "Experiment", "ProtocolConfig",
     "Interrupted", "ResumeError", "CLAIMS", "RF_KEYS", "claims_hold",
     # tuning
     "Tuner", "TuningConfig", "FullTemplates", "TuringScalars", "PolicyObjective",

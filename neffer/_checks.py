@@ -37,6 +37,18 @@ def is_float(value: Any) -> bool:
     return isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
+def check_bool(owner: str, name: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ValueError(f"{owner}.{name} must be a bool (True or False), got {value!r}")
+    return value
+
+
+def check_one_of(owner: str, name: str, value: Any, allowed: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value not in allowed:
+        raise ValueError(f"{owner}.{name} must be one of {allowed}, got {value!r}")
+    return value
+
+
 def check_float(owner: str, name: str, value: Any, lo: float = -math.inf,
                  hi: float = math.inf, lo_open: bool = False, hi_open: bool = False) -> float:
     ok = is_float(value)

@@ -29,94 +29,27 @@ comes only from caller-given uniform draws or generators, never the global RNG.
 
 from __future__ import annotations
 
-import functools
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from typing import Any
 
-import numpy as np
 import torch
 from torch import nn
 
-from neffer import _motor_map_kernel as _kernel
-from neffer._checks import FLOAT_DTYPES, check_float, check_int, check_pair, count, uniform_draws
+from neffer._checks import (
+    FLOAT_DTYPES,
+    check_float,
+    check_int,
+    check_one_of,
+    check_pair,
+    uniform_draws,
+)
 
 _RATES: tuple[str, ...] = ("eps", "eps_out", "sigma", "sigma_out")
 _TABLE_MAX_T = 1 << 16
 """Largest ``t_max`` whose whole rate schedule is tabulated (6 values per step)."""
 GATES: tuple[str, ...] = ("positive", "baseline")
 """Values of ``MotorMap.gate``: learn when ``DRF > 0`` (paper) or ``DRF > b_s`` (classic)."""
-_KERNELS: tuple[str, ...] = ("auto", "numba", "torch")
-"""Values of ``MotorMap._kernel``: the compiled code for CPU float64 buffers, else torch
-(``"auto"``); the compiled code (an error on other buffers); the torch code."""
-_VIEWED: tuple[str, ...] = ("w_in", "w_out", "amp", "b", "t", "wins", "_low", "_high")
-"""The buffers the compiled code reads and writes through numpy views (in this order)."""
-_NO_NOISE = np.zeros((0, 2))
-"""The noise the compiled ``act`` is given when it does not explore (it reads none)."""
-_GAINS_MAX = 1 << 22
-"""Most entries (float64) of the table of gains ``eps h`` of the compiled learning step
-(``t_max + 1`` rows of 2 x the distinct lattice distances; 1.4M for the defaults); above, the
-gains are computed for each step."""
-
-
-@functools.cache
-def _sum_lanes() -> int:
-    """The float64 vector width of torch's CPU ``sum`` here, as the compiled winner search
-    needs it to add the squared distances in torch's order: found by summing probes both ways.
-
-    4 on the AVX512 CPU of the tests with torch 2.13 (its sum kernel runs the AVX2 build); 4
-    if no width reproduces the probes (a near tie, distances equal but for the last bit, may
-    then go to another unit than in the torch code)."""
-    g = torch.Generator().manual_seed(0)
-    probes = []
-    for d in (3, 7, 50, 300, 2100):
-        v = torch.rand(d, generator=g, dtype=torch.float64) * 2 - 1
-        scale = 10.0 ** (16 * torch.rand(16, d, generator=g, dtype=torch.float64) - 8)
-        w = (torch.rand(16, d, generator=g, dtype=torch.float64) * 2 - 1) * scale
-        probes.append((v.numpy(), w.numpy(), (v - w).square_().sum(-1).numpy()))
-    for lanes in (4, 8, 2, 16):
-        if all(np.array_equal(_kernel.dist2(v, w, lanes), ref) for v, w, ref in probes):
-            return lanes
-    return 4
-
-
-@functools.cache
-def _compiled() -> tuple[int, Callable[..., None], Callable[..., None]]:
-    """``(lanes, winners, act)``: the vector width of :func:`_sum_lanes` and the compiled
-    winner search and action for it (``_motor_map_kernel.kernels``)."""
-    lanes = _sum_lanes()
-    return (lanes, *_kernel.kernels(lanes))
-
-
-def _np(x: torch.Tensor) -> np.ndarray:
-    """The numpy view of a CPU tensor (detached)."""
-    return (x.detach() if x.requires_grad else x).numpy()
-
-
-def _same_device(x: torch.Tensor, y: torch.Tensor) -> bool:
-    """Whether two tensors are on the same device (the CPU test first: it costs less)."""
-    return (x.is_cpu and y.is_cpu) or x.device == y.device
-
-
-class _GainTable:
-    """The gains of the compiled learning step for one lattice and schedule (``key``, of
-    ``grid``, kept so that its id is not reused): the distinct ``-|r - s|^2`` ``d2`` (C,) (a
-    tensor like ``grid``) and the class of each pair of units ``classes`` (N, N) int64; the
-    table ``full`` (t_max + 1, 2, C) (None until first filled) and its first ``filled`` rows
-    ``view``, unless the gains are computed per robot on each call (``per_robot``). See
-    ``MotorMap._gains``."""
-
-    __slots__ = ("classes", "d2", "filled", "full", "grid", "key", "per_robot", "view")
-
-    def __init__(self, key: tuple[Any, ...], grid: torch.Tensor, neg_d2: torch.Tensor,
-                 t_max: int) -> None:
-        self.key, self.grid = key, grid
-        self.d2, classes = torch.unique(neg_d2, return_inverse=True)
-        self.classes = classes.numpy()
-        self.per_robot = t_max > _TABLE_MAX_T or (t_max + 1) * 2 * self.d2.numel() > _GAINS_MAX
-        self.full: np.ndarray | None = None
-        self.filled = 0
-        self.view = np.empty((0, 2, self.d2.numel()))
 
 
 class MotorMap(nn.Module):
@@ -148,11 +81,10 @@ class MotorMap(nn.Module):
     ``wins`` (B, N) int64 updates applied with that unit as the winner; ``grid`` (N, 2) the
     lattice positions (constant).
 
-    On CPU float64 buffers (the default) :meth:`winner`, :meth:`act` and :meth:`learn` run
-    compiled (``neffer._motor_map_kernel``: one call each instead of tens of small torch ops),
-    with the torch code's results bit for bit; elsewhere the torch code runs. The private
-    ``_kernel`` (class or instance attribute) picks: ``"auto"``, ``"numba"`` (an error unless
-    the buffers are CPU float64) or ``"torch"``.
+    Constant buffers, not in the ``state_dict``: ``neg_d2`` (N, N) ``-|r - s|^2`` on the
+    lattice, ``offsets`` (B,) each robot's first row in the (B * N, ...) view of a buffer,
+    ``rate_table`` (t_max + 1, 6) the annealed rates and the denominators ``2 sigma^2`` at
+    every count (empty above ``t_max = 2**16``, where they are computed per step).
     """
 
     w_in: torch.Tensor
@@ -162,7 +94,9 @@ class MotorMap(nn.Module):
     t: torch.Tensor
     wins: torch.Tensor
     grid: torch.Tensor
-    _kernel: str = "auto"
+    neg_d2: torch.Tensor
+    offsets: torch.Tensor
+    rate_table: torch.Tensor
 
     def __init__(self, *, batch_size: int, input_dim: int = 25, rows: int = 8, cols: int = 8,
                  action_low: tuple[float, float] = (-90.0, -4.0),
@@ -196,9 +130,7 @@ class MotorMap(nn.Module):
         self.noise_floor = check_float(own, "noise_floor", noise_floor, 0.0, self.noise_init)
         self.noise_decay = check_float(own, "noise_decay", noise_decay, 0.0, 1.0,
                                         lo_open=True)
-        if gate not in GATES:
-            raise ValueError(f"{own}.gate must be one of {GATES}, got {gate!r}")
-        self.gate = gate
+        self.gate = check_one_of(own, "gate", gate, GATES)
         self.baseline_rate = check_float(own, "baseline_rate", baseline_rate, 0.0, 1.0,
                                           lo_open=True)
         if dtype not in FLOAT_DTYPES:
@@ -214,17 +146,18 @@ class MotorMap(nn.Module):
         self.register_buffer("wins", torch.zeros(b, n, dtype=torch.int64))
         ii, jj = torch.meshgrid(torch.arange(self.rows), torch.arange(self.cols), indexing="ij")
         self.register_buffer("grid", torch.stack([ii.reshape(-1), jj.reshape(-1)], -1).to(**kw))
-        # constants of the action space; not state, so not in the state_dict
+        # constants, not state (so not in the state_dict); buffers, so .to() moves them
+        grid = self._buffers["grid"]
         self.register_buffer("_low", torch.tensor(self.action_low, **kw), persistent=False)
         self.register_buffer("_high", torch.tensor(self.action_high, **kw), persistent=False)
-        # constants of the learning step built once per device and dtype (lattice distances,
-        # the rate schedule, ...): learn and act run every iteration of the robot loop
-        self._cache: dict[tuple[Any, ...], Any] = {}
+        self.register_buffer("_floor", self.noise_floor * self.half_range, persistent=False)
+        self.register_buffer("neg_d2", -(grid[None, :, :] - grid[:, None, :]).square().sum(-1),
+                             persistent=False)
+        self.register_buffer("offsets", torch.arange(b) * n, persistent=False)
+        table = (self._with_denominators(self._schedule(range(self.t_max + 1)))
+                 if self.t_max <= _TABLE_MAX_T else torch.zeros(0, 6, **kw))
+        self.register_buffer("rate_table", table, persistent=False)
         self.reset_parameters()
-
-    def __getstate__(self) -> dict[str, Any]:
-        # the cache is rebuilt on use: keep it out of pickles and deep copies
-        return {**self.__dict__, "_cache": {}}
 
     @property
     def n_units(self) -> int:
@@ -300,150 +233,34 @@ class MotorMap(nn.Module):
         return torch.cat([r, 2 * r[:, 2:] ** 2], dim=1)
 
     def _rates_at(self, t: torch.Tensor) -> torch.Tensor:
-        """(K, 6) rows of :meth:`_with_denominators` at the counts ``t`` (K,) int64.
-
-        Up to ``t_max = 2**16`` the whole schedule is tabulated once (per device and dtype), so
-        a learning step costs one lookup instead of four ``pow`` chains."""
-        table = self._rate_table()
-        if table is None:
+        """(K, 6) rows of :meth:`_with_denominators` at the counts ``t`` (K,) int64: a lookup
+        in ``rate_table`` (up to ``t_max = 2**16``), else the schedule computed."""
+        table = self._buffers["rate_table"]
+        if table.shape[0] == 0:
             return self._with_denominators(self._schedule(t.tolist()))
         return table.index_select(0, t.clamp(max=self.t_max))
 
-    def _rate_table(self) -> torch.Tensor | None:
-        """The tabulated schedule, (t_max + 1, 6) rows of :meth:`_with_denominators` (None
-        above ``t_max = 2**16``)."""
-        if self.t_max > _TABLE_MAX_T:
-            return None
-        w = self._buffers["w_in"]
-        key = ("rates", w.device, w.dtype)
-        params = (self.t_max, *(getattr(self, name) for name in _RATES))
-        hit = self._cache.get(key)
-        if hit is None or hit[0] != params:
-            table = self._with_denominators(self._schedule(range(self.t_max + 1)))
-            hit = self._cache[key] = (params, table)
-        return hit[1]
-
-    # ------------------------------------------------------------------ helpers
+    # ------------------------------------------------------------------ input checks
     # The buffers are read through ``self._buffers``: ``self.w_in`` goes through
     # ``nn.Module.__getattr__``, which costs more than many of the small ops here.
-    def _vec(self, x: Any, width: int, name: str, like: torch.Tensor | None = None
-             ) -> torch.Tensor:
-        like = self._buffers["w_in"] if like is None else like
-        if not (isinstance(x, torch.Tensor) and x.dtype == like.dtype and _same_device(x, like)):
+    def _vec(self, x: Any, width: int, name: str) -> torch.Tensor:
+        like = self._buffers["w_in"]
+        if not (isinstance(x, torch.Tensor) and x.dtype == like.dtype
+                and x.device == like.device):
             x = torch.as_tensor(x, device=like.device, dtype=like.dtype)
         if x.shape != (self.batch_size, width):
-            raise ValueError(f"{name} must have shape ({self.batch_size}, {width}), "
+            raise ValueError(f"MotorMap: {name} must have shape ({self.batch_size}, {width}), "
                              f"got {tuple(x.shape)}")
         return x
 
-    def _per_robot(self, x: Any, name: str, dtype: torch.dtype,
-                   like: torch.Tensor | None = None) -> torch.Tensor:
-        like = self._buffers["w_in"] if like is None else like
-        if not (isinstance(x, torch.Tensor) and _same_device(x, like)):
+    def _per_robot(self, x: Any, name: str, dtype: torch.dtype) -> torch.Tensor:
+        like = self._buffers["w_in"]
+        if not (isinstance(x, torch.Tensor) and x.device == like.device):
             x = torch.as_tensor(x, device=like.device)
         if x.shape != (self.batch_size,):
-            raise ValueError(f"{name} must have shape ({self.batch_size},), "
+            raise ValueError(f"MotorMap: {name} must have shape ({self.batch_size},), "
                              f"got {tuple(x.shape)}")
         return x if x.dtype == dtype else x.to(dtype)
-
-    def _flat(self, s: torch.Tensor) -> torch.Tensor:
-        """(B,) index of each robot's unit ``s`` in the (B * N, ...) view of a buffer."""
-        if self.batch_size == 1:
-            return s
-        key = ("offsets", s.device)
-        offsets = self._cache.get(key)
-        if offsets is None:
-            offsets = self._cache[key] = torch.arange(self.batch_size,
-                                                      device=s.device) * self.n_units
-        return s + offsets
-
-    @staticmethod
-    def _at_winner(buf: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
-        """(B, k) each robot's row of ``buf`` (B, N, k) at its winner, ``index`` the (B,)
-        flat index of :meth:`_flat`."""
-        return buf.view(-1, buf.shape[-1]).index_select(0, index)
-
-    def _neg_d2(self) -> torch.Tensor:
-        """(N, N) ``-|r - s|^2`` on the lattice, row ``s``, column ``r`` (cached)."""
-        g = self._buffers["grid"]
-        key = ("neg_d2", g.device, g.dtype, g._version)
-        nd2 = self._cache.get(key)
-        if nd2 is None:
-            nd2 = self._cache[key] = -(g[None, :, :] - g[:, None, :]).square().sum(-1)
-        return nd2
-
-    def _amp_floor(self) -> torch.Tensor:
-        """(2,) ``noise_floor * half_range`` (cached)."""
-        low = self._buffers["_low"]
-        key = ("amp_floor", low.device, low.dtype, self.noise_floor)
-        floor = self._cache.get(key)
-        if floor is None:
-            floor = self._cache[key] = self.noise_floor * self.half_range
-        return floor
-
-    # ------------------------------------------------------------------ compiled path
-    def _views(self) -> tuple[np.ndarray, ...] | None:
-        """Numpy views of the buffers ``_VIEWED``, sharing their memory, when the compiled
-        code runs on them (``_kernel`` and the buffers: contiguous CPU float64, int64 counts),
-        else None. Cached while the buffers are the same tensors on the same memory (a
-        ``.to()`` or ``load_state_dict(assign=True)`` makes new ones, ``share_memory_()``
-        moves one)."""
-        mode = self._kernel
-        if mode == "torch":
-            return None
-        # the cache holds the tensors it was made of, so no new buffer can be allocated where
-        # one of them lies: the same data pointers are the same tensors' memory
-        tensors = tuple(map(self._buffers.__getitem__, _VIEWED))
-        key = (mode, *map(torch.Tensor.data_ptr, tensors))
-        hit = self._cache.get("views")
-        if hit is not None and hit[0] == key:
-            return hit[2]
-        if mode not in _KERNELS:
-            raise ValueError(f"MotorMap._kernel must be one of {_KERNELS}, got {mode!r}")
-        ok = all(x.device.type == "cpu" and x.is_contiguous() and not x.requires_grad
-                 and x.dtype == (torch.int64 if name in ("t", "wins") else torch.float64)
-                 for name, x in zip(_VIEWED, tensors, strict=True))
-        if not ok and mode == "numba":
-            w_in = tensors[0]
-            raise ValueError("MotorMap._kernel='numba' needs contiguous CPU float64 buffers, "
-                             f"got w_in {w_in.dtype} on {w_in.device}")
-        views = tuple(x.numpy() for x in tensors) if ok else None
-        self._cache["views"] = (key, tensors, views)
-        return views
-
-    def _gains(self, need: int = -1) -> tuple[np.ndarray, np.ndarray, bool]:
-        """The gains of the compiled learning step: ``(gains (K, 2, C), classes (N, N) int64,
-        per_robot)``: ``gains[k, :, c]`` = ``eps, eps_out`` times ``h, h'`` at the c-th of the
-        C distinct lattice distances, ``classes[s, r]`` the one of units s and r, computed
-        by the torch code's own operations (``exp`` included), so they are its values.
-
-        Row k is the schedule at ``t = k``, the table filled on demand (rows up to ``need``
-        at least; from t_max + 1 entries of 2 C: 1.4M for the defaults); where it would hold
-        more than ``_GAINS_MAX`` entries, or the schedule is not tabulated, row k is robot
-        k's at its own count ``t`` (``per_robot``, K = B, computed on every call)."""
-        g = self._buffers["grid"]
-        key = (id(g), g._version, self.t_max, self.eps, self.eps_out, self.sigma,
-               self.sigma_out)
-        table = self._cache.get("gains")
-        if table is None or table.key != key:
-            table = self._cache["gains"] = _GainTable(key, g, self._neg_d2(), self.t_max)
-        d2 = table.d2
-        if table.per_robot:
-            r = self._rates_at(self._buffers["t"])
-            return (d2 / r[:, 4:, None]).exp_().mul_(r[:, :2, None]).numpy(), table.classes, True
-        if table.filled and need < table.filled:
-            return table.view, table.classes, False
-        rates = self._rate_table()
-        assert rates is not None  # tabulated up to t_max = _TABLE_MAX_T
-        if table.full is None:  # memory is only taken as rows are filled
-            table.full = np.empty((self.t_max + 1, 2, d2.numel()))
-        lo = table.filled
-        hi = min(self.t_max + 1, max(need + 1, 2 * lo, 256))
-        r = rates[lo:hi]
-        # the torch code's (-d2 / (2 sigma^2)).exp_().mul_(eps), on the distinct d2
-        table.full[lo:hi] = (d2 / r[:, 4:, None]).exp_().mul_(r[:, :2, None]).numpy()
-        table.filled, table.view = hi, table.full[:hi]
-        return table.view, table.classes, False
 
     # ------------------------------------------------------------------ the map
     def winner(self, v: torch.Tensor) -> torch.Tensor:
@@ -451,28 +268,23 @@ class MotorMap(nn.Module):
 
         ``v`` (B, input_dim); returns (B,) int64.
         """
-        w_in = self._buffers["w_in"]
-        v = self._vec(v, self.input_dim, "v", w_in)
-        views = self._views()
-        if views is not None:
-            lanes, winners, _ = _compiled()
-            s = np.empty(self.batch_size, np.int64)
-            winners(_np(v), views[0], lanes, s)
-            return torch.from_numpy(s)
-        # (B, N); at B = 1, v (1, D) broadcasts as (1, 1, D) by itself
-        dist2 = ((v if self.batch_size == 1 else v[:, None, :]) - w_in).square_().sum(-1)
-        return dist2.argmin(dim=-1)
+        v = self._vec(v, self.input_dim, "v")
+        return (v[:, None, :] - self._buffers["w_in"]).square_().sum(-1).argmin(dim=-1)
 
+    @torch.no_grad()
     def act(self, v: torch.Tensor, noise: torch.Tensor | None = None, explore: bool = True,
             generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """The action ``u = w_out_s + amp_s * xi``, ``xi = 2 * noise - 1``, clipped to the limits.
 
         ``v`` (B, input_dim); ``noise`` (B, 2) uniform in [0, 1) drawn by the caller (else
-        drawn from ``generator``; one of them is needed when ``explore``). ``explore=False``
-        (frozen evaluation): the greedy ``w_out_s``. Returns ``(action (B, 2), winner (B,))``.
+        drawn from ``generator``; one of them is needed when ``explore``); a robot whose noise
+        is 0.5 gets ``xi = 0``, its greedy action. ``explore=False`` (frozen evaluation): the
+        greedy ``w_out_s`` for every robot. Returns ``(action (B, 2), winner (B,))``.
         """
-        w_in = self._buffers["w_in"]
-        v = self._vec(v, self.input_dim, "v", w_in)
+        bufs = self._buffers
+        s = self.winner(v)
+        flat = s + bufs["offsets"]
+        u = bufs["w_out"].view(-1, 2).index_select(0, flat)
         if explore:
             if noise is None:
                 if generator is None:
@@ -480,51 +292,11 @@ class MotorMap(nn.Module):
                                      "[0, 1) or a torch.Generator")
                 noise = torch.rand((self.batch_size, 2), generator=generator,
                                    dtype=torch.float64, device=generator.device)
-            noise = self._vec(noise, 2, "noise", w_in)
-        views = self._views()
-        if views is None:
-            return self._act_torch(v, noise if explore else None)
-        u, s = self._act_arrays(_np(v), _np(noise) if explore else None, views)
-        return torch.from_numpy(u), torch.from_numpy(s)
-
-    def _act_arrays(self, v: np.ndarray, noise: np.ndarray | None,
-                    views: tuple[np.ndarray, ...] | None = None
-                    ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`act` on numpy arrays, unchecked (the loop's entry point): ``v`` (B,
-        input_dim) float64, ``noise`` (B, 2) float64 or None (greedy); ``views`` those of
-        :meth:`_views` where the caller has them. Returns (action (B, 2), winner (B,)): the
-        compiled call where :meth:`act` takes it, else the torch code."""
-        views = self._views() if views is None else views
-        if views is None:
-            like = self._buffers["w_in"]
-            u, s = self._act_torch(torch.from_numpy(v).to(like),
-                                   None if noise is None else torch.from_numpy(noise).to(like))
-            return u.cpu().numpy(), s.cpu().numpy()
-        w_in, w_out, amp, low, high, lanes = self._act_operands(views)
-        u, s = np.empty((self.batch_size, 2)), np.empty(self.batch_size, np.int64)
-        _compiled()[2](v, w_in, w_out, amp, _NO_NOISE if noise is None else noise,
-                       noise is not None, low, high, lanes, u, s)
-        return u, s
-
-    @staticmethod
-    def _act_operands(views: tuple[np.ndarray, ...]) -> tuple[Any, ...]:
-        """What the compiled action reads of the buffers' ``views`` (:meth:`_views`):
-        ``(w_in, w_out, amp, low, high, lanes)``, with the vector width of its winner search
-        (the ``lanes`` of ``_compiled``)."""
-        return views[0], views[1], views[2], views[6], views[7], _sum_lanes()
+            xi = self._vec(noise, 2, "noise").mul(2).sub_(1)
+            u.addcmul_(bufs["amp"].view(-1, 2).index_select(0, flat), xi)
+        return torch.clamp(u, bufs["_low"], bufs["_high"]), s
 
     @torch.no_grad()
-    def _act_torch(self, v: torch.Tensor, noise: torch.Tensor | None
-                   ) -> tuple[torch.Tensor, torch.Tensor]:
-        """:meth:`act` in torch ops (``noise`` None: greedy), the inputs checked."""
-        bufs = self._buffers
-        s = self.winner(v)
-        index = self._flat(s)
-        u = self._at_winner(bufs["w_out"], index)
-        if noise is not None:
-            u = u + self._at_winner(bufs["amp"], index) * noise.mul(2).sub_(1)
-        return torch.maximum(torch.minimum(u, bufs["_high"]), bufs["_low"]), s
-
     def learn(self, v: torch.Tensor, u: torch.Tensor, winner: torch.Tensor,
               drf: torch.Tensor, active: torch.Tensor | None = None) -> torch.Tensor:
         """One MM learning step (§2.3) for the robots whose gate passes.
@@ -548,68 +320,14 @@ class MotorMap(nn.Module):
         passes -1 for the robots that did not act, which are inactive here). Returns (B,)
         bool: where the update was applied.
         """
-        w_in = self._buffers["w_in"]
-        v = self._vec(v, self.input_dim, "v", w_in)
-        u = self._vec(u, 2, "u", w_in)
-        s = self._per_robot(winner, "winner", torch.int64, w_in)
-        drf = self._per_robot(drf, "drf", w_in.dtype, w_in)
-        act = None if active is None else self._per_robot(active, "active", torch.bool, w_in)
-        views = self._views()
-        if views is None:
-            return self._learn_torch(v, u, s, drf, act)
-        return torch.from_numpy(self._learn_arrays(_np(v), _np(u), _np(s), _np(drf),
-                                                   None if act is None else _np(act), views))
-
-    def _learn_arrays(self, v: np.ndarray, u: np.ndarray, winner: np.ndarray, drf: np.ndarray,
-                      active: np.ndarray | None, views: tuple[np.ndarray, ...] | None = None
-                      ) -> np.ndarray:
-        """:meth:`learn` on numpy arrays, unchecked (the loop's entry point): ``v`` (B,
-        input_dim), ``u`` (B, 2), ``drf`` (B,) float64, ``winner`` (B,) int64, ``active`` (B,)
-        bool or None; ``views`` those of :meth:`_views` where the caller has them. Returns
-        (B,) bool, where the update was applied: the compiled call where :meth:`learn` takes
-        it, else the torch code."""
-        b = self.batch_size
-        if b == 1 and self.gate == "positive" and not (
-                drf[0] > 0 and (active is None or active[0])):
-            # one robot whose gate is shut (about every other phase-2 iteration): nothing
-            # changes, as in both learning steps, without their set-up
-            return np.zeros(1, np.bool_)
-        views = self._views() if views is None else views
-        if views is None:
-            like = self._buffers["w_in"]
-            return self._learn_torch(
-                torch.from_numpy(v).to(like), torch.from_numpy(u).to(like),
-                torch.from_numpy(winner).to(like.device), torch.from_numpy(drf).to(like),
-                None if active is None else torch.from_numpy(active).to(like.device)
-            ).cpu().numpy()
-        w_in, w_out, amp, bs, t, wins = views[:6]
-        if active is None:
-            active = self._cache.get("all_active")
-            if active is None:
-                active = self._cache["all_active"] = np.ones(b, np.bool_)
-        key = ("amp_floor_np", self.noise_floor)
-        floor = self._cache.get(key)
-        if floor is None:
-            floor = self._cache[key] = _np(self._amp_floor())
-        args = (v, u, winner, drf, active, w_in, w_out, amp, bs, t, wins)
-        upd = np.empty(b, np.bool_)
-        need = -1
-        while True:  # twice when the gains table is short of a row (nothing changed then)
-            gains, classes, per_robot = self._gains(need)
-            need = _kernel.learn(*args, gains, classes, per_robot, self.t_max,
-                                 self.gate == "baseline", self.baseline_rate, self.noise_decay,
-                                 floor, upd)
-            if need < 0:
-                return upd
-
-    @torch.no_grad()
-    def _learn_torch(self, v: torch.Tensor, u: torch.Tensor, s: torch.Tensor,
-                     drf: torch.Tensor, act: torch.Tensor | None) -> torch.Tensor:
-        """:meth:`learn` in torch ops, the inputs checked and converted."""
         bufs = self._buffers
         w_in, w_out = bufs["w_in"], bufs["w_out"]
-        s = s.remainder(self.n_units)
-        flat = self._flat(s)
+        v = self._vec(v, self.input_dim, "v")
+        u = self._vec(u, 2, "u")
+        s = self._per_robot(winner, "winner", torch.int64).remainder(self.n_units)
+        drf = self._per_robot(drf, "drf", w_in.dtype)
+        act = None if active is None else self._per_robot(active, "active", torch.bool)
+        flat = s + bufs["offsets"]
         if self.gate == "baseline":
             b = bufs["b"].view(-1)
             b_s = b.index_select(0, flat)
@@ -620,29 +338,29 @@ class MotorMap(nn.Module):
             upd = drf > 0
         if act is not None:
             upd = upd.logical_and_(act)
-        n = count(upd)
-        if n == 0:  # the gate shut everywhere (about every other phase-2 iteration)
+        n = int(upd.sum())
+        if n == 0:  # the gate shut everywhere (about every other iteration)
             return upd
         t = bufs["t"]
-        rows = None
         if n < self.batch_size:  # only the rows that learn are gathered, updated, written back
             rows = upd.nonzero().squeeze(1)
             v, u, s, flat = (x.index_select(0, rows) for x in (v, u, s, flat))
-        r = self._rates_at(t if rows is None else t.index_select(0, rows))
-        # h and h' of all units in one go: (K, 2, N), then times eps and eps_out
-        g = (self._neg_d2().index_select(0, s)[:, None, :] / r[:, 4:, None]).exp_()
+            w_in_k, w_out_k = w_in.index_select(0, rows), w_out.index_select(0, rows)
+            r = self._rates_at(t.index_select(0, rows))
+        else:
+            rows, w_in_k, w_out_k, r = None, w_in, w_out, self._rates_at(t)
+        # eps h and eps_out h' of every unit, (K, 2, N)
+        g = (bufs["neg_d2"].index_select(0, s)[:, None, :] / r[:, 4:, None]).exp_()
         g.mul_(r[:, :2, None])
-        for w, x, c in ((w_in, v, 0), (w_out, u, 1)):
-            if rows is None:
-                w.add_((x[:, None, :] - w).mul_(g[:, c, :, None]))
-            else:
-                w_k = w.index_select(0, rows)
-                w_k.add_((x[:, None, :] - w_k).mul_(g[:, c, :, None]))
-                w.index_copy_(0, rows, w_k)
+        w_in_k.add_((v[:, None, :] - w_in_k).mul_(g[:, 0, :, None]))
+        w_out_k.add_((u[:, None, :] - w_out_k).mul_(g[:, 1, :, None]))
+        if rows is not None:
+            w_in.index_copy_(0, rows, w_in_k)
+            w_out.index_copy_(0, rows, w_out_k)
         amp = bufs["amp"].view(-1, 2)
-        a_s = amp.index_select(0, flat).mul_(self.noise_decay)
-        amp.index_copy_(0, flat, torch.maximum(a_s, self._amp_floor()))
-        t.add_(1 if rows is None else upd)
+        amp.index_copy_(0, flat, torch.maximum(amp.index_select(0, flat).mul_(self.noise_decay),
+                                               bufs["_floor"]))
+        t.add_(upd)
         bufs["wins"].view(-1).index_add_(0, flat, torch.ones_like(flat))
         return upd
 

@@ -17,8 +17,8 @@ learner's), evaluated the same way. Learners and controls run in one batch: robo
 the learner of ``seeds[r]``, robot ``n + r`` its control.
 
 Every ``checkpoint_every`` iterations the whole state (world, learners, random streams, the
-records so far) is saved, and the world is rebuilt from it, in every run, so that a run
-resumed from any checkpoint repeats the uninterrupted run bit for bit.
+records so far) is saved; a run resumed from any checkpoint repeats the uninterrupted run bit
+for bit, and taking a checkpoint does not change the run.
 """
 
 from __future__ import annotations
@@ -345,23 +345,24 @@ class Experiment:
             self.loop = Loop(self._stage_world(), self.agent, self.rng)
             if self.progress.stage == 0 and self.progress.t == 0:
                 self._checkpoint()  # an interrupt before the first periodic one restarts here
-        total = (p.phase1_max_iterations + p.phase2_iterations if stage == "train"
-                 else p.eval_iterations)
         seg_index = {s: i for i, s in enumerate(self.records.segments)}
-        bar = tqdm(total=total, initial=self.progress.t, desc=stage, unit="it",
-                   disable=not progress_bar, leave=False, dynamic_ncols=True)
+        bar = tqdm(total=self._stage_total(stage), initial=self.progress.t, desc=stage,
+                   unit="it", disable=not progress_bar, leave=False, dynamic_ncols=True)
         try:
             while not self._stage_done(stage):
                 modes, seg, active = self._modes(stage, seg_index)
                 t0 = time.perf_counter()
                 it = self.loop.step(modes)
+                if self.agent.tuner is not None:
+                    self.agent.tuner.observe(it, self.agent.motor_map)
                 wall = time.perf_counter() - t0
                 self.records.add(seg, active, it, wall)
                 if stage == "train":
                     self._track(it)
                 self.progress.t += 1
-                if stage == "train":
-                    self._advance_phases()
+                if stage == "train" and self._advance_phases():
+                    bar.total = self._stage_total(stage)
+                    bar.refresh()
                 if self.progress.t % p.log_every == 0:
                     self._log(stage, it, active)
                 bar.update(1)
@@ -371,6 +372,18 @@ class Experiment:
                     return
         finally:
             bar.close()
+
+    def _stage_total(self, stage: str) -> int:
+        """The iterations of a stage: in training, the last robot's end once every learner
+        is in phase 2, before that the most the stage can take (phase 1 ends when a robot
+        reaches its RF updates, at the latest at ``phase1_max_iterations``)."""
+        p = self.protocol
+        if stage != "train":
+            return p.eval_iterations
+        end = self.progress.end
+        if bool((end >= 0).all()):
+            return int(end.max())
+        return p.phase1_max_iterations + p.phase2_iterations
 
     def _stage_done(self, stage: str) -> bool:
         t = self.progress.t
@@ -397,21 +410,22 @@ class Experiment:
         seg = torch.where(lr, seg_index[f"eval_{arena}"], seg_index[f"control_eval_{arena}"])
         return modes, seg, torch.ones(b, dtype=torch.bool)
 
-    def _advance_phases(self) -> None:
+    def _advance_phases(self) -> bool:
         """Learners that reached the RF updates (or the cap) switch to phase 2; their controls
-        get the same end."""
+        get the same end. Returns whether any switched."""
         pr, p, t = self.progress, self.protocol, self.progress.t
         updates = self.agent.reward.n_updates
         due = self.learner & (pr.phase == 1) & ((updates >= p.phase1_rf_updates)
                                                  | (t >= p.phase1_max_iterations))
         if not bool(due.any()):
-            return
+            return False
         pr.reached |= due & (updates >= p.phase1_rf_updates)
         pr.phase = torch.where(due, 2, pr.phase)
         pr.switch = torch.where(due, t, pr.switch)
         pr.end = torch.where(due, t + p.phase2_iterations, pr.end)
         if p.control:
             pr.end[self.n:] = pr.end[:self.n]
+        return True
 
     def _track(self, it: Iteration) -> None:
         n = self.n
@@ -458,24 +472,26 @@ class Experiment:
 
     # ---------------------------------------------------------------------- checkpoints
     def _checkpoint(self) -> None:
-        """Save everything (when there is a run_dir) and rebuild the world from the saved
-        state: resumed and uninterrupted runs then continue from the same state."""
+        """Save everything, each piece once (when there is a run_dir): within a stage the
+        loop's state holds the world, the learners and the random streams; between stages
+        the learners and the streams are saved on their own."""
+        if self.run_dir is None:
+            return
+        agent = self.agent
         state = {"fingerprint": self.fingerprint, "seeds": self.seeds,
                  "progress": self.progress.state_dict(), "records": self.records.state_dict(),
                  "csv_rows": self._csv_rows,
-                 "loop": self.loop.state_dict() if self.loop is not None else None,
-                 "agent": {"reward": self.agent.reward.state_dict(),
-                           "motor_map": self.agent.motor_map.state_dict(),
-                           "tuner": (self.agent.tuner.checkpoint()
-                                     if self.agent.tuner is not None else None)},
-                 "rng": self.rng.get_state()}
-        if self.run_dir is not None:
-            self.run_dir.mkdir(parents=True, exist_ok=True)
-            tmp = self.run_dir / (CHECKPOINT + ".tmp")
-            torch.save(state, tmp)
-            os.replace(tmp, self.run_dir / CHECKPOINT)
+                 "tuner": agent.tuner.checkpoint() if agent.tuner is not None else None}
         if self.loop is not None:
-            self.loop.load_state_dict(state["loop"])
+            state["loop"] = self.loop.state_dict()
+        else:
+            state["learners"] = {"reward": agent.reward.state_dict(),
+                                 "motor_map": agent.motor_map.state_dict(),
+                                 "rng": self.rng.get_state()}
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        tmp = self.run_dir / (CHECKPOINT + ".tmp")
+        torch.save(state, tmp)
+        os.replace(tmp, self.run_dir / CHECKPOINT)
 
     def _load_checkpoint(self) -> None:
         if self.run_dir is None or not (self.run_dir / CHECKPOINT).exists():
@@ -488,16 +504,18 @@ class Experiment:
         for k, v in state["progress"].items():
             setattr(self.progress, k, v)
         self.records.load_state_dict(state["records"])
-        self.agent.reward.load_state_dict(state["agent"]["reward"])
-        self.agent.motor_map.load_state_dict(state["agent"]["motor_map"])
         if self.agent.tuner is not None:
-            self.agent.tuner.restore(state["agent"]["tuner"])
-        self.rng.set_state(state["rng"])
+            self.agent.tuner.restore(state["tuner"])
         self._csv_rows = state["csv_rows"]
         _truncate_csv(self.run_dir / METRICS, self._csv_rows)
-        if state["loop"] is not None and self.progress.stage < len(self.stages):
+        if "loop" in state:
             self.loop = Loop(self._stage_world(), self.agent, self.rng)
             self.loop.load_state_dict(state["loop"])
+        else:
+            learners = state["learners"]
+            self.agent.reward.load_state_dict(learners["reward"])
+            self.agent.motor_map.load_state_dict(learners["motor_map"])
+            self.rng.set_state(learners["rng"])
 
     # ------------------------------------------------------------------------- summaries
     def summaries(self) -> list[dict[str, Any]]:

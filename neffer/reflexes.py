@@ -21,10 +21,8 @@ whenever an unconditioned stimulus (US) is sensed. Priority, first match wins:
 escape turn, from a caller-given ``torch.Generator``, to break the loops a deterministic rebound
 can fall into in tight corners.
 
-Readings may be single (contact (7,), scalars) or batched (leading dims). The decision is one
-compiled call for the whole batch (``neffer._reflex_kernel``, the bits of the numpy array code
-it replaces: the robot loop calls the reflexes every iteration, where a dozen small array ops
-cost more than the arithmetic); the loop calls it on arrays (``Reflexes._decide``).
+Readings may be single (contact (7,), scalars) or batched (leading dims); the decision is one
+batch of tensor operations (CPU or CUDA), with no loop over robots.
 """
 
 from __future__ import annotations
@@ -34,10 +32,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-import numpy as np
 import torch
 
-from neffer._reflex_kernel import decide
+from neffer._checks import check_float
 from neffer.sensing import OBSTACLE_SENSORS
 
 US_NONE = -1
@@ -88,37 +85,6 @@ class ReflexAction:
         return self.us == US_NONE
 
 
-def _check(name: str, value: Any, lo: float, hi: float, lo_open: bool = False) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (value > lo if lo_open else value >= lo) and value <= hi
-    if not ok:
-        raise ValueError(f"Reflexes.{name} must be a number in {'(' if lo_open else '['}{lo:g}, "
-                         f"{hi:g}], got {value!r}")
-
-
-def _array(x: Any, dtype: Any) -> np.ndarray:
-    """``x`` (a CPU tensor, array or number) as a numpy array of ``dtype`` (None: its own),
-    without a copy where it already is one."""
-    if isinstance(x, torch.Tensor):
-        x = x.detach().cpu().numpy()
-    return np.asarray(x, dtype=dtype)
-
-
-def _turn_noise(noise: torch.Tensor | None, generator: torch.Generator | None,
-                batch: torch.Size) -> torch.Tensor:
-    """The escape-turn noise values (batch shape, uniform in [0, 1)): the given ones, checked,
-    or drawn from ``generator``."""
-    if noise is None:
-        if generator is None:
-            raise ValueError("Reflexes.turn_noise > 0 needs a torch.Generator (or noise "
-                             "values) for reproducible noise")
-        return torch.rand(batch, generator=generator, dtype=torch.float64)
-    if tuple(noise.shape) != tuple(batch):
-        raise ValueError(f"noise must have the batch shape {tuple(batch)} of the reading, "
-                         f"got {tuple(noise.shape)}")
-    return noise
-
-
 @dataclass(frozen=True)
 class Reflexes:
     """The UR rules and their parameters (defaults: ``conf/reflexes/default.yaml``).
@@ -167,39 +133,37 @@ class Reflexes:
             raise ValueError(f"Reflexes.priority must list each of {OBSTACLE_SENSORS} once, "
                              f"got {list(prio)}")
         object.__setattr__(self, "priority", prio)
-        _check("approach_gain", self.approach_gain, 0, 10, lo_open=True)
-        _check("approach_max_turn", self.approach_max_turn, 0, 180, lo_open=True)
-        _check("approach_forward", self.approach_forward, 0, 100)
-        _check("approach_align", self.approach_align, 0, 180)
-        _check("explore_forward", self.explore_forward, 0, 100)
-        _check("turn_noise", self.turn_noise, 0, 180)
-        # constant tensors of __call__, built once: it runs every iteration of the robot loop.
-        # A robot's case is its contact sensors as bits 1..7 (OBSTACLE_SENSORS order) and the
-        # proximity sensor as bit 0; per case, the US code and the action (the first fired
-        # sensor in priority order escapes, else approach (filled in per call), else explore).
+        check_float("Reflexes", "approach_gain", self.approach_gain, 0, 10, lo_open=True)
+        check_float("Reflexes", "approach_max_turn", self.approach_max_turn, 0, 180, lo_open=True)
+        check_float("Reflexes", "approach_forward", self.approach_forward, 0, 100)
+        check_float("Reflexes", "approach_align", self.approach_align, 0, 180)
+        check_float("Reflexes", "explore_forward", self.explore_forward, 0, 100)
+        check_float("Reflexes", "turn_noise", self.turn_noise, 0, 180)
+        # The case table: a robot's case is its contact sensors as bits 1..7 (OBSTACLE_SENSORS
+        # order) and the proximity sensor as bit 0; per case, the US code and the action (the
+        # first fired sensor in priority order escapes, else approach (its action is computed
+        # per call), else explore).
         n = len(OBSTACLE_SENSORS)
-        object.__setattr__(self, "_bits", np.array([2 << k for k in range(n)]))
         order = [OBSTACLE_SENSORS.index(name) for name in self.priority]
         codes, actions = [], []
         for case in range(2 << n):
             fired = [k for k in order if case >> (k + 1) & 1]
             if fired:
-                turn, fwd = esc[OBSTACLE_SENSORS[fired[0]]]
-                # the noise is added to the turn as (noise, 0): keep the sum's + 0.0 on fwd
                 codes.append(fired[0])
-                actions.append((turn, fwd + 0.0 if self.turn_noise > 0 else fwd))
+                actions.append(esc[OBSTACLE_SENSORS[fired[0]]])
             elif case & 1:
                 codes.append(US_PROXIMITY)
                 actions.append((0.0, 0.0))
             else:
                 codes.append(US_NONE)
                 actions.append((0.0, self.explore_forward))
-        object.__setattr__(self, "_us_table", np.array(codes, dtype=np.int64))
-        object.__setattr__(self, "_action_table", np.array(actions, dtype=np.float64))
-        object.__setattr__(self, "_no_noise", np.zeros(0))
-        object.__setattr__(self, "_params", np.array(
-            [self.turn_noise, self.approach_gain, self.approach_max_turn, self.approach_forward,
-             self.approach_align], dtype=np.float64))
+        # the escape-turn noise amplitude of each case (only escapes, a contact bit set)
+        spread = [self.turn_noise if case > 1 else 0.0 for case in range(2 << n)]
+        object.__setattr__(self, "_tables", _Tables(
+            bits=torch.tensor([2 << k for k in range(n)]),
+            us=torch.tensor(codes, dtype=torch.int64),
+            action=torch.tensor(actions, dtype=torch.float64),
+            spread=torch.tensor(spread, dtype=torch.float64)))
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> Reflexes:
@@ -224,83 +188,75 @@ class Reflexes:
     def __call__(self, reading: Any, generator: torch.Generator | None = None,
                  noise: torch.Tensor | None = None) -> ReflexAction:
         """Map a reading (single or batched :class:`neffer.world.Reading`, or anything with
-        ``contact`` (..., 7), ``target_proximity`` (...), ``target_distance`` (...) and
-        ``target_orientation`` (...)) to the reflex action (..., 2) float64 and the US code.
+        ``contact`` (..., 7) bool, ``target_proximity`` (...) bool, ``target_distance`` (...)
+        and ``target_orientation`` (...)) to the reflex action (..., 2) float64 and the US
+        code (...) int64, on the reading's device.
 
-        The escape-turn noise (``turn_noise > 0``) comes from ``noise`` (...) uniform in [0, 1)
-        when given (the agent loop draws it from one generator per robot, so that a robot's
+        The escape-turn noise (``turn_noise > 0``) comes from ``noise`` (...) uniform in
+        [0, 1) when given (the loop draws it from one stream per robot, so that a robot's
         run does not depend on the batch it runs in), else from ``generator``."""
-        contact = _array(reading.contact, np.bool_)
-        prox = _array(reading.target_proximity, np.bool_)
+        contact = torch.as_tensor(reading.contact)
+        if contact.shape[-1:] != (len(OBSTACLE_SENSORS),) or contact.dtype != torch.bool:
+            raise ValueError(f"Reflexes: contact must be a bool tensor of shape (..., "
+                             f"{len(OBSTACLE_SENSORS)}), got {contact.dtype} "
+                             f"{tuple(contact.shape)}")
         batch = contact.shape[:-1]
-        if contact.shape[-1:] != (len(OBSTACLE_SENSORS),):
-            raise ValueError(f"contact must have shape (..., {len(OBSTACLE_SENSORS)}), "
-                             f"got {tuple(contact.shape)}")
+        prox = torch.as_tensor(reading.target_proximity, device=contact.device)
+        if prox.shape != batch:
+            raise ValueError(f"Reflexes: target_proximity must have the batch shape "
+                             f"{tuple(batch)} of contact, got {tuple(prox.shape)}")
         if self.turn_noise > 0:
-            noise = _array(_turn_noise(noise, generator, torch.Size(batch)), None).reshape(-1)
-        else:
-            noise = None
-        action, us = self._decide(contact.reshape(-1, len(OBSTACLE_SENSORS)),
-                                  prox.reshape(-1),
-                                  _array(reading.target_distance, None).reshape(-1),
-                                  _array(reading.target_orientation, None).reshape(-1), noise)
-        return ReflexAction(action=torch.from_numpy(action.reshape(*batch, 2)),
-                            us=torch.from_numpy(us.reshape(batch)))
+            if noise is None:
+                if generator is None:
+                    raise ValueError("Reflexes.turn_noise > 0 needs a torch.Generator (or "
+                                     "noise values) for reproducible noise")
+                noise = torch.rand(batch, generator=generator, dtype=torch.float64)
+            noise = torch.as_tensor(noise, device=contact.device)
+            if noise.shape != batch:
+                raise ValueError(f"Reflexes: noise must have the batch shape {tuple(batch)} "
+                                 f"of the reading, got {tuple(noise.shape)}")
+        t = self._tables.on(contact.device)
+        # as a (B,) batch: a case tensor of one dimension indexes the tables by a copy
+        prox = prox.reshape(-1)
+        case = (contact.reshape(-1, len(OBSTACLE_SENSORS)) * t.bits).sum(-1).add_(prox)
+        us = t.us[case]
+        action = t.action[case]
+        if self.turn_noise > 0:
+            action[:, 0].addcmul_(t.spread[case], noise.reshape(-1).mul(2).sub_(1))
+        if bool(prox.any()):
+            # approach: turn toward the target, drive once it is roughly ahead
+            t_dist = torch.as_tensor(reading.target_distance, device=contact.device)
+            t_or = torch.as_tensor(reading.target_orientation, device=contact.device)
+            t_or = t_or.reshape(-1).to(torch.float64)
+            turn = (self.approach_gain * t_or).clamp_(-self.approach_max_turn,
+                                                      self.approach_max_turn)
+            aligned = (t_or - turn).abs_() <= self.approach_align
+            fwd = torch.where(aligned, t_dist.reshape(-1).to(torch.float64).clamp(
+                max=self.approach_forward), 0.0)
+            action = torch.where((us == US_PROXIMITY)[:, None],
+                                 torch.stack([turn, fwd], dim=-1), action)
+        return ReflexAction(action=action.view(*batch, 2), us=us.view(batch))
 
-    def _decide(self, contact: np.ndarray, prox: np.ndarray, target_distance: np.ndarray,
-                target_orientation: np.ndarray, noise: np.ndarray | None
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`__call__` on arrays, unchecked (the loop calls it every iteration):
-        ``contact`` (B, 7) bool, ``prox`` (B,) bool, the target distance and orientation
-        (B,) float arrays (read only where a target is in proximity), ``noise`` (B,) in
-        [0, 1) or None (no turn noise). Returns (action (B, 2) float64, us (B,) int64).
 
-        With float64 noise (or none) the compiled decision (``neffer._reflex_kernel``) does
-        it robot by robot, with the arithmetic of :meth:`_decide_numpy`; other noise dtypes
-        keep theirs in the array code."""
-        operands = self._operands(noise)
-        if operands is not None:
-            b = contact.shape[0]
-            action, us = np.empty((b, 2)), np.empty(b, np.int64)
-            decide(contact, prox, target_distance, target_orientation, *operands, action, us)
-            return action, us
-        return self._decide_numpy(contact, prox, target_distance, target_orientation, noise)
+@dataclass(frozen=True)
+class _Tables:
+    """The case table of :class:`Reflexes` as tensors: ``bits`` (7,) int64 of the contact
+    sensors, and per case ``us`` (256,) int64, ``action`` (256, 2) float64 and ``spread``
+    (256,) float64, the escape-turn noise amplitude (on the CPU; :meth:`on` gives a copy on
+    another device, made once)."""
 
-    def _operands(self, noise: np.ndarray | None) -> tuple[np.ndarray, ...] | None:
-        """What the compiled decision takes after the readings: (noise, or an empty array
-        for none; the case bits; the US codes and actions of the cases; the approach
-        parameters), or None where it does not run (noise of another dtype than float64)."""
-        if noise is not None and noise.dtype != np.float64:
-            return None
-        return (self._no_noise if noise is None else noise, self._bits, self._us_table,
-                self._action_table, self._params)
+    bits: torch.Tensor
+    us: torch.Tensor
+    action: torch.Tensor
+    spread: torch.Tensor
+    moved: dict = field(default_factory=dict)
 
-    def _decide_numpy(self, contact: np.ndarray, prox: np.ndarray, target_distance: Any,
-                      target_orientation: Any, noise: np.ndarray | None
-                      ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_decide` in numpy array code (for noise of another dtype than float64,
-        whose arithmetic stays in it, and the reference of the compiled decision).
-
-        The case of each robot, (contact bits, proximity bit), picks its US code and its
-        action from the tables built in __post_init__: the first fired sensor's escape, the
-        explore move, or (approach) a placeholder replaced below."""
-        case = (contact * self._bits).sum(-1) + prox
-        us = self._us_table[case]
-        action = self._action_table[case]
-        if noise is not None:
-            # only the escape cases (a contact bit set: case > 1) take the noise
-            escape = case > 1
-            if escape.any():
-                action[:, 0] += np.where(escape, (2 * noise - 1) * self.turn_noise, 0.0)
-        # approach: turn toward the target, drive once it is roughly ahead (only the approach
-        # cases keep these values, and they have a target in proximity)
-        if prox.any():
-            t_dist = _array(target_distance, np.float64).reshape(-1)
-            t_or = _array(target_orientation, np.float64).reshape(-1)
-            turn = np.minimum(np.maximum(self.approach_gain * t_or, -self.approach_max_turn),
-                              self.approach_max_turn)
-            aligned = np.abs(t_or - turn) <= self.approach_align
-            fwd = np.where(aligned, np.minimum(t_dist, self.approach_forward), 0.0)
-            action = np.where((us == US_PROXIMITY)[:, None], np.stack([turn, fwd], axis=-1),
-                              action)
-        return action, us
+    def on(self, device: torch.device) -> _Tables:
+        if device.type == "cpu":
+            return self
+        hit = self.moved.get(device)
+        if hit is None:
+            hit = self.moved[device] = _Tables(*(x.to(device) for x in
+                                                 (self.bits, self.us, self.action,
+                                                  self.spread)))
+        return hit

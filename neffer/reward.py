@@ -37,12 +37,10 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 import torch
 from torch import nn
 
-from neffer._checks import check_dtype, check_float, check_int, count, uniform_draws
-from neffer._reward_kernel import reward_step
+from neffer._checks import check_bool, check_dtype, check_float, check_int, uniform_draws
 from neffer.sensing import CS_NAMES
 
 N_CS = len(CS_NAMES)
@@ -50,11 +48,6 @@ N_CS = len(CS_NAMES)
 
 WEIGHT_NAMES: tuple[str, ...] = CS_NAMES[:-2] + ("target_distance", "target_orientation")
 """Names of the RF weights in the order of ``m``: ``k_F .. k_BR``, ``h``, ``p``."""
-
-
-
-_KERNEL_BUFFERS = ("m", "y_prev", "has_prev", "s_hist", "n_s", "quiet", "n_updates")
-"""The buffers ``neffer._reward_kernel.reward_step`` updates, in its argument order."""
 
 
 class RewardFunction(nn.Module):
@@ -83,10 +76,6 @@ class RewardFunction(nn.Module):
     Per iteration, call ``S = rf.observe(y)`` and then ``rf.learn(collision, found)``.
     """
 
-    _kernel = "auto"
-    """``"auto"``: :meth:`step` runs compiled on CPU float64 buffers; ``"torch"``: always as
-    the four methods (the reference the compiled path is tested against)."""
-
     m: torch.Tensor
     y_prev: torch.Tensor
     has_prev: torch.Tensor
@@ -109,10 +98,7 @@ class RewardFunction(nn.Module):
         self.decay = check_float(own, "decay", decay, 0.0, 1.0, lo_open=True)
         self.quiet_before_decay = check_int(own, "quiet_before_decay", quiet_before_decay, 0)
         self.dt = check_float(own, "dt", dt, 0.0, lo_open=True)
-        if not isinstance(include_us_reading, bool):
-            raise ValueError(f"{own}.include_us_reading must be a bool (True or False), "
-                             f"got {include_us_reading!r}")
-        self.include_us_reading = include_us_reading
+        self.include_us_reading = check_bool(own, "include_us_reading", include_us_reading)
         dtype = check_dtype(own, dtype)
         b, w = self.batch_size, self.window
         kw: dict[str, Any] = {"dtype": dtype}
@@ -123,8 +109,6 @@ class RewardFunction(nn.Module):
         self.register_buffer("n_s", torch.zeros(b, dtype=torch.int64))
         self.register_buffer("quiet", torch.zeros(b, dtype=torch.int64))
         self.register_buffer("n_updates", torch.zeros(b, dtype=torch.int64))
-        self._all = torch.ones(b, dtype=torch.bool)  # never written to
-        self._views_cache: tuple | None = None
         self.reset_parameters()
 
     # ------------------------------------------------------------------ setup
@@ -227,8 +211,8 @@ class RewardFunction(nn.Module):
         # -(m y).sum() - -(m y_prev).sum() is exactly (m y_prev).sum() - (m y).sum()
         if y_prev is not None:
             return (m * self._cs(y_prev)).sum(-1) - (m * y).sum(-1)
-        d = (m * bufs["y_prev"]).sum(-1) - (m * y).sum(-1)
-        return torch.where(bufs["has_prev"], d, 0.0)
+        return torch.where(bufs["has_prev"], (m * bufs["y_prev"]).sum(-1) - (m * y).sum(-1),
+                           0.0)
 
     # ------------------------------------------------------------------ learning
     @torch.no_grad()
@@ -236,35 +220,28 @@ class RewardFunction(nn.Module):
         """Eq. (3): ``S(t) = (y(t) - y(t-Δt)) / Δt * max(y(t), y(t-Δt))`` per CS.
 
         ``y`` (B, 9) the reading of this iteration, in the order of ``CS_NAMES``. A robot's
-        first observation gives S = 0. S is pushed into ``s_hist`` and ``y`` becomes
-        ``y_prev``. ``active`` (B,) bool (default all): inactive robots keep their state and
-        get S = 0. Returns S (B, 9).
+        first observation (no previous reading) gives S = 0. S is pushed into ``s_hist`` and
+        ``y`` becomes ``y_prev``. ``active`` (B,) bool (default all): inactive robots keep
+        their state and get S = 0. Returns S (B, 9).
         """
         y = self._cs(y)
         if y.dim() != 2:
             raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
                              f"got {tuple(y.shape)}")
-        act = None if active is None else self._mask(active, "active")
-        n_act = self.batch_size if act is None else count(act)
         bufs = self._buffers
         y_prev, s_hist, has_prev = bufs["y_prev"], bufs["s_hist"], bufs["has_prev"]
-        if n_act == 0:
-            return torch.zeros_like(y)
-        s = y - y_prev
-        if self.dt != 1.0:  # x / 1 is x: skip the division
+        s = (y - y_prev).mul_(torch.maximum(y, y_prev))
+        if self.dt != 1.0:
             s.div_(self.dt)
-        s.mul_(torch.maximum(y, y_prev))
-        if n_act == self.batch_size:  # every robot observes: no selection of rows
-            all_prev = count(has_prev) == self.batch_size
-            if not all_prev:
-                s = torch.where(has_prev[:, None], s, 0.0)
+        if active is None:
+            s.mul_(has_prev[:, None])
             s_hist.copy_(torch.cat([s[:, None], s_hist[:, :-1]], dim=1))
             y_prev.copy_(y)
-            if not all_prev:
-                has_prev.fill_(True)
+            has_prev.fill_(True)
             bufs["n_s"].add_(1)
             return s
-        s = torch.where((has_prev & act)[:, None], s, 0.0)
+        act = self._mask(active, "active")
+        s.mul_((has_prev & act)[:, None])
         pushed = torch.cat([s[:, None], s_hist[:, :-1]], dim=1)
         s_hist.copy_(torch.where(act[:, None, None], pushed, s_hist))
         y_prev.copy_(torch.where(act[:, None], y, y_prev))
@@ -297,43 +274,22 @@ class RewardFunction(nn.Module):
         Inactive robots do not change (frozen evaluation). Returns (B,) bool: the robots whose
         weights a US updated.
         """
-        act = None if active is None else self._mask(active, "active")
         col = self._mask(collision, "collision")
         fnd = self._mask(found, "found")
-        us = col | fnd
+        act = self._mask(active, "active")
         bufs = self._buffers
         m, quiet = bufs["m"], bufs["quiet"]
-        if count(us) == 0:  # the usual iteration: no US anywhere, nothing to learn
-            upd, calm = us, act
-        else:
-            upd = us if act is None else act & us
-            calm = ~us if act is None else act & ~us
-            n_upd = count(upd)
-            if n_upd:
-                c = col.to(m.dtype) * self.c_collision + fnd.to(m.dtype) * self.c_target
-                learned = m + c[:, None] * self.s_hat()
-                m.copy_(learned if n_upd == self.batch_size
-                        else torch.where(upd[:, None], learned, m))
-                quiet.masked_fill_(upd, 0)
-                bufs["n_updates"].add_(upd)
-        # the robots without a US (``calm``; None: all) count a quiet iteration; upd and calm
-        # are disjoint, so the decay below never meets a row just learned
-        if self.batch_size == 1:  # one robot: the decisions need no tensor ops
-            if calm is None or bool(calm):
-                quiet.add_(1)
-                if int(quiet) > self.quiet_before_decay:
-                    m.mul_(self.decay)
-            return upd
-        if calm is None:
-            quiet.add_(1)
-            decays = quiet > self.quiet_before_decay
-        else:
-            quiet.add_(calm)
-            decays = calm & (quiet > self.quiet_before_decay)
-        n_dec = count(decays)
-        if n_dec == self.batch_size:
-            m.mul_(self.decay)
-        elif n_dec:
+        us = col | fnd
+        upd = us & act
+        quiet.add_(act)
+        if bool(upd.any()):
+            c = col.to(m.dtype) * self.c_collision + fnd.to(m.dtype) * self.c_target
+            m.addcmul_(torch.where(upd, c, 0.0)[:, None], self.s_hat())
+            quiet.masked_fill_(upd, 0)
+            bufs["n_updates"].add_(upd)
+        # a robot just updated has quiet = 0, so it never decays in the same iteration
+        decays = (quiet > self.quiet_before_decay) & act
+        if bool(decays.any()):
             m.copy_(torch.where(decays[:, None], m * self.decay, m))
         return upd
 
@@ -346,74 +302,12 @@ class RewardFunction(nn.Module):
 
         ``y`` (B, 9) this iteration's reading; ``collision``, ``found`` (B,) bool its USs;
         ``active`` (B,) bool, default all: the robots that learn (every robot observes).
-        Returns ``(rf (B,), drf (B,), updated (B,) bool)``. On CPU float64 buffers the four
-        run as one compiled call (``neffer._reward_kernel``; equal to the four methods up to
-        rounding in the sums), else as the four methods.
+        Returns ``(rf (B,), drf (B,), updated (B,) bool)``.
         """
         y = self._cs(y)
-        if y.dim() != 2:
-            raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
-                             f"got {tuple(y.shape)}")
-        col = self._mask(collision, "collision")
-        fnd = self._mask(found, "found")
-        act = self._all if active is None else self._mask(active, "active")
-        views = self._views()
-        if views is None:
-            rf, drf = self.value(y), self.delta(y)
-            self.observe(y)
-            return rf, drf, self.learn(col, fnd, active=None if active is None else act)
-        rf, drf, updated = self._step_arrays(y.contiguous().numpy(), col.numpy(), fnd.numpy(),
-                                             act.numpy(), views)
-        return torch.from_numpy(rf), torch.from_numpy(drf), torch.from_numpy(updated)
-
-    def _step_arrays(self, y: np.ndarray, collision: np.ndarray, found: np.ndarray,
-                     active: np.ndarray, views: tuple[np.ndarray, ...] | None = None
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`step` on numpy arrays, unchecked (the loop's entry point): ``y`` (B, 9)
-        float64 or float32 (the compiled step reads each value as float64, exactly),
-        ``collision``, ``found``, ``active`` (B,) bool; ``views`` those of :meth:`_views`
-        where the caller has them. Returns (rf, drf, updated) (B,)
-        arrays. The compiled call where :meth:`step` takes it, else the four tensor methods on
-        the buffers' device."""
-        views = self._views() if views is None else views
-        if views is None:
-            dev, dt = self._buffers["m"].device, self._buffers["m"].dtype
-            y_t = torch.from_numpy(y).to(dev, dt)
-            rf, drf = self.value(y_t), self.delta(y_t)
-            self.observe(y_t)
-            upd = self.learn(torch.from_numpy(collision).to(dev),
-                             torch.from_numpy(found).to(dev),
-                             active=torch.from_numpy(active).to(dev))
-            return rf.detach().cpu().numpy(), drf.detach().cpu().numpy(), upd.cpu().numpy()
-        b = self.batch_size
-        rf, drf, updated = np.empty(b), np.empty(b), np.empty(b, np.bool_)
-        reward_step(*views, y, collision, found, active,
-                    0 if self.include_us_reading else 1, self.window, self.dt,
-                    self.c_collision, self.c_target, self.quiet_before_decay, self.decay,
-                    rf, drf, updated)
-        return rf, drf, updated
-
-    def _views(self) -> tuple[np.ndarray, ...] | None:
-        """Numpy views of the buffers the compiled step updates (``m y_prev has_prev s_hist
-        n_s quiet n_updates``), sharing their memory, where the compiled step runs
-        (``_kernel`` not "torch" and the buffers CPU float64), else None. Cached while the
-        buffers are the same tensors on the same memory (a ``.to()`` or
-        ``load_state_dict(assign=True)`` makes new ones)."""
-        if self._kernel == "torch":
-            return None
-        tensors = tuple(map(self._buffers.__getitem__, _KERNEL_BUFFERS))
-        key = tuple(map(torch.Tensor.data_ptr, tensors))
-        hit = self._views_cache
-        if hit is not None and hit[0] == key:
-            return hit[2]
-        m = tensors[0]
-        ok = (m.device.type == "cpu" and m.dtype == torch.float64
-              and all(t.is_contiguous() and not t.requires_grad for t in tensors))
-        views = tuple(t.numpy() for t in tensors) if ok else None
-        # the tensors are kept with their views, so none of their memory can be reused by a
-        # new buffer while the key names it
-        self._views_cache = (key, tensors, views)
-        return views
+        rf, drf = self.value(y), self.delta(y)
+        self.observe(y)
+        return rf, drf, self.learn(collision, found, active)
 
     # ------------------------------------------------------------------ reporting
     def weights_dict(self, i: int) -> dict[str, float]:

@@ -13,12 +13,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
-import numpy as np
 import torch
-
-from neffer._afferent_kernel import scatter
 
 OBSTACLE_SENSORS: tuple[str, ...] = ("F", "FL", "FR", "L", "R", "BL", "BR")
 """Obstacle distance / contact sensor places on the robot (Fig. 2a), in the order used
@@ -147,36 +143,13 @@ def afferent_map(cs: torch.Tensor, size: int = 5, dtype: torch.dtype | None = No
     if not isinstance(size, int) or size < 5:
         raise ValueError(f"size must be an int >= 5 to hold the 11 afferent cells, got {size!r}")
     dtype = cs.dtype if dtype is None else dtype
-    shape = cs.shape[:-1] + (2, size, size)
-    np_dtype = _NUMPY_FLOATS.get(dtype)
-    if np_dtype is not None and cs.device.type == "cpu" and not cs.requires_grad:
-        # the loop's case: a numpy scatter, the same values (the cast rounds as .to() does)
-        # for a fraction of the torch ops' dispatch
-        return torch.from_numpy(_afferent_array(cs.detach().numpy(), size, np_dtype))
     # one gather from the CS vector padded with a 0: every cell names its CS or the 0
     x0 = torch.constant_pad_nd(cs.to(dtype), (0, 1)).index_select(
         -1, _afferent_index(size, cs.device))
-    return x0.view(shape)
-
-
-def _afferent_array(cs: np.ndarray, size: int, dtype: Any) -> np.ndarray:
-    """:func:`afferent_map` on a numpy CS array (..., 9), unchecked (the loop's entry point):
-    ``x0`` (..., 2, size, size) of numpy ``dtype``; compiled (``_afferent_kernel``) for a
-    batch (B, 9) of float32 or float64 CSs and states, else the numpy scatter (same values)."""
-    cells, src = _afferent_scatter(size)
-    if cs.ndim == 2 and cs.dtype.char in "fd" and np.dtype(dtype).char in "fd":
-        x0 = np.zeros((cs.shape[0], 2, size, size), dtype=dtype)  # float32, float64
-        scatter(cs, cells, src, x0)
-        return x0
-    x0 = np.zeros(cs.shape[:-1] + (2, size, size), dtype=dtype)
-    x0.reshape(-1, 2 * size * size)[:, cells] = cs.reshape(-1, len(CS_NAMES))[:, src]
-    return x0
+    return x0.view(cs.shape[:-1] + (2, size, size))
 
 
 _AFFERENT_INDEX: dict[tuple[int, torch.device], torch.Tensor] = {}
-_NUMPY_FLOATS = {torch.float16: np.float16, torch.float32: np.float32,
-                 torch.float64: np.float64}
-_AFFERENT_SCATTER: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
 
 def _afferent_cells(size: int) -> list[int]:
@@ -198,17 +171,6 @@ def _afferent_index(size: int, device: torch.device) -> torch.Tensor:
     if index is None:
         index = _AFFERENT_INDEX[key] = torch.tensor(_afferent_cells(size), device=device)
     return index
-
-
-def _afferent_scatter(size: int) -> tuple[np.ndarray, np.ndarray]:
-    """(cells, CS indices) of the cells that take a CS, for the numpy scatter of
-    :func:`afferent_map` (cached per size)."""
-    hit = _AFFERENT_SCATTER.get(size)
-    if hit is None:
-        cells = np.array(_afferent_cells(size))
-        taken = np.flatnonzero(cells < len(CS_NAMES))
-        hit = _AFFERENT_SCATTER[size] = (taken, cells[taken])
-    return hit
 
 
 def sensor_like(n: int, generator: torch.Generator | None = None, p_none: float = 0.5,

@@ -3,7 +3,6 @@ first-layer output has no gradient at the hand-set templates, the state features
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
 
@@ -39,17 +38,3 @@ def test_only_the_state_features_carry_a_gradient(name):
 def test_unknown_feature_is_refused():
     with pytest.raises(ValueError, match="feature must be one of"):
         feature_dim("pixels", 5)
-
-
-@pytest.mark.parametrize("name", ["output", "state", "tanh"])
-def test_the_loops_feature_array_is_pattern_feature(name):
-    from neffer.perception.features import _feature_array
-
-    net = RDCNN()
-    x0 = afferent_map(sensor_like(16, torch.Generator().manual_seed(2)))
-    with torch.no_grad():
-        settled = net.settle(x0)
-    want = pattern_feature(settled, name).to(torch.float64).numpy()
-    got = _feature_array(settled, name)
-    assert got.dtype == np.float64 and got.flags.c_contiguous
-    assert np.array_equal(got, want)

@@ -116,58 +116,96 @@ def test_robot_rng_draws_ahead_without_changing_the_numbers(sizes):
         RobotRNG([0, 1]).set_state(saved[0])
 
 
-@pytest.mark.parametrize(("batch", "turn_noise", "feature"), [
-    (1, 0.0, "output"), (1, 30.0, "state"), (5, 30.0, "output"), (5, 0.0, "state")])
-def test_compiled_choice_is_the_blocks_entry_points(batch, turn_noise, feature):
-    # the loop's one-call choice (reflexes, then the motor map) against the blocks' own array
-    # entry points: the same iterations, bit for bit, with robots on and off the motor map
-    # and its exploration
-    def run(compiled: bool):
-        parts = build(compose_config(f"cnn.feature={feature}",
-                                     f"reflexes.turn_noise={turn_noise}"))
-        agent = parts.make_agent(batch)
-        rng = RobotRNG(list(range(batch)))
-        agent.reward.reset_parameters(uniform=rng.uniform(9))
-        mm = agent.motor_map
-        mm.reset_parameters(uniform=rng.uniform(mm.w_in.shape[1] * (mm.w_in.shape[2] + 2)))
-        loop = Loop(WorldBatch(parts.layout, batch_size=batch, config=parts.world), agent,
-                    rng)
-        loop._compiled_choice = compiled
-        calls = []  # the reflexes' own entry point: not called by the compiled choice
-        decide = agent.reflexes._decide
-        object.__setattr__(agent.reflexes, "_decide",
-                           lambda *a: calls.append(1) or decide(*a))
-        flip = torch.arange(batch) % 2 == 1
-        out = []
-        for t in range(400):
-            on = torch.full((batch,), t >= 100) ^ (flip & (t % 150 < 75))
-            modes = Modes(learn_rf=torch.ones(batch, dtype=torch.bool), use_mm=on,
-                          learn_mm=on, explore_mm=on & (torch.arange(batch) != 2))
-            out.append(loop.step(modes))
-        assert len(calls) == (0 if compiled else 400)
-        return out, loop
+def _robots(seeds, feature="output", turn_noise=30.0):
+    parts = build(compose_config(f"cnn.feature={feature}", f"reflexes.turn_noise={turn_noise}"))
+    agent = parts.make_agent(len(seeds))
+    rng = RobotRNG(seeds)
+    agent.reward.reset_parameters(uniform=rng.uniform(9))
+    mm = agent.motor_map
+    mm.reset_parameters(uniform=rng.uniform(mm.w_in.shape[1] * (mm.w_in.shape[2] + 2)))
+    return Loop(WorldBatch(parts.layout, batch_size=len(seeds), config=parts.world), agent, rng)
 
-    (compiled, a), (blocks, b) = run(True), run(False)
+
+@pytest.mark.parametrize("feature", ["output", "state"])
+def test_a_robots_run_depends_only_on_its_seed(feature):
+    # seed 3 alone, and in the middle of a batch whose other robots have other seeds and
+    # other switches (a reflex-only robot, one whose motor map acts greedily): the same
+    # iterations, bit for bit
+    alone, batch = _robots([3], feature), _robots([5, 3, 8], feature)
+    on = Modes.fill(1, learn_rf=True, use_mm=True, learn_mm=True, explore_mm=True)
+    mixed = Modes(learn_rf=torch.tensor([True, True, False]),
+                  use_mm=torch.tensor([False, True, True]),
+                  learn_mm=torch.tensor([False, True, False]),
+                  explore_mm=torch.tensor([False, True, False]))
     used = 0
-    for x, y in zip(compiled, blocks, strict=True):
-        for name in ("action", "us", "used_mm", "winner", "mm_updated", "drf"):
-            assert torch.equal(getattr(x, name), getattr(y, name)), name
-        assert torch.equal(x.result.pose, y.result.pose)
-        used += int(x.used_mm.sum())
-    assert 0 < used < 400 * batch
-    for k in ("prev_v", "prev_u", "prev_winner", "prev_mm"):
-        assert (getattr(a, k) == getattr(b, k)).all(), k
+    for _ in range(300):
+        x, y = alone.step(on), batch.step(mixed)
+        for name in ("action", "us", "used_mm", "winner", "mm_updated", "rf", "drf",
+                     "collision", "found"):
+            assert torch.equal(getattr(x, name)[0], getattr(y, name)[1]), name
+        assert torch.equal(x.result.pose[0], y.result.pose[1])
+        assert torch.equal(x.pattern[0], y.pattern[1])
+        used += int(x.used_mm[0])
+    assert used > 50
+    for name in ("w_in", "w_out", "amp", "t"):
+        assert torch.equal(getattr(alone.agent.motor_map, name)[0],
+                           getattr(batch.agent.motor_map, name)[1]), name
+    assert torch.equal(alone.agent.reward.m[0], batch.agent.reward.m[1])
 
 
-def test_modes_arrays_follow_their_tensors():
-    # the loop reads a Modes by numpy views kept on it: in-place changes show, and a field
-    # set to another tensor is read anew
-    modes = Modes.fill(3, use_mm=True)
-    first = modes._arrays()
-    assert [a.tolist() for a in first] == [[False] * 3, [True] * 3, [False] * 3, [False] * 3]
-    modes.use_mm[1] = False
-    assert modes._arrays() is first and first[1].tolist() == [True, False, True]
-    modes.learn_rf = torch.tensor([True, False, True])
-    assert modes._arrays()[0].tolist() == [True, False, True]
-    modes.explore_mm.set_(torch.ones(3, dtype=torch.bool))  # the same tensor, new memory
-    assert modes._arrays()[3].tolist() == [True] * 3
+def test_the_callers_action_applies_where_no_reflex_fires():
+    loop = _robots([0, 1])
+    loop.world.place_robot(600.0, 240.0, 0.0, index=0)  # near the right wall
+    action = torch.tensor([[0.0, 10.0], [15.0, 3.0]], dtype=torch.float64)
+    fired = 0
+    for _ in range(60):
+        it = loop.step(action=action)
+        free = it.us == US_NONE
+        assert torch.equal(it.action[free], action[free]) and not it.used_mm.any()
+        fired += int((~free).sum())
+    assert fired > 0
+    with pytest.raises(ValueError, match="action must have shape"):
+        loop.step(action=torch.zeros(3, 2))
+
+
+def test_observe_is_what_the_next_step_starts_from():
+    loop = _robots([0])
+    seen = loop.observe()
+    assert loop.observe() is seen  # nothing moved: the same perception
+    it = loop.step()
+    assert it.reading is seen.reading and torch.equal(it.x0, seen.x0)
+    assert loop.observe() is not seen  # the robot acted: sensed anew
+
+
+def test_restart_forgets_the_links_and_the_rf_history():
+    loop = _robots([0, 1])
+    modes = Modes.fill(2, learn_rf=True, use_mm=True, learn_mm=True, explore_mm=True)
+    for _ in range(50):
+        loop.step(modes)
+    rows = torch.tensor([True, False])
+    loop.restart(rows)
+    rf = loop.agent.reward
+    assert rf.has_prev.tolist() == [False, True] and not loop.prev_mm[0]
+    it = loop.step(modes)
+    assert float(it.drf[0]) == 0.0 and not it.mm_updated[0]
+    with pytest.raises(ValueError, match="rows must have shape"):
+        loop.restart(torch.tensor([True]))
+
+
+@pytest.mark.parametrize(("kw", "match"), [
+    ({"learn_rf": torch.zeros(2)}, "learn_rf must be a \\(B,\\) bool tensor"),
+    ({"use_mm": [True, False]}, "use_mm must be a \\(B,\\) bool tensor"),
+    ({"explore_mm": torch.zeros(3, dtype=torch.bool)}, "explore_mm has shape \\(3,\\)"),
+    ({"learn_mm": torch.zeros(2, 1, dtype=torch.bool)}, "learn_mm must be"),
+])
+def test_modes_are_checked(kw, match):
+    fields = {k: torch.zeros(2, dtype=torch.bool)
+              for k in ("learn_rf", "use_mm", "learn_mm", "explore_mm")}
+    with pytest.raises(ValueError, match=match):
+        Modes(**{**fields, **kw})
+
+
+def test_modes_for_another_batch_are_refused():
+    loop = _robots([0, 1])
+    with pytest.raises(ValueError, match="modes are for 1 robots, the loop has 2"):
+        loop.step(Modes.fill(1))

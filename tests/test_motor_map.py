@@ -333,94 +333,83 @@ def _drive(mm, batch, steps, seed, explore=True, masks=True):
     return out
 
 
-def _compiled_and_torch(batch, **kw):
-    """The same map twice: forced onto the compiled path and onto the torch code."""
-    a = MotorMap(batch_size=batch, noise_init=1.0, **kw)
-    a.reset_parameters(generator=torch.Generator().manual_seed(3))
-    a._kernel = "numba"
-    b = copy.deepcopy(a)
-    b._kernel = "torch"
-    return a, b
+def _reference_step(mm, w, v, u, s, drf, active):
+    """The rule of §2.3 for one robot in plain Python (the reference of the batched code):
+    ``w`` its state as nested lists (``w_in``, ``w_out``, ``amp``, ``b``, ``t``, ``wins``),
+    updated in place; returns whether it learned."""
+    if not active:
+        return False
+    s %= mm.n_units
+    if mm.gate == "baseline":
+        passed = drf > w["b"][s]
+        w["b"][s] += mm.baseline_rate * (drf - w["b"][s])
+    else:
+        passed = drf > 0
+    if not passed:
+        return False
+    t = min(w["t"], mm.t_max) / mm.t_max
+    eps, eps_out, sig, sig_out = (x_i * math.pow(x_f / x_i, t) for x_i, x_f in
+                                  (mm.eps, mm.eps_out, mm.sigma, mm.sigma_out))
+    si, sj = divmod(s, mm.cols)
+    for r in range(mm.n_units):
+        ri, rj = divmod(r, mm.cols)
+        d2 = (ri - si) ** 2 + (rj - sj) ** 2
+        h, h_out = math.exp(-d2 / (2 * sig ** 2)), math.exp(-d2 / (2 * sig_out ** 2))
+        w["w_in"][r] = [x + eps * h * (a - x) for x, a in zip(w["w_in"][r], v, strict=True)]
+        w["w_out"][r] = [x + eps_out * h_out * (a - x)
+                         for x, a in zip(w["w_out"][r], u, strict=True)]
+    half = [(hi - lo) / 2 for lo, hi in zip(mm.action_low, mm.action_high, strict=True)]
+    w["amp"][s] = [max(a * mm.noise_decay, mm.noise_floor * h)
+                   for a, h in zip(w["amp"][s], half, strict=True)]
+    w["t"] += 1
+    w["wins"][s] += 1
+    return True
 
 
-def _assert_same_run(a, b, batch, steps, **drive_kw):
-    ra, rb = _drive(a, batch, steps, 4, **drive_kw), _drive(b, batch, steps, 4, **drive_kw)
-    for (ua, sa, fa), (ub, sb, fb) in zip(ra, rb, strict=True):
-        assert torch.equal(sa, sb) and torch.equal(fa, fb)
-        torch.testing.assert_close(ua, ub, rtol=1e-12, atol=1e-12)
-    assert a._views() is not None and b._views() is None  # each ran on its own path
-    for k, x in a.state_dict().items():
-        if x.dtype.is_floating_point:
-            torch.testing.assert_close(x, b.state_dict()[k], rtol=1e-12, atol=1e-12)
-        else:
-            assert torch.equal(x, b.state_dict()[k]), k
-    return ra
-
-
-@pytest.mark.parametrize("batch", [1, 5])
-@pytest.mark.parametrize("gate", GATES)
-@pytest.mark.parametrize("masks", [False, True])
-@pytest.mark.parametrize("explore", [True, False])
-def test_compiled_path_matches_the_torch_code(batch, gate, masks, explore):
-    a, b = _compiled_and_torch(batch, gate=gate, input_dim=50)
-    runs = _assert_same_run(a, b, batch, 300, explore=explore, masks=masks)
-    applied = torch.stack([upd for _, _, upd in runs])
-    assert applied.any() and not applied.all()  # both branches of the gate were taken
+def _reference_act(mm, w, v, noise, explore):
+    dist = [sum((a - x) ** 2 for a, x in zip(v, row, strict=True)) for row in w["w_in"]]
+    s = dist.index(min(dist))
+    u = list(w["w_out"][s])
+    if explore:
+        u = [x + a * (2 * n - 1) for x, a, n in zip(u, w["amp"][s], noise, strict=True)]
+    u = [min(max(x, lo), hi) for x, lo, hi in zip(u, mm.action_low, mm.action_high,
+                                                   strict=True)]
+    return u, s
 
 
 @pytest.mark.parametrize("gate", GATES)
 @pytest.mark.parametrize("kw", [{"rows": 3, "cols": 5, "input_dim": 4, "t_max": 40},
                                 {"rows": 1, "cols": 4, "input_dim": 3},
-                                {"input_dim": 300, "t_max": 100},
-                                {"t_max": 100_000}])  # gains computed on each step
-def test_compiled_path_matches_the_torch_code_on_other_shapes(gate, kw):
-    a, b = _compiled_and_torch(5, gate=gate, **kw)
-    _assert_same_run(a, b, 5, 150)
+                                {"input_dim": 50, "t_max": 100_000}])  # rates per step
+@pytest.mark.parametrize("explore", [True, False])
+def test_act_and_learn_follow_the_rule_of_section_2_3(gate, kw, explore):
+    # the batched tensor code against the rule written out robot by robot, unit by unit
+    batch = 4
+    mm = MotorMap(batch_size=batch, gate=gate, noise_init=1.0, **kw)
+    mm.reset_parameters(generator=torch.Generator().manual_seed(3))
+    ref = [{k: getattr(mm, k)[i].tolist() for k in ("w_in", "w_out", "amp", "b", "t", "wins")}
+           for i in range(batch)]
+    g = torch.Generator().manual_seed(4)
+    learned = 0
+    for _ in range(60):
+        v = torch.rand(batch, mm.input_dim, generator=g, dtype=torch.float64) * 2 - 1
+        noise = torch.rand(batch, 2, generator=g, dtype=torch.float64)
+        drf = torch.randn(batch, generator=g, dtype=torch.float64)
+        active = torch.rand(batch, generator=g) < 0.7
+        u, s = mm.act(v, noise, explore=explore)
+        upd = mm.learn(v, u, torch.where(active, s, -1), drf, active=active)
+        for i in range(batch):
+            ru, rs = _reference_act(mm, ref[i], v[i].tolist(), noise[i].tolist(), explore)
+            assert int(s[i]) == rs
+            assert u[i].tolist() == pytest.approx(ru, abs=1e-12)
+            rl = _reference_step(mm, ref[i], v[i].tolist(), u[i].tolist(),
+                                 rs if active[i] else -1, float(drf[i]), bool(active[i]))
+            assert bool(upd[i]) == rl
+            learned += rl
+    assert 0 < learned < 60 * batch  # both sides of the gate
+    for i in range(batch):
+        for k, x in ref[i].items():
+            torch.testing.assert_close(getattr(mm, k)[i], torch.tensor(x, dtype=getattr(mm, k).dtype),
+                                       rtol=1e-10, atol=1e-12)
 
 
-def test_compiled_path_is_the_torch_code_bit_for_bit():
-    # the squared distances are summed in torch's order, the gains are computed by torch's
-    # own ops: the two paths give the same bits (not only numbers within 1e-12)
-    for batch, gate in ((1, "positive"), (5, "baseline")):
-        a, b = _compiled_and_torch(batch, gate=gate, input_dim=50)
-        for (ua, sa, fa), (ub, sb, fb) in zip(_drive(a, batch, 300, 5),
-                                              _drive(b, batch, 300, 5), strict=True):
-            assert torch.equal(ua, ub) and torch.equal(sa, sb) and torch.equal(fa, fb)
-        for k, x in a.state_dict().items():
-            assert torch.equal(x, b.state_dict()[k]), k
-
-
-@pytest.mark.parametrize("t_max", [1000, 100_000])
-def test_compiled_learn_at_any_count(t_max):
-    # counts anywhere in the schedule, past t_max too (the gains table is filled on demand)
-    t = torch.tensor([0, 1, 255, 256, 700, t_max - 1, t_max, 3 * t_max])
-    a, b = _compiled_and_torch(len(t), t_max=t_max, gate="baseline")
-    for mm in (a, b):
-        mm.t.copy_(t)
-    _assert_same_run(a, b, len(t), 20)
-
-
-def test_compiled_path_follows_the_buffers():
-    mm = MotorMap(batch_size=2)
-    v, u = torch.zeros(2, 25, dtype=torch.float64), torch.zeros(2, 2, dtype=torch.float64)
-    drf = torch.ones(2, dtype=torch.float64)
-    mm.learn(v, u, mm.winner(v), drf)
-    # new tensors (load_state_dict(assign=True)), then buffers moved in memory
-    saved = copy.deepcopy(mm.state_dict())
-    mm.load_state_dict(saved, assign=True)
-    mm.learn(v, u, mm.winner(v), drf)
-    assert mm.t is saved["t"] and saved["t"].tolist() == [2, 2]
-    mm.share_memory()
-    mm.learn(v, u, mm.winner(v), drf)
-    assert mm.t.tolist() == [3, 3]
-    # other dtypes run the torch code; "numba" insists, other values are refused
-    mm.float()
-    assert mm._views() is None
-    mm.learn(v, u, mm.winner(v), drf)
-    assert mm.t.tolist() == [4, 4]
-    mm._kernel = "numba"
-    with pytest.raises(ValueError, match="_kernel='numba' needs"):
-        mm.learn(v, u, mm.winner(v), drf)
-    mm._kernel = "fast"
-    with pytest.raises(ValueError, match="_kernel must be one of"):
-        mm.act(v, explore=False)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
-import numpy as np
 import pytest
 import torch
 
@@ -125,8 +124,7 @@ def test_with_world_escape_clears_contact():
                                 {"turn_noise": 5.0, "approach_forward": 0.0,
                                  "priority": ("BL", "F", "FL", "FR", "L", "R", "BR")}])
 def test_one_robot_matches_the_batch_bit_for_bit(kw):
-    # a single reading (or a batch of one) is mapped in Python floats, a batch by tensor ops:
-    # the same actions, bit for bit
+    # a robot's action does not depend on the batch it is decided in: bit for bit
     g = torch.Generator().manual_seed(0)
     n = 400
     prox = torch.rand(n, generator=g) < 0.4
@@ -153,20 +151,37 @@ def test_contact_width_is_checked():
                      torch.zeros(3), torch.zeros(3)))
 
 
+def _rules(r, contact, prox, dist, orient, noise):
+    """The documented rules for one robot, in plain Python (the reference of the batch)."""
+    fired = [n for n in r.priority if contact[OBSTACLE_SENSORS.index(n)]]
+    if fired:
+        turn, fwd = r.escape[fired[0]]
+        if r.turn_noise > 0:
+            turn += (2 * noise - 1) * r.turn_noise
+        return (turn, fwd), OBSTACLE_SENSORS.index(fired[0])
+    if prox:
+        turn = min(max(r.approach_gain * orient, -r.approach_max_turn), r.approach_max_turn)
+        fwd = min(dist, r.approach_forward) if abs(orient - turn) <= r.approach_align else 0.0
+        return (turn, fwd), US_PROXIMITY
+    return (0.0, r.explore_forward), US_NONE
+
+
 @pytest.mark.parametrize("turn_noise", [0.0, 30.0])
-def test_compiled_decision_is_the_array_code_bit_for_bit(turn_noise):
+def test_batch_decision_follows_the_documented_rules(turn_noise):
     # random readings with every case: contacts, a target in proximity (aligned or not),
-    # nothing; the compiled decision against the numpy array code
-    gen = np.random.default_rng(5)
-    n = 4000
-    contact = gen.random((n, 7)) < 0.08
-    prox = gen.random(n) < 0.3
-    t_dist = np.where(prox, gen.uniform(0, 40, n), np.inf).astype(np.float32)
-    t_or = np.where(prox, gen.uniform(-180, 180, n), np.inf).astype(np.float32)
-    noise = gen.random(n) if turn_noise else None
+    # nothing; the batched tensor decision against the rules robot by robot
+    g = torch.Generator().manual_seed(5)
+    n = 3000
+    contact = torch.rand(n, 7, generator=g) < 0.08
+    prox = torch.rand(n, generator=g) < 0.3
+    dist = torch.where(prox, torch.rand(n, generator=g) * 40, INF)
+    orient = torch.where(prox, torch.rand(n, generator=g) * 360 - 180, INF)
+    noise = torch.rand(n, generator=g, dtype=torch.float64)
     r = Reflexes(turn_noise=turn_noise, approach_gain=0.7)
-    got = r._decide(contact, prox, t_dist, t_or, noise)
-    want = r._decide_numpy(contact, prox, t_dist, t_or, noise)
-    assert np.array_equal(got[1], want[1])
-    assert np.array_equal(got[0].view(np.int64), want[0].view(np.int64))
-    assert len(np.unique(got[1])) == 9  # every US code and the explore move occur
+    out = r(R(contact, prox, dist, orient), noise=noise)
+    assert len(torch.unique(out.us)) == 9  # every US code and the explore move occur
+    for i in range(n):
+        action, us = _rules(r, contact[i].tolist(), bool(prox[i]), float(dist[i]),
+                            float(orient[i]), float(noise[i]))
+        assert int(out.us[i]) == us
+        assert out.action[i].tolist() == pytest.approx(action, abs=1e-12)

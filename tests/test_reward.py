@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import copy
 
-import numpy as np
 import pytest
 import torch
 
@@ -276,51 +275,25 @@ def test_one_robot_matches_the_batch_bit_for_bit(kw):
         assert torch.equal(x, torch.cat([rf.state_dict()[k] for rf in singles])), k
 
 
-@pytest.mark.parametrize("batch", [1, 4])
-@pytest.mark.parametrize("kw", [{}, {"dt": 0.5, "window": 3, "quiet_before_decay": 2,
-                                     "decay": 0.9, "include_us_reading": True}])
-def test_compiled_step_matches_the_four_methods(batch, kw, monkeypatch):
-    # step() runs value, delta, observe and learn as one compiled call on CPU float64; the
-    # reference is the four tensor methods (sums may round differently: 1e-12)
-    fast, ref = RewardFunction(batch_size=batch, **kw), RewardFunction(batch_size=batch, **kw)
-    fast.reset_parameters(generator=torch.Generator().manual_seed(3))
-    ref.load_state_dict(fast.state_dict())
-    monkeypatch.setattr(ref, "_kernel", "torch")
-    g = torch.Generator().manual_seed(4)
-    max_quiet = 0
-    for it in range(300):
-        y = torch.rand(batch, 9, generator=g, dtype=torch.float64)
-        us = torch.rand(2, batch, generator=g) < (0.5 if it % 9 == 0 else 0.05)
-        active = None if it % 3 else torch.rand(batch, generator=g) < 0.8
-        got, want = fast.step(y, us[0], us[1], active), ref.step(y, us[0], us[1], active)
-        torch.testing.assert_close(got[:2], want[:2], rtol=1e-12, atol=1e-12)
-        assert torch.equal(got[2], want[2]), it
-        max_quiet = max(max_quiet, int(fast.quiet.max()))
-    for k, x in fast.state_dict().items():
-        torch.testing.assert_close(x, ref.state_dict()[k], rtol=1e-12, atol=1e-12)
-    assert fast.n_updates.min() > 0 and max_quiet > fast.quiet_before_decay  # both branches
-
-
-def test_the_loops_entry_point_reads_float32_readings_as_their_float64_values():
-    # the loop hands the compiled step the CS vector as sensed (float32): the same numbers as
-    # the float64 values of those readings
+def test_step_reads_float32_readings_as_their_float64_values():
+    # the loop hands step() the CS vector as sensed (float32): the same numbers as the
+    # float64 values of those readings
     a, b = RewardFunction(batch_size=3), RewardFunction(batch_size=3)
     a.reset_parameters(generator=torch.Generator().manual_seed(5))
     b.load_state_dict(a.state_dict())
-    gen = np.random.default_rng(6)
+    g = torch.Generator().manual_seed(6)
     for it in range(200):
-        y = gen.random((3, 9)).astype(np.float32)
-        col, fnd, act = gen.random((3, 3)).T < [[0.1], [0.05], [0.9]]
-        got = a._step_arrays(y, col, fnd, act)
-        want = b._step_arrays(y.astype(np.float64), col, fnd, act)
+        y = torch.rand(3, 9, generator=g)
+        col, fnd, act = (torch.rand(3, 3, generator=g) < torch.tensor([[0.1], [0.05], [0.9]]))
+        got, want = a.step(y, col, fnd, act), b.step(y.double(), col, fnd, act)
         for x, z in zip(got, want, strict=True):
-            assert np.array_equal(x, z), it
+            assert torch.equal(x, z), it
     assert int(a.n_updates.min()) > 0
     for k, x in a.state_dict().items():
         assert torch.equal(x, b.state_dict()[k]), k
 
 
-def test_compiled_step_gives_the_hand_computed_weights():
+def test_step_gives_the_hand_computed_weights():
     y, col, fnd = _readings()
     rf = RewardFunction(batch_size=2, window=3, init_range=0.25)
     rf.reset_parameters(uniform=torch.tensor([[0.5] * 9, [0.75] * 9]))
@@ -344,8 +317,8 @@ def test_step_refuses_a_wrong_shape():
                 torch.zeros(2, dtype=torch.bool))
 
 
-def test_compiled_step_follows_buffers_replaced_by_assign():
-    # the compiled step's cached numpy views must follow new buffer tensors
+def test_step_follows_buffers_replaced_by_assign():
+    # load_state_dict(assign=True) puts new tensors in the buffers: step() uses them
     rf, other = RewardFunction(batch_size=2), RewardFunction(batch_size=2)
     other.reset_parameters(generator=torch.Generator().manual_seed(7))
     y, hit = torch.rand(2, 9, dtype=torch.float64), torch.tensor([True, False])

@@ -109,8 +109,8 @@ def test_afferent_map_batched_matches_single_and_keeps_dtype():
 @pytest.mark.parametrize("dtype", [None, torch.float32, torch.float64])
 @pytest.mark.parametrize("grad", [False, True])
 def test_afferent_map_casts_like_to_and_keeps_autograd(size, dtype, grad):
-    # the numpy scatter (CPU, no autograd) and the torch gather give the same cells and the
-    # same rounding as casting the CS vector first; with autograd the map stays differentiable
+    # the map gives the same cells and the same rounding as casting the CS vector first;
+    # with autograd it stays differentiable
     cs = torch.rand(3, 4, 9, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
     cs.requires_grad_(grad)
     x0 = afferent_map(cs, size=size, dtype=dtype)

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import numpy as np
 import torch
 
 from neffer.perception.rdcnn import Settled
@@ -61,34 +60,3 @@ def pattern_feature(settled: Settled, name: str = "output") -> torch.Tensor:
     through the settle where the settle was (``RDCNN.settle`` with autograd on)."""
     _check(name)
     return FEATURES[name][0](settled)
-
-
-_SELECTIONS: dict[str, str] = {"output": "output", "state": "state"}
-"""Feature name -> the :class:`Settled` tensor whose leading ``feature_dim`` columns (of each
-sample flattened) are the feature's values themselves, for the features that are such a
-selection (no arithmetic)."""
-
-
-def _feature_source(settled: Settled, name: str, output: np.ndarray | None = None
-                    ) -> tuple[np.ndarray, int] | None:
-    """For a selection feature (``_SELECTIONS``) of a settle without autograd: the numpy view
-    (B, 2 N^2) of the tensor it selects from, and the feature's width (its leading columns);
-    else None. ``output``: the numpy view of ``settled.output`` where the caller has it."""
-    attr = _SELECTIONS.get(name)
-    if attr is None:
-        return None
-    src = output if attr == "output" and output is not None else getattr(settled, attr).numpy()
-    b, _, n, _ = src.shape
-    return src.reshape(b, -1), FEATURES[name][1] * n * n
-
-
-def _feature_array(settled: Settled, name: str) -> np.ndarray:
-    """:func:`pattern_feature` of a settle without autograd as a float64 numpy array (B,
-    feature_dim) (the loop's entry point): the same values, the cast to float64 exact; a
-    selection feature by numpy views (at one robot the torch indexing and reshapes cost
-    several times the copy), others through the tensor function."""
-    source = _feature_source(settled, name)
-    if source is not None:
-        src, width = source
-        return src[:, :width].astype(np.float64)
-    return pattern_feature(settled, name).numpy().astype(np.float64)

@@ -67,8 +67,8 @@ class BlackBoxConfig:
 class BlackBoxTuner(nn.Module):
     """Optuna search over the Turing scalars of ``net`` during phase 2 of robot ``robot``.
 
-    The loop's tuner interface: ``record`` (unused: the score is the RF), ``tick`` once per
-    phase-2 iteration of the tuned robot, ``finish`` when phase 2 ends, ``checkpoint`` /
+    The tuner interface: ``observe`` each loop iteration (which ticks once per phase-2
+    iteration of the tuned robot), ``finish`` when phase 2 ends, ``checkpoint`` /
     ``restore``; ``log`` has one entry per trial.
     """
 
@@ -93,8 +93,11 @@ class BlackBoxTuner(nn.Module):
         self.finished = False
         self._next()
 
-    def record(self, x0: torch.Tensor, u: torch.Tensor, drf: torch.Tensor) -> None:
-        """Not used: the black-box score is the RF (see the module docstring)."""
+    def observe(self, it: Any, motor_map: Any) -> dict[str, float] | None:
+        """One loop :class:`~neffer.loop.Iteration`: where the tuned robot learns its motor
+        map (phase 2), one :meth:`tick` with its RF. Returns a finished trial's log entry, or
+        None."""
+        return self.tick(motor_map, it.rf) if bool(it.modes.learn_mm[self.robot]) else None
 
     def tick(self, motor_map: Any, rf: torch.Tensor | None = None) -> dict[str, float] | None:
         """One phase-2 iteration of the tuned robot, whose RF(t) (eq. (2)) is ``rf`` (B,);

@@ -158,6 +158,8 @@ class Tuner(nn.Module):
                              "its gradient is 0)")
         self.net, self.config, self.feature, self.robot = net, config, feature, robot
         self.iterations = 0  # phase-2 iterations of the tuned robot seen by tick()
+        # the tuned robot's last motor-map action (x0 (1, 2, N, N), u (1, 2)), to be rated
+        self._pending: tuple[torch.Tensor, torch.Tensor] | None = None
         # the guard's reference: the RD-CNN with the starting templates (never tuned)
         self.start_net = copy.deepcopy(net).requires_grad_(False)
         self.settle_kwargs = {**settle, "on_unsettled": "ignore"}  # counted, not warned
@@ -174,6 +176,17 @@ class Tuner(nn.Module):
         self._write()
 
     # ------------------------------------------------------------------ data
+    def observe(self, it: Any, motor_map: Any) -> dict[str, float] | None:
+        """Take what tuning needs from one loop :class:`~neffer.loop.Iteration`: the tuned
+        robot's motor-map action of the previous iteration with the DRF that rated it
+        (:meth:`record`), then, where the robot learns its motor map (phase 2), one
+        :meth:`tick` with its ``motor_map``. Returns the step's log entry, or None."""
+        r = self.robot
+        if bool(it.mm_rated[r]) and self._pending is not None:
+            self.record(*self._pending, it.drf[r:r + 1])
+        self._pending = (it.x0[r:r + 1], it.action[r:r + 1]) if bool(it.used_mm[r]) else None
+        return self.tick(motor_map, it.rf) if bool(it.modes.learn_mm[r]) else None
+
     def record(self, x0: torch.Tensor, u: torch.Tensor, drf: torch.Tensor) -> None:
         """Store rated motor-map actions: ``x0`` (k, 2, N, N), ``u`` (k, 2), ``drf`` (k,)."""
         self.replay.push(x0, u, drf)
@@ -298,8 +311,8 @@ class Tuner(nn.Module):
 
     @torch.no_grad()
     def _write(self) -> None:
-        """Copy the parametrisation's templates into the RD-CNN (its caches key on the
-        parameters' versions, so the next settle uses them)."""
+        """Copy the parametrisation's templates into the RD-CNN (the next settle uses
+        them)."""
         a, z = self.param.templates()
         if not (torch.isfinite(a).all() and torch.isfinite(z).all()):
             raise FloatingPointError("tuning produced non-finite templates: lower tuning.lr")
@@ -315,7 +328,7 @@ class Tuner(nn.Module):
                 "optimizer": copy.deepcopy(self.optimizer.state_dict()),
                 "rng": self.generator.get_state(),
                 "log": [dict(e) for e in self.log], "totals": dict(self.totals),
-                "iterations": self.iterations}
+                "iterations": self.iterations, "pending": self._pending}
 
     def restore(self, state: dict[str, Any]) -> None:
         """Restore a :meth:`checkpoint` (the RD-CNN's templates are rewritten from it)."""
@@ -325,6 +338,7 @@ class Tuner(nn.Module):
         self.log = [dict(e) for e in state["log"]]
         self.totals = dict(state["totals"])
         self.iterations = int(state["iterations"])
+        self._pending = state["pending"]
         self._write()
 
 
