@@ -331,55 +331,6 @@ def test_online_rf_learns_on_uss_and_is_redrawn_on_a_seeded_reset():
 # ------------------------------------------------------------------ the vector env
 
 
-def _follow_vector_world(vec: NavigationVectorEnv, singles) -> None:
-    """Make each single env's world do exactly what row i of the vector env's WorldBatch did.
-
-    A WorldBatch steps its worlds in one pymunk space, with physics substeps set by the largest
-    action of the batch and each world at its own offset in the space, so a world's motion
-    after a push off an obstacle differs slightly from that of a world stepped alone (see
-    docs/envs.md). Everything else the env computes is per row; to compare that exactly, each
-    single env's ``world.step`` checks that it is asked for row i's action and then loads row
-    i's state after the batched step (pose, heading, target mask, contacts) and returns row
-    i's result; before that it checks that its world stood where row i stood (so resets,
-    placements and the target mask are compared too). Call ``vec.step`` before the singles'
-    step."""
-    vworld = vec.core.world
-    if "step" not in vars(vworld):  # not yet followed
-        batched_step, record = vworld.step, {}
-
-        def recorded_step(u):
-            record["before"] = vworld.state_dict()
-            record["u"] = np.asarray(u).copy()
-            record["result"] = batched_step(u)
-            record["state"] = vworld.state_dict()
-            return record["result"]
-
-        vworld.step, vworld.record = recorded_step, record
-    record = vworld.record
-    for i, env in enumerate(singles):
-        world = env.unwrapped.core.world
-        if "step" in vars(world):  # following already (a seeded reset builds a new world)
-            continue
-
-        def row_step(u, i=i, world=world):
-            # the single world stands where row i stood (targets, contacts), asked to do what
-            # row i did
-            mine, before = world.state_dict(), record["before"]
-            for key in ("poses", "enabled", "contact"):
-                assert torch.equal(mine[key][0], before[key][i]), key
-            np.testing.assert_array_equal(np.asarray(u), record["u"][i:i + 1])
-            s = record["state"]
-            # the body in a world of its own: the pose's (x, y) is the body's position less
-            # row i's offset, exactly; the heading is the body angle (radians) as it was
-            body = torch.cat([s["poses"][i:i + 1, :2], s["body"][i:i + 1, 2:]], dim=1)
-            world.load_state_dict({"poses": s["poses"][i:i + 1], "body": body,
-                                   "enabled": s["enabled"][i:i + 1],
-                                   "contact": s["contact"][i:i + 1]})
-            return record["result"][i:i + 1]
-
-        world.step = row_step
-
-
 def _same_infos(a: dict, b: dict) -> bool:
     """Vector infos equal: the same keys and masks, and the same values where a mask is set
     (Gymnasium leaves the values of unmasked rows unspecified)."""
@@ -410,7 +361,7 @@ def test_vector_env_matches_single_envs_step_for_step(options):
     obs_v, info_v = vec.reset(seed=7)
     obs_s, info_s = sync.reset(seed=7)
     assert _equal(obs_v, obs_s) and _equal(info_v, info_s)
-    _follow_vector_world(vec, sync.envs)
+    # each world's motion is its own: the rows are single envs, bit for bit, as they are
     vec.action_space.seed(0)
     truncated, collisions, found, us = 0, 0, 0, []
     for k in range(steps):
@@ -420,7 +371,6 @@ def test_vector_env_matches_single_envs_step_for_step(options):
             out_v = vec.reset(seed=seeds, options={"reset_mask": mask.copy()})
             out_s = sync.reset(seed=seeds, options={"reset_mask": mask.copy()})
             assert _equal(out_v[0], out_s[0]) and _same_infos(out_v[1], out_s[1])
-            _follow_vector_world(vec, sync.envs)
         actions = vec.action_space.sample()
         out_v = vec.step(actions)
         out_s = sync.step(actions)
@@ -442,8 +392,7 @@ def test_vector_env_matches_single_envs_step_for_step(options):
             (us == US_PROXIMITY).any()
 
 
-def test_vector_env_of_one_matches_a_single_env_without_help():
-    # one world: the batch's physics is that of a world alone, so everything matches as is
+def test_vector_env_of_one_matches_a_single_env():
     options = {"observation": "both", "start": "random"}
     vec = NavigationVectorEnv(1, max_episode_steps=30, **options)
     sync = gymnasium.vector.SyncVectorEnv(

@@ -1,27 +1,29 @@
 """B robots of the navigation environment, stepped together: the part of the environment that
 both :class:`~neffer.envs.NavigationEnv` (B = 1) and :class:`~neffer.envs.NavigationVectorEnv`
-(B = N) run, so that the two compute the same things in the same way.
+(B = N) run, on the experiment's own loop (:class:`neffer.loop.Loop`).
 
-One environment step of each robot is one iteration of the paper's loop (§2, Fig. 1; as in
-``neffer.loop.Loop``):
+One environment step of each robot is one iteration of the paper's loop (§2, Fig. 1),
+``Loop.step`` with the agent's action passed in:
 
-1. **choose**: where a US was sensed after the previous action (a contact sensor fired, or the
-   target proximity sensor sees a target) and ``reflexes`` is on, the unconditioned response of
-   §2.3 (escape, approach) replaces the agent's action; the escape-turn noise comes from the
-   robot's own seeded generator;
+1. **choose**: where a US is sensed (a contact sensor fired, or the target proximity sensor
+   sees a target) and ``reflexes`` is on, the unconditioned response of §2.3 (escape,
+   approach) replaces the agent's action; the escape-turn noise comes from the robot's own
+   random stream;
 2. **act**: one ``WorldBatch.step`` of every robot (pymunk, §2.1);
-3. **sense**: all sensors, the CS vector of eq. (1) (``WorldBatch.sense``);
-4. **perceive** (pattern observations): the CS vector sets the RD-CNN's first layer through the
-   afferent map (Fig. 2b) and one batched ``RDCNN.settle`` gives every robot's Turing pattern
-   (§2.2);
-5. **rate**: the task reward (targets found, collisions) and the paper's RF: ``RF(t)`` of
+3. **sense** and **perceive** (``Loop.observe``): all sensors, the CS vector of eq. (1) and,
+   for pattern observations, one batched ``RDCNN.settle`` of the afferent map (Fig. 2b,
+   §2.2): the observation, which the next step's action is chosen on;
+4. **rate**: the task reward (targets found, collisions) and the paper's RF: ``RF(t)`` of
    eq. (2) and ``DRF(t) = RF(t) - RF(t-1)`` of eq. (7), which rates the action just taken;
-   the RF learns on the USs (eqs. (3)-(6)) unless its weights are fixed.
+   the RF learns on the USs (eqs. (3)-(6)) in the loop's next iteration, unless its weights
+   are fixed.
 
 Rows that start an episode (``start``; the vector env's autoreset) are placed at their start
-pose and their RF history is forgotten, so their first DRF is 0. Every random number comes from
-the robot's own ``numpy.random.Generator`` (the env's ``np_random``), so a robot's trajectory
-does not depend on the other rows' random draws.
+pose and the loop forgets their history (``Loop.restart``), so their first DRF is 0. Every
+random number of a row comes from its own ``numpy.random.Generator`` (the env's
+``np_random``: the start pose, the RF's initial weights, and, at every episode's start, the
+seed of its stream of the loop's ``RobotRNG``), so a robot's trajectory does not depend on the
+other rows.
 """
 
 from __future__ import annotations
@@ -32,10 +34,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from neffer._rng import RobotRNG
 from neffer.envs.options import NavigationOptions
+from neffer.loop import Agent, Loop, Modes
 from neffer.reflexes import US_NONE
 from neffer.reward import N_CS, RewardFunction
-from neffer.sensing import afferent_map
 from neffer.world import Reading, WorldBatch
 
 __all__ = ["NavigationCore", "Transition"]
@@ -115,13 +118,12 @@ class Transition:
 
 class NavigationCore:
     """B robots in one :class:`~neffer.world.WorldBatch` with the experiment's reflexes,
-    RD-CNN and RF (see the module docstring). ``rngs`` arguments are B
-    ``numpy.random.Generator`` streams, one per robot."""
+    RD-CNN and RF, stepped by one :class:`~neffer.loop.Loop` (see the module docstring).
+    ``rngs`` arguments are B ``numpy.random.Generator`` streams, one per robot."""
 
     def __init__(self, options: NavigationOptions, batch_size: int) -> None:
         self.options = options
         self.batch_size = b = int(batch_size)
-        self.world = self._new_world()
         self.rf = RewardFunction(batch_size=b, **options.reward_kwargs)
         fixed = options.rf_weights is not None
         if fixed:
@@ -129,39 +131,43 @@ class NavigationCore:
                 self.rf.m.copy_(torch.tensor(options.rf_weights, dtype=torch.float64))
         self._learn = torch.full((b,), not fixed, dtype=torch.bool)
         self._drawn = np.full(b, fixed)  # rows whose RF weights are set
-        self.reading: Reading | None = None
-        self._all = np.ones(b, dtype=bool)
-
-    def _new_world(self) -> WorldBatch:
-        opt = self.options
-        return WorldBatch(opt.layout, batch_size=self.batch_size, config=opt.world)
+        self._off = torch.zeros(b, dtype=torch.bool)
+        self.agent = Agent(reflexes=options.reflex_rules if options.reflexes else None,
+                           net=options.net if options.pattern else None,
+                           settle=dict(options.settle), reward=self.rf)
+        self.rng = RobotRNG([0] * b)
+        self.new_world()
 
     def new_world(self) -> None:
-        """A fresh WorldBatch (a new pymunk space: no solver state of earlier episodes)."""
-        self.world = self._new_world()
+        """A fresh WorldBatch (new pymunk spaces: no solver state of earlier episodes) and
+        its loop."""
+        opt = self.options
+        self.world = WorldBatch(opt.layout, batch_size=self.batch_size, config=opt.world)
+        self.loop = Loop(self.world, self.agent, self.rng)
+
+    @property
+    def reading(self) -> Reading:
+        """What the robots sense now."""
+        return self.loop.observe().reading
 
     # ------------------------------------------------------------------ episodes
 
     def start(self, rows: np.ndarray, rngs: Sequence[np.random.Generator],
               reseeded: np.ndarray) -> Transition:
         """Start episodes of ``rows`` (B,) bool; ``reseeded`` (B,) bool: rows whose generator was
-        just seeded (their online RF weights are drawn afresh). Other rows keep their state; the
-        returned transition has all rows (theirs as the world stands)."""
+        just seeded (their online RF weights and their loop stream are drawn afresh). Other
+        rows keep their state; the returned transition has all rows (theirs as the world
+        stands)."""
         self._place(rows, rngs, reseeded)
         b = self.batch_size
         return self._observe(found=np.zeros(b, dtype=bool),
                              found_target=np.full(b, -1, dtype=np.int64),
-                             action=np.zeros((b, 2)), us=np.full(b, US_NONE, dtype=np.int64),
-                             observed=rows)
+                             action=np.zeros((b, 2)), us=np.full(b, US_NONE, dtype=np.int64))
 
     def _place(self, rows: np.ndarray, rngs: Sequence[np.random.Generator],
                reseeded: np.ndarray) -> None:
         opt, world, rf = self.options, self.world, self.rf
-        idx = np.flatnonzero(rows)
-        every = len(idx) == self.batch_size
-        if every:
-            world.reset()  # every robot at the layout's start, all targets enabled
-        for i in idx:
+        for i in np.flatnonzero(rows):
             rng = rngs[i]
             if opt.rf_weights is None and (reseeded[i] or not self._drawn[i]):
                 # the draw of RewardFunction.reset_parameters, from this robot's stream
@@ -170,11 +176,13 @@ class NavigationCore:
                     rf.m[i] = rf.init_range * (2 * u - 1)
                 self._drawn[i] = True
             x, y, heading = opt.start_pose(rng)
-            if not every or opt.start == "random":
+            # every episode's loop stream is seeded from the row's generator: an episode does
+            # not depend on how many values the last one drew
+            self.rng.reseed(int(i), int(rng.integers(2**63)))
+            world.reset(index=int(i))  # the layout's start, all targets enabled
+            if opt.start == "random":
                 world.place_robot(x, y, heading, index=int(i))
-            if not every:
-                _enable_targets(world, int(i))
-        rf.reset_state(torch.from_numpy(rows))
+        self.loop.restart(torch.from_numpy(rows))
 
     # ------------------------------------------------------------------ steps
 
@@ -183,77 +191,36 @@ class NavigationCore:
         """One step of the ``stepping`` rows (B,) bool with the agent's world actions ``u``
         (B, 2) float64; the other rows start a new episode (the vector env's autoreset) and
         their transition is their start."""
-        action, us = self._choose(u, stepping, rngs)
-        result = self.world.step(action)
+        go = torch.from_numpy(stepping)
+        off = self._off
+        modes = Modes(learn_rf=self._learn & go, use_mm=off, learn_mm=off, explore_mm=off)
+        it = self.loop.step(modes, action=torch.from_numpy(np.where(stepping[:, None], u, 0.0)))
         restarting = ~stepping
         if restarting.any():
             self._place(restarting, rngs, np.zeros(self.batch_size, dtype=bool))
-        found = result.found.numpy() & stepping
-        return self._observe(found=found,
-                             found_target=np.where(stepping, result.found_target.numpy(), -1),
-                             action=result.action.numpy(), us=us, observed=self._all)
-
-    def _choose(self, u: np.ndarray, stepping: np.ndarray,
-                rngs: Sequence[np.random.Generator]) -> tuple[torch.Tensor, np.ndarray]:
-        """The actions applied (B, 2) float64: the reflex where a US is sensed (``reflexes``),
-        else the agent's; zero for the rows not stepping. And the US codes (B,) int64."""
-        b = self.batch_size
-        if not self.options.reflexes:
-            action = torch.from_numpy(np.where(stepping[:, None], u, 0.0))
-            return action, np.full(b, US_NONE, dtype=np.int64)
-        # one uniform per stepping robot and step, used or not: the streams advance alike
-        noise = np.full(b, 0.5)
-        for i in np.flatnonzero(stepping):
-            noise[i] = rngs[i].random()
-        reflex = self.options.reflex_rules(self.reading, noise=torch.from_numpy(noise))
-        us = reflex.us.numpy().copy()
-        us[~stepping] = US_NONE
-        use = (us != US_NONE)[:, None]
-        action = np.where(use, reflex.action.numpy(), np.where(stepping[:, None], u, 0.0))
-        return torch.from_numpy(action), us
+        us = np.where(stepping, it.us.numpy(), US_NONE)
+        return self._observe(found=it.result.found.numpy() & stepping,
+                             found_target=np.where(stepping, it.result.found_target.numpy(), -1),
+                             action=np.where(stepping[:, None], it.result.action.numpy(), 0.0),
+                             us=us)
 
     def _observe(self, found: np.ndarray, found_target: np.ndarray, action: np.ndarray,
-                 us: np.ndarray, observed: np.ndarray) -> Transition:
-        """Sense, perceive and rate every row; the RF steps on the ``observed`` rows only."""
+                 us: np.ndarray) -> Transition:
+        """Sense and perceive every row (``Loop.observe``) and rate it."""
         opt = self.options
-        reading = self.world.sense()
-        self.reading = reading
-        cs = reading.cs
-        collision = reading.contact.any(dim=-1)
+        seen = self.loop.observe()
+        reading = seen.reading
         pattern = converged = None
-        if opt.pattern:
-            net = opt.net
-            x0 = afferent_map(cs, size=net.size, dtype=net.A.dtype)
-            with torch.no_grad():
-                res = net.settle(x0, **opt.settle)
-            pattern = res.pattern.to(torch.float32).numpy()
-            converged = res.converged.numpy()
-        found_t = torch.from_numpy(found)
-        y = cs.to(torch.float64)
-        if observed.all():
-            rf, drf, _ = self.rf.step(y, collision, found_t, active=self._learn)
-        else:  # a partial reset: the other rows' RF must not observe (their state is kept)
-            keep = {k: v.clone() for k, v in self.rf.state_dict().items()}
-            rf, drf, _ = self.rf.step(y, collision, found_t, active=self._learn)
-            rows = torch.from_numpy(~observed)
-            with torch.no_grad():
-                for k, v in self.rf.state_dict().items():
-                    v[rows] = keep[k][rows]
-        col = collision.numpy()
+        if seen.settled is not None:
+            pattern = seen.settled.pattern.to(torch.float32).numpy()
+            converged = seen.settled.converged.numpy()
+        y = reading.cs.to(torch.float64)
+        rf, drf = self.rf.value(y).numpy(), self.rf.delta(y).numpy()
+        col = reading.contact.any(dim=-1).numpy()
         task = opt.target_reward * found - opt.collision_penalty * col
-        rf_np, drf_np = rf.numpy(), drf.numpy()
-        reward = task + opt.drf_weight * drf_np if opt.drf_weight else task.copy()
-        return Transition(cs=cs.to(torch.float32).numpy(), pattern=pattern,
+        reward = task + opt.drf_weight * drf if opt.drf_weight else task.copy()
+        return Transition(cs=reading.cs.to(torch.float32).numpy(), pattern=pattern,
                           converged=converged, reward=reward, task_reward=task,
-                          rf=rf_np, drf=drf_np, collision=col, contact=reading.contact.numpy(),
+                          rf=rf, drf=drf, collision=col, contact=reading.contact.numpy(),
                           target_found=found, found_target=found_target,
                           pose=self.world.poses.numpy(), action=action, us=us)
-
-
-def _enable_targets(world: WorldBatch, i: int) -> None:
-    """Enable every target of world ``i`` (its episode starts), leaving the others alone.
-
-    ``WorldBatch`` has no public per-world reset (``reset()`` resets every world, and
-    ``load_state_dict`` rebuilds the shared pymunk space, which would change the other worlds'
-    solver state), so this sets the target mask ``reset()`` sets, for one row."""
-    world._enabled[i] = world._geom.target_valid[i]
