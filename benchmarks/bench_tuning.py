@@ -9,7 +9,7 @@ experiment), settled without autograd (the loop's forward settle) and as one tun
 (differentiable settle, objective, backward, Adam) in each gradient mode; their ratio.
 Table 2: the default experiment (``--phase2`` phase-2 iterations) run hand-set on the tuned
 arm's feature (``cnn.feature=tanh``) and tuned (``cnn=tuned``), same seed: wall times, the
-time inside tuning steps, and the tuned/hand-set ratio. Target (issue 7): at most 1.5x.
+time inside tuning steps, and the tuned/hand-set ratio. Target: at most 1.5x.
 Table 3 (``--guard-study``): the tuned arm with the settle guard off, half on, and on.
 Timings on one torch thread; the machine is shared, so compare the ratios.
 """

@@ -1,0 +1,1 @@
+"""The Hydra config tree of neffer, imported as ``neffer.conf`` (``neffer.config.tree``)."""

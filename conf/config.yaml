@@ -1,6 +1,6 @@
 # neffer: `python -m neffer` (make run). Each config group mirrors a block of the paper and is
-# backed by a structured config (neffer/config.py) whose defaults live in the block's code; the
-# group files below name that schema and set only what differs from it.
+# backed by a structured config (neffer/config/schemas.py) whose defaults live in the block's
+# code; the group files below name that schema and set only what differs from it.
 defaults:
   - base_config
   - task: experiment      # experiment (the paper's, §3) | demo (perception demo)
@@ -16,9 +16,15 @@ defaults:
   - _self_
 
 seed: 0          # an int, or a list of ints: one learner (and one control) per seed, in lockstep
-resume: null     # a run directory: continue it from its last checkpoint (same config)
+resume: null     # a run directory: continue it from its last checkpoint, with its own overrides
 
 hydra:
+  help:
+    app_name: neffer
+    header: |
+      python -m neffer [key=value ...]: the paper's experiment (task=experiment, the default) or
+      the perception demo (task=demo), into outputs/<date_time>-<us>-<pid>/.
+      resume=<run dir> continues an interrupted run with the overrides it was started with.
   job:
     chdir: false
   run:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from neffer import Agent, Loop, Reflexes, RobotRNG, World, load_arena, random_layout
-from neffer._render import arena_png, run_gif
+from neffer.viz.render import arena_png, run_gif
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -11,7 +11,7 @@ sensor fault (``make reproduce`` -> ``docs/reproduction.md``).
    training arena and on the held-out ones, mean and sd over seeds, the paired difference with
    a bootstrap 95% interval, a paired t-test and a Wilcoxon signed-rank test (scipy).
 2. **Study**: a Hydra multirun, ``python -m neffer --multirun +study=<variants>`` (the
-   variants are ``neffer/conf/study/*.yaml``: sensor cones, ranges, gamma, reflex rules, step
+   variants are ``conf/study/*.yaml``: sensor cones, ranges, gamma, reflex rules, step
    sizes, the eq. (4) window, the arena), the same seeds, learners only, and for each variant
    the fraction of seeds where each claim holds.
 3. **Sensor fault**: the ``fault_F`` variant (front contact sensor broken) against the
@@ -221,7 +221,7 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
     if study:
         n = len(next(iter(study.values())))
         text += ["## What decides each claim", "",
-                 f"`python -m neffer --multirun +study=...` over `neffer/conf/study/`, {n} "
+                 f"`python -m neffer --multirun +study=...` over `conf/study/`, {n} "
                  "seeds each, learners only; cells give the seeds where the claim holds, then "
                  "medians over seeds of k_F / max(other k_i) and |h| / |p|, the total of "
                  "side and back contacts (L, R, BL, BR) in phase 1, the median number of "

@@ -1,4 +1,4 @@
-"""Standard RL baselines on the paper's navigation task (issue 8, part 2), CleanRL-like.
+"""Standard RL baselines on the paper's navigation task, CleanRL-like.
 
     .venv/bin/python experiments/rl_baseline.py [--algos ppo,dqn,random] [--steps 22000]
         [--seeds 10] [--eval-steps 2000] [--jobs 2] [--out outputs/rl] [--force]
@@ -12,8 +12,8 @@ paper's protocol (~2000 phase-1 iterations until 100 RF updates + 20000 phase-2 
 ``--eval-steps`` episode on each arena from the layout's start pose, reflexes on, as in the
 paper's evaluation. A uniform random policy (the normalized Box) is evaluated the same way.
 
-Counts match ``neffer.protocol._Records``: ``collisions`` is the number of iterations whose
-reading had any contact sensor firing, ``targets`` the number of iterations where a target was
+Counts match ``neffer.protocol.records.Records``: ``collisions`` is the number of iterations
+whose reading had any contact sensor firing, ``targets`` the number of iterations where a target was
 found, each divided by the iterations and times 1000. Here they are read from the env's
 ``info["collision"]`` / ``info["target_found"]`` after each step (the result of that step's
 action; the protocol counts the reading at the start of each iteration, i.e. the result of the
@@ -88,7 +88,7 @@ def make_env(arena: str, action: str, max_episode_steps: int):
 
 
 def rates(targets: int, collisions: int, n: int) -> tuple[float, float]:
-    """Per 1000 iterations, as ``neffer.protocol._Records.segment``."""
+    """Per 1000 iterations, as ``neffer.protocol.records.Records.segment``."""
     per = 1000.0 / n if n else float("nan")
     return targets * per, collisions * per
 

@@ -6,18 +6,21 @@ One module per block of the paper (Fig. 1):
 - ``neffer.perception``: the two-layer RD-CNN, its settle and its gradients (§2.2)
 - ``neffer.world``: the pymunk arena, the square robot and its sensors (§2.1, §3)
 - ``neffer.reflexes``: the unconditioned responses (§2.3)
-- ``neffer.reward``: the reward function the robot learns, eqs. (2)-(6)
-- ``neffer.motor_map``: the motor map that associates patterns with actions (§2.3)
+- ``neffer.learners``: the reward function the robot learns, eqs. (2)-(7) (``reward``), and
+  the motor map that associates patterns with actions, §2.3 (``motor_map``)
 - ``neffer.loop``: one sensing-perception-action iteration of B robots (§2, Fig. 1)
 - ``neffer.protocol``: the two-phase experiment, evaluation and control (§3)
 - ``neffer.tuning``: gradient tuning of the RD-CNN's templates through the settled pattern,
   and the black-box (Optuna) arm it is compared with (docs/tuning.md)
+- ``neffer.envs``: the task as a Gymnasium environment, on the same loop (docs/envs.md)
+- ``neffer.viz``: pictures of the arena, runs, patterns and the summary plots
 - ``neffer.config`` / ``neffer.app``: structured configs and the Hydra entry point
 """
 
 from neffer._rng import RobotRNG
+from neffer.learners.motor_map import MotorMap
+from neffer.learners.reward import RewardFunction
 from neffer.loop import Agent, Iteration, Loop, Modes, Perception
-from neffer.motor_map import MotorMap
 from neffer.perception import (
     DEFAULT_TURING,
     RDCNN,
@@ -42,7 +45,6 @@ from neffer.protocol import (
     claims_hold,
 )
 from neffer.reflexes import US_NONE, US_PROXIMITY, ReflexAction, Reflexes
-from neffer.reward import RewardFunction
 from neffer.sensing import (
     AFFERENT_CELLS,
     CS_NAMES,

@@ -1,5 +1,5 @@
-"""Argument checks shared by the learners (each raises ``ValueError`` naming
-``Owner.argument`` and its allowed range) and their initial random draws."""
+"""The argument checks every block uses (each raises ``ValueError`` naming ``Owner.argument``
+and its allowed range or values) and the learners' initial random draws."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import math
 from numbers import Integral, Real
 from typing import Any
 
+import numpy as np
 import torch
 
 FLOAT_DTYPES = (torch.float16, torch.bfloat16, torch.float32, torch.float64)
@@ -28,19 +29,14 @@ def check_int(owner: str, name: str, value: Any, lo: int, hi: float = math.inf) 
     return int(value)
 
 
-def count(mask: torch.Tensor) -> int:
-    """How many entries of a bool tensor are set (one entry: no reduction needed)."""
-    return int(mask) if mask.numel() == 1 else int(mask.sum())
-
-
 def is_float(value: Any) -> bool:
     return isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def check_bool(owner: str, name: str, value: Any) -> bool:
-    if not isinstance(value, bool):
+    if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{owner}.{name} must be a bool (True or False), got {value!r}")
-    return value
+    return bool(value)
 
 
 def check_one_of(owner: str, name: str, value: Any, allowed: tuple[str, ...]) -> str:

@@ -49,11 +49,11 @@ class RobotRNG:
             raise IndexError(f"RobotRNG.reseed: index {index} out of range for "
                              f"{len(self._gens)} streams")
         self.seeds[index] = int(seed)
-        ahead = self._buf[:, self._pos:]
+        rows = list(self._buf[:, self._pos:].unbind(0))
         gen = self._gens[index].manual_seed(int(seed))
         # the values drawn ahead for this robot come from its new stream
-        ahead[index] = torch.rand(ahead.shape[1], generator=gen, dtype=torch.float64)
-        self._buf, self._pos = ahead, 0
+        rows[index] = torch.rand(rows[index].shape[0], generator=gen, dtype=torch.float64)
+        self._buf, self._pos = torch.stack(rows), 0
 
     def get_state(self) -> dict[str, Any]:
         """The streams' states and the values drawn ahead but not handed out (for a

@@ -4,16 +4,21 @@
 into the run directory:
 
 - ``metrics.csv``: a row per robot every ``protocol.log_every`` iterations;
-- ``summary.json``: per seed, the learned RF weights, which claims of Fig. 4 hold, and for
-  phase 1, phase 2, each frozen evaluation and the reflex-only control: iterations, targets and
-  collisions per 1000 iterations, distinct patterns, settle statistics, wall time;
+- ``summary.json`` (strict JSON: a statistic without data is ``null``): per seed, the learned
+  RF weights, which claims of Fig. 4 hold, and for phase 1, phase 2, each frozen evaluation
+  and the reflex-only control: iterations, targets and collisions per 1000 iterations,
+  distinct patterns, settle statistics, wall time; ``partial`` (true for an interrupted run,
+  with ``stopped_at`` and ``interrupted``, the command that continues it);
 - ``rf_weights.png``: the Fig. 4 analogue; ``trajectory.png``: the learner's path;
-- ``checkpoint.pt``: the last checkpoint (``resume=<run dir>`` continues from it).
+- ``checkpoint.pt``: the last checkpoint (``resume=<run dir>`` continues from it, with the
+  overrides the run was started with, read from its ``.hydra/overrides.yaml``).
 
 ``task=demo`` runs the perception demo (settle sensor-like inputs, report the vocabulary).
 Every config value can be overridden on the command line or swept with ``--multirun``; the
 start callback (:class:`ConfigCheck`) builds every block before anything is written, so a bad
-value exits with status 2 and a message naming the key.
+value exits with status 2 and a message naming the key, and then compiles the run's kernels
+(:func:`warm_up`): the first run after an install says so and takes about a minute longer;
+Ctrl-C there ends the run at once, before its directory exists.
 """
 
 from __future__ import annotations
@@ -21,10 +26,13 @@ from __future__ import annotations
 import csv
 import datetime
 import json
+import math
 import os
+import shlex
 import sys
 import time
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -32,15 +40,24 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
+from numba.core import event as numba_event
 from omegaconf import DictConfig, OmegaConf
 
-from neffer.config import ConfigError, build, register_configs, to_plain
+from neffer.config import (
+    CONF_SEARCH_PATH,
+    Components,
+    ConfigError,
+    build,
+    register_configs,
+    to_plain,
+)
 from neffer.perception import turing_analysis
-from neffer.protocol import CLAIMS, RF_KEYS, Experiment, Interrupted, ResumeError
+from neffer.protocol import CHECKPOINT, CLAIMS, RF_KEYS, Experiment, Interrupted, ResumeError
 from neffer.sensing import afferent_map, sensor_like
 from neffer.tuning import TuringScalars, save_templates, unstable_modes
 
-__all__ = ["ConfigCheck", "main", "run_demo", "run_experiment"]
+__all__ = ["ConfigCheck", "main", "resume_arguments", "run_demo", "run_experiment",
+           "strict_json", "warm_up"]
 
 EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
@@ -61,15 +78,23 @@ register_configs()
 
 
 class ConfigCheck(Callback):
-    """Builds every block of the composed config before Hydra creates the run directory; a
-    bad value ends the run with a message naming the key (exit status 2)."""
+    """Before Hydra creates the run directory: builds every block of the composed config (a
+    bad value ends the run with a message naming the key, exit status 2), then compiles the
+    task's kernels (:func:`warm_up`; Ctrl-C there ends the run with status 130, nothing
+    written)."""
 
     def _check(self, config: DictConfig) -> None:
         try:
-            build(config)
+            parts = build(config)
         except ConfigError as exc:
             print(f"neffer: config error: {exc}", file=sys.stderr)
             sys.exit(EXIT_CONFIG)
+        try:
+            warm_up(parts, task=config.task.name)
+        except KeyboardInterrupt:
+            print("\nneffer: interrupted while compiling kernels; nothing was written",
+                  file=sys.stderr)
+            sys.exit(EXIT_INTERRUPTED)
 
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
         self._check(config)
@@ -87,12 +112,92 @@ def fingerprint(cfg: DictConfig) -> dict[str, Any]:
     return plain
 
 
+# ---------------------------------------------------------------------------------- warm-up
+COMPILING = "neffer: compiling kernels (once per install, ~1 min) ..."
+"""What :func:`warm_up` prints when numba compiles (its on-disk cache is cold)."""
+
+
+class _CompileNotice(numba_event.Listener):
+    """Prints :data:`COMPILING` once, at the first real compilation while it is registered:
+    numba fires ``numba:compile`` on a cache miss only, never for a kernel it loads from its
+    on-disk cache."""
+
+    def __init__(self) -> None:
+        self.t0: float | None = None
+
+    def on_start(self, event: Any) -> None:
+        if self.t0 is None:
+            self.t0 = time.perf_counter()
+            print(COMPILING, end="", file=sys.stderr, flush=True)
+
+    def on_end(self, event: Any) -> None:
+        pass
+
+    def __enter__(self) -> _CompileNotice:
+        numba_event.register("numba:compile", self)
+        return self
+
+    def __exit__(self, exc_type: Any, *exc: Any) -> None:
+        numba_event.unregister("numba:compile", self)
+        if self.t0 is not None and exc_type is None:
+            print(f" done in {time.perf_counter() - self.t0:.0f} s", file=sys.stderr,
+                  flush=True)
+
+
+def warm_up(parts: Components, task: str = "experiment") -> bool:
+    """Compile, or load from numba's on-disk cache, every kernel the task will call: for the
+    experiment a few iterations of its blocks on a throwaway batch of its size (learning and
+    exploring, then frozen), for the demo one settle. Kernels are cached on disk
+    (``cache=True``), so only the first run after an install (or after a kernel's source
+    changed) compiles; it then prints :data:`COMPILING` once. Returns whether it compiled."""
+    import dataclasses
+
+    from neffer import Loop, Modes, RobotRNG, WorldBatch
+
+    with _CompileNotice() as notice, torch.no_grad():
+        if task == "demo":
+            cs = sensor_like(2, torch.Generator().manual_seed(0), scaling=parts.world.scaling,
+                             obstacle_range=parts.world.obstacle_range,
+                             target_range=parts.world.target_range)
+            parts.net.settle(afferent_map(cs, size=parts.net.size), **parts.settle)
+        else:
+            b = len(parts.seeds) * (2 if parts.protocol.control else 1)
+            agent = dataclasses.replace(parts, tuning=None).make_agent(b)
+            loop = Loop(WorldBatch(parts.layout, batch_size=b, config=parts.world), agent,
+                        RobotRNG(list(range(b))))
+            learning = Modes.fill(b, learn_rf=True, use_mm=True, learn_mm=True,
+                                  explore_mm=True)
+            for _ in range(3):  # the motor map learns from its previous action
+                loop.step(learning)
+            loop.step(Modes.fill(b, use_mm=True))
+    return notice.t0 is not None
+
+
+def strict_json(value: Any) -> Any:
+    """``value`` with every non-finite float (NaN, +-inf: a statistic without data) as None,
+    so that ``json.dumps(..., allow_nan=False)`` writes strict JSON (``null``)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    return value
+
+
+def _write_summary(path: Path, summary: dict[str, Any]) -> dict[str, Any]:
+    """Write ``summary`` as strict JSON; return what was written."""
+    summary = strict_json(summary)
+    path.write_text(json.dumps(summary, indent=2, allow_nan=False))
+    return summary
+
+
 # ----------------------------------------------------------------------------- experiment
 def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True
                    ) -> dict[str, Any]:
     """The paper's experiment with the composed config; writes the outputs listed in the
     module docstring into ``out_dir`` and returns the summary."""
-    from neffer._plots import rf_weights_png, trajectory_png
+    from neffer.viz.plots import rf_weights_png, trajectory_png
 
     parts = build(cfg)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -117,28 +222,40 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True
     summary["templates"] = _templates_summary(exp.agent)
     if exp.agent.tuner is not None:
         _write_tuning(exp.agent.tuner, out_dir, summary)
+    summary["partial"] = interrupted is not None
+    hint = f"continue with: {resume_command(out_dir)}"
     if interrupted:
-        summary["interrupted"] = f"{interrupted}; continue with: python -m neffer " \
-                                 f"resume={out_dir}"
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True))
+        stage = exp.stages[min(exp.progress.stage, len(exp.stages) - 1)]
+        summary["stopped_at"] = {"stage": stage, "iteration": int(exp.progress.t)}
+        summary["interrupted"] = f"{interrupted}; {hint}"
+    summary = _write_summary(out_dir / "summary.json", summary)
     history = exp.weight_history()[:, : exp.n]
+    partial = " (partial)" if interrupted else ""
     rf_weights_png(out_dir / "rf_weights.png", history, RF_KEYS,
                    [r["phase_switch_iteration"] for r in runs], parts.seeds,
-                   title=f"seed {parts.seeds[0]}" if len(runs) == 1 else
-                   f"{len(runs)} seeds")
+                   title=(f"seed {parts.seeds[0]}" if len(runs) == 1 else
+                          f"{len(runs)} seeds") + partial)
     traj = exp.records.trajectory_array()
     for i, seed in enumerate(parts.seeds):
         name = "trajectory.png" if i == 0 else f"trajectory_seed{seed}.png"
         if traj.shape[0]:
             trajectory_png(out_dir / name, parts.layout, parts.world, traj[:, i],
                            title=f"{parts.layout.name}, seed {seed}: {traj.shape[0]} training "
-                                 f"iterations (phase 2 from {runs[i]['phase_switch_iteration']})")
+                                 f"iterations (phase 2 from {runs[i]['phase_switch_iteration']})"
+                                 f"{partial}")
     _print_experiment(runs, out_dir, wall)
     if interrupted:
-        print(f"neffer: {interrupted}; continue with: python -m neffer resume={out_dir}",
-              file=sys.stderr)
+        where = summary["stopped_at"]
+        print(f"neffer: {interrupted} at {where['stage']} iteration {where['iteration']} "
+              f"(summary.json is partial); {hint}", file=sys.stderr)
         sys.exit(EXIT_INTERRUPTED)
     return summary
+
+
+def resume_command(run_dir: Path) -> str:
+    """The command that continues the run in ``run_dir`` (its overrides come from the run's
+    own ``.hydra/overrides.yaml``; see :func:`resume_arguments`)."""
+    return f"python -m neffer resume={shlex.quote(str(run_dir))}"
 
 
 def _templates_summary(agent: Any) -> dict[str, Any]:
@@ -198,7 +315,7 @@ def run_demo(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     what was settled so far and says so in the summary."""
     from tqdm import tqdm
 
-    from neffer._render import pattern_gallery
+    from neffer.viz.render import pattern_gallery
 
     demo = cfg.task
     for key in ("n_inputs", "chunk", "gallery", "top"):
@@ -256,7 +373,7 @@ def run_demo(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         "templates": to_plain(cfg.perception),
         "gallery": str(gallery),
     }
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    summary = _write_summary(out_dir / "summary.json", summary)
     _print_demo(summary, top[:demo.top], net.size, out_dir)
     if interrupted:
         sys.exit(EXIT_INTERRUPTED)
@@ -283,15 +400,54 @@ def _print_demo(s: dict[str, Any], top, size: int, out_dir: Path) -> None:
 _TASKS = {"experiment": run_experiment, "demo": run_demo}
 
 
-@hydra.main(version_base="1.3", config_path="conf", config_name="config")
-def main(cfg: DictConfig) -> dict[str, Any]:
-    """Hydra entry point: runs ``task`` into ``hydra.run.dir`` (or the sweep job's dir)."""
+@hydra.main(version_base="1.3", config_path=CONF_SEARCH_PATH, config_name="config")
+def _hydra_main(cfg: DictConfig) -> dict[str, Any]:
+    """Runs ``task`` into ``hydra.run.dir`` (or the sweep job's dir)."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
         return _TASKS[cfg.task.name](cfg, out_dir)
     except (ConfigError, ResumeError) as exc:
         print(f"neffer: config error: {exc}", file=sys.stderr)
         sys.exit(EXIT_CONFIG)
+    except KeyboardInterrupt:  # before the run's own handler, or a second Ctrl-C
+        hint = (f"; continue with: {resume_command(out_dir)}"
+                if (out_dir / CHECKPOINT).exists() else "")
+        print(f"\nneffer: interrupted{hint}", file=sys.stderr)
+        sys.exit(EXIT_INTERRUPTED)
+
+
+RUN_OVERRIDES = Path(".hydra") / "overrides.yaml"
+"""Where Hydra keeps the overrides a run was started with, inside its run directory."""
+
+
+def _override_key(arg: str) -> str:
+    """The key an override sets: ``+study=x`` -> ``study``, ``~a.b`` -> ``a.b``."""
+    return arg.split("=", 1)[0].lstrip("~+")
+
+
+def resume_arguments(args: Sequence[str]) -> list[str]:
+    """The command line ``args`` with the resumed run's own overrides put in front of its
+    ``resume=<run dir>``: those read from ``<run dir>/.hydra/overrides.yaml``, less any key
+    that ``args`` sets again (so ``python -m neffer resume=<dir>`` composes the run's config,
+    and a key given anew is compared with the checkpoint's, which refuses a change). Without
+    ``resume=`` or that file, ``args`` as given."""
+    args = list(args)
+    at = next((i for i, a in enumerate(args) if a.startswith("resume=")), None)
+    if at is None:
+        return args
+    saved = Path(args[at][len("resume="):]) / RUN_OVERRIDES
+    if not args[at][len("resume="):] or not saved.is_file():
+        return args
+    given = {_override_key(a) for a in args if "=" in a or a.startswith("~")}
+    original = [str(a) for a in OmegaConf.load(saved)]
+    return args[:at] + [a for a in original if _override_key(a) not in given] + args[at:]
+
+
+def main() -> Any:
+    """``python -m neffer`` / ``neffer``: Hydra's command line (``--help`` lists it), where
+    ``resume=<run dir>`` brings back the overrides that run was started with."""
+    sys.argv[1:] = resume_arguments(sys.argv[1:])
+    return _hydra_main()
 
 
 def strip_timing(summary: Any) -> Any:

@@ -31,11 +31,11 @@ from typing import Any
 import torch
 
 from neffer._rng import RobotRNG
-from neffer.motor_map import MotorMap
+from neffer.learners.motor_map import MotorMap
+from neffer.learners.reward import RewardFunction
 from neffer.perception import RDCNN, Settled
 from neffer.perception.features import feature_dim, pattern_feature
 from neffer.reflexes import US_NONE, Reflexes
-from neffer.reward import RewardFunction
 from neffer.sensing import afferent_map
 from neffer.world import Reading, StepResult, WorldBatch
 
@@ -215,15 +215,15 @@ class Loop:
         starts from this perception instead of sensing again (the environment observes after
         each step, and its agent's action is chosen on what it observed)."""
         if self._seen is None:
-            agent = self.agent
-            reading = self.world.sense()
-            x0 = settled = None
-            if agent.net is not None:
-                net = agent.net
-                x0 = afferent_map(reading.cs, size=net.size, dtype=net.A.dtype)
-                with torch.no_grad():
+            with torch.inference_mode():
+                agent = self.agent
+                reading = self.world.sense()
+                x0 = settled = None
+                if agent.net is not None:
+                    net = agent.net
+                    x0 = afferent_map(reading.cs, size=net.size, dtype=net.A.dtype)
                     settled = net.settle(x0, **agent.settle)
-            self._seen = Perception(reading, x0, settled)
+                self._seen = Perception(reading, x0, settled)
         return self._seen
 
     # ------------------------------------------------------------------ one iteration
@@ -233,7 +233,16 @@ class Loop:
 
         ``modes`` the per-robot switches (default: all off, the reflex-only robot);
         ``action`` (B, 2) (turn_deg, forward_px): the caller's action for every robot where
-        no reflex fires (instead of the explorative move or the motor map)."""
+        no reflex fires (instead of the explorative move or the motor map).
+
+        The iteration runs under ``torch.inference_mode()`` (the learners' rules are not
+        gradient steps, and it saves a fifth of an iteration's time at one robot): the
+        tensors of the :class:`Iteration` are inference tensors, read freely but never
+        recorded by autograd."""
+        with torch.inference_mode():
+            return self._step(modes, action)
+
+    def _step(self, modes: Modes | None, action: torch.Tensor | None) -> Iteration:
         agent, b = self.agent, self.batch_size
         modes = self._default_modes if modes is None else modes
         if modes.batch_size != b:

@@ -1,4 +1,4 @@
-"""Shared fixtures: composing the packaged Hydra config, and a tiny experiment."""
+"""Shared fixtures: composing the config tree (``conf/``), and a tiny experiment."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import neffer.app  # noqa: F401  (registers the structured configs and resolvers
 from neffer.config import compose_config
 
 ROOT = Path(__file__).resolve().parent.parent
-CONF = ROOT / "neffer" / "conf"
+CONF = ROOT / "conf"
 
 
 def load_experiment(name: str) -> ModuleType:

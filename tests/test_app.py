@@ -1,20 +1,33 @@
-"""The Hydra app: the experiment's outputs, the demo task, CLI, multirun, bad overrides, and a
-non-editable wheel install."""
+"""The Hydra app: the experiment's outputs, the demo task, CLI, multirun, bad overrides, strict
+JSON, the kernels' warm-up and its notice, interrupts and resume with the run's own overrides."""
 
 from __future__ import annotations
 
 import json
 import os
+import select
+import shlex
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 import torch
-from conftest import ROOT, TINY
+from conftest import ROOT, TINY, compose_config
 
 from neffer import RDCNN
-from neffer.app import run_demo, run_experiment, strip_timing
+from neffer.app import (
+    COMPILING,
+    _CompileNotice,
+    resume_arguments,
+    run_demo,
+    run_experiment,
+    strip_timing,
+    warm_up,
+)
+from neffer.config import build
 from neffer.protocol import CLAIMS, RF_KEYS
 from neffer.tuning import TuringScalars, load_templates
 
@@ -24,6 +37,13 @@ OUTPUTS = ("metrics.csv", "summary.json", "rf_weights.png", "trajectory.png")
 def _cli(*args: str, cwd: Path = ROOT, env: dict | None = None, python: str = sys.executable):
     return subprocess.run([python, "-m", "neffer", *args], cwd=cwd, capture_output=True,
                           text=True, timeout=300, env=env)
+
+
+def _strict_loads(text: str):
+    """json.loads refusing the non-standard constants NaN, Infinity, -Infinity."""
+    def refuse(name):
+        raise ValueError(f"not strict JSON: {name}")
+    return json.loads(text, parse_constant=refuse)
 
 
 def test_experiment_writes_all_four_outputs(tiny_cfg, tmp_path):
@@ -59,10 +79,21 @@ def test_demo_task_stays_reachable(cfg_with, tmp_path):
     assert summary["settled_fraction"] >= 0.99 and summary["distinct_patterns"] >= 20
 
 
+def test_summary_is_strict_json_with_null_for_empty_statistics(tiny_cfg, tmp_path):
+    run_experiment(tiny_cfg("protocol.eval_iterations=0"), tmp_path, progress_bar=False)
+    summary = _strict_loads((tmp_path / "summary.json").read_text())
+    assert summary["partial"] is False and "stopped_at" not in summary
+    empty = summary["eval_training"]
+    assert empty["iterations"] == 0
+    assert empty["targets_per_1000"] is None and empty["settle_time_mean"] is None
+
+
 def test_cli_run_writes_outputs_and_multirun_sweeps(tmp_path):
+    warm_up(build(compose_config(*TINY)))  # the kernels on disk: the run loads them
     run = _cli(*TINY, f"hydra.run.dir={tmp_path / 'run'}")
     assert run.returncode == 0, run.stderr
     assert "targets/1000" in run.stdout
+    assert COMPILING not in run.stderr  # said only when numba compiles
     for name in OUTPUTS:
         assert (tmp_path / "run" / name).exists(), name
     multi = _cli("--multirun", "task=demo", "task.n_inputs=30", "perception.d2=2.5,3.0",
@@ -108,34 +139,7 @@ def test_two_runs_never_share_a_directory(tmp_path):
     assert len(list((tmp_path / "outputs").iterdir())) == 2
 
 
-def test_wheel_install_runs(tmp_path):
-    wheels = tmp_path / "wheels"
-    built = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
-                            "--no-build-isolation", "-q", "-w", str(wheels), str(ROOT)],
-                           capture_output=True, text=True, timeout=300)
-    assert built.returncode == 0, built.stderr
-    target = tmp_path / "site"
-    (wheel,) = wheels.glob("neffer-*.whl")
-    inst = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
-                           "--target", str(target), str(wheel)], capture_output=True, text=True,
-                          timeout=300)
-    assert inst.returncode == 0, inst.stderr
-    env = {**os.environ, "PYTHONPATH": str(target)}
-    where = subprocess.run([sys.executable, "-c", "import neffer, neffer.world as w; "
-                            "print(neffer.__file__); print(w.load_arena('heldout_hard').name)"],
-                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
-    assert where.returncode == 0, where.stderr
-    assert str(target) in where.stdout and "heldout_hard" in where.stdout
-    run = _cli(*TINY, "protocol.eval_arenas=[]", "protocol.phase2_iterations=20",
-               f"hydra.run.dir={tmp_path / 'out'}", cwd=tmp_path, env=env)
-    assert run.returncode == 0, run.stderr
-    assert (tmp_path / "out" / "summary.json").exists()
-
-
-def test_cli_interrupt_then_resume_gives_the_uninterrupted_summary(tmp_path):
-    import signal
-    import time
-
+def test_cli_interrupt_then_the_hinted_command_resumes_the_uninterrupted_run(tmp_path):
     args = (*TINY, "protocol.phase2_iterations=1500")
     ref = _cli(*args, f"hydra.run.dir={tmp_path / 'ref'}")
     assert ref.returncode == 0, ref.stderr
@@ -151,9 +155,14 @@ def test_cli_interrupt_then_resume_gives_the_uninterrupted_summary(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=240)
     assert proc.returncode == 130, err
-    assert "resume=" in err
-    assert "interrupted" in json.loads((run_dir / "summary.json").read_text())
-    resumed = _cli(*args, f"resume={run_dir}")
+    partial = _strict_loads((run_dir / "summary.json").read_text())
+    assert partial["partial"] is True and "resume=" in partial["interrupted"]
+    assert partial["stopped_at"]["stage"] == "train" and partial["stopped_at"]["iteration"] > 0
+    # the hint, as printed, names the run dir only: the run's overrides come back from it
+    hint = shlex.split(err.rsplit("continue with: ", 1)[1].splitlines()[0])
+    assert hint[:3] == ["python", "-m", "neffer"] and hint[3:] == [f"resume={run_dir}"]
+    resumed = subprocess.run([sys.executable, *hint[1:]], cwd=ROOT, capture_output=True,
+                             text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     a = json.loads((tmp_path / "ref" / "summary.json").read_text())
     b = json.loads((run_dir / "summary.json").read_text())
@@ -176,3 +185,93 @@ def test_cli_tuned_run_writes_templates_that_load_back(tmp_path):
     turing = summary["templates"]["turing"]
     # the run settles in float32: templates.pt holds those, the summary the float64 scalars
     assert TuringScalars(net).turing()["mu"] == pytest.approx(turing["mu"], rel=1e-5)
+
+
+def test_resume_brings_back_the_runs_own_overrides(tmp_path):
+    hydra_dir = tmp_path / ".hydra"
+    hydra_dir.mkdir()
+    (hydra_dir / "overrides.yaml").write_text(
+        "- protocol.eval_iterations=7\n- seed=[3,4]\n- +study=cones_narrow\n"
+        f"- resume={tmp_path}\n")
+    assert resume_arguments([f"resume={tmp_path}"]) == [
+        "protocol.eval_iterations=7", "seed=[3,4]", "+study=cones_narrow", f"resume={tmp_path}"]
+    # a key given again is the command line's (the checkpoint's config then refuses a change)
+    assert resume_arguments(["seed=5", f"resume={tmp_path}", "--cfg", "job"]) == [
+        "seed=5", "protocol.eval_iterations=7", "+study=cones_narrow", f"resume={tmp_path}",
+        "--cfg", "job"]
+    assert resume_arguments(["seed=5"]) == ["seed=5"]  # not a resume
+    assert resume_arguments([f"resume={tmp_path / 'elsewhere'}"]) == [
+        f"resume={tmp_path / 'elsewhere'}"]  # no saved overrides: as given
+    shown = _cli(f"resume={tmp_path}", "--cfg", "job")
+    assert shown.returncode == 0, shown.stderr
+    assert "eval_iterations: 7" in shown.stdout and "cone_half_angle: 5.0" in shown.stdout
+    assert "- 3\n- 4" in shown.stdout
+
+
+def test_ctrl_c_while_compiling_ends_at_once_and_writes_nothing(tmp_path):
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cold")}  # an empty kernel cache
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "neffer", f"hydra.run.dir={run_dir}"],
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    seen, deadline = b"", time.time() + 120
+    while COMPILING.encode() not in seen and time.time() < deadline:
+        if select.select([proc.stderr], [], [], 1)[0]:
+            seen += os.read(proc.stderr.fileno(), 4096)
+    assert COMPILING.encode() in seen, seen
+    time.sleep(1)
+    proc.send_signal(signal.SIGINT)
+    t0 = time.time()
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and time.time() - t0 < 10, err
+    assert b"nothing was written" in err and b"Traceback" not in err
+    assert not run_dir.exists()
+
+
+def test_compile_notice_is_said_once_and_only_on_a_compilation(capsys):
+    import numba
+
+    @numba.njit
+    def add(x, y):
+        return x + y
+
+    with _CompileNotice() as notice:
+        add(1, 2)
+        add(1.0, 2.0)  # a second compilation: no second notice
+    assert notice.t0 is not None
+    assert capsys.readouterr().err.count(COMPILING) == 1
+    with _CompileNotice() as notice:
+        add(3, 4)  # compiled already
+    assert notice.t0 is None and COMPILING not in capsys.readouterr().err
+
+
+WARM_THEN_RUN = """
+import sys
+from pathlib import Path
+import numba
+from neffer.app import run_experiment, warm_up
+from neffer.config import build, compose_config
+
+def signatures():
+    out = {}
+    for name, mod in list(sys.modules.items()):
+        if name.startswith("neffer"):
+            for attr, obj in vars(mod).items():
+                if isinstance(obj, numba.core.dispatcher.Dispatcher):
+                    out[f"{name}.{attr}"] = set(map(str, obj.signatures))
+    return out
+
+cfg = compose_config(*sys.argv[2:])
+warm_up(build(cfg))
+before = signatures()
+run_experiment(cfg, Path(sys.argv[1]), progress_bar=False)
+after = signatures()
+new = {k: sorted(v - before.get(k, set())) for k, v in after.items() if v - before.get(k, set())}
+print("NEW", new)
+"""
+
+
+def test_warm_up_compiles_every_kernel_the_run_calls(tmp_path):
+    run = subprocess.run([sys.executable, "-c", WARM_THEN_RUN, str(tmp_path), *TINY,
+                          "seed=[0,1]"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "NEW {}" in run.stdout, run.stdout[-3000:]

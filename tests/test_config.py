@@ -1,16 +1,19 @@
-"""Structured configs: every group option composes and builds; bad values name the key."""
+"""Structured configs: the one config tree, every group option composes and builds; bad values
+name the key."""
 
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import pytest
-from conftest import CONF, compose_config
+from conftest import CONF, ROOT, compose_config
 from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ConfigKeyError, ValidationError
 
+import neffer
 from neffer import FastSettle, Reflexes, WorldConfig
-from neffer.config import SCHEMAS, ConfigError, build
+from neffer.config import CONF_DIR, SCHEMAS, ConfigError, build
 
 GROUP_OPTIONS = sorted((g.name, p.stem) for g in CONF.iterdir() if g.is_dir()
                        and not g.name.startswith("_") for p in g.glob("*.yaml"))
@@ -18,6 +21,12 @@ GROUP_OPTIONS = sorted((g.name, p.stem) for g in CONF.iterdir() if g.is_dir()
 
 # groups that are not a block: the task, and the study's variants (added with +study=...)
 EXTRA_GROUPS = {"task", "study"}
+
+
+def test_the_config_tree_is_the_repositorys_conf():
+    assert Path(str(CONF_DIR)).resolve() == CONF.resolve() == ROOT / "conf"
+    assert not (Path(neffer.__file__).parent / "conf").exists()  # one tree, not two
+    assert build(compose_config()).layout.name == "training"
 
 
 def test_every_block_has_a_group_with_a_schema():

@@ -159,7 +159,7 @@ def test_spaces_have_the_bounds_of_the_cs_the_pattern_and_the_world():
     ({"arena": "nowhere"}, r"arena must be one of \('heldout_easy', 'heldout_hard', "
                            r"'training'\) or a layout, got 'nowhere'"),
     ({"arena": {"size": [100, 100], "start": [5, 5, 0]}}, r"arena: start"),
-    ({"reflexes": 1}, r"reflexes must be True or False, got 1"),
+    ({"reflexes": 1}, r"reflexes must be a bool \(True or False\), got 1"),
     ({"turns": [0, 200]}, r"turns must be a non-empty sequence of finite turns in "
                           r"\[-180, 180\] degrees"),
     ({"turns": []}, r"turns must be a non-empty"),

@@ -1,6 +1,6 @@
 """The same sweep on other launchers (extra `cluster`): a tiny sweep runs with Hydra's
 submitit launcher (local processes) and on a local Ray instance, and the cluster configs of
-neffer/conf/hydra/launcher compose. Skipped, with the reason, where the extra is missing."""
+conf/hydra/launcher compose. Skipped, with the reason, where the extra is missing."""
 
 from __future__ import annotations
 
@@ -11,11 +11,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import ROOT, TINY
-from hydra import compose, initialize_config_module
-from hydra.core.global_hydra import GlobalHydra
-
-from neffer.config import register_configs
+from conftest import ROOT, TINY, compose_config
 
 HAS_SUBMITIT = importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is not None
 HAS_RAY = (importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is not None
@@ -56,11 +52,7 @@ def test_ray_local_sweep(tmp_path):
 def test_cluster_launcher_configs_compose(name, target, needs):
     if not needs:
         pytest.skip("the launcher plugin is not installed: pip install 'neffer[cluster]'")
-    register_configs()
-    GlobalHydra.instance().clear()
-    with initialize_config_module(config_module="neffer.conf", version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[f"hydra/launcher={name}"],
-                      return_hydra_config=True)
+    cfg = compose_config(f"hydra/launcher={name}", hydra_node=True)
     launcher = cfg.hydra.launcher
     assert launcher._target_ == target
     if name == "slurm":

@@ -9,7 +9,7 @@ import math
 import pytest
 import torch
 
-from neffer.motor_map import GATES, MotorMap
+from neffer.learners.motor_map import GATES, MotorMap
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
@@ -409,7 +409,7 @@ def test_act_and_learn_follow_the_rule_of_section_2_3(gate, kw, explore):
     assert 0 < learned < 60 * batch  # both sides of the gate
     for i in range(batch):
         for k, x in ref[i].items():
-            torch.testing.assert_close(getattr(mm, k)[i], torch.tensor(x, dtype=getattr(mm, k).dtype),
-                                       rtol=1e-10, atol=1e-12)
+            want = torch.tensor(x, dtype=getattr(mm, k).dtype)
+            torch.testing.assert_close(getattr(mm, k)[i], want, rtol=1e-10, atol=1e-12)
 
 

@@ -7,7 +7,7 @@ import csv
 import pytest
 from conftest import compose_config
 
-import neffer.protocol as protocol_module
+import neffer.loop as loop_module
 from neffer import Experiment, Interrupted, ProtocolConfig
 from neffer.app import strip_timing
 from neffer.config import build
@@ -64,12 +64,19 @@ def test_same_seed_same_result():
     assert a[0]["rf_weights"] != c[0]["rf_weights"]
 
 
+def test_taking_checkpoints_does_not_change_the_run(tmp_path):
+    # checkpoints every 7 iterations (written, never read back) against a run with none
+    frequent = make(tmp_path, checkpoint_every=7).run(progress_bar=False)
+    none = make(None).run(progress_bar=False)
+    assert strip_timing(frequent) == strip_timing(none)
+
+
 @pytest.mark.parametrize("stop_at", [37, 260, 330])  # phase 1 / phase 2 / evaluation
 def test_interrupted_run_resumes_to_the_same_summary(tmp_path, monkeypatch, stop_at):
     reference = make(tmp_path / "ref").run(progress_bar=False)
     exp = make(tmp_path / "run")
     calls = {"n": 0}
-    step = protocol_module.Loop.step
+    step = loop_module.Loop.step
 
     def counting(self, modes=None):
         calls["n"] += 1
@@ -77,10 +84,10 @@ def test_interrupted_run_resumes_to_the_same_summary(tmp_path, monkeypatch, stop
             exp._on_signal(2, None)  # SIGINT
         return step(self, modes)
 
-    monkeypatch.setattr(protocol_module.Loop, "step", counting)
+    monkeypatch.setattr(loop_module.Loop, "step", counting)
     with pytest.raises(Interrupted):
         exp.run(progress_bar=False)
-    monkeypatch.setattr(protocol_module.Loop, "step", step)
+    monkeypatch.setattr(loop_module.Loop, "step", step)
     resumed = make(tmp_path / "run").run(resume=True, progress_bar=False)
     assert strip_timing(resumed) == strip_timing(reference)
     ref_rows = (tmp_path / "ref" / "metrics.csv").read_text()
@@ -113,7 +120,7 @@ def test_tuned_run_interrupted_in_phase_2_resumes_to_the_same_templates(tmp_path
     assert len(ref.agent.tuner.log) >= 5  # it did tune
     exp = make(tmp_path / "run", **kw)
     calls = {"n": 0}
-    step = protocol_module.Loop.step
+    step = loop_module.Loop.step
 
     def counting(self, modes=None):
         calls["n"] += 1
@@ -121,10 +128,10 @@ def test_tuned_run_interrupted_in_phase_2_resumes_to_the_same_templates(tmp_path
             exp._on_signal(2, None)
         return step(self, modes)
 
-    monkeypatch.setattr(protocol_module.Loop, "step", counting)
+    monkeypatch.setattr(loop_module.Loop, "step", counting)
     with pytest.raises(Interrupted):
         exp.run(progress_bar=False)
-    monkeypatch.setattr(protocol_module.Loop, "step", step)
+    monkeypatch.setattr(loop_module.Loop, "step", step)
     again = make(tmp_path / "run", **kw)
     assert strip_timing(again.run(resume=True, progress_bar=False)) == strip_timing(reference)
     assert again.agent.tuner.log == ref.agent.tuner.log

@@ -7,7 +7,7 @@ import copy
 import pytest
 import torch
 
-from neffer.reward import WEIGHT_NAMES, RewardFunction
+from neffer.learners.reward import WEIGHT_NAMES, RewardFunction
 from neffer.sensing import CS_NAMES
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])

@@ -36,9 +36,9 @@ import torch
 
 from neffer._rng import RobotRNG
 from neffer.envs.options import NavigationOptions
+from neffer.learners.reward import N_CS, RewardFunction
 from neffer.loop import Agent, Loop, Modes
 from neffer.reflexes import US_NONE
-from neffer.reward import N_CS, RewardFunction
 from neffer.world import Reading, WorldBatch
 
 __all__ = ["NavigationCore", "Transition"]

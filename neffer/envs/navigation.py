@@ -91,7 +91,7 @@ class NavigationEnv(gymnasium.Env):
             return None
         import matplotlib.pyplot as plt
 
-        from neffer._render import _draw_arena, _draw_robot
+        from neffer.viz.render import draw_arena, draw_robot
 
         world, opt = self.core.world, self.options
         reading = self.core.reading
@@ -99,9 +99,9 @@ class NavigationEnv(gymnasium.Env):
         fig, ax = plt.subplots(figsize=(6, 6 * h / w), dpi=64)
         try:
             enabled = world.enabled[0, : len(opt.layout.targets)].tolist()
-            _draw_arena(ax, opt.layout, opt.world, regions=False, enabled=enabled)
+            draw_arena(ax, opt.layout, opt.world, regions=False, enabled=enabled)
             if reading is not None:
-                _draw_robot(ax, world.poses[0].tolist(), reading.distance[0].tolist(),
+                draw_robot(ax, world.poses[0].tolist(), reading.distance[0].tolist(),
                             opt.world)
             fig.canvas.draw()
             return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()

@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from neffer._checks import check_float, is_float
-from neffer.reward import N_CS
+from neffer._checks import check_bool, check_float, check_one_of, is_float
+from neffer.learners.reward import N_CS
 from neffer.sensing import CS_NAMES
 from neffer.world import Layout, arena_names, load_arena, parse_layout
 
@@ -65,18 +65,6 @@ def _build(overrides: tuple[str, ...]) -> Any:
     except (HydraException, ValueError) as exc:
         raise ValueError(f"{_OWNER}.overrides {list(overrides)} are not valid for the "
                          f"experiment config: {exc}") from exc
-
-
-def _one_of(name: str, value: Any, allowed: tuple[str, ...]) -> str:
-    if not isinstance(value, str) or value not in allowed:
-        raise ValueError(f"{_OWNER}.{name} must be one of {allowed}, got {value!r}")
-    return value
-
-
-def _bool(name: str, value: Any) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{_OWNER}.{name} must be True or False, got {value!r}")
-    return bool(value)
 
 
 @dataclass(frozen=True)
@@ -136,10 +124,10 @@ class NavigationOptions:
 
     def __post_init__(self) -> None:
         put = functools.partial(object.__setattr__, self)
-        _one_of("observation", self.observation, OBSERVATIONS)
-        _one_of("action", self.action, ACTIONS)
-        _one_of("start", self.start, STARTS)
-        put("reflexes", _bool("reflexes", self.reflexes))
+        check_one_of(_OWNER, "observation", self.observation, OBSERVATIONS)
+        check_one_of(_OWNER, "action", self.action, ACTIONS)
+        check_one_of(_OWNER, "start", self.start, STARTS)
+        put("reflexes", check_bool(_OWNER, "reflexes", self.reflexes))
         if isinstance(self.overrides, str) or not all(
                 isinstance(o, str) for o in _seq(self.overrides)):
             raise ValueError(f"{_OWNER}.overrides must be a sequence of Hydra override "

@@ -19,6 +19,7 @@ from collections.abc import Callable
 
 import torch
 
+from neffer._checks import check_one_of
 from neffer.perception.rdcnn import Settled
 
 __all__ = ["FEATURES", "feature_dim", "pattern_feature"]
@@ -45,8 +46,7 @@ FEATURES: dict[str, tuple[Callable[[Settled], torch.Tensor], int]] = {
 
 
 def _check(name: str) -> None:
-    if name not in FEATURES:
-        raise ValueError(f"feature must be one of {tuple(FEATURES)}, got {name!r}")
+    check_one_of("perception", "feature", name, tuple(FEATURES))
 
 
 def feature_dim(name: str, size: int) -> int:

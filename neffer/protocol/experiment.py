@@ -21,11 +21,10 @@ records so far) is saved; a run resumed from any checkpoint repeats the uninterr
 for bit, and taking a checkpoint does not change the run.
 """
 
+
 from __future__ import annotations
 
 import csv
-import math
-import os
 import signal
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -38,188 +37,20 @@ import torch
 
 from neffer._rng import RobotRNG
 from neffer.loop import Agent, Iteration, Loop, Modes
-from neffer.sensing import CS_NAMES, OBSTACLE_SENSORS
+from neffer.protocol.checkpoint import (
+    CHECKPOINT,
+    Interrupted,
+    load_checkpoint,
+    save_checkpoint,
+)
+from neffer.protocol.config import RF_KEYS, ProtocolConfig, claims_hold
+from neffer.protocol.records import METRIC_COLUMNS, METRICS, Records, cells_visited, truncate_csv
+from neffer.sensing import CS_NAMES
 from neffer.world import Layout, WorldBatch, WorldConfig
 
-__all__ = ["CLAIMS", "Experiment", "Interrupted", "ProtocolConfig", "RF_KEYS", "ResumeError",
-           "claims_hold"]
-
-RF_KEYS: tuple[str, ...] = OBSTACLE_SENSORS + ("target_distance", "target_orientation")
-"""Names of the nine RF weights of eq. (2) in the summary: k_F .. k_BR, h, p."""
-
-CLAIMS: dict[str, str] = {
-    "all_k_positive": "all k_i > 0",
-    "k_F_largest": "k_F the largest obstacle weight",
-    "h_negative": "h < 0",
-    "p_negative": "p < 0",
-    "abs_h_gt_abs_p": "|h| > |p|",
-}
-"""The claims of Fig. 4 / §3 about the learned RF weights."""
-
-CHECKPOINT = "checkpoint.pt"
-METRICS = "metrics.csv"
-_METRIC_COLUMNS = (["stage", "iteration", "seed", "robot", "phase", "collisions", "targets",
-                    "rf", "drf"] + [f"m_{k}" for k in RF_KEYS] + ["winner", "settle_time"])
+__all__ = ["Experiment"]
 
 
-class Interrupted(RuntimeError):
-    """The run was interrupted (SIGINT/SIGTERM); its last checkpoint is on disk."""
-
-
-class ResumeError(ValueError):
-    """A run cannot be resumed: no checkpoint, or a config that differs from its own."""
-
-
-def _check_int(name: str, value: Any, lo: int, hi: int) -> None:
-    if not (isinstance(value, int) and not isinstance(value, bool) and lo <= value <= hi):
-        raise ValueError(f"ProtocolConfig.{name} must be an int in [{lo}, {hi}], got {value!r}")
-
-
-@dataclass(frozen=True)
-class ProtocolConfig:
-    """The protocol's lengths and switches (defaults: the ``protocol`` config group)."""
-
-    phase1_rf_updates: int = 100
-    """RF updates (USs) after which a robot enters phase 2."""
-    phase1_max_iterations: int = 20000
-    """Phase 1 ends here even if the updates were not reached (flagged)."""
-    phase2_iterations: int = 20000
-    """Iterations of phase 2."""
-    eval_iterations: int = 2000
-    """Iterations of each frozen evaluation."""
-    eval_arenas: tuple[str, ...] = ("heldout_easy", "heldout_hard")
-    """Held-out arenas (names in ``conf/arena``) of the evaluation, beside the training one."""
-    eval_explore: bool = False
-    """Keep the motor map's exploration noise in the evaluation."""
-    control: bool = True
-    """Run the reflex-only control robot beside each learner."""
-    log_every: int = 10
-    """A row of ``metrics.csv`` per robot every this many iterations."""
-    checkpoint_every: int = 1000
-    """Iterations between two checkpoints."""
-
-    def __post_init__(self) -> None:
-        _check_int("phase1_rf_updates", self.phase1_rf_updates, 0, 10**7)
-        _check_int("phase1_max_iterations", self.phase1_max_iterations, 1, 10**8)
-        _check_int("phase2_iterations", self.phase2_iterations, 0, 10**8)
-        _check_int("eval_iterations", self.eval_iterations, 0, 10**8)
-        _check_int("log_every", self.log_every, 1, 10**6)
-        _check_int("checkpoint_every", self.checkpoint_every, 1, 10**8)
-        arenas = self.eval_arenas
-        if isinstance(arenas, str) or not all(isinstance(a, str) for a in arenas):
-            raise ValueError(f"ProtocolConfig.eval_arenas must be a list of arena names, "
-                             f"got {arenas!r}")
-        object.__setattr__(self, "eval_arenas", tuple(arenas))
-        for name in ("eval_explore", "control"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"ProtocolConfig.{name} must be true or false, "
-                                 f"got {getattr(self, name)!r}")
-
-
-def claims_hold(weights: Mapping[str, float]) -> dict[str, bool]:
-    """Which claims of :data:`CLAIMS` a set of RF weights (keys :data:`RF_KEYS`) satisfies."""
-    k = [weights[n] for n in OBSTACLE_SENSORS]
-    h, p = weights["target_distance"], weights["target_orientation"]
-    return {"all_k_positive": all(v > 0 for v in k),
-            "k_F_largest": all(weights["F"] > v for v in k[1:]),
-            "h_negative": h < 0, "p_negative": p < 0, "abs_h_gt_abs_p": abs(h) > abs(p)}
-
-
-# ---------------------------------------------------------------------------------- records
-_COUNTS = ("iterations", "collisions", "targets", "settle_sum", "settle_max", "unsettled",
-           "rf_updates", "mm_updates", "wall")
-
-
-class _Records:
-    """Per segment (phase_1, phase_2, control, eval_<arena>, control_eval_<arena>) and robot:
-    counts, contacts per sensor, distinct patterns; the learners' trajectories and the RF
-    weight history for the plots. Everything here is checkpointed."""
-
-    def __init__(self, segments: Sequence[str], batch_size: int) -> None:
-        self.segments = list(segments)
-        s, b = len(segments), batch_size
-        self.acc = {k: torch.zeros(s, b, dtype=torch.float64) for k in _COUNTS}
-        self.contacts = torch.zeros(s, b, len(OBSTACLE_SENSORS), dtype=torch.int64)
-        self.patterns: list[list[set[bytes]]] = [[set() for _ in range(b)] for _ in range(s)]
-        self.interval = torch.zeros(2, b, dtype=torch.int64)  # collisions, targets since log
-        self.trajectory: list[np.ndarray] = []  # blocks (T, n_learners, 5): x y phase hit found
-        self._rows: list[np.ndarray] = []
-        self.weights: list[np.ndarray] = []  # (n_robots, 1 + 9): iteration, RF weights
-
-    def add(self, seg: torch.Tensor, active: torch.Tensor, it: Iteration, wall: float) -> None:
-        """Accumulate one iteration: robot r into segment ``seg[r]`` where ``active[r]``."""
-        b = seg.shape[0]
-        cols = torch.arange(b)
-        a = active.to(torch.float64)
-        acc = self.acc
-        acc["iterations"].index_put_((seg, cols), a, accumulate=True)
-        acc["collisions"].index_put_((seg, cols), it.collision * a, accumulate=True)
-        acc["targets"].index_put_((seg, cols), it.found * a, accumulate=True)
-        acc["rf_updates"].index_put_((seg, cols), it.rf_updated * a, accumulate=True)
-        acc["mm_updates"].index_put_((seg, cols), it.mm_updated * a, accumulate=True)
-        acc["wall"].index_put_((seg, cols), a * wall, accumulate=True)
-        self.contacts.index_put_((seg, cols), it.reading.contact.to(torch.int64)
-                                 * active[:, None], accumulate=True)
-        self.interval += torch.stack([it.collision & active, it.found & active])
-        if it.settle_time is not None:
-            st = it.settle_time.to(torch.float64)
-            acc["settle_sum"].index_put_((seg, cols), st * a, accumulate=True)
-            acc["unsettled"].index_put_((seg, cols), (~it.converged) * a, accumulate=True)
-            cur = acc["settle_max"][seg, cols]
-            acc["settle_max"][seg, cols] = torch.where(active, torch.maximum(cur, st), cur)
-            keys = it.pattern.sign().to(torch.int8).reshape(b, -1).numpy()
-            segs = seg.tolist()
-            for r in active.nonzero().squeeze(1).tolist():
-                self.patterns[segs[r]][r].add(keys[r].tobytes())
-
-    def state_dict(self) -> dict[str, Any]:
-        self._flush()
-        return {k: getattr(self, k) for k in ("acc", "contacts", "patterns", "interval",
-                                              "trajectory", "weights")}
-
-    def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        for k, v in state.items():
-            setattr(self, k, v)
-        self._rows = []
-
-    def track(self, row: np.ndarray) -> None:
-        """One iteration of the learners' trajectory (n, 5)."""
-        self._rows.append(row)
-
-    def _flush(self) -> None:
-        if self._rows:
-            self.trajectory.append(np.stack(self._rows))
-            self._rows = []
-
-    def trajectory_array(self) -> np.ndarray:
-        """(T, n_learners, 5) float32: x, y, phase (1, 2), collision, found."""
-        self._flush()
-        return np.concatenate(self.trajectory) if self.trajectory else np.zeros((0, 0, 5))
-
-    def segment(self, name: str, r: int) -> dict[str, Any]:
-        """The summary statistics of robot ``r`` in one segment."""
-        s = self.segments.index(name)
-        n = float(self.acc["iterations"][s, r])
-        per = 1000.0 / n if n else math.nan
-        return {
-            "iterations": int(n),
-            "targets": int(self.acc["targets"][s, r]),
-            "collisions": int(self.acc["collisions"][s, r]),
-            "targets_per_1000": float(self.acc["targets"][s, r]) * per,
-            "collisions_per_1000": float(self.acc["collisions"][s, r]) * per,
-            "distinct_patterns": len(self.patterns[s][r]),
-            "settle_time_mean": float(self.acc["settle_sum"][s, r]) / n if n else math.nan,
-            "settle_time_max": float(self.acc["settle_max"][s, r]),
-            "unsettled": int(self.acc["unsettled"][s, r]),
-            "rf_updates": int(self.acc["rf_updates"][s, r]),
-            "mm_updates": int(self.acc["mm_updates"][s, r]),
-            "contacts_per_sensor": dict(zip(OBSTACLE_SENSORS,
-                                            self.contacts[s, r].tolist(), strict=True)),
-            "wall_time_s": float(self.acc["wall"][s, r]),
-        }
-
-
-# ------------------------------------------------------------------------------- experiment
 @dataclass
 class _Progress:
     """Where the run stands: the stage, the iteration in it, and each robot's phase."""
@@ -282,7 +113,7 @@ class Experiment:
         segs = ["phase_1", "phase_2", "control"]
         for a in self.eval_layouts:
             segs += [f"eval_{a}", f"control_eval_{a}"]
-        self.records = _Records(segs, self.batch_size)
+        self.records = Records(segs, self.batch_size)
         self.learner = torch.arange(self.batch_size) < self.n
         b = self.batch_size
         self.progress = _Progress(phase=torch.ones(b, dtype=torch.int64),
@@ -466,7 +297,7 @@ class Experiment:
         with path.open("a", newline="") as fh:
             writer = csv.writer(fh)
             if new:
-                writer.writerow(_METRIC_COLUMNS)
+                writer.writerow(METRIC_COLUMNS)
             writer.writerows(rows)
         self._csv_rows += len(rows)
 
@@ -488,26 +319,17 @@ class Experiment:
             state["learners"] = {"reward": agent.reward.state_dict(),
                                  "motor_map": agent.motor_map.state_dict(),
                                  "rng": self.rng.get_state()}
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        tmp = self.run_dir / (CHECKPOINT + ".tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, self.run_dir / CHECKPOINT)
+        save_checkpoint(state, self.run_dir)
 
     def _load_checkpoint(self) -> None:
-        if self.run_dir is None or not (self.run_dir / CHECKPOINT).exists():
-            raise ResumeError(f"resume: no {CHECKPOINT} in {self.run_dir}")
-        state = torch.load(self.run_dir / CHECKPOINT, weights_only=False)
-        diff = _diff_keys(state["fingerprint"], self.fingerprint)
-        if diff:
-            raise ResumeError(f"resume: the config differs from the checkpoint's in {diff}; "
-                             f"resume with the same config (or start a new run)")
+        state = load_checkpoint(self.run_dir, self.fingerprint)
         for k, v in state["progress"].items():
             setattr(self.progress, k, v)
         self.records.load_state_dict(state["records"])
         if self.agent.tuner is not None:
             self.agent.tuner.restore(state["tuner"])
         self._csv_rows = state["csv_rows"]
-        _truncate_csv(self.run_dir / METRICS, self._csv_rows)
+        truncate_csv(self.run_dir / METRICS, self._csv_rows)
         if "loop" in state:
             self.loop = Loop(self._stage_world(), self.agent, self.rng)
             self.loop.load_state_dict(state["loop"])
@@ -536,7 +358,7 @@ class Experiment:
                 "phase_2": rec.segment("phase_2", i),
             }
             for phase in (1, 2):  # how much of the arena the learner covered
-                s[f"phase_{phase}"]["cells_visited"] = _cells_visited(traj, i, phase)
+                s[f"phase_{phase}"]["cells_visited"] = cells_visited(traj, i, phase)
             for a in self.eval_layouts:
                 s[f"eval_{a}"] = rec.segment(f"eval_{a}", i)
             if self.protocol.control:
@@ -556,41 +378,3 @@ class Experiment:
         if not self.records.weights:
             return np.zeros((0, self.batch_size, 1 + len(RF_KEYS)))
         return np.stack(self.records.weights)
-
-
-CELL_PX = 20.0
-"""Side of the grid cells counted by ``cells_visited`` (one robot side)."""
-
-
-def _cells_visited(traj: np.ndarray, robot: int, phase: int) -> int:
-    """Distinct ``CELL_PX`` cells the centre of learner ``robot`` visited in a phase."""
-    if traj.size == 0:
-        return 0
-    rows = traj[:, robot]
-    xy = np.floor(rows[rows[:, 2] == phase, :2] / CELL_PX).astype(np.int64)
-    return len(np.unique(xy, axis=0)) if len(xy) else 0
-
-
-def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
-
-
-def _diff_keys(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[str]:
-    fa, fb = _flatten(a), _flatten(b)
-    return sorted(k for k in set(fa) | set(fb) if fa.get(k, "<absent>") != fb.get(k, "<absent>"))
-
-
-def _truncate_csv(path: Path, rows: int) -> None:
-    """Keep the header and the first ``rows`` data rows of a metrics file."""
-    if not path.exists():
-        return
-    with path.open(newline="") as fh:
-        kept = [line for _, line in zip(range(rows + 1), fh, strict=False)]
-    path.write_text("".join(kept))

@@ -1,5 +1,5 @@
 """The motor map (MM) of paper §2.3: the action selection block, in the classic Ritter-Schulten
-form (Ritter, Martinetz & Schulten 1992; design notes §4).
+form (Ritter, Martinetz & Schulten 1992).
 
 A lattice of ``N = rows * cols`` units; unit ``r`` has an input weight ``w_in_r`` (pattern
 space, ``input_dim`` = the 25 first-layer outputs of the settled RD-CNN), an output weight
@@ -338,30 +338,21 @@ class MotorMap(nn.Module):
             upd = drf > 0
         if act is not None:
             upd = upd.logical_and_(act)
-        n = int(upd.sum())
-        if n == 0:  # the gate shut everywhere (about every other iteration)
+        if not bool(upd.any()):  # the gate shut everywhere (about every other iteration)
             return upd
         t = bufs["t"]
-        if n < self.batch_size:  # only the rows that learn are gathered, updated, written back
-            rows = upd.nonzero().squeeze(1)
-            v, u, s, flat = (x.index_select(0, rows) for x in (v, u, s, flat))
-            w_in_k, w_out_k = w_in.index_select(0, rows), w_out.index_select(0, rows)
-            r = self._rates_at(t.index_select(0, rows))
-        else:
-            rows, w_in_k, w_out_k, r = None, w_in, w_out, self._rates_at(t)
-        # eps h and eps_out h' of every unit, (K, 2, N)
+        r = self._rates_at(t)
+        # eps h and eps_out h' of every unit, (B, 2, N), 0 for the robots that do not learn
         g = (bufs["neg_d2"].index_select(0, s)[:, None, :] / r[:, 4:, None]).exp_()
-        g.mul_(r[:, :2, None])
-        w_in_k.add_((v[:, None, :] - w_in_k).mul_(g[:, 0, :, None]))
-        w_out_k.add_((u[:, None, :] - w_out_k).mul_(g[:, 1, :, None]))
-        if rows is not None:
-            w_in.index_copy_(0, rows, w_in_k)
-            w_out.index_copy_(0, rows, w_out_k)
+        g.mul_((r[:, :2] * upd[:, None])[:, :, None])
+        w_in.addcmul_(g[:, 0, :, None], v[:, None, :] - w_in)
+        w_out.addcmul_(g[:, 1, :, None], u[:, None, :] - w_out)
         amp = bufs["amp"].view(-1, 2)
-        amp.index_copy_(0, flat, torch.maximum(amp.index_select(0, flat).mul_(self.noise_decay),
-                                               bufs["_floor"]))
+        a_s = amp.index_select(0, flat)
+        decayed = torch.maximum(a_s * self.noise_decay, bufs["_floor"])
+        amp.index_copy_(0, flat, torch.where(upd[:, None], decayed, a_s))
         t.add_(upd)
-        bufs["wins"].view(-1).index_add_(0, flat, torch.ones_like(flat))
+        bufs["wins"].view(-1).index_add_(0, flat, upd.to(torch.int64))
         return upd
 
     def distinct_winners(self) -> torch.Tensor:

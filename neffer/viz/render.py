@@ -1,8 +1,7 @@
 """Pictures of the world (paper Fig. 3): arena PNGs with target visibility regions and
 trajectories, and GIFs of run segments with the robot and its sensor cones.
 
-Uses matplotlib's Agg backend (no display) and pillow for GIFs. Private: the experiment scripts
-and the app call these.
+Uses matplotlib's Agg backend (no display) and pillow for GIFs.
 """
 
 from __future__ import annotations
@@ -27,7 +26,7 @@ from neffer.world.layout import robot_vertices  # noqa: E402
 _OBSTACLE = dict(facecolor="0.45", edgecolor="0.15", linewidth=0.8, zorder=3)
 
 
-def _draw_arena(ax: plt.Axes, layout: Layout, config: WorldConfig, regions: bool = True,
+def draw_arena(ax: plt.Axes, layout: Layout, config: WorldConfig, regions: bool = True,
                 enabled: Sequence[bool] | None = None) -> None:
     """Walls, obstacles, targets and (optionally) each target's visibility regions: the disc
     where the distance/orientation sensors see it (``target_range``) and the one where the
@@ -69,7 +68,7 @@ def arena_png(path: str | Path, layout: Layout, config: WorldConfig | None = Non
     config = config or WorldConfig()
     w, h = layout.size
     fig, ax = plt.subplots(figsize=(7.5, 7.5 * h / w + 0.4))
-    _draw_arena(ax, layout, config)
+    draw_arena(ax, layout, config)
     if trajectory is not None and len(trajectory):
         tr = np.asarray(trajectory)
         ax.plot(tr[:, 0], tr[:, 1], color="tab:blue", linewidth=0.9, alpha=0.8, zorder=6)
@@ -90,7 +89,7 @@ def arena_png(path: str | Path, layout: Layout, config: WorldConfig | None = Non
     return path
 
 
-def _draw_robot(ax: plt.Axes, pose: Sequence[float], distance: Sequence[float],
+def draw_robot(ax: plt.Axes, pose: Sequence[float], distance: Sequence[float],
                 config: WorldConfig) -> None:
     x, y, heading = pose
     side = config.robot_side
@@ -130,11 +129,11 @@ def run_gif(path: str | Path, layout: Layout, poses: np.ndarray, distances: np.n
     fig, ax = plt.subplots(figsize=(6, 6 * h / w))
     for i in range(0, len(poses), max(1, every)):
         ax.clear()
-        _draw_arena(ax, layout, config, regions=False,
+        draw_arena(ax, layout, config, regions=False,
                     enabled=None if enabled is None else enabled[i])
         seg = poses[max(0, i - tail): i + 1]
         ax.plot(seg[:, 0], seg[:, 1], color="tab:blue", linewidth=0.8, alpha=0.6, zorder=6)
-        _draw_robot(ax, poses[i], distances[i], config)
+        draw_robot(ax, poses[i], distances[i], config)
         ax.set_title(f"iteration {i}", fontsize=9)
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=dpi)

@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
-from neffer._render import _draw_arena  # noqa: E402
+from neffer.viz.render import draw_arena  # noqa: E402
 
 # Fig. 4's caption: F red, FR violet, FL cyan, R black, L blue, BR green, BL yellow; target
 # distance yellow, orientation blue. Order of the RF weights (neffer.protocol.RF_KEYS).
@@ -65,7 +65,7 @@ def trajectory_png(path: str | Path, layout, config, trajectory: np.ndarray,
     ``trajectory`` (T, 5): x, y, phase, collision, found after each iteration."""
     w, h = layout.size
     fig, ax = plt.subplots(figsize=(7.5, 7.5 * h / w + 0.4))
-    _draw_arena(ax, layout, config)
+    draw_arena(ax, layout, config)
     tr = np.asarray(trajectory, dtype=np.float64)
     if len(tr) > 1:
         pts = tr[:, None, :2]

@@ -1,0 +1,188 @@
+"""Every block of a run, built and validated from the composed config.
+
+:func:`build` builds the RD-CNN, the settle options, the world, the arenas, the reflexes, the
+learners' options, the protocol, the seeds and the tuning options of a config, and raises
+:class:`ConfigError` naming the key where a value is out of range; every run does it at
+start-up, before it writes anything (``neffer.app``'s start callback).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from omegaconf import DictConfig
+
+from neffer.config.groups import to_plain
+from neffer.learners.motor_map import MotorMap
+from neffer.learners.reward import RewardFunction
+from neffer.loop import Agent
+from neffer.perception import RDCNN, FastSettle, OdeintSettle
+from neffer.perception.features import FEATURES, feature_dim
+from neffer.perception.rdcnn import check_settle_options
+from neffer.protocol import ProtocolConfig
+from neffer.reflexes import Reflexes
+from neffer.tuning import BlackBoxConfig, BlackBoxTuner, Tuner, TuningConfig
+from neffer.world import Layout, WorldConfig, arena_names, load_arena, parse_layout
+
+__all__ = ["Components", "ConfigError", "build", "build_net", "build_settle", "checked"]
+
+
+class ConfigError(ValueError):
+    """A config value outside its allowed range; the message starts with the full key."""
+
+
+def checked(group: str, build: Callable[[], Any]) -> Any:
+    """Run ``build`` and re-raise a ValueError/TypeError as :class:`ConfigError` prefixed with
+    the config group, so the message names the full key."""
+    try:
+        return build()
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"{group}: {exc}") from exc
+
+
+_TEMPLATE_SOURCES = ("handset", "tuned", "blackbox")
+_SOLVERS = {"fast": FastSettle, "odeint": OdeintSettle}
+
+
+@dataclass
+class Components:
+    """Every block of a run, built and validated from its config (:func:`build`)."""
+
+    net: RDCNN
+    settle: dict[str, Any]
+    world: WorldConfig
+    layout: Layout
+    eval_layouts: dict[str, Layout]
+    reflexes: Reflexes
+    reward: dict[str, Any]
+    motor_map: dict[str, Any]
+    protocol: ProtocolConfig
+    seeds: list[int]
+    feature: str = "output"
+    tuning: TuningConfig | BlackBoxConfig | None = None
+    """The tuning options where ``cnn.templates`` is ``tuned`` or ``blackbox``, else None."""
+
+    def make_agent(self, batch_size: int) -> Agent:
+        """A fresh :class:`~neffer.loop.Agent` for ``batch_size`` robots (the reflexes are
+        shared; the learners are new; with tuning, the RD-CNN is a copy that its tuner owns,
+        tuning robot 0, else the shared hand-set one)."""
+        net, tuner = self.net, None
+        if self.tuning is not None:
+            net = copy.deepcopy(self.net)
+            tuner = _make_tuner(net, self.tuning, self.feature, self.settle, self.seeds[0])
+        width = feature_dim(self.feature, net.size)
+        return Agent(reflexes=self.reflexes, net=net, settle=self.settle,
+                     reward=RewardFunction(batch_size=batch_size, **self.reward),
+                     motor_map=MotorMap(batch_size=batch_size, input_dim=width,
+                                        **self.motor_map),
+                     feature=self.feature, tuner=tuner)
+
+
+def _make_tuner(net: RDCNN, options: TuningConfig | BlackBoxConfig, feature: str,
+                settle: dict[str, Any], seed: int) -> Tuner | BlackBoxTuner:
+    """The tuner of robot 0 for ``options`` (gradient or black-box)."""
+    if isinstance(options, BlackBoxConfig):
+        return BlackBoxTuner(net, options, seed=seed, robot=0)
+    return Tuner(net, options, feature=feature, settle=settle, seed=seed, robot=0)
+
+
+def _group(cfg: Any, key: str) -> dict[str, Any]:
+    node = cfg.get(key) if isinstance(cfg, (DictConfig, Mapping)) else None
+    if node is None:
+        raise ConfigError(f"{key}: missing config group")
+    return to_plain(node)
+
+
+def _tuples(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+
+
+def _seeds(value: Any) -> list[int]:
+    seeds = value if isinstance(value, (list, tuple)) else [value]
+    if not seeds or not all(isinstance(s, int) and not isinstance(s, bool) and 0 <= s < 2**63
+                            for s in seeds):
+        raise ConfigError(f"seed must be an int >= 0 or a non-empty list of them, got {value!r}")
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"seed: the seeds of one run must differ, got {list(seeds)}")
+    return list(seeds)
+
+
+def build_net(perception: Mapping[str, Any]) -> RDCNN:
+    """The RD-CNN of the ``perception`` group (hand-set Turing templates)."""
+    p = {k: v for k, v in perception.items() if k != "settle"}
+    return checked("perception", lambda: RDCNN.from_turing(
+        *(p[k] for k in ("mu", "eps", "s", "d1", "d2")), size=p["size"]))
+
+
+def build_settle(settle: Mapping[str, Any]) -> dict[str, Any]:
+    """Keyword arguments of ``RDCNN.settle`` from ``perception.settle``: the shared ones and
+    the option object of the named solver."""
+    s = dict(settle)
+    name = s.pop("solver")
+    if name not in _SOLVERS:
+        raise ConfigError(f"perception.settle.solver must be one of {sorted(_SOLVERS)}, "
+                          f"got {name!r}")
+    options = {k: s.pop(k) for k in _SOLVERS}
+    solver = checked(f"perception.settle.{name}", lambda: _SOLVERS[name](**options[name]))
+    checked("perception.settle", lambda: check_settle_options(solver, **s))
+    return {"solver": solver, **s}
+
+
+def build(cfg: Any) -> Components:
+    """Build and validate every block that a run uses; a bad value raises
+    :class:`ConfigError` naming the key and its allowed range."""
+    cnn = _group(cfg, "cnn")
+    if cnn["templates"] not in _TEMPLATE_SOURCES:
+        raise ConfigError(f"cnn.templates must be one of {_TEMPLATE_SOURCES}, "
+                          f"got {cnn['templates']!r}")
+    if cnn["feature"] not in FEATURES:
+        raise ConfigError(f"cnn.feature must be one of {tuple(FEATURES)}, "
+                          f"got {cnn['feature']!r}")
+    perception = _group(cfg, "perception")
+    net = build_net(perception)
+    settle = build_settle(perception["settle"])
+    # the options are checked in every run (a typo fails even where they are unused)
+    options = {"tuned": checked("cnn", lambda: TuningConfig(**cnn["tuning"])),
+               "blackbox": checked("cnn", lambda: BlackBoxConfig(**_tuples(cnn["blackbox"])))}
+    tuning = options.get(cnn["templates"])
+    if tuning is not None:
+        checked("cnn", lambda: _make_tuner(copy.deepcopy(net), tuning, cnn["feature"], settle,
+                                           0))
+    world = checked("world", lambda: WorldConfig(**_tuples(_group(cfg, "world"))))
+    layout = checked("arena", lambda: parse_layout(_group(cfg, "arena"),
+                                                   robot_side=world.robot_side))
+    reflexes = checked("reflexes", lambda: Reflexes(**_tuples(_group(cfg, "reflexes"))))
+    protocol = checked("protocol", lambda: ProtocolConfig(**_tuples(_group(cfg, "protocol"))))
+    eval_layouts = {}
+    for name in protocol.eval_arenas:
+        if name not in arena_names():
+            raise ConfigError(f"protocol.eval_arenas: unknown arena {name!r}; known: "
+                              f"{arena_names()}")
+        eval_layouts[name] = checked(f"protocol.eval_arenas[{name}]", lambda n=name: load_arena(
+            n, robot_side=world.robot_side))
+    reward = _tuples(_group(cfg, "reward"))
+    motor_map = _tuples(_group(cfg, "motor_map"))
+    checked("reward", lambda: RewardFunction(batch_size=1, **reward))
+    checked("motor_map", lambda: MotorMap(batch_size=1, input_dim=feature_dim(
+        cnn["feature"], net.size), **motor_map))
+    lo, hi = motor_map["action_low"], motor_map["action_high"]
+    limits = ((-world.max_turn, world.max_turn), (-world.max_back, world.max_forward))
+    for k, (name, (wlo, whi)) in enumerate(zip(("turn", "forward"), limits, strict=True)):
+        if lo[k] < wlo or hi[k] > whi:
+            raise ConfigError(f"motor_map.action_low/action_high: the {name} range "
+                              f"[{lo[k]:g}, {hi[k]:g}] must lie within the world's "
+                              f"[{wlo:g}, {whi:g}] (world.max_turn, max_back, max_forward)")
+    seeds = _seeds(to_plain(cfg.get("seed", 0)))
+    if tuning is not None and len(seeds) > 1:
+        raise ConfigError(f"seed: cnn={cnn['templates']} tunes one robot's templates, so it "
+                          f"runs one seed per run (got {seeds}); sweep the seeds with "
+                          f"-m seed=...")
+    return Components(net=net, settle=settle, world=world, layout=layout,
+                      eval_layouts=eval_layouts, reflexes=reflexes, reward=reward,
+                      motor_map=motor_map, protocol=protocol, seeds=seeds,
+                      feature=cnn["feature"], tuning=tuning)

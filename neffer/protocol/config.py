@@ -1,0 +1,72 @@
+"""The protocol's options and the claims of Fig. 4 (paper §3): :class:`ProtocolConfig`, the
+names of the RF weights in the summary and the test of the claims on a set of weights."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from neffer._checks import check_bool, check_int
+from neffer.sensing import OBSTACLE_SENSORS
+
+__all__ = ["CLAIMS", "RF_KEYS", "ProtocolConfig", "claims_hold"]
+
+RF_KEYS: tuple[str, ...] = OBSTACLE_SENSORS + ("target_distance", "target_orientation")
+"""Names of the nine RF weights of eq. (2) in the summary: k_F .. k_BR, h, p."""
+
+CLAIMS: dict[str, str] = {
+    "all_k_positive": "all k_i > 0",
+    "k_F_largest": "k_F the largest obstacle weight",
+    "h_negative": "h < 0",
+    "p_negative": "p < 0",
+    "abs_h_gt_abs_p": "|h| > |p|",
+}
+"""The claims of Fig. 4 / §3 about the learned RF weights."""
+
+
+@dataclass(frozen=True)
+class ProtocolConfig:
+    """The protocol's lengths and switches (defaults: the ``protocol`` config group)."""
+
+    phase1_rf_updates: int = 100
+    """RF updates (USs) after which a robot enters phase 2."""
+    phase1_max_iterations: int = 20000
+    """Phase 1 ends here even if the updates were not reached (flagged)."""
+    phase2_iterations: int = 20000
+    """Iterations of phase 2."""
+    eval_iterations: int = 2000
+    """Iterations of each frozen evaluation."""
+    eval_arenas: tuple[str, ...] = ("heldout_easy", "heldout_hard")
+    """Held-out arenas (names in ``conf/arena``) of the evaluation, beside the training one."""
+    eval_explore: bool = False
+    """Keep the motor map's exploration noise in the evaluation."""
+    control: bool = True
+    """Run the reflex-only control robot beside each learner."""
+    log_every: int = 10
+    """A row of ``metrics.csv`` per robot every this many iterations."""
+    checkpoint_every: int = 1000
+    """Iterations between two checkpoints."""
+
+    def __post_init__(self) -> None:
+        check_int("ProtocolConfig", "phase1_rf_updates", self.phase1_rf_updates, 0, 10**7)
+        check_int("ProtocolConfig", "phase1_max_iterations", self.phase1_max_iterations, 1, 10**8)
+        check_int("ProtocolConfig", "phase2_iterations", self.phase2_iterations, 0, 10**8)
+        check_int("ProtocolConfig", "eval_iterations", self.eval_iterations, 0, 10**8)
+        check_int("ProtocolConfig", "log_every", self.log_every, 1, 10**6)
+        check_int("ProtocolConfig", "checkpoint_every", self.checkpoint_every, 1, 10**8)
+        arenas = self.eval_arenas
+        if isinstance(arenas, str) or not all(isinstance(a, str) for a in arenas):
+            raise ValueError(f"ProtocolConfig.eval_arenas must be a list of arena names, "
+                             f"got {arenas!r}")
+        object.__setattr__(self, "eval_arenas", tuple(arenas))
+        for name in ("eval_explore", "control"):
+            check_bool("ProtocolConfig", name, getattr(self, name))
+
+
+def claims_hold(weights: Mapping[str, float]) -> dict[str, bool]:
+    """Which claims of :data:`CLAIMS` a set of RF weights (keys :data:`RF_KEYS`) satisfies."""
+    k = [weights[n] for n in OBSTACLE_SENSORS]
+    h, p = weights["target_distance"], weights["target_orientation"]
+    return {"all_k_positive": all(v > 0 for v in k),
+            "k_F_largest": all(weights["F"] > v for v in k[1:]),
+            "h_negative": h < 0, "p_negative": p < 0, "abs_h_gt_abs_p": abs(h) > abs(p)}

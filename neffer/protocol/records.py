@@ -1,0 +1,139 @@
+"""What the protocol records of a run (paper §3): per segment and robot, the counts behind the
+summary (targets, collisions, settle times, distinct patterns, contacts per sensor), the
+learners' trajectories and the RF weight history of the plots, and the rows of
+``metrics.csv``."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from neffer.loop import Iteration
+from neffer.protocol.config import RF_KEYS
+from neffer.sensing import OBSTACLE_SENSORS
+
+__all__ = ["CELL_PX", "METRICS", "METRIC_COLUMNS", "Records", "cells_visited", "truncate_csv"]
+
+METRICS = "metrics.csv"
+METRIC_COLUMNS = (["stage", "iteration", "seed", "robot", "phase", "collisions", "targets",
+                   "rf", "drf"] + [f"m_{k}" for k in RF_KEYS] + ["winner", "settle_time"])
+"""The columns of ``metrics.csv``: one row per robot every ``log_every`` iterations."""
+
+_COUNTS = ("iterations", "collisions", "targets", "settle_sum", "settle_max", "unsettled",
+           "rf_updates", "mm_updates", "wall")
+
+
+class Records:
+    """Per segment (phase_1, phase_2, control, eval_<arena>, control_eval_<arena>) and robot:
+    counts, contacts per sensor, distinct patterns; the learners' trajectories and the RF
+    weight history for the plots. Everything here is checkpointed."""
+
+    def __init__(self, segments: Sequence[str], batch_size: int) -> None:
+        self.segments = list(segments)
+        s, b = len(segments), batch_size
+        self.acc = {k: torch.zeros(s, b, dtype=torch.float64) for k in _COUNTS}
+        self.contacts = torch.zeros(s, b, len(OBSTACLE_SENSORS), dtype=torch.int64)
+        self.patterns: list[list[set[bytes]]] = [[set() for _ in range(b)] for _ in range(s)]
+        self.interval = torch.zeros(2, b, dtype=torch.int64)  # collisions, targets since log
+        self.trajectory: list[np.ndarray] = []  # blocks (T, n_learners, 5): x y phase hit found
+        self._rows: list[np.ndarray] = []
+        self.weights: list[np.ndarray] = []  # (n_robots, 1 + 9): iteration, RF weights
+
+    def add(self, seg: torch.Tensor, active: torch.Tensor, it: Iteration, wall: float) -> None:
+        """Accumulate one iteration: robot r into segment ``seg[r]`` where ``active[r]``."""
+        b = seg.shape[0]
+        cols = torch.arange(b)
+        a = active.to(torch.float64)
+        acc = self.acc
+        acc["iterations"].index_put_((seg, cols), a, accumulate=True)
+        acc["collisions"].index_put_((seg, cols), it.collision * a, accumulate=True)
+        acc["targets"].index_put_((seg, cols), it.found * a, accumulate=True)
+        acc["rf_updates"].index_put_((seg, cols), it.rf_updated * a, accumulate=True)
+        acc["mm_updates"].index_put_((seg, cols), it.mm_updated * a, accumulate=True)
+        acc["wall"].index_put_((seg, cols), a * wall, accumulate=True)
+        self.contacts.index_put_((seg, cols), it.reading.contact.to(torch.int64)
+                                 * active[:, None], accumulate=True)
+        self.interval += torch.stack([it.collision & active, it.found & active])
+        if it.settle_time is not None:
+            st = it.settle_time.to(torch.float64)
+            acc["settle_sum"].index_put_((seg, cols), st * a, accumulate=True)
+            acc["unsettled"].index_put_((seg, cols), (~it.converged) * a, accumulate=True)
+            cur = acc["settle_max"][seg, cols]
+            acc["settle_max"][seg, cols] = torch.where(active, torch.maximum(cur, st), cur)
+            keys = it.pattern.sign().to(torch.int8).reshape(b, -1).numpy()
+            segs = seg.tolist()
+            for r in active.nonzero().squeeze(1).tolist():
+                self.patterns[segs[r]][r].add(keys[r].tobytes())
+
+    def state_dict(self) -> dict[str, Any]:
+        self._flush()
+        return {k: getattr(self, k) for k in ("acc", "contacts", "patterns", "interval",
+                                              "trajectory", "weights")}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        for k, v in state.items():
+            setattr(self, k, v)
+        self._rows = []
+
+    def track(self, row: np.ndarray) -> None:
+        """One iteration of the learners' trajectory (n, 5)."""
+        self._rows.append(row)
+
+    def _flush(self) -> None:
+        if self._rows:
+            self.trajectory.append(np.stack(self._rows))
+            self._rows = []
+
+    def trajectory_array(self) -> np.ndarray:
+        """(T, n_learners, 5) float32: x, y, phase (1, 2), collision, found."""
+        self._flush()
+        return np.concatenate(self.trajectory) if self.trajectory else np.zeros((0, 0, 5))
+
+    def segment(self, name: str, r: int) -> dict[str, Any]:
+        """The summary statistics of robot ``r`` in one segment."""
+        s = self.segments.index(name)
+        n = float(self.acc["iterations"][s, r])
+        per = 1000.0 / n if n else math.nan
+        return {
+            "iterations": int(n),
+            "targets": int(self.acc["targets"][s, r]),
+            "collisions": int(self.acc["collisions"][s, r]),
+            "targets_per_1000": float(self.acc["targets"][s, r]) * per,
+            "collisions_per_1000": float(self.acc["collisions"][s, r]) * per,
+            "distinct_patterns": len(self.patterns[s][r]),
+            "settle_time_mean": float(self.acc["settle_sum"][s, r]) / n if n else math.nan,
+            "settle_time_max": float(self.acc["settle_max"][s, r]),
+            "unsettled": int(self.acc["unsettled"][s, r]),
+            "rf_updates": int(self.acc["rf_updates"][s, r]),
+            "mm_updates": int(self.acc["mm_updates"][s, r]),
+            "contacts_per_sensor": dict(zip(OBSTACLE_SENSORS,
+                                            self.contacts[s, r].tolist(), strict=True)),
+            "wall_time_s": float(self.acc["wall"][s, r]),
+        }
+
+
+CELL_PX = 20.0
+"""Side of the grid cells counted by ``cells_visited`` (one robot side)."""
+
+
+def cells_visited(traj: np.ndarray, robot: int, phase: int) -> int:
+    """Distinct ``CELL_PX`` cells the centre of learner ``robot`` visited in a phase."""
+    if traj.size == 0:
+        return 0
+    rows = traj[:, robot]
+    xy = np.floor(rows[rows[:, 2] == phase, :2] / CELL_PX).astype(np.int64)
+    return len(np.unique(xy, axis=0)) if len(xy) else 0
+
+
+def truncate_csv(path: Path, rows: int) -> None:
+    """Keep the header and the first ``rows`` data rows of a metrics file."""
+    if not path.exists():
+        return
+    with path.open(newline="") as fh:
+        kept = [line for _, line in zip(range(rows + 1), fh, strict=False)]
+    path.write_text("".join(kept))
