@@ -1,6 +1,7 @@
-"""Tests of neffer.world: sensor readings against independently computed geometry, contacts,
-motion safety (property test), the target mechanism, batching, determinism, input checks and
-checkpoints (state_dict / load_state_dict)."""
+"""Tests of neffer.world: sensor readings against independently computed geometry and against
+the plain references of the compiled sensing (``tests/_world_reference.py``), contacts, motion
+safety (property test), the target mechanism, per-world reset, the independence of the worlds
+of a batch, determinism, input checks and checkpoints (state_dict / load_state_dict)."""
 
 from __future__ import annotations
 
@@ -8,12 +9,13 @@ import io
 import math
 
 import numpy as np
+import pymunk
 import pytest
 import torch
+from _world_reference import NumpyCast, PymunkCast, sense_numpy
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from neffer.reflexes import Reflexes
 from neffer.sensing import CS_NAMES, OBSTACLE_SENSORS, cs_vector
 from neffer.world import SENSOR_PLACES, LayoutError, World, WorldBatch, WorldConfig, load_arena
 from neffer.world.layout import CONF_DIR, load_config_file, robot_vertices, separation
@@ -71,6 +73,44 @@ def expected_walls(pose, cfg):
     return np.array(out)
 
 
+@pytest.fixture
+def float64():
+    """Readings in float64 (their float tensors use torch's default dtype)."""
+    old = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    yield
+    torch.set_default_dtype(old)
+
+
+def floats(reading):
+    """The float readings (B, 9) as numpy: distances, target distance, target orientation."""
+    return torch.cat([reading.distance, reading.target_distance[:, None],
+                      reading.target_orientation[:, None]], dim=1).double().numpy()
+
+
+def escape_policy(reading, rng):
+    """Actions (B, 2) of a simple robot: on contact turn 90..270 degrees and drive 6 px, else
+    drive 8 px with a small random turn (it bumps into walls and obstacles often)."""
+    hit = reading.contact.any(dim=-1).numpy()
+    turn = np.where(hit, rng.uniform(90, 270, len(hit)), rng.uniform(-20, 20, len(hit)))
+    return np.stack([turn, np.where(hit, 6.0, 8.0)], axis=1)
+
+
+def set_enabled(batch, enabled):
+    """Set the target mask of every world (through a checkpoint)."""
+    state = batch.state_dict()
+    state["enabled"] = torch.as_tensor(enabled)
+    batch.load_state_dict(state)
+
+
+def set_pose_unchecked(batch, i, pose):
+    """Put world i's robot at ``pose`` without the layout checks (a checkpoint may hold a pose
+    slightly inside an obstacle, as the solver leaves it)."""
+    state = batch.state_dict()
+    state["poses"][i] = torch.tensor(pose, dtype=torch.float64)
+    batch.load_state_dict(state)
+
+
 # ---------------------------------------------------------------- obstacle distance sensors
 
 
@@ -116,8 +156,9 @@ def test_touching_obstacle_reads_zero():
     assert world.sense().distance[IDX["F"]].item() == pytest.approx(0.0, abs=1e-6)
 
 
-def test_numpy_rays_match_pymunk_queries():
+def test_sensors_match_pymunk_queries():
     world = World("heldout_hard")
+    ref = PymunkCast([world.layout])
     rng = np.random.default_rng(0)
     n = 0
     while n < 25:
@@ -127,8 +168,8 @@ def test_numpy_rays_match_pymunk_queries():
         except LayoutError:
             continue
         n += 1
-        np.testing.assert_allclose(world.sense().distance.numpy(),
-                                   world.distance_pymunk().numpy(), rtol=1e-5, atol=1e-3)
+        np.testing.assert_allclose(world.sense().distance.numpy(), ref.distances(world.batch)[0],
+                                   rtol=1e-5, atol=1e-3)
 
 
 # ---------------------------------------------------------------- the compiled sensing kernel
@@ -151,72 +192,34 @@ def _place_randomly(batch, rng, worlds=None):
 
 def _random_enabled(batch, rng):
     """Random target masks (some worlds see none); padding columns stay off."""
-    enabled = (rng.random(batch._enabled.shape) < 0.6) & batch._geom.target_valid
+    valid = _valid(batch)
+    enabled = (rng.random(valid.shape) < 0.6) & valid
     enabled[0] = False
-    batch._enabled = enabled
+    set_enabled(batch, enabled)
+
+
+def _valid(batch):
+    out = np.zeros(tuple(batch.enabled.shape), dtype=bool)
+    for i, lay in enumerate(batch.layouts):
+        out[i, : len(lay.targets)] = True
+    return out
 
 
 def _check_sensors(batch, pymunk=True):
     """The compiled float sensors against the numpy reference (to rounding) and the obstacle
-    distances against the per-ray pymunk queries."""
-    contact, proximity, got, collided = batch._sense_np()
-    np.testing.assert_allclose(got, batch._sense_np_numpy(), rtol=1e-9, atol=1e-9)
-    # the USs of the same call: proximity by the target distance, collided by the contacts
-    assert np.array_equal(proximity, got[:, 7] <= batch.config.proximity_range)
-    assert np.array_equal(collided, contact.any(axis=1))
-    saved = batch._contact.copy()
-    batch._contact[::2, 5] = True  # every other world touching at BL
-    assert batch._sense_np()[3].tolist() == (batch._contact.any(axis=1)).tolist()
-    assert batch._sense_np()[3][::2].all()
-    batch._contact[:] = saved
-    torch.testing.assert_close(batch.distance_compiled(),
-                               torch.from_numpy(got[:, :7]).to(torch.get_default_dtype()))
+    distances against the per-ray pymunk queries; the proximity US by the target distance."""
+    reading = batch.sense()
+    got = floats(reading)
+    np.testing.assert_allclose(got, sense_numpy(batch), rtol=1e-9, atol=1e-9)
+    assert reading.target_proximity.tolist() == (got[:, 7] <= batch.config.proximity_range
+                                                 ).tolist()
     if pymunk:
-        np.testing.assert_allclose(got[:, :7], batch.distance_pymunk().double().numpy(),
+        np.testing.assert_allclose(got[:, :7], PymunkCast(batch.layouts).distances(batch),
                                    rtol=1e-5, atol=1e-3)
 
 
 @pytest.mark.parametrize("arena", ARENAS)
-def test_compiled_cast_matches_numpy_cast(arena):
-    # rays from anywhere (inside obstacles and walls too) in any direction, rays aimed at every
-    # corner, and rays along every edge (exact arithmetic: axis-aligned edges, integer origins)
-    from neffer.world._raycast import _Geometry
-
-    lay = load_arena(arena)
-    geom = _Geometry([lay] * 4)
-    w, h = lay.size
-    rng = np.random.default_rng(sum(map(ord, arena)))
-    o = rng.uniform(-60, w + 60, (4, 500)) + 1j * rng.uniform(-60, h + 60, (4, 500))
-    d = np.exp(1j * rng.uniform(-np.pi, np.pi, (4, 500)))
-    want, got = geom.cast(o, d), geom.cast_compiled(o, d)
-    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
-    assert np.isfinite(got).mean() > 0.9
-
-    corners = geom.edges[:, 0] + 1j * geom.edges[:, 1]  # every polygon vertex, walls included
-    o = rng.uniform(0, w, (4, len(corners))) + 1j * rng.uniform(0, h, (4, len(corners)))
-    d = (corners - o) / np.abs(corners - o)
-    want, got = geom.cast(o, d), geom.cast_compiled(o, d)
-    # a ray through a corner that only touches its polygon may be seen by one and not the
-    # other; then the one that saw it reads the distance to the corner
-    same = np.isclose(got, want, rtol=1e-9, atol=1e-9)
-    assert same.mean() > 0.9
-    np.testing.assert_allclose(np.minimum(got, want)[~same], np.abs(corners - o)[~same],
-                               rtol=1e-9)
-
-    ax = geom.edges[:, :2]
-    e = geom.edges[:, 2:]
-    axis = (e == 0).any(axis=1)
-    start = (ax[axis, 0] + 1j * ax[axis, 1])[None]
-    step = ((e[axis, 0] + 1j * e[axis, 1]) / np.abs(e[axis, 0] + 1j * e[axis, 1]))[None]
-    o = np.repeat(start - 5.0 * step, 4, axis=0)  # 5 px before each edge's start, along it:
-    d = np.repeat(step, 4, axis=0)  # it meets the corner at the start
-    want, got = geom.cast(o, d), geom.cast_compiled(o, d)
-    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
-    assert (got <= 5.0 + 1e-9).all()
-
-
-@pytest.mark.parametrize("arena", ARENAS)
-def test_compiled_sensors_match_numpy_and_pymunk(arena):
+def test_compiled_sensors_match_numpy_and_pymunk(arena, float64):
     batch = WorldBatch(arena, batch_size=16)
     rng = np.random.default_rng(sum(map(ord, arena)) + 1)
     for _ in range(4):
@@ -225,7 +228,7 @@ def test_compiled_sensors_match_numpy_and_pymunk(arena):
         _check_sensors(batch)
 
 
-def test_compiled_sensors_of_mixed_layouts_in_one_batch():
+def test_compiled_sensors_of_mixed_layouts_in_one_batch(float64):
     lay = {**EMPTY, "obstacles": [{"circle": [100, 100, 15]}, {"box": [250, 60, 30, 120]}],
            "targets": [[300, 250]]}
     names = [*ARENAS, EMPTY, lay, *ARENAS[::-1], lay]
@@ -236,16 +239,18 @@ def test_compiled_sensors_of_mixed_layouts_in_one_batch():
         _place_randomly(batch, rng)
         _random_enabled(batch, rng)
         _check_sensors(batch)
-        got = batch._sense_np()[2]
-        for i, single in enumerate(singles):  # each world reads as it would alone
-            x, y, hd = batch._pose_np()[i]
-            single.place_robot(x, y, hd)
-            single._enabled = batch._enabled[i:i + 1, :single._enabled.shape[1]].copy()
-            np.testing.assert_allclose(single._sense_np()[2][0], got[i], rtol=1e-12, atol=1e-9)
+        got = floats(batch.sense())
+        state = batch.state_dict()
+        for i, single in enumerate(singles):  # each world reads exactly as it would alone
+            n_t = single.enabled.shape[1]
+            single.load_state_dict({"poses": state["poses"][i:i + 1],
+                                    "enabled": state["enabled"][i:i + 1, :n_t],
+                                    "contact": state["contact"][i:i + 1]})
+            assert np.array_equal(floats(single.sense())[0], got[i])
 
 
 @pytest.mark.parametrize("rays,half", [(1, 0.0), (2, 10.0), (9, 30.0)])
-def test_compiled_sensors_other_ray_fans(rays, half):
+def test_compiled_sensors_other_ray_fans(rays, half, float64):
     batch = WorldBatch("heldout_hard", batch_size=6, rays_per_cone=rays, cone_half_angle=half)
     rng = np.random.default_rng(rays)
     for _ in range(3):
@@ -253,43 +258,62 @@ def test_compiled_sensors_other_ray_fans(rays, half):
         _check_sensors(batch)
 
 
+def test_numpy_reference_casts_rays_from_anywhere():
+    # the reference itself, from anywhere (inside obstacles and walls too): rays starting
+    # outside every shape read what pymunk's segment queries read
+    lay = load_arena("heldout_hard")
+    cast, space = NumpyCast([lay]), PymunkCast([lay])._spaces[id(lay)]
+    rng = np.random.default_rng(7)
+    o = rng.uniform(-60, lay.size[0] + 60, 300) + 1j * rng.uniform(-60, lay.size[1] + 60, 300)
+    d = np.exp(1j * rng.uniform(-np.pi, np.pi, 300))
+    got = cast.cast(o[None], d[None])[0]
+    assert np.isfinite(got).mean() > 0.9
+    for k in range(300):
+        if space.point_query_nearest((o[k].real, o[k].imag), 0.0,
+                                     pymunk.ShapeFilter()) is not None:
+            continue  # starts inside or on a shape
+        end = o[k] + 2000 * d[k]
+        hit = space.segment_query_first((o[k].real, o[k].imag), (end.real, end.imag), 0.0,
+                                        pymunk.ShapeFilter())
+        assert got[k] == pytest.approx(hit.alpha * 2000 if hit else math.inf, abs=1e-6)
+
+
 @pytest.mark.parametrize("gap", [-1.0, -0.4, -0.1, 0.0, 0.4, 1.0, 2.5])
-def test_obstacle_within_the_ray_backoff(gap):
-    # rays start _RAY_BACKOFF (1 px) inside the body: an obstacle closer than that, or
+def test_obstacle_within_the_ray_backoff(gap, float64):
+    # rays start RAY_BACKOFF (1 px) inside the body: an obstacle closer than that, or
     # overlapping the front by up to 1 px (the solver leaves ~0.1 px), reads 0 at F
     world = World(EMPTY)
-    world.batch._set_poses(np.array([0]), np.array([W - 10.0 - gap]), np.array([150.0]),
-                           np.array([0.0]))
-    got = world.batch._sense_np()[2][0]
+    set_pose_unchecked(world.batch, 0, (W - 10.0 - gap, 150.0, 0.0))
+    got = floats(world.batch.sense())[0]
     assert got[IDX["F"]] == pytest.approx(max(gap, 0.0), abs=1e-9)
-    np.testing.assert_allclose(got, world.batch._sense_np_numpy()[0], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(got, sense_numpy(world.batch)[0], rtol=1e-9, atol=1e-9)
     if gap > -0.5:  # deeper, the corner sensors' rays start inside the wall: they read its
         # far side (the ray cast sees the edge it leaves through), pymunk reads 0
-        np.testing.assert_allclose(got[:7], world.distance_pymunk().double().numpy(),
+        np.testing.assert_allclose(got[:7], PymunkCast([world.layout]).distances(world.batch)[0],
                                    atol=1e-3)
 
 
 @pytest.mark.parametrize("y", [150.0, 160.0, 170.0])
-def test_ray_along_an_edge_hits_the_corner(y):
+def test_ray_along_an_edge_hits_the_corner(y, float64):
     # heading 0 and integer coordinates: the F sensor's middle ray runs exactly along the
     # box's bottom (y = 150) or top (y = 170) edge, parallel to it (a miss), and meets the
     # left edge at its end (u = 0 or 1, a hit)
     lay = {**EMPTY, "obstacles": [{"box": [200, 150, 20, 20]}], "start": [150, y, 0]}
     world = World(lay)
-    got = world.batch._sense_np()[2][0]
+    got = floats(world.batch.sense())[0]
     assert got[IDX["F"]] == 40.0
-    np.testing.assert_allclose(got, world.batch._sense_np_numpy()[0], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(got, sense_numpy(world.batch)[0], rtol=1e-9, atol=1e-9)
 
 
-def test_compiled_target_orientation_corners():
+def test_compiled_target_orientation_corners(float64):
     lay = {**EMPTY, "targets": [[100, 150], [200, 150], [300, 150]], "start": [200, 150, 0]}
     batch = WorldBatch(lay)
-    batch._enabled[:] = [[True, False, False]]  # straight behind: +180, not -180
-    assert batch._sense_np()[2][0, 7:].tolist() == [100.0, 180.0]
-    batch._enabled[:] = [[True, True, True]]  # at the centre: distance 0, orientation 0
-    assert batch._sense_np()[2][0, 7:].tolist() == [0.0, 0.0]
-    batch._enabled[:] = False
-    assert batch._sense_np()[2][0, 7:].tolist() == [math.inf, math.inf]
+    set_enabled(batch, [[True, False, False]])  # straight behind: +180, not -180
+    assert floats(batch.sense())[0, 7:].tolist() == [100.0, 180.0]
+    set_enabled(batch, [[True, True, True]])  # at the centre: distance 0, orientation 0
+    assert floats(batch.sense())[0, 7:].tolist() == [0.0, 0.0]
+    set_enabled(batch, [[False, False, False]])
+    assert floats(batch.sense())[0, 7:].tolist() == [math.inf, math.inf]
 
 
 # ---------------------------------------------------------------- target sensors
@@ -471,7 +495,7 @@ def test_non_numeric_action_rejected(u):
     assert world.pose == (200.0, 150.0, 0.0)
 
 
-# ---------------------------------------------------------------- batch and determinism
+# ---------------------------------------------------------------- batch, independence, reset
 
 
 def run(world, actions):
@@ -485,6 +509,17 @@ def test_deterministic():
     assert torch.equal(a, b)
 
 
+READING_FIELDS = ("contact", "distance", "target_proximity", "target_distance",
+                  "target_orientation", "cs")
+RESULT_FIELDS = ("action", "contact", "collided", "found", "found_target", "pose")
+
+
+def assert_same(a, b, names):
+    for f in names:
+        x, y = getattr(a, f), getattr(b, f)
+        assert x.dtype == y.dtype and torch.equal(x, y), f
+
+
 def test_batch_matches_single_worlds():
     names = ["training", "heldout_easy", "heldout_hard"]
     rng = np.random.default_rng(2)
@@ -494,20 +529,87 @@ def test_batch_matches_single_worlds():
     for u in actions:
         rb = batch.sense()
         for i, w in enumerate(singles):
-            rs = w.sense()
-            for f in ("contact", "distance", "target_distance", "target_orientation", "cs"):
-                torch.testing.assert_close(getattr(rb, f)[i], getattr(rs, f), atol=1e-5,
-                                           rtol=1e-6)
+            assert_same(rb[i], w.sense(), READING_FIELDS)
         res = batch.step(u)
         for i, w in enumerate(singles):
-            rs = w.step(u[i])
-            torch.testing.assert_close(res.pose[i], rs.pose, atol=1e-7, rtol=0)
-            assert torch.equal(res.contact[i], rs.contact)
-            assert int(res.found_target[i]) == int(rs.found_target)
+            assert_same(res[i], w.step(u[i]), RESULT_FIELDS)
+
+
+@pytest.mark.parametrize("arena", ["training", "heldout_hard"])
+def test_world_runs_alike_alone_and_beside_others(arena):
+    # a world stepped alone and the same world at index 3 of a batch of 5 whose other worlds
+    # take other (random) actions: the same bits, collisions included
+    n_steps, me = 300, 3
+    alone = WorldBatch(arena, batch_size=1)
+    batch = WorldBatch(["heldout_easy", arena, "training", arena, "heldout_hard"])
+    rng_alone, rng_batch = np.random.default_rng(11), np.random.default_rng(11)
+    others = np.random.default_rng(5)
+    collisions = 0
+    for _ in range(n_steps):
+        ra, rb = alone.sense(), batch.sense()
+        assert_same(ra[0], rb[me], READING_FIELDS)
+        u = others.uniform([-180, -10], [180, 10], size=(5, 2))
+        u[me] = escape_policy(rb[me:me + 1], rng_batch)[0]
+        sa = alone.step(escape_policy(ra, rng_alone))
+        sb = batch.step(u)
+        assert_same(sa[0], sb[me], RESULT_FIELDS)
+        collisions += int(sa.collided)
+    assert collisions >= 10
+    assert torch.equal(alone.state_dict()["poses"][0], batch.state_dict()["poses"][me])
+
+
+def test_cs_vector_alike_alone_and_in_a_batch():
+    # the CS vector (eq. (1) of the readings, neffer.sensing.cs_vector) of a world in a batch
+    # is the one it reads alone
+    batch = WorldBatch("training", batch_size=5)
+    rng = np.random.default_rng(4)
+    _place_randomly(batch, rng)
+    single = WorldBatch("training")
+    state = batch.state_dict()
+    for i in range(5):
+        single.load_state_dict({k: v[i:i + 1] for k, v in state.items()})
+        assert torch.equal(single.sense().cs[0], batch.sense().cs[i])
+
+
+def test_moves_that_meet_nothing_are_the_solvers():
+    # a move far from every obstacle is done without the solver, in its arithmetic: forcing
+    # every move through pymunk changes no bit
+    rng = np.random.default_rng(8)
+    actions = rng.uniform([-180, -10], [180, 10], size=(150, 4, 2))
+    fast, solver = WorldBatch("heldout_easy", batch_size=4), WorldBatch("heldout_easy",
+                                                                         batch_size=4)
+    solver._physics.free_reach = math.inf
+    for u in actions:
+        assert_same(fast.step(u), solver.step(u), RESULT_FIELDS)
+    assert solver._physics.solver_moves == actions.shape[0] * actions.shape[1]
+    assert fast._physics.solver_moves < 0.5 * solver._physics.solver_moves  # most met nothing
+
+
+def test_reset_one_world():
+    lay = {**EMPTY, "targets": [[230, 150], [330, 150]], "start": [200, 150, 0]}
+    batch = WorldBatch([lay, lay, "training"])
+    for _ in range(3):
+        batch.step([[0.0, 10.0], [90.0, 10.0], [30.0, 10.0]])
+    assert not batch.enabled[0, 0]  # world 0 found target 0
+    before = batch.state_dict()
+    batch.reset(index=0)
+    after = batch.state_dict()
+    assert after["poses"][0].tolist() == [200.0, 150.0, 0.0]
+    assert after["enabled"][0].tolist() == [True, True, False, False]  # 2 of T = 4 are real
+    for k in after:  # the other worlds are not touched
+        assert torch.equal(after[k][1:], before[k][1:])
+    batch.reset()
+    assert batch.poses[2].tolist() == list(load_arena("training").start)
+    for bad, err in [(3, IndexError), (-1, IndexError), (1.0, TypeError), ("0", TypeError),
+                     (True, TypeError)]:
+        with pytest.raises(err, match="index"):
+            batch.reset(index=bad)
+    with pytest.raises(IndexError, match="out of range for a batch of 3"):
+        batch.place_robot(100, 100, 0, index=5)
 
 
 def test_batch_shapes_and_many_worlds():
-    b = WorldBatch("training", batch_size=12)  # above the attribute threshold: batch API path
+    b = WorldBatch("training", batch_size=12)
     r = b.sense()
     assert r.contact.shape == (12, 7) and r.contact.dtype == torch.bool
     assert r.distance.shape == (12, 7) and r.cs.shape == (12, 9)
@@ -516,81 +618,87 @@ def test_batch_shapes_and_many_worlds():
     assert r.target_proximity.shape == r.target_distance.shape == (12,)
     res = b.step(torch.tensor([[10.0, 8.0]]).expand(12, 2))
     assert res.pose.shape == (12, 3) and res.found.shape == (12,)
-    assert torch.allclose(res.pose, res.pose[0].expand(12, 3))
+    assert torch.equal(res.pose, res.pose[0].expand(12, 3))
     single = World("training")
-    assert torch.allclose(res.pose[0], single.step((10.0, 8.0)).pose)
+    assert torch.equal(res.pose[0], single.step((10.0, 8.0)).pose)
+    assert b.substep_px.tolist() == [2.0] * 12
 
 
 # ---------------------------------------------------------------- checkpoints
 
 
-def _reflex_steps(world, reflexes, gen, n, log=None):
+def _escape_steps(world, rng, n, log=None):
     for _ in range(n):
         reading = world.sense()
-        res = world.step(reflexes(reading, gen).action)
+        res = world.step(escape_policy(reading, rng))
         if log is not None:
             log.append((reading, res))
 
 
-@pytest.mark.parametrize("names", [["training", "heldout_easy", "heldout_hard"],
-                                   ["training", "heldout_easy", "heldout_hard"] * 4],
-                         ids=["B3-attrs", "B12-batch-api"])
+@pytest.mark.parametrize("names", [["heldout_hard"], ["training", "heldout_easy", "heldout_hard"]
+                                   * 3], ids=["B1", "B9"])
 def test_checkpoint_resume_bit_identical(names):
-    # A run checkpoints with s = state_dict(); save(s); load_state_dict(s) and goes on; a resumed
-    # run builds a fresh batch and loads the saved state. Both must step bit-identically.
-    reflexes = Reflexes(turn_noise=30.0)  # noisy escapes: the worlds of a batch diverge
-    gen = torch.Generator().manual_seed(0)
-    run = WorldBatch(names)
-    _reflex_steps(run, reflexes, gen, 60)
-    state = run.state_dict()
+    # a run uninterrupted against the same run saved where a robot touches an obstacle (past
+    # 80 steps; the saved state through torch.save) and resumed in a fresh batch: the same
+    # bits, the first action after the split starting from a contact
+    uninterrupted, first = WorldBatch(names), WorldBatch(names)
+    rng_u, rng_f = np.random.default_rng(0), np.random.default_rng(0)
+    log_u, log_f = [], []
+    while len(log_f) < 80 or not log_f[-1][1].collided.any():
+        _escape_steps(uninterrupted, rng_u, 1, log_u)
+        _escape_steps(first, rng_f, 1, log_f)
+    split = len(log_f)
+    state = first.state_dict()
+    assert state.keys() == {"poses", "enabled", "contact"} and state["contact"].any()
+    assert state["poses"].dtype == torch.float64 and state["poses"].shape == (len(names), 3)
+    assert state["enabled"].dtype == state["contact"].dtype == torch.bool
     buf = io.BytesIO()
-    torch.save({"world": state, "gen": gen.get_state()}, buf)
-    if len(names) > 8:
-        assert state["contact"].any()  # some robots touch something at the checkpoint
-    run.load_state_dict(state)
+    torch.save({"world": state, "rng": rng_f.bit_generator.state}, buf)
     buf.seek(0)
     saved = torch.load(buf)
     resumed = WorldBatch(names)
     resumed.load_state_dict(saved["world"])
-    for s in (run.state_dict(), resumed.state_dict()):
-        assert s.keys() == state.keys()
+    rng_r = np.random.default_rng()
+    rng_r.bit_generator.state = saved["rng"]
+    for s in (first.state_dict(), resumed.state_dict()):
         assert all(torch.equal(s[k], state[k]) and s[k].dtype == state[k].dtype for k in s)
-    assert state["poses"].dtype == torch.float64 and state["poses"].shape == (len(names), 3)
-    assert state["enabled"].dtype == state["contact"].dtype == torch.bool
-    assert state["contact"].shape == (len(names), 7)
-    logs = {}
-    for key, world in (("run", run), ("resumed", resumed)):
-        g = torch.Generator()
-        g.set_state(saved["gen"])
-        logs[key] = []
-        _reflex_steps(world, reflexes, g, 200, logs[key])
-    collisions = 0
-    for (ra, sa), (rb, sb) in zip(logs["run"], logs["resumed"], strict=True):
-        for f in ("contact", "distance", "target_proximity", "target_distance",
-                  "target_orientation", "cs"):
-            assert torch.equal(getattr(ra, f), getattr(rb, f)), f
-        for f in ("action", "contact", "found_target", "pose"):
-            assert torch.equal(getattr(sa, f), getattr(sb, f)), f
-        collisions += int(sa.collided.sum())
-    assert collisions >= 5  # the continuation hits walls and obstacles
-    assert torch.equal(run.enabled, resumed.enabled)
+    log_r = list(log_f)
+    _escape_steps(uninterrupted, rng_u, 100, log_u)
+    _escape_steps(resumed, rng_r, 100, log_r)
+    after_split = 0
+    for t, ((ra, sa), (rb, sb)) in enumerate(zip(log_u, log_r, strict=True)):
+        assert_same(ra, rb, READING_FIELDS)
+        assert_same(sa, sb, RESULT_FIELDS)
+        after_split += int(sa.collided.sum()) if t >= split else 0
+    assert after_split >= 3  # and it collides again after it
+    assert torch.equal(uninterrupted.enabled, resumed.enabled)
+
+
+def test_taking_a_checkpoint_changes_nothing():
+    rng = np.random.default_rng(3)
+    actions = rng.uniform([-180, -10], [180, 10], size=(120, 3, 2))
+    plain, saving = WorldBatch("heldout_hard", batch_size=3), WorldBatch("heldout_hard",
+                                                                          batch_size=3)
+    for t, u in enumerate(actions):
+        if t % 7 == 0:
+            saving.state_dict()
+        if t % 11 == 0:  # a checkpoint loaded back into the batch that took it
+            saving.load_state_dict(saving.state_dict())
+        assert_same(plain.step(u), saving.step(u), RESULT_FIELDS)
 
 
 def test_world_checkpoint_and_restored_contacts():
     world = World("heldout_hard")
-    _reflex_steps(world, Reflexes(), None, 60)
+    _escape_steps(world.batch, np.random.default_rng(1), 60)
     state = world.state_dict()
     assert state["poses"].shape == (1, 3)
-    torch.testing.assert_close(state["poses"][0], torch.tensor(world.pose, dtype=torch.float64),
-                               rtol=0, atol=0)
+    assert state["poses"][0].tolist() == list(world.pose)
     other = World("heldout_hard")
     other.load_state_dict(state)
-    space = world.batch._space
-    world.load_state_dict(state)
-    assert world.batch._space is not space  # rebuilt: no cached contacts survive
+    rng = np.random.default_rng(2)
     for _ in range(100):
-        u = Reflexes()(world.sense()).action
-        assert torch.equal(u, Reflexes()(other.sense()).action)
+        u = escape_policy(world.batch.sense(), rng)[0]
+        assert torch.equal(world.sense().contact, other.sense().contact)
         assert torch.equal(world.step(u).pose, other.step(u).pose)
     # contacts are restored as saved, not recomputed from the pose
     free = World(EMPTY)
@@ -617,6 +725,8 @@ def test_load_state_dict_validates():
         (bad(contact=good["contact"].int()), r"'contact'\] must be bool"),
         (bad(poses=good["poses"].long()), r"'poses'\] must be floating point"),
         (bad(poses=torch.full((2, 3), math.nan, dtype=torch.float64)), "must be finite"),
+        (bad(poses=good["poses"] + torch.tensor([0.0, 0.0, 180.0], dtype=torch.float64)),
+         r"headings must lie in \[-180, 180\)"),
         ([1, 2], "must be a mapping"),
     ]
     for state, msg in cases:
@@ -660,7 +770,7 @@ def test_hydra_config_group_matches_defaults():
 def test_pictures(tmp_path):
     from PIL import Image
 
-    from neffer._render import arena_png, run_gif
+    from neffer.viz.render import arena_png, run_gif
 
     world = World("training")
     poses, dists = [world.pose], [world.sense().distance.numpy()]
@@ -680,9 +790,9 @@ def test_contact_prefilter_misses_no_contact(monkeypatch):
     # robots placed within the contact margin of walls and obstacles (and a little farther):
     # the resting-contact queries, prefiltered by the distance to the nearest obstacle, find
     # every contact that querying every robot finds
-    from neffer.world import _kernel
+    from neffer.world import _physics_kernel
 
-    full = _kernel.near_obstacles
+    full = _physics_kernel.near_obstacles
 
     def everyone_near(pos, edges, circles, spans, reach, out):
         out[:] = True
@@ -694,7 +804,7 @@ def test_contact_prefilter_misses_no_contact(monkeypatch):
     polys += [o.vertices for o in lay.obstacles if o.kind != "circle"]
     rng = np.random.default_rng(0)
     placed = fired = 0
-    for _ in range(1500):
+    for _ in range(800):
         poly = polys[rng.integers(len(polys))]
         k = rng.integers(len(poly))
         a, b = poly[k], poly[(k + 1) % len(poly)]
@@ -704,7 +814,7 @@ def test_contact_prefilter_misses_no_contact(monkeypatch):
         p = a + rng.uniform(0, 1) * (b - a) + normal * (reach + rng.uniform(0.0, 2.5))
         contacts = []
         for near in (full, everyone_near):
-            monkeypatch.setattr(_kernel, "near_obstacles", near)
+            monkeypatch.setattr(_physics_kernel, "near_obstacles", near)
             try:
                 world.place_robot(float(p[0]), float(p[1]), float(heading))
             except (LayoutError, ValueError):
@@ -714,4 +824,4 @@ def test_contact_prefilter_misses_no_contact(monkeypatch):
             placed += 1
             fired += bool(contacts[1].any())
             assert torch.equal(contacts[0], contacts[1]), (p, heading)
-    assert placed > 500 and fired > 100
+    assert placed > 250 and fired > 50

@@ -208,11 +208,10 @@ class RewardFunction(nn.Module):
         bufs = self._buffers
         m = bufs["m"]
         y = self._cs(y)
-        # -(m y).sum() - -(m y_prev).sum() is exactly (m y_prev).sum() - (m y).sum()
+        # RF(y) - RF(y_prev) = sum m (y_prev - y)
         if y_prev is not None:
-            return (m * self._cs(y_prev)).sum(-1) - (m * y).sum(-1)
-        return torch.where(bufs["has_prev"], (m * bufs["y_prev"]).sum(-1) - (m * y).sum(-1),
-                           0.0)
+            return (m * (self._cs(y_prev) - y)).sum(-1)
+        return torch.where(bufs["has_prev"], (m * (bufs["y_prev"] - y)).sum(-1), 0.0)
 
     # ------------------------------------------------------------------ learning
     @torch.no_grad()

@@ -1,12 +1,11 @@
-"""The world block (paper §2.1, §3, Fig. 2a, Fig. 3): a pymunk arena, the square robot, its sensors
-and the targets.
+"""The world block (paper §2.1, §3, Fig. 2a, Fig. 3): the arenas, the square robot and its
+motion, its sensors, and the targets.
 
-One *iteration* applies one action ``u = (turn_deg, forward)``: the robot first turns in place by
+One *iteration* applies one action ``u = (turn_deg, forward_px)``: the robot first turns in place by
 ``turn_deg`` (clipped to ``±max_turn``), then drives ``forward`` pixels along its new heading
-(clipped to ``[-max_back, max_forward]``). Both phases run through the pymunk solver in substeps
-small enough that no point of the robot moves more than ``max_substep_px`` per substep (and never
-more than a quarter of the thinnest obstacle), so it cannot tunnel; obstacles block it and, with
-the default ``friction = 0``, it slides along them.
+(clipped to ``[-max_back, max_forward]``), through the pymunk solver in substeps small enough that
+it cannot tunnel; obstacles block it and, with the default ``friction = 0``, it slides along
+them.
 
 Coordinates are pixels with y up; headings are degrees counter-clockwise from +x. In the robot's
 own frame x points forward and y to its left.
@@ -36,31 +35,28 @@ A target is **found** when the robot's centre passes within ``found_radius`` of 
 action. The found target is disabled (invisible to the target sensors) until another target is
 found, which re-enables it (§3).
 
-Obstacle rays are cast by a compiled (numba) kernel against the static convex geometry (walls,
-boxes, polygons, circles), batched over worlds, with the target sensors in the same call;
-:meth:`WorldBatch.distance_numpy` (the vectorised numpy cast) and
-:meth:`WorldBatch.distance_pymunk` (one pymunk ``segment_query_first`` per ray) are the
-references it is tested and benchmarked against. The CS vector is eq. (1)
-of the readings by :func:`neffer.sensing.cs_vector`. Motion and contacts come from pymunk. A
-:class:`WorldBatch` keeps B worlds side by side in one pymunk space (far enough apart never to
-interact) so one solver step moves all robots; :meth:`WorldBatch.state_dict` /
-:meth:`WorldBatch.load_state_dict` checkpoint it.
+A :class:`WorldBatch` holds B worlds, each with its own pymunk space, so that a world's run
+depends on its own layout, config and actions alone; :meth:`WorldBatch.state_dict` /
+:meth:`WorldBatch.load_state_dict` checkpoint it exactly. :class:`World` is a batch of one
+without the batch dimension.
 
 Modules:
 
 * :mod:`neffer.world.config`: :class:`WorldConfig`, the parameters and their range checks;
 * :mod:`neffer.world.layout`: arena layouts (Fig. 3): parsing, validation, the shipped arenas
-  (``neffer/conf/arena``), random layouts;
-* :mod:`neffer.world.sensors`: :data:`SENSOR_PLACES`, :class:`Reading`, :class:`StepResult`,
-  contact classification and the sensor computations;
-* ``neffer.world._raycast``: the ray-casting geometry and the vectorised numpy cast;
-* ``neffer.world._kernel``: the compiled sensing (ray cast and target sensors, numba);
-* :mod:`neffer.world.batch`: :class:`WorldBatch` (pymunk space, stepping, targets found,
-  checkpoints) and :class:`World`.
+  (``conf/arena``), random layouts;
+* :mod:`neffer.world.geometry`: the static geometry of B arenas as the kernels read it;
+* :mod:`neffer.world.sensors`: :data:`SENSOR_PLACES`, :class:`Reading`, :class:`StepResult` and
+  the batched sensing (Fig. 2a), with its compiled ray cast ``neffer.world._sensors_kernel``;
+* :mod:`neffer.world.physics`: motion and contact sensors, one pymunk space per world, with its
+  compiled motion arithmetic ``neffer.world._physics_kernel``;
+* :mod:`neffer.world.batch`: :class:`WorldBatch` (the state, sensing, stepping, targets found,
+  checkpoints);
+* :mod:`neffer.world.world`: :class:`World`.
 """
 
 from neffer.sensing import OBSTACLE_SENSORS
-from neffer.world.batch import World, WorldBatch
+from neffer.world.batch import WorldBatch
 from neffer.world.config import WorldConfig
 from neffer.world.layout import (
     Layout,
@@ -71,6 +67,7 @@ from neffer.world.layout import (
     random_layout,
 )
 from neffer.world.sensors import SENSOR_PLACES, Reading, StepResult
+from neffer.world.world import World
 
 __all__ = [
     "World",

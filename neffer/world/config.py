@@ -1,7 +1,7 @@
 """World configuration (paper §2.1, §3): :class:`WorldConfig`, the robot's physical and sensor
 parameters, with range checks that name the offending field.
 
-Defaults are those of ``neffer/conf/world/default.yaml``; ``docs/world.md`` explains why.
+Defaults are those of ``conf/world/default.yaml``; ``docs/world.md`` explains why.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ def _check_range(name: str, value: Any, lo: float, hi: float, *, lo_open: bool =
 @dataclass(frozen=True)
 class WorldConfig:
     """Physical and sensor parameters of the world (paper §2.1, §3; defaults:
-    ``neffer/conf/world/default.yaml``).
+    ``conf/world/default.yaml``).
 
     Lengths in pixels, angles in degrees. See :mod:`neffer.world` for what each sensor does
     and ``docs/world.md`` for why the defaults are what they are.

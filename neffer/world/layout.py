@@ -1,6 +1,6 @@
 """Arena layouts (paper §3, Fig. 3): parsing, validation, loading from config, random layouts.
 
-A layout is plain data, as written in ``neffer/conf/arena/<name>.yaml`` or built in code::
+A layout is plain data, as written in ``conf/arena/<name>.yaml`` or built in code::
 
     size: [w, h]                      # arena in pixels, walls on the border, y up
     obstacles:                        # static convex shapes, all inside the arena
@@ -18,8 +18,9 @@ Shapes may touch (two boxes sharing an edge make one wall) but not overlap. Chec
 the robot's size (the start pose) take it as an argument; :class:`neffer.world.World` passes its
 configured side.
 
-The named arenas ship inside the package (``neffer/conf/arena``) and are found with
-:mod:`importlib.resources`, so a plain (non-editable) wheel install finds them too.
+The named arenas are the config tree's ``conf/arena`` (shipped in the wheel as ``neffer.conf``)
+and are found with :mod:`importlib.resources` (:data:`CONF_DIR`), so a plain (non-editable) wheel
+install finds them too.
 """
 
 from __future__ import annotations
@@ -27,18 +28,15 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from importlib.resources import files
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from neffer.config.tree import CONF_DIR
+
 if TYPE_CHECKING:
     from importlib.resources.abc import Traversable
-
-CONF_DIR: Traversable = files("neffer") / "conf"
-"""The package's Hydra config root ``neffer/conf``, as :mod:`importlib.resources` finds it (a
-``pathlib.Path`` for a source checkout and for an editable or a wheel install)."""
 
 MIN_FEATURE_PX = 2.0
 """Thinnest allowed obstacle (box side, circle diameter, polygon width), in pixels. Thinner
@@ -383,13 +381,13 @@ def _parse(data: Any, name: str | None) -> Layout:
 
 
 def arena_names() -> list[str]:
-    """Names of the layouts shipped in ``neffer/conf/arena/`` (without ``.yaml``)."""
+    """Names of the shipped layouts, ``conf/arena/*.yaml`` (without ``.yaml``)."""
     return sorted(p.name[: -len(".yaml")] for p in (CONF_DIR / "arena").iterdir()
                   if p.name.endswith(".yaml") and p.is_file())
 
 
 def load_arena(name: str | Path, *, robot_side: float | None = None) -> Layout:
-    """Load and validate the shipped arena ``neffer/conf/arena/<name>.yaml``, or a YAML file
+    """Load and validate the shipped arena ``conf/arena/<name>.yaml``, or a YAML file
     given by its path (a name ending in ``.yaml`` / ``.yml``)."""
     if Path(name).suffix in (".yaml", ".yml"):
         path: Traversable = Path(name)

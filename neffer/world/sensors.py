@@ -1,25 +1,21 @@
-"""The robot's sensors (paper §2.1, Fig. 2a): what they read and how it is computed.
+"""The robot's sensors (paper §2.1, Fig. 2a): where they sit, what they read, and the batched
+sensing of B worlds.
 
 :data:`SENSOR_PLACES` gives where the seven obstacle sensors sit on the body and where they
-look; :class:`Reading` is what the robot senses, :class:`StepResult` what one action did. The
-functions here are the sensor computations :class:`~neffer.world.WorldBatch` calls, batched
-over B worlds:
+look; :class:`Reading` is what the robot senses, :class:`StepResult` what one action did.
+:class:`Sensors` reads the sensors of B worlds from their poses:
 
-* contact (US): :func:`_classify` maps the direction of a contact from the robot's centre to
-  the contact sensor(s) of its 45-degree sector (the contact points come from pymunk);
-* obstacle distance (CS): :func:`_ray_fan` lays out the rays of the seven cones in the robot
-  frame (:func:`_fan_array` for the kernels); the compiled ``neffer.world._kernel.sense_all``
-  casts them, with the target sensors, in one call per ``sense()``;
-  :func:`_obstacle_distances` is the vectorised numpy version (``_Geometry.cast`` of
-  ``neffer.world._raycast``), the kernel's reference;
-* target proximity (US), target distance and orientation (CS): in the same kernel;
-  :func:`_target_sensors` is their numpy reference;
-* the CS vector of eq. (1): :func:`_reading` calls :func:`neffer.sensing.cs_vector` on the
-  distances, the one implementation of eq. (1).
+* obstacle distance (CS): the rays of the seven cones (:func:`ray_fan`), cast against each
+  world's own arena by the compiled kernel ``neffer.world._sensors_kernel`` beside this module;
+* target proximity (US), target distance and orientation (CS): in the same kernel call;
+* contact (US): the contact sensors come from the physics (:mod:`neffer.world.physics`);
+  :func:`classify` maps the direction of a contact from the robot's centre to the contact
+  sensor(s) of its 45-degree sector;
+* the CS vector of eq. (1): :func:`neffer.sensing.cs_vector` of the distances, the one
+  implementation of eq. (1).
 
-Coordinates are pixels with y up, headings degrees counter-clockwise from +x; positions and
-headings enter the computations as complex numbers (``centre = x + iy``, ``rot = exp(i
-heading)``), so rotating into and out of the robot frame is one multiplication.
+Coordinates are pixels with y up, headings degrees counter-clockwise from +x (radians inside,
+``heading_deg * DEG``).
 """
 
 from __future__ import annotations
@@ -31,11 +27,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from neffer.sensing import OBSTACLE_SENSORS, Scaling, cs_vector
-from neffer.world._raycast import _Geometry
+from neffer.sensing import OBSTACLE_SENSORS, cs_vector
+from neffer.world import _sensors_kernel
 from neffer.world.config import WorldConfig
+from neffer.world.geometry import Geometry
 
-__all__ = ["OBSTACLE_SENSORS", "SENSOR_PLACES", "Reading", "StepResult"]
+__all__ = ["OBSTACLE_SENSORS", "SENSOR_PLACES", "Reading", "StepResult", "Sensors"]
 
 SENSOR_PLACES: dict[str, tuple[float, float, float]] = {
     "F": (1.0, 0.0, 0.0),
@@ -49,8 +46,13 @@ SENSOR_PLACES: dict[str, tuple[float, float, float]] = {
 """Sensor place on the body as (x, y) in half robot sides in the robot frame (x forward, y left)
 and the direction it looks, in degrees from the heading (Fig. 2a)."""
 
-_RAY_BACKOFF = 1.0  # px; rays start this far inside the body, so a slightly overlapping obstacle
-# (the solver allows ~0.1 px) is still hit from outside and reads ~0 rather than its far side
+DEG = math.pi / 180.0
+"""Radians per degree: a heading in radians is always ``heading_deg * DEG``, one rounding,
+the same in every module and kernel."""
+
+RAY_BACKOFF = 1.0
+"""Pixels the rays start inside the body, so that a slightly overlapping obstacle (the solver
+allows ~0.1 px) is still hit from outside and reads ~0 rather than its far side."""
 
 # The eight 45-degree contact sectors, counter-clockwise from the front, and the sensors each
 # one fires (the back sector, which has no sensor of its own, fires both back corners).
@@ -111,111 +113,72 @@ class StepResult:
         """Index the batch dimension: ``result[i]`` is world i's result."""
         return StepResult(*(getattr(self, f.name)[index] for f in fields(self)))
 
+    @classmethod
+    def of(cls, action: np.ndarray, contact: np.ndarray, found: np.ndarray, pose: np.ndarray
+           ) -> StepResult:
+        """The result of action (B, 2), contact (B, 7) bool, found target (B,) int64 (-1:
+        none) and pose (B, 3), as tensors."""
+        return cls(action=torch.from_numpy(action), contact=torch.from_numpy(contact),
+                   collided=torch.from_numpy(contact.any(axis=-1)),
+                   found=torch.from_numpy(found >= 0), found_target=torch.from_numpy(found),
+                   pose=torch.from_numpy(pose))
 
-# ---------------------------------------------------------------- contact sensors
 
-
-def _classify(dx: float, dy: float, heading_rad: float) -> np.ndarray:
+def classify(dx: float, dy: float, heading_rad: float) -> np.ndarray:
     """(7,) bool: the contact sensor(s) in the direction (dx, dy) (world frame) from the centre
     of a robot with the given heading; one of eight 45-degree sectors."""
     sector = round((math.atan2(dy, dx) - heading_rad) / (math.pi / 4)) % 8
     return _SECTOR_SENSORS[sector]
 
 
-# ---------------------------------------------------------------- obstacle distance sensors
-
-
-def _ray_fan(config: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
-    """The rays of the seven obstacle sensor cones in the robot frame, sensor-major
-    (``rays_per_cone`` consecutive rays per sensor, in the order of ``OBSTACLE_SENSORS``).
-
-    Returns ``angle`` (R,) radians from the heading and ``origin`` (R, 2) pixels from the
-    centre: each sensor's place on the body, moved back ``_RAY_BACKOFF`` along the ray.
-    """
+def ray_fan(config: WorldConfig) -> np.ndarray:
+    """The rays of the seven obstacle sensor cones in the robot frame, (R, 4) float64 rows
+    ``(ox, oy, dx, dy)``: origin in pixels from the centre (each sensor's place on the body,
+    moved back :data:`RAY_BACKOFF` along the ray) and unit direction; sensor-major
+    (``rays_per_cone`` consecutive rays per sensor, edges of the cone included, in the order
+    of ``OBSTACLE_SENSORS``)."""
     n = config.rays_per_cone
     spread = (np.linspace(-config.cone_half_angle, config.cone_half_angle, n) if n > 1
               else [0.0])
     places = np.array([SENSOR_PLACES[s] for s in OBSTACLE_SENSORS])
     angle = np.radians(np.repeat(places[:, 2], n) + np.tile(spread, len(places)))
+    direction = np.stack([np.cos(angle), np.sin(angle)], axis=1)
     origin = np.repeat(places[:, :2] * (config.robot_side / 2.0), n, axis=0)
-    origin -= _RAY_BACKOFF * np.stack([np.cos(angle), np.sin(angle)], 1)
-    return angle, origin
+    origin -= RAY_BACKOFF * direction
+    return np.ascontiguousarray(np.concatenate([origin, direction], axis=1), dtype=np.float64)
 
 
-def _fan_array(angle: np.ndarray, origin: np.ndarray) -> np.ndarray:
-    """The ray fan of :func:`_ray_fan` (``angle`` (R,) radians, ``origin`` (R, 2) pixels) as
-    the kernels take it: (R, 4) float64 rows ``(ox, oy, dx, dy)`` in the robot frame."""
-    return np.ascontiguousarray(np.column_stack([origin, np.cos(angle), np.sin(angle)]),
-                                dtype=np.float64)
+class Sensors:
+    """The sensors of B robots in the arenas of ``geometry`` with ``config``: readings from
+    poses, targets enabled and contacts, each world's from its own state alone."""
 
+    def __init__(self, geometry: Geometry, config: WorldConfig) -> None:
+        self.geometry = geometry
+        self.config = config
+        self.fan = ray_fan(config)
 
-def _obstacle_distances(geom: _Geometry, rot: np.ndarray, centre: np.ndarray,
-                        ray_origin: np.ndarray, ray_dir: np.ndarray, obstacle_range: float,
-                        out: np.ndarray) -> np.ndarray:
-    """The seven obstacle distance sensors (B, 7) into ``out`` and returned, by the numpy ray
-    cast (the reference of the compiled ``_kernel.obstacle_sensors``).
+    def measure(self, pos: np.ndarray, angle: np.ndarray, enabled: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """The raw readings of robots at ``pos`` (B, 2) with headings ``angle`` (B,) radians
+        and targets ``enabled`` (B, T): floats (B, 9) float64 (the seven obstacle distances,
+        target distance, target orientation; ``inf`` for none) and the proximity US (B,)."""
+        cfg, g = self.config, self.geometry
+        out = np.empty((len(pos), len(OBSTACLE_SENSORS) + 2))
+        proximity = np.empty(len(pos), np.bool_)
+        _sensors_kernel.sense_all(pos, angle, self.fan, g.edges, g.circles, g.spans,
+                                  g.target_xy, enabled, RAY_BACKOFF, float(cfg.obstacle_range),
+                                  float(cfg.target_range), float(cfg.proximity_range), out,
+                                  proximity)
+        return out, proximity
 
-    ``rot`` = exp(i heading) and ``centre`` = x + iy, both complex (B, 1); ``ray_origin`` and
-    ``ray_dir`` the complex robot-frame rays (R,) of :func:`_ray_fan`. Each sensor reads its
-    nearest hit in pixels from its place (0 if touching), ``inf`` beyond ``obstacle_range``.
-    """
-    dist = geom.cast(centre + rot * ray_origin, rot * ray_dir)
-    dist = dist.reshape(len(out), len(OBSTACLE_SENSORS), -1).min(axis=2)
-    np.maximum(dist - _RAY_BACKOFF, 0.0, out=out)
-    out[dist > obstacle_range + _RAY_BACKOFF] = np.inf
-    return out
-
-
-# ---------------------------------------------------------------- target sensors
-
-
-def _target_sensors(targets: np.ndarray, enabled: np.ndarray, rot: np.ndarray,
-                    centre: np.ndarray, target_range: float, rows: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Target distance and orientation sensors, both (B,) float64, in numpy (the reference of
-    the compiled ``_kernel.sense_all``).
-
-    ``targets`` (B, T) complex positions, ``enabled`` (B, T) bool, ``rot`` and ``centre``
-    complex (B, 1), ``rows`` = ``arange(B)``. The nearest enabled target within
-    ``target_range`` of the centre gives its distance (pixels) and the signed angle (degrees,
-    (-180, 180], positive to the robot's left) from the heading to it; ``inf`` for both if
-    none. Target sensors see through obstacles.
-    """
-    rel = targets - centre  # (B, T)
-    r = np.where(enabled, np.abs(rel), np.inf)
-    k = r.argmin(axis=1)
-    t_dist = r[rows, k]
-    seen = t_dist <= target_range
-    z = rel[rows, k] / rot[:, 0]  # target direction in the robot frame
-    return (np.where(seen, t_dist, np.inf),
-            np.where(seen, np.degrees(np.arctan2(z.imag, z.real)), np.inf))
-
-
-# ---------------------------------------------------------------- results as tensors
-
-
-def _reading(contact: np.ndarray, proximity: np.ndarray, floats: np.ndarray, scaling: Scaling
-             ) -> tuple[Reading, np.ndarray]:
-    """The :class:`Reading` of contact (..., 7) bool, proximity (...) bool and ``floats``
-    (..., 9) = distance (7), target distance, target orientation; the CS vector is eq. (1) by
-    :func:`neffer.sensing.cs_vector`. Also returns ``floats`` in the reading's float dtype
-    (torch's default), the numpy array its float tensors are views of."""
-    f = torch.from_numpy(floats).to(torch.get_default_dtype())
-    distance, t_dist, t_orient = f[..., :7], f[..., 7], f[..., 8]
-    return Reading(contact=torch.from_numpy(contact), distance=distance,
-                   target_proximity=torch.from_numpy(np.asarray(proximity)),
-                   target_distance=t_dist, target_orientation=t_orient,
-                   cs=cs_vector(distance, t_dist, t_orient, scaling)), f.numpy()
-
-
-def _step_result(action: np.ndarray, contact: np.ndarray, found: np.ndarray, pose: np.ndarray
-                 ) -> tuple[StepResult, np.ndarray]:
-    """The :class:`StepResult` of action (..., 2), contact (..., 7), found target (...) int64
-    (-1: none) and pose (..., 3). Also returns its ``found`` as the numpy bool array (...)
-    the tensor is a view of."""
-    found = np.asarray(found)
-    hit = np.asarray(found >= 0)
-    return StepResult(action=torch.from_numpy(action), contact=torch.from_numpy(contact),
-                      collided=torch.from_numpy(np.asarray(contact.any(axis=-1))),
-                      found=torch.from_numpy(hit), found_target=torch.from_numpy(found),
-                      pose=torch.from_numpy(pose)), hit
+    def read(self, pos: np.ndarray, angle: np.ndarray, enabled: np.ndarray,
+             contact: np.ndarray) -> Reading:
+        """The batched :class:`Reading` of :meth:`measure` and the contact sensors ``contact``
+        (B, 7) bool (float tensors in torch's default dtype; ``cs`` by eq. (1))."""
+        floats, proximity = self.measure(pos, angle, enabled)
+        f = torch.from_numpy(floats).to(torch.get_default_dtype())
+        distance, t_dist, t_orient = f[:, :7], f[:, 7], f[:, 8]
+        return Reading(contact=torch.from_numpy(contact.copy()), distance=distance,
+                       target_proximity=torch.from_numpy(proximity),
+                       target_distance=t_dist, target_orientation=t_orient,
+                       cs=cs_vector(distance, t_dist, t_orient, self.config.scaling))
