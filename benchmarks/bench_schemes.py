@@ -18,6 +18,7 @@ import torch
 from torchdiffeq import odeint
 
 from neffer import RDCNN, afferent_map, sensor_like
+from neffer.perception import stability_bound
 
 
 def signs(state: torch.Tensor) -> torch.Tensor:
@@ -37,7 +38,7 @@ def main() -> None:
         ref = signs(odeint(net64, x0.double(), grid, method="dopri5", rtol=1e-9,
                            atol=1e-11)[-1])
         # Euler is stable for dt < 2 / |l| on the real axis, RK3 for dt < 2.51 / |l|.
-        euler_dt = 0.9 * net64.stability_bound() * 2.0 / 2.51
+        euler_dt = 0.9 * stability_bound(net64) * 2.0 / 2.51
         rows = {
             f"explicit Euler, dt = {euler_dt:.4f} (float64)": signs(odeint(
                 net64, x0.double(), grid, method="euler", options={"step_size": euler_dt})[-1]),

@@ -24,6 +24,7 @@ import torch
 from torchdiffeq import odeint, odeint_adjoint
 
 from neffer import RDCNN, FastSettle, afferent_map, sensor_like
+from neffer.perception import stability_bound
 
 
 def median_s(fn, reps: int) -> float:
@@ -138,7 +139,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     net = RDCNN()
-    print(f"templates: RDCNN() defaults, stability bound {net.stability_bound():.4f}, "
+    print(f"templates: RDCNN() defaults, stability bound {stability_bound(net):.4f}, "
           f"torch {torch.__version__}, 1 thread\n")
     settle_table(net, args.batches, args.seed)
     grad_table(args.grad_batch, args.seed, args.odeint_adjoint)

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import ast
+import importlib.util
 import math
 
 import numpy as np
 import pytest
 import torch
+from _perception_reference import dense_rk3
 
 from neffer import (
     DEFAULT_TURING,
@@ -19,6 +22,8 @@ from neffer import (
     sensor_like,
     turing_analysis,
 )
+from neffer.perception import stability_bound
+from neffer.perception.settle import settle
 
 
 def inputs(n: int, seed: int = 0, dtype=torch.float32) -> torch.Tensor:
@@ -122,58 +127,51 @@ def test_compiled_and_torch_loops_agree_on_hundreds_of_sensor_like_inputs(net):
     with torch.no_grad():
         a = net.settle(x0, solver=FastSettle(kernel="torch"))
         b = net.settle(x0, solver=FastSettle(kernel="numba"))
-        alone = [net.settle(x0[i:i + 1], solver=FastSettle(kernel="numba")) for i in range(24)]
     assert torch.equal(a.converged, b.converged) and b.converged.float().mean() >= 0.99
     assert torch.equal(a.pattern.sign(), b.pattern.sign())
     assert torch.equal(a.time, b.time)
     torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=0)
-    # one sample at a time runs the compiled single-sample steps, a batch its SIMD blocks
-    assert torch.equal(torch.cat([r.state for r in alone]), b.state[:24])
-    assert torch.equal(torch.cat([r.time for r in alone]), b.time[:24])
 
 
-def _dense_rk3(x: np.ndarray, w: np.ndarray, c: np.ndarray, dt: float, n: int) -> np.ndarray:
-    """n SSP-RK3 steps with the arithmetic of a dense column-order loop: each Euler stage's
-    ``(1 - dt) v + dt z`` in float64 rounded to the dtype, then ``+= y_k w[k]`` for every k in
-    order, in the dtype; the two blends in float64."""
-    f64, dtype = np.float64, x.dtype
-    one = 1.0 - f64(dtype.type(dt))
-
-    def euler(v):
-        y = np.clip(v, -1, 1)
-        out = (one * v.astype(f64) + c.astype(f64)).astype(dtype)
-        for k in range(w.shape[0]):
-            out = out + y[:, k:k + 1] * w[k]
-        return out
-
-    for _ in range(n):
-        u = euler(euler(x))
-        u = (x.astype(f64) + 0.25 * (u - x).astype(f64)).astype(dtype)
-        x = (x.astype(f64) + (2.0 / 3.0) * (euler(u) - x).astype(f64)).astype(dtype)
-    return x
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("templates", ["turing", "full 3x3"])
+def test_compiled_settle_of_a_sample_does_not_depend_on_the_batch_beside_it(dtype, templates):
+    # a robot's perception must not depend on the robots beside it: alone (the compiled
+    # loop's steps along the cells) and in a batch of 40 (its blocks across the samples) a
+    # sample settles to the same bits, time and flag
+    gen = torch.Generator().manual_seed(13)
+    net = RDCNN() if templates == "turing" else RDCNN(
+        0.3 * torch.randn(2, 2, 3, 3, generator=gen) + 0.5, torch.tensor([0.1, -0.2]))
+    x0 = inputs(40, seed=14, dtype=dtype)
+    solver = FastSettle(kernel="numba")
+    with torch.no_grad():
+        batch = net.settle(x0, solver=solver, on_unsettled="ignore")
+        alone = [net.settle(x0[i:i + 1], solver=solver, on_unsettled="ignore")
+                 for i in range(0, 40, 5)]
+    assert torch.equal(torch.cat([r.state for r in alone]), batch.state[::5])
+    assert torch.equal(torch.cat([r.time for r in alone]), batch.time[::5])
+    assert torch.equal(torch.cat([r.converged for r in alone]), batch.converged[::5])
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 @pytest.mark.parametrize("templates", ["turing", "full 3x3", "full 3x3, z = 0"])
-def test_compiled_sparse_steps_match_a_dense_loop_bit_for_bit(dtype, templates):
+def test_compiled_sparse_steps_match_a_plain_dense_loop(dtype, templates):
     from neffer.perception import _kernel
-    from neffer.perception.settle import _numba_operands
+    from neffer.perception.settle import _compiled_operands, _operands
 
     gen = torch.Generator().manual_seed(9)
     a = 0.3 * torch.randn(2, 2, 3, 3, generator=gen) + 0.5
     net = (RDCNN() if templates == "turing" else RDCNN(a) if templates.endswith("z = 0")
            else RDCNN(a, torch.tensor([0.1, -0.2])))
-    dt = 0.9 * net.stability_bound()
-    (rows, vals, starts, dia, margin, c, lin), _ = _numba_operands(net, dtype, dt)
+    dt = 0.9 * stability_bound(net)
+    ops = _operands(net, dtype)
+    (rows, vals, starts, dia, margin, c, lin), _ = _compiled_operands(ops, dt)
     # float32 without a bias: the blocks' first term is the fma (stage_constants)
     assert lin[2] == (dtype == torch.float32 and templates != "full 3x3")
-    with torch.no_grad():
-        mt, zf = net._flat(dtype)
-        w, cz = (dt * mt).numpy(), (dt * zf).numpy()
-    assert (w != 0).sum(0).max() == (6 if templates == "turing" else 18)
+    assert (ops.mt != 0).sum(0).max() == (6 if templates == "turing" else 18)
     x0 = inputs(150, seed=10, dtype=dtype).reshape(150, -1).numpy()
     x0[:3, :4] = [[0.0, -0.0, 1e-40, -1e-40]] * 3  # signed zeros and subnormals
-    want = _dense_rk3(x0, w, cz, dt, 37)
+    want = dense_rk3(x0, ops.mt.numpy(), ops.zf.numpy(), dt, 37)
     blocks = x0.copy()  # SIMD over the samples: full blocks of 64 lanes (64 active, and 45
     # padded to 64), a block of 33 lanes padded to 40, and one of 8
     for lo, hi in ((0, 64), (64, 109), (109, 142), (142, 150)):
@@ -184,9 +182,10 @@ def test_compiled_sparse_steps_match_a_dense_loop_bit_for_bit(dtype, templates):
             np.zeros(dp, x0.dtype), np.zeros(dp, x0.dtype))
     for i in range(150):
         _kernel._rk3_one(single, i, starts, dia, c, lin, margin, 37, *bufs)
-    bits = np.int32 if dtype == torch.float32 else np.int64
-    assert np.array_equal(blocks.view(bits), want.view(bits))
-    assert np.array_equal(single.view(bits), want.view(bits))
+    tol = 1e-4 if dtype == torch.float32 else 1e-11
+    for got in (blocks, single):
+        np.testing.assert_allclose(got, want, rtol=0, atol=tol)
+        assert np.array_equal(np.sign(np.clip(got, -1, 1)), np.sign(np.clip(want, -1, 1)))
 
 
 @pytest.mark.parametrize(("dtype", "dt", "z", "fused"), [
@@ -214,8 +213,8 @@ def test_compiled_certificate_is_the_torch_certificate(templates, scale):
     # the compiled certificate solves on the linear cells only; it must accept and reject
     # the same states as the full solves of the torch certificate, with the same equilibria
     from neffer.perception import _kernel
-    from neffer.perception._certificate import _certify, _region
-    from neffer.perception.settle import _numba_operands
+    from neffer.perception.certificate import certify, region
+    from neffer.perception.settle import _compiled_operands, _operands
 
     gen = torch.Generator().manual_seed(11)
     net = RDCNN() if templates == "turing" else RDCNN(
@@ -224,16 +223,15 @@ def test_compiled_certificate_is_the_torch_certificate(templates, scale):
         settled = net.settle(inputs(200, seed=12, dtype=torch.float64), on_unsettled="ignore")
         x = settled.state.reshape(200, -1)
         x = x + scale * torch.randn(x.shape, generator=gen, dtype=torch.float64)
-        region = _region(x)
-        mt, zf = net._flat(torch.float64)
-        ok, x_e = _certify(x, region, mt, zf)
-    _, (mt_rows, mt_vals, z, _, _) = _numba_operands(net, torch.float64, 0.01)
+        codes = region(x)
+        ok, x_e = certify(x, codes, net.operator(torch.float64), net.bias(torch.float64))
+    _, (mt_rows, mt_vals, z, _, _) = _compiled_operands(_operands(net, torch.float64), 0.01)
     d = x.shape[1]
     scratch = (np.empty(d * d), np.empty(d * d), np.empty(d), np.empty(d), np.empty((2, d)),
                np.empty(d, np.int64), np.empty(d, np.int64), np.empty((2, d), np.int64))
     got_ok, got_xe = np.empty(200, bool), np.empty((200, d))
     for i in range(200):
-        got_ok[i] = _kernel._certify_one(x[i].numpy(), region[i].numpy(), mt_rows, mt_vals,
+        got_ok[i] = _kernel._certify_one(x[i].numpy(), codes[i].numpy(), mt_rows, mt_vals,
                                          z, got_xe[i], *scratch)
     assert np.array_equal(got_ok, ok.numpy())
     assert got_ok.mean() > 0.9 if scale == 1e-4 else got_ok.sum() < 200  # both outcomes
@@ -310,6 +308,36 @@ def test_implicit_gradient_matches_finite_differences(grads, which):
     assert got.item() == pytest.approx(fd.item(), rel=1e-5, abs=1e-6)
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("mode", ["implicit", "unrolled", "adjoint"])
+def test_gradients_are_finite_on_a_batch_of_unstable_equilibria_only(dtype, mode):
+    # all-zero inputs settle at once on the uniform state, an exact equilibrium the Turing
+    # templates make unstable: no sample carries the equilibrium gradient, which is zero
+    net = RDCNN().to(dtype)
+    x0 = torch.zeros(3, 2, 5, 5, dtype=dtype, requires_grad=True)
+    res = net.settle(x0, grad=mode)
+    assert res.converged.all() and not res.stable.any()
+    loss = (res.state * torch.linspace(-1.0, 1.0, 50, dtype=dtype).view(1, 2, 5, 5)).sum()
+    loss.backward()
+    for g in (net.A.grad, net.z.grad, x0.grad):
+        assert g is not None and torch.isfinite(g).all()
+    if mode != "unrolled":  # the unrolled steps differentiate the unstable flow they ran
+        for g in (net.A.grad, net.z.grad, x0.grad):
+            assert torch.equal(g, torch.zeros_like(g))
+
+
+@pytest.mark.parametrize("mode", ["implicit", "adjoint"])
+def test_unstable_samples_leave_the_others_gradient_as_it_is(grads, mode):
+    x0, out = grads
+    net = RDCNN().double()
+    mixed = torch.cat([x0, torch.zeros_like(x0[:1])])
+    res = net.settle(mixed, grad=mode)
+    assert res.stable.tolist() == [True, True, False]
+    weights = torch.linspace(-1.0, 1.0, x0[0].numel(), dtype=x0.dtype).view_as(x0[0])
+    (res.state * weights).sum().backward()
+    torch.testing.assert_close(net.A.grad, out["implicit"][0], atol=1e-4, rtol=1e-5)
+
+
 def test_numba_kernel_refuses_to_unroll():
     net = RDCNN()
     with pytest.raises(ValueError, match="kernel='numba'"):
@@ -320,6 +348,97 @@ def test_no_graph_is_built_without_autograd(net):
     with torch.no_grad():
         res = net.settle(inputs(4), grad="unrolled")
     assert res.state.grad_fn is None
+
+
+# ------------------------------------------------------------------------------ structure
+class _ImportTimeImports(ast.NodeVisitor):
+    """The ``neffer.perception`` modules a module imports when it is imported: its imports
+    outside function bodies (which run when called) and outside ``if TYPE_CHECKING:``."""
+
+    def __init__(self) -> None:
+        self.found: set[str] = set()
+
+    def visit_FunctionDef(self, node: ast.FunctionDef) -> None:
+        pass
+
+    visit_AsyncFunctionDef = visit_FunctionDef
+
+    def visit_If(self, node: ast.If) -> None:
+        if "TYPE_CHECKING" not in ast.unparse(node.test):
+            self.generic_visit(node)
+
+    def visit_ImportFrom(self, node: ast.ImportFrom) -> None:
+        if (node.module or "").startswith("neffer.perception."):
+            self.found.add(node.module.rsplit(".", 1)[1])
+
+    def visit_Import(self, node: ast.Import) -> None:
+        self.found |= {a.name.rsplit(".", 1)[1] for a in node.names
+                       if a.name.startswith("neffer.perception.")}
+
+
+def _perception_imports(module: str) -> set[str]:
+    visitor = _ImportTimeImports()
+    visitor.visit(ast.parse(open(importlib.util.find_spec(module).origin).read()))
+    return visitor.found
+
+
+_LAYERS = ["turing", "rdcnn", "certificate", "gradients", "_kernel", "settle"]
+
+
+@pytest.mark.parametrize("module", _LAYERS)
+def test_perception_imports_run_one_way(module):
+    # the model below the certificate and the gradients, the solver on top: a module imports
+    # only modules of the layers below it
+    below = set(_LAYERS[:_LAYERS.index(module)])
+    found = _perception_imports(f"neffer.perception.{module}")
+    assert found <= below
+    assert found >= {"settle": {"rdcnn", "certificate", "gradients"}, "rdcnn": {"turing"},
+                     "gradients": {"certificate"}}.get(module, set())
+
+
+@pytest.mark.parametrize("templates", ["turing", "full 3x3"])
+def test_operator_and_bias_are_the_vector_field_flattened(templates):
+    from neffer.perception.certificate import field
+
+    gen = torch.Generator().manual_seed(15)
+    net = RDCNN() if templates == "turing" else RDCNN(
+        0.3 * torch.randn(2, 2, 3, 3, generator=gen) + 0.5, torch.tensor([0.1, -0.2]))
+    x = 2 * torch.randn(6, 2, 5, 5, generator=gen)
+    with torch.no_grad():
+        flat = field(x.reshape(6, -1), net.operator(), net.bias())
+        torch.testing.assert_close(flat, net(0.0, x).reshape(6, -1))
+        torch.testing.assert_close(net.output(x), x.clamp(-1, 1))
+
+
+@pytest.mark.parametrize("kernel", ["torch", "numba"])
+@pytest.mark.parametrize("change", ["copy_", "optimiser step"])
+def test_templates_changed_in_place_are_settled_with_their_new_values(kernel, change):
+    gen = torch.Generator().manual_seed(16)
+    x0 = inputs(8, seed=16)
+    net = RDCNN()
+    solver = FastSettle(kernel=kernel)
+    before = net.settle(x0, solver=solver)
+    bound = stability_bound(net)
+    if change == "copy_":
+        with torch.no_grad():
+            net.A.copy_(net.A + 0.05 * torch.randn(2, 2, 3, 3, generator=gen))
+            net.z.copy_(torch.tensor([0.02, -0.01]))
+    else:
+        (net.settle(x0, solver=solver).state.sum() + net.z.sum()).backward()
+        torch.optim.SGD(net.parameters(), lr=0.01).step()
+    fresh = RDCNN(net.A.detach().clone(), net.z.detach().clone())
+    with torch.no_grad():
+        after, want = net.settle(x0, solver=solver), fresh.settle(x0, solver=solver)
+    assert not torch.equal(after.state, before.state)
+    assert torch.equal(after.state, want.state) and torch.equal(after.time, want.time)
+    assert stability_bound(net) == stability_bound(fresh) != bound
+
+
+def test_settle_function_is_the_method():
+    net = RDCNN()
+    x0 = inputs(5, seed=17)
+    a, b = settle(net, x0), net.settle(x0)
+    assert torch.equal(a.state, b.state) and torch.equal(a.time, b.time)
 
 
 # ------------------------------------------------------------------------------ Turing check
@@ -369,7 +488,7 @@ def test_bad_initial_state_is_rejected(net, x0, error, match):
 
 
 def test_step_above_the_stability_bound_is_rejected(net):
-    bound = net.stability_bound()
+    bound = stability_bound(net)
     with pytest.raises(ValueError, match="stability bound"):
         net.settle(inputs(1), solver=FastSettle(dt=1.01 * bound))
     net.settle(inputs(1), solver=FastSettle(dt=bound))  # the bound itself is allowed

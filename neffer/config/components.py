@@ -21,7 +21,7 @@ from neffer.learners.reward import RewardFunction
 from neffer.loop import Agent
 from neffer.perception import RDCNN, FastSettle, OdeintSettle
 from neffer.perception.features import FEATURES, feature_dim
-from neffer.perception.rdcnn import check_settle_options
+from neffer.perception.settle import check_settle_options
 from neffer.protocol import ProtocolConfig
 from neffer.reflexes import Reflexes
 from neffer.tuning import BlackBoxConfig, BlackBoxTuner, Tuner, TuningConfig

@@ -1,7 +1,7 @@
 """The perception block (paper §2.2): a two-layer reaction-diffusion CNN that settles to a
 Turing pattern.
 
-The RD-CNN is the Chua-Yang CNN in its general space-invariant form (DESIGN.md §2)::
+The RD-CNN is the Chua-Yang CNN in its general space-invariant form::
 
     dx/dt = -x + A * y + z,        y = clamp(x, -1, 1) = 0.5 (|x + 1| - |x - 1|)
 
@@ -12,21 +12,32 @@ cell. The hand-set Turing templates (Goras & Chua) are the instance
     dx1/dt = -x1 + (1 + mu + eps) y1 - s y2 + D1 lap(y1)
     dx2/dt = -x2 + s y1 + (1 + mu - eps) y2 + D2 lap(y2)
 
-One module per concept:
+One module per concept, the imports running one way (a module imports only those above it):
 
-- ``rdcnn``: ``RDCNN`` (the vector field, ``forward(t, x)``, usable as is with
-  ``torchdiffeq.odeint``; ``settle``), ``Settled``, ``NotSettledError``;
-- ``settle``: the settle drivers and their option objects ``FastSettle`` (the project's
-  SSP-RK3 settle, the default) and ``OdeintSettle`` (a torchdiffeq solver);
 - ``turing``: the Turing templates and the check of the Turing conditions;
-- ``gradients``: the gradient modes of the settled state (implicit, adjoint);
-- ``_certificate``: the settle criterion; ``_kernel``: the compiled CPU inner loop.
+- ``rdcnn``: ``RDCNN``, the vector field and its operator (templates, bias,
+  ``forward(t, x)`` for ``torchdiffeq.odeint``, the output nonlinearity, the flattened
+  field's matrix); ``RDCNN.settle`` calls the solver;
+- ``certificate``: the settle certificate, on the operator;
+- ``gradients``: the gradient modes of the settled state (implicit, adjoint), on the operator;
+- ``settle``: the solver, ``settle.settle(net, x0, ...)``, its option objects ``FastSettle`` (the
+  project's SSP-RK3 settle, the default) and ``OdeintSettle`` (a torchdiffeq solver), their
+  drivers (``SOLVERS``), ``Settled`` and ``NotSettledError``;
+- ``_kernel``: the compiled CPU settle loop the fast settle runs on CPU;
+- ``features``: what the motor map reads of a settled pattern.
 
 Usage: ``RDCNN().settle(x0, solver=OdeintSettle(method="rk4"), grad="implicit")``.
 """
 
-from neffer.perception.rdcnn import RDCNN, NotSettledError, Settled
-from neffer.perception.settle import FastSettle, OdeintSettle
+from neffer.perception.rdcnn import RDCNN
+from neffer.perception.settle import (
+    FastSettle,
+    NotSettledError,
+    OdeintSettle,
+    Settled,
+    check_settle_options,
+    stability_bound,
+)
 from neffer.perception.turing import (
     DEFAULT_TURING,
     TemplateError,
@@ -39,4 +50,5 @@ from neffer.perception.turing import (
 __all__ = [
     "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
     "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle", "OdeintSettle",
+    "stability_bound", "check_settle_options",
 ]

@@ -1,30 +1,32 @@
-"""Compiled settle loop of the fast settle on CPU (numba).
+"""The compiled settle loop of the fast settle on CPU (numba).
 
 At small batches an eager PyTorch op costs ~4-5 us whatever its size, so the 8 ops of one RK3
 step on a 50-cell state cost ~40 us of dispatch and next to nothing of arithmetic, and the
 tracker's tensor bookkeeping between check intervals costs as much again. ``settle_loop`` runs
-the whole settle of ``perception.settle._fast_settle`` in one call: the Shu-Osher SSP-RK3
-steps, the region gate, the certificate tries and their back-off schedule, and the retirement
-of settled samples, on the schedule of the tracker-driven loop it replaces
-(``perception.settle._Tracker`` around a per-interval step kernel), so that it returns the same
-states, times and flags, bit for bit.
+the whole settle of ``neffer.perception.settle`` (the torch loop ``_settle_torch`` with its
+``_Tracker``) in one call: the Shu-Osher SSP-RK3 steps, the region gate, the certificate tries
+and their back-off schedule, and the retirement of settled samples.
 
 The template map is applied as a sparse matrix: every row of ``MT`` has at most 18 nonzeros
 (two layers x 3 x 3 taps), 6 for the Turing templates, against D = 2 N^2 = 50 dense columns.
-Each output cell adds its terms ``y_k (dt MT)[k, j]`` in ascending k, the order of the dense
-loop ``out += y_k w[k]``, to the initial value ``(1 - dt) x_j + dt z_j`` rounded to the
-dtype; the terms left out, and the zero-weight padding, are exact zeros ``y_k * 0``, which do
-not change a float sum (they could only turn a ``-0.0`` sum into ``+0.0``, and the sum never
-is ``-0.0`` unless ``z`` holds a ``-0.0``). Two layouts of the nonzeros:
+Each output cell adds its terms ``y_k (dt MT)[k, j]`` in ascending k to the initial value
+``(1 - dt) x_j + dt z_j`` rounded to the dtype; the terms left out, and the zero-weight
+padding, are exact zeros ``y_k * 0``, which do not change a float sum. Two layouts of the
+nonzeros, for the two ways the steps run in SIMD lanes:
 
 - ``template_slots``: per column, in row order (ELL), for blocks of up to ``_LANES`` samples
-  stored cell-major, (D, lanes), whose inner loops run over the samples in SIMD lanes (the same
-  operations in the same order for every sample);
+  stored cell-major, (D, lanes), whose inner loops run over the samples (the same operations
+  in the same order for every sample);
 - ``template_diagonals``: by diagonal ``k - j`` (DIA, 7 diagonals for the Turing templates),
-  for one sample at a time, whose inner loops run over the cells in SIMD lanes; used while
-  fewer than ``_MIN_BLOCK`` samples are active (the last, slow samples of a batch, batch 1).
+  for one sample at a time, whose inner loops run over the cells; used while fewer than
+  ``_MIN_BLOCK`` samples are active (the last, slow samples of any batch), where lanes over
+  samples would run mostly empty.
 
-Private: ``RDCNN.settle`` picks it for CPU batches without autograd through the steps.
+Both add the same terms in the same order with the same roundings, so a sample's steps give
+the same bits whichever layout runs them: a sample settles to the same state, time and flag
+alone and in any batch. ``tests/_perception_reference.py`` holds the plain dense loop the two
+are tested against. ``settle`` picks this loop for CPU batches without autograd through the
+steps.
 """
 
 from __future__ import annotations
@@ -294,7 +296,7 @@ def _solve(a, rhs, nz, ext):  # pragma: no cover - compiled
 @numba.njit(cache=True)
 def _certify_one(xn, region, mt_rows, mt_vals, z, x_e, jac, neg_jhat, f, w, fw_l, nz, pos,
                  ext):  # pragma: no cover - compiled
-    """The settle certificate of ``perception._certificate._certify`` for one state ``xn``
+    """The settle certificate of ``neffer.perception.certificate.certify`` for one state ``xn``
     (D,) in ``region`` (D,), with MT's nonzeros by column (``template_slots`` of MT in
     float64: column i's q-th term ``mt_vals[q, i]`` at row ``mt_rows[q, i]``, rows ascending,
     zero weights as padding; column i of MT is row i of MT^T) and ``z`` (D,) float64: returns
@@ -413,7 +415,7 @@ def settle_loop(x, steps, cert, dt, n_steps, check_every, t_max,
     z, gain_ge1, zero_settles): MT by column (``template_slots``) and z in float64 for the
     certificate, the cells whose self-gain rules a linear certificate out, and whether z = 0.
     Every ``check_every`` SSP-RK3 steps (of size ``dt``, a float) the region gate and the
-    certificate tries of ``_Tracker.check``, a failed try backing off by ``backoff * t``, up
+    certificate tries of ``settle._Tracker.check``, a failed try backing off by ``backoff * t``, up
     to ``n_steps`` steps (``t_max``); a check without candidates only records the regions,
     whether or not a try is due. On return the settled rows of ``x`` hold their equilibria
     and the others their state at ``t_max``.

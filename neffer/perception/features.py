@@ -20,7 +20,7 @@ from collections.abc import Callable
 import torch
 
 from neffer._checks import check_one_of
-from neffer.perception.rdcnn import Settled
+from neffer.perception.settle import Settled
 
 __all__ = ["FEATURES", "feature_dim", "pattern_feature"]
 

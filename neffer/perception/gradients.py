@@ -1,4 +1,4 @@
-"""Gradients through the settled state: the ``grad`` modes of ``RDCNN.settle``.
+"""Gradients through the settled state: the ``grad`` modes of the settle.
 
 At a settled equilibrium ``f(x*, theta) = 0`` (theta = the templates ``A`` and biases ``z``)
 with Jacobian ``J``, the implicit function theorem gives ``dx*/dtheta = -J^-1 df/dtheta``. The
@@ -10,24 +10,24 @@ modes differ in how ``J^-1`` is applied:
 - ``"unrolled"``: no equilibrium solve at all: autograd through the fast settle's RK3 steps,
   which run on past the settle (``neffer.perception.settle``).
 
-``_GRAD_MODES`` maps each mode to its equilibrium solve (None: the driver handles it). Private.
+``GRAD_MODES`` maps each mode to its solve ``(J, f, tol) -> J^-1 f`` (None: the solver's steps
+carry the gradient). Every function takes the operator of the flattened field, ``MT`` (D, D)
+and the bias per cell ``z`` (D,) (``RDCNN.operator``, ``RDCNN.bias``), not the model.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import torch
 
-from neffer.perception._certificate import _field_flat, _region, _region_jacobian
+from neffer.perception.certificate import field, region, region_jacobian
 
-if TYPE_CHECKING:
-    from neffer.perception.rdcnn import RDCNN
+__all__ = ["GRAD_MODES", "stable_equilibria", "equilibrium_grad"]
 
 
-def _implicit_solve(jac: torch.Tensor, f: torch.Tensor, tol: float) -> torch.Tensor:
+def _direct_solve(jac: torch.Tensor, f: torch.Tensor, tol: float) -> torch.Tensor:
     """(b, D) ``J^-1 f`` for (b, D, D) ``jac`` and (b, D) ``f`` by a direct solve."""
     return torch.linalg.solve(jac, f)
 
@@ -37,60 +37,59 @@ def _adjoint_solve(jac: torch.Tensor, f: torch.Tensor, tol: float) -> torch.Tens
     return _AdjointSolve.apply(jac, f, tol)
 
 
-_GRAD_MODES: dict[str, Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor] | None] = {
-    "implicit": _implicit_solve,
+GRAD_MODES: dict[str, Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor] | None] = {
+    "implicit": _direct_solve,
     "unrolled": None,  # backprop through the fast settle's steps: nothing to attach
     "adjoint": _adjoint_solve,
 }
 
 
-def _stable(net: RDCNN, state: torch.Tensor, conv: torch.Tensor) -> torch.Tensor:
+def stable_equilibria(mt: torch.Tensor, zf: torch.Tensor, state: torch.Tensor,
+                      conv: torch.Tensor) -> torch.Tensor:
     """(B,) bool: the settled sample is a *stable* equilibrium (False where not settled).
 
     A sample certified by the M-matrix test has a Hurwitz region Jacobian (its Metzler
     majorant is Hurwitz), so it is stable. The one other way to be certified is an exact
     equilibrium, ``f(x) == 0`` (the all-zero input: the uniform state, which the Turing
     templates make unstable, that being the Turing instability); there the eigenvalues of the
-    region Jacobian decide. ``state`` (B, D) detached."""
-    with torch.no_grad():  # the cached operator, not a differentiable rebuild
-        mt, zf = net._flat(state.dtype)
+    region Jacobian decide. ``state`` (B, D), ``mt``, ``zf`` detached."""
     stable = conv.clone()
-    exact = conv & (_field_flat(state, mt, zf) == 0).all(1)
+    exact = conv & (field(state, mt, zf) == 0).all(1)
     idx = exact.nonzero().squeeze(1)
     if len(idx):
-        jac = _region_jacobian(mt, _region(state[idx]))
+        jac = region_jacobian(mt, region(state[idx]))
         stable[idx] = torch.linalg.eigvals(jac).real.amax(1) < 0
     return stable
 
 
-def _attach_equilibrium_grad(net: RDCNN, x0: torch.Tensor, state: torch.Tensor,
-                             conv: torch.Tensor, mode: str, tol: float) -> torch.Tensor:
+def equilibrium_grad(mt: torch.Tensor, zf: torch.Tensor, x0: torch.Tensor,
+                     state: torch.Tensor, stable: torch.Tensor, mode: str,
+                     tol: float) -> torch.Tensor:
     """Make the settled states differentiable by the implicit function theorem.
 
     Args:
-        net: the RD-CNN whose ``A``, ``z`` the gradient flows to.
+        mt, zf: (D, D) operator and (D,) bias per cell, differentiable in the parameters the
+            gradient flows to.
         x0: (B, 2, N, N) initial states (connected with a zero derivative).
         state: (B, D) settled states, D = 2 N^2 (detached).
-        conv: (B,) bool, the samples that get the equilibrium gradient: the certified
-            *stable* ones (``_stable``); an unstable equilibrium has no meaningful
+        stable: (B,) bool, the samples that get the equilibrium gradient: the certified
+            *stable* ones (``stable_equilibria``); an unstable equilibrium has no meaningful
             derivative (and the adjoint ODE diverges there).
-        mode: ``"implicit"`` or ``"adjoint"`` (a key of ``_GRAD_MODES`` with a solve).
+        mode: a key of ``GRAD_MODES`` with a solve (``"implicit"`` or ``"adjoint"``).
         tol: tolerance of the adjoint integration.
 
     Returns (B, D) states equal to ``state`` whose derivative is ``dx*/dtheta``.
 
     At an equilibrium ``f(x*, theta) = 0`` with Jacobian J, ``dx*/dtheta = -J^-1 df/dtheta``.
     The Newton step ``x* - J^-1 f(x*, theta)`` (J held constant) has the value x* and exactly
-    that derivative; ``mode`` says whether ``J^-1`` is a direct solve ("implicit") or the
-    steady state of the adjoint ODE ("adjoint")."""
-    mt, zf = net._flat(x0.dtype)
+    that derivative; ``mode`` says whether ``J^-1`` is a direct solve or the steady state of
+    the adjoint ODE."""
     b = state.shape[0]
     x_star = state.detach()
-    idx = conv.nonzero().squeeze(1)
+    idx = stable.nonzero().squeeze(1)
     xs = x_star[idx]
-    jac = _region_jacobian(mt.detach(), _region(xs))
-    f = _field_flat(xs, mt, zf)
-    step = _GRAD_MODES[mode](jac, f, tol)
+    jac = region_jacobian(mt.detach(), region(xs))
+    step = GRAD_MODES[mode](jac, field(xs, mt, zf), tol)
     out = x_star.index_put((idx,), xs - step)
     # The equilibrium is locally independent of x0: connect x0 with an exactly-zero derivative
     # so that autograd returns zeros for dL/dx0 rather than failing on an unused input.
@@ -115,6 +114,8 @@ class _AdjointSolve(torch.autograd.Function):
         from torchdiffeq import odeint
 
         (jac,) = ctx.saved_tensors
+        if g.shape[0] == 0:  # no stable sample: J^-T g of an empty batch
+            return None, torch.zeros_like(g), None
         jt = jac.transpose(1, 2)
         # J is Hurwitz on a certified region, so a(tau) -> -J^-T g; the slowest decay rate sets
         # how long the pseudo-time integration must run to reach the tolerance.

@@ -1,38 +1,47 @@
-"""The settle drivers of ``RDCNN.settle`` and their option objects.
+"""The settle: the solver that runs an RD-CNN's initial states to their settled patterns.
 
-Each solver is a frozen option object holding only its own parameters (the diffrax habit),
-checked when it is built:
+``settle(net, x0, ...)`` takes a net (``RDCNN``: the vector field and its operator) and a batch
+of initial states, and integrates the field of §2.2 until each sample's pattern provably cannot
+change any more (the certificate of ``neffer.perception.certificate``), then makes the settled
+state differentiable (``neffer.perception.gradients``). ``RDCNN.settle`` calls it.
+
+Each solver is a frozen option object holding only its own parameters, checked when it is
+built, and a driver registered for its type in ``SOLVERS``; ``settle`` checks its inputs once
+and looks the driver up:
 
 - ``FastSettle``: the project's batched Shu-Osher SSP-RK3 settle of the flattened field
-  ``dx/dt = f(x) = -x + y @ MT + z`` (``_fast_settle``), as a loop of torch ops or compiled
-  whole (numba, ``_fast_settle_numba``);
-- ``OdeintSettle``: a torchdiffeq solver on a check grid (``_odeint_settle``).
+  ``dx/dt = f(x) = -x + y @ MT + z``, as a loop of torch ops (any device, autograd through the
+  steps) or compiled whole (numba, CPU: ``neffer.perception._kernel``);
+- ``OdeintSettle``: a torchdiffeq solver on a check grid.
 
-``_DRIVERS`` maps each option type to its driver (the habit of torchdiffeq's ``SOLVERS``);
-every driver runs a (B, 2, N, N) batch and returns ``(state (B, D), time (B,), converged (B,))``,
-D = 2 N^2, with the settle criterion (``_certificate``) applied by a ``_Tracker`` (the compiled
-settle, ``_kernel.settle_loop``, applies it on the same schedule itself).
+Every driver runs a (B, 2, N, N) batch and returns ``(state (B, D), time (B,), converged (B,))``,
+D = 2 N^2. What the drivers need of the templates (the operator in the batch's dtype, the RK3
+stability bound, the compiled loop's sparse layouts) is derived once per set of template
+values: a small cache keyed on the values of ``A`` and ``z`` (not on the tensors' identity),
+so that a template changed in place, by an optimiser step or ``copy_``, is never served stale.
 """
 
 from __future__ import annotations
 
 import math
+import threading
+import warnings
+from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 
-from neffer.perception._certificate import _certify, _region
+from neffer.perception.certificate import certify, region
+from neffer.perception.gradients import GRAD_MODES, equilibrium_grad, stable_equilibria
+from neffer.perception.rdcnn import RDCNN
 
-if TYPE_CHECKING:
-    from neffer.perception.rdcnn import RDCNN
-
-__all__ = ["FastSettle", "OdeintSettle"]
+__all__ = ["FastSettle", "OdeintSettle", "Settled", "NotSettledError", "SOLVERS", "settle",
+           "check_settle_options", "stability_bound"]
 
 _BACKOFF = 0.15
-# kernel="auto" on CPU: the compiled loop runs on one thread at ~0.035 ms per pattern whatever
+# kernel="auto" on CPU: the compiled loop runs on one thread at ~0.03 ms per pattern whatever
 # the batch (sensor-like inputs, batches 64 to 16384), the torch loop at ~0.14 on one thread.
 # Torch's ops only spread over threads from ~32k elements (batch ~650) on, and gain ~2x per
 # doubling there (~0.07 at 1024 to 16384 on two threads): the compiled loop is taken up to
@@ -44,8 +53,9 @@ _KERNELS = ("auto", "torch", "numba")
 _TORCHDIFFEQ_METHODS = ("dopri5", "dopri8", "bosh3", "fehlberg2", "adaptive_heun", "euler",
                         "midpoint", "heun2", "heun3", "rk4", "explicit_adams", "implicit_adams")
 # OdeintSettle's fixed-grid methods step at this fraction of the RK3 stability bound (the
-# FastSettle default), scaled by their own stability region (see _odeint_settle).
+# FastSettle default), scaled by their own stability region (see _settle_odeint).
 _FIXED_STEP_SAFETY = 0.9
+_ON_UNSETTLED = ("warn", "raise", "ignore")
 
 
 def _is_number(v: object) -> bool:
@@ -59,7 +69,7 @@ class FastSettle:
     the settle certificate every ``check_every`` steps on the samples still active.
 
     Attributes:
-        dt: the RK3 step (None: ``dt_safety * RDCNN.stability_bound()``); a step above the
+        dt: the RK3 step (None: ``dt_safety * stability_bound(net)``); a step above the
             stability bound of the templates is rejected by ``settle``.
         dt_safety: the step as a fraction of the stability bound, in (0, 1] (used where
             ``dt`` is None).
@@ -124,54 +134,243 @@ class OdeintSettle:
                              f"got {self.check_interval!r}")
 
 
-# ------------------------------------------------------------------------------ drivers
-def _run_fast(net: RDCNN, x0: torch.Tensor, opts: FastSettle, t_max: float, tracking: bool,
-              grad: str, grad_tol: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``FastSettle`` driver: pick the step and the inner loop, run ``_fast_settle``."""
-    bound = net.stability_bound()
-    if opts.dt is None:
-        dt = opts.dt_safety * bound
-    elif opts.dt <= bound:
-        dt = opts.dt
-    else:
-        raise ValueError(f"FastSettle.dt={opts.dt!r} is outside (0, {bound:.4g}]: above the "
-                         f"explicit stability bound of these templates the fast settle diverges")
-    unrolled = tracking and grad == "unrolled"
-    with torch.set_grad_enabled(unrolled):
-        # ln(1/tol) for the state plus as much again for the transient's sensitivity,
-        # which can exceed the state's distance to equilibrium by as much.
-        horizon = 2 * math.log(1 / grad_tol) if unrolled else None
-        kernel = opts.kernel
-        if kernel == "auto":
-            kernel = "numba" if (x0.device.type == "cpu" and horizon is None and (
-                x0.shape[0] <= _NUMBA_MAX_BATCH
-                or torch.get_num_threads() < _TORCH_MIN_THREADS)) else "torch"
-        elif kernel == "numba" and (x0.device.type != "cpu" or horizon is not None):
-            raise ValueError("FastSettle(kernel='numba') runs on CPU tensors without autograd "
-                             "through the steps (not with grad='unrolled')")
-        return _fast_settle(net, x0, dt, t_max, opts.check_every, horizon, kernel)
+# ------------------------------------------------------------------------------ results
+def _unsettled_message(count: int, total: int, t_max: float, mode: str) -> str:
+    """What ``settle`` says about samples not settled by ``t_max``, in ``on_unsettled`` mode
+    ``"raise"`` (nothing is returned) or ``"warn"`` (their last state is returned)."""
+    head = f"{count} of {total} samples did not settle by t_max={t_max:g}"
+    if mode == "raise":
+        return (f"{head}; raise t_max, or pass on_unsettled='warn' to keep their last state "
+                f"(flagged converged=False)")
+    return (f"{head}; their last state was kept (flagged converged=False): raise t_max to "
+            f"settle them")
 
 
-def _run_odeint(net: RDCNN, x0: torch.Tensor, opts: OdeintSettle, t_max: float,
-                tracking: bool, grad: str,
-                grad_tol: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``OdeintSettle`` driver: ``_odeint_settle`` without autograd (the settled state gets
-    its gradient from the equilibrium, ``grad="implicit"`` or ``"adjoint"``)."""
-    if tracking and grad == "unrolled":
-        raise ValueError("grad='unrolled' backpropagates through the fast settle's RK3 steps: "
-                         "use solver=FastSettle() with it, or grad='implicit' or 'adjoint' "
-                         "with OdeintSettle")
-    dt = _FIXED_STEP_SAFETY * net.stability_bound()
+class NotSettledError(RuntimeError):
+    """Raised by ``settle(..., on_unsettled="raise")`` when samples did not settle by t_max.
+
+    Attributes: ``count`` (samples not settled), ``total`` (batch size), ``t_max``.
+    """
+
+    def __init__(self, count: int, total: int, t_max: float):
+        self.count, self.total, self.t_max = count, total, t_max
+        super().__init__(_unsettled_message(count, total, t_max, "raise"))
+
+
+@dataclass
+class Settled:
+    """The settled patterns of a batch.
+
+    Attributes:
+        state: (B, 2, N, N) settled state x (the equilibrium where ``converged``).
+        output: (B, 2, N, N) settled output ``y = clamp(x, -1, 1)``; ``output[:, 0]`` is the
+            first-layer pattern the motor map reads.
+        time: (B,) time at which each sample stopped (``t_max`` where it did not settle).
+        converged: (B,) bool, True where the settle criterion held.
+        stable: (B,) bool where the settle was differentiable (autograd on, something
+            requiring grad), else None: True where the sample settled to a *stable*
+            equilibrium. Only these carry the equilibrium gradient; a settled but unstable
+            one (the all-zero input is the uniform state, an exact equilibrium that the
+            Turing templates destabilise) and an unsettled one get none from the
+            ``implicit`` and ``adjoint`` modes, and a loss should leave both out (the
+            ``unrolled`` mode differentiates the steps whatever they reached).
+    """
+
+    state: torch.Tensor
+    output: torch.Tensor
+    time: torch.Tensor
+    converged: torch.Tensor
+    stable: torch.Tensor | None = None
+
+    @property
+    def pattern(self) -> torch.Tensor:
+        """(B, N, N) first-layer output: the perceptual state of §2.2."""
+        return self.output[:, 0]
+
+
+# ------------------------------------------------------------------------------ the settle
+def settle(net: RDCNN, x0: torch.Tensor, *, solver: FastSettle | OdeintSettle | None = None,
+           t_max: float = 60.0, grad: str = "implicit", grad_tol: float | None = None,
+           on_unsettled: str = "warn") -> Settled:
+    """Run each initial state to its settled pattern under the field of ``net``.
+
+    Args:
+        net: the RD-CNN (its templates ``A``, biases ``z`` and grid size).
+        x0: (B, 2, N, N) initial states (float32 or float64, finite, on ``net``'s device),
+            e.g. from ``neffer.sensing.afferent_map``.
+        solver: ``FastSettle(...)`` (None: ``FastSettle()``, the project's batched
+            SSP-RK3 settle: step, check schedule, inner loop) or ``OdeintSettle(...)``
+            (a torchdiffeq method, its tolerances and check grid). Each holds only its own
+            options; see their docstrings.
+        t_max: time cap; samples not settled by then are flagged in ``converged``.
+        grad: how the settled state is made differentiable w.r.t. ``A``, ``z`` and ``x0``
+            (only matters where autograd is on and something requires grad):
+            ``"implicit"``: the implicit function theorem at the equilibrium,
+            ``dx*/dtheta = -J^-1 df/dtheta``, one (D x D) solve per sample;
+            ``"unrolled"``: backprop through the RK3 steps (``FastSettle`` only), which
+            run on for ``2 ln(1/grad_tol)`` time units past the settle so that the state
+            and its derivative reach the equilibrium's;
+            ``"adjoint"``: the adjoint ODE of the equilibrium,
+            ``da/dtau = J^T a + g``, integrated to its steady state with torchdiffeq's
+            dopri5 (``torchdiffeq.odeint_adjoint`` through the trajectory is not offered:
+            reconstructing this stiff, dissipative flow backwards in time is unstable,
+            see docs/perception.md). All three give ``dL/dx0 = 0`` (unrolled: to about
+            ``grad_tol``): a stable equilibrium does not move when x0 moves a little.
+        grad_tol: tolerance of the unrolled and adjoint gradients, in (0, 1) (None: 1e-4
+            in float32, 1e-8 in float64).
+        on_unsettled: ``"warn"`` (keep their last state, warn with the count),
+            ``"raise"`` (``NotSettledError`` with the count) or ``"ignore"``.
+
+    Returns:
+        ``Settled`` with state, output (B, 2, N, N), time (B,), converged (B,) and, where
+        the settle was differentiable, stable (B,).
+
+    Settle criterion (``neffer.perception.certificate``), a certificate that the pattern
+    cannot change any more: the clamp splits state space into regions (each cell saturated
+    high, saturated low, or linear) and inside one region the field is affine,
+    ``dx/dt = J x + b``, with the region's equilibrium ``x_e = x - J^-1 f(x)``. If the
+    negated Metzler majorant of J is a nonsingular M-matrix and the box it bounds around
+    ``x_e`` lies inside the region, the trajectory never leaves the region and converges to
+    ``x_e``, which is returned as the settled state: the saturated cells' outputs are final
+    and the linear cells' outputs are their limits. A state with ``dx/dt == 0`` exactly (the
+    all-zero input) is an equilibrium and has settled too.
+    """
+    solver, grad_tol = _check_inputs(net, x0, solver, t_max, grad, grad_tol, on_unsettled)
+    tracking = torch.is_grad_enabled() and (
+        x0.requires_grad or net.A.requires_grad or net.z.requires_grad)
+    unrolled = tracking and GRAD_MODES[grad] is None
+    ops = _operands(net, x0.dtype)
+    state, time, conv = SOLVERS[type(solver)](net, ops, x0, solver, t_max, unrolled, grad_tol)
+    stable = None
+    if tracking:
+        stable = stable_equilibria(ops.mt, ops.zf, state.detach(), conv)
+        if not unrolled:
+            state = equilibrium_grad(net.operator(x0.dtype), net.bias(x0.dtype), x0, state,
+                                     stable, grad, grad_tol)
+
+    if not bool(conv.all()):
+        n_bad = int((~conv).sum())
+        if on_unsettled == "raise":
+            raise NotSettledError(n_bad, len(conv), t_max)
+        if on_unsettled == "warn":
+            warnings.warn(_unsettled_message(n_bad, len(conv), t_max, "warn"), stacklevel=3)
+    state = state.reshape(x0.shape)
+    return Settled(state, net.output(state), time, conv, stable)
+
+
+def check_settle_options(solver: FastSettle | OdeintSettle | None, t_max: float, grad: str,
+                         grad_tol: float | None, on_unsettled: str
+                         ) -> FastSettle | OdeintSettle:
+    """Check the keyword arguments of ``settle`` that do not depend on the input (the option
+    objects checked themselves when they were built); return the solver (None:
+    ``FastSettle()``). Configs are checked with it before any run starts."""
+    if solver is None:
+        solver = FastSettle()
+    elif type(solver) not in SOLVERS:
+        hint = ""
+        if isinstance(solver, str):
+            hint = (" (use solver=FastSettle())" if solver == "fast" else
+                    f" (use solver=OdeintSettle(method={solver!r}) for a torchdiffeq method)")
+        raise TypeError(f"solver must be FastSettle(...), OdeintSettle(...) or None, "
+                        f"got {solver!r}{hint}")
+    if grad not in GRAD_MODES:
+        raise ValueError(f"grad must be one of {tuple(GRAD_MODES)}, got {grad!r}")
+    if on_unsettled not in _ON_UNSETTLED:
+        raise ValueError(f"on_unsettled must be 'warn', 'raise' or 'ignore', "
+                         f"got {on_unsettled!r}")
+    if not (isinstance(t_max, (int, float)) and math.isfinite(t_max) and t_max > 0):
+        raise ValueError(f"t_max must be a finite number > 0, got {t_max!r}")
+    if grad_tol is not None and not (isinstance(grad_tol, (int, float))
+                                     and math.isfinite(grad_tol) and 0 < grad_tol < 1):
+        raise ValueError(f"grad_tol must be None or a number in (0, 1), got {grad_tol!r}")
+    return solver
+
+
+def _check_inputs(net: RDCNN, x0: torch.Tensor, solver: FastSettle | OdeintSettle | None,
+                  t_max: float, grad: str, grad_tol: float | None,
+                  on_unsettled: str) -> tuple[FastSettle | OdeintSettle, float]:
+    """The one check of ``settle``'s arguments; returns the solver and ``grad_tol`` with
+    their defaults filled in."""
+    if not isinstance(x0, torch.Tensor):
+        raise TypeError(f"x0 must be a torch.Tensor of shape (B, 2, {net.size}, "
+                        f"{net.size}), got {type(x0).__name__}")
+    if x0.dtype not in (torch.float32, torch.float64):
+        raise TypeError(f"x0 must be float32 or float64, got {x0.dtype}")
+    n = net.size
+    if x0.dim() != 4 or x0.shape[1:] != (2, n, n) or x0.shape[0] == 0:
+        raise ValueError(f"x0 must have shape (B, 2, {n}, {n}) with B >= 1 (this CNN has "
+                         f"size={n}), got {tuple(x0.shape)}")
+    if not torch.isfinite(x0).all():
+        raise ValueError("x0 contains non-finite values (NaN or inf)")
+    solver = check_settle_options(solver, t_max, grad, grad_tol, on_unsettled)
+    if grad_tol is None:
+        grad_tol = 1e-4 if x0.dtype == torch.float32 else 1e-8
+    return solver, grad_tol
+
+
+def stability_bound(net: RDCNN) -> float:
+    """Largest step of the fast settle's SSP-RK3 scheme that keeps every decaying mode of
+    ``net``'s field stable: the largest h with ``|R(h l)| <= 1``,
+    ``R(q) = 1 + q + q^2/2 + q^3/6``, for all eigenvalues ``l`` of the linear-region Jacobian
+    ``-I + MT^T`` with ``Re l < 0``, for ``l = -1`` (saturated cells) and for the most negative
+    Gershgorin bound over all regions (partly saturated regions can be a little stiffer than
+    the linear one)."""
+    return _operands(net, net.A.dtype).bound
+
+
+# ------------------------------------------------------------------------------ operands
+@dataclass(frozen=True)
+class _Operands:
+    """What the drivers need of one set of template values in one dtype: ``mt`` (D, D) and
+    ``zf`` (D,), the flattened field's operator and bias per cell (detached), ``bound`` the
+    RK3 stability bound, and ``compiled``: the compiled loop's layouts per step
+    (``_compiled_operands``)."""
+
+    mt: torch.Tensor
+    zf: torch.Tensor
+    bound: float
+    compiled: dict = field(default_factory=dict)
+
+
+_OPERANDS: OrderedDict[tuple, _Operands] = OrderedDict()
+_OPERANDS_KEPT = 8  # sets of template values kept (a tuner alternates between two or three)
+_OPERANDS_LOCK = threading.Lock()
+
+
+def _operands(net: RDCNN, dtype: torch.dtype) -> _Operands:
+    """The ``_Operands`` of ``net``'s current template values in ``dtype``, derived once per
+    values (the least recently used set goes first)."""
+    a, z = net.A.detach(), net.z.detach()
+    device = a.device
+    if device.type != "cpu":
+        a, z = a.cpu(), z.cpu()
+    key = (net.size, dtype, device, a.dtype, a.numpy().tobytes(), z.dtype, z.numpy().tobytes())
+    with _OPERANDS_LOCK:
+        ops = _OPERANDS.get(key)
+        if ops is not None:
+            _OPERANDS.move_to_end(key)
+            return ops
     with torch.no_grad():
-        return _odeint_settle(net, x0, opts.method, t_max, opts.rtol, opts.atol,
-                              opts.check_interval, dt)
+        mt, zf = net.operator(dtype), net.bias(dtype)
+        mt64 = mt if dtype == torch.float64 else net.operator(torch.float64)
+        ops = _Operands(mt, zf, _rk3_stability_bound(mt64.cpu()))
+    with _OPERANDS_LOCK:
+        _OPERANDS[key] = ops
+        if len(_OPERANDS) > _OPERANDS_KEPT:
+            _OPERANDS.popitem(last=False)
+    return ops
 
 
-_Driver = Callable[..., tuple[torch.Tensor, torch.Tensor, torch.Tensor]]
-_DRIVERS: dict[type, _Driver] = {FastSettle: _run_fast, OdeintSettle: _run_odeint}
+def _rk3_stability_bound(mt: torch.Tensor) -> float:
+    """``stability_bound`` of the field with the (D, D) float64 CPU operator ``mt``."""
+    jac = mt.T - torch.eye(mt.shape[0], dtype=mt.dtype)
+    eig = torch.linalg.eigvals(jac)
+    gersh = (jac.diagonal() - (jac.abs().sum(1) - jac.diagonal().abs())).min()
+    lams = torch.cat([eig[eig.real < 0],
+                      torch.tensor([-1.0, min(float(gersh), -1.0)], dtype=eig.dtype)])
+    return _rk3_bound(lams)
 
 
-# ------------------------------------------------------------------------------ machinery
 def _rk3_bound(lams: torch.Tensor) -> float:
     """Largest h such that ``|R(h' l)| <= 1`` for every h' <= h and every eigenvalue in
     ``lams`` (complex, any shape (K,)), for the stability polynomial
@@ -183,6 +382,58 @@ def _rk3_bound(lams: torch.Tensor) -> float:
     return float(h[first - 1]) if first > 0 else 0.0
 
 
+# ------------------------------------------------------------------------------ drivers
+_Result = tuple[torch.Tensor, torch.Tensor, torch.Tensor]
+
+
+def _run_fast(net: RDCNN, ops: _Operands, x0: torch.Tensor, opts: FastSettle, t_max: float,
+              unrolled: bool, grad_tol: float) -> _Result:
+    """``FastSettle`` driver: pick the step and the inner loop, run it."""
+    if opts.dt is None:
+        dt = opts.dt_safety * ops.bound
+    elif opts.dt <= ops.bound:
+        dt = opts.dt
+    else:
+        raise ValueError(f"FastSettle.dt={opts.dt!r} is outside (0, {ops.bound:.4g}]: above "
+                         f"the explicit stability bound of these templates the fast settle "
+                         f"diverges")
+    kernel = opts.kernel
+    if kernel == "auto":
+        kernel = "numba" if (x0.device.type == "cpu" and not unrolled and (
+            x0.shape[0] <= _NUMBA_MAX_BATCH
+            or torch.get_num_threads() < _TORCH_MIN_THREADS)) else "torch"
+    elif kernel == "numba" and (x0.device.type != "cpu" or unrolled):
+        raise ValueError("FastSettle(kernel='numba') runs on CPU tensors without autograd "
+                         "through the steps (not with grad='unrolled')")
+    if kernel == "numba":
+        return _settle_compiled(ops, x0, dt, t_max, opts.check_every)
+    if unrolled:
+        # ln(1/tol) for the state plus as much again for the transient's sensitivity,
+        # which can exceed the state's distance to equilibrium by as much.
+        return _settle_torch(x0, net.operator(x0.dtype), net.bias(x0.dtype), dt, t_max,
+                             opts.check_every, 2 * math.log(1 / grad_tol))
+    with torch.no_grad():
+        return _settle_torch(x0, ops.mt, ops.zf, dt, t_max, opts.check_every, None)
+
+
+def _run_odeint(net: RDCNN, ops: _Operands, x0: torch.Tensor, opts: OdeintSettle,
+                t_max: float, unrolled: bool, grad_tol: float) -> _Result:
+    """``OdeintSettle`` driver: the torchdiffeq settle without autograd (the settled state
+    gets its gradient from the equilibrium, ``grad="implicit"`` or ``"adjoint"``)."""
+    if unrolled:
+        raise ValueError("grad='unrolled' backpropagates through the fast settle's RK3 steps: "
+                         "use solver=FastSettle() with it, or grad='implicit' or 'adjoint' "
+                         "with OdeintSettle")
+    with torch.no_grad():
+        return _settle_odeint(net, ops, x0, opts, t_max, _FIXED_STEP_SAFETY * ops.bound)
+
+
+SOLVERS: dict[type, Callable[..., _Result]] = {FastSettle: _run_fast, OdeintSettle: _run_odeint}
+"""The driver of each option type: ``(net, operands, x0, options, t_max, unrolled, grad_tol)
+-> (state (B, D), time (B,), converged (B,))``."""
+
+
+# ------------------------------------------------------------------------------ machinery
 class _Tracker:
     """Bookkeeping of a batch that settles sample by sample: the active subset shrinks as
     samples settle, so late steps only pay for the slow samples; certificates (a D x D solve
@@ -230,18 +481,18 @@ class _Tracker:
         # MT_ii >= 1 (every linear first-layer cell of the Turing templates) rules the
         # certificate out without a solve too. Only the zero state (an equilibrium when z = 0,
         # e.g. an input that sensed nothing) can then still have settled.
-        region = _region(x.detach())
-        same = (region == self.prev).all(1) if self.prev is not None else None
+        codes = region(x.detach())
+        same = (codes == self.prev).all(1) if self.prev is not None else None
         if same is not None:
-            hopeless = ((region == 0) & self.gain_ge1).any(1)
+            hopeless = ((codes == 0) & self.gain_ge1).any(1)
             if self.zero_settles:
                 hopeless &= (x.detach() != 0).any(1)
-        self.prev = region
+        self.prev = codes
         cand = (same & ~hopeless & (self.next_try <= t)).nonzero().squeeze(1) \
             if same is not None and t <= self.t_max else None
         if cand is not None and cand.numel():
             with torch.no_grad():
-                ok, x_e = _certify(x.detach()[cand], region[cand], self.mt, self.zf)
+                ok, x_e = certify(x.detach()[cand], codes[cand], self.mt, self.zf)
             # A failed try mostly means the region's equilibrium lies outside it (the region
             # must still change): back off by a fraction of t; detection is late by at most that.
             self.next_try[cand] = t + _BACKOFF * t
@@ -273,7 +524,7 @@ class _Tracker:
         """Past t_max with no certified sample still running on: nothing can change."""
         return t >= self.t_max and not bool(torch.isfinite(self.release).any())
 
-    def result(self, x_left: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def result(self, x_left: torch.Tensor) -> _Result:
         """(state (B, D) in the original order, time (B,), converged (B,)), with ``x_left``
         (b', D) the samples still active."""
         idx = torch.cat([i for i, _ in self.rows] + [self.idx])
@@ -281,29 +532,24 @@ class _Tracker:
         return val[torch.argsort(idx)], self.time, self.conv
 
 
-def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_every: int,
-                 horizon: float | None, kernel: str):
-    """Batched SSP-RK3 on flattened states (B, D): three ``addmm`` per step for the whole
-    batch (``kernel="torch"``) or the whole settle compiled (``"numba"``, CPU, no autograd:
-    ``_fast_settle_numba``), the settle criterion every ``check_every`` steps on the samples
-    still active.
+def _settle_torch(x0: torch.Tensor, mt: torch.Tensor, zf: torch.Tensor, dt: float,
+                  t_max: float, check_every: int, horizon: float | None) -> _Result:
+    """The fast settle as batched torch ops on flattened states (B, D) (any device; autograd
+    through the steps where ``mt``, ``zf`` or ``x0`` require grad): three ``addmm`` per step
+    for the whole batch, the settle criterion every ``check_every`` steps on the samples
+    still active (``_Tracker``).
 
     One step of the Shu-Osher SSP-RK3 scheme with Euler stages ``E(u) = u + dt f(u)``:
-    ``u1 = E(x)``, ``u2 = 3/4 x + 1/4 E(u1)``, ``x' = 1/3 x + 2/3 E(u2)``.
-
-    Returns (state (B, D), time (B,), converged (B,))."""
-    if kernel == "numba":
-        return _fast_settle_numba(net, x0, dt, t_max, check_every)
-    mt, zf = net._flat(x0.dtype)
+    ``u1 = E(x)``, ``u2 = 3/4 x + 1/4 E(u1)``, ``x' = 1/3 x + 2/3 E(u2)``."""
     b, d = x0.shape[0], mt.shape[0]
     x = x0.reshape(b, d)
     tracker = _Tracker(x, t_max, mt, zf, horizon)
     if horizon is not None:
         t_max += horizon  # certified samples integrate on for the horizon
-    # Shu-Osher SSP-RK3: three Euler stages E(u) = u + dt f(u) = (1 - dt) u + y(u) (dt MT)
-    # + dt z, each a single addmm, blended by two lerps. Third order keeps the patterns those
-    # of the exact flow at steps near the stability bound, where Euler's first-order error
-    # changes a few percent of them (benchmarks/bench_schemes.py measures it).
+    # Each Euler stage E(u) = (1 - dt) u + y(u) (dt MT) + dt z is a single addmm, the blends
+    # two lerps. Third order keeps the patterns those of the exact flow at steps near the
+    # stability bound, where Euler's first-order error changes a few percent of them
+    # (benchmarks/bench_schemes.py measures it).
     w, c = dt * mt, dt * zf
     n_steps = max(1, math.ceil(t_max / dt))
     biased = zf.requires_grad or bool((zf != 0).any())
@@ -322,72 +568,69 @@ def _fast_settle(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float, check_ev
     return tracker.result(x)
 
 
-def _numba_operands(net: RDCNN, dtype: torch.dtype, dt: float) -> tuple[tuple, tuple]:
+def _compiled_operands(ops: _Operands, dt: float) -> tuple[tuple, tuple]:
     """What ``_kernel.settle_loop`` needs of the templates, as numpy arrays: for the steps, the
     nonzeros of ``w = dt MT`` by column and by diagonal (``_kernel.template_slots``,
     ``_kernel.template_diagonals``), ``c = dt z`` and the stages' constants
-    (``_kernel.stage_constants``); for the certificate, the nonzeros of
-    ``MT`` by column and ``z`` in float64 and the gate's constants (the ``_Tracker``'s). Built
-    once per templates, dtype and step (in ``net._cache``, keyed like ``RDCNN.operator``, on
-    ``z`` too)."""
-    key = (net.A._version, net.A.data_ptr(), net.z._version, net.z.data_ptr(), dtype, dt)
-    if net._cache.get("numba_key") != key:
+    (``_kernel.stage_constants``); for the certificate, the nonzeros of ``MT`` by column and
+    ``z`` in float64 and the gate's constants (the ``_Tracker``'s). Built once per operands
+    and step (in ``ops.compiled``)."""
+    hit = ops.compiled.get(dt)
+    if hit is None:
         from neffer.perception._kernel import stage_constants, template_diagonals, template_slots
 
-        with torch.no_grad():
-            mt, zf = net._flat(dtype)
-            mt, zf = mt.detach(), zf.detach()
-            # the tensors of the torch loop: dt * MT and dt * z in x's dtype
-            w, c = (dt * mt).numpy(), (dt * zf).numpy()
-            starts, dia, margin = template_diagonals(w)
-            c_pad = np.zeros(dia.shape[1], c.dtype)  # on the diagonals' padded cells
-            c_pad[:len(c)] = c
-            mt64 = mt.double().numpy()
-            steps = (*template_slots(w), starts, dia, margin, c_pad,
-                     stage_constants(w.dtype, dt, c))
-            cert = (*template_slots(mt64), zf.double().numpy(),
-                    (mt.diagonal() >= 1).numpy(), not bool(zf.any()))
-        net._cache.update(numba_key=key, numba=(steps, cert))
-    return net._cache["numba"]
+        mt, zf = ops.mt, ops.zf
+        # the tensors of the torch loop: dt * MT and dt * z in x's dtype
+        w, c = (dt * mt).numpy(), (dt * zf).numpy()
+        starts, dia, margin = template_diagonals(w)
+        c_pad = np.zeros(dia.shape[1], c.dtype)  # on the diagonals' padded cells
+        c_pad[:len(c)] = c
+        steps = (*template_slots(w), starts, dia, margin, c_pad,
+                 stage_constants(w.dtype, dt, c))
+        cert = (*template_slots(mt.double().numpy()), zf.double().numpy(),
+                (mt.diagonal() >= 1).numpy(), not bool(zf.any()))
+        hit = ops.compiled[dt] = (steps, cert)
+    return hit
 
 
-def _fast_settle_numba(net: RDCNN, x0: torch.Tensor, dt: float, t_max: float,
-                       check_every: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``_fast_settle`` in one compiled call (``_kernel.settle_loop``): the same steps, with
-    the template map as a sparse matrix, and the ``_Tracker``'s gate, certificate and try
-    schedule, on CPU without autograd through the steps. (One difference from the torch loop,
-    kept from the compiled loop's first version: a check with no candidate records the regions
-    for the gate even before the next try is due, where the tracker skips the check.)
+def _settle_compiled(ops: _Operands, x0: torch.Tensor, dt: float, t_max: float,
+                     check_every: int) -> _Result:
+    """The fast settle in one compiled call (``_kernel.settle_loop``, CPU, no autograd through
+    the steps): the steps of ``_settle_torch`` with the template map as a sparse matrix, and
+    the ``_Tracker``'s gate, certificate and try schedule. At a check without a candidate it
+    records the regions for the gate even where no try is due (the tracker skips such a
+    check); both gates only rule out states that cannot be certified.
 
     Returns (state (B, D), time (B,), converged (B,))."""
     from neffer.perception._kernel import settle_loop
 
-    steps, cert = _numba_operands(net, x0.dtype, dt)
+    steps, cert = _compiled_operands(ops, dt)
     x = x0.detach().reshape(x0.shape[0], -1).numpy().copy()
     n_steps = max(1, math.ceil(t_max / dt))
     time, conv = settle_loop(x, steps, cert, dt, n_steps, check_every, float(t_max), _BACKOFF)
     return torch.from_numpy(x), torch.from_numpy(time), torch.from_numpy(conv)
 
 
-def _odeint_settle(net: RDCNN, x0: torch.Tensor, method: str, t_max: float, rtol: float,
-                   atol: float, interval: float, dt: float):
-    """The settle with a torchdiffeq solver: integrate the whole (B, 2, N, N) batch on a grid of
-    spacing ``interval`` and apply the same criterion at each grid time; fixed-grid methods
-    step at ``dt`` scaled by their stability region.
+def _settle_odeint(net: RDCNN, ops: _Operands, x0: torch.Tensor, opts: OdeintSettle,
+                   t_max: float, dt: float) -> _Result:
+    """The settle with a torchdiffeq solver: integrate the whole (B, 2, N, N) batch under
+    ``net``'s field on a grid of spacing ``opts.check_interval`` and apply the same criterion
+    at each grid time; fixed-grid methods step at ``dt`` scaled by their stability region.
 
     Returns (state (B, D), time (B,), converged (B,))."""
     from torchdiffeq import odeint
 
+    interval = opts.check_interval
     n = max(1, math.ceil(t_max / interval))
     grid = torch.linspace(0.0, n * interval, n + 1, dtype=x0.dtype, device=x0.device)
     # Fixed-grid solvers take the fast settle's step; Euler and the 2-stage methods have a
     # smaller stability region than RK3 (2 against 2.51 on the real axis), so half of it.
     fixed = {"euler": 0.5, "midpoint": 0.5, "heun2": 0.5, "heun3": 1.0, "rk4": 1.0}
-    options = {"step_size": dt * fixed[method]} if method in fixed else {}
-    traj = odeint(net, x0, grid, method=method, rtol=rtol, atol=atol, options=options)
-    mt, zf = net._flat(x0.dtype)
+    options = {"step_size": dt * fixed[opts.method]} if opts.method in fixed else {}
+    traj = odeint(net, x0, grid, method=opts.method, rtol=opts.rtol, atol=opts.atol,
+                  options=options)
     b = x0.shape[0]
-    tracker = _Tracker(x0.reshape(b, -1), t_max, mt, zf)
+    tracker = _Tracker(x0.reshape(b, -1), t_max, ops.mt, ops.zf)
     x = None
     for k in range(1, n + 1):
         x = traj[k].reshape(b, -1)[tracker.idx]

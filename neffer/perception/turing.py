@@ -1,5 +1,5 @@
 """The hand-set Turing templates of the RD-CNN and the check of the Turing conditions
-(paper §2.2, DESIGN.md §2).
+(paper §2.2: a two-layer RD-CNN with parameters that generate Turing patterns).
 
 In the linear region the two-layer CNN with these templates is the Turing system (Goras & Chua)
 
@@ -78,7 +78,7 @@ def turing_templates(mu: float, eps: float, s: float, d1: float, d2: float,
 
 @dataclass
 class TuringReport:
-    """Result of ``turing_analysis``: conditions 1-5 of DESIGN.md §2 and the unstable modes.
+    """Result of ``turing_analysis``: the Turing conditions 1-5 and the unstable modes.
 
     ``conditions`` maps each condition's description to whether it holds;
     ``unstable_modes`` lists ``(m, n, k2, growth)`` for each grid mode
@@ -101,7 +101,7 @@ class TuringReport:
 
 def turing_analysis(mu: float, eps: float, s: float, d1: float, d2: float,
                     size: int = 5) -> TuringReport:
-    """Check the Turing conditions 1-5 (DESIGN.md §2) in the linear region and list the unstable
+    """Check the Turing conditions 1-5 in the linear region and list the unstable
     grid modes of the ``size`` x ``size`` zero-flux grid.
 
     With ``a11 = mu + eps``, ``a22 = mu - eps`` and ``det = mu^2 - eps^2 + s^2``:
