@@ -122,7 +122,7 @@ def _motor_map(r: dict) -> dict[str, float]:
     if "_mm" not in r:
         import torch
 
-        state = torch.load(r["_dir"] / "checkpoint.pt", weights_only=False)["agent"]
+        state = torch.load(r["_dir"] / "checkpoint.pt", weights_only=False)["learners"]
         w_in, w_out = state["motor_map"]["w_in"][0], state["motor_map"]["w_out"][0]
         empty = int((w_in ** 2).sum(-1).argmin())
         r["_mm"] = {"forward": float(w_out[:, 1].mean()), "empty_forward": float(w_out[empty, 1]),

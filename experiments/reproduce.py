@@ -125,7 +125,7 @@ def _motor_map_lines(main_dir: Path, n: int) -> list[str]:
     (nothing in sensor range: the zero input settles to the zero pattern)."""
     import torch
 
-    state = torch.load(main_dir / "checkpoint.pt", weights_only=False)["agent"]["motor_map"]
+    state = torch.load(main_dir / "checkpoint.pt", weights_only=False)["learners"]["motor_map"]
     w_in, w_out = state["w_in"][:n], state["w_out"][:n]
     empty = (w_in ** 2).sum(-1).argmin(-1)
     act = w_out[torch.arange(n), empty]

@@ -256,7 +256,8 @@ class _Tables:
             return self
         hit = self.moved.get(device)
         if hit is None:
-            hit = self.moved[device] = _Tables(*(x.to(device) for x in
-                                                 (self.bits, self.us, self.action,
-                                                  self.spread)))
+            with torch.inference_mode(False):
+                hit = self.moved[device] = _Tables(*(x.to(device) for x in
+                                                     (self.bits, self.us, self.action,
+                                                      self.spread)))
         return hit

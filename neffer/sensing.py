@@ -169,7 +169,8 @@ def _afferent_index(size: int, device: torch.device) -> torch.Tensor:
     key = (size, device)
     index = _AFFERENT_INDEX.get(key)
     if index is None:
-        index = _AFFERENT_INDEX[key] = torch.tensor(_afferent_cells(size), device=device)
+        with torch.inference_mode(False):  # a normal tensor: autograd saves it for backward
+            index = _AFFERENT_INDEX[key] = torch.tensor(_afferent_cells(size), device=device)
     return index
 
 

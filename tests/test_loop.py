@@ -209,3 +209,17 @@ def test_modes_for_another_batch_are_refused():
     loop = _robots([0, 1])
     with pytest.raises(ValueError, match="modes are for 1 robots, the loop has 2"):
         loop.step(Modes.fill(1))
+
+
+def test_the_loops_inference_mode_leaves_autograd_working():
+    # the loop runs in inference mode; what it builds once and keeps (the afferent map's
+    # index, the settle's derived matrices) must still serve a differentiable settle later
+    from neffer.sensing import afferent_map
+
+    loop = _robots([0])
+    it = loop.step()
+    cs = it.reading.cs.clone().requires_grad_()
+    net = loop.agent.net
+    out = net.settle(afferent_map(cs, size=net.size, dtype=net.A.dtype)).state
+    out.sum().backward()
+    assert net.A.grad is not None and torch.isfinite(net.A.grad).all()

@@ -350,7 +350,9 @@ def _operands(net: RDCNN, dtype: torch.dtype) -> _Operands:
         if ops is not None:
             _OPERANDS.move_to_end(key)
             return ops
-    with torch.no_grad():
+    # normal tensors even when the first settle of these values runs in inference mode: a
+    # later differentiable settle reads them too
+    with torch.inference_mode(False), torch.no_grad():
         mt, zf = net.operator(dtype), net.bias(dtype)
         mt64 = mt if dtype == torch.float64 else net.operator(torch.float64)
         ops = _Operands(mt, zf, _rk3_stability_bound(mt64.cpu()))
