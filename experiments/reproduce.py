@@ -38,7 +38,7 @@ from _stats import cell, ms, paired, write_doc_keeping_discussion
 from neffer.protocol import CLAIMS, RF_KEYS
 
 ROOT = Path(__file__).resolve().parent.parent
-STUDY_DIR = ROOT / "neffer" / "conf" / "study"
+STUDY_DIR = ROOT / "conf" / "study"
 ARENAS = ("training", "heldout_easy", "heldout_hard")
 
 

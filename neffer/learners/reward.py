@@ -109,6 +109,9 @@ class RewardFunction(nn.Module):
         self.register_buffer("n_s", torch.zeros(b, dtype=torch.int64))
         self.register_buffer("quiet", torch.zeros(b, dtype=torch.int64))
         self.register_buffer("n_updates", torch.zeros(b, dtype=torch.int64))
+        # the decay factor and 1 in the weights' dtype (m * 1 is m): constants, not state
+        self.register_buffer("_decay", torch.tensor(self.decay, dtype=dtype), persistent=False)
+        self.register_buffer("_one", torch.tensor(1.0, dtype=dtype), persistent=False)
         self.reset_parameters()
 
     # ------------------------------------------------------------------ setup
@@ -288,8 +291,7 @@ class RewardFunction(nn.Module):
             bufs["n_updates"].add_(upd)
         # a robot just updated has quiet = 0, so it never decays in the same iteration
         decays = (quiet > self.quiet_before_decay) & act
-        if bool(decays.any()):
-            m.copy_(torch.where(decays[:, None], m * self.decay, m))
+        m.mul_(torch.where(decays, bufs["_decay"], bufs["_one"])[:, None])
         return upd
 
     # ------------------------------------------------------------------ one iteration
