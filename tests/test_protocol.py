@@ -3,8 +3,14 @@
 from __future__ import annotations
 
 import csv
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
+import torch
 from conftest import compose_config
 
 import neffer.loop as loop_module
@@ -62,6 +68,38 @@ def test_same_seed_same_result():
     c = make(seeds=(6,)).run(progress_bar=False)
     assert strip_timing(a) == strip_timing(b)
     assert a[0]["rf_weights"] != c[0]["rf_weights"]
+
+
+def test_a_run_killed_by_sigkill_resumes_to_the_same_summary(tmp_path):
+    # the run in a process of its own, killed (no handler runs) once a periodic checkpoint
+    # of phase 2 is on disk; resumed here, it ends as the uninterrupted run
+    kw = {"phase2_iterations": 600}
+    reference = make(tmp_path / "ref", **kw).run(progress_bar=False)
+    run = tmp_path / "run"
+    script = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
+              f"from test_protocol import make; make({str(run)!r}, "
+              f"phase2_iterations=600).run(progress_bar=False)")
+    proc = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and proc.poll() is None:
+            ckpt = run / "checkpoint.pt"
+            if ckpt.exists():
+                try:
+                    t = torch.load(ckpt, weights_only=False)["progress"]["t"]
+                except (EOFError, RuntimeError):  # pragma: no cover - replaced while read
+                    t = 0
+                if t >= 400:
+                    break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run ended before it could be killed"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    finally:
+        proc.kill()
+    resumed = make(run, **kw).run(resume=True, progress_bar=False)
+    assert strip_timing(resumed) == strip_timing(reference)
+    assert (run / "metrics.csv").read_text() == (tmp_path / "ref" / "metrics.csv").read_text()
 
 
 def test_taking_checkpoints_does_not_change_the_run(tmp_path):
