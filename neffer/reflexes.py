@@ -217,12 +217,15 @@ class Reflexes:
                                  f"of the reading, got {tuple(noise.shape)}")
         t = self._tables.on(contact.device)
         # as a (B,) batch: a case tensor of one dimension indexes the tables by a copy
-        prox = prox.reshape(-1)
-        case = (contact.reshape(-1, len(OBSTACLE_SENSORS)) * t.bits).sum(-1).add_(prox)
+        flat = len(batch) == 1
+        if not flat:
+            contact, prox = contact.reshape(-1, len(OBSTACLE_SENSORS)), prox.reshape(-1)
+            noise = None if noise is None else noise.reshape(-1)
+        case = (contact * t.bits).sum(-1).add_(prox)
         us = t.us[case]
         action = t.action[case]
         if self.turn_noise > 0:
-            action[:, 0].addcmul_(t.spread[case], noise.reshape(-1).mul(2).sub_(1))
+            action[:, 0].addcmul_(t.spread[case], noise.mul(2).sub_(1))
         if bool(prox.any()):
             # approach: turn toward the target, drive once it is roughly ahead
             t_dist = torch.as_tensor(reading.target_distance, device=contact.device)
@@ -235,6 +238,8 @@ class Reflexes:
                 max=self.approach_forward), 0.0)
             action = torch.where((us == US_PROXIMITY)[:, None],
                                  torch.stack([turn, fwd], dim=-1), action)
+        if flat:
+            return ReflexAction(action=action, us=us)
         return ReflexAction(action=action.view(*batch, 2), us=us.view(batch))
 
 
