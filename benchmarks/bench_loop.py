@@ -3,8 +3,13 @@ map acting and learning, RF learning): iterations per second at 1 robot and at 6
 lockstep, against the naive way to run 64 robots (64 separate batch-1 loops, one after the
 other), the batched settle per pattern, and the share of an iteration spent in each block.
 
-    .venv/bin/python benchmarks/bench_loop.py [--rounds 7] [--batch 64]
+    .venv/bin/python benchmarks/bench_loop.py [--rounds 7] [--batch 64] [--navigation paper]
     .venv/bin/python benchmarks/bench_loop.py --baseline <git revision>
+
+``--navigation`` (``paper``, the default, or ``target``) picks the checkout's ``navigation``
+config: with ``paper`` the motor map acts wherever no US is sensed, on every robot of the
+phase-2 loop, the work per iteration of a tree without the option (such a tree runs its only
+navigation, the paper's).
 
 ``--baseline`` runs the same cases on the code of another revision (checked out in a
 temporary git worktree) side by side: each tree runs in its own process, the two take turns
@@ -107,7 +112,9 @@ def _worker(args) -> None:
     from neffer.sensing import afferent_map, sensor_like
 
     torch.set_num_threads(1)
-    parts = build(compose_config())
+    has_navigation = (Path.cwd() / "conf" / "navigation").is_dir()
+    parts = build(compose_config(*([f"navigation={args.navigation}"] if has_navigation
+                                   else [])))
     b = args.batch
     one = _make(parts, 1, [0])
     lockstep = _make(parts, b, list(range(b)))
@@ -149,7 +156,8 @@ def _worker(args) -> None:
 def _start(tree: Path, args, blocks: bool) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(tree)}
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--batch",
-           str(args.batch), "--iters", str(args.iters)] + (["--blocks"] if blocks else [])
+           str(args.batch), "--iters", str(args.iters), "--navigation", args.navigation] + (
+        ["--blocks"] if blocks else [])
     proc = subprocess.Popen(cmd, env=env, cwd=tree, stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, text=True)
     if proc.stdout.readline().strip() != "ready":
@@ -171,6 +179,8 @@ def main() -> None:
                     help="rounds of the cases in turn; each case's time is its median")
     ap.add_argument("--baseline", default=None,
                     help="a git revision whose code runs the same cases side by side")
+    ap.add_argument("--navigation", default="paper", choices=("paper", "target"),
+                    help="the checkout's navigation config (a tree without one: the paper's)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--blocks", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -207,7 +217,7 @@ def _report(args, runs: dict[str, list[dict]]) -> None:
     b = args.batch
     med = {name: {k: statistics.median(r[k] for r in rs) for k in _CASES}
            for name, rs in runs.items()}
-    print(f"# bench_loop: arena 'training', phase-2 modes, "
+    print(f"# bench_loop: arena 'training', phase-2 modes, navigation={args.navigation}, "
           f"{platform.processor() or platform.machine()}, torch {torch.__version__}, "
           f"1 torch thread, {args.rounds} rounds (medians)")
     print()

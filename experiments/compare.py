@@ -40,6 +40,7 @@ import numpy as np
 import yaml
 from _stats import bootstrap_ci, ms, paired, write_doc_keeping_discussion
 
+from neffer.app import summary_runs
 from neffer.protocol import RF_KEYS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -57,7 +58,8 @@ def run_sweep(out: Path, seeds: int, jobs: int, launcher: str, overrides: list[s
     seed_list = ",".join(str(s) for s in range(seeds))
     shutil.rmtree(out / "runs", ignore_errors=True)  # no job of an older sweep in the tables
     cmd = [sys.executable, "-m", "neffer", "--multirun", f"seed={seed_list}",
-           f"cnn={','.join(ARMS)}", "cnn.feature=tanh", f"hydra/launcher={launcher}",
+           f"cnn={','.join(ARMS)}", "cnn.feature=tanh", "protocol.designed=false",
+           f"hydra/launcher={launcher}",
            f"hydra.sweep.dir={out / 'runs'}",
            *overrides]
     if launcher == "joblib":
@@ -70,7 +72,7 @@ def load_runs(out: Path) -> dict[str, list[dict]]:
     """Arm -> summaries (sorted by seed), each with its run directory under ``"_dir"``."""
     arms: dict[str, list[dict]] = {a: [] for a in ARMS}
     for path in sorted((out / "runs").glob("*/summary.json")):
-        s = json.loads(path.read_text())
+        s = summary_runs(json.loads(path.read_text()))[0]
         s["_dir"] = path.parent
         overrides = yaml.safe_load((path.parent / ".hydra" / "overrides.yaml").read_text())
         arm = next(o.split("=", 1)[1] for o in overrides if o.startswith("cnn="))

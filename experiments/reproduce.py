@@ -1,19 +1,24 @@
 """Reproduction of Fig. 4 with the numbers, the study of what decides each claim, and the
 sensor fault (``make reproduce`` -> ``docs/reproduction.md``).
 
-    .venv/bin/python experiments/reproduce.py [--seeds 10] [--out outputs/reproduce]
-        [--doc docs/reproduction.md] [--study all | none | name,name] [extra overrides...]
+    .venv/bin/python experiments/reproduce.py [--seeds 10] [--first-seed 1000]
+        [--out outputs/reproduce] [--doc docs/reproduction.md]
+        [--study all | none | name,name] [extra overrides...]
 
-1. **Main run**: ``python -m neffer`` with the default config and ``seed=[0..N-1]`` (one learner
-   and one reflex-only control per seed, in lockstep). For each claim of Fig. 4 the fraction of
-   seeds where it holds; the final RF weights; and whether learning pays: targets and
-   collisions per 1000 iterations in the frozen evaluation, learner against control, on the
-   training arena and on the held-out ones, mean and sd over seeds, the paired difference with
-   a bootstrap 95% interval, a paired t-test and a Wilcoxon signed-rank test (scipy).
+1. **Main run**: ``python -m neffer`` with the default config and ``seed=[S..S+N-1]``
+   (``S = --first-seed``, 1000: seeds no study of the defaults ran on; one learner, its
+   reflex-only control and the hand-designed controller per seed, in lockstep). For each claim
+   of Fig. 4 the fraction of seeds where it holds; the final RF weights; and whether learning
+   pays: targets and collisions per 1000 iterations in the frozen evaluation, learner against
+   control, on the training arena and on the held-out ones, mean and sd over seeds, the paired
+   difference with a bootstrap 95% interval, a paired t-test and a Wilcoxon signed-rank test
+   (scipy), beside the hand-designed ceiling.
 2. **Study**: a Hydra multirun, ``python -m neffer --multirun +study=<variants>`` (the
    variants are ``conf/study/*.yaml``: sensor cones, ranges, gamma, reflex rules, step
    sizes, the eq. (4) window, the arena), the same seeds, learners only, and for each variant
-   the fraction of seeds where each claim holds.
+   the fraction of seeds where each claim holds. The navigator's variants (:data:`NAVIGATOR`:
+   the target navigator and each of its departures undone alone) run whole, with control and
+   evaluations, for the table of what each choice buys.
 3. **Sensor fault**: the ``fault_F`` variant (front contact sensor broken) against the
    baseline: is k_F still learned?
 
@@ -35,11 +40,15 @@ import numpy as np
 import yaml
 from _stats import cell, ms, paired, write_doc_keeping_discussion
 
+from neffer.app import summary_runs
 from neffer.protocol import CLAIMS, RF_KEYS
 
 ROOT = Path(__file__).resolve().parent.parent
 STUDY_DIR = ROOT / "conf" / "study"
 ARENAS = ("training", "heldout_easy", "heldout_hard")
+NAVIGATOR = ("navigator", "nav_free", "nav_turn_and_step", "nav_symmetric", "nav_target_front",
+             "two_sided")
+"""Study variants of the navigator: run whole (control and evaluations), not learners only."""
 
 
 def _neffer(*args: str) -> None:
@@ -49,8 +58,7 @@ def _neffer(*args: str) -> None:
 
 
 def _runs(summary_path: Path) -> list[dict]:
-    s = json.loads(summary_path.read_text())
-    return s["runs"] if "runs" in s else [s]
+    return summary_runs(json.loads(summary_path.read_text()))
 
 
 def _claims_table(runs: list[dict], key: str = "claims") -> list[str]:
@@ -77,21 +85,60 @@ def _weights_table(runs: list[dict]) -> list[str]:
 
 
 def _pays_table(runs: list[dict]) -> list[str]:
+    designed = "designed_eval_training" in runs[0]
     lines = ["| arena | measure (per 1000 iterations) | learner | reflex-only control | "
-             "difference [95% CI] | paired t p | Wilcoxon p |",
-             "|---|---|---:|---:|---:|---:|---:|"]
+             "learner − control [95% CI] | paired t p | Wilcoxon p | seeds learner better |"
+             + (" hand-designed |" if designed else ""),
+             "|---|---|---:|---:|---:|---:|---:|---:|" + ("---:|" if designed else "")]
     for arena in ARENAS:
         key = f"eval_{arena}"
         if key not in runs[0]:
             continue
-        for m in ("targets_per_1000", "collisions_per_1000"):
+        for m in ("targets_per_1000", "collisions_per_1000", "cells_visited"):
+            if m not in runs[0][key]:
+                continue
             a = [r[key][m] for r in runs]
             b = [r[f"control_{key}"][m] for r in runs]
             c = paired(a, b)
-            lines.append(f"| {arena} | {m.split('_per')[0]} | {ms(a)} | {ms(b)} | "
-                         f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}] | {c['t_p']:.3g} | "
-                         f"{c['w_p']:.3g} |")
+            better = sum((x < y) if m == "collisions_per_1000" else (x > y)
+                         for x, y in zip(a, b, strict=True))
+            row = (f"| {arena} | {m.split('_per')[0].replace('_', ' ')} | {ms(a)} | {ms(b)} | "
+                   f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}] | {c['t_p']:.3g} | "
+                   f"{c['w_p']:.3g} | {better}/{len(a)} |")
+            if designed:
+                row += f" {ms([r[f'designed_{key}'][m] for r in runs])} |"
+            lines.append(row)
     return lines
+
+
+def _navigator_table(nav: dict[str, list[dict]]) -> list[str]:
+    """Per navigator variant and arena: learner and control, targets and collisions."""
+    lines = ["| variant | what changes | arena | targets: learner | control | learner − control "
+             "[95% CI] | seeds better | collisions: learner | control | learner − control "
+             "[95% CI] | seeds better |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for name, runs in nav.items():
+        doc = _variant_doc(name)
+        for arena in ARENAS:
+            key = f"eval_{arena}"
+            if key not in runs[0] or f"control_{key}" not in runs[0]:
+                continue
+            cells = []
+            for m, lower in (("targets_per_1000", False), ("collisions_per_1000", True)):
+                a = [r[key][m] for r in runs]
+                b = [r[f"control_{key}"][m] for r in runs]
+                c = paired(a, b)
+                better = sum((x < y) if lower else (x > y) for x, y in zip(a, b, strict=True))
+                cells += [ms(a), ms(b), f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}]",
+                          f"{better}/{len(a)}"]
+            lines.append(f"| {name} | {doc} | {arena} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _variant_doc(name: str) -> str:
+    if name == "default":
+        return "The default config (the main run above)."
+    return cell((STUDY_DIR / f"{name}.yaml").read_text().splitlines()[1].lstrip("# ").strip())
 
 
 def _phase_table(runs: list[dict]) -> list[str]:
@@ -138,7 +185,9 @@ def _motor_map_lines(main_dir: Path, n: int) -> list[str]:
 
 
 def _study_rows(study_dir: Path) -> dict[str, list[dict]]:
-    out = {}
+    out: dict[str, list[dict]] = {}
+    if not study_dir.exists():
+        return out
     for job in sorted(study_dir.glob("*/summary.json"), key=lambda p: int(p.parent.name)):
         overrides = yaml.safe_load((job.parent / ".hydra" / "overrides.yaml").read_text())
         name = next(o.split("=", 1)[1] for o in overrides if o.startswith("+study="))
@@ -152,7 +201,7 @@ def _study_table(study: dict[str, list[dict]]) -> list[str]:
         "phase-1 cells visited | phase-1 targets / 1000 |"
     lines = [head, "|---|---|" + "---:|" * (len(CLAIMS) + 5)]
     for name, runs in study.items():
-        doc = (STUDY_DIR / f"{name}.yaml").read_text().splitlines()[1].lstrip("# ").strip()
+        doc = _variant_doc(name)
         n = len(runs)
         frac = [f"{sum(r['claims'][k] for r in runs)}/{n}" for k in CLAIMS]
         ratio_k = [r["rf_weights"]["F"] / max(r["rf_weights"][k] for k in RF_KEYS[1:7])
@@ -187,9 +236,10 @@ def _fault_lines(study: dict[str, list[dict]]) -> list[str]:
 
 
 def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
-              wall: float) -> None:
+              wall: float, nav_dir: Path | None = None) -> None:
     """Write ``doc`` from the runs' summaries (keeping the discussion below the marker)."""
     runs = _runs(main_dir / "summary.json")
+    nav = _study_rows(nav_dir) if nav_dir is not None else {}
     figures = doc.parent / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     for name in ("rf_weights.png", "trajectory.png"):
@@ -210,14 +260,24 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
         "phase-1 behaviour for as many iterations):", "", *_weights_table(runs), "",
         "![RF weights of all seeds](figures/reproduction_rf_weights.png)", "",
         "## Does learning pay?", "",
-        "Frozen evaluation (no learning, greedy motor map), learner against the reflex-only "
-        "control of the same seed:", "", *_pays_table(runs), "",
+        f"Frozen evaluation (no learning, greedy motor map), seeds {runs[0]['seed']}.."
+        f"{runs[-1]['seed']}, learner against the reflex-only control of the same seed "
+        "(seeds better: where the learner found more targets, or collided less, than its "
+        "control), and the hand-designed controller (`neffer.designed`, no learning: the "
+        "ceiling):", "", *_pays_table(runs), "",
+        *(["### The navigator's choices, one at a time", "",
+           "`python -m neffer --multirun +study=...` with the same seeds, each variant run "
+           "whole (learner and control, frozen evaluations); the default row is the main run "
+           "above. Per 1000 iterations, mean ± sd over seeds:", "",
+           *_navigator_table({"default": runs, **nav}), "",
+           "Their claims of Fig. 4 are in the study table below."] if nav else []), "",
         "The runs themselves (mean ± sd over seeds):", "", *_phase_table(runs), "",
         "Contact sensors that fired (iterations with the sensor on):", "",
         *_contacts_table(runs), "",
         "![trajectory of seed 0](figures/reproduction_trajectory.png)", "",
         "What the motor maps learned:", "", *_motor_map_lines(main_dir, len(runs)), "",
     ]
+    study = {**study, **{k: v for k, v in nav.items() if k not in study}}
     if study:
         n = len(next(iter(study.values())))
         text += ["## What decides each claim", "",
@@ -235,6 +295,9 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--first-seed", type=int, default=1000,
+                    help="the seeds are first-seed .. first-seed + seeds - 1 (1000 on: seeds "
+                         "no study of the defaults ran on)")
     ap.add_argument("--out", default="outputs/reproduce")
     ap.add_argument("--doc", default="docs/reproduction.md")
     ap.add_argument("--study", default="all", help="all, none, or variant names (comma list)")
@@ -243,28 +306,36 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for every run")
     args = ap.parse_args(argv)
     out = Path(args.out).resolve()
-    seeds = "seed=[" + ",".join(str(s) for s in range(args.seeds)) + "]"
+    seeds = "seed=[" + ",".join(str(s) for s in range(args.first_seed,
+                                                          args.first_seed + args.seeds)) + "]"
     t0 = time.perf_counter()
     main_dir = out / "main"
     if args.doc_only:
-        jobs = [main_dir / "summary.json", *(out / "study").glob("*/summary.json")]
+        jobs = [main_dir / "summary.json", *(out / "study").glob("*/summary.json"),
+                *(out / "navigator").glob("*/summary.json")]
         wall = sum(json.loads(p.read_text())["wall_time_s"] for p in jobs)
-        write_doc(Path(args.doc), main_dir, out / "study", "make reproduce", wall)
+        write_doc(Path(args.doc), main_dir, out / "study", "make reproduce", wall,
+                  out / "navigator")
         return
     _neffer(seeds, f"hydra.run.dir={main_dir}", *args.overrides)
-    study_dir = None
+    study_dir = nav_dir = None
     if args.study != "none":
         names = (sorted(p.stem for p in STUDY_DIR.glob("*.yaml")) if args.study == "all"
                  else args.study.split(","))
-        names = ["baseline"] + [n for n in names if n != "baseline"]
-        study_dir = out / "study"
+        claims = ["baseline"] + [n for n in names if n != "baseline" and n not in NAVIGATOR]
+        study_dir, nav_dir = out / "study", out / "navigator"
         shutil.rmtree(study_dir, ignore_errors=True)
-        _neffer("--multirun", f"+study={','.join(names)}", seeds, "protocol.control=false",
-                "protocol.eval_iterations=0", "protocol.eval_arenas=[]",
-                f"hydra.sweep.dir={study_dir}", *args.overrides)
+        shutil.rmtree(nav_dir, ignore_errors=True)
+        _neffer("--multirun", f"+study={','.join(claims)}", seeds, "protocol.control=false",
+                "protocol.designed=false", "protocol.eval_iterations=0",
+                "protocol.eval_arenas=[]", f"hydra.sweep.dir={study_dir}", *args.overrides)
+        navigator = [n for n in names if n in NAVIGATOR]
+        if navigator:
+            _neffer("--multirun", f"+study={','.join(navigator)}", seeds,
+                    "protocol.designed=false", f"hydra.sweep.dir={nav_dir}", *args.overrides)
     command = "make reproduce" if argv is None and len(sys.argv) == 1 else \
         "python experiments/reproduce.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    write_doc(Path(args.doc), main_dir, study_dir, command, time.perf_counter() - t0)
+    write_doc(Path(args.doc), main_dir, study_dir, command, time.perf_counter() - t0, nav_dir)
 
 
 if __name__ == "__main__":

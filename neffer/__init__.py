@@ -8,6 +8,9 @@ One module per block of the paper (Fig. 1):
 - ``neffer.reflexes``: the unconditioned responses (§2.3)
 - ``neffer.learners``: the reward function the robot learns, eqs. (2)-(7) (``reward``), and
   the motor map that associates patterns with actions, §2.3 (``motor_map``)
+- ``neffer.navigation``: where and how the motor map acts in phase 2, and what the afferent
+  map shows of the target (the departures from the paper, docs/learners.md)
+- ``neffer.designed``: the hand-designed controller, the ceiling learning is measured against
 - ``neffer.loop``: one sensing-perception-action iteration of B robots (§2, Fig. 1)
 - ``neffer.protocol``: the two-phase experiment, evaluation and control (§3)
 - ``neffer.tuning``: gradient tuning of the RD-CNN's templates through the settled pattern,
@@ -18,9 +21,11 @@ One module per block of the paper (Fig. 1):
 """
 
 from neffer._rng import RobotRNG
+from neffer.designed import DesignedController
 from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
 from neffer.loop import Agent, Iteration, Loop, Modes, Perception
+from neffer.navigation import MAP_ACTS, Navigation
 from neffer.perception import (
     DEFAULT_TURING,
     RDCNN,
@@ -47,6 +52,7 @@ from neffer.protocol import (
 from neffer.reflexes import US_NONE, US_PROXIMITY, ReflexAction, Reflexes
 from neffer.sensing import (
     AFFERENT_CELLS,
+    AFFERENT_MODES,
     CS_NAMES,
     OBSTACLE_SENSORS,
     TARGET_SENSORS,
@@ -54,6 +60,7 @@ from neffer.sensing import (
     afferent_map,
     cs_vector,
     scale,
+    scale_readings,
     sensor_like,
 )
 from neffer.tuning import (
@@ -87,8 +94,9 @@ __version__ = "0.1.0"
 
 __all__ = [
     # sensing
-    "OBSTACLE_SENSORS", "TARGET_SENSORS", "CS_NAMES", "AFFERENT_CELLS", "Scaling", "scale",
-    "cs_vector", "afferent_map", "sensor_like",
+    "OBSTACLE_SENSORS", "TARGET_SENSORS", "CS_NAMES", "AFFERENT_CELLS", "AFFERENT_MODES",
+    "Scaling", "scale",
+    "cs_vector", "scale_readings", "afferent_map", "sensor_like",
     # perception
     "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
     "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle", "OdeintSettle",
@@ -100,6 +108,8 @@ __all__ = [
     "Reflexes", "ReflexAction", "US_NONE", "US_PROXIMITY",
     # reward function and motor map
     "RewardFunction", "MotorMap",
+    # navigation and the designed controller
+    "Navigation", "MAP_ACTS", "DesignedController",
     # loop and protocol
     "Agent", "Iteration", "Loop", "Modes", "Perception", "RobotRNG", "Experiment", "ProtocolConfig",
     "Interrupted", "ResumeError", "CLAIMS", "RF_KEYS", "claims_hold",

@@ -3,14 +3,33 @@ and its allowed range or values) and the learners' initial random draws."""
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from numbers import Integral, Real
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import torch
 
 FLOAT_DTYPES = (torch.float16, torch.bfloat16, torch.float32, torch.float64)
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def no_grad(fn: _F) -> _F:
+    """``torch.no_grad()`` as a decorator that enters no context when gradients are already
+    off (the loop's learners run every iteration inside ``torch.inference_mode()``, where the
+    context of ``@torch.no_grad()`` costs more than some of the rules it wraps)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        if not torch.is_grad_enabled():
+            return fn(*args, **kwargs)
+        with torch.no_grad():
+            return fn(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
 
 
 def bound(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:

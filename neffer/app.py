@@ -197,7 +197,7 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True
                    ) -> dict[str, Any]:
     """The paper's experiment with the composed config; writes the outputs listed in the
     module docstring into ``out_dir`` and returns the summary."""
-    from neffer.viz.plots import rf_weights_png, trajectory_png
+    from neffer.viz.plots import eval_trajectories_png, rf_weights_png, trajectory_png
 
     parts = build(cfg)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -212,12 +212,8 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True
         interrupted = str(exc)
         runs = exp.summaries()
     wall = time.perf_counter() - t0
-    if len(runs) == 1:
-        summary = dict(runs[0])
-    else:
-        summary = {"seeds": parts.seeds, "runs": runs,
-                   "claims_fraction": {k: sum(r["claims"][k] for r in runs) / len(runs)
-                                       for k in CLAIMS}}
+    summary = {"layout": "runs", "seeds": parts.seeds, "runs": runs,
+               "aggregate": aggregate(runs)}
     summary["wall_time_s"] = wall
     summary["templates"] = _templates_summary(exp.agent)
     if exp.agent.tuner is not None:
@@ -243,6 +239,15 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True
                            title=f"{parts.layout.name}, seed {seed}: {traj.shape[0]} training "
                                  f"iterations (phase 2 from {runs[i]['phase_switch_iteration']})"
                                  f"{partial}")
+    for name in parts.eval_layouts:
+        track = exp.records.eval_track(f"eval_{name}")
+        if track.shape[0]:
+            n = exp.n
+            paths = {role: track[:, g * n] for g, role in enumerate(exp.groups)}
+            eval_trajectories_png(out_dir / f"eval_{name}.png", parts.eval_layouts[name],
+                                  parts.world, paths,
+                                  title=f"{name}, seed {parts.seeds[0]}: {track.shape[0]} "
+                                        f"frozen iterations{partial}")
     _print_experiment(runs, out_dir, wall)
     if interrupted:
         where = summary["stopped_at"]
@@ -288,24 +293,83 @@ def _write_tuning(tuner: Any, out_dir: Path, summary: dict[str, Any]) -> None:
     summary["tuning"] = {**tuner.totals, **info}
 
 
+def summary_runs(summary: dict[str, Any]) -> list[dict[str, Any]]:
+    """The runs of a ``summary.json`` (``layout: "runs"``), one dict per seed, each with the
+    job's own keys (``templates``, ``tuning``, ``wall_time_s``, ``partial``) beside its
+    own."""
+    if summary.get("layout") != "runs":
+        raise ValueError(f"summary_runs: not an experiment summary (layout "
+                         f"{summary.get('layout')!r}, expected 'runs')")
+    job = {k: v for k, v in summary.items() if k not in ("layout", "seeds", "runs",
+                                                          "aggregate")}
+    return [{**job, **run} for run in summary["runs"]]
+
+
+def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Across the seeds of a run: the fraction of seeds where each claim of Fig. 4 holds, and
+    per segment the mean targets and collisions per 1000 iterations (None without data)."""
+    def mean(values: list[Any]) -> float | None:
+        vals = [v for v in values if v is not None and not math.isnan(v)]
+        return sum(vals) / len(vals) if vals else None
+
+    out: dict[str, Any] = {"seeds": len(runs), "claims_fraction": {
+        k: sum(r["claims"][k] for r in runs) / len(runs) for k in CLAIMS}}
+    for seg in _segments(runs):
+        out[seg] = {m: mean([r[seg][m] for r in runs])
+                    for m in ("targets_per_1000", "collisions_per_1000", "cells_visited")}
+    return out
+
+
+def _segments(runs: list[dict[str, Any]]) -> list[str]:
+    return [k for k in runs[0] if isinstance(runs[0][k], dict) and "targets_per_1000" in
+            runs[0][k]]
+
+
+def verdict(run: dict[str, Any], arenas: Sequence[str]) -> list[str]:
+    """Lines saying, per arena, the learner's frozen targets and collisions per 1000
+    iterations against its reflex-only control's (and the designed controller's), and
+    whether learning paid on this seed: more targets and no more collisions."""
+    lines = []
+    for a in arenas:
+        lr, ct = run.get(f"eval_{a}"), run.get(f"control_eval_{a}")
+        if not lr or not ct or not lr["iterations"]:
+            continue
+        dz = run.get(f"designed_eval_{a}")
+        paid = (lr["targets_per_1000"] > ct["targets_per_1000"]
+                and lr["collisions_per_1000"] <= ct["collisions_per_1000"])
+        ceiling = (f"; designed {dz['targets_per_1000']:.1f} / {dz['collisions_per_1000']:.1f}"
+                   if dz else "")
+        lines.append(f"  {a:<14} learner {lr['targets_per_1000']:5.1f} targets, "
+                     f"{lr['collisions_per_1000']:5.1f} collisions per 1000; control "
+                     f"{ct['targets_per_1000']:.1f} / {ct['collisions_per_1000']:.1f}{ceiling}"
+                     f": learning {'paid' if paid else 'did not pay'}")
+    return lines
+
+
 def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float) -> None:
     print(f"\nneffer experiment: {len(runs)} seed(s), {wall:.1f} s")
-    segs = [k for k in runs[0] if isinstance(runs[0][k], dict) and "targets_per_1000" in
-            runs[0][k]]
     print(f"  {'segment':<26}{'iterations':>11}{'targets/1000':>14}{'collisions/1000':>17}"
-          f"{'patterns':>10}")
-    for seg in segs:
+          f"{'patterns':>10}{'cells':>8}")
+    for seg in _segments(runs):
         rows = [r[seg] for r in runs]
         n = sum(r["iterations"] for r in rows) / len(rows)
         tg = sum(r["targets_per_1000"] for r in rows) / len(rows)
         co = sum(r["collisions_per_1000"] for r in rows) / len(rows)
         pa = sum(r["distinct_patterns"] for r in rows) / len(rows)
-        print(f"  {seg:<26}{n:>11.0f}{tg:>14.2f}{co:>17.2f}{pa:>10.0f}")
+        ce = sum(r["cells_visited"] for r in rows) / len(rows)
+        print(f"  {seg:<26}{n:>11.0f}{tg:>14.2f}{co:>17.2f}{pa:>10.0f}{ce:>8.0f}")
     for r in runs:
         w = " ".join(f"{k}={v:+.3g}" for k, v in r["rf_weights"].items())
         held = sum(r["claims"].values())
         print(f"  seed {r['seed']}: RF {w}  ({held}/{len(r['claims'])} claims hold)")
-    print(f"  wrote metrics.csv, summary.json, rf_weights.png, trajectory.png in {out_dir}")
+    arenas = [k[len("eval_"):] for k in runs[0] if k.startswith("eval_")]
+    for r in runs:
+        lines = verdict(r, arenas)
+        if lines:
+            print(f"  verdict, seed {r['seed']} (frozen evaluation):")
+            print("\n".join(lines))
+    print(f"  wrote metrics.csv, summary.json, rf_weights.png, trajectory.png, eval_*.png in "
+          f"{out_dir}")
 
 
 # ----------------------------------------------------------------------------------- demo

@@ -11,8 +11,10 @@ One *iteration* (§2: "the set of operations leading to a single robot action"):
    the robot's previous action, and the motor map learns from it where that action was its
    own and DRF passed its gate (§2.3);
 4. **choose**: a reflex (UR) wherever a US is sensed; otherwise the explorative forward move,
-   or, where the motor map is on, its winner neuron's action plus exploration noise, or an
-   action given by the caller (an agent of the Gymnasium environment);
+   or, where the motor map is on (and, by the agent's :class:`~neffer.navigation.Navigation`,
+   may act), its winner neuron's action plus exploration noise, or the hand-designed
+   controller's action, or an action given by the caller (an agent of the Gymnasium
+   environment);
 5. **act**: one ``WorldBatch.step``; a target found is an appetitive US of the next iteration.
 
 Per-robot switches (:class:`Modes`) say which robots learn the RF, use and learn the motor map
@@ -31,8 +33,10 @@ from typing import Any
 import torch
 
 from neffer._rng import RobotRNG
+from neffer.designed import DesignedController
 from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
+from neffer.navigation import Navigation
 from neffer.perception import RDCNN, Settled
 from neffer.perception.features import feature_dim, pattern_feature
 from neffer.reflexes import US_NONE, Reflexes
@@ -65,6 +69,11 @@ class Agent:
     """What the motor map reads of the settled pattern (``neffer.perception.features``)."""
     tuner: Any = None
     """A :class:`~neffer.tuning.Tuner` or :class:`~neffer.tuning.BlackBoxTuner`, or None."""
+    navigation: Navigation = field(default_factory=Navigation)
+    """Where and how the motor map acts, and the afferent map's mode (``Navigation.paper()``
+    for the paper's reading)."""
+    designed: DesignedController | None = None
+    """The hand-designed controller, for the robots whose ``Modes.designed`` is set."""
 
 
 @dataclass
@@ -79,9 +88,14 @@ class Modes:
     """Update the motor map where DRF passes its gate (phase 2)."""
     explore_mm: torch.Tensor
     """Add the motor map's exploration noise to its actions (phase 2)."""
+    designed: torch.Tensor | None = None
+    """Act by the agent's hand-designed controller when no US is sensed (None: nowhere)."""
 
     def __post_init__(self) -> None:
         shape = None
+        if self.designed is None:
+            object.__setattr__(self, "designed", torch.zeros_like(self.learn_rf)
+                               if isinstance(self.learn_rf, torch.Tensor) else None)
         for f in fields(self):
             x = getattr(self, f.name)
             if not (isinstance(x, torch.Tensor) and x.dtype == torch.bool and x.dim() == 1):
@@ -100,11 +114,13 @@ class Modes:
 
     @classmethod
     def fill(cls, batch_size: int, *, learn_rf: bool = False, use_mm: bool = False,
-             learn_mm: bool = False, explore_mm: bool = False) -> Modes:
+             learn_mm: bool = False, explore_mm: bool = False, designed: bool = False
+             ) -> Modes:
         """The same switches for every robot."""
         def full(v: bool) -> torch.Tensor:
             return torch.full((batch_size,), v, dtype=torch.bool)
-        return cls(full(learn_rf), full(use_mm), full(learn_mm), full(explore_mm))
+        return cls(full(learn_rf), full(use_mm), full(learn_mm), full(explore_mm),
+                   full(designed))
 
 
 @dataclass(frozen=True)
@@ -205,6 +221,7 @@ class Loop:
         self._seen: Perception | None = None
         # constants of step(), never written to
         self._default_modes = Modes.fill(b)
+        self._checked: Modes | None = None
         self._none = torch.zeros(b, dtype=torch.bool)
         self._no_winner = torch.full((b,), -1, dtype=torch.int64)
         self._no_us = torch.full((b,), US_NONE, dtype=torch.int64)
@@ -221,7 +238,8 @@ class Loop:
                 x0 = settled = None
                 if agent.net is not None:
                     net = agent.net
-                    x0 = afferent_map(reading.cs, size=net.size, dtype=net.A.dtype)
+                    x0 = afferent_map(reading.cs, size=net.size, dtype=net.A.dtype,
+                                      side=agent.navigation.side(reading.target_orientation))
                     settled = net.settle(x0, **agent.settle)
                 self._seen = Perception(reading, x0, settled)
         return self._seen
@@ -312,13 +330,30 @@ class Loop:
         if action is not None:
             return (torch.where(free[:, None], action, reflex.action), reflex.us, self._none,
                     no_winner)
+        chosen = reflex.action
+        if agent.designed is not None:
+            if bool(modes.designed.any()):
+                designed = modes.designed & free
+                # the designed robot does not use the motor map's noise: its wander does
+                wander = None if noise is None else noise[:, 1]
+                chosen = torch.where(designed[:, None], agent.designed(reading, wander), chosen)
+        elif modes is not self._checked and bool(modes.designed.any()):
+            raise ValueError("Loop.step: Modes.designed is set but the Agent has no designed "
+                             "controller (Agent.designed)")
+        self._checked = modes  # checked once per Modes object: a loop often reuses its modes
         used_mm = modes.use_mm & free
+        nav = agent.navigation
+        where = nav.where(reading.cs)
+        if where is not None:
+            used_mm = used_mm & where
         if v is None or not bool(used_mm.any()):
-            return reflex.action, reflex.us, used_mm, no_winner
+            return chosen, reflex.us, used_mm, no_winner
         # noise 0.5 is xi = 0: the greedy action where exploration is off
         mm_noise = torch.where(modes.explore_mm[:, None], noise[:, 1:], 0.5)
         mm_action, mm_winner = agent.motor_map.act(v, mm_noise)
-        return (torch.where(used_mm[:, None], mm_action, reflex.action), reflex.us, used_mm,
+        if nav.turn_only:  # the step stays the explorative one
+            mm_action[:, 1] = reflexes.explore_forward
+        return (torch.where(used_mm[:, None], mm_action, chosen), reflex.us, used_mm,
                 torch.where(used_mm, mm_winner, no_winner))
 
     # ------------------------------------------------------------------ episodes

@@ -195,13 +195,14 @@ class Reflexes:
         The escape-turn noise (``turn_noise > 0``) comes from ``noise`` (...) uniform in
         [0, 1) when given (the loop draws it from one stream per robot, so that a robot's
         run does not depend on the batch it runs in), else from ``generator``."""
-        contact = torch.as_tensor(reading.contact)
+        # as_tensor on a tensor costs a dispatch: the loop passes tensors every iteration
+        contact = _tensor(reading.contact)
         if contact.shape[-1:] != (len(OBSTACLE_SENSORS),) or contact.dtype != torch.bool:
             raise ValueError(f"Reflexes: contact must be a bool tensor of shape (..., "
                              f"{len(OBSTACLE_SENSORS)}), got {contact.dtype} "
                              f"{tuple(contact.shape)}")
         batch = contact.shape[:-1]
-        prox = torch.as_tensor(reading.target_proximity, device=contact.device)
+        prox = _tensor(reading.target_proximity, contact.device)
         if prox.shape != batch:
             raise ValueError(f"Reflexes: target_proximity must have the batch shape "
                              f"{tuple(batch)} of contact, got {tuple(prox.shape)}")
@@ -211,7 +212,7 @@ class Reflexes:
                     raise ValueError("Reflexes.turn_noise > 0 needs a torch.Generator (or "
                                      "noise values) for reproducible noise")
                 noise = torch.rand(batch, generator=generator, dtype=torch.float64)
-            noise = torch.as_tensor(noise, device=contact.device)
+            noise = _tensor(noise, contact.device)
             if noise.shape != batch:
                 raise ValueError(f"Reflexes: noise must have the batch shape {tuple(batch)} "
                                  f"of the reading, got {tuple(noise.shape)}")
@@ -241,6 +242,13 @@ class Reflexes:
         if flat:
             return ReflexAction(action=action, us=us)
         return ReflexAction(action=action.view(*batch, 2), us=us.view(batch))
+
+
+def _tensor(x: Any, device: torch.device | None = None) -> torch.Tensor:
+    """``torch.as_tensor(x, device=device)``, with no dispatch where ``x`` is a tensor there."""
+    if isinstance(x, torch.Tensor) and (device is None or x.device == device):
+        return x
+    return torch.as_tensor(x, device=device)
 
 
 @dataclass(frozen=True)

@@ -117,6 +117,17 @@ def cs_vector(distance: torch.Tensor, target_distance: torch.Tensor,
                          f"got {tuple(distance.shape)}")
     out = torch.cat([distance, torch.as_tensor(target_distance).to(distance).unsqueeze(-1),
                      torch.as_tensor(target_orientation).to(distance).unsqueeze(-1)], dim=-1)
+    return scale_readings(out, scaling)
+
+
+def scale_readings(out: torch.Tensor, scaling: Scaling | None = None) -> torch.Tensor:
+    """Eq. (1) on the nine raw readings at once: ``out`` (..., 9) floating, in the order of
+    ``CS_NAMES`` (pixels, pixels, degrees; ``inf`` for none) -> the CS vector (..., 9) in
+    [0, 1] (what :func:`cs_vector` gives for the same readings)."""
+    if out.shape[-1:] != (len(CS_NAMES),) or not out.is_floating_point():
+        raise ValueError(f"out must be a floating tensor of shape (..., {len(CS_NAMES)}) in the "
+                         f"order {CS_NAMES}, got {out.dtype} {tuple(out.shape)}")
+    scaling = scaling or _DEFAULT_SCALING
     y = out.abs().mul_(scaling._neg_gammas(out.dtype)).exp_()
     # y is in [0, 1] but where out is NaN: its sum is NaN exactly when a reading is
     if math.isnan((y.detach() if y.requires_grad else y).sum()):
@@ -127,50 +138,84 @@ def cs_vector(distance: torch.Tensor, target_distance: torch.Tensor,
 _DEFAULT_SCALING = Scaling()
 
 
-def afferent_map(cs: torch.Tensor, size: int = 5, dtype: torch.dtype | None = None
-                  ) -> torch.Tensor:
+AFFERENT_MODES: tuple[str, ...] = ("symmetric", "sided")
+"""How the afferent map writes the target's CSs: ``"symmetric"`` (§2.2: each of T and O on
+both of its cells, "for sake of symmetry") or ``"sided"`` (each on the cell of the side the
+target is on, both when it is straight ahead; see :func:`afferent_map`)."""
+
+
+def afferent_map(cs: torch.Tensor, size: int = 5, dtype: torch.dtype | None = None,
+                 side: torch.Tensor | None = None) -> torch.Tensor:
     """The afferent layer of Fig. 2b: CS vector -> initial state of the RD-CNN.
 
     ``cs`` (..., 9) in the order of ``CS_NAMES``; returns ``x0`` (..., 2, size, size) in
     ``dtype`` (default: cs's) with the CS values on their first-layer cells and zeros
     elsewhere. For ``size > 5`` the 5x5 places are stretched over the grid (corners stay
     corners).
+
+    ``side`` (...) (default None, the paper's symmetric map): the sign of the target's
+    orientation, e.g. ``reading.target_orientation`` (degrees, positive to the robot's left).
+    Where it is > 0 the target distance and orientation CSs are written only on their left
+    cells (column 1 of Fig. 2b), where it is < 0 only on their right cells (column 3), where
+    it is 0 on both. The symmetric map cannot tell a target on the left from one on the right
+    (the orientation CS is ``exp(-gamma |angle|)``); the sided one can.
     """
-    cs = torch.as_tensor(cs)
+    if not isinstance(cs, torch.Tensor):
+        cs = torch.as_tensor(cs)
     if cs.shape[-1:] != (len(CS_NAMES),):
         raise ValueError(f"cs must have shape (..., {len(CS_NAMES)}) in the order {CS_NAMES}, "
                          f"got {tuple(cs.shape)}")
     if not isinstance(size, int) or size < 5:
         raise ValueError(f"size must be an int >= 5 to hold the 11 afferent cells, got {size!r}")
     dtype = cs.dtype if dtype is None else dtype
-    # one gather from the CS vector padded with a 0: every cell names its CS or the 0
-    x0 = torch.constant_pad_nd(cs.to(dtype), (0, 1)).index_select(
-        -1, _afferent_index(size, cs.device))
+    cs = cs.to(dtype)
+    if side is None:
+        # one gather from the CS vector padded with a 0: every cell names its CS or the 0
+        x0 = torch.constant_pad_nd(cs, (0, 1)).index_select(-1, _afferent_index(size, cs.device))
+        return x0.view(cs.shape[:-1] + (2, size, size))
+    if not isinstance(side, torch.Tensor):
+        side = torch.as_tensor(side)
+    if side.shape != cs.shape[:-1]:
+        raise ValueError(f"side must have the batch shape {tuple(cs.shape[:-1])} of cs, got "
+                         f"{tuple(side.shape)}")
+    # the CS vector, a 0, then T and O on the left, T and O on the right
+    left = (side >= 0).to(dtype).unsqueeze(-1)
+    right = (side <= 0).to(dtype).unsqueeze(-1)
+    target = cs[..., len(OBSTACLE_SENSORS):]
+    ext = torch.cat([torch.constant_pad_nd(cs, (0, 1)), target * left, target * right], dim=-1)
+    x0 = ext.index_select(-1, _afferent_index(size, cs.device, sided=True))
     return x0.view(cs.shape[:-1] + (2, size, size))
 
 
-_AFFERENT_INDEX: dict[tuple[int, torch.device], torch.Tensor] = {}
+_AFFERENT_INDEX: dict[tuple[int, torch.device, bool], torch.Tensor] = {}
 
 
-def _afferent_cells(size: int) -> list[int]:
+def _afferent_cells(size: int, sided: bool = False) -> list[int]:
     """For a ``size`` grid: (2 * size * size,) for each cell of the state its CS index, or
-    ``len(CS_NAMES)`` (no CS: the cell starts at 0)."""
+    ``len(CS_NAMES)`` (no CS: the cell starts at 0). ``sided``: the target cells index the
+    sided entries of :func:`afferent_map`'s extended vector instead (T left, O left, T right,
+    O right after the 0)."""
     stretch = (size - 1) / 4
     cells = [len(CS_NAMES)] * (2 * size * size)
+    n_obs = len(OBSTACLE_SENSORS)
     for i, name in enumerate(CS_NAMES):
-        for r, c in AFFERENT_CELLS[name]:
-            cells[round(r * stretch) * size + round(c * stretch)] = i
+        for k, (r, c) in enumerate(AFFERENT_CELLS[name]):
+            index = i
+            if sided and i >= n_obs:  # cell k = 0 is the left one, k = 1 the right one
+                index = len(CS_NAMES) + 1 + 2 * k + (i - n_obs)
+            cells[round(r * stretch) * size + round(c * stretch)] = index
     return cells
 
 
-def _afferent_index(size: int, device: torch.device) -> torch.Tensor:
+def _afferent_index(size: int, device: torch.device, sided: bool = False) -> torch.Tensor:
     """:func:`_afferent_cells` as a tensor on ``device``, for the gather of
-    :func:`afferent_map` from the CS vector padded with a 0 (cached per size and device)."""
-    key = (size, device)
+    :func:`afferent_map` (cached per size, device and mode)."""
+    key = (size, device, sided)
     index = _AFFERENT_INDEX.get(key)
     if index is None:
         with torch.inference_mode(False):  # a normal tensor: autograd saves it for backward
-            index = _AFFERENT_INDEX[key] = torch.tensor(_afferent_cells(size), device=device)
+            index = _AFFERENT_INDEX[key] = torch.tensor(_afferent_cells(size, sided),
+                                                        device=device)
     return index
 
 

@@ -25,6 +25,7 @@ from neffer.app import (
     run_demo,
     run_experiment,
     strip_timing,
+    summary_runs,
     warm_up,
 )
 from neffer.config import build
@@ -51,14 +52,20 @@ def test_experiment_writes_all_four_outputs(tiny_cfg, tmp_path):
     for name in OUTPUTS:
         assert (tmp_path / name).stat().st_size > 500, name
     on_disk = json.loads((tmp_path / "summary.json").read_text())
-    assert on_disk["seed"] == 0 and list(on_disk["rf_weights"]) == list(RF_KEYS)
-    assert set(on_disk["claims"]) == set(CLAIMS)
+    assert on_disk["layout"] == "runs" and on_disk["seeds"] == [0]
+    run = summary_runs(on_disk)[0]
+    assert run["seed"] == 0 and list(run["rf_weights"]) == list(RF_KEYS)
+    assert set(run["claims"]) == set(CLAIMS)
     for seg in ("phase_1", "phase_2", "eval_training", "eval_heldout_easy", "control",
-                "control_eval_training", "control_eval_heldout_easy"):
-        for key in ("iterations", "targets_per_1000", "collisions_per_1000",
+                "control_eval_training", "control_eval_heldout_easy", "designed",
+                "designed_eval_training", "designed_eval_heldout_easy"):
+        for key in ("iterations", "targets_per_1000", "collisions_per_1000", "cells_visited",
                     "distinct_patterns", "settle_time_mean", "settle_time_max", "wall_time_s"):
-            assert key in on_disk[seg], (seg, key)
-    assert on_disk["phase_1"]["distinct_patterns"] > 5
+            assert key in run[seg], (seg, key)
+        assert on_disk["aggregate"][seg]["targets_per_1000"] == run[seg]["targets_per_1000"]
+    assert run["phase_1"]["distinct_patterns"] > 5
+    assert run["eval_training"]["cells_visited"] > 0
+    assert (tmp_path / "eval_heldout_easy.png").stat().st_size > 500
     header = (tmp_path / "metrics.csv").read_text().splitlines()[0].split(",")
     assert {"phase", "collisions", "targets", "rf", "drf", "m_F", "m_target_orientation",
             "winner", "settle_time"} <= set(header)
@@ -68,7 +75,7 @@ def test_experiment_writes_all_four_outputs(tiny_cfg, tmp_path):
 def test_several_seeds_in_lockstep(tiny_cfg, tmp_path):
     summary = run_experiment(tiny_cfg("seed=[0,1]"), tmp_path, progress_bar=False)
     assert summary["seeds"] == [0, 1] and [r["seed"] for r in summary["runs"]] == [0, 1]
-    assert set(summary["claims_fraction"]) == set(CLAIMS)
+    assert set(summary["aggregate"]["claims_fraction"]) == set(CLAIMS)
     assert (tmp_path / "trajectory_seed1.png").exists()
 
 
@@ -83,7 +90,8 @@ def test_summary_is_strict_json_with_null_for_empty_statistics(tiny_cfg, tmp_pat
     run_experiment(tiny_cfg("protocol.eval_iterations=0"), tmp_path, progress_bar=False)
     summary = _strict_loads((tmp_path / "summary.json").read_text())
     assert summary["partial"] is False and "stopped_at" not in summary
-    empty = summary["eval_training"]
+    assert summary["layout"] == "runs" and summary["aggregate"]["seeds"] == 1
+    empty = summary["runs"][0]["eval_training"]
     assert empty["iterations"] == 0
     assert empty["targets_per_1000"] is None and empty["settle_time_mean"] is None
 
@@ -93,6 +101,7 @@ def test_cli_run_writes_outputs_and_multirun_sweeps(tmp_path):
     run = _cli(*TINY, f"hydra.run.dir={tmp_path / 'run'}")
     assert run.returncode == 0, run.stderr
     assert "targets/1000" in run.stdout
+    assert "verdict, seed 0 (frozen evaluation)" in run.stdout and "learning " in run.stdout
     assert COMPILING not in run.stderr  # said only when numba compiles
     for name in OUTPUTS:
         assert (tmp_path / "run" / name).exists(), name
@@ -275,3 +284,16 @@ def test_warm_up_compiles_every_kernel_the_run_calls(tmp_path):
                           "seed=[0,1]"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-3000:]
     assert "NEW {}" in run.stdout, run.stdout[-3000:]
+
+
+def test_verdict_says_whether_learning_paid_per_arena():
+    from neffer.app import verdict
+
+    def seg(t, c):
+        return {"iterations": 100, "targets_per_1000": t, "collisions_per_1000": c}
+    run = {"eval_training": seg(10, 5), "control_eval_training": seg(4, 6),
+           "eval_heldout_easy": seg(10, 7), "control_eval_heldout_easy": seg(4, 6),
+           "designed_eval_training": seg(30, 0)}
+    lines = verdict(run, ["training", "heldout_easy"])
+    assert lines[0].endswith("learning paid") and "designed 30.0 / 0.0" in lines[0]
+    assert lines[1].endswith("learning did not pay")  # more targets, but more collisions

@@ -13,6 +13,8 @@ import sys
 import pytest
 from conftest import ROOT, TINY, compose_config
 
+from neffer.app import summary_runs
+
 HAS_SUBMITIT = importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is not None
 HAS_RAY = (importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is not None
            and importlib.util.find_spec("ray") is not None)
@@ -29,7 +31,8 @@ def _sweep(tmp_path, *launcher: str) -> list[dict]:
                           f"hydra.sweep.dir={tmp_path}", *SHORT], cwd=ROOT, capture_output=True,
                          text=True, timeout=600, env=env)
     assert run.returncode == 0, run.stderr[-3000:]
-    return [json.loads((tmp_path / str(k) / "summary.json").read_text()) for k in (0, 1)]
+    return [summary_runs(json.loads((tmp_path / str(k) / "summary.json").read_text()))[0]
+            for k in (0, 1)]
 
 
 @needs_submitit

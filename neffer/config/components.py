@@ -16,9 +16,11 @@ from typing import Any
 from omegaconf import DictConfig
 
 from neffer.config.groups import to_plain
+from neffer.designed import DesignedController
 from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
 from neffer.loop import Agent
+from neffer.navigation import Navigation
 from neffer.perception import RDCNN, FastSettle, OdeintSettle
 from neffer.perception.features import FEATURES, feature_dim
 from neffer.perception.settle import check_settle_options
@@ -61,6 +63,8 @@ class Components:
     reflexes: Reflexes
     reward: dict[str, Any]
     motor_map: dict[str, Any]
+    navigation: Navigation
+    designed: DesignedController
     protocol: ProtocolConfig
     seeds: list[int]
     feature: str = "output"
@@ -80,7 +84,8 @@ class Components:
                      reward=RewardFunction(batch_size=batch_size, **self.reward),
                      motor_map=MotorMap(batch_size=batch_size, input_dim=width,
                                         **self.motor_map),
-                     feature=self.feature, tuner=tuner)
+                     feature=self.feature, tuner=tuner, navigation=self.navigation,
+                     designed=self.designed)
 
 
 def _make_tuner(net: RDCNN, options: TuningConfig | BlackBoxConfig, feature: str,
@@ -158,6 +163,8 @@ def build(cfg: Any) -> Components:
                                                    robot_side=world.robot_side))
     reflexes = checked("reflexes", lambda: Reflexes(**_tuples(_group(cfg, "reflexes"))))
     protocol = checked("protocol", lambda: ProtocolConfig(**_tuples(_group(cfg, "protocol"))))
+    navigation = checked("navigation", lambda: Navigation(**_group(cfg, "navigation")))
+    designed = checked("designed", lambda: DesignedController(**_group(cfg, "designed")))
     eval_layouts = {}
     for name in protocol.eval_arenas:
         if name not in arena_names():
@@ -184,5 +191,6 @@ def build(cfg: Any) -> Components:
                           f"-m seed=...")
     return Components(net=net, settle=settle, world=world, layout=layout,
                       eval_layouts=eval_layouts, reflexes=reflexes, reward=reward,
-                      motor_map=motor_map, protocol=protocol, seeds=seeds,
+                      motor_map=motor_map, navigation=navigation, designed=designed,
+                      protocol=protocol, seeds=seeds,
                       feature=cnn["feature"], tuning=tuning)

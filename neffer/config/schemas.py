@@ -1,13 +1,14 @@
 """The structured configs: one dataclass schema per config group.
 
 Each group of the config tree (``perception``, ``sensing``, ``world``, ``reflexes``, ``arena``,
-``reward``, ``motor_map``, ``protocol``, ``cnn``, ``task``) is backed by a schema, so that
-composition rejects an unknown key or a wrong type with the key named. The schemas are
-*generated* from the objects they configure (the ``WorldConfig`` and ``Reflexes`` dataclasses,
-the constructors of ``RewardFunction`` and ``MotorMap``, the settle option objects,
-``ProtocolConfig``): every default lives once, in the code of the block it belongs to, and the
-YAML files only name the schema and set what differs from it. Value ranges are checked by
-building the objects (:func:`neffer.config.build`).
+``reward``, ``motor_map``, ``navigation``, ``designed``, ``protocol``, ``cnn``, ``task``) is
+backed by a schema, so that composition rejects an unknown key or a wrong type with the key
+named. The schemas are *generated* from the objects they configure (the ``WorldConfig``,
+``Reflexes``, ``Navigation`` and ``DesignedController`` dataclasses, the constructors of
+``RewardFunction`` and ``MotorMap``, the settle option objects, ``ProtocolConfig``): every
+default lives once, in the code of the block it belongs to, and the YAML files only name the
+schema and set what differs from it. Value ranges are checked by building the objects
+(:func:`neffer.config.build`).
 """
 
 from __future__ import annotations
@@ -20,8 +21,10 @@ from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field
 from typing import Any, Optional, Union
 
+from neffer.designed import DesignedController
 from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
+from neffer.navigation import Navigation
 from neffer.perception import FastSettle, OdeintSettle, TuringParams
 from neffer.protocol import ProtocolConfig
 from neffer.reflexes import Reflexes
@@ -143,6 +146,8 @@ ReflexesSchema = _schema_of(Reflexes)
 RewardSchema = _schema_of(RewardFunction, exclude=("batch_size", "dtype"))
 MotorMapSchema = _schema_of(MotorMap, exclude=("batch_size", "input_dim", "dtype"))
 ProtocolSchema = _schema_of(ProtocolConfig)
+NavigationSchema = _schema_of(Navigation)
+DesignedSchema = _schema_of(DesignedController)
 
 
 @dataclass
@@ -208,6 +213,7 @@ SCHEMAS: dict[str, type] = {
     "perception": PerceptionSchema, "sensing": SensingSchema, "world": WorldSchema,
     "reflexes": ReflexesSchema, "arena": ArenaSchema, "reward": RewardSchema,
     "motor_map": MotorMapSchema, "protocol": ProtocolSchema, "cnn": CNNSchema,
+    "navigation": NavigationSchema, "designed": DesignedSchema,
 }
 """Config group -> schema; each is stored as ``base_<group>`` in its group."""
 
@@ -227,6 +233,8 @@ class RootSchema:
     arena: Any = MISSING
     reward: Any = MISSING
     motor_map: Any = MISSING
+    navigation: Any = MISSING
+    designed: Any = MISSING
     protocol: Any = MISSING
     cnn: Any = MISSING
     seed: Any = 0

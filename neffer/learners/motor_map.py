@@ -38,10 +38,12 @@ from torch import nn
 
 from neffer._checks import (
     FLOAT_DTYPES,
+    check_bool,
     check_float,
     check_int,
     check_one_of,
     check_pair,
+    no_grad,
     uniform_draws,
 )
 
@@ -73,6 +75,10 @@ class MotorMap(nn.Module):
         gate: ``"positive"`` (learn when DRF > 0, the paper) or ``"baseline"`` (learn when
             DRF > b_s, with ``b_s += baseline_rate * (DRF - b_s)`` on every evaluation).
         baseline_rate: the rate of the running baseline, in (0, 1].
+        two_sided: also learn from actions that lowered the reward: where the gate fails with
+            ``DRF < 0`` (``DRF < b_s`` for ``"baseline"``) the winner's neighbourhood moves its
+            *output* away from the action, ``w_out_r -= eps_out h'_rs (u - w_out_r)``, clipped
+            to the limits (the paper: False, only rewarded actions are learned).
         dtype: floating dtype of the weights (default float64). The buffers are built on the
             CPU; ``.to(device)`` moves them (e.g. to CUDA).
 
@@ -107,7 +113,8 @@ class MotorMap(nn.Module):
                  sigma_out: tuple[float, float] = (2.0, 0.5),
                  t_max: int = 20000, noise_init: float = 0.5, noise_floor: float = 0.05,
                  noise_decay: float = 0.99, gate: str = "positive",
-                 baseline_rate: float = 0.1, dtype: torch.dtype = torch.float64) -> None:
+                 baseline_rate: float = 0.1, two_sided: bool = False,
+                 dtype: torch.dtype = torch.float64) -> None:
         super().__init__()
         own = type(self).__name__
         self.batch_size = check_int(own, "batch_size", batch_size, 1)
@@ -133,6 +140,7 @@ class MotorMap(nn.Module):
         self.gate = check_one_of(own, "gate", gate, GATES)
         self.baseline_rate = check_float(own, "baseline_rate", baseline_rate, 0.0, 1.0,
                                           lo_open=True)
+        self.two_sided = check_bool(own, "two_sided", two_sided)
         if dtype not in FLOAT_DTYPES:
             raise ValueError(f"{own}.dtype must be a floating torch.dtype (one of "
                              f"{', '.join(map(str, FLOAT_DTYPES))}), got {dtype!r}")
@@ -178,7 +186,7 @@ class MotorMap(nn.Module):
                 f"gate={self.gate!r}")
 
     # ------------------------------------------------------------------ setup
-    @torch.no_grad()
+    @no_grad
     def reset_parameters(self, generator: torch.Generator | None = None,
                          uniform: torch.Tensor | None = None) -> None:
         """Random association (§2.3): ``w_in`` uniform in [-1, 1], ``w_out`` uniform in
@@ -271,7 +279,7 @@ class MotorMap(nn.Module):
         v = self._vec(v, self.input_dim, "v")
         return (v[:, None, :] - self._buffers["w_in"]).square_().sum(-1).argmin(dim=-1)
 
-    @torch.no_grad()
+    @no_grad
     def act(self, v: torch.Tensor, noise: torch.Tensor | None = None, explore: bool = True,
             generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """The action ``u = w_out_s + amp_s * xi``, ``xi = 2 * noise - 1``, clipped to the limits.
@@ -296,7 +304,7 @@ class MotorMap(nn.Module):
             u.addcmul_(bufs["amp"].view(-1, 2).index_select(0, flat), xi)
         return torch.clamp(u, bufs["_low"], bufs["_high"]), s
 
-    @torch.no_grad()
+    @no_grad
     def learn(self, v: torch.Tensor, u: torch.Tensor, winner: torch.Tensor,
               drf: torch.Tensor, active: torch.Tensor | None = None) -> torch.Tensor:
         """One MM learning step (§2.3) for the robots whose gate passes.
@@ -332,12 +340,17 @@ class MotorMap(nn.Module):
             b = bufs["b"].view(-1)
             b_s = b.index_select(0, flat)
             upd = drf > b_s
+            away = drf < b_s if self.two_sided else None
             b_new = b_s + self.baseline_rate * (drf - b_s)
             b.index_copy_(0, flat, b_new if act is None else torch.where(act, b_new, b_s))
         else:
             upd = drf > 0
+            away = drf < 0 if self.two_sided else None
         if act is not None:
             upd = upd.logical_and_(act)
+            away = None if away is None else away.logical_and_(act)
+        if away is not None and bool(away.any()):
+            self._away(s, u, away)
         if not bool(upd.any()):  # the gate shut everywhere (about every other iteration)
             return upd
         t = bufs["t"]
@@ -355,6 +368,17 @@ class MotorMap(nn.Module):
         t.add_(upd)
         bufs["wins"].view(-1).index_add_(0, flat, upd.to(torch.int64))
         return upd
+
+    def _away(self, s: torch.Tensor, u: torch.Tensor, away: torch.Tensor) -> None:
+        """The two-sided rule's step for the ``away`` robots: ``w_out`` of the winner ``s``'s
+        neighbourhood moves away from the action ``u``, clipped to the limits."""
+        bufs = self._buffers
+        r = self._rates_at(bufs["t"])
+        g = (bufs["neg_d2"].index_select(0, s) / r[:, 5:6]).exp_().mul_(
+            (r[:, 1] * away)[:, None])
+        w_out = bufs["w_out"]
+        w_out.lerp_(u[:, None, :], g.neg_()[:, :, None])
+        torch.clamp(w_out, bufs["_low"], bufs["_high"], out=w_out)
 
     def distinct_winners(self) -> torch.Tensor:
         """(B,) int64: how many units have been updated as the winner at least once."""

@@ -40,7 +40,14 @@ from typing import Any
 import torch
 from torch import nn
 
-from neffer._checks import check_bool, check_dtype, check_float, check_int, uniform_draws
+from neffer._checks import (
+    check_bool,
+    check_dtype,
+    check_float,
+    check_int,
+    no_grad,
+    uniform_draws,
+)
 from neffer.sensing import CS_NAMES
 
 N_CS = len(CS_NAMES)
@@ -122,7 +129,7 @@ class RewardFunction(nn.Module):
                 f"quiet_before_decay={self.quiet_before_decay}, dt={self.dt:g}, "
                 f"include_us_reading={self.include_us_reading}")
 
-    @torch.no_grad()
+    @no_grad
     def reset_parameters(self, generator: torch.Generator | None = None,
                          uniform: torch.Tensor | None = None) -> None:
         """Draw the weights ``m`` uniform in ``[-init_range, init_range]`` (§2.3).
@@ -137,7 +144,7 @@ class RewardFunction(nn.Module):
         u = uniform.to(device=self.m.device, dtype=self.m.dtype)
         self.m.copy_(self.init_range * (2 * u - 1))
 
-    @torch.no_grad()
+    @no_grad
     def reset_state(self, mask: torch.Tensor | None = None) -> None:
         """Forget the reading and S history and the quiet count (weights kept).
 
@@ -196,9 +203,12 @@ class RewardFunction(nn.Module):
         ``y`` (B, 9) scaled CSs in [0, 1] (leading dims allowed: (..., B, 9)); returns (B,)
         (or (..., B)).
         """
-        return (self._buffers["m"] * self._cs(y)).sum(-1).neg_()
+        return self._value(self._cs(y))
 
     forward = value
+
+    def _value(self, y: torch.Tensor) -> torch.Tensor:
+        return (self._buffers["m"] * y).sum(-1).neg_()
 
     def delta(self, y: torch.Tensor, y_prev: torch.Tensor | None = None) -> torch.Tensor:
         """Eq. (7): ``DRF = RF(y) - RF(y_prev)``, both with the *current* weights.
@@ -208,16 +218,18 @@ class RewardFunction(nn.Module):
         (B,). Without ``y_prev`` the stored previous reading is used (call before
         :meth:`observe`); robots without one get DRF = 0.
         """
-        bufs = self._buffers
-        m = bufs["m"]
         y = self._cs(y)
         # RF(y) - RF(y_prev) = sum m (y_prev - y)
         if y_prev is not None:
-            return (m * (self._cs(y_prev) - y)).sum(-1)
-        return torch.where(bufs["has_prev"], (m * (bufs["y_prev"] - y)).sum(-1), 0.0)
+            return (self._buffers["m"] * (self._cs(y_prev) - y)).sum(-1)
+        return self._delta(y)
+
+    def _delta(self, y: torch.Tensor) -> torch.Tensor:
+        bufs = self._buffers
+        return torch.where(bufs["has_prev"], (bufs["m"] * (bufs["y_prev"] - y)).sum(-1), 0.0)
 
     # ------------------------------------------------------------------ learning
-    @torch.no_grad()
+    @no_grad
     def observe(self, y: torch.Tensor, active: torch.Tensor | None = None) -> torch.Tensor:
         """Eq. (3): ``S(t) = (y(t) - y(t-Δt)) / Δt * max(y(t), y(t-Δt))`` per CS.
 
@@ -230,19 +242,21 @@ class RewardFunction(nn.Module):
         if y.dim() != 2:
             raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
                              f"got {tuple(y.shape)}")
+        return self._observe(y, None if active is None else self._mask(active, "active"))
+
+    def _observe(self, y: torch.Tensor, act: torch.Tensor | None) -> torch.Tensor:
         bufs = self._buffers
         y_prev, s_hist, has_prev = bufs["y_prev"], bufs["s_hist"], bufs["has_prev"]
         s = (y - y_prev).mul_(torch.maximum(y, y_prev))
         if self.dt != 1.0:
             s.div_(self.dt)
-        if active is None:
+        if act is None:
             s.mul_(has_prev[:, None])
             s_hist.copy_(torch.cat([s[:, None], s_hist[:, :-1]], dim=1))
             y_prev.copy_(y)
             has_prev.fill_(True)
             bufs["n_s"].add_(1)
             return s
-        act = self._mask(active, "active")
         s.mul_((has_prev & act)[:, None])
         pushed = torch.cat([s[:, None], s_hist[:, :-1]], dim=1)
         s_hist.copy_(torch.where(act[:, None, None], pushed, s_hist))
@@ -260,7 +274,7 @@ class RewardFunction(nn.Module):
         lo = 0 if self.include_us_reading else 1
         return self.s_hist[:, lo:lo + self.window].sum(dim=1)
 
-    @torch.no_grad()
+    @no_grad
     def learn(self, collision: torch.Tensor, found: torch.Tensor,
               active: torch.Tensor | None = None) -> torch.Tensor:
         """Eqs. (4)-(6) and the decay, for one iteration (after :meth:`observe`).
@@ -276,9 +290,10 @@ class RewardFunction(nn.Module):
         Inactive robots do not change (frozen evaluation). Returns (B,) bool: the robots whose
         weights a US updated.
         """
-        col = self._mask(collision, "collision")
-        fnd = self._mask(found, "found")
-        act = self._mask(active, "active")
+        return self._learn(self._mask(collision, "collision"), self._mask(found, "found"),
+                           self._mask(active, "active"))
+
+    def _learn(self, col: torch.Tensor, fnd: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         bufs = self._buffers
         m, quiet = bufs["m"], bufs["quiet"]
         us = col | fnd
@@ -295,6 +310,7 @@ class RewardFunction(nn.Module):
         return upd
 
     # ------------------------------------------------------------------ one iteration
+    @no_grad
     def step(self, y: torch.Tensor, collision: torch.Tensor, found: torch.Tensor,
              active: torch.Tensor | None = None
              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -306,9 +322,14 @@ class RewardFunction(nn.Module):
         Returns ``(rf (B,), drf (B,), updated (B,) bool)``.
         """
         y = self._cs(y)
-        rf, drf = self.value(y), self.delta(y)
-        self.observe(y)
-        return rf, drf, self.learn(collision, found, active)
+        if y.dim() != 2:
+            raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
+                             f"got {tuple(y.shape)}")
+        col, fnd = self._mask(collision, "collision"), self._mask(found, "found")
+        act = self._mask(active, "active")
+        rf, drf = self._value(y), self._delta(y)
+        self._observe(y, None)
+        return rf, drf, self._learn(col, fnd, act)
 
     # ------------------------------------------------------------------ reporting
     def weights_dict(self, i: int) -> dict[str, float]:

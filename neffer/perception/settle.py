@@ -300,7 +300,8 @@ def _check_inputs(net: RDCNN, x0: torch.Tensor, solver: FastSettle | OdeintSettl
     if x0.dim() != 4 or x0.shape[1:] != (2, n, n) or x0.shape[0] == 0:
         raise ValueError(f"x0 must have shape (B, 2, {n}, {n}) with B >= 1 (this CNN has "
                          f"size={n}), got {tuple(x0.shape)}")
-    if not torch.isfinite(x0).all():
+    # the sum is finite for a finite x0 but where it overflows: one reduction settles it
+    if not math.isfinite(float(x0.detach().sum())) and not bool(torch.isfinite(x0).all()):
         raise ValueError("x0 contains non-finite values (NaN or inf)")
     solver = check_settle_options(solver, t_max, grad, grad_tol, on_unsettled)
     if grad_tol is None:
@@ -335,6 +336,7 @@ class _Operands:
 _OPERANDS: OrderedDict[tuple, _Operands] = OrderedDict()
 _OPERANDS_KEPT = 8  # sets of template values kept (a tuner alternates between two or three)
 _OPERANDS_LOCK = threading.Lock()
+_LAST_OPERANDS: dict[torch.dtype, tuple[int, torch.Tensor, torch.Tensor, _Operands]] = {}
 
 
 def _operands(net: RDCNN, dtype: torch.dtype) -> _Operands:
@@ -342,14 +344,29 @@ def _operands(net: RDCNN, dtype: torch.dtype) -> _Operands:
     values (the least recently used set goes first)."""
     a, z = net.A.detach(), net.z.detach()
     device = a.device
-    if device.type != "cpu":
-        a, z = a.cpu(), z.cpu()
-    key = (net.size, dtype, device, a.dtype, a.numpy().tobytes(), z.dtype, z.numpy().tobytes())
+    # the values of the last call in this dtype, compared in place: a settle per iteration
+    # with the same templates costs two comparisons instead of a key built from their bytes
+    last = _LAST_OPERANDS.get(dtype)
+    if (last is not None and last[0] == net.size and last[1].dtype == a.dtype
+            and last[1].device == device and last[1].shape == a.shape
+            and last[2].dtype == z.dtype and last[2].shape == z.shape
+            and torch.equal(last[1], a) and torch.equal(last[2], z)):
+        return last[3]
+    a_cpu, z_cpu = (a, z) if device.type == "cpu" else (a.cpu(), z.cpu())
+    key = (net.size, dtype, device, a.dtype, a_cpu.numpy().tobytes(), z.dtype,
+           z_cpu.numpy().tobytes())
     with _OPERANDS_LOCK:
         ops = _OPERANDS.get(key)
         if ops is not None:
             _OPERANDS.move_to_end(key)
-            return ops
+    if ops is None:
+        ops = _derive_operands(net, dtype, key)
+    with torch.inference_mode(False):
+        _LAST_OPERANDS[dtype] = (net.size, a.clone(), z.clone(), ops)
+    return ops
+
+
+def _derive_operands(net: RDCNN, dtype: torch.dtype, key: tuple) -> _Operands:
     # normal tensors even when the first settle of these values runs in inference mode: a
     # later differentiable settle reads them too
     with torch.inference_mode(False), torch.no_grad():
@@ -607,7 +624,8 @@ def _settle_compiled(ops: _Operands, x0: torch.Tensor, dt: float, t_max: float,
     from neffer.perception._kernel import settle_loop
 
     steps, cert = _compiled_operands(ops, dt)
-    x = x0.detach().reshape(x0.shape[0], -1).numpy().copy()
+    x = x0.reshape(x0.shape[0], -1)
+    x = (x.detach() if x.requires_grad else x).numpy().copy()
     n_steps = max(1, math.ceil(t_max / dt))
     time, conv = settle_loop(x, steps, cert, dt, n_steps, check_every, float(t_max), _BACKOFF)
     return torch.from_numpy(x), torch.from_numpy(time), torch.from_numpy(conv)

@@ -42,6 +42,9 @@ class ProtocolConfig:
     """Keep the motor map's exploration noise in the evaluation."""
     control: bool = True
     """Run the reflex-only control robot beside each learner."""
+    designed: bool = True
+    """Run the hand-designed controller (``neffer.designed``) beside each learner: the
+    ceiling row, evaluated as the learner is."""
     log_every: int = 10
     """A row of ``metrics.csv`` per robot every this many iterations."""
     checkpoint_every: int = 1000
@@ -59,7 +62,7 @@ class ProtocolConfig:
             raise ValueError(f"ProtocolConfig.eval_arenas must be a list of arena names, "
                              f"got {arenas!r}")
         object.__setattr__(self, "eval_arenas", tuple(arenas))
-        for name in ("eval_explore", "control"):
+        for name in ("eval_explore", "control", "designed"):
             check_bool("ProtocolConfig", name, getattr(self, name))
 
 

@@ -13,8 +13,10 @@ reflex-only control, for B seeds in lockstep, with checkpoints and resume.
 
 The **control** is a reflex-only robot per seed (phase-1 behaviour continued for as many
 iterations as its learner's phases 1 and 2, the same seed, so that its phase 1 is its
-learner's), evaluated the same way. Learners and controls run in one batch: robot ``r`` is
-the learner of ``seeds[r]``, robot ``n + r`` its control.
+learner's), evaluated the same way. The **designed** robot (``protocol.designed``) runs the
+hand-designed controller (``neffer.designed``) on the same reflexes, as long and evaluated the
+same way: the ceiling. All run in one batch: robot ``r`` is the learner of ``seeds[r]``, robot
+``n + r`` its control, then (``k`` groups before it) robot ``k n + r`` its designed robot.
 
 Every ``checkpoint_every`` iterations the whole state (world, learners, random streams, the
 records so far) is saved; a run resumed from any checkpoint repeats the uninterrupted run bit
@@ -44,7 +46,7 @@ from neffer.protocol.checkpoint import (
     save_checkpoint,
 )
 from neffer.protocol.config import RF_KEYS, ProtocolConfig, claims_hold
-from neffer.protocol.records import METRIC_COLUMNS, METRICS, Records, cells_visited, truncate_csv
+from neffer.protocol.records import METRIC_COLUMNS, METRICS, Records, truncate_csv
 from neffer.sensing import CS_NAMES
 from neffer.world import Layout, WorldBatch, WorldConfig
 
@@ -93,8 +95,10 @@ class Experiment:
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seed: the seeds must differ, got {self.seeds}")
         self.protocol = protocol
-        self.n = len(self.seeds)
-        self.batch_size = self.n * (2 if protocol.control else 1)
+        self.n = n = len(self.seeds)
+        self.groups = ["learner"] + (["control"] if protocol.control else []) + (
+            ["designed"] if protocol.designed else [])
+        self.batch_size = n * len(self.groups)
         self.world_config, self.layout = world_config, layout
         self.eval_layouts = {"training": layout, **dict(eval_layouts)}
         self.run_dir = Path(run_dir) if run_dir is not None else None
@@ -102,7 +106,7 @@ class Experiment:
         self.agent = make_agent(self.batch_size)
         if self.agent.reward is None or self.agent.motor_map is None or self.agent.net is None:
             raise ValueError("the experiment needs an Agent with net, reward and motor_map")
-        robot_seeds = self.seeds * (2 if protocol.control else 1)
+        robot_seeds = self.seeds * len(self.groups)
         self.rng = RobotRNG(robot_seeds)
         # initial weights from each robot's own stream: a control starts as its learner
         self.agent.reward.reset_parameters(uniform=self.rng.uniform(len(CS_NAMES)))
@@ -110,11 +114,15 @@ class Experiment:
         self.agent.motor_map.reset_parameters(
             uniform=self.rng.uniform(mm.w_in.shape[1] * (mm.w_in.shape[2] + 2)))
         self.stages = ["train"] + [f"eval_{a}" for a in self.eval_layouts]
-        segs = ["phase_1", "phase_2", "control"]
+        segs = ["phase_1", "phase_2", "control", "designed"]
         for a in self.eval_layouts:
-            segs += [f"eval_{a}", f"control_eval_{a}"]
+            segs += [f"eval_{a}", f"control_eval_{a}", f"designed_eval_{a}"]
         self.records = Records(segs, self.batch_size)
-        self.learner = torch.arange(self.batch_size) < self.n
+        group = torch.arange(self.batch_size) // n
+        self.learner = group == 0
+        self.designed = (group == self.groups.index("designed") if protocol.designed
+                         else torch.zeros(self.batch_size, dtype=torch.bool))
+        self._group = group
         b = self.batch_size
         self.progress = _Progress(phase=torch.ones(b, dtype=torch.int64),
                                   switch=torch.full((b,), -1, dtype=torch.int64),
@@ -190,6 +198,8 @@ class Experiment:
                 self.records.add(seg, active, it, wall)
                 if stage == "train":
                     self._track(it)
+                else:
+                    self.records.track_eval(stage, it)
                 self.progress.t += 1
                 if stage == "train" and self._advance_phases():
                     bar.total = self._stage_total(stage)
@@ -225,20 +235,24 @@ class Experiment:
 
     def _modes(self, stage: str, seg_index: Mapping[str, int]
                ) -> tuple[Modes, torch.Tensor, torch.Tensor]:
-        b, lr = self.batch_size, self.learner
+        b, lr, dz = self.batch_size, self.learner, self.designed
         none = torch.zeros(b, dtype=torch.bool)
         if stage == "train":
             end = self.progress.end
             active = (end < 0) | (self.progress.t < end)
             phase2 = lr & (self.progress.phase == 2) & active
-            modes = Modes(learn_rf=active, use_mm=phase2, learn_mm=phase2, explore_mm=phase2)
+            modes = Modes(learn_rf=active & ~dz, use_mm=phase2, learn_mm=phase2,
+                          explore_mm=phase2, designed=dz)
             seg = torch.where(lr, torch.where(self.progress.phase == 2, seg_index["phase_2"],
-                                              seg_index["phase_1"]), seg_index["control"])
+                                              seg_index["phase_1"]),
+                              torch.where(dz, seg_index["designed"], seg_index["control"]))
             return modes, seg, active
         arena = stage[len("eval_"):]
         explore = lr if self.protocol.eval_explore else none
-        modes = Modes(learn_rf=none, use_mm=lr, learn_mm=none, explore_mm=explore)
-        seg = torch.where(lr, seg_index[f"eval_{arena}"], seg_index[f"control_eval_{arena}"])
+        modes = Modes(learn_rf=none, use_mm=lr, learn_mm=none, explore_mm=explore, designed=dz)
+        seg = torch.where(lr, seg_index[f"eval_{arena}"],
+                          torch.where(dz, seg_index[f"designed_eval_{arena}"],
+                                      seg_index[f"control_eval_{arena}"]))
         return modes, seg, torch.ones(b, dtype=torch.bool)
 
     def _advance_phases(self) -> bool:
@@ -254,8 +268,7 @@ class Experiment:
         pr.phase = torch.where(due, 2, pr.phase)
         pr.switch = torch.where(due, t, pr.switch)
         pr.end = torch.where(due, t + p.phase2_iterations, pr.end)
-        if p.control:
-            pr.end[self.n:] = pr.end[:self.n]
+        pr.end = pr.end[:self.n].repeat(len(self.groups))  # the other groups end with theirs
         return True
 
     def _track(self, it: Iteration) -> None:
@@ -281,12 +294,12 @@ class Experiment:
         interval = self.records.interval
         rows = []
         for r in active.nonzero().squeeze(1).tolist():
-            learner = r < self.n
+            role = self.groups[r // self.n]
             if stage == "train":
-                phase = f"phase_{int(self.progress.phase[r])}" if learner else "control"
+                phase = f"phase_{int(self.progress.phase[r])}" if role == "learner" else role
             else:
-                phase = stage if learner else f"control_{stage}"
-            rows.append([stage, t, self.seeds[r % self.n], "learner" if learner else "control",
+                phase = stage if role == "learner" else f"{role}_{stage}"
+            rows.append([stage, t, self.seeds[r % self.n], role,
                          phase, int(interval[0, r]), int(interval[1, r]),
                          f"{float(it.rf[r]):.6g}", f"{float(it.drf[r]):.6g}",
                          *(f"{v:.6g}" for v in m[r].tolist()), int(it.winner[r]),
@@ -345,7 +358,6 @@ class Experiment:
         out = []
         rec, pr = self.records, self.progress
         m = self.agent.reward.m
-        traj = rec.trajectory_array()
         for i, seed in enumerate(self.seeds):
             weights = dict(zip(RF_KEYS, m[i].tolist(), strict=True))
             s: dict[str, Any] = {
@@ -357,17 +369,20 @@ class Experiment:
                 "phase_1": rec.segment("phase_1", i),
                 "phase_2": rec.segment("phase_2", i),
             }
-            for phase in (1, 2):  # how much of the arena the learner covered
-                s[f"phase_{phase}"]["cells_visited"] = cells_visited(traj, i, phase)
             for a in self.eval_layouts:
                 s[f"eval_{a}"] = rec.segment(f"eval_{a}", i)
             if self.protocol.control:
-                c = self.n + i
+                c = self.groups.index("control") * self.n + i
                 cw = dict(zip(RF_KEYS, m[c].tolist(), strict=True))
                 s["control"] = {**rec.segment("control", c), "rf_weights": cw,
                                 "claims": claims_hold(cw)}
                 for a in self.eval_layouts:
                     s[f"control_eval_{a}"] = rec.segment(f"control_eval_{a}", c)
+            if self.protocol.designed:
+                d = self.groups.index("designed") * self.n + i
+                s["designed"] = rec.segment("designed", d)
+                for a in self.eval_layouts:
+                    s[f"designed_eval_{a}"] = rec.segment(f"designed_eval_{a}", d)
             s["motor_map_winners"] = int((self.agent.motor_map.wins[i] > 0).sum())
             out.append(s)
         return out

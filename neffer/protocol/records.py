@@ -17,7 +17,7 @@ from neffer.loop import Iteration
 from neffer.protocol.config import RF_KEYS
 from neffer.sensing import OBSTACLE_SENSORS
 
-__all__ = ["CELL_PX", "METRICS", "METRIC_COLUMNS", "Records", "cells_visited", "truncate_csv"]
+__all__ = ["CELL_PX", "METRICS", "METRIC_COLUMNS", "Records", "truncate_csv"]
 
 METRICS = "metrics.csv"
 METRIC_COLUMNS = (["stage", "iteration", "seed", "robot", "phase", "collisions", "targets",
@@ -29,8 +29,9 @@ _COUNTS = ("iterations", "collisions", "targets", "settle_sum", "settle_max", "u
 
 
 class Records:
-    """Per segment (phase_1, phase_2, control, eval_<arena>, control_eval_<arena>) and robot:
-    counts, contacts per sensor, distinct patterns; the learners' trajectories and the RF
+    """Per segment (phase_1, phase_2, control, designed, eval_<arena>, control_eval_<arena>,
+    designed_eval_<arena>) and robot: counts, contacts per sensor, distinct patterns, cells
+    visited; the learners' training trajectories, every robot's evaluation paths and the RF
     weight history for the plots. Everything here is checkpointed."""
 
     def __init__(self, segments: Sequence[str], batch_size: int) -> None:
@@ -39,10 +40,13 @@ class Records:
         self.acc = {k: torch.zeros(s, b, dtype=torch.float64) for k in _COUNTS}
         self.contacts = torch.zeros(s, b, len(OBSTACLE_SENSORS), dtype=torch.int64)
         self.patterns: list[list[set[bytes]]] = [[set() for _ in range(b)] for _ in range(s)]
+        self.cells: list[list[set[tuple[int, int]]]] = [[set() for _ in range(b)]
+                                                        for _ in range(s)]
         self.interval = torch.zeros(2, b, dtype=torch.int64)  # collisions, targets since log
         self.trajectory: list[np.ndarray] = []  # blocks (T, n_learners, 5): x y phase hit found
         self._rows: list[np.ndarray] = []
         self.weights: list[np.ndarray] = []  # (n_robots, 1 + 9): iteration, RF weights
+        self.tracks: dict[str, list[np.ndarray]] = {}  # per evaluation stage: (B, 4) rows
 
     def add(self, seg: torch.Tensor, active: torch.Tensor, it: Iteration, wall: float) -> None:
         """Accumulate one iteration: robot r into segment ``seg[r]`` where ``active[r]``."""
@@ -59,6 +63,10 @@ class Records:
         self.contacts.index_put_((seg, cols), it.reading.contact.to(torch.int64)
                                  * active[:, None], accumulate=True)
         self.interval += torch.stack([it.collision & active, it.found & active])
+        cells = np.floor(it.result.pose[:, :2].numpy() / CELL_PX).astype(np.int64).tolist()
+        segs = seg.tolist()
+        for r in active.nonzero().squeeze(1).tolist():
+            self.cells[segs[r]][r].add(tuple(cells[r]))
         if it.settle_time is not None:
             st = it.settle_time.to(torch.float64)
             acc["settle_sum"].index_put_((seg, cols), st * a, accumulate=True)
@@ -66,14 +74,13 @@ class Records:
             cur = acc["settle_max"][seg, cols]
             acc["settle_max"][seg, cols] = torch.where(active, torch.maximum(cur, st), cur)
             keys = it.pattern.sign().to(torch.int8).reshape(b, -1).numpy()
-            segs = seg.tolist()
             for r in active.nonzero().squeeze(1).tolist():
                 self.patterns[segs[r]][r].add(keys[r].tobytes())
 
     def state_dict(self) -> dict[str, Any]:
         self._flush()
-        return {k: getattr(self, k) for k in ("acc", "contacts", "patterns", "interval",
-                                              "trajectory", "weights")}
+        return {k: getattr(self, k) for k in ("acc", "contacts", "patterns", "cells",
+                                              "interval", "trajectory", "weights", "tracks")}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         for k, v in state.items():
@@ -83,6 +90,20 @@ class Records:
     def track(self, row: np.ndarray) -> None:
         """One iteration of the learners' trajectory (n, 5)."""
         self._rows.append(row)
+
+    def track_eval(self, stage: str, it: Iteration) -> None:
+        """One iteration of every robot's path in an evaluation stage: x, y, collision,
+        target found."""
+        row = np.empty((it.result.pose.shape[0], 4), dtype=np.float32)
+        row[:, :2] = it.result.pose[:, :2].numpy()
+        row[:, 2] = it.result.collided.numpy()
+        row[:, 3] = it.result.found.numpy()
+        self.tracks.setdefault(stage, []).append(row)
+
+    def eval_track(self, stage: str) -> np.ndarray:
+        """(T, B, 4) float32: x, y, collision, found of every robot in an evaluation stage."""
+        rows = self.tracks.get(stage)
+        return np.stack(rows) if rows else np.zeros((0, 0, 4), dtype=np.float32)
 
     def _flush(self) -> None:
         if self._rows:
@@ -106,6 +127,7 @@ class Records:
             "targets_per_1000": float(self.acc["targets"][s, r]) * per,
             "collisions_per_1000": float(self.acc["collisions"][s, r]) * per,
             "distinct_patterns": len(self.patterns[s][r]),
+            "cells_visited": len(self.cells[s][r]),
             "settle_time_mean": float(self.acc["settle_sum"][s, r]) / n if n else math.nan,
             "settle_time_max": float(self.acc["settle_max"][s, r]),
             "unsettled": int(self.acc["unsettled"][s, r]),
@@ -118,16 +140,7 @@ class Records:
 
 
 CELL_PX = 20.0
-"""Side of the grid cells counted by ``cells_visited`` (one robot side)."""
-
-
-def cells_visited(traj: np.ndarray, robot: int, phase: int) -> int:
-    """Distinct ``CELL_PX`` cells the centre of learner ``robot`` visited in a phase."""
-    if traj.size == 0:
-        return 0
-    rows = traj[:, robot]
-    xy = np.floor(rows[rows[:, 2] == phase, :2] / CELL_PX).astype(np.int64)
-    return len(np.unique(xy, axis=0)) if len(xy) else 0
+"""Side of the grid cells counted in a segment's ``cells_visited`` (one robot side)."""
 
 
 def truncate_csv(path: Path, rows: int) -> None:

@@ -88,3 +88,34 @@ def trajectory_png(path: str | Path, layout, config, trajectory: np.ndarray,
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def eval_trajectories_png(path: str | Path, layout, config, paths: dict[str, np.ndarray],
+                          title: str = "") -> Path:
+    """One evaluation arena, one panel per robot (learner, reflex-only control, designed
+    controller), side by side: each path coloured by time, collisions marked (x).
+
+    ``paths`` role -> (T, 4): x, y, collision, target found after each iteration."""
+    w, h = layout.size
+    fig, axes = plt.subplots(1, len(paths), figsize=(4.2 * len(paths), 4.2 * h / w + 0.6),
+                             squeeze=False)
+    for ax, (role, tr) in zip(axes[0], paths.items(), strict=True):
+        draw_arena(ax, layout, config)
+        tr = np.asarray(tr, dtype=np.float64)
+        hits = tr[tr[:, 2] > 0] if len(tr) else tr
+        if len(tr) > 1:
+            pts = tr[:, None, :2]
+            segs = np.concatenate([pts[:-1], pts[1:]], axis=1)
+            colours = plt.get_cmap("viridis")(np.linspace(0.0, 1.0, len(segs)))
+            ax.add_collection(LineCollection(segs, colors=colours, linewidths=0.6, zorder=6))
+            ax.plot(hits[:, 0], hits[:, 1], "x", color="crimson", markersize=3, alpha=0.5,
+                    zorder=7)
+            found = tr[tr[:, 3] > 0]
+            ax.plot(found[:, 0], found[:, 1], "*", color="k", markersize=7, zorder=8)
+        found_n = int((tr[:, 3] > 0).sum()) if len(tr) else 0
+        ax.set_title(f"{role}: {found_n} targets, {len(hits)} collisions", fontsize=8)
+    fig.suptitle(title or f"arena '{layout.name}'", fontsize=9)
+    path = Path(path)
+    fig.savefig(path, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    return path

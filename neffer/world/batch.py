@@ -245,7 +245,10 @@ def _as_actions(u: Any, shape: tuple[int, ...]) -> np.ndarray:
     forward_px); ``ValueError`` if it is not numeric (ints or floats), of another shape, or not
     finite."""
     try:
-        arr = np.asarray(u.detach().cpu() if isinstance(u, torch.Tensor) else u)
+        if isinstance(u, torch.Tensor) and u.dtype != torch.bool:
+            arr = (u.detach() if u.requires_grad else u).cpu().numpy()
+        else:
+            arr = np.asarray(u)
     except (TypeError, ValueError):  # e.g. ragged nested lists
         arr = None
     if arr is None or arr.dtype.kind not in "iuf":

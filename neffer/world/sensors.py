@@ -11,8 +11,8 @@ look; :class:`Reading` is what the robot senses, :class:`StepResult` what one ac
 * contact (US): the contact sensors come from the physics (:mod:`neffer.world.physics`);
   :func:`classify` maps the direction of a contact from the robot's centre to the contact
   sensor(s) of its 45-degree sector;
-* the CS vector of eq. (1): :func:`neffer.sensing.cs_vector` of the distances, the one
-  implementation of eq. (1).
+* the CS vector of eq. (1): :func:`neffer.sensing.scale_readings` of the nine readings, the
+  one implementation of eq. (1).
 
 Coordinates are pixels with y up, headings degrees counter-clockwise from +x (radians inside,
 ``heading_deg * DEG``).
@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from neffer.sensing import OBSTACLE_SENSORS, cs_vector
+from neffer.sensing import OBSTACLE_SENSORS, scale_readings
 from neffer.world import _sensors_kernel
 from neffer.world.config import WorldConfig
 from neffer.world.geometry import Geometry
@@ -181,4 +181,4 @@ class Sensors:
         return Reading(contact=torch.from_numpy(contact.copy()), distance=distance,
                        target_proximity=torch.from_numpy(proximity),
                        target_distance=t_dist, target_orientation=t_orient,
-                       cs=cs_vector(distance, t_dist, t_orient, self.config.scaling))
+                       cs=scale_readings(f, self.config.scaling))

@@ -1,0 +1,87 @@
+"""How the navigator of phase 2 uses its motor map (paper §2.3) and what the afferent map shows
+it of the target (§2.2): three choices where the paper's reading (``Navigation()``, config
+``navigation=paper``) leaves the motor map learning to stand still, and the departures of the
+target navigator (``Navigation.target()``, config ``navigation=target``).
+
+* **Where the map acts** (``map_acts``). The paper: wherever no US is sensed (``"free"``). Then
+  the map learns to stand still or spin: the learned RF is a potential and DRF only its change,
+  so a straight move in open space earns DRF = 0 and is never reinforced, while any cycle near
+  a wall has steps where the wall leaves a cone, which are (``docs/learners.md``). The target
+  navigator: ``"target"``, the map acts only where a target is sensed (its distance CS is
+  > 0); elsewhere the explorative forward move and the reflexes run, in training and in
+  evaluation.
+* **What the map's action is** (``turn_only``). The paper learns both components, turn and
+  forward step. The target navigator learns the turn only; the forward step is the
+  explorative one (``Reflexes.explore_forward``), so the map cannot learn to stop.
+* **What the pattern shows of the target** (``afferent``). The paper writes the target's
+  distance and orientation CSs on two cells each "for sake of symmetry" (``"symmetric"``): the
+  pattern cannot tell a target on the left from one on the right, and a map that steers turns
+  one way and loops. The target navigator's ``"sided"`` writes them on the side the target is
+  on (:func:`neffer.sensing.afferent_map`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from neffer._checks import check_bool, check_one_of
+from neffer.sensing import AFFERENT_MODES, CS_NAMES
+
+__all__ = ["MAP_ACTS", "Navigation"]
+
+MAP_ACTS: tuple[str, ...] = ("free", "target", "target_front")
+"""Values of ``Navigation.map_acts``: every US-free iteration (paper), where a target is
+sensed, or where a target or an obstacle ahead (the F, FL or FR distance sensor) is sensed."""
+
+_TARGET = CS_NAMES.index("T")
+_FRONT = [CS_NAMES.index(n) for n in ("F", "FL", "FR")]
+
+
+@dataclass(frozen=True)
+class Navigation:
+    """Where and how the motor map acts, and the afferent map's mode (defaults: the paper's
+    reading; :meth:`target` gives the target navigator)."""
+
+    map_acts: str = "free"
+    """``"free"``: the map acts wherever no US is sensed (paper); ``"target"``: only where a
+    target is sensed, elsewhere the explorative move; ``"target_front"``: where a target or an
+    obstacle ahead is sensed."""
+    turn_only: bool = False
+    """The map's action is its turn, the forward step the explorative one; False: the map
+    learns both (paper)."""
+    afferent: str = "symmetric"
+    """``"symmetric"`` (paper) or ``"sided"``: see :data:`neffer.sensing.AFFERENT_MODES`."""
+
+    def __post_init__(self) -> None:
+        check_one_of("Navigation", "map_acts", self.map_acts, MAP_ACTS)
+        check_bool("Navigation", "turn_only", self.turn_only)
+        check_one_of("Navigation", "afferent", self.afferent, AFFERENT_MODES)
+
+    @classmethod
+    def paper(cls) -> Navigation:
+        """The paper's reading (the defaults): the map acts wherever no US is sensed, learns
+        turn and step, and the target's CSs are written on both of their cells."""
+        return cls()
+
+    @classmethod
+    def target(cls) -> Navigation:
+        """The target navigator: the map acts only where a target is sensed, learns the turn
+        only, and the target's CSs are written on the target's side."""
+        return cls(map_acts="target", turn_only=True, afferent="sided")
+
+    def side(self, target_orientation: torch.Tensor) -> torch.Tensor | None:
+        """The ``side`` argument of :func:`~neffer.sensing.afferent_map` for a reading's
+        ``target_orientation`` (B,): the orientation where ``afferent="sided"``, else None."""
+        return target_orientation if self.afferent == "sided" else None
+
+    def where(self, cs: torch.Tensor) -> torch.Tensor | None:
+        """(B,) bool: where the map may act for the CS vectors ``cs`` (B, 9), or None where it
+        may act everywhere (``map_acts="free"``)."""
+        if self.map_acts == "free":
+            return None
+        seen = cs[:, _TARGET] > 0
+        if self.map_acts == "target_front":
+            seen = seen | (cs[:, _FRONT] > 0).any(dim=1)
+        return seen
