@@ -38,7 +38,7 @@ pictures: $(STAMP)
 	$(BIN)/python experiments/pictures.py --arena training --steps 300 --seed 0 --out outputs/pictures
 
 reproduce: $(STAMP)
-	$(BIN)/python experiments/reproduce.py --seeds 10 --doc docs/reproduction.md
+	$(BIN)/python experiments/reproduce.py --seeds 10 --jobs 2 --doc docs/reproduction.md
 
 compare: $(STAMP)
 	$(BIN)/python experiments/rl_baseline.py --seeds 10 --jobs 2

@@ -12,7 +12,7 @@ defaults:
   - arena: training       # the training layout (Fig. 3)
   - reward: default       # the learned reward function, eqs. (2)-(6)
   - motor_map: default    # the motor map (§2.3)
-  - navigation: paper     # where and how the map acts: paper | target (docs/learners.md)
+  - navigation: target    # where and how the map acts: target | paper (docs/learners.md)
   - designed: default     # the hand-designed controller, the ceiling row
   - protocol: default     # phases, evaluation, control, checkpoints (§3)
   - _self_

@@ -17,7 +17,8 @@ sensor fault (``make reproduce`` -> ``docs/reproduction.md``).
    variants are ``conf/study/*.yaml``: sensor cones, ranges, gamma, reflex rules, step
    sizes, the eq. (4) window, the arena), the same seeds, learners only, and for each variant
    the fraction of seeds where each claim holds. The navigator's variants (:data:`NAVIGATOR`:
-   the target navigator and each of its departures undone alone) run whole, with control and
+   the paper-literal navigator and each of the default's departures undone alone, and two more
+   options) run whole, with control and
    evaluations, for the table of what each choice buys.
 3. **Sensor fault**: the ``fault_F`` variant (front contact sensor broken) against the
    baseline: is k_F still learned?
@@ -46,8 +47,8 @@ from neffer.protocol import CLAIMS, RF_KEYS
 ROOT = Path(__file__).resolve().parent.parent
 STUDY_DIR = ROOT / "conf" / "study"
 ARENAS = ("training", "heldout_easy", "heldout_hard")
-NAVIGATOR = ("navigator", "nav_free", "nav_turn_and_step", "nav_symmetric", "nav_target_front",
-             "two_sided")
+NAVIGATOR = ("paper_literal", "nav_free", "nav_turn_and_step", "nav_symmetric",
+             "nav_target_front", "two_sided")
 """Study variants of the navigator: run whole (control and evaluations), not learners only."""
 
 
@@ -301,6 +302,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", default="outputs/reproduce")
     ap.add_argument("--doc", default="docs/reproduction.md")
     ap.add_argument("--study", default="all", help="all, none, or variant names (comma list)")
+    ap.add_argument("--jobs", type=int, default=1,
+                    help="jobs of the study multiruns at once (Hydra's joblib launcher)")
     ap.add_argument("--doc-only", action="store_true",
                     help="write the doc from the runs already in --out, without running")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for every run")
@@ -326,13 +329,17 @@ def main(argv: list[str] | None = None) -> None:
         study_dir, nav_dir = out / "study", out / "navigator"
         shutil.rmtree(study_dir, ignore_errors=True)
         shutil.rmtree(nav_dir, ignore_errors=True)
+        launch = (["hydra/launcher=joblib", f"hydra.launcher.n_jobs={args.jobs}"]
+                  if args.jobs > 1 else [])
         _neffer("--multirun", f"+study={','.join(claims)}", seeds, "protocol.control=false",
                 "protocol.designed=false", "protocol.eval_iterations=0",
-                "protocol.eval_arenas=[]", f"hydra.sweep.dir={study_dir}", *args.overrides)
+                "protocol.eval_arenas=[]", f"hydra.sweep.dir={study_dir}", *launch,
+                *args.overrides)
         navigator = [n for n in names if n in NAVIGATOR]
         if navigator:
             _neffer("--multirun", f"+study={','.join(navigator)}", seeds,
-                    "protocol.designed=false", f"hydra.sweep.dir={nav_dir}", *args.overrides)
+                    "protocol.designed=false", f"hydra.sweep.dir={nav_dir}", *launch,
+                    *args.overrides)
     command = "make reproduce" if argv is None and len(sys.argv) == 1 else \
         "python experiments/reproduce.py " + " ".join(argv if argv is not None else sys.argv[1:])
     write_doc(Path(args.doc), main_dir, study_dir, command, time.perf_counter() - t0, nav_dir)

@@ -223,10 +223,11 @@ class Reflexes:
             contact, prox = contact.reshape(-1, len(OBSTACLE_SENSORS)), prox.reshape(-1)
             noise = None if noise is None else noise.reshape(-1)
         case = (contact * t.bits).sum(-1).add_(prox)
-        us = t.us[case]
-        action = t.action[case]
+        # index_select: a tensor index costs several times as much at these sizes
+        us = t.us.index_select(0, case)
+        action = t.action.index_select(0, case)
         if self.turn_noise > 0:
-            action[:, 0].addcmul_(t.spread[case], noise.mul(2).sub_(1))
+            action[:, 0].addcmul_(t.spread.index_select(0, case), noise.mul(2).sub_(1))
         if bool(prox.any()):
             # approach: turn toward the target, drive once it is roughly ahead
             t_dist = torch.as_tensor(reading.target_distance, device=contact.device)

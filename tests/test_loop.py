@@ -12,7 +12,7 @@ from neffer.reflexes import US_NONE
 
 
 def _agent_and_world(batch: int = 2, seeds=(0, 1)):
-    parts = build(compose_config())
+    parts = build(compose_config("navigation=paper"))  # the map acts wherever no US is sensed
     agent = parts.make_agent(batch)
     rng = RobotRNG(seeds)
     agent.reward.reset_parameters(uniform=rng.uniform(9))

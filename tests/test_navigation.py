@@ -33,8 +33,8 @@ def test_the_configs_are_the_paper_and_the_target_navigator():
     assert Navigation.paper() == Navigation(map_acts="free", turn_only=False,
                                             afferent="symmetric") == Navigation()
     assert Navigation.target() == Navigation(map_acts="target", turn_only=True, afferent="sided")
-    assert build(compose_config()).navigation == Navigation.paper()
-    assert build(compose_config("navigation=target")).navigation == Navigation.target()
+    assert build(compose_config()).navigation == Navigation.target()  # the experiment's
+    assert build(compose_config("navigation=paper")).navigation == Navigation.paper()
 
 
 @pytest.mark.parametrize("navigation", ["target", "paper"])

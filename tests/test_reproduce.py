@@ -15,13 +15,13 @@ def test_reproduce_writes_the_doc_and_keeps_the_discussion(tmp_path):
     doc = tmp_path / "reproduction.md"
     doc.write_text("old tables\n<!-- discussion -->\nhand-written analysis\n")
     reproduce.main(["--seeds", "2", "--out", str(tmp_path / "runs"), "--doc", str(doc),
-                    "--study", "fault_F,navigator", *TINY])
+                    "--study", "fault_F,paper_literal", *TINY])
     text = doc.read_text()
     for heading in ("## The claims of Fig. 4", "## Does learning pay?",
                     "### The navigator's choices, one at a time",
                     "## What decides each claim", "## Sensor fault"):
         assert heading in text
-    assert "| baseline |" in text and "| fault_F |" in text and "| navigator |" in text
+    assert "| baseline |" in text and "| fault_F |" in text and "| paper_literal |" in text
     assert "hand-designed |" in text and "| default | The default config" in text
     assert "seeds 1000..1001" in text
     assert "\\|h\\| > \\|p\\|" in text  # escaped in the tables

@@ -358,9 +358,9 @@ class MotorMap(nn.Module):
         # eps h and eps_out h' of every unit, (B, 2, N), 0 for the robots that do not learn
         g = (bufs["neg_d2"].index_select(0, s)[:, None, :] / r[:, 4:, None]).exp_()
         g.mul_((r[:, :2] * upd[:, None])[:, :, None])
-        # w += g (x - w) as w (1 - g) + g x: in place, with no (B, N, D) temporary
-        for w, x, gain in ((w_in, v, g[:, 0, :, None]), (w_out, u, g[:, 1, :, None])):
-            w.mul_(1 - gain).addcmul_(gain, x[:, None, :])
+        # w += g (x - w): one in-place pass over (B, N, D) (lerp), exact where g = 0
+        w_in.lerp_(v[:, None, :], g[:, 0, :, None])
+        w_out.lerp_(u[:, None, :], g[:, 1, :, None])
         amp = bufs["amp"].view(-1, 2)
         a_s = amp.index_select(0, flat)
         decayed = torch.maximum(a_s * self.noise_decay, bufs["_floor"])
