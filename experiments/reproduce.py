@@ -116,8 +116,8 @@ def _navigator_table(nav: dict[str, list[dict]]) -> list[str]:
     """Per navigator variant and arena: learner and control, targets and collisions."""
     lines = ["| variant | what changes | arena | targets: learner | control | learner − control "
              "[95% CI] | seeds better | collisions: learner | control | learner − control "
-             "[95% CI] | seeds better |",
-             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "[95% CI] | seeds better | cells visited: learner | control |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name, runs in nav.items():
         doc = _variant_doc(name)
         for arena in ARENAS:
@@ -132,6 +132,8 @@ def _navigator_table(nav: dict[str, list[dict]]) -> list[str]:
                 better = sum((x < y) if lower else (x > y) for x, y in zip(a, b, strict=True))
                 cells += [ms(a), ms(b), f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}]",
                           f"{better}/{len(a)}"]
+            cells += [ms([r[key]["cells_visited"] for r in runs]),
+                      ms([r[f"control_{key}"]["cells_visited"] for r in runs])]
             lines.append(f"| {name} | {doc} | {arena} | " + " | ".join(cells) + " |")
     return lines
 

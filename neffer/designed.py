@@ -22,6 +22,7 @@ from typing import Any
 import torch
 
 from neffer._checks import check_float
+from neffer.reflexes import steer
 from neffer.sensing import OBSTACLE_SENSORS
 
 __all__ = ["DesignedController"]
@@ -82,8 +83,8 @@ class DesignedController:
         veer_turn = torch.where(left_nearer, -self.veer_turn, self.veer_turn)
         veer_fwd = torch.where(dist[:, _F] < self.veer_range, 0.0, self.forward)
         t_or = torch.where(seen, t_or, 0.0)
-        turn = (self.target_gain * t_or).clamp(-self.max_turn, self.max_turn)
-        steer_fwd = torch.where((t_or - turn).abs() <= self.align, self.forward, 0.0)
+        turn, aligned = steer(t_or, self.target_gain, self.max_turn, self.align)
+        steer_fwd = torch.where(aligned, self.forward, 0.0)
         wander = 0.0
         if noise is not None and self.wander > 0:
             noise = torch.as_tensor(noise, dtype=torch.float64).reshape(-1)

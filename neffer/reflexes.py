@@ -233,9 +233,8 @@ class Reflexes:
             t_dist = torch.as_tensor(reading.target_distance, device=contact.device)
             t_or = torch.as_tensor(reading.target_orientation, device=contact.device)
             t_or = t_or.reshape(-1).to(torch.float64)
-            turn = (self.approach_gain * t_or).clamp_(-self.approach_max_turn,
-                                                      self.approach_max_turn)
-            aligned = (t_or - turn).abs_() <= self.approach_align
+            turn, aligned = steer(t_or, self.approach_gain, self.approach_max_turn,
+                                  self.approach_align)
             fwd = torch.where(aligned, t_dist.reshape(-1).to(torch.float64).clamp(
                 max=self.approach_forward), 0.0)
             action = torch.where((us == US_PROXIMITY)[:, None],
@@ -243,6 +242,16 @@ class Reflexes:
         if flat:
             return ReflexAction(action=action, us=us)
         return ReflexAction(action=action.view(*batch, 2), us=us.view(batch))
+
+
+def steer(orientation: torch.Tensor, gain: float, max_turn: float, align: float
+          ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The turn toward a target at ``orientation`` (B,) degrees (positive: to the left),
+    ``clip(gain * orientation, +-max_turn)``, and (B,) bool: whether the target is then within
+    ``align`` degrees of the heading (the approach reflex and the designed controller steer
+    so)."""
+    turn = (gain * orientation).clamp(-max_turn, max_turn)
+    return turn, (orientation - turn).abs() <= align
 
 
 def _tensor(x: Any, device: torch.device | None = None) -> torch.Tensor:

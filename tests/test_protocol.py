@@ -52,8 +52,12 @@ def test_phase_1_cap_is_flagged():
     assert not s["phase1_reached_rf_updates"] and s["phase_switch_iteration"] == 60
 
 
-def test_control_robot_never_uses_the_motor_map(tmp_path):
-    make(tmp_path).run(progress_bar=False)
+@pytest.mark.parametrize("navigation", ["paper", "target"])
+def test_control_robot_never_uses_the_motor_map(tmp_path, navigation):
+    # paper: the map acts wherever no US is sensed; target: where a target is sensed, which
+    # the sampled rows of a short run meet too (phase 2 made longer for it)
+    make(tmp_path, overrides=(f"navigation={navigation}",),
+         phase2_iterations=120 if navigation == "paper" else 600).run(progress_bar=False)
     with (tmp_path / "metrics.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     control = [r for r in rows if r["robot"] == "control"]
