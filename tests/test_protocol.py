@@ -179,3 +179,40 @@ def test_tuned_run_interrupted_in_phase_2_resumes_to_the_same_templates(tmp_path
     assert again.agent.tuner.log == ref.agent.tuner.log
     assert (again.agent.net.A == ref.agent.net.A).all()
     assert not (ref.agent.net.A == build(compose_config()).net.A).all()  # templates moved
+
+
+UNSEEN = list(range(1000, 1010))
+"""Seeds no study that chose a default ran on (make reproduce runs the same)."""
+
+
+def navigator_pays(runs: list[dict]) -> dict[str, dict[str, float]]:
+    """Per arena: the learner's and the control's mean frozen targets and collisions per 1000
+    iterations and the seeds where the learner found more targets."""
+    out = {}
+    for a in ("training", "heldout_easy", "heldout_hard"):
+        lt = [r[f"eval_{a}"]["targets_per_1000"] for r in runs]
+        ct = [r[f"control_eval_{a}"]["targets_per_1000"] for r in runs]
+        out[a] = {"targets": sum(lt) / len(lt), "control_targets": sum(ct) / len(ct),
+                  "collisions": sum(r[f"eval_{a}"]["collisions_per_1000"] for r in runs)
+                  / len(runs),
+                  "control_collisions": sum(r[f"control_eval_{a}"]["collisions_per_1000"]
+                                            for r in runs) / len(runs),
+                  "seeds_more_targets": sum(x > y for x, y in zip(lt, ct, strict=True))}
+    return out
+
+
+@pytest.mark.slow
+def test_the_default_navigator_finds_more_targets_than_its_control_on_unseen_seeds():
+    """Slow (~10 min): the default config, frozen, over 10 unseen seeds: more targets than the
+    reflex-only control on every arena (in at least 9 of 10 seeds on the two easier ones),
+    collisions level with it (within 5% of the control's mean)."""
+    parts = build(compose_config())
+    exp = Experiment(make_agent=parts.make_agent, world_config=parts.world,
+                     layout=parts.layout, eval_layouts=parts.eval_layouts, seeds=UNSEEN,
+                     protocol=parts.protocol)
+    pays = navigator_pays(exp.run(progress_bar=False))
+    for arena, p in pays.items():
+        assert p["targets"] > p["control_targets"], (arena, p)
+        assert p["collisions"] <= 1.05 * p["control_collisions"], (arena, p)
+    assert pays["training"]["seeds_more_targets"] >= 9
+    assert pays["heldout_easy"]["seeds_more_targets"] >= 9
