@@ -1,5 +1,6 @@
 """The argument checks every block uses (each raises ``ValueError`` naming ``Owner.argument``
-and its allowed range or values) and the learners' initial random draws."""
+and its allowed range or values), the learners' initial random draws, and ``no_grad``, the
+learners' decorator that costs nothing where gradients are already off."""
 
 from __future__ import annotations
 

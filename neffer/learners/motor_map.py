@@ -349,14 +349,19 @@ class MotorMap(nn.Module):
         if act is not None:
             upd = upd.logical_and_(act)
             away = None if away is None else away.logical_and_(act)
-        if away is not None and bool(away.any()):
-            self._away(s, u, away)
-        if not bool(upd.any()):  # the gate shut everywhere (about every other iteration)
+        back = away is not None and bool(away.any())
+        if not (back or bool(upd.any())):  # the gate shut everywhere (about every other step)
             return upd
         t = bufs["t"]
         r = self._rates_at(t)
-        # eps h and eps_out h' of every unit, (B, 2, N), 0 for the robots that do not learn
+        # h and h' of every unit around the winner, (B, 2, N)
         g = (bufs["neg_d2"].index_select(0, s)[:, None, :] / r[:, 4:, None]).exp_()
+        if back:  # two-sided: the output moves away from the action, within the limits
+            w_out.lerp_(u[:, None, :], (g[:, 1] * (r[:, 1] * away)[:, None]).neg_()[:, :, None])
+            torch.clamp(w_out, bufs["_low"], bufs["_high"], out=w_out)
+            if not bool(upd.any()):
+                return upd
+        # eps h and eps_out h', 0 for the robots that do not learn
         g.mul_((r[:, :2] * upd[:, None])[:, :, None])
         # w += g (x - w): one in-place pass over (B, N, D) (lerp), exact where g = 0
         w_in.lerp_(v[:, None, :], g[:, 0, :, None])
@@ -368,17 +373,6 @@ class MotorMap(nn.Module):
         t.add_(upd)
         bufs["wins"].view(-1).index_add_(0, flat, upd.to(torch.int64))
         return upd
-
-    def _away(self, s: torch.Tensor, u: torch.Tensor, away: torch.Tensor) -> None:
-        """The two-sided rule's step for the ``away`` robots: ``w_out`` of the winner ``s``'s
-        neighbourhood moves away from the action ``u``, clipped to the limits."""
-        bufs = self._buffers
-        r = self._rates_at(bufs["t"])
-        g = (bufs["neg_d2"].index_select(0, s) / r[:, 5:6]).exp_().mul_(
-            (r[:, 1] * away)[:, None])
-        w_out = bufs["w_out"]
-        w_out.lerp_(u[:, None, :], g.neg_()[:, :, None])
-        torch.clamp(w_out, bufs["_low"], bufs["_high"], out=w_out)
 
     def distinct_winners(self) -> torch.Tensor:
         """(B,) int64: how many units have been updated as the winner at least once."""

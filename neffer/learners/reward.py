@@ -181,6 +181,14 @@ class RewardFunction(nn.Module):
                              f"order {CS_NAMES}, got {tuple(y.shape)}")
         return y
 
+    def _reading(self, y: torch.Tensor) -> torch.Tensor:
+        """``y`` checked as one iteration's reading, (B, 9)."""
+        y = self._cs(y)
+        if y.dim() != 2:
+            raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
+                             f"got {tuple(y.shape)}")
+        return y
+
     # ------------------------------------------------------------------ the RF
     @property
     def k(self) -> torch.Tensor:
@@ -238,11 +246,8 @@ class RewardFunction(nn.Module):
         ``y`` becomes ``y_prev``. ``active`` (B,) bool (default all): inactive robots keep
         their state and get S = 0. Returns S (B, 9).
         """
-        y = self._cs(y)
-        if y.dim() != 2:
-            raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
-                             f"got {tuple(y.shape)}")
-        return self._observe(y, None if active is None else self._mask(active, "active"))
+        return self._observe(self._reading(y),
+                             None if active is None else self._mask(active, "active"))
 
     def _observe(self, y: torch.Tensor, act: torch.Tensor | None) -> torch.Tensor:
         bufs = self._buffers
@@ -321,10 +326,7 @@ class RewardFunction(nn.Module):
         ``active`` (B,) bool, default all: the robots that learn (every robot observes).
         Returns ``(rf (B,), drf (B,), updated (B,) bool)``.
         """
-        y = self._cs(y)
-        if y.dim() != 2:
-            raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
-                             f"got {tuple(y.shape)}")
+        y = self._reading(y)
         col, fnd = self._mask(collision, "collision"), self._mask(found, "found")
         act = self._mask(active, "active")
         rf, drf = self._value(y), self._delta(y)

@@ -122,7 +122,6 @@ class Experiment:
         self.learner = group == 0
         self.designed = (group == self.groups.index("designed") if protocol.designed
                          else torch.zeros(self.batch_size, dtype=torch.bool))
-        self._group = group
         b = self.batch_size
         self.progress = _Progress(phase=torch.ones(b, dtype=torch.int64),
                                   switch=torch.full((b,), -1, dtype=torch.int64),

@@ -63,10 +63,7 @@ class Records:
         self.contacts.index_put_((seg, cols), it.reading.contact.to(torch.int64)
                                  * active[:, None], accumulate=True)
         self.interval += torch.stack([it.collision & active, it.found & active])
-        cells = np.floor(it.result.pose[:, :2].numpy() / CELL_PX).astype(np.int64).tolist()
-        segs = seg.tolist()
-        for r in active.nonzero().squeeze(1).tolist():
-            self.cells[segs[r]][r].add(tuple(cells[r]))
+        keys = None
         if it.settle_time is not None:
             st = it.settle_time.to(torch.float64)
             acc["settle_sum"].index_put_((seg, cols), st * a, accumulate=True)
@@ -74,7 +71,11 @@ class Records:
             cur = acc["settle_max"][seg, cols]
             acc["settle_max"][seg, cols] = torch.where(active, torch.maximum(cur, st), cur)
             keys = it.pattern.sign().to(torch.int8).reshape(b, -1).numpy()
-            for r in active.nonzero().squeeze(1).tolist():
+        cells = np.floor(it.result.pose[:, :2].numpy() / CELL_PX).astype(np.int64).tolist()
+        segs = seg.tolist()
+        for r in active.nonzero().squeeze(1).tolist():
+            self.cells[segs[r]][r].add(tuple(cells[r]))
+            if keys is not None:
                 self.patterns[segs[r]][r].add(keys[r].tobytes())
 
     def state_dict(self) -> dict[str, Any]:
