@@ -43,6 +43,35 @@ def paired(a, b, n_boot: int = 10000) -> dict[str, float]:
     return {"diff": float(d.mean()), "lo": lo, "hi": hi, "t_p": t_p, "w_p": w_p}
 
 
+def iqm(x) -> float:
+    """Interquartile mean: the mean of the middle 50% of the scores (``scipy.stats.trim_mean``
+    cutting 25% at each end), the RL field's robust aggregate (Agarwal et al. 2021,
+    ``rliable``)."""
+    return float(stats.trim_mean(np.asarray(x, float).ravel(), 0.25))
+
+
+def stratified_iqm(scores, n_boot: int = 10000, seed: int = 0) -> tuple[float, float, float]:
+    """IQM of ``scores`` (runs, tasks) and its 95% percentile interval by the stratified
+    bootstrap: each replicate resamples the runs of every task (column) with replacement, on
+    its own, and takes the IQM of all of them, as ``rliable``'s ``StratifiedBootstrap``
+    (seeded: the same data, the same interval)."""
+    x = np.asarray(scores, float)
+    x = x[:, None] if x.ndim == 1 else x
+    runs, tasks = x.shape
+    rng = np.random.default_rng(seed)
+    pick = rng.integers(0, runs, size=(n_boot, runs, tasks))
+    boot = stats.trim_mean(np.take_along_axis(x[None], pick, axis=1).reshape(n_boot, -1),
+                           0.25, axis=1)
+    lo, hi = np.percentile(boot, [2.5, 97.5])
+    return iqm(x), float(lo), float(hi)
+
+
+def iqm_ci(x, n_boot: int = 10000) -> tuple[float, float, float]:
+    """IQM of one task's scores over runs and its 95% bootstrap interval
+    (:func:`stratified_iqm` of one column)."""
+    return stratified_iqm(np.asarray(x, float)[:, None], n_boot)
+
+
 MARKER = "<!-- discussion -->"
 """Below this line a generated doc holds its hand-written discussion, kept on regeneration."""
 

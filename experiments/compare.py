@@ -4,7 +4,7 @@ seeds and budget (``make compare`` -> ``docs/comparison.md``).
     .venv/bin/python experiments/compare.py [--seeds 10] [--jobs 2] [--out outputs/compare]
         [--doc docs/comparison.md] [--launcher joblib] [--doc-only] [extra overrides...]
 
-1. **Runs**: one Hydra multirun, ``python -m neffer --multirun seed=0..N-1
+1. **Runs**: one Hydra multirun, ``python -m neffer --multirun seed=1000..1000+N-1
    cnn=handset,tuned,tuned_readout,blackbox cnn.feature=tanh hydra/launcher=joblib``: four
    arms x N seeds, one job each, ``--jobs`` in parallel. All arms read the same feature of the
    settled state (``cnn.feature=tanh``), so only the templates differ: the hand-set Turing templates
@@ -52,13 +52,14 @@ MEASURES = ("targets_per_1000", "collisions_per_1000")
 
 
 # ---------------------------------------------------------------------------- the runs
-def run_sweep(out: Path, seeds: int, jobs: int, launcher: str, overrides: list[str]) -> None:
+def run_sweep(out: Path, seeds: int, jobs: int, launcher: str, overrides: list[str],
+              first_seed: int = 1000) -> None:
     """The multirun over seeds x arms; each job writes ``out/runs/<job number>/`` (its arm
     and seed are in its ``.hydra/overrides.yaml``)."""
-    seed_list = ",".join(str(s) for s in range(seeds))
+    seed_list = ",".join(str(s) for s in range(first_seed, first_seed + seeds))
     shutil.rmtree(out / "runs", ignore_errors=True)  # no job of an older sweep in the tables
     cmd = [sys.executable, "-m", "neffer", "--multirun", f"seed={seed_list}",
-           f"cnn={','.join(ARMS)}", "cnn.feature=tanh", "protocol.designed=false",
+           f"cnn={','.join(ARMS)}", "cnn.feature=tanh",
            f"hydra/launcher={launcher}",
            f"hydra.sweep.dir={out / 'runs'}",
            *overrides]
@@ -407,6 +408,8 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--first-seed", type=int, default=1000,
+                    help="the first seed (1000..: seeds no study that chose a default ran on)")
     ap.add_argument("--jobs", type=int, default=2, help="parallel jobs (joblib launcher)")
     ap.add_argument("--launcher", default="joblib", help="hydra/launcher of the sweep")
     ap.add_argument("--out", default="outputs/compare")
@@ -429,7 +432,7 @@ def main(argv: list[str] | None = None) -> None:
         else:
             wall = sum(r["wall_time_s"] for runs in load_runs(out).values() for r in runs)
     else:
-        run_sweep(out, args.seeds, args.jobs, args.launcher, args.overrides)
+        run_sweep(out, args.seeds, args.jobs, args.launcher, args.overrides, args.first_seed)
         wall = time.perf_counter() - t0
         (out / "sweep.json").write_text(json.dumps({"command": command, "wall_s": wall}))
     write_doc(Path(args.doc), out, command, wall, Path(args.rl_out).resolve())

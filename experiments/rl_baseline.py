@@ -1,26 +1,37 @@
 """Standard RL baselines on the paper's navigation task, CleanRL-like.
 
-    .venv/bin/python experiments/rl_baseline.py [--algos ppo,dqn,random] [--steps 22000]
-        [--seeds 10] [--eval-steps 2000] [--jobs 2] [--out outputs/rl] [--force]
+    .venv/bin/python experiments/rl_baseline.py [--arms all] [--steps 22000] [--seeds 10]
+        [--long-seeds 5] [--n-envs 8] [--eval-steps 2000] [--jobs 2] [--out outputs/rl]
+        [--force]
 
-stable-baselines3 PPO (continuous actions, ``action="normalized"``) and DQN (discrete turns,
-``action="discrete"``) train on ``neffer/Navigation-v0`` (arena ``training``, CS observations,
-reflexes on, the env's task reward: ``target_reward * target_found - collision_penalty *
-collision`` with the env's defaults 1 and 1, no DRF) for as many robot iterations as the
-paper's protocol (~2000 phase-1 iterations until 100 RF updates + 20000 phase-2 iterations =
-22000). Each trained policy is then frozen (deterministic actions) and run for one
-``--eval-steps`` episode on each arena from the layout's start pose, reflexes on, as in the
-paper's evaluation. A uniform random policy (the normalized Box) is evaluated the same way.
+Each arm of :data:`PLAN` trains a stable-baselines3 agent on ``neffer/Navigation-v0`` (CS or
+pattern observations, reflexes on, the env's task reward ``target_reward * target_found -
+collision_penalty * collision`` with the defaults 1 and 1, no DRF; docs/envs.md) for
+``budget x --steps`` robot iterations, ``--steps`` being the paper's protocol (~2000 phase-1
+iterations until 100 RF updates + 20000 phase-2 iterations = 22000):
 
-Counts match ``neffer.protocol.records.Records``: ``collisions`` is the number of iterations
-whose reading had any contact sensor firing, ``targets`` the number of iterations where a target was
-found, each divided by the iterations and times 1000. Here they are read from the env's
-``info["collision"]`` / ``info["target_found"]`` after each step (the result of that step's
-action; the protocol counts the reading at the start of each iteration, i.e. the result of the
-previous action, so the two windows differ by one iteration at each end).
+* PPO with continuous actions (``action="normalized"``), DQN with discrete turns
+  (``action="discrete"``), a uniform random policy (the normalized Box) as the floor;
+* ``--n-envs`` robots in lockstep: the arms on the training arena use the vector env
+  (``NavigationVectorEnv``, one ``WorldBatch`` and one batched settle per step, behind a
+  stable-baselines3 ``VecEnv`` adapter); the arm trained for generalisation
+  (``layouts="random"``: every episode a new ``random_layout`` and a random start pose) uses
+  ``--n-envs`` single envs in a ``DummyVecEnv``, since the vector env's rows share one layout;
+* robot k of a run with seed s is seeded ``s * n_envs + k``, so no two runs share a robot.
 
-One ``<out>/runs/<algo>_seed<k>/summary.json`` (and ``model.zip``) per run; a run with a
-summary is skipped unless ``--force``.
+Each trained policy is then frozen (deterministic actions) and run for one ``--eval-steps``
+episode on each arena from the layout's start pose, reflexes on: the evaluation of the paper's
+learner. Counts match ``neffer.protocol.records.Records``: ``collisions`` is the number of
+iterations whose reading had a contact sensor firing, ``targets`` the number of iterations where
+a target was found, per 1000 iterations (here read from the env's ``info`` after each step, the
+result of that step's action; the protocol counts the reading at the start of each iteration,
+so the two windows differ by one iteration at each end).
+
+One ``<out>/runs/<arm>_seed<k>/summary.json`` (and ``model.zip``) per run, written when the run
+ends; a run with a summary is skipped unless ``--force`` (an interrupted sweep resumes). The
+table printed at the end (and the RL section of ``docs/comparison.md``, ``make compare``) gives
+mean ± sd and the interquartile mean with a 95% stratified-bootstrap interval (the RL field's
+report, as ``rliable`` computes it; ``experiments/_stats.py``).
 """
 
 from __future__ import annotations
@@ -30,37 +41,73 @@ import json
 import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _stats import iqm_ci, ms
 
 ALGOS = ("ppo", "dqn", "random")
+OBSERVATIONS = ("cs", "pattern")
 ARENAS = ("training", "heldout_easy", "heldout_hard")
+MEASURES = ("targets_per_1000", "collisions_per_1000")
 ACTION = {"ppo": "normalized", "dqn": "discrete", "random": "normalized"}
 """The env's ``action`` option per algorithm (random: uniform over the same Box as PPO)."""
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One training setup: algorithm, observation, budget (multiple of ``--steps``) and the
+    training layouts (``fixed``: the training arena from its start pose, as the paper's robot;
+    ``random``: a new random layout and start pose every episode)."""
+
+    algo: str
+    obs: str = "cs"
+    budget: int = 1
+    layouts: str = "fixed"
+
+    @property
+    def name(self) -> str:
+        tail = "_random_layouts" if self.layouts == "random" else ""
+        return f"{self.algo}_{self.obs}_{self.budget}x{tail}"
+
+
+PLAN: tuple[Arm, ...] = (
+    *(Arm(a, o, 1) for o in OBSERVATIONS for a in ("ppo", "dqn")),
+    Arm("random"),
+    *(Arm(a, o, 10) for o in OBSERVATIONS for a in ("ppo", "dqn")),
+    *(Arm(a, "cs", 10, "random") for a in ("ppo", "dqn")),
+)
+"""The arms of ``make compare``: PPO and DQN on both observations at the paper's budget and at
+10x it, the random floor, and PPO and DQN at 10x trained on random layouts (CS)."""
+ARMS = {arm.name: arm for arm in PLAN}
 
 
 # ---------------------------------------------------------------------------- arguments
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--algos", default="ppo,dqn,random",
-                   help="comma-separated algorithms to run, from ppo, dqn, random")
+    p.add_argument("--arms", default="all",
+                   help=f"comma-separated arms, from {list(ARMS)}, or 'all'")
     p.add_argument("--steps", type=int, default=22000,
-                   help="training robot iterations (env steps) per run; the paper's protocol: "
-                        "~2000 phase-1 + 20000 phase-2 iterations")
-    p.add_argument("--seeds", type=int, default=10, help="number of seeds, run as 0..N-1")
+                   help="the paper's budget of training robot iterations (env steps); an arm "
+                        "trains for its budget times this")
+    p.add_argument("--seeds", type=int, default=10,
+                   help="seeds of the arms at the paper's budget, run as first..first+N-1")
+    p.add_argument("--long-seeds", type=int, default=5,
+                   help="seeds of the arms at a larger budget")
     p.add_argument("--first-seed", type=int, default=0, help="the first seed")
+    p.add_argument("--n-envs", type=int, default=8, help="robots in lockstep per run")
     p.add_argument("--eval-steps", type=int, default=2000,
                    help="iterations of the frozen evaluation, one episode per arena")
     p.add_argument("--train-episode-steps", type=int, default=1000,
-                   help="TimeLimit of the training episodes (each restarts at the layout start)")
+                   help="training episode length (each restarts at the start pose)")
     p.add_argument("--curve-window", type=int, default=1000,
                    help="training steps per point of the learning curve")
-    p.add_argument("--ppo-n-steps", type=int, default=2000,
-                   help="PPO rollout length (2000 divides 22000: exactly --steps iterations)")
-    p.add_argument("--ppo-batch-size", type=int, default=50,
+    p.add_argument("--ppo-n-steps", type=int, default=250,
+                   help="PPO rollout length per robot (x --n-envs = 2000 divides 22000)")
+    p.add_argument("--ppo-batch-size", type=int, default=100,
                    help="PPO minibatch size (divides the rollout)")
     p.add_argument("--dqn-target-update", type=int, default=1000,
                    help="DQN target network update interval in steps (SB3's 10000 would "
@@ -70,32 +117,111 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--force", action="store_true",
                    help="rerun runs that already have a summary.json")
     args = p.parse_args(argv)
-    args.algos = [a.strip() for a in args.algos.split(",") if a.strip()]
-    bad = [a for a in args.algos if a not in ALGOS]
+    names = list(ARMS) if args.arms == "all" else [a.strip() for a in args.arms.split(",")
+                                                    if a.strip()]
+    bad = [a for a in names if a not in ARMS]
     if bad:
-        p.error(f"--algos: unknown {bad}, allowed {list(ALGOS)}")
+        p.error(f"--arms: unknown {bad}, allowed {list(ARMS)} or 'all'")
+    args.arms = [ARMS[a] for a in names]
+    for name in ("steps", "seeds", "long_seeds", "n_envs", "eval_steps", "jobs"):
+        if getattr(args, name) < 1:
+            p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     return args
 
 
-# ---------------------------------------------------------------------------- helpers
-def make_env(arena: str, action: str, max_episode_steps: int):
+# ---------------------------------------------------------------------------- envs
+def make_env(arena: str, arm: Arm, max_episode_steps: int, **options: Any):
     import gymnasium
 
     import neffer.envs  # noqa: F401  (registers neffer/Navigation-v0)
 
-    return gymnasium.make("neffer/Navigation-v0", arena=arena, observation="cs", action=action,
-                          reflexes=True, start="layout", max_episode_steps=max_episode_steps)
+    return gymnasium.make("neffer/Navigation-v0", arena=arena, observation=arm.obs,
+                          action=ACTION[arm.algo], reflexes=True,
+                          max_episode_steps=max_episode_steps, **options)
 
 
+def sb3_vector_env(arm: Arm, n: int, episode_steps: int):
+    """``n`` robots on the training arena as a stable-baselines3 ``VecEnv``: the vector env
+    with SB3's conventions (same-step reset at the time limit, ``terminal_observation`` and
+    ``TimeLimit.truncated`` in the infos, one info dict per robot)."""
+    from stable_baselines3.common.vec_env import VecEnv
+
+    from neffer.envs import NavigationVectorEnv
+
+    class NavigationSB3VecEnv(VecEnv):
+        def __init__(self) -> None:
+            self.venv = NavigationVectorEnv(n, max_episode_steps=None, arena="training",
+                                            observation=arm.obs, action=ACTION[arm.algo])
+            super().__init__(n, self.venv.single_observation_space,
+                             self.venv.single_action_space)
+            self._elapsed = np.zeros(n, dtype=np.int64)
+            self._actions: np.ndarray | None = None
+
+        def reset(self):
+            seed = self._seeds[0] if self._seeds else None  # robot k: seed + k
+            obs, _ = self.venv.reset(seed=seed)
+            self._reset_seeds()
+            self._elapsed[:] = 0
+            return obs
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self._actions = actions
+
+        def step_wait(self):
+            obs, rewards, _, _, info = self.venv.step(self._actions)
+            self._elapsed += 1
+            done = self._elapsed >= episode_steps
+            infos = [{"target_found": bool(f), "collision": bool(c)}
+                     for f, c in zip(info["target_found"], info["collision"], strict=True)]
+            if done.any():
+                for i in np.flatnonzero(done):
+                    infos[i]["terminal_observation"] = obs[i].copy()
+                    infos[i]["TimeLimit.truncated"] = True
+                first, _ = self.venv.reset(options={"reset_mask": done})
+                obs = np.where(done.reshape((-1,) + (1,) * (obs.ndim - 1)), first, obs)
+                self._elapsed[done] = 0
+            return obs, rewards.astype(np.float32), done, infos
+
+        def close(self) -> None:
+            self.venv.close()
+
+        def get_attr(self, attr_name, indices=None):
+            return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
+
+        def set_attr(self, attr_name, value, indices=None) -> None:
+            setattr(self.venv, attr_name, value)
+
+        def env_method(self, method_name, *args, indices=None, **kwargs):
+            raise NotImplementedError("the navigation vector env has no per-robot methods")
+
+        def env_is_wrapped(self, wrapper_class, indices=None):
+            return [False] * len(self._get_indices(indices))
+
+    return NavigationSB3VecEnv()
+
+
+def training_env(arm: Arm, args: argparse.Namespace):
+    """The SB3 ``VecEnv`` an arm trains on (see the module docstring)."""
+    if arm.layouts == "fixed":
+        return sb3_vector_env(arm, args.n_envs, args.train_episode_steps)
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    return DummyVecEnv([lambda: Monitor(make_env("training", arm, args.train_episode_steps,
+                                                 layouts="random", start="random"))
+                        for _ in range(args.n_envs)])
+
+
+# ---------------------------------------------------------------------------- evaluation
 def rates(targets: int, collisions: int, n: int) -> tuple[float, float]:
     """Per 1000 iterations, as ``neffer.protocol.records.Records.segment``."""
     per = 1000.0 / n if n else float("nan")
     return targets * per, collisions * per
 
 
-def evaluate(policy, action: str, arena: str, steps: int, seed: int) -> dict[str, Any]:
+def evaluate(policy, arm: Arm, arena: str, steps: int, seed: int) -> dict[str, Any]:
     """One ``steps``-iteration episode from the layout start; ``policy(obs) -> action``."""
-    env = make_env(arena, action, max_episode_steps=steps)
+    env = make_env(arena, arm, max_episode_steps=steps)
     obs, _ = env.reset(seed=seed)
     targets = collisions = n = 0
     for _ in range(steps):
@@ -143,53 +269,55 @@ def curve_callback(window: int):
 
 
 # ---------------------------------------------------------------------------- one run
-def run_one(algo: str, seed: int, args: argparse.Namespace) -> dict[str, Any]:
+def run_one(arm: Arm, seed: int, args: argparse.Namespace) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
-    run_dir = args.out / "runs" / f"{algo}_seed{seed}"
+    run_dir = args.out / "runs" / f"{arm.name}_seed{seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
-    action = ACTION[algo]
+    steps = arm.budget * args.steps
     start = time.perf_counter()
 
     # 1. train (random: nothing to train)
     curve: list[list[float]] = []
     train_steps = 0
-    if algo == "random":
-        space = make_env("training", action, 1).action_space
+    if arm.algo == "random":
+        space = make_env("training", arm, 1).action_space
         space.seed(seed)
 
         def policy(obs):
             return space.sample()
     else:
         from stable_baselines3 import DQN, PPO
-        from stable_baselines3.common.monitor import Monitor
-        from stable_baselines3.common.vec_env import DummyVecEnv
 
-        venv = DummyVecEnv([lambda: Monitor(make_env("training", action,
-                                                     args.train_episode_steps))])
-        if algo == "ppo":
+        venv = training_env(arm, args)
+        if arm.algo == "ppo":
             model = PPO("MlpPolicy", venv, n_steps=args.ppo_n_steps,
                         batch_size=args.ppo_batch_size, seed=seed, device="cpu", verbose=0)
-        else:
-            model = DQN("MlpPolicy", venv, buffer_size=max(args.steps, 1),
+        else:  # one gradient step per 4 transitions, as SB3's default for one env
+            model = DQN("MlpPolicy", venv, buffer_size=max(steps, 1),
+                        train_freq=1, gradient_steps=max(1, args.n_envs // 4),
                         target_update_interval=args.dqn_target_update, seed=seed,
                         device="cpu", verbose=0)
+        venv.seed(seed * args.n_envs)  # robot k of the run: seed * n_envs + k
         cb = curve_callback(args.curve_window)
-        model.learn(total_timesteps=args.steps, callback=cb, progress_bar=False)
+        model.learn(total_timesteps=steps, callback=cb, progress_bar=False)
         curve, train_steps = cb.points, int(model.num_timesteps)
         model.save(run_dir / "model.zip")
         venv.close()
 
         def policy(obs):
             return model.predict(obs, deterministic=True)[0]
+    train_s = time.perf_counter() - start
 
     # 2. evaluate frozen on every arena
-    evals = {f"eval_{arena}": evaluate(policy, action, arena, args.eval_steps, seed)
+    evals = {f"eval_{arena}": evaluate(policy, arm, arena, args.eval_steps, seed)
              for arena in ARENAS}
 
     # 3. write the summary
-    summary = {"algo": algo, "seed": seed, "train_steps": train_steps,
+    summary = {"arm": arm.name, "algo": arm.algo, "obs": arm.obs, "budget": arm.budget,
+               "layouts": arm.layouts, "seed": seed, "n_envs": args.n_envs,
+               "train_steps": train_steps, "train_time_s": train_s,
                "wall_time_s": time.perf_counter() - start, **evals, "curve": curve}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
     return summary
@@ -201,14 +329,16 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
 
     # 1. the runs to do (resume: skip those with a summary)
     todo, done = [], []
-    for algo in args.algos:
-        for seed in range(args.first_seed, args.first_seed + args.seeds):
-            path = args.out / "runs" / f"{algo}_seed{seed}" / "summary.json"
+    for arm in args.arms:
+        n = args.seeds if arm.budget == 1 else args.long_seeds
+        for seed in range(args.first_seed, args.first_seed + n):
+            path = args.out / "runs" / f"{arm.name}_seed{seed}" / "summary.json"
             if path.exists() and not args.force:
                 done.append(json.loads(path.read_text()))
             else:
-                todo.append((algo, seed))
-    print(f"{len(todo)} runs to do, {len(done)} already done, in {args.out}")
+                todo.append((arm, seed))
+    todo.sort(key=lambda t: -t[0].budget)  # the long runs first: the pool ends level
+    print(f"{len(todo)} runs to do, {len(done)} already done, in {args.out}", flush=True)
 
     # 2. run them (in --jobs worker processes)
     start = time.perf_counter()
@@ -221,30 +351,33 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             results = []
             for (a, s), f in zip(todo, futures, strict=True):
                 results.append(f.result())
-                print(f"{a} seed {s}: {results[-1]['wall_time_s']:.1f} s", flush=True)
+                print(f"{a.name} seed {s}: {results[-1]['wall_time_s']:.1f} s", flush=True)
     print(f"sweep wall time {time.perf_counter() - start:.1f} s")
 
-    # 3. the table: mean ± sd over seeds
+    # 3. the table
     summaries = done + results
-    print_table(summaries)
+    print("\n".join(table(summaries)))
     return summaries
 
 
-def print_table(summaries: list[dict[str, Any]]) -> None:
-    print("| algo | seeds | " + " | ".join(f"{a} targets/1000 | {a} collisions/1000"
-                                           for a in ARENAS) + " |")
-    print("|---|---:|" + "---:|" * (2 * len(ARENAS)))
-    for algo in ALGOS:
-        rows = [s for s in summaries if s["algo"] == algo]
+def table(summaries: list[dict[str, Any]]) -> list[str]:
+    """Markdown: per arm and arena, targets and collisions per 1000 as mean ± sd and IQM
+    [95% stratified-bootstrap CI] over seeds."""
+    lines = ["| arm | seeds | " + " | ".join(f"{a}: {m.split('_per')[0]}" for a in ARENAS
+                                             for m in MEASURES) + " |",
+             "|---|---:|" + "---:|" * (2 * len(ARENAS))]
+    for arm in PLAN:
+        rows = [s for s in summaries if s.get("arm") == arm.name]
         if not rows:
             continue
         cells = []
         for arena in ARENAS:
-            for key in ("targets_per_1000", "collisions_per_1000"):
-                v = np.array([r[f"eval_{arena}"][key] for r in rows])
-                sd = v.std(ddof=1) if len(v) > 1 else float("nan")
-                cells.append(f"{v.mean():.1f} ± {sd:.1f}")
-        print(f"| {algo} | {len(rows)} | " + " | ".join(cells) + " |")
+            for key in MEASURES:
+                v = [r[f"eval_{arena}"][key] for r in rows]
+                q, lo, hi = iqm_ci(v)
+                cells.append(f"{ms(v)}; IQM {q:.3g} [{lo:.3g}, {hi:.3g}]")
+        lines.append(f"| {arm.name} | {len(rows)} | " + " | ".join(cells) + " |")
+    return lines
 
 
 if __name__ == "__main__":

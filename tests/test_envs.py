@@ -156,6 +156,7 @@ def test_spaces_have_the_bounds_of_the_cs_the_pattern_and_the_world():
     ({"observation": "x"}, r"observation must be one of \('cs', 'pattern', 'both'\), got 'x'"),
     ({"action": "box"}, r"action must be one of \('continuous', 'normalized', 'discrete'\)"),
     ({"start": "anywhere"}, r"start must be one of \('layout', 'random'\), got 'anywhere'"),
+    ({"layouts": "new"}, r"layouts must be one of \('fixed', 'random'\), got 'new'"),
     ({"arena": "nowhere"}, r"arena must be one of \('heldout_easy', 'heldout_hard', "
                            r"'training'\) or a layout, got 'nowhere'"),
     ({"arena": {"size": [100, 100], "start": [5, 5, 0]}}, r"arena: start"),
@@ -183,6 +184,7 @@ def test_bad_options_are_refused_with_the_option_named(options, message):
     ({"num_envs": 0}, r"num_envs must be an int in \[1, inf\), got 0"),
     ({"num_envs": 2, "max_episode_steps": 0}, r"max_episode_steps must be an int in \[1"),
     ({"num_envs": 2, "observation": "y"}, r"observation must be one of"),
+    ({"num_envs": 2, "layouts": "random"}, r"NavigationVectorEnv.layouts must be 'fixed'"),
 ])
 def test_bad_vector_options_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
@@ -226,6 +228,22 @@ def test_same_seed_same_trajectory(options):
     # another seed: other RF weights (and start, escape noise), so another run
     other = _rollout(NavigationEnv(**options), seed=4, steps=150)
     assert not all(_equal(a[2]["rf"], b[2]["rf"]) for a, b in zip(first, other, strict=True))
+
+
+def test_random_layouts_give_a_new_arena_each_episode_and_repeat_with_the_seed():
+    env = NavigationEnv(layouts="random", start="random")
+    seen = []
+    for seed in (0, None, None, 0):
+        env.reset(seed=seed)
+        lay = env.core.layout
+        assert lay.size == env.options.layout.size
+        assert env.observation_space.contains(env.step(env.action_space.sample())[0])
+        seen.append(tuple(repr(ob.spec) for ob in lay.obstacles))
+    assert len(set(seen[:3])) == 3  # every episode in another layout
+    assert seen[3] == seen[0]  # the same seed, the same layout
+    fixed = NavigationEnv()
+    fixed.reset(seed=0)
+    assert fixed.core.layout is fixed.options.layout
 
 
 # ------------------------------------------------------------------ long rollouts

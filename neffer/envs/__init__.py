@@ -35,14 +35,15 @@ from neffer.envs.options import (
     ACTIONS,
     DEFAULT_MAX_EPISODE_STEPS,
     DEFAULT_TURNS,
+    LAYOUTS,
     OBSERVATIONS,
     STARTS,
     NavigationOptions,
 )
 from neffer.envs.vector import NavigationVectorEnv
 
-__all__ = ["ENV_ID", "ACTIONS", "DEFAULT_MAX_EPISODE_STEPS", "DEFAULT_TURNS", "OBSERVATIONS",
-           "STARTS", "NavigationCore", "NavigationEnv", "NavigationOptions",
+__all__ = ["ENV_ID", "ACTIONS", "DEFAULT_MAX_EPISODE_STEPS", "DEFAULT_TURNS", "LAYOUTS",
+           "OBSERVATIONS", "STARTS", "NavigationCore", "NavigationEnv", "NavigationOptions",
            "NavigationVectorEnv", "Transition"]
 
 ENV_ID = "neffer/Navigation-v0"

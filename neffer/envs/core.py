@@ -39,7 +39,7 @@ from neffer.envs.options import NavigationOptions
 from neffer.learners.reward import N_CS, RewardFunction
 from neffer.loop import Agent, Loop, Modes
 from neffer.reflexes import US_NONE
-from neffer.world import Reading, WorldBatch
+from neffer.world import Layout, Reading, WorldBatch
 
 __all__ = ["NavigationCore", "Transition"]
 
@@ -136,13 +136,16 @@ class NavigationCore:
                            net=options.net if options.pattern else None,
                            settle=dict(options.settle), reward=self.rf)
         self.rng = RobotRNG([0] * b)
+        self.layout = options.layout
         self.new_world()
 
-    def new_world(self) -> None:
+    def new_world(self, layout: Layout | None = None) -> None:
         """A fresh WorldBatch (new pymunk spaces: no solver state of earlier episodes) and
-        its loop."""
-        opt = self.options
-        self.world = WorldBatch(opt.layout, batch_size=self.batch_size, config=opt.world)
+        its loop, in ``layout`` (None: the one it has)."""
+        if layout is not None:
+            self.layout = layout
+        self.world = WorldBatch(self.layout, batch_size=self.batch_size,
+                                config=self.options.world)
         self.loop = Loop(self.world, self.agent, self.rng)
 
     @property
@@ -175,7 +178,7 @@ class NavigationCore:
                 with torch.no_grad():
                     rf.m[i] = rf.init_range * (2 * u - 1)
                 self._drawn[i] = True
-            x, y, heading = opt.start_pose(rng)
+            x, y, heading = opt.start_pose(rng, self.layout)
             # every episode's loop stream is seeded from the row's generator: an episode does
             # not depend on how many values the last one drew
             self.rng.reseed(int(i), int(rng.integers(2**63)))

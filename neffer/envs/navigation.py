@@ -22,7 +22,7 @@ import gymnasium
 import numpy as np
 
 from neffer.envs.core import NavigationCore, Transition
-from neffer.envs.options import NavigationOptions
+from neffer.envs.options import NavigationOptions, draw_layout
 
 __all__ = ["NavigationEnv"]
 
@@ -62,12 +62,15 @@ class NavigationEnv(gymnasium.Env):
         """Start an episode. ``seed`` reseeds ``np_random`` (the source of the random start
         pose, the reflexes' escape-turn noise and the online RF's initial weights, which are
         drawn afresh) and builds a fresh pymunk space, so the same seed gives the same
-        trajectory whatever ran before. ``options`` takes no keys."""
+        trajectory whatever ran before. With ``layouts="random"`` every episode is in a new
+        random layout drawn from ``np_random``. ``options`` takes no keys."""
         super().reset(seed=seed)
         if options:
             raise ValueError(f"NavigationEnv.reset: options takes no keys, got "
                              f"{sorted(options)}")
-        if seed is not None:
+        if self.options.layouts == "random":
+            self.core.new_world(draw_layout(self.options, self.np_random))
+        elif seed is not None:
             self.core.new_world()
         t = self.core.start(self._stepping, [self.np_random], np.array([seed is not None]))
         self._last = t
@@ -95,11 +98,12 @@ class NavigationEnv(gymnasium.Env):
 
         world, opt = self.core.world, self.options
         reading = self.core.reading
-        w, h = opt.layout.size
+        layout = self.core.layout
+        w, h = layout.size
         fig, ax = plt.subplots(figsize=(6, 6 * h / w), dpi=64)
         try:
-            enabled = world.enabled[0, : len(opt.layout.targets)].tolist()
-            draw_arena(ax, opt.layout, opt.world, regions=False, enabled=enabled)
+            enabled = world.enabled[0, : len(layout.targets)].tolist()
+            draw_arena(ax, layout, opt.world, regions=False, enabled=enabled)
             if reading is not None:
                 draw_robot(ax, world.poses[0].tolist(), reading.distance[0].tolist(),
                             opt.world)

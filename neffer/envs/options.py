@@ -32,8 +32,8 @@ from neffer.learners.reward import N_CS
 from neffer.sensing import CS_NAMES
 from neffer.world import Layout, arena_names, load_arena, parse_layout
 
-__all__ = ["ACTIONS", "DEFAULT_MAX_EPISODE_STEPS", "DEFAULT_TURNS", "OBSERVATIONS", "STARTS",
-           "NavigationOptions"]
+__all__ = ["ACTIONS", "DEFAULT_MAX_EPISODE_STEPS", "DEFAULT_TURNS", "LAYOUTS", "OBSERVATIONS",
+           "STARTS", "NavigationOptions"]
 
 OBSERVATIONS: tuple[str, ...] = ("cs", "pattern", "both")
 """``observation``: the CS vector (eq. (1)), the settled pattern (§2.2), or both (a Dict)."""
@@ -43,6 +43,10 @@ from ``turns`` with the forward step ``forward``."""
 STARTS: tuple[str, ...] = ("layout", "random")
 """``start``: every episode at the arena's start pose (the experiment's), or at a random
 free pose drawn from the environment's seeded generator."""
+LAYOUTS: tuple[str, ...] = ("fixed", "random")
+"""``layouts``: every episode in the ``arena``'s layout, or each episode in a new
+:func:`~neffer.world.random_layout` of the arena's size (its seed drawn from the environment's
+seeded generator): the training of an agent meant to generalise to arenas it never saw."""
 DEFAULT_TURNS: tuple[float, ...] = (-90.0, -45.0, -15.0, 0.0, 15.0, 45.0, 90.0)
 """The turns (degrees) of the discrete actions."""
 DEFAULT_MAX_EPISODE_STEPS = 1000
@@ -91,6 +95,9 @@ class NavigationOptions:
     (a contact sensor fired: escape; a target in proximity: approach), as in the paper's loop."""
     start: str = "layout"
     """One of :data:`STARTS`."""
+    layouts: str = "fixed"
+    """One of :data:`LAYOUTS` (``"random"``: :class:`~neffer.envs.NavigationEnv` only; the
+    vector env's rows share one world)."""
     target_reward: float = 1.0
     """Task reward per target found (>= 0)."""
     collision_penalty: float = 1.0
@@ -127,6 +134,7 @@ class NavigationOptions:
         check_one_of(_OWNER, "observation", self.observation, OBSERVATIONS)
         check_one_of(_OWNER, "action", self.action, ACTIONS)
         check_one_of(_OWNER, "start", self.start, STARTS)
+        check_one_of(_OWNER, "layouts", self.layouts, LAYOUTS)
         put("reflexes", check_bool(_OWNER, "reflexes", self.reflexes))
         if isinstance(self.overrides, str) or not all(
                 isinstance(o, str) for o in _seq(self.overrides)):
@@ -225,15 +233,18 @@ class NavigationOptions:
 
     # ------------------------------------------------------------------ starts
 
-    def start_pose(self, rng: np.random.Generator) -> tuple[float, float, float]:
-        """An episode's start pose ``(x, y, heading_deg)``: the layout's, or (``start="random"``)
-        uniform over the arena and headings, redrawn until the robot touches no obstacle
-        and no target is within ``proximity_range`` (so no episode starts on a US)."""
+    def start_pose(self, rng: np.random.Generator, layout: Layout | None = None
+                   ) -> tuple[float, float, float]:
+        """An episode's start pose ``(x, y, heading_deg)`` in ``layout`` (None: the option's):
+        the layout's, or (``start="random"``) uniform over the arena and headings, redrawn
+        until the robot touches no obstacle and no target is within ``proximity_range`` (so no
+        episode starts on a US)."""
+        lay = self.layout if layout is None else layout
         if self.start == "layout":
-            return tuple(float(v) for v in self.layout.start)  # type: ignore[return-value]
+            return tuple(float(v) for v in lay.start)  # type: ignore[return-value]
         from neffer.world.layout import check_robot_pose
 
-        wc, lay = self.world, self.layout
+        wc = self.world
         w, h = lay.size
         margin = wc.robot_side * math.sqrt(0.5)
         targets = lay.target_array
@@ -251,6 +262,22 @@ class NavigationOptions:
             return x, y, heading
         raise RuntimeError(f"no free start pose found in {_START_TRIES} draws in arena "
                            f"{lay.name!r}")
+
+
+def draw_layout(options: NavigationOptions, rng: np.random.Generator) -> Layout:
+    """A new :func:`~neffer.world.random_layout` of ``options.layout``'s size for
+    ``layouts="random"``, its seed drawn from ``rng`` (a seed whose layout cannot be placed
+    is passed over)."""
+    from neffer.world import LayoutError, random_layout
+
+    for _ in range(100):
+        try:
+            return random_layout(int(rng.integers(2**31)), size=options.layout.size,
+                                 robot_side=options.world.robot_side)
+        except LayoutError:
+            continue
+    raise RuntimeError(f"{_OWNER}: no random layout of size {options.layout.size} could be "
+                       f"placed in 100 seeds")
 
 
 def _seq(value: Any) -> tuple | None:

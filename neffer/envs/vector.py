@@ -53,6 +53,11 @@ class NavigationVectorEnv(VectorEnv):
                                           max_episode_steps, 1)
         self.max_episode_steps = max_episode_steps
         self.options = NavigationOptions.from_kwargs(**options)
+        if self.options.layouts != "fixed":
+            raise ValueError(f"NavigationVectorEnv.layouts must be 'fixed' (its rows share one "
+                             f"world and one layout), got {self.options.layouts!r}; for a new "
+                             f"layout per episode use NavigationEnv rows (gymnasium's "
+                             f"SyncVectorEnv, stable-baselines3's DummyVecEnv)")
         self.single_observation_space = self.options.observation_space()
         self.single_action_space = self.options.action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
