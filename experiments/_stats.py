@@ -43,6 +43,25 @@ def paired(a, b, n_boot: int = 10000) -> dict[str, float]:
     return {"diff": float(d.mean()), "lo": lo, "hi": hi, "t_p": t_p, "w_p": w_p}
 
 
+def detectable_effect(n: int, alpha: float = 0.05, power: float = 0.8) -> float:
+    """The smallest standardised paired effect (mean difference / sd of the differences) that
+    a two-sided paired t-test on ``n`` pairs detects with probability ``power`` at level
+    ``alpha`` (exact, from the noncentral t distribution)."""
+    from scipy.optimize import brentq
+
+    if n < 3:
+        return float("inf")  # one degree of freedom: no finite effect reaches 80% power
+    df = n - 1
+    crit = stats.t.ppf(1 - alpha / 2, df)
+
+    def short(d: float) -> float:
+        nc = d * np.sqrt(n)
+        low = np.nan_to_num(stats.nct.cdf(-crit, df, nc))  # the far tail, ~0 (nan far out)
+        return stats.nct.sf(crit, df, nc) + low - power
+
+    return float(brentq(short, 1e-3, 20.0))
+
+
 def iqm(x) -> float:
     """Interquartile mean: the mean of the middle 50% of the scores (``scipy.stats.trim_mean``
     cutting 25% at each end), the RL field's robust aggregate (Agarwal et al. 2021,

@@ -38,7 +38,15 @@ from typing import Any
 
 import numpy as np
 import yaml
-from _stats import bootstrap_ci, ms, paired, write_doc_keeping_discussion
+from _stats import (
+    bootstrap_ci,
+    detectable_effect,
+    iqm_ci,
+    ms,
+    paired,
+    stratified_iqm,
+    write_doc_keeping_discussion,
+)
 
 from neffer.app import summary_runs
 from neffer.protocol import RF_KEYS
@@ -107,6 +115,36 @@ def _eval_table(arms: dict[str, list[dict]]) -> list[str]:
                 cells.append(f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}], "
                              f"{c['t_p']:.2g}, {c['w_p']:.2g}")
             lines.append(f"| {arena} | {m.split('_per')[0]} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _power_lines(arms: dict[str, list[dict]]) -> list[str]:
+    """What this many seeds can detect: per arena and measure, the smallest mean difference
+    from the hand-set arm that the paired t-test finds with 80% power at the 5% level, given
+    the sd of the paired differences each tuned arm showed."""
+    n = len(arms["handset"])
+    d = detectable_effect(n)
+    lines = [f"With {n} paired seeds a two-sided paired t-test at the 5% level has 80% power "
+             f"for an effect of {d:.2f} sd of the paired differences (noncentral t). In the "
+             "units of the table, from the differences each tuned arm showed (and as a "
+             "fraction of the hand-set mean):", "",
+             "| arena | per 1000 iterations | hand-set mean | " + " | ".join(
+                 f"{a}: detectable difference" for a in TUNED_ARMS) + " |",
+             "|---|---|---:|" + "---:|" * len(TUNED_ARMS)]
+    for arena in ARENAS:
+        key = f"eval_{arena}"
+        if key not in arms["handset"][0]:
+            continue
+        for m in MEASURES:
+            base = np.array([r[key][m] for r in arms["handset"]])
+            cells = []
+            for a in TUNED_ARMS:
+                diff = np.array([r[key][m] for r in arms[a]]) - base
+                mde = d * diff.std(ddof=1) if n > 1 else float("nan")
+                rel = f" ({mde / base.mean():.0%})" if base.mean() > 0 else ""
+                cells.append(f"{mde:.3g}{rel}")
+            lines.append(f"| {arena} | {m.split('_per')[0]} | {base.mean():.3g} | "
+                         + " | ".join(cells) + " |")
     return lines
 
 
@@ -269,93 +307,147 @@ def figures(arms: dict[str, list[dict]], fig_dir: Path) -> list[str]:
 
 
 # ---------------------------------------------------------------------------- standard RL
-RL_ALGOS = ("ppo", "dqn", "random")
+RL_NAMES = {"ppo": "PPO", "dqn": "DQN", "random": "random policy"}
 
 
 def load_rl(rl_out: Path) -> dict[str, list[dict]]:
-    """``experiments/rl_baseline.py``'s runs: algorithm -> summaries (sorted by seed); empty
-    where that script has not been run."""
-    algos: dict[str, list[dict]] = {a: [] for a in RL_ALGOS}
+    """``experiments/rl_baseline.py``'s runs: arm name -> summaries (sorted by seed), in the
+    order of its plan; empty where that script has not been run."""
+    arms: dict[str, list[dict]] = {}
     for path in sorted((rl_out / "runs").glob("*/summary.json")):
         s = json.loads(path.read_text())
-        algos.setdefault(s["algo"], []).append(s)
-    for runs in algos.values():
+        if "arm" in s:
+            arms.setdefault(s["arm"], []).append(s)
+    for runs in arms.values():
         runs.sort(key=lambda r: r["seed"])
-    return {a: runs for a, runs in algos.items() if runs}
+    return dict(sorted(arms.items(), key=lambda kv: (kv[1][0]["budget"],
+                                                     kv[1][0]["layouts"] != "fixed",
+                                                     kv[1][0]["obs"], kv[0])))
+
+
+def rl_label(run: dict) -> str:
+    """A row name: algorithm, observation, budget and training layouts of an RL arm."""
+    if run["algo"] == "random":
+        return "random policy"
+    where = "random layouts" if run["layouts"] == "random" else "training arena"
+    return (f"{RL_NAMES[run['algo']]}, {run['obs']} obs, {run['budget']}x budget, "
+            f"trained on {where}")
 
 
 def _rl_rows(arms: dict[str, list[dict]], rl: dict[str, list[dict]]
              ) -> dict[str, list[dict[str, Any]]]:
     """Row name -> per-seed evaluation dicts (``eval_<arena>`` -> measures) of every agent:
-    the paper's learners (each arm), the reflex-only control, and the RL runs."""
+    the paper's learners (each template arm), the reflex-only control and the hand-designed
+    controller (of the hand-set arm's runs), and the RL arms."""
+    def evals(r: dict, prefix: str = "") -> dict[str, Any]:
+        return {k[len(prefix):]: r[k] for k in r if k.startswith(prefix + "eval_")}
+
     rows: dict[str, list[dict[str, Any]]] = {
-        f"paper's learners, {a} templates": [{k: r[k] for k in r if k.startswith("eval_")}
-                                            for r in arms[a]] for a in ARMS}
-    rows["reflex-only control"] = [{k[len("control_"):]: r[k] for k in r
-                                    if k.startswith("control_eval_")} for r in arms["handset"]]
-    for algo, runs in rl.items():
-        name = {"ppo": "PPO (stable-baselines3, continuous)",
-                "dqn": "DQN (stable-baselines3, discrete turns)",
-                "random": "random policy"}.get(algo, algo)
-        rows[name] = [{k: r[k] for k in r if k.startswith("eval_")} for r in runs]
+        f"learner, {a} templates": [evals(r) for r in arms[a]] for a in ARMS}
+    rows["reflex-only control"] = [evals(r, "control_") for r in arms["handset"]]
+    if "designed_eval_training" in arms["handset"][0]:
+        rows["hand-designed controller"] = [evals(r, "designed_") for r in arms["handset"]]
+    for runs in rl.values():
+        rows[rl_label(runs[0])] = [evals(r) for r in runs]
     return rows
 
 
-def _rl_summary(rl: dict[str, list[dict]]) -> str:
-    """Runs, steps and wall time per run of each RL algorithm, for the doc's text."""
-    return ", ".join(f"{a}: {len(runs)} seeds x {runs[0]['train_steps']} training steps, "
-                     f"{np.mean([r['wall_time_s'] for r in runs]):.1f} s per run"
-                     for a, runs in rl.items())
+def _rl_summary(rl: dict[str, list[dict]]) -> list[str]:
+    """Seeds, training steps, robots in lockstep and time per run of each RL arm."""
+    return [f"- `{name}`: {len(runs)} seeds x {runs[0]['train_steps']} training steps "
+            f"({runs[0].get('n_envs', 1)} robots in lockstep), "
+            f"{np.mean([r['wall_time_s'] for r in runs]):.0f} s per run"
+            for name, runs in rl.items()]
 
 
 def _rl_table(arms: dict[str, list[dict]], rl: dict[str, list[dict]]) -> list[str]:
+    """Per agent and arena: mean ± sd and IQM [95% stratified-bootstrap CI] over seeds."""
     rows = _rl_rows(arms, rl)
     arenas = [a for a in ARENAS if f"eval_{a}" in arms["handset"][0]]
     lines = ["| agent | seeds | " + " | ".join(
-        f"{a}: {m.split('_per')[0]} / 1000 [95% CI]" for a in arenas for m in MEASURES) + " |",
+        f"{a}: {m.split('_per')[0]} / 1000" for a in arenas for m in MEASURES) + " |",
         "|---|---:|" + "---:|" * (len(arenas) * len(MEASURES))]
-    for name, evals in rows.items():
+    for name, ev in rows.items():
         cells = []
         for a in arenas:
             for m in MEASURES:
-                v = [e[f"eval_{a}"][m] for e in evals]
-                lo, hi = bootstrap_ci(v)
-                cells.append(f"{ms(v)} [{lo:.3g}, {hi:.3g}]")
-        lines.append(f"| {name} | {len(evals)} | " + " | ".join(cells) + " |")
+                v = [e[f"eval_{a}"][m] for e in ev]
+                q, lo, hi = iqm_ci(v)
+                cells.append(f"{ms(v)}; IQM {q:.3g} [{lo:.3g}, {hi:.3g}]")
+        lines.append(f"| {name} | {len(ev)} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _rl_aggregate(arms: dict[str, list[dict]], rl: dict[str, list[dict]]) -> list[str]:
+    """Targets / 1000 aggregated over the held-out arenas (the arenas no agent trained on):
+    IQM with the stratified bootstrap over the two arenas, and the mean."""
+    rows = _rl_rows(arms, rl)
+    held = [a for a in ARENAS[1:] if f"eval_{a}" in arms["handset"][0]]
+    if not held:
+        return []
+    lines = ["| agent | training arena: targets IQM [95% CI] | held-out arenas: targets IQM "
+             "[95% CI] | held-out arenas: collisions IQM [95% CI] |", "|---|---:|---:|---:|"]
+    for name, ev in rows.items():
+        cells = []
+        for m, where in (("targets_per_1000", ["training"]), ("targets_per_1000", held),
+                         ("collisions_per_1000", held)):
+            scores = np.array([[e[f"eval_{a}"][m] for a in where] for e in ev])
+            q, lo, hi = stratified_iqm(scores)
+            cells.append(f"{q:.3g} [{lo:.3g}, {hi:.3g}]")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines
 
 
 def rl_figure(arms: dict[str, list[dict]], rl: dict[str, list[dict]], fig_dir: Path
               ) -> list[str]:
+    """Training curves (targets and collisions per 1000, mean and 95% bootstrap band over
+    seeds) of the RL arms, one column per budget, with the learner's own training curve on
+    the paper's budget."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    steps = max((r["train_steps"] for runs in rl.values() for r in runs), default=0)
-    if not steps:
+    budgets = sorted({runs[0]["budget"] for runs in rl.values() if runs[0]["train_steps"]})
+    if not budgets:
         return []
-    bins = np.linspace(0, steps, 23)
-    mid = (bins[1:] + bins[:-1]) / 2
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for ax, col, k in ((axes[0], "collisions", 2), (axes[1], "targets", 1)):
-        curves = {"paper's learner (hand-set)":
-                  np.array([_curve(r["_dir"], col, bins, phase=None) for r in arms["handset"]])}
-        for algo in ("ppo", "dqn"):
-            if algo in rl:
-                rows = []
-                for r in rl[algo]:
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(2, len(budgets), figsize=(6.5 * len(budgets), 7.5), squeeze=False)
+
+    def band(ax, x, arr, label, **kw):
+        arr = arr[~np.isnan(arr).all(axis=1)]
+        if not len(arr):
+            return
+        m = np.nanmean(arr, 0)
+        rng = np.random.default_rng(0)
+        boot = arr[rng.integers(0, len(arr), (2000, len(arr)))].mean(axis=1)
+        lo, hi = np.nanpercentile(boot, [2.5, 97.5], axis=0)
+        ax.plot(x, m, label=f"{label} (n={len(arr)})", **kw)
+        ax.fill_between(x, lo, hi, alpha=0.15, **kw)
+
+    for j, budget in enumerate(budgets):
+        steps = max(r["train_steps"] for runs in rl.values() for r in runs
+                    if r["budget"] == budget)
+        bins = np.linspace(0, steps, 23)
+        mid = (bins[1:] + bins[:-1]) / 2
+        for i, (col, k) in enumerate((("targets", 1), ("collisions", 2))):
+            ax = axes[i][j]
+            if budget == 1:
+                band(ax, mid, np.array([_curve(r["_dir"], col, bins, phase=None)
+                                        for r in arms["handset"]]),
+                     "learner, handset", color="k")
+            for name, runs in rl.items():
+                if runs[0]["budget"] != budget or not runs[0]["train_steps"]:
+                    continue
+                curves = []
+                for r in runs:
                     c = np.asarray(r["curve"], float)
-                    rows.append(np.interp(mid, c[:, 0], c[:, k]) if len(c) else
-                                np.full(len(mid), np.nan))
-                curves[algo.upper()] = np.array(rows)
-        for name, arr in curves.items():
-            m, sd = np.nanmean(arr, 0), np.nanstd(arr, 0)
-            ax.plot(mid, m, label=name)
-            ax.fill_between(mid, m - sd, m + sd, alpha=0.2)
-        ax.set(title=f"training: {col} / 1000 (mean ± sd over seeds)",
-               xlabel="robot iteration")
-        ax.legend()
+                    curves.append(np.interp(mid, c[:, 0], c[:, k]) if len(c) else
+                                  np.full(len(mid), np.nan))
+                band(ax, mid, np.array(curves), name)
+            ax.set(title=f"{budget}x budget, training: {col} / 1000 (mean, 95% CI)",
+                   xlabel="robot iteration (all robots of a run)")
+            ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(fig_dir / "comparison_rl_curves.png", dpi=90)
     plt.close(fig)
@@ -385,6 +477,7 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
         "(`cnn=tuned_readout`: gradient tuning with the alternative objective, a readout "
         "that predicts DRF).", "",
         "## Frozen evaluation", "", *_eval_table(arms), "",
+        "## What the seeds can detect", "", *_power_lines(arms), "",
         "## Final RF weights (mean ± sd)", "", *_weights_table(arms), "",
         "## What tuning did to the perception (and what the motor map learned)", "",
         *_perception_table(arms), "",
@@ -394,14 +487,25 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
     if rl:
         text += [
             "## Standard RL on the same task", "",
-            "`experiments/rl_baseline.py` (run by `make compare` before this script: "
-            f"{_rl_summary(rl)}; stable-baselines3 on `neffer/Navigation-v0`: the "
-            "same world, sensors and reflexes, the CS vector as observation, the task reward; "
-            "docs/envs.md) for the same budget of robot iterations as the paper's protocol, "
-            "then the same frozen evaluation (2000 iterations from each arena's start, "
-            "reflexes on), beside the paper's learners and the reflex-only control of the "
-            "runs above, and a random policy:", "",
-            *_rl_table(arms, rl), "", *rl_figure(arms, rl, doc.parent / "figures"), ""]
+            "`experiments/rl_baseline.py` (run by `make compare`): "
+            "stable-baselines3 PPO (continuous actions) and DQN (discrete turns) on "
+            "`neffer/Navigation-v0`, the same world, sensors and reflexes as the learner "
+            "(docs/envs.md), rewarded by the task reward (+1 per target found, -1 per "
+            "iteration with a contact), observing the CS vector (`cs`) or the settled pattern "
+            "(`pattern`), for the paper's budget of robot iterations (1x: the protocol's "
+            "phase 1 + phase 2) or ten times it, on the training arena from its start pose "
+            "or on a new random layout and start pose every episode (the arm trained for "
+            "generalisation); then the learner's frozen evaluation (2000 iterations from "
+            "each arena's start, reflexes on). The learner, control and hand-designed rows "
+            "are the sweep's runs above. Runs:", "", *_rl_summary(rl), "",
+            "Each cell: mean ± sd over seeds; IQM: the interquartile mean with its 95% "
+            "stratified-bootstrap interval (the RL field's aggregate, as `rliable` computes "
+            "it).", "",
+            *_rl_table(arms, rl), "",
+            "Aggregated over arenas (IQM of all runs x arenas, the stratified bootstrap "
+            "resampling the runs of each arena on its own):", "",
+            *_rl_aggregate(arms, rl), "",
+            *rl_figure(arms, rl, doc.parent / "figures"), ""]
     write_doc_keeping_discussion(doc, text)
 
 

@@ -1,39 +1,45 @@
 """The RL baseline script (experiments/rl_baseline.py) on a tiny budget: summaries, resume,
-determinism."""
+determinism, the SB3 adapter of the vector env, the IQM statistics."""
 
 from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 from conftest import load_experiment
 
 pytest.importorskip("stable_baselines3")
 
 rl_baseline = load_experiment("rl_baseline")
+stats = load_experiment("_stats")
 
-KEYS = {"algo", "seed", "train_steps", "wall_time_s", "eval_training", "eval_heldout_easy",
+KEYS = {"arm", "algo", "obs", "budget", "layouts", "seed", "n_envs", "train_steps",
+        "train_time_s", "wall_time_s", "eval_training", "eval_heldout_easy",
         "eval_heldout_hard", "curve"}
-TINY = ["--steps", "300", "--seeds", "1", "--eval-steps", "50", "--jobs", "1",
-        "--curve-window", "100", "--ppo-n-steps", "100", "--ppo-batch-size", "50"]
+ARMS = ["ppo_cs_1x", "dqn_pattern_1x", "random_cs_1x", "dqn_cs_10x_random_layouts"]
+TINY = ["--steps", "30", "--seeds", "1", "--long-seeds", "1", "--n-envs", "2",
+        "--eval-steps", "50", "--jobs", "1", "--curve-window", "100", "--ppo-n-steps", "15",
+        "--ppo-batch-size", "30"]
+UNTIMED = ("wall_time_s", "train_time_s")
 
 
 def _untimed(summary):
-    return {k: v for k, v in summary.items() if k != "wall_time_s"}
+    return {k: v for k, v in summary.items() if k not in UNTIMED}
 
 
 @pytest.fixture(scope="module")
 def tiny_runs(tmp_path_factory):
     out = tmp_path_factory.mktemp("rl")
-    summaries = rl_baseline.main([*TINY, "--out", str(out)])
+    summaries = rl_baseline.main([*TINY, "--arms", ",".join(ARMS), "--out", str(out)])
     return out, summaries
 
 
 def test_summaries_have_the_keys_and_consistent_counts(tiny_runs):
     out, summaries = tiny_runs
-    assert sorted(s["algo"] for s in summaries) == ["dqn", "ppo", "random"]
+    assert sorted(s["arm"] for s in summaries) == sorted(ARMS)
     for s in summaries:
-        path = out / "runs" / f"{s['algo']}_seed0" / "summary.json"
+        path = out / "runs" / f"{s['arm']}_seed0" / "summary.json"
         assert json.loads(path.read_text()) == s
         assert set(s) == KEYS and s["seed"] == 0 and s["wall_time_s"] > 0
         for arena in rl_baseline.ARENAS:
@@ -47,27 +53,72 @@ def test_summaries_have_the_keys_and_consistent_counts(tiny_runs):
             assert s["train_steps"] == 0 and s["curve"] == []
             assert not (path.parent / "model.zip").exists()
         else:
-            assert s["train_steps"] == 300
+            steps = 30 * s["budget"]
+            assert s["train_steps"] == steps
             assert (path.parent / "model.zip").exists()
-            assert [p[0] for p in s["curve"]] == [100, 200, 300]
+            ends = list(range(100, steps + 1, 100)) + ([steps] if steps % 100 else [])
+            assert [p[0] for p in s["curve"]] == ends
             assert all(0 <= p[1] <= 1000 and 0 <= p[2] <= 1000 for p in s["curve"])
 
 
 def test_same_seed_same_summary_and_resume(tiny_runs, tmp_path):
     out, summaries = tiny_runs
-    again = rl_baseline.main([*TINY, "--out", str(tmp_path)])
-    by_algo = {s["algo"]: _untimed(s) for s in summaries}
-    assert {s["algo"]: _untimed(s) for s in again} == by_algo
+    again = rl_baseline.main([*TINY, "--arms", ",".join(ARMS), "--out", str(tmp_path)])
+    by_arm = {s["arm"]: _untimed(s) for s in summaries}
+    assert {s["arm"]: _untimed(s) for s in again} == by_arm
     # a run with a summary is skipped (read back as is), unless --force
-    path = tmp_path / "runs" / "random_seed0" / "summary.json"
+    path = tmp_path / "runs" / "random_cs_1x_seed0" / "summary.json"
     mark = json.loads(path.read_text()) | {"wall_time_s": -1.0}
     path.write_text(json.dumps(mark))
-    resumed = rl_baseline.main([*TINY, "--algos", "random", "--out", str(tmp_path)])
+    resumed = rl_baseline.main([*TINY, "--arms", "random_cs_1x", "--out", str(tmp_path)])
     assert resumed == [mark]
-    forced = rl_baseline.main([*TINY, "--algos", "random", "--out", str(tmp_path), "--force"])
-    assert forced[0]["wall_time_s"] > 0 and _untimed(forced[0]) == by_algo["random"]
+    forced = rl_baseline.main([*TINY, "--arms", "random_cs_1x", "--out", str(tmp_path),
+                               "--force"])
+    assert forced[0]["wall_time_s"] > 0 and _untimed(forced[0]) == by_arm["random_cs_1x"]
 
 
-def test_bad_algo_is_refused():
+@pytest.mark.parametrize("argv", [["--arms", "sac_cs_1x"], ["--seeds", "0"],
+                                  ["--n-envs", "0"]])
+def test_bad_arguments_are_refused(argv):
     with pytest.raises(SystemExit):
-        rl_baseline.parse_args(["--algos", "sac"])
+        rl_baseline.parse_args(argv)
+
+
+@pytest.mark.parametrize("obs", ["cs", "pattern"])
+def test_sb3_adapter_steps_the_vector_env_with_sb3_time_limits(obs):
+    arm = rl_baseline.Arm("ppo", obs)
+    venv = rl_baseline.sb3_vector_env(arm, 3, episode_steps=4)
+    venv.seed(6)
+    first = venv.reset()
+    assert first.shape == (3, *venv.observation_space.shape)
+    for k in range(1, 9):
+        venv.step_async(np.tile(np.float32([0.0, 1.0]), (3, 1)))  # straight ahead
+        obs_k, rewards, dones, infos = venv.step_wait()
+        assert rewards.shape == (3,) and len(infos) == 3
+        assert dones.tolist() == [k % 4 == 0] * 3
+        if k % 4 == 0:  # same-step reset: the start again (layout start pose, no action)
+            assert all(i["TimeLimit.truncated"] for i in infos)
+            assert np.array_equal(obs_k, first)
+            assert not np.array_equal(infos[0]["terminal_observation"], first[0])
+    # robot k is seeded 6 + k, as the single env with that seed
+    single = rl_baseline.make_env("training", arm, 10)
+    assert np.array_equal(single.reset(seed=7)[0], first[1])
+
+
+def test_iqm_and_its_stratified_bootstrap_interval():
+    x = [1, 2, 3, 4, 5, 6, 7, 100]
+    assert stats.iqm(x) == pytest.approx(4.5)  # the middle half: 3, 4, 5, 6
+    q, lo, hi = stats.iqm_ci(x)
+    assert q == pytest.approx(4.5) and lo <= q <= hi
+    assert stats.iqm_ci([2.0] * 5) == (2.0, 2.0, 2.0)
+    # stratified: each task's runs are resampled on their own; a constant task stays put
+    scores = np.column_stack([np.arange(10.0), np.full(10, 3.0)])
+    q, lo, hi = stats.stratified_iqm(scores)
+    assert q == pytest.approx(stats.iqm(scores)) and lo < q < hi
+    assert stats.stratified_iqm(scores) == stats.stratified_iqm(scores)  # seeded
+
+
+@pytest.mark.parametrize("n,d", [(5, 1.68), (10, 0.996), (30, 0.529)])
+def test_detectable_effect_is_the_paired_t_tests_80_percent_power_point(n, d):
+    assert stats.detectable_effect(n) == pytest.approx(d, abs=2e-3)
+    assert stats.detectable_effect(2) == float("inf")
