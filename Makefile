@@ -1,48 +1,76 @@
-# One venv per checkout; `make run` and `make test` create it when missing.
+# One venv per checkout, installed by need: each target installs the extras it uses (a stamp
+# file per set of extras, newer than pyproject.toml and setup.py once installed).
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
-STAMP   := $(VENV)/.installed
 # The CPU build of torch: small, and on this project's machines it lies on disk.
 # Elsewhere, `make TORCH=torch test` takes whatever build pip finds.
 TORCH   ?= torch==2.13.0
 
-.PHONY: setup run test lint bench pictures reproduce compare clean
+# core: the default run (`make run`, `make pictures`); experiments: the study scripts and the
+# benchmarks (statistics, Optuna, the joblib launcher, the RL baseline, torchdeq); tests: everything the
+# test suite touches (dev tools, the cluster launchers, TensorBoard too)
+CORE        := $(VENV)/.installed-core
+EXPERIMENTS := $(VENV)/.installed-experiments
+TESTS       := $(VENV)/.installed-tests
+EXPERIMENT_EXTRAS := study,rl,bench
+TEST_EXTRAS       := dev,study,cluster,rl,tb,bench
 
-setup: $(STAMP)
+.PHONY: setup run test lint bench pictures reproduce compare layer clean
 
-$(STAMP): pyproject.toml setup.py
+# $(call install,<extras>): the venv, torch, and neffer (editable) with those extras
+define install
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[dev,study,cluster,rl]"
-	touch $(STAMP)
+	$(BIN)/pip install -q -e ".$(1)"
+endef
 
-run: $(STAMP)
+# a larger set of extras holds the smaller ones: their stamps are touched too, so that
+# `make run` after `make test` installs nothing
+$(CORE): pyproject.toml setup.py
+	$(call install,)
+	touch $@
+
+$(EXPERIMENTS): pyproject.toml setup.py
+	$(call install,[$(EXPERIMENT_EXTRAS)])
+	touch $@ $(CORE)
+
+$(TESTS): pyproject.toml setup.py
+	$(call install,[$(TEST_EXTRAS)])
+	touch $@ $(EXPERIMENTS) $(CORE)
+
+setup: $(TESTS)
+
+run: $(CORE)
 	$(BIN)/python -m neffer
 
-test: $(STAMP)
+test: $(TESTS)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
 
-lint: $(STAMP)
+lint: $(TESTS)
 	$(BIN)/ruff check .
 
-bench: $(STAMP)
+bench: $(EXPERIMENTS)
 	$(BIN)/python benchmarks/bench_settle.py --odeint-adjoint
 	$(BIN)/python benchmarks/bench_world.py
 	$(BIN)/python benchmarks/bench_loop.py
 	$(BIN)/python benchmarks/bench_tuning.py
 	$(BIN)/python benchmarks/bench_env.py
+	$(BIN)/python benchmarks/bench_layer.py
 
-pictures: $(STAMP)
+pictures: $(CORE)
 	$(BIN)/python experiments/pictures.py --arena training --steps 300 --seed 0 --out outputs/pictures
 
-reproduce: $(STAMP)
+reproduce: $(EXPERIMENTS)
 	$(BIN)/python experiments/reproduce.py --seeds 10 --jobs 2 --doc docs/reproduction.md
 
-compare: $(STAMP)
+compare: $(EXPERIMENTS)
 	$(BIN)/python experiments/rl_baseline.py --seeds 10 --jobs 2
 	$(BIN)/python experiments/compare.py --seeds 10 --jobs 2 --doc docs/comparison.md
+
+layer: $(EXPERIMENTS)
+	$(BIN)/python experiments/layer_example.py --seeds 3 --epochs 15 --doc docs/layer.md
 
 clean:
 	rm -rf $(VENV) outputs multirun .pytest_cache .ruff_cache *.egg-info

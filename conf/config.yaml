@@ -15,6 +15,7 @@ defaults:
   - navigation: target    # where and how the map acts: target | paper (docs/learners.md)
   - designed: default     # the hand-designed controller, the ceiling row
   - protocol: default     # phases, evaluation, control, checkpoints (§3)
+  - logger: csv           # where the metrics go: csv (metrics.csv) | tensorboard (event files)
   - _self_
 
 seed: 0          # an int, or a list of ints: one learner (and one control) per seed, in lockstep
@@ -23,10 +24,75 @@ resume: null     # a run directory: continue it from its last checkpoint, with i
 hydra:
   help:
     app_name: neffer
-    header: |
-      python -m neffer [key=value ...]: the paper's experiment (task=experiment, the default) or
-      the perception demo (task=demo), into outputs/<date_time>-<us>-<pid>/.
-      resume=<run dir> continues an interrupted run with the overrides it was started with.
+    # `python -m neffer --help`; ${neffer_options:<group>} lists the group's options in the
+    # config search path (a --config-dir's too), * on the one this command line selects
+    template: |
+      python -m neffer [--multirun] [group=option ...] [key=value ...]     (or: neffer ...)
+
+      neffer reimplements "Learning efference in CNNs for perception-based navigation control"
+      in PyTorch: a simulated robot's sensor readings set the initial state of a reaction-
+      diffusion CNN whose settled Turing pattern is its perceptual state; a motor map learns
+      which action to take for each pattern, driven by a reward function the robot learns from
+      its collisions and the targets it finds. task=experiment (the default) runs the paper's
+      experiment (phase 1, phase 2, frozen evaluation on three arenas) beside a reflex-only
+      control and a hand-designed controller, and says per arena whether learning paid;
+      task=demo settles sensor-like inputs and shows the pattern vocabulary.
+
+      == Config groups: group=option (* the option this command line selects) ==
+        task           what runs
+                       ${neffer_options:task}
+        cnn            where the RD-CNN's templates come from: hand-set, gradient-tuned, Optuna
+                       ${neffer_options:cnn}
+        perception     the RD-CNN's Turing templates and its settle (§2.2)
+                       ${neffer_options:perception}
+        sensing        the perception demo's sensor-like inputs
+                       ${neffer_options:sensing}
+        world          the robot's body, sensors and physics (§2.1)
+                       ${neffer_options:world}
+        reflexes       the unconditioned responses to contacts and targets (§2.3)
+                       ${neffer_options:reflexes}
+        arena          the training layout (Fig. 3); your own: --config-dir DIR arena=NAME
+                       ${neffer_options:arena}
+        reward         the learned reward function, eqs. (2)-(6)
+                       ${neffer_options:reward}
+        motor_map      the motor map (§2.3)
+                       ${neffer_options:motor_map}
+        navigation     where and how the motor map acts (docs/learners.md)
+                       ${neffer_options:navigation}
+        designed       the hand-designed controller, the ceiling row
+                       ${neffer_options:designed}
+        protocol       phase lengths, evaluation arenas, control, logging, checkpoints (§3)
+                       ${neffer_options:protocol}
+        logger         where the metrics go: metrics.csv, or TensorBoard event files
+                       ${neffer_options:logger}
+        study          a variant of the study of what decides each claim, added: +study=NAME
+                       ${neffer_options:study}
+        hydra/launcher how a --multirun's jobs run (joblib: extra study; slurm, ray: cluster)
+                       ${neffer_options:hydra/launcher}
+
+      == Common overrides ==
+        seed=3  seed=[0,1,2]             one seed, or several robots in lockstep in one run
+        protocol.phase2_iterations=5000  any value, as key=value (--cfg job prints them all)
+        navigation=paper cnn=tuned       an option of a group
+        --multirun seed=0,1,2 cnn=handset,tuned
+                                         a sweep: one job per combination (in parallel:
+                                         hydra/launcher=joblib)
+        logger=tensorboard               TensorBoard event files instead of metrics.csv
+                                         (pip install 'neffer[tb]')
+        --config-dir DIR arena=NAME      train on your own arena, DIR/arena/NAME.yaml (the
+                                         format of conf/arena/*.yaml); evaluate on it with
+                                         protocol.eval_arenas=[NAME]
+        resume=RUN_DIR                   continue an interrupted run with its own overrides
+        --cfg job                        print the composed config and exit
+        --version                        neffer's version; --hydra-help: Hydra's own flags
+
+      == Outputs ==
+        a run        outputs/<date_time>-<us>-<pid>/: summary.json, metrics.csv (or
+                     tensorboard/), rf_weights.png, trajectory.png, eval_<arena>.png,
+                     checkpoint.pt, .hydra/ (the composed config and the overrides)
+        --multirun   multirun/<date_time>/<job number>/, the same per job, and results.csv,
+                     results.md: one row per job (python -m neffer.collect DIR makes them again)
+        README.md    the whole story; docs/ the details
   job:
     chdir: false
   run:
@@ -37,3 +103,5 @@ hydra:
   callbacks:
     check:                             # builds every group before anything is written
       _target_: neffer.app.ConfigCheck
+    collect:                           # a sweep's results.csv / results.md, one row per job
+      _target_: neffer.collect.CollectSweep

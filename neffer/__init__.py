@@ -34,6 +34,7 @@ from neffer.perception import (
     OdeintSettle,
     Settled,
     TemplateError,
+    TuringLayer,
     TuringParams,
     TuringReport,
     turing_analysis,
@@ -100,7 +101,7 @@ __all__ = [
     # perception
     "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
     "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle", "OdeintSettle",
-    "FEATURES", "feature_dim", "pattern_feature",
+    "FEATURES", "feature_dim", "pattern_feature", "TuringLayer",
     # world
     "World", "WorldBatch", "WorldConfig", "Reading", "StepResult", "SENSOR_PLACES",
     "LayoutError", "load_arena", "parse_layout", "random_layout", "arena_names",

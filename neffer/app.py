@@ -3,7 +3,9 @@
 ``task=experiment`` (the default) runs the paper's experiment (``neffer.protocol``) and writes
 into the run directory:
 
-- ``metrics.csv``: a row per robot every ``protocol.log_every`` iterations;
+- ``metrics.csv`` (``logger=csv``, the default): a row per robot every ``protocol.log_every``
+  iterations; ``logger=tensorboard``: the same as TensorBoard event files under
+  ``tensorboard/`` (:mod:`neffer.protocol.loggers`);
 - ``summary.json`` (strict JSON: a statistic without data is ``null``): per seed, the learned
   RF weights, which claims of Fig. 4 hold, and for phase 1, phase 2, each frozen evaluation
   and the reflex-only control: iterations, targets and collisions per 1000 iterations,
@@ -14,6 +16,9 @@ into the run directory:
   overrides the run was started with, read from its ``.hydra/overrides.yaml``).
 
 ``task=demo`` runs the perception demo (settle sensor-like inputs, report the vocabulary).
+``--help`` is the app's own (``hydra.help`` in ``conf/config.yaml``: the config groups and
+their options, the common overrides, the outputs); ``--version`` prints neffer's version. An
+arena of one's own is an option of the ``arena`` group in a ``--config-dir``.
 Every config value can be overridden on the command line or swept with ``--multirun``; the
 start callback (:class:`ConfigCheck`) builds every block before anything is written, so a bad
 value exits with status 2 and a message naming the key, and then compiles the run's kernels
@@ -52,12 +57,21 @@ from neffer.config import (
     to_plain,
 )
 from neffer.perception import turing_analysis
-from neffer.protocol import CHECKPOINT, CLAIMS, RF_KEYS, Experiment, Interrupted, ResumeError
+from neffer.protocol import (
+    CHECKPOINT,
+    CLAIMS,
+    METRICS,
+    RF_KEYS,
+    Experiment,
+    Interrupted,
+    ResumeError,
+    make_logger,
+)
 from neffer.sensing import afferent_map, sensor_like
 from neffer.tuning import TuringScalars, save_templates, unstable_modes
 
-__all__ = ["ConfigCheck", "main", "resume_arguments", "run_demo", "run_experiment",
-           "strict_json", "warm_up"]
+__all__ = ["ConfigCheck", "config_dirs", "group_options", "main", "resume_arguments",
+           "run_demo", "run_experiment", "strict_json", "summary_runs", "version", "warm_up"]
 
 EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
@@ -73,7 +87,37 @@ def _run_dir(resume: str | None) -> str:
     return f"outputs/{now:%Y-%m-%d_%H-%M-%S}-{now:%f}-{os.getpid()}"
 
 
+def group_options(group: str, width: int = 96, indent: int = 17) -> str:
+    """``${neffer_options:<group>}`` of the help template: the options of a config group as
+    Hydra's config loader finds them on the search path (a ``--config-dir``'s included; the
+    schemas ``base_*`` left out), the one this composition selects marked ``*``, wrapped
+    at ``width`` columns, ``indent`` of them before each line. Outside a Hydra app, the
+    shipped tree's options, unmarked."""
+    import textwrap
+
+    try:
+        from hydra.core.global_hydra import GlobalHydra
+        from hydra.core.object_type import ObjectType
+
+        names = GlobalHydra.instance().config_loader().get_group_options(
+            group, results_filter=ObjectType.CONFIG)
+        choice = HydraConfig.get().runtime.choices.get(group)
+    except Exception:  # no Hydra app composed this config: what ships
+        from neffer.config import CONF_DIR
+
+        folder = CONF_DIR / group
+        names = sorted(p.name[:-len(".yaml")] for p in folder.iterdir()
+                       if p.name.endswith(".yaml")) if folder.is_dir() else []
+        choice = None
+    names = [n for n in names if not n.startswith("base_")]
+    text = ", ".join(f"{n}*" if n == choice else n for n in names) or "(none)"
+    pad = " " * indent  # the first line's indent is the template's
+    return textwrap.fill(text, width=width, initial_indent=pad, subsequent_indent=pad,
+                         break_on_hyphens=False)[indent:]
+
+
 OmegaConf.register_new_resolver("neffer_run_dir", _run_dir, use_cache=True, replace=True)
+OmegaConf.register_new_resolver("neffer_options", group_options, replace=True)
 register_configs()
 
 
@@ -85,7 +129,7 @@ class ConfigCheck(Callback):
 
     def _check(self, config: DictConfig) -> None:
         try:
-            parts = build(config)
+            parts = build(config, config_dirs=config_dirs(config.hydra))
         except ConfigError as exc:
             print(f"neffer: config error: {exc}", file=sys.stderr)
             sys.exit(EXIT_CONFIG)
@@ -101,6 +145,14 @@ class ConfigCheck(Callback):
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         self._check(config)
+
+
+def config_dirs(hydra_cfg: Any) -> list[str]:
+    """The directories of a Hydra config's search path (``hydra.runtime.config_sources`` of
+    schema ``file``: a ``--config-dir``, a ``hydra.searchpath`` entry), where
+    ``protocol.eval_arenas`` finds arenas beside the shipped ones."""
+    sources = OmegaConf.select(hydra_cfg, "runtime.config_sources") or []
+    return [str(s.path) for s in sources if s.schema == "file" and s.path]
 
 
 def fingerprint(cfg: DictConfig) -> dict[str, Any]:
@@ -193,17 +245,20 @@ def _write_summary(path: Path, summary: dict[str, Any]) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- experiment
-def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True
-                   ) -> dict[str, Any]:
+def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
+                   config_dirs: Sequence[str | Path] = ()) -> dict[str, Any]:
     """The paper's experiment with the composed config; writes the outputs listed in the
-    module docstring into ``out_dir`` and returns the summary."""
+    module docstring into ``out_dir`` and returns the summary. ``config_dirs``: the run's
+    extra config directories, where ``protocol.eval_arenas`` finds arenas of its own."""
     from neffer.viz.plots import eval_trajectories_png, rf_weights_png, trajectory_png
 
-    parts = build(cfg)
+    parts = build(cfg, config_dirs=config_dirs)
     out_dir.mkdir(parents=True, exist_ok=True)
+    logger = make_logger(parts.logger)
     exp = Experiment(make_agent=parts.make_agent, world_config=parts.world,
                      layout=parts.layout, eval_layouts=parts.eval_layouts, seeds=parts.seeds,
-                     protocol=parts.protocol, run_dir=out_dir, fingerprint=fingerprint(cfg))
+                     protocol=parts.protocol, run_dir=out_dir, fingerprint=fingerprint(cfg),
+                     logger=logger)
     t0 = time.perf_counter()
     interrupted = None
     try:
@@ -248,7 +303,7 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True
                                   parts.world, paths,
                                   title=f"{name}, seed {parts.seeds[0]}: {track.shape[0]} "
                                         f"frozen iterations{partial}")
-    _print_experiment(runs, out_dir, wall)
+    _print_experiment(runs, out_dir, wall, logger.output)
     if interrupted:
         where = summary["stopped_at"]
         print(f"neffer: {interrupted} at {where['stage']} iteration {where['iteration']} "
@@ -346,7 +401,8 @@ def verdict(run: dict[str, Any], arenas: Sequence[str]) -> list[str]:
     return lines
 
 
-def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float) -> None:
+def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float,
+                      metrics: str = METRICS) -> None:
     print(f"\nneffer experiment: {len(runs)} seed(s), {wall:.1f} s")
     print(f"  {'segment':<26}{'iterations':>11}{'targets/1000':>14}{'collisions/1000':>17}"
           f"{'patterns':>10}{'cells':>8}")
@@ -368,7 +424,7 @@ def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float) ->
         if lines:
             print(f"  verdict, seed {r['seed']} (frozen evaluation):")
             print("\n".join(lines))
-    print(f"  wrote metrics.csv, summary.json, rf_weights.png, trajectory.png, eval_*.png in "
+    print(f"  wrote {metrics}, summary.json, rf_weights.png, trajectory.png, eval_*.png in "
           f"{out_dir}")
 
 
@@ -461,15 +517,15 @@ def _print_demo(s: dict[str, Any], top, size: int, out_dir: Path) -> None:
     print(f"  wrote {out_dir / 'patterns.png'} and {out_dir / 'summary.json'}")
 
 
-_TASKS = {"experiment": run_experiment, "demo": run_demo}
-
-
 @hydra.main(version_base="1.3", config_path=CONF_SEARCH_PATH, config_name="config")
 def _hydra_main(cfg: DictConfig) -> dict[str, Any]:
     """Runs ``task`` into ``hydra.run.dir`` (or the sweep job's dir)."""
-    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    hydra_cfg = HydraConfig.get()
+    out_dir = Path(hydra_cfg.runtime.output_dir)
     try:
-        return _TASKS[cfg.task.name](cfg, out_dir)
+        if cfg.task.name == "demo":
+            return run_demo(cfg, out_dir)
+        return run_experiment(cfg, out_dir, config_dirs=config_dirs(hydra_cfg))
     except (ConfigError, ResumeError) as exc:
         print(f"neffer: config error: {exc}", file=sys.stderr)
         sys.exit(EXIT_CONFIG)
@@ -482,6 +538,9 @@ def _hydra_main(cfg: DictConfig) -> dict[str, Any]:
 
 RUN_OVERRIDES = Path(".hydra") / "overrides.yaml"
 """Where Hydra keeps the overrides a run was started with, inside its run directory."""
+RUN_HYDRA = Path(".hydra") / "hydra.yaml"
+"""Where Hydra keeps the run's own Hydra config (its config search path among it)."""
+_CONFIG_DIR_FLAGS = ("--config-dir", "-cd")
 
 
 def _override_key(arg: str) -> str:
@@ -504,13 +563,75 @@ def resume_arguments(args: Sequence[str]) -> list[str]:
         return args
     given = {_override_key(a) for a in args if "=" in a or a.startswith("~")}
     original = [str(a) for a in OmegaConf.load(saved)]
-    return args[:at] + [a for a in original if _override_key(a) not in given] + args[at:]
+    return (_saved_config_dir(saved.parent.parent, args) + args[:at]
+            + [a for a in original if _override_key(a) not in given] + args[at:])
+
+
+def _saved_config_dir(run_dir: Path, args: Sequence[str]) -> list[str]:
+    """``["--config-dir", <dir>]`` where the run in ``run_dir`` was started with one (its
+    arena, say, lives there; Hydra keeps it in the run's search path, not in its overrides)
+    and ``args`` give none; else ``[]``."""
+    if any(a in _CONFIG_DIR_FLAGS or a.startswith("--config-dir=") for a in args):
+        return []
+    path = run_dir / RUN_HYDRA
+    if not path.is_file():
+        return []
+    sources = OmegaConf.select(OmegaConf.load(path), "hydra.runtime.config_sources") or []
+    dirs = [s.path for s in sources if s.provider == "command-line" and s.schema == "file"]
+    return ["--config-dir", str(dirs[0])] if dirs else []
+
+
+def version() -> str:
+    """neffer's version: the installed distribution's, else the package's own."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    try:
+        return dist_version("neffer")
+    except PackageNotFoundError:  # a source checkout put on sys.path, never installed
+        import neffer
+
+        return neffer.__version__
+
+
+ARENA_FILE_HELP = ("arena takes the name of an arena config, not a file: put the file in "
+                   "DIR/arena/NAME.yaml and run python -m neffer --config-dir DIR arena=NAME")
+
+
+def _arena_file_refusal(args: Sequence[str]) -> str | None:
+    """What is wrong where ``args`` give ``arena=`` a file path (``arena=my/room.yaml``),
+    which Hydra would look up as an option named so; None where they do not. Where the file
+    lies in a folder ``arena/``, the message gives the exact command."""
+    for a in args:
+        key, _, value = a.partition("=")
+        if key.lstrip("+") != "arena" or not value:
+            continue
+        path = Path(value)
+        if path.suffix not in (".yaml", ".yml"):
+            continue  # an option's name (arena=sub/name is an option in a subfolder)
+        if not path.is_file():
+            return f"{a}: no such file; {ARENA_FILE_HELP}"
+        if path.parent.name == "arena":
+            return (f"{a}: arena takes the name of an arena config, not a file; run with "
+                    f"--config-dir {shlex.quote(str(path.parent.parent))} arena={path.stem}")
+        return f"{a}: {ARENA_FILE_HELP}"
+    return None
 
 
 def main() -> Any:
     """``python -m neffer`` / ``neffer``: Hydra's command line (``--help`` lists it), where
-    ``resume=<run dir>`` brings back the overrides that run was started with."""
-    sys.argv[1:] = resume_arguments(sys.argv[1:])
+    ``resume=<run dir>`` brings back the overrides (and the ``--config-dir``) that run was
+    started with, ``--version`` prints neffer's version (Hydra's flag of that name would print
+    Hydra's), and ``arena=<a file>`` is refused with the command that loads it."""
+    args = sys.argv[1:]
+    if "--version" in args:
+        print(f"neffer {version()}")
+        return None
+    refusal = _arena_file_refusal(args)
+    if refusal:
+        print(f"neffer: config error: {refusal}", file=sys.stderr)
+        sys.exit(EXIT_CONFIG)
+    sys.argv[1:] = resume_arguments(args)
     return _hydra_main()
 
 

@@ -1,8 +1,11 @@
-"""The Hydra app: the experiment's outputs, the demo task, CLI, multirun, bad overrides, strict
-JSON, the kernels' warm-up and its notice, interrupts and resume with the run's own overrides."""
+"""The Hydra app: the experiment's outputs, the demo task, CLI, multirun (and its table), bad
+overrides, strict JSON, the kernels' warm-up and its notice, interrupts and resume with the
+run's own overrides, the app's own --help and --version, an arena of a --config-dir."""
 
 from __future__ import annotations
 
+import csv
+import importlib.metadata
 import json
 import os
 import select
@@ -15,17 +18,20 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import ROOT, TINY, compose_config
+from conftest import CONF, ROOT, TINY, compose_config
 
+import neffer
 from neffer import RDCNN
 from neffer.app import (
     COMPILING,
     _CompileNotice,
+    main,
     resume_arguments,
     run_demo,
     run_experiment,
     strip_timing,
     summary_runs,
+    version,
     warm_up,
 )
 from neffer.config import build
@@ -111,6 +117,12 @@ def test_cli_run_writes_outputs_and_multirun_sweeps(tmp_path):
     d2 = [json.loads(p.read_text())["templates"]["d2"]
           for p in sorted((tmp_path / "multi").glob("*/summary.json"))]
     assert d2 == [2.5, 3.0]
+    # the sweep's table, made by the callback at its end: one row per job
+    with (tmp_path / "multi" / "results.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["job"], r["perception.d2"], r["status"]) for r in rows] == [
+        ("0", "2.5", "ok"), ("1", "3.0", "ok")]
+    assert "results.md" in multi.stdout and (tmp_path / "multi" / "results.md").exists()
 
 
 @pytest.mark.parametrize("override, code, names", [
@@ -297,3 +309,98 @@ def test_verdict_says_whether_learning_paid_per_arena():
     lines = verdict(run, ["training", "heldout_easy"])
     assert lines[0].endswith("learning paid") and "designed 30.0 / 0.0" in lines[0]
     assert lines[1].endswith("learning did not pay")  # more targets, but more collisions
+
+
+def _main(monkeypatch, *args: str):
+    """``neffer.app.main`` in this process, with ``args`` as its command line."""
+    monkeypatch.setattr(sys, "argv", ["neffer", *args])
+    return main()
+
+
+def _help_groups(text: str) -> dict[str, list[str]]:
+    """The groups of the help and the options listed under each (``*`` kept)."""
+    section = text.split("== Config groups", 1)[1].split("\n\n", 1)[0].splitlines()[1:]
+    groups: dict[str, list[str]] = {}
+    for line in section:
+        if line[2] != " ":
+            name = line.split()[0]
+        elif line.startswith(" " * 17) and line[17] != " ":  # under the description: options
+            groups.setdefault(name, []).extend(o.strip() for o in line.split(",") if o.strip())
+    return groups
+
+
+def test_help_is_the_apps_own(monkeypatch, capsys):
+    with pytest.raises(SystemExit) as done:
+        _main(monkeypatch, "--help", "cnn=tuned")
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    assert text.startswith("python -m neffer [--multirun]")
+    assert "reaction-\ndiffusion CNN" in text and "task=demo" in text  # what it does
+    groups = _help_groups(text)
+    shipped = {g.name for g in CONF.iterdir() if g.is_dir() and g.name not in ("hydra",)
+               and not g.name.startswith("_")}
+    assert set(groups) == shipped | {"hydra/launcher"}
+    for group in shipped:  # every option of the tree, and only those (no base_* schemas)
+        assert sorted(o.rstrip("*") for o in groups[group]) == sorted(
+            p.stem for p in (CONF / group).glob("*.yaml")), group
+    assert "tuned*" in groups["cnn"] and "csv*" in groups["logger"]  # the selected ones
+    assert {"basic*", "joblib"} <= set(groups["hydra/launcher"])
+    for said in ("== Common overrides ==", "logger=tensorboard", "pip install 'neffer[tb]'",
+                 "--config-dir DIR arena=NAME", "resume=RUN_DIR", "--version",
+                 "== Outputs ==", "outputs/<date_time>-<us>-<pid>/", "results.csv",
+                 "python -m neffer.collect DIR"):
+        assert said in text, said
+    assert "Powered by Hydra" not in text and "phase1_rf_updates" not in text  # no config dump
+    assert max(len(line) for line in text.splitlines()) <= 100
+
+
+def test_version_is_neffers(monkeypatch, capsys):
+    assert _main(monkeypatch, "--version") is None
+    assert capsys.readouterr().out == f"neffer {importlib.metadata.version('neffer')}\n"
+    assert version() == neffer.__version__
+
+
+ROOM = """defaults:
+  - base_arena
+  - _self_
+
+name: room
+size: [300, 300]
+obstacles:
+  - box: [100, 100, 60, 60]
+targets:
+  - [250, 250]
+start: [50, 50, 0]
+"""
+
+
+def test_an_arena_file_as_the_option_is_refused_with_the_command_that_loads_it(
+        tmp_path, monkeypatch, capsys):
+    (tmp_path / "arena").mkdir()
+    (tmp_path / "arena" / "room.yaml").write_text(ROOM)
+    (tmp_path / "room.yaml").write_text(ROOM)
+    for given, said in [(tmp_path / "arena" / "room.yaml", f"--config-dir {tmp_path} arena=room"),
+                        (tmp_path / "room.yaml", "put the file in DIR/arena/NAME.yaml"),
+                        (tmp_path / "nowhere.yaml", "no such file")]:
+        with pytest.raises(SystemExit) as done:
+            _main(monkeypatch, f"arena={given}")
+        err = capsys.readouterr().err
+        assert done.value.code == 2 and err.startswith(f"neffer: config error: arena={given}")
+        assert said in err, err
+
+
+def test_cli_runs_on_an_arena_of_a_config_dir_and_resume_brings_the_dir_back(tmp_path):
+    conf = tmp_path / "my_conf"
+    (conf / "arena").mkdir(parents=True)
+    (conf / "arena" / "room.yaml").write_text(ROOM)
+    run_dir = tmp_path / "run"
+    tiny = [a for a in TINY if not a.startswith("protocol.eval_arenas=")]
+    run = _cli("--config-dir", str(conf), "arena=room", "protocol.eval_arenas=[room]", *tiny,
+               "protocol.phase2_iterations=40", f"hydra.run.dir={run_dir}")
+    assert run.returncode == 0, run.stderr
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["runs"][0]["eval_room"]["iterations"] == 40
+    assert (run_dir / "eval_room.png").exists()
+    # the run's --config-dir is in its search path, not its overrides: resume puts it back
+    assert resume_arguments([f"resume={run_dir}"])[:2] == ["--config-dir", str(conf)]
+    assert "--config-dir" not in resume_arguments(["-cd", "elsewhere", f"resume={run_dir}"])[2:]

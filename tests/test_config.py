@@ -13,7 +13,9 @@ from omegaconf.errors import ConfigKeyError, ValidationError
 
 import neffer
 from neffer import FastSettle, Reflexes, WorldConfig
+from neffer.app import config_dirs
 from neffer.config import CONF_DIR, SCHEMAS, ConfigError, build
+from neffer.protocol import LoggerConfig
 
 GROUP_OPTIONS = sorted((g.name, p.stem) for g in CONF.iterdir() if g.is_dir()
                        and not g.name.startswith("_") for p in g.glob("*.yaml"))
@@ -132,3 +134,59 @@ def test_handset_on_the_tuned_feature_differs_only_in_the_templates():
     tuned = build(compose_config("cnn=tuned"))
     assert hand.feature == tuned.feature and hand.tuning is None
     assert hand.make_agent(1).motor_map.w_in.shape == tuned.make_agent(1).motor_map.w_in.shape
+
+
+def test_logger_options_build_their_config():
+    assert build(compose_config()).logger == LoggerConfig(name="csv")
+    assert build(compose_config("logger=tensorboard",
+                                "logger.flush_secs=5")).logger == LoggerConfig("tensorboard", 5)
+
+
+ROOM = """defaults:
+  - base_arena
+  - _self_
+
+name: room
+size: [300, 300]
+obstacles:
+  - box: [100, 100, 60, 60]
+targets:
+  - [250, 250]
+start: [50, 50, 0]
+"""
+
+
+def _config_dir(tmp_path: Path, **arenas: str) -> Path:
+    """A config directory of one's own: ``<tmp>/my_conf/arena/<name>.yaml``."""
+    (tmp_path / "my_conf" / "arena").mkdir(parents=True)
+    for name, text in arenas.items():
+        (tmp_path / "my_conf" / "arena" / f"{name}.yaml").write_text(text)
+    return tmp_path / "my_conf"
+
+
+def test_an_arena_of_a_config_dir_is_an_option_for_training_and_evaluation(tmp_path):
+    conf = _config_dir(tmp_path, room=ROOM)
+    search = f"hydra.searchpath=[file://{conf}]"  # what --config-dir adds, in compose
+    cfg = compose_config(search, "arena=room", "protocol.eval_arenas=[heldout_easy,room]",
+                         hydra_node=True)
+    assert config_dirs(cfg.hydra)[-1] == str(conf)
+    parts = build(cfg, config_dirs=config_dirs(cfg.hydra))
+    assert parts.layout.name == "room" and parts.layout.size == (300.0, 300.0)
+    assert list(parts.eval_layouts) == ["heldout_easy", "room"]
+    assert parts.eval_layouts["room"] == parts.layout
+    with pytest.raises(ConfigError, match="^protocol.eval_arenas: unknown arena 'room'"):
+        build(cfg)  # without the run's config dirs, the shipped arenas only
+
+
+def test_a_bad_arena_file_names_the_field(tmp_path):
+    bad = ROOM.replace("box: [100, 100, 60, 60]", "box: [100, 100, 60]")
+    conf = _config_dir(tmp_path, bad=bad, loose=ROOM.split("\n\n", 1)[1] + "colour: red\n")
+    search = f"hydra.searchpath=[file://{conf}]"
+    with pytest.raises(ConfigError, match=r"^arena: obstacles\[0\] \(box\): expected 4 numbers"):
+        build(compose_config(search, "arena=bad"))
+    # without the schema in its defaults, the build still checks every key
+    with pytest.raises(ConfigError, match=r"^arena: unknown layout keys \['colour'\]"):
+        build(compose_config(search, "arena=loose"))
+    with pytest.raises(ConfigError, match=f"unknown arena 'nowhere'.*{conf / 'arena'}"):
+        cfg = compose_config(search, "protocol.eval_arenas=[nowhere]", hydra_node=True)
+        build(cfg, config_dirs=config_dirs(cfg.hydra))

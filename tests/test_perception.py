@@ -174,10 +174,14 @@ def test_compiled_sparse_steps_match_a_plain_dense_loop(dtype, templates):
     want = dense_rk3(x0, ops.mt.numpy(), ops.zf.numpy(), dt, 37)
     blocks = x0.copy()  # SIMD over the samples: full blocks of 64 lanes (64 active, and 45
     # padded to 64), a block of 33 lanes padded to 40, and one of 8
-    for lo, hi in ((0, 64), (64, 109), (109, 142), (142, 150)):
-        _kernel._rk3_block(blocks, np.arange(lo, hi), rows, vals, c, lin, 37)
-    single = x0.copy()  # SIMD over the cells, one sample at a time
     dp = dia.shape[1]
+    shared, per = np.zeros((0, dp), x0.dtype), np.tile(c, (150, 1))
+    per_sample = x0.copy()  # the same bias given per sample (a drive): the same bits
+    for lo, hi in ((0, 64), (64, 109), (109, 142), (142, 150)):
+        _kernel._rk3_block(blocks, np.arange(lo, hi), rows, vals, c, lin, 37, shared)
+        _kernel._rk3_block(per_sample, np.arange(lo, hi), rows, vals, c, lin, 37, per)
+    assert np.array_equal(per_sample, blocks)
+    single = x0.copy()  # SIMD over the cells, one sample at a time
     bufs = (np.zeros(dp, x0.dtype), np.zeros(dp + 2 * margin, x0.dtype),
             np.zeros(dp, x0.dtype), np.zeros(dp, x0.dtype))
     for i in range(150):

@@ -85,8 +85,9 @@ def test_installed_wheel_composes_the_config(installed, tmp_path):
     package, conf, arena = helped.stdout.splitlines()[0].split()
     assert package == str(target / "neffer" / "__init__.py")
     assert conf == str(target / "neffer" / "conf") and arena == "heldout_hard"
-    assert "resume=<run dir>" in helped.stdout
-    assert "cnn: base_cnn, blackbox, handset, tuned" in helped.stdout
+    assert "resume=RUN_DIR" in helped.stdout
+    assert "blackbox, handset*, tuned, tuned_readout" in helped.stdout  # the wheel's tree
+    assert "csv*, tensorboard" in helped.stdout
 
 
 @pytest.mark.slow

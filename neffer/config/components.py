@@ -1,16 +1,17 @@
 """Every block of a run, built and validated from the composed config.
 
 :func:`build` builds the RD-CNN, the settle options, the world, the arenas, the reflexes, the
-learners' options, the protocol, the seeds and the tuning options of a config, and raises
-:class:`ConfigError` naming the key where a value is out of range; every run does it at
+learners' options, the protocol, the logger, the seeds and the tuning options of a config, and
+raises :class:`ConfigError` naming the key where a value is out of range; every run does it at
 start-up, before it writes anything (``neffer.app``'s start callback).
 """
 
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig
@@ -24,7 +25,8 @@ from neffer.navigation import Navigation
 from neffer.perception import RDCNN, FastSettle, OdeintSettle
 from neffer.perception.features import FEATURES, feature_dim
 from neffer.perception.settle import check_settle_options
-from neffer.protocol import ProtocolConfig
+from neffer.protocol import LoggerConfig, ProtocolConfig
+from neffer.protocol.loggers import require_tensorboard
 from neffer.reflexes import Reflexes
 from neffer.tuning import BlackBoxConfig, BlackBoxTuner, Tuner, TuningConfig
 from neffer.world import Layout, WorldConfig, arena_names, load_arena, parse_layout
@@ -70,6 +72,8 @@ class Components:
     feature: str = "output"
     tuning: TuningConfig | BlackBoxConfig | None = None
     """The tuning options where ``cnn.templates`` is ``tuned`` or ``blackbox``, else None."""
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    """Where the metrics go (``logger=csv`` or ``logger=tensorboard``)."""
 
     def make_agent(self, batch_size: int) -> Agent:
         """A fresh :class:`~neffer.loop.Agent` for ``batch_size`` robots (the reflexes are
@@ -138,9 +142,27 @@ def build_settle(settle: Mapping[str, Any]) -> dict[str, Any]:
     return {"solver": solver, **s}
 
 
-def build(cfg: Any) -> Components:
+def _arena_file(name: str, config_dirs: Sequence[str | Path]) -> str | Path:
+    """Where the arena ``name`` of ``protocol.eval_arenas`` is: a shipped arena's name as
+    given, else ``<dir>/arena/<name>.yaml`` of the first extra config directory that has it
+    (the order of Hydra's search path, where the shipped tree comes first)."""
+    if name in arena_names():
+        return name
+    for d in config_dirs:
+        path = Path(d) / "arena" / f"{name}.yaml"
+        if path.is_file():
+            return path
+    dirs = ", ".join(str(Path(d) / "arena") for d in config_dirs)
+    also = f" and the .yaml files in {dirs}" if dirs else ""
+    raise ConfigError(f"protocol.eval_arenas: unknown arena {name!r}; known: "
+                      f"{arena_names()}{also}")
+
+
+def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
     """Build and validate every block that a run uses; a bad value raises
-    :class:`ConfigError` naming the key and its allowed range."""
+    :class:`ConfigError` naming the key and its allowed range. ``config_dirs``: the run's
+    extra config directories (``--config-dir``), whose ``arena/`` files
+    ``protocol.eval_arenas`` may name beside the shipped arenas."""
     cnn = _group(cfg, "cnn")
     if cnn["templates"] not in _TEMPLATE_SOURCES:
         raise ConfigError(f"cnn.templates must be one of {_TEMPLATE_SOURCES}, "
@@ -167,11 +189,15 @@ def build(cfg: Any) -> Components:
     designed = checked("designed", lambda: DesignedController(**_group(cfg, "designed")))
     eval_layouts = {}
     for name in protocol.eval_arenas:
-        if name not in arena_names():
-            raise ConfigError(f"protocol.eval_arenas: unknown arena {name!r}; known: "
-                              f"{arena_names()}")
-        eval_layouts[name] = checked(f"protocol.eval_arenas[{name}]", lambda n=name: load_arena(
-            n, robot_side=world.robot_side))
+        where = _arena_file(name, config_dirs)
+        eval_layouts[name] = checked(f"protocol.eval_arenas[{name}]", lambda w=where: load_arena(
+            w, robot_side=world.robot_side))
+    logger = checked("logger", lambda: LoggerConfig(**_group(cfg, "logger")))
+    if logger.name == "tensorboard":
+        try:
+            require_tensorboard()
+        except ImportError as exc:
+            raise ConfigError(f"logger: {exc}") from exc
     reward = _tuples(_group(cfg, "reward"))
     motor_map = _tuples(_group(cfg, "motor_map"))
     checked("reward", lambda: RewardFunction(batch_size=1, **reward))
@@ -193,4 +219,4 @@ def build(cfg: Any) -> Components:
                       eval_layouts=eval_layouts, reflexes=reflexes, reward=reward,
                       motor_map=motor_map, navigation=navigation, designed=designed,
                       protocol=protocol, seeds=seeds,
-                      feature=cnn["feature"], tuning=tuning)
+                      feature=cnn["feature"], tuning=tuning, logger=logger)

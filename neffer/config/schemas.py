@@ -1,11 +1,13 @@
 """The structured configs: one dataclass schema per config group.
 
 Each group of the config tree (``perception``, ``sensing``, ``world``, ``reflexes``, ``arena``,
-``reward``, ``motor_map``, ``navigation``, ``designed``, ``protocol``, ``cnn``, ``task``) is
+``reward``, ``motor_map``, ``navigation``, ``designed``, ``protocol``, ``cnn``, ``logger``,
+``task``) is
 backed by a schema, so that composition rejects an unknown key or a wrong type with the key
 named. The schemas are *generated* from the objects they configure (the ``WorldConfig``,
 ``Reflexes``, ``Navigation`` and ``DesignedController`` dataclasses, the constructors of
-``RewardFunction`` and ``MotorMap``, the settle option objects, ``ProtocolConfig``): every
+``RewardFunction`` and ``MotorMap``, the settle option objects, ``ProtocolConfig``,
+``LoggerConfig``): every
 default lives once, in the code of the block it belongs to, and the YAML files only name the
 schema and set what differs from it. Value ranges are checked by building the objects
 (:func:`neffer.config.build`).
@@ -26,7 +28,7 @@ from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
 from neffer.navigation import Navigation
 from neffer.perception import FastSettle, OdeintSettle, TuringParams
-from neffer.protocol import ProtocolConfig
+from neffer.protocol import LoggerConfig, ProtocolConfig
 from neffer.reflexes import Reflexes
 from neffer.tuning import BlackBoxConfig, TuningConfig
 from neffer.world import WorldConfig
@@ -148,6 +150,7 @@ MotorMapSchema = _schema_of(MotorMap, exclude=("batch_size", "input_dim", "dtype
 ProtocolSchema = _schema_of(ProtocolConfig)
 NavigationSchema = _schema_of(Navigation)
 DesignedSchema = _schema_of(DesignedController)
+LoggerSchema = _schema_of(LoggerConfig)
 
 
 @dataclass
@@ -213,7 +216,7 @@ SCHEMAS: dict[str, type] = {
     "perception": PerceptionSchema, "sensing": SensingSchema, "world": WorldSchema,
     "reflexes": ReflexesSchema, "arena": ArenaSchema, "reward": RewardSchema,
     "motor_map": MotorMapSchema, "protocol": ProtocolSchema, "cnn": CNNSchema,
-    "navigation": NavigationSchema, "designed": DesignedSchema,
+    "navigation": NavigationSchema, "designed": DesignedSchema, "logger": LoggerSchema,
 }
 """Config group -> schema; each is stored as ``base_<group>`` in its group."""
 
@@ -237,6 +240,7 @@ class RootSchema:
     designed: Any = MISSING
     protocol: Any = MISSING
     cnn: Any = MISSING
+    logger: Any = MISSING
     seed: Any = 0
     """An int, or a list of ints: robots run in lockstep, one per seed."""
     resume: Optional[str] = None  # noqa: UP045 - OmegaConf needs Optional

@@ -24,11 +24,14 @@ One module per concept, the imports running one way (a module imports only those
   project's SSP-RK3 settle, the default) and ``OdeintSettle`` (a torchdiffeq solver), their
   drivers (``SOLVERS``), ``Settled`` and ``NotSettledError``;
 - ``_kernel``: the compiled CPU settle loop the fast settle runs on CPU;
-- ``features``: what the motor map reads of a settled pattern.
+- ``features``: what the motor map reads of a settled pattern;
+- ``layer``: ``TuringLayer``, the RD-CNN as a layer of a PyTorch network (``forward(u)``: the
+  settled pattern's feature), with the paper's input (the initial state) or a control input.
 
 Usage: ``RDCNN().settle(x0, solver=OdeintSettle(method="rk4"), grad="implicit")``.
 """
 
+from neffer.perception.layer import INPUT_MODES, TuringLayer
 from neffer.perception.rdcnn import RDCNN
 from neffer.perception.settle import (
     FastSettle,
@@ -50,5 +53,5 @@ from neffer.perception.turing import (
 __all__ = [
     "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
     "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle", "OdeintSettle",
-    "stability_bound", "check_settle_options",
+    "stability_bound", "check_settle_options", "TuringLayer", "INPUT_MODES",
 ]

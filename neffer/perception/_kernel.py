@@ -161,7 +161,7 @@ def _add_group(a, y, s, k0, k1, k2, k3, k4, k5, w0, w1, w2, w3, w4, w5):  # prag
 
 
 @numba.njit(cache=True, inline="always")
-def _euler_block(v, rows, vals, c, lin, lo, hi, y, out, nb):  # pragma: no cover - compiled
+def _euler_block(v, rows, vals, c, lin, lo, hi, y, out, nb, cb, per):  # pragma: no cover
     # _euler_one for a block: v, y, out (D, lanes), the terms by column slots
     # (template_slots); the loops over the first nb lanes are the SIMD ones (``lo``, ``hi``:
     # -1 and 1 in the dtype, so that the clamp stays in it)
@@ -184,6 +184,11 @@ def _euler_block(v, rows, vals, c, lin, lo, hi, y, out, nb):  # pragma: no cover
                 for s in range(nb):
                     out[j, s] = _add_group(_fma(mdt, v[j, s], v[j, s]), y, s,
                                            k0, k1, k2, k3, k4, k5, w0, w1, w2, w3, w4, w5)
+            elif per:  # a bias per sample (a drive): the lanes' own dt z, cb (D, lanes)
+                for s in range(nb):
+                    out[j, s] = one * v[j, s] + cb[j, s]
+                    out[j, s] = _add_group(out[j, s], y, s, k0, k1, k2, k3, k4, k5,
+                                           w0, w1, w2, w3, w4, w5)
             else:
                 cj = c[j]
                 for s in range(nb):
@@ -193,7 +198,8 @@ def _euler_block(v, rows, vals, c, lin, lo, hi, y, out, nb):  # pragma: no cover
 
 
 @numba.njit(cache=True, inline="always")
-def _rk3_lanes(xb, rows, vals, c, lin, lo, hi, quarter, y, e, u, n, nb):  # pragma: no cover
+def _rk3_lanes(xb, rows, vals, c, lin, lo, hi, quarter, y, e, u, n, nb, cb,
+               per):  # pragma: no cover
     # n SSP-RK3 steps of the first nb lanes of the block xb (D, lanes), in place. The first
     # blend is in the dtype (``quarter`` = 0.25 in it): 0.25 (u - x) is exact, and x plus it
     # rounds once to the dtype as the float64 sum rounded to the dtype does (that sum is
@@ -201,25 +207,26 @@ def _rk3_lanes(xb, rows, vals, c, lin, lo, hi, quarter, y, e, u, n, nb):  # prag
     # of the float64 blend of _rk3_one
     d = xb.shape[0]
     for _ in range(n):
-        _euler_block(xb, rows, vals, c, lin, lo, hi, y, e, nb)
-        _euler_block(e, rows, vals, c, lin, lo, hi, y, u, nb)
+        _euler_block(xb, rows, vals, c, lin, lo, hi, y, e, nb, cb, per)
+        _euler_block(e, rows, vals, c, lin, lo, hi, y, u, nb, cb, per)
         for j in range(d):
             for s in range(nb):
                 u[j, s] = xb[j, s] + quarter * (u[j, s] - xb[j, s])
-        _euler_block(u, rows, vals, c, lin, lo, hi, y, e, nb)
+        _euler_block(u, rows, vals, c, lin, lo, hi, y, e, nb, cb, per)
         for j in range(d):
             for s in range(nb):
                 xb[j, s] = xb[j, s] + (2.0 / 3.0) * (e[j, s] - xb[j, s])
 
 
 @numba.njit(cache=True)
-def _rk3_block(x, active, rows, vals, c, lin, n):  # pragma: no cover - compiled
+def _rk3_block(x, active, rows, vals, c, lin, n, c_rows):  # pragma: no cover - compiled
     # n SSP-RK3 steps of the samples x[active], in place, as one block of lanes: the full
     # _LANES where more than 5/8 of them are active (a trip count known at compile time runs
     # ~1.3x faster per lane than a runtime one, which pays for the idle lanes), else the
     # active count rounded up to a multiple of _VEC (the extra lanes run copies of the last
-    # sample, then are dropped)
+    # sample, then are dropped); c_rows (b, Dp): a bias per sample, or no rows (c for all)
     d, m = x.shape[1], active.shape[0]
+    per = c_rows.shape[0] > 0
     nb = _LANES if m > _LANES * 5 // 8 else -(-m // _VEC) * _VEC
     xb = np.empty((d, nb), x.dtype)
     y = np.empty((d, nb), x.dtype)
@@ -228,14 +235,18 @@ def _rk3_block(x, active, rows, vals, c, lin, n):  # pragma: no cover - compiled
     bounds = np.empty(3, x.dtype)
     bounds[0], bounds[1], bounds[2] = -1.0, 1.0, 0.25
     lo, hi, quarter = bounds[0], bounds[1], bounds[2]
+    cb = np.empty((d, nb if per else 1), x.dtype)
     for s in range(nb):
         i = active[min(s, m - 1)]
         for j in range(d):
             xb[j, s] = x[i, j]
+        if per:
+            for j in range(d):
+                cb[j, s] = c_rows[i, j]
     if nb == _LANES:  # the same steps, with the lane count a constant
-        _rk3_lanes(xb, rows, vals, c, lin, lo, hi, quarter, y, e, u, n, _LANES)
+        _rk3_lanes(xb, rows, vals, c, lin, lo, hi, quarter, y, e, u, n, _LANES, cb, per)
     else:
-        _rk3_lanes(xb, rows, vals, c, lin, lo, hi, quarter, y, e, u, n, nb)
+        _rk3_lanes(xb, rows, vals, c, lin, lo, hi, quarter, y, e, u, n, nb, cb, per)
     for s in range(m):
         i = active[s]
         for j in range(d):
@@ -405,15 +416,19 @@ def _record(prev, region, active, n_active):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def settle_loop(x, steps, cert, dt, n_steps, check_every, t_max,
-                backoff):  # pragma: no cover - compiled
+def settle_loop(x, steps, cert, dt, n_steps, check_every, t_max, backoff,
+                bias):  # pragma: no cover - compiled
     """The whole fast settle of the (b, D) states ``x``, in place.
 
     ``steps`` = (rows, vals, starts, dia, margin, c, lin): ``w = dt MT`` by column
     (``template_slots``) and by diagonal (``template_diagonals``), ``c = dt z`` padded to
     the diagonals' cells and the stages' ``stage_constants``; ``cert`` = (mt_rows, mt_vals,
     z, gain_ge1, zero_settles): MT by column (``template_slots``) and z in float64 for the
-    certificate, the cells whose self-gain rules a linear certificate out, and whether z = 0.
+    certificate, the cells whose self-gain rules a linear certificate out, and whether z = 0;
+    ``bias`` = (c_rows, z_rows, zero_rows): a bias per sample (a drive), ``c_rows`` (b, Dp) in
+    x's dtype (``dt`` times it, padded), ``z_rows`` (b, D) float64 and ``zero_rows`` (b,)
+    whether each is zero, which replace ``c``, ``z`` and ``zero_settles`` row by row; arrays
+    with no rows: the one bias of ``steps`` and ``cert`` for all.
     Every ``check_every`` SSP-RK3 steps (of size ``dt``, a float) the region gate and the
     certificate tries of ``settle._Tracker.check``, a failed try backing off by ``backoff * t``, up
     to ``n_steps`` steps (``t_max``); a check without candidates only records the regions,
@@ -423,6 +438,8 @@ def settle_loop(x, steps, cert, dt, n_steps, check_every, t_max,
     Returns (time (b,) in x's dtype, converged (b,) bool)."""
     rows, vals, starts, dia, margin, c, lin = steps
     mt_rows, mt_vals, z, gain_ge1, zero_settles = cert
+    c_rows, z_rows, zero_rows = bias
+    per = c_rows.shape[0] > 0
     b, d = x.shape
     cast = np.empty(2, x.dtype)  # rounds times to x's dtype
     time = np.full(b, t_max, x.dtype)
@@ -454,12 +471,14 @@ def settle_loop(x, steps, cert, dt, n_steps, check_every, t_max,
         k = min(check_every, n_steps - step)
         if n_active < _MIN_BLOCK:
             for a in range(n_active):
-                _rk3_one(x, active[a], starts, dia, c, lin, margin, k, xp, y_pad, e, u)
+                i = active[a]
+                ci = c_rows[i] if per else c
+                _rk3_one(x, i, starts, dia, ci, lin, margin, k, xp, y_pad, e, u)
         else:  # blocks of at most _LANES samples, of even sizes
             n_blocks = (n_active + _LANES - 1) // _LANES
             for blk in range(n_blocks):
                 lo, hi = blk * n_active // n_blocks, (blk + 1) * n_active // n_blocks
-                _rk3_block(x, active[lo:hi], rows, vals, c, lin, k)
+                _rk3_block(x, active[lo:hi], rows, vals, c, lin, k, c_rows)
         any_cand = False
         for a in range(n_active):
             i = active[a]
@@ -476,7 +495,8 @@ def settle_loop(x, steps, cert, dt, n_steps, check_every, t_max,
                 blocked |= np.int8(r == 0) & gain_ge1[j]
                 nonzero |= np.int8(xij != 0.0)
             same = have_prev and changed == 0
-            cand[i] = same and not (blocked != 0 and (nonzero != 0 or not zero_settles))
+            zero_ok = zero_rows[i] if per else zero_settles
+            cand[i] = same and not (blocked != 0 and (nonzero != 0 or not zero_ok))
             any_cand = any_cand or cand[i]
         step += k
         if have_prev and step < n_steps and not any_cand:
@@ -502,7 +522,8 @@ def settle_loop(x, steps, cert, dt, n_steps, check_every, t_max,
                     # a failed try mostly means the region's equilibrium lies outside it:
                     # back off by a fraction of t
                     next_try[i] = retry
-                    if _certify_one(x[i], region[i], mt_rows, mt_vals, z, x_e, jac, neg_jhat,
+                    zi = z_rows[i] if per else z
+                    if _certify_one(x[i], region[i], mt_rows, mt_vals, zi, x_e, jac, neg_jhat,
                                     f, wv, fw_l, nz, pos, ext):
                         time[i] = t_x
                         conv[i] = True

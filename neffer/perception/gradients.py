@@ -52,7 +52,7 @@ def stable_equilibria(mt: torch.Tensor, zf: torch.Tensor, state: torch.Tensor,
     majorant is Hurwitz), so it is stable. The one other way to be certified is an exact
     equilibrium, ``f(x) == 0`` (the all-zero input: the uniform state, which the Turing
     templates make unstable, that being the Turing instability); there the eigenvalues of the
-    region Jacobian decide. ``state`` (B, D), ``mt``, ``zf`` detached."""
+    region Jacobian decide. ``state`` (B, D), ``mt``, ``zf`` ((D,) or (B, D)) detached."""
     stable = conv.clone()
     exact = conv & (field(state, mt, zf) == 0).all(1)
     idx = exact.nonzero().squeeze(1)
@@ -68,8 +68,8 @@ def equilibrium_grad(mt: torch.Tensor, zf: torch.Tensor, x0: torch.Tensor,
     """Make the settled states differentiable by the implicit function theorem.
 
     Args:
-        mt, zf: (D, D) operator and (D,) bias per cell, differentiable in the parameters the
-            gradient flows to.
+        mt, zf: (D, D) operator and the bias per cell, (D,) or (B, D) (one per sample: a
+            drive), differentiable in the parameters the gradient flows to.
         x0: (B, 2, N, N) initial states (connected with a zero derivative).
         state: (B, D) settled states, D = 2 N^2 (detached).
         stable: (B,) bool, the samples that get the equilibrium gradient: the certified
@@ -89,7 +89,7 @@ def equilibrium_grad(mt: torch.Tensor, zf: torch.Tensor, x0: torch.Tensor,
     idx = stable.nonzero().squeeze(1)
     xs = x_star[idx]
     jac = region_jacobian(mt.detach(), region(xs))
-    step = GRAD_MODES[mode](jac, field(xs, mt, zf), tol)
+    step = GRAD_MODES[mode](jac, field(xs, mt, zf[idx] if zf.dim() == 2 else zf), tol)
     out = x_star.index_put((idx,), xs - step)
     # The equilibrium is locally independent of x0: connect x0 with an exactly-zero derivative
     # so that autograd returns zeros for dL/dx0 rather than failing on an unused input.

@@ -107,11 +107,12 @@ class RDCNN(nn.Module):
     # ---------------------------------------------------------------------------------- settle
     def settle(self, x0: torch.Tensor, *, solver: FastSettle | OdeintSettle | None = None,
                t_max: float = 60.0, grad: str = "implicit", grad_tol: float | None = None,
-               on_unsettled: str = "warn") -> Settled:
+               on_unsettled: str = "warn", drive: torch.Tensor | None = None) -> Settled:
         """Run each initial state (B, 2, N, N) to its settled pattern: ``settle(self, x0,
-        ...)`` of ``neffer.perception.settle``, whose docstring describes the arguments, the
+        ...)`` of ``neffer.perception.settle``, whose docstring describes the arguments (the
+        optional ``drive`` (B, 2, N, N) adds a constant input per sample to the field), the
         settle certificate and the gradient modes."""
         from neffer.perception.settle import settle
 
         return settle(self, x0, solver=solver, t_max=t_max, grad=grad, grad_tol=grad_tol,
-                      on_unsettled=on_unsettled)
+                      on_unsettled=on_unsettled, drive=drive)

@@ -191,13 +191,19 @@ class Settled:
 # ------------------------------------------------------------------------------ the settle
 def settle(net: RDCNN, x0: torch.Tensor, *, solver: FastSettle | OdeintSettle | None = None,
            t_max: float = 60.0, grad: str = "implicit", grad_tol: float | None = None,
-           on_unsettled: str = "warn") -> Settled:
+           on_unsettled: str = "warn", drive: torch.Tensor | None = None) -> Settled:
     """Run each initial state to its settled pattern under the field of ``net``.
 
     Args:
         net: the RD-CNN (its templates ``A``, biases ``z`` and grid size).
         x0: (B, 2, N, N) initial states (float32 or float64, finite, on ``net``'s device),
             e.g. from ``neffer.sensing.afferent_map``.
+        drive: None, or (B, 2, N, N) constant inputs of the field, one per sample, in
+            ``x0``'s dtype and device: the Chua-Yang control term ``B * u``, so that the
+            field is ``dx/dt = -x + A * y + z + drive`` (``neffer.TuringLayer`` builds it
+            from its control template). The equilibrium moves with it, and the gradient
+            modes differentiate the settled state with respect to it as to ``z``.
+            Both of ``FastSettle``'s inner loops take it.
         solver: ``FastSettle(...)`` (None: ``FastSettle()``, the project's batched
             SSP-RK3 settle: step, check schedule, inner loop) or ``OdeintSettle(...)``
             (a torchdiffeq method, its tolerances and check grid). Each holds only its own
@@ -235,17 +241,22 @@ def settle(net: RDCNN, x0: torch.Tensor, *, solver: FastSettle | OdeintSettle | 
     and the linear cells' outputs are their limits. A state with ``dx/dt == 0`` exactly (the
     all-zero input) is an equilibrium and has settled too.
     """
-    solver, grad_tol = _check_inputs(net, x0, solver, t_max, grad, grad_tol, on_unsettled)
+    solver, grad_tol = _check_inputs(net, x0, solver, t_max, grad, grad_tol, on_unsettled,
+                                     drive)
     tracking = torch.is_grad_enabled() and (
-        x0.requires_grad or net.A.requires_grad or net.z.requires_grad)
+        x0.requires_grad or net.A.requires_grad or net.z.requires_grad
+        or (drive is not None and drive.requires_grad))
     unrolled = tracking and GRAD_MODES[grad] is None
     ops = _operands(net, x0.dtype)
-    state, time, conv = SOLVERS[type(solver)](net, ops, x0, solver, t_max, unrolled, grad_tol)
+    # the bias per cell of every sample: (D,) shared, or (B, D) with a drive
+    zb = ops.zf if drive is None else ops.zf + drive.detach().reshape(x0.shape[0], -1)
+    state, time, conv = SOLVERS[type(solver)](net, ops, zb, x0, solver, t_max, unrolled,
+                                              grad_tol, drive)
     stable = None
     if tracking:
-        stable = stable_equilibria(ops.mt, ops.zf, state.detach(), conv)
+        stable = stable_equilibria(ops.mt, zb, state.detach(), conv)
         if not unrolled:
-            state = equilibrium_grad(net.operator(x0.dtype), net.bias(x0.dtype), x0, state,
+            state = equilibrium_grad(net.operator(x0.dtype), _bias(net, x0, drive), x0, state,
                                      stable, grad, grad_tol)
 
     if not bool(conv.all()):
@@ -256,6 +267,13 @@ def settle(net: RDCNN, x0: torch.Tensor, *, solver: FastSettle | OdeintSettle | 
             warnings.warn(_unsettled_message(n_bad, len(conv), t_max, "warn"), stacklevel=3)
     state = state.reshape(x0.shape)
     return Settled(state, net.output(state), time, conv, stable)
+
+
+def _bias(net: RDCNN, x0: torch.Tensor, drive: torch.Tensor | None) -> torch.Tensor:
+    """The differentiable bias per cell: ``net.bias`` (D,), plus the flattened drive
+    (B, D) where there is one."""
+    zf = net.bias(x0.dtype)
+    return zf if drive is None else zf + drive.reshape(x0.shape[0], -1)
 
 
 def check_settle_options(solver: FastSettle | OdeintSettle | None, t_max: float, grad: str,
@@ -288,7 +306,8 @@ def check_settle_options(solver: FastSettle | OdeintSettle | None, t_max: float,
 
 def _check_inputs(net: RDCNN, x0: torch.Tensor, solver: FastSettle | OdeintSettle | None,
                   t_max: float, grad: str, grad_tol: float | None,
-                  on_unsettled: str) -> tuple[FastSettle | OdeintSettle, float]:
+                  on_unsettled: str, drive: torch.Tensor | None = None
+                  ) -> tuple[FastSettle | OdeintSettle, float]:
     """The one check of ``settle``'s arguments; returns the solver and ``grad_tol`` with
     their defaults filled in."""
     if not isinstance(x0, torch.Tensor):
@@ -303,6 +322,16 @@ def _check_inputs(net: RDCNN, x0: torch.Tensor, solver: FastSettle | OdeintSettl
     # the sum is finite for a finite x0 but where it overflows: one reduction settles it
     if not math.isfinite(float(x0.detach().sum())) and not bool(torch.isfinite(x0).all()):
         raise ValueError("x0 contains non-finite values (NaN or inf)")
+    if drive is not None:
+        if not isinstance(drive, torch.Tensor) or drive.shape != x0.shape:
+            shape = tuple(drive.shape) if isinstance(drive, torch.Tensor) else type(drive)
+            raise ValueError(f"drive must be None or a tensor of x0's shape {tuple(x0.shape)}, "
+                             f"got {shape}")
+        if drive.dtype != x0.dtype or drive.device != x0.device:
+            raise TypeError(f"drive must have x0's dtype and device ({x0.dtype}, "
+                            f"{x0.device}), got {drive.dtype} on {drive.device}")
+        if not bool(torch.isfinite(drive).all()):
+            raise ValueError("drive contains non-finite values (NaN or inf)")
     solver = check_settle_options(solver, t_max, grad, grad_tol, on_unsettled)
     if grad_tol is None:
         grad_tol = 1e-4 if x0.dtype == torch.float32 else 1e-8
@@ -405,8 +434,9 @@ def _rk3_bound(lams: torch.Tensor) -> float:
 _Result = tuple[torch.Tensor, torch.Tensor, torch.Tensor]
 
 
-def _run_fast(net: RDCNN, ops: _Operands, x0: torch.Tensor, opts: FastSettle, t_max: float,
-              unrolled: bool, grad_tol: float) -> _Result:
+def _run_fast(net: RDCNN, ops: _Operands, zb: torch.Tensor, x0: torch.Tensor,
+              opts: FastSettle, t_max: float, unrolled: bool, grad_tol: float,
+              drive: torch.Tensor | None) -> _Result:
     """``FastSettle`` driver: pick the step and the inner loop, run it."""
     if opts.dt is None:
         dt = opts.dt_safety * ops.bound
@@ -425,18 +455,20 @@ def _run_fast(net: RDCNN, ops: _Operands, x0: torch.Tensor, opts: FastSettle, t_
         raise ValueError("FastSettle(kernel='numba') runs on CPU tensors without autograd "
                          "through the steps (not with grad='unrolled')")
     if kernel == "numba":
-        return _settle_compiled(ops, x0, dt, t_max, opts.check_every)
+        return _settle_compiled(ops, x0, dt, t_max, opts.check_every,
+                                None if drive is None else zb)
     if unrolled:
         # ln(1/tol) for the state plus as much again for the transient's sensitivity,
         # which can exceed the state's distance to equilibrium by as much.
-        return _settle_torch(x0, net.operator(x0.dtype), net.bias(x0.dtype), dt, t_max,
+        return _settle_torch(x0, net.operator(x0.dtype), _bias(net, x0, drive), dt, t_max,
                              opts.check_every, 2 * math.log(1 / grad_tol))
     with torch.no_grad():
-        return _settle_torch(x0, ops.mt, ops.zf, dt, t_max, opts.check_every, None)
+        return _settle_torch(x0, ops.mt, zb, dt, t_max, opts.check_every, None)
 
 
-def _run_odeint(net: RDCNN, ops: _Operands, x0: torch.Tensor, opts: OdeintSettle,
-                t_max: float, unrolled: bool, grad_tol: float) -> _Result:
+def _run_odeint(net: RDCNN, ops: _Operands, zb: torch.Tensor, x0: torch.Tensor,
+                opts: OdeintSettle, t_max: float, unrolled: bool, grad_tol: float,
+                drive: torch.Tensor | None) -> _Result:
     """``OdeintSettle`` driver: the torchdiffeq settle without autograd (the settled state
     gets its gradient from the equilibrium, ``grad="implicit"`` or ``"adjoint"``)."""
     if unrolled:
@@ -444,12 +476,13 @@ def _run_odeint(net: RDCNN, ops: _Operands, x0: torch.Tensor, opts: OdeintSettle
                          "use solver=FastSettle() with it, or grad='implicit' or 'adjoint' "
                          "with OdeintSettle")
     with torch.no_grad():
-        return _settle_odeint(net, ops, x0, opts, t_max, _FIXED_STEP_SAFETY * ops.bound)
+        return _settle_odeint(net, ops, zb, x0, opts, t_max, _FIXED_STEP_SAFETY * ops.bound,
+                              drive)
 
 
 SOLVERS: dict[type, Callable[..., _Result]] = {FastSettle: _run_fast, OdeintSettle: _run_odeint}
-"""The driver of each option type: ``(net, operands, x0, options, t_max, unrolled, grad_tol)
--> (state (B, D), time (B,), converged (B,))``."""
+"""The driver of each option type: ``(net, operands, bias per cell (D,) or (B, D), x0, options,
+t_max, unrolled, grad_tol, drive) -> (state (B, D), time (B,), converged (B,))``."""
 
 
 # ------------------------------------------------------------------------------ machinery
@@ -466,7 +499,8 @@ class _Tracker:
     Args:
         x: (B, D) initial flattened states.
         t_max: time up to which certificates count.
-        mt, zf: (D, D) operator ``MT`` and (D,) bias per cell of the flattened field.
+        mt, zf: (D, D) operator ``MT`` and the bias per cell of the flattened field, (D,)
+            for the whole batch or (B, D), one per sample (a drive).
         horizon: run-on time of certified samples (None: stop them at once)."""
 
     def __init__(self, x: torch.Tensor, t_max: float, mt: torch.Tensor, zf: torch.Tensor,
@@ -477,7 +511,10 @@ class _Tracker:
         # The gate's constants (see check): cells whose self-gain rules a certificate out
         # while linear, and whether the zero state is an equilibrium.
         self.gain_ge1 = self.mt.diagonal() >= 1
-        self.zero_settles = not bool(self.zf.any())
+        # per sample: whether the zero state is an equilibrium (its bias is zero)
+        self.per_sample = self.zf.dim() == 2
+        self.zero_settles = ~(self.zf != 0).any(-1) if self.per_sample else \
+            torch.full((b,), not bool(self.zf.any()), device=x.device)
         self.idx = torch.arange(b, device=x.device)
         self.rows: list[tuple[torch.Tensor, torch.Tensor]] = []
         self.time = torch.full((b,), float(t_max), dtype=x.dtype, device=x.device)
@@ -504,14 +541,14 @@ class _Tracker:
         same = (codes == self.prev).all(1) if self.prev is not None else None
         if same is not None:
             hopeless = ((codes == 0) & self.gain_ge1).any(1)
-            if self.zero_settles:
-                hopeless &= (x.detach() != 0).any(1)
+            hopeless &= (x.detach() != 0).any(1) | ~self.zero_settles[self.idx]
         self.prev = codes
         cand = (same & ~hopeless & (self.next_try <= t)).nonzero().squeeze(1) \
             if same is not None and t <= self.t_max else None
         if cand is not None and cand.numel():
+            zf = self.zf[self.idx[cand]] if self.per_sample else self.zf
             with torch.no_grad():
-                ok, x_e = certify(x.detach()[cand], codes[cand], self.mt, self.zf)
+                ok, x_e = certify(x.detach()[cand], codes[cand], self.mt, zf)
             # A failed try mostly means the region's equilibrium lies outside it (the region
             # must still change): back off by a fraction of t; detection is late by at most that.
             self.next_try[cand] = t + _BACKOFF * t
@@ -569,7 +606,8 @@ def _settle_torch(x0: torch.Tensor, mt: torch.Tensor, zf: torch.Tensor, dt: floa
     # two lerps. Third order keeps the patterns those of the exact flow at steps near the
     # stability bound, where Euler's first-order error changes a few percent of them
     # (benchmarks/bench_schemes.py measures it).
-    w, c = dt * mt, dt * zf
+    w, c_all = dt * mt, dt * zf
+    c = c_all  # (D,), or (b, D) of the active samples with a drive
     n_steps = max(1, math.ceil(t_max / dt))
     biased = zf.requires_grad or bool((zf != 0).any())
     for step in range(1, n_steps + 1):
@@ -581,9 +619,12 @@ def _settle_torch(x0: torch.Tensor, mt: torch.Tensor, zf: torch.Tensor, dt: floa
         e3 = torch.addmm(u, u.clamp(-1.0, 1.0), w, beta=1.0 - dt)
         x = torch.lerp(x, e3 + c if biased else e3, 2.0 / 3.0)
         if step % check_every == 0 or step == n_steps:
+            active = x.shape[0]
             x = tracker.check(x, min(step * dt, t_max))
             if x.shape[0] == 0 or tracker.finished(step * dt):
                 break
+            if c_all.dim() == 2 and x.shape[0] != active:
+                c = c_all[tracker.idx]
     return tracker.result(x)
 
 
@@ -613,26 +654,39 @@ def _compiled_operands(ops: _Operands, dt: float) -> tuple[tuple, tuple]:
 
 
 def _settle_compiled(ops: _Operands, x0: torch.Tensor, dt: float, t_max: float,
-                     check_every: int) -> _Result:
+                     check_every: int, zb: torch.Tensor | None = None) -> _Result:
     """The fast settle in one compiled call (``_kernel.settle_loop``, CPU, no autograd through
     the steps): the steps of ``_settle_torch`` with the template map as a sparse matrix, and
     the ``_Tracker``'s gate, certificate and try schedule. At a check without a candidate it
     records the regions for the gate even where no try is due (the tracker skips such a
     check); both gates only rule out states that cannot be certified.
 
+    ``zb`` (B, D): a bias per sample (a drive; None: the templates' ``z`` for all).
+
     Returns (state (B, D), time (B,), converged (B,))."""
-    from neffer.perception._kernel import settle_loop
+    from neffer.perception._kernel import stage_constants, settle_loop
 
     steps, cert = _compiled_operands(ops, dt)
     x = x0.reshape(x0.shape[0], -1)
     x = (x.detach() if x.requires_grad else x).numpy().copy()
     n_steps = max(1, math.ceil(t_max / dt))
-    time, conv = settle_loop(x, steps, cert, dt, n_steps, check_every, float(t_max), _BACKOFF)
+    dp = steps[3].shape[1]
+    if zb is None:
+        bias = (np.zeros((0, dp), x.dtype), np.zeros((0, x.shape[1])), np.zeros(0, np.bool_))
+    else:
+        # dt * z per sample in x's dtype, as the torch loop's c; no stage fuses it away
+        c_rows = np.zeros((x.shape[0], dp), x.dtype)
+        c_rows[:, :x.shape[1]] = (dt * zb).numpy()
+        steps = (*steps[:6], stage_constants(x.dtype, dt, c_rows))
+        bias = (c_rows, zb.double().numpy(), ~(zb != 0).any(1).numpy())
+    time, conv = settle_loop(x, steps, cert, dt, n_steps, check_every, float(t_max), _BACKOFF,
+                             bias)
     return torch.from_numpy(x), torch.from_numpy(time), torch.from_numpy(conv)
 
 
-def _settle_odeint(net: RDCNN, ops: _Operands, x0: torch.Tensor, opts: OdeintSettle,
-                   t_max: float, dt: float) -> _Result:
+def _settle_odeint(net: RDCNN, ops: _Operands, zb: torch.Tensor, x0: torch.Tensor,
+                   opts: OdeintSettle, t_max: float, dt: float,
+                   drive: torch.Tensor | None) -> _Result:
     """The settle with a torchdiffeq solver: integrate the whole (B, 2, N, N) batch under
     ``net``'s field on a grid of spacing ``opts.check_interval`` and apply the same criterion
     at each grid time; fixed-grid methods step at ``dt`` scaled by their stability region.
@@ -647,10 +701,11 @@ def _settle_odeint(net: RDCNN, ops: _Operands, x0: torch.Tensor, opts: OdeintSet
     # smaller stability region than RK3 (2 against 2.51 on the real axis), so half of it.
     fixed = {"euler": 0.5, "midpoint": 0.5, "heun2": 0.5, "heun3": 1.0, "rk4": 1.0}
     options = {"step_size": dt * fixed[opts.method]} if opts.method in fixed else {}
-    traj = odeint(net, x0, grid, method=opts.method, rtol=opts.rtol, atol=opts.atol,
+    fieldf = net if drive is None else (lambda t, x: net(t, x) + drive.detach())
+    traj = odeint(fieldf, x0, grid, method=opts.method, rtol=opts.rtol, atol=opts.atol,
                   options=options)
     b = x0.shape[0]
-    tracker = _Tracker(x0.reshape(b, -1), t_max, ops.mt, ops.zf)
+    tracker = _Tracker(x0.reshape(b, -1), t_max, ops.mt, zb)
     x = None
     for k in range(1, n + 1):
         x = traj[k].reshape(b, -1)[tracker.idx]

@@ -26,7 +26,6 @@ for bit, and taking a checkpoint does not change the run.
 
 from __future__ import annotations
 
-import csv
 import signal
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -46,7 +45,8 @@ from neffer.protocol.checkpoint import (
     save_checkpoint,
 )
 from neffer.protocol.config import RF_KEYS, ProtocolConfig, claims_hold
-from neffer.protocol.records import METRIC_COLUMNS, METRICS, Records, truncate_csv
+from neffer.protocol.loggers import CsvLogger, MetricsLogger
+from neffer.protocol.records import Records
 from neffer.sensing import CS_NAMES
 from neffer.world import Layout, WorldBatch, WorldConfig
 
@@ -80,15 +80,18 @@ class Experiment:
         layout: the training arena; ``eval_layouts`` the held-out ones by name.
         seeds: one int per learner.
         protocol: the :class:`ProtocolConfig`.
-        run_dir: where ``metrics.csv`` and ``checkpoint.pt`` go (None: nothing written).
+        run_dir: where the metrics and ``checkpoint.pt`` go (None: nothing written).
         fingerprint: a plain dict identifying the run's config, saved in each checkpoint and
             compared on resume.
+        logger: where the metrics rows go (:mod:`neffer.protocol.loggers`); default
+            ``metrics.csv``.
     """
 
     def __init__(self, *, make_agent: Callable[[int], Agent], world_config: WorldConfig,
                  layout: Layout, eval_layouts: Mapping[str, Layout], seeds: Sequence[int],
                  protocol: ProtocolConfig, run_dir: str | Path | None = None,
-                 fingerprint: Mapping[str, Any] | None = None) -> None:
+                 fingerprint: Mapping[str, Any] | None = None,
+                 logger: MetricsLogger | None = None) -> None:
         self.seeds = [int(s) for s in seeds]
         if not self.seeds:
             raise ValueError("seed: at least one seed is needed")
@@ -103,6 +106,7 @@ class Experiment:
         self.eval_layouts = {"training": layout, **dict(eval_layouts)}
         self.run_dir = Path(run_dir) if run_dir is not None else None
         self.fingerprint = dict(fingerprint or {})
+        self.logger = logger if logger is not None else CsvLogger()
         self.agent = make_agent(self.batch_size)
         if self.agent.reward is None or self.agent.motor_map is None or self.agent.net is None:
             raise ValueError("the experiment needs an Agent with net, reward and motor_map")
@@ -138,10 +142,12 @@ class Experiment:
         :class:`Interrupted`; the last checkpoint stays on disk for ``resume``."""
         if resume:
             self._load_checkpoint()
+            # the checkpoint follows the log of its iteration: the next step is the first unlogged
+            self.logger.open(self.run_dir, resume=(self._csv_rows, self._log_step() + 1))
         elif self.run_dir is not None:  # a new run: nothing of an older one in its files
             self.run_dir.mkdir(parents=True, exist_ok=True)
-            for name in (METRICS, CHECKPOINT):
-                (self.run_dir / name).unlink(missing_ok=True)
+            (self.run_dir / CHECKPOINT).unlink(missing_ok=True)
+            self.logger.open(self.run_dir)
         old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             for s in old:
@@ -162,6 +168,8 @@ class Experiment:
         finally:
             for s, h in old.items():
                 signal.signal(s, h)
+            if self.run_dir is not None:
+                self.logger.close()
         return self.summaries()
 
     def _on_signal(self, signum: int, frame: Any) -> None:
@@ -225,6 +233,12 @@ class Experiment:
             return int(end.max())
         return p.phase1_max_iterations + p.phase2_iterations
 
+    def _log_step(self) -> int:
+        """The iteration counted over the stages so far (train, then each evaluation): the
+        global step of the metrics."""
+        done = self.stages[:self.progress.stage]
+        return sum(self._stage_total(s) for s in done) + self.progress.t
+
     def _stage_done(self, stage: str) -> bool:
         t = self.progress.t
         if stage != "train":
@@ -281,7 +295,7 @@ class Experiment:
         self.records.track(row)
 
     def _log(self, stage: str, it: Iteration, active: torch.Tensor) -> None:
-        """Rows of metrics.csv for the robots active now; also the RF weight history."""
+        """Rows of the metrics for the robots active now; also the RF weight history."""
         m = self.agent.reward.m
         t = self.progress.t
         if stage == "train":
@@ -300,17 +314,10 @@ class Experiment:
                 phase = stage if role == "learner" else f"{role}_{stage}"
             rows.append([stage, t, self.seeds[r % self.n], role,
                          phase, int(interval[0, r]), int(interval[1, r]),
-                         f"{float(it.rf[r]):.6g}", f"{float(it.drf[r]):.6g}",
-                         *(f"{v:.6g}" for v in m[r].tolist()), int(it.winner[r]),
-                         f"{float(it.settle_time[r]):.4g}"])
+                         float(it.rf[r]), float(it.drf[r]), *m[r].tolist(), int(it.winner[r]),
+                         float(it.settle_time[r])])
         interval.zero_()
-        path = self.run_dir / METRICS
-        new = not path.exists()
-        with path.open("a", newline="") as fh:
-            writer = csv.writer(fh)
-            if new:
-                writer.writerow(METRIC_COLUMNS)
-            writer.writerows(rows)
+        self.logger.write(self._log_step(), rows)
         self._csv_rows += len(rows)
 
     # ---------------------------------------------------------------------- checkpoints
@@ -331,6 +338,7 @@ class Experiment:
             state["learners"] = {"reward": agent.reward.state_dict(),
                                  "motor_map": agent.motor_map.state_dict(),
                                  "rng": self.rng.get_state()}
+        self.logger.flush()  # what the checkpoint counts as logged is on disk before it
         save_checkpoint(state, self.run_dir)
 
     def _load_checkpoint(self) -> None:
@@ -340,8 +348,7 @@ class Experiment:
         self.records.load_state_dict(state["records"])
         if self.agent.tuner is not None:
             self.agent.tuner.restore(state["tuner"])
-        self._csv_rows = state["csv_rows"]
-        truncate_csv(self.run_dir / METRICS, self._csv_rows)
+        self._csv_rows = state["csv_rows"]  # rows logged (metrics.csv or not) before it
         if "loop" in state:
             self.loop = Loop(self._stage_world(), self.agent, self.rng)
             self.loop.load_state_dict(state["loop"])

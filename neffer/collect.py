@@ -1,0 +1,259 @@
+"""A multirun's jobs in one table: ``python -m neffer.collect multirun/<dir>``.
+
+Every job of a sweep (a folder below the sweep directory holding ``.hydra/overrides.yaml``)
+becomes one row: its overrides (a column per overridden key) and the key figures of its
+``summary.json``. For an experiment, the mean over the job's seeds of, per evaluation arena,
+the learner's, the control's and the designed controller's targets and collisions per 1000
+frozen iterations, the phase-2 targets and collisions, the claims of Fig. 4 that hold, and the
+job's wall time; for the perception demo, its settle figures. A job without a summary (it
+failed, or still runs) keeps its row, with its status. :func:`collect` writes the table as
+``results.csv`` (one column per figure, named after the summary's segment and key) and
+``results.md`` (the overrides all jobs share above it, an arena's learner / control /
+designed figures in one cell) into the sweep directory. :class:`CollectSweep`, a Hydra
+callback of ``conf/config.yaml``, does it at the end of every ``--multirun``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig, OmegaConf
+
+from neffer.protocol.config import CLAIMS
+
+__all__ = ["CollectError", "CollectSweep", "collect", "find_jobs", "job_row", "main",
+           "markdown_table", "write_csv"]
+
+RESULTS_CSV = "results.csv"
+RESULTS_MD = "results.md"
+_ROLES = (("learner", "eval_{}"), ("control", "control_eval_{}"),
+          ("designed", "designed_eval_{}"))
+"""Who is evaluated, and the summary segment of their frozen evaluation on an arena."""
+_RATES = ("targets_per_1000", "collisions_per_1000")
+_DEMO = ("inputs", "settled_fraction", "distinct_patterns", "settle_time_mean",
+         "settle_time_max", "ms_per_pattern")
+"""The key figures of a perception demo's summary."""
+
+
+class CollectError(ValueError):
+    """A folder that holds no sweep's jobs, or a file of a job that does not read."""
+
+
+def find_jobs(sweep_dir: str | Path) -> list[Path]:
+    """The job folders below ``sweep_dir`` (each holds ``.hydra/overrides.yaml``), in the
+    order of their job numbers; :class:`CollectError` naming the folder where there is none."""
+    root = Path(sweep_dir)
+    if not root.is_dir():
+        raise CollectError(f"{root}: no such folder (expected a sweep directory of "
+                           f"python -m neffer --multirun, such as multirun/<date_time>)")
+    jobs = [p.parent.parent for p in root.rglob(".hydra/overrides.yaml")
+            if not any(part.startswith(".") for part in p.parent.parent.relative_to(root).parts)]
+    if not jobs:
+        raise CollectError(f"{root}: no jobs in this folder (no <job>/.hydra/overrides.yaml "
+                           f"below it); expected a sweep directory of python -m neffer "
+                           f"--multirun, such as multirun/<date_time>")
+    return sorted(jobs, key=lambda j: _job_order(root, j))
+
+
+def _job_order(root: Path, job: Path) -> tuple[Any, ...]:
+    """Sort key: the sweep's folder, then Hydra's job number (else the folder's name)."""
+    rel = job.relative_to(root)
+    hydra_yaml = job / ".hydra" / "hydra.yaml"
+    num = None
+    if hydra_yaml.is_file():
+        num = OmegaConf.select(OmegaConf.load(hydra_yaml), "hydra.job.num")
+    if num is None and rel.name.isdigit():
+        num = int(rel.name)
+    return (str(rel.parent), 0 if num is not None else 1, num if num is not None else 0,
+            rel.name)
+
+
+def _overrides(job: Path) -> dict[str, str]:
+    """The job's overrides as key -> value (``+study=x`` -> ``study``; ``~key``: deleted)."""
+    path = job / ".hydra" / "overrides.yaml"
+    try:
+        items = OmegaConf.load(path)
+    except Exception as exc:  # a YAML or I/O error, whatever its type: name the file
+        raise CollectError(f"{path}: does not read as a list of overrides: {exc}") from exc
+    out = {}
+    for item in items:
+        key, eq, value = str(item).partition("=")
+        if not eq:  # ~key
+            out[key] = "(deleted)"
+        else:
+            out[key.lstrip("+")] = value
+    return out
+
+
+def job_row(job: Path, name: str) -> dict[str, Any]:
+    """One row of the table: ``job`` (``name``), its overrides, ``status`` (``ok``,
+    ``partial``, ``no summary``) and the key figures of its summary."""
+    row: dict[str, Any] = {"job": name, **_overrides(job)}
+    path = job / "summary.json"
+    if not path.is_file():
+        return {**row, "status": "no summary"}
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise CollectError(f"{path}: does not read as JSON: {exc}") from exc
+    if summary.get("layout") == "runs":
+        return {**row, **_experiment_figures(summary)}
+    return {**row, "status": "partial" if summary.get("interrupted") else "ok",
+            **{k: summary.get(k) for k in _DEMO}}
+
+
+def _experiment_figures(summary: dict[str, Any]) -> dict[str, Any]:
+    """The key figures of an experiment's summary, each the mean over its seeds."""
+    from neffer.app import summary_runs
+
+    runs = summary_runs(summary)
+    agg = summary.get("aggregate", {})
+    out: dict[str, Any] = {"status": "partial" if summary.get("partial") else "ok",
+                           "seeds": " ".join(str(s) for s in summary.get("seeds", []))}
+    for seg in ("phase_2", *_arena_segments(runs)):
+        for rate in _RATES:
+            out[f"{seg}.{rate}"] = (agg.get(seg) or {}).get(rate)
+    claims = [sum(bool(v) for v in r["claims"].values()) for r in runs if "claims" in r]
+    out["claims_held"] = sum(claims) / len(claims) if claims else None
+    out["wall_time_s"] = summary.get("wall_time_s")
+    return out
+
+
+def _arenas(runs: Sequence[dict[str, Any]]) -> list[str]:
+    """The evaluation arenas of a job's runs, in the order it ran them."""
+    return [k[len("eval_"):] for k in runs[0] if k.startswith("eval_")] if runs else []
+
+
+def _arena_segments(runs: Sequence[dict[str, Any]]) -> list[str]:
+    return [seg.format(a) for a in _arenas(runs) for _, seg in _ROLES
+            if seg.format(a) in runs[0]]
+
+
+def collect(sweep_dir: str | Path, *, csv_path: str | Path | None = None,
+            md_path: str | Path | None = None) -> list[dict[str, Any]]:
+    """Read every job of the sweep in ``sweep_dir``; write ``results.csv`` and ``results.md``
+    (by default into ``sweep_dir``); return the rows."""
+    root = Path(sweep_dir)
+    rows = [job_row(j, str(j.relative_to(root))) for j in find_jobs(root)]
+    write_csv(rows, Path(csv_path) if csv_path else root / RESULTS_CSV)
+    md = Path(md_path) if md_path else root / RESULTS_MD
+    md.write_text(markdown_table(rows, title=f"Sweep `{root}`: {len(rows)} jobs") + "\n")
+    return rows
+
+
+def _columns(rows: Sequence[dict[str, Any]]) -> list[str]:
+    cols: dict[str, None] = {}
+    for r in rows:
+        cols.update(dict.fromkeys(r))
+    return list(cols)
+
+
+def write_csv(rows: Sequence[dict[str, Any]], path: Path) -> None:
+    """``rows`` as CSV: a column per key of any row (a figure without data left empty)."""
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=_columns(rows), restval="")
+        writer.writeheader()
+        writer.writerows([{k: "" if v is None else v for k, v in r.items()} for r in rows])
+
+
+def _fmt(value: Any, digits: int = 1) -> str:
+    if value is None or value == "":
+        return "n/a"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def markdown_table(rows: Sequence[dict[str, Any]], title: str = "") -> str:
+    """``rows`` as a markdown table: the overrides every job shares in a line above it, those
+    that differ as columns; per arena one cell of the learner's / the control's / the
+    designed controller's targets (and one of their collisions) per 1000 iterations."""
+    cols = _columns(rows)
+    figures = {"status", "seeds", "claims_held", "wall_time_s", *_DEMO}
+    figures |= {c for c in cols if c.endswith(_RATES)}
+    keys = [c for c in cols if c != "job" and c not in figures]
+    shared = [k for k in keys if len({r.get(k) for r in rows}) == 1 and rows[0].get(k)]
+    varied = [k for k in keys if k not in shared]
+    arenas = list(dict.fromkeys(c.split(".")[0][len("eval_"):] for c in cols
+                                if c.startswith("eval_") and c.endswith(_RATES)))
+    phase_2 = f"phase_2.{_RATES[0]}" in cols
+    seeds = "seeds" in cols and "seed" not in keys  # else the override says them
+    header = ["job", *varied, "status", *(["seeds"] if seeds else [])]
+    header += ["phase 2 targets/1000", "phase 2 collisions/1000"] if phase_2 else []
+    for a in arenas:
+        header += [f"{a} targets/1000 (L / C / D)", f"{a} collisions/1000 (L / C / D)"]
+    demo = [k for k in _DEMO if k in cols]
+    held = [f"claims held (of {len(CLAIMS)})"] if "claims_held" in cols else []
+    wall = "wall_time_s" in cols
+    header += [*demo, *held, *(["wall s"] if wall else [])]
+    lines = []
+    if title:
+        lines += [title, ""]
+    if shared:
+        lines += ["Shared by every job: " + " ".join(f"`{k}={rows[0][k]}`" for k in shared), ""]
+    lines += ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
+    for r in rows:
+        cells = [r["job"], *(_fmt(r.get(k, "")) for k in varied), r.get("status", "")]
+        if seeds:
+            cells.append(_fmt(r.get("seeds", "")))
+        if phase_2:
+            cells += [_fmt(r.get(f"phase_2.{rate}")) for rate in _RATES]
+        for a in arenas:
+            cells += [" / ".join(_fmt(r.get(f"{seg.format(a)}.{rate}")) for _, seg in _ROLES)
+                      for rate in _RATES]
+        cells += [_fmt(r.get(k), 3) for k in demo]
+        if "claims_held" in cols:
+            cells.append(_fmt(r.get("claims_held")))
+        if wall:
+            cells.append(_fmt(r.get("wall_time_s")))
+        lines.append("| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |")
+    return "\n".join(lines)
+
+
+class CollectSweep(Callback):
+    """At the end of a ``--multirun``: :func:`collect` into the sweep directory. A table that
+    cannot be made is said, and leaves the sweep's own outcome alone."""
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        sweep_dir = Path(str(config.hydra.sweep.dir))
+        if not sweep_dir.is_dir():
+            return
+        try:
+            rows = collect(sweep_dir)
+        # the jobs ran and wrote their outputs; a table that fails must not fail the sweep
+        except Exception as exc:
+            print(f"neffer: no results table for {sweep_dir}: {exc}", file=sys.stderr)
+            return
+        print(f"neffer: {len(rows)} jobs in {sweep_dir / RESULTS_MD} and {RESULTS_CSV}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m neffer.collect SWEEP_DIR [--csv PATH] [--md PATH]``: write the table and
+    print it; exit status 2, naming the folder, where it holds no jobs."""
+    ap = argparse.ArgumentParser(prog="python -m neffer.collect", description=(
+        "One row per job of a neffer multirun (its overrides and the key figures of its "
+        "summary.json), as results.csv and results.md in the sweep directory."))
+    ap.add_argument("sweep_dir", help="the sweep directory, e.g. multirun/<date_time>")
+    ap.add_argument("--csv", help=f"where the CSV goes (default SWEEP_DIR/{RESULTS_CSV})")
+    ap.add_argument("--md", help=f"where the markdown goes (default SWEEP_DIR/{RESULTS_MD})")
+    args = ap.parse_args(argv)
+    try:
+        collect(args.sweep_dir, csv_path=args.csv, md_path=args.md)
+    except CollectError as exc:
+        print(f"neffer.collect: {exc}", file=sys.stderr)
+        return 2
+    root = Path(args.sweep_dir)
+    print((Path(args.md) if args.md else root / RESULTS_MD).read_text(), end="")
+    print(f"\nwrote {args.csv or root / RESULTS_CSV} and {args.md or root / RESULTS_MD}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

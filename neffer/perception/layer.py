@@ -1,0 +1,175 @@
+"""``TuringLayer``: the RD-CNN of §2.2 as a layer of a PyTorch network.
+
+``forward(u)`` settles the two-layer RD-CNN and returns a feature of the settled pattern
+(``neffer.perception.features``), so the layer stacks in ``nn.Sequential`` like any other. Two
+input modes, chosen at construction:
+
+- ``input="initial"``, the paper's: ``u`` sets the initial state (the afferent map of Fig. 2b
+  writes the sensor readings into the first layer). The settled state is a stable equilibrium
+  of the field, which does not move when the initial state moves a little: the gradient
+  reaches the templates, and ``u`` gets exactly zero (the layer warns once when a backward
+  pass asks for it).
+- ``input="control"``: the Chua-Yang control input. ``u`` sets the initial state as above and
+  drives the field through a learnable control template ``B`` (one 3x3 template per layer
+  pair, zero-flux boundaries like ``A``)::
+
+      dx/dt = -x + A * y + B * u + z
+
+  The equilibrium now moves with ``u``: the implicit function theorem gives
+  ``dx*/du = -J^-1 dB*u/du`` as it gives ``dx*/dA``, so the layers before this one learn.
+
+With a control input the settle certificate is that of the driven field (the drive is a
+constant bias per cell, ``neffer.perception.settle``'s ``drive``). The Turing conditions
+(``neffer.perception.turing``) are conditions on ``A`` about the uniform equilibrium; the drive
+changes neither the Jacobian of a region nor so the growing modes, but it moves the
+equilibrium and, where ``B * u`` is not uniform, selects and shapes the pattern, as a forcing
+does: the layer's patterns are forced Turing patterns.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from neffer._checks import check_one_of
+from neffer.perception.features import FEATURES, feature_dim, pattern_feature
+from neffer.perception.rdcnn import RDCNN
+from neffer.perception.settle import FastSettle, OdeintSettle, check_settle_options
+
+__all__ = ["INPUT_MODES", "TuringLayer"]
+
+INPUT_MODES: tuple[str, ...] = ("initial", "control")
+"""``TuringLayer``'s ``input``: the input sets the initial state (the paper's), or it also
+drives the field through a control template ``B``."""
+
+
+class _ZeroGradNotice(torch.autograd.Function):
+    """Identity whose backward warns (once per layer) that the gradient of the initial state
+    is zero: the settled equilibrium does not depend on it."""
+
+    @staticmethod
+    def forward(ctx, u: torch.Tensor, layer: TuringLayer) -> torch.Tensor:
+        ctx.layer = layer
+        return u.view_as(u)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        layer = ctx.layer
+        if not layer._warned_initial:
+            layer._warned_initial = True
+            warnings.warn("TuringLayer(input='initial'): the gradient of the input is exactly "
+                          "zero (the input sets the initial state, and the settled equilibrium "
+                          "does not move when it moves a little); use input='control' for "
+                          "gradients that reach the layers before this one", stacklevel=2)
+        return grad, None
+
+
+class TuringLayer(nn.Module):
+    """The two-layer RD-CNN of §2.2 as a layer: ``forward(u)`` settles it and returns the
+    settled pattern's ``feature``.
+
+    Args:
+        size: grid side N (the paper's 5).
+        input: one of :data:`INPUT_MODES` (see the module docstring).
+        feature: what the layer returns of the settled pattern, a key of
+            ``neffer.perception.features.FEATURES``: ``"tanh"`` (default: tanh of both layers'
+            settled state, (B, 2 N^2), never flat), ``"state"`` (the state, (B, 2 N^2)) or
+            ``"output"`` (the first layer's clamped output, (B, N^2): the paper's pattern,
+            whose saturated cells have zero derivative).
+        cnn: the RD-CNN whose templates ``A`` and ``z`` the layer uses (None: the hand-set
+            Turing templates, ``RDCNN(size=size)``); they are the layer's parameters.
+        control_gain: ``input="control"``: the initial control template, this gain on each
+            layer's own centre cell (``B * u = control_gain * u``), a finite number.
+        solver, t_max, grad, grad_tol, on_unsettled: the settle's options
+            (``neffer.perception.settle.settle``); ``grad`` is ``"implicit"`` (default),
+            ``"adjoint"`` or ``"unrolled"``.
+
+    Shapes: ``u`` (B, N, N) (the first layer; the second starts at 0) or (B, 2, N, N), in
+    the layer's dtype (float32 or float64) and on its device; output (B, F),
+    ``F = feature_dim(feature, N)``. Samples that settle to an unstable equilibrium (the
+    all-zero input of the initial mode) or not at all (``on_unsettled`` says) carry no
+    gradient.
+    """
+
+    def __init__(self, size: int = 5, *, input: str = "initial", feature: str = "tanh",
+                 cnn: RDCNN | None = None, control_gain: float = 1.0,
+                 solver: FastSettle | OdeintSettle | None = None, t_max: float = 60.0,
+                 grad: str = "implicit", grad_tol: float | None = None,
+                 on_unsettled: str = "warn") -> None:
+        super().__init__()
+        check_one_of("TuringLayer", "input", input, INPUT_MODES)
+        check_one_of("TuringLayer", "feature", feature, tuple(FEATURES))
+        self.solver = check_settle_options(solver, t_max, grad, grad_tol, on_unsettled)
+        self.cnn = RDCNN(size=size) if cnn is None else cnn
+        if not isinstance(self.cnn, RDCNN):
+            raise TypeError(f"TuringLayer.cnn must be an RDCNN or None, got "
+                            f"{type(cnn).__name__}")
+        self.size = self.cnn.size
+        self.input, self.feature = input, feature
+        self.t_max, self.grad, self.grad_tol = t_max, grad, grad_tol
+        self.on_unsettled = on_unsettled
+        if input == "control":
+            gain = float(control_gain)
+            if not torch.isfinite(torch.tensor(gain)):
+                raise ValueError(f"TuringLayer.control_gain must be finite, got {control_gain}")
+            b = torch.zeros_like(self.cnn.A.detach())
+            b[0, 0, 1, 1] = b[1, 1, 1, 1] = gain
+            self.B = nn.Parameter(b)
+        else:
+            self.register_parameter("B", None)
+        self._warned_initial = False
+        self._warned_saturated = False
+
+    @property
+    def out_features(self) -> int:
+        """Width F of the output (B, F)."""
+        return feature_dim(self.feature, self.size)
+
+    def extra_repr(self) -> str:
+        return (f"size={self.size}, input={self.input!r}, feature={self.feature!r}, "
+                f"grad={self.grad!r}, out_features={self.out_features}")
+
+    def _initial_state(self, u: torch.Tensor) -> torch.Tensor:
+        """(B, 2, N, N) of ``u``, checked: shape, dtype and device against the layer's."""
+        n = self.size
+        if not isinstance(u, torch.Tensor):
+            raise TypeError(f"TuringLayer input must be a torch.Tensor of shape (B, {n}, {n}) "
+                            f"or (B, 2, {n}, {n}), got {type(u).__name__}")
+        a = self.cnn.A
+        if u.dtype != a.dtype:
+            raise TypeError(f"TuringLayer input is {u.dtype} but the layer's templates are "
+                            f"{a.dtype}: cast the input or call layer.to({u.dtype}) (mixed "
+                            f"dtypes are not promoted)")
+        if u.device != a.device:
+            raise TypeError(f"TuringLayer input is on {u.device} but the layer is on "
+                            f"{a.device}: move one of them")
+        if u.dim() == 3 and u.shape[1:] == (n, n) and u.shape[0] >= 1:
+            return torch.stack([u, torch.zeros_like(u)], dim=1)
+        if u.dim() == 4 and u.shape[1:] == (2, n, n) and u.shape[0] >= 1:
+            return u
+        raise ValueError(f"TuringLayer input must have shape (B, {n}, {n}) or "
+                         f"(B, 2, {n}, {n}) with B >= 1 (size={n}), got {tuple(u.shape)}")
+
+    def forward(self, u: torch.Tensor) -> torch.Tensor:
+        """The settled pattern's feature (B, F) for the inputs ``u`` (class docstring)."""
+        x0 = self._initial_state(u)
+        drive = None
+        if self.input == "control":
+            drive = F.conv2d(F.pad(x0, (1, 1, 1, 1), mode="replicate"), self.B)
+        elif x0.requires_grad and torch.is_grad_enabled():
+            x0 = _ZeroGradNotice.apply(x0, self)
+        settled = self.cnn.settle(x0, solver=self.solver, t_max=self.t_max, grad=self.grad,
+                                  grad_tol=self.grad_tol, on_unsettled=self.on_unsettled,
+                                  drive=drive)
+        if (self.feature == "output" and settled.stable is not None
+                and not self._warned_saturated
+                and bool((settled.state[:, 0].detach().abs() >= 1).all())):
+            self._warned_saturated = True
+            warnings.warn("TuringLayer(feature='output'): every first-layer cell of this batch "
+                          "settled saturated (|x| >= 1), where the output clamp has zero "
+                          "derivative, so a loss on it gives zero gradients; use "
+                          "feature='state' or 'tanh'", stacklevel=2)
+        return pattern_feature(settled, self.feature)
