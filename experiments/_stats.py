@@ -91,6 +91,12 @@ def iqm_ci(x, n_boot: int = 10000) -> tuple[float, float, float]:
     return stratified_iqm(np.asarray(x, float)[:, None], n_boot)
 
 
+def ms_iqm(x) -> str:
+    """A table cell: ``mean ± sd; IQM q [lo, hi]`` (:func:`ms`, :func:`iqm_ci`)."""
+    q, lo, hi = iqm_ci(x)
+    return f"{ms(x)}; IQM {q:.3g} [{lo:.3g}, {hi:.3g}]"
+
+
 MARKER = "<!-- discussion -->"
 """Below this line a generated doc holds its hand-written discussion, kept on regeneration."""
 

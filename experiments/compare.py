@@ -41,8 +41,8 @@ import yaml
 from _stats import (
     bootstrap_ci,
     detectable_effect,
-    iqm_ci,
     ms,
+    ms_iqm,
     paired,
     stratified_iqm,
     write_doc_keeping_discussion,
@@ -371,9 +371,7 @@ def _rl_table(arms: dict[str, list[dict]], rl: dict[str, list[dict]]) -> list[st
         cells = []
         for a in arenas:
             for m in MEASURES:
-                v = [e[f"eval_{a}"][m] for e in ev]
-                q, lo, hi = iqm_ci(v)
-                cells.append(f"{ms(v)}; IQM {q:.3g} [{lo:.3g}, {hi:.3g}]")
+                cells.append(ms_iqm([e[f"eval_{a}"][m] for e in ev]))
         lines.append(f"| {name} | {len(ev)} | " + " | ".join(cells) + " |")
     return lines
 

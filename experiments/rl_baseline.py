@@ -46,7 +46,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _stats import iqm_ci, ms
+from _stats import ms_iqm
 
 ALGOS = ("ppo", "dqn", "random")
 OBSERVATIONS = ("cs", "pattern")
@@ -373,9 +373,7 @@ def table(summaries: list[dict[str, Any]]) -> list[str]:
         cells = []
         for arena in ARENAS:
             for key in MEASURES:
-                v = [r[f"eval_{arena}"][key] for r in rows]
-                q, lo, hi = iqm_ci(v)
-                cells.append(f"{ms(v)}; IQM {q:.3g} [{lo:.3g}, {hi:.3g}]")
+                cells.append(ms_iqm([r[f"eval_{arena}"][key] for r in rows]))
         lines.append(f"| {arm.name} | {len(rows)} | " + " | ".join(cells) + " |")
     return lines
 

@@ -44,3 +44,18 @@ def tiny_cfg():
     def make(*overrides: str):
         return compose_config(*TINY, *overrides)
     return make
+
+
+ROOM = """defaults:
+  - base_arena
+  - _self_
+
+name: room
+size: [300, 300]
+obstacles:
+  - box: [100, 100, 60, 60]
+targets:
+  - [250, 250]
+start: [50, 50, 0]
+"""
+"""An arena of one's own in the arena YAML format (the tests of ``--config-dir`` arenas)."""

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import CONF, ROOT, TINY, compose_config
+from conftest import CONF, ROOM, ROOT, TINY, compose_config
 
 import neffer
 from neffer import RDCNN
@@ -360,18 +360,6 @@ def test_version_is_neffers(monkeypatch, capsys):
     assert version() == neffer.__version__
 
 
-ROOM = """defaults:
-  - base_arena
-  - _self_
-
-name: room
-size: [300, 300]
-obstacles:
-  - box: [100, 100, 60, 60]
-targets:
-  - [250, 250]
-start: [50, 50, 0]
-"""
 
 
 def test_an_arena_file_as_the_option_is_refused_with_the_command_that_loads_it(

@@ -7,7 +7,7 @@ import dataclasses
 from pathlib import Path
 
 import pytest
-from conftest import CONF, ROOT, compose_config
+from conftest import CONF, ROOM, ROOT, compose_config
 from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ConfigKeyError, ValidationError
 
@@ -142,18 +142,6 @@ def test_logger_options_build_their_config():
                                 "logger.flush_secs=5")).logger == LoggerConfig("tensorboard", 5)
 
 
-ROOM = """defaults:
-  - base_arena
-  - _self_
-
-name: room
-size: [300, 300]
-obstacles:
-  - box: [100, 100, 60, 60]
-targets:
-  - [250, 250]
-start: [50, 50, 0]
-"""
 
 
 def _config_dir(tmp_path: Path, **arenas: str) -> Path:

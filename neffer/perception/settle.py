@@ -664,7 +664,7 @@ def _settle_compiled(ops: _Operands, x0: torch.Tensor, dt: float, t_max: float,
     ``zb`` (B, D): a bias per sample (a drive; None: the templates' ``z`` for all).
 
     Returns (state (B, D), time (B,), converged (B,))."""
-    from neffer.perception._kernel import stage_constants, settle_loop
+    from neffer.perception._kernel import settle_loop, stage_constants
 
     steps, cert = _compiled_operands(ops, dt)
     x = x0.reshape(x0.shape[0], -1)
