@@ -41,6 +41,7 @@ def test_submitit_local_sweep(tmp_path):
     assert [r["seed"] for r in runs] == [0, 1] and runs[0]["rf_weights"] != runs[1]["rf_weights"]
 
 
+@pytest.mark.slow  # a local Ray instance takes one to five minutes to start on two cores
 @needs_ray
 def test_ray_local_sweep(tmp_path):
     runs = _sweep(tmp_path, "hydra/launcher=ray", "+hydra.launcher.ray.init.num_cpus=2")

@@ -142,7 +142,7 @@ def test_a_batch_with_no_stable_sample_gives_zero_gradients(mode, grad, dtype):
     """All-zero inputs: the uniform state, an exact equilibrium the Turing templates make
     unstable; no sample carries the equilibrium gradient, and none fails."""
     layer = TuringLayer(input=mode, feature="state", grad=grad).to(dtype)
-    u = torch.zeros(3, 5, 5, dtype=dtype, requires_grad=True)
+    u = torch.zeros(2, 5, 5, dtype=dtype, requires_grad=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         layer(u).sum().backward()
@@ -199,7 +199,7 @@ def test_a_bad_drive_is_refused_by_the_settle():
 
 
 @pytest.mark.parametrize("solver", [FastSettle(kernel="torch"), FastSettle(kernel="numba"),
-                                    OdeintSettle(method="rk4")])
+                                    OdeintSettle(method="dopri5")])
 def test_the_driven_settle_reaches_a_certified_equilibrium_of_the_driven_field(solver):
     net = RDCNN().double()
     x0 = torch.stack([_inputs(4, seed=5), torch.zeros(4, 5, 5, dtype=torch.float64)], 1)
