@@ -133,18 +133,45 @@ class ConfigCheck(Callback):
         except ConfigError as exc:
             print(f"neffer: config error: {exc}", file=sys.stderr)
             sys.exit(EXIT_CONFIG)
-        try:
+        with _exit_on_sigint():
             warm_up(parts, task=config.task.name)
-        except KeyboardInterrupt:
-            print("\nneffer: interrupted while compiling kernels; nothing was written",
-                  file=sys.stderr)
-            sys.exit(EXIT_INTERRUPTED)
 
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
         self._check(config)
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         self._check(config)
+
+
+_INTERRUPTED_COMPILING = "\nneffer: interrupted while compiling kernels; nothing was written"
+
+
+class _exit_on_sigint:  # noqa: N801  (a context manager, named for what it does)
+    """While compiling, before anything is written: Ctrl-C ends the process at once (status
+    130). A KeyboardInterrupt would not do: raised while a finalizer runs (llvmlite frees
+    objects all through a compilation), Python prints it as ignored and goes on."""
+
+    def __enter__(self) -> None:
+        import signal
+        import threading
+
+        self._old = None
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._stop)
+
+    @staticmethod
+    def _stop(signum: int, frame: Any) -> None:
+        print(_INTERRUPTED_COMPILING, file=sys.stderr, flush=True)
+        os._exit(EXIT_INTERRUPTED)
+
+    def __exit__(self, exc_type: Any, *exc: Any) -> None:
+        import signal
+
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        if exc_type is KeyboardInterrupt:  # a SIGINT raised before the handler was in place
+            print(_INTERRUPTED_COMPILING, file=sys.stderr, flush=True)
+            sys.exit(EXIT_INTERRUPTED)
 
 
 def config_dirs(hydra_cfg: Any) -> list[str]:
