@@ -57,13 +57,8 @@ class Field(torch.nn.Module):
         super().__init__()
         self.layer, self.u = layer, u
 
-    def drive(self) -> torch.Tensor:
-        import torch.nn.functional as F
-
-        return F.conv2d(F.pad(self.u, (1, 1, 1, 1), mode="replicate"), self.layer.B)
-
     def forward(self, t, x: torch.Tensor) -> torch.Tensor:
-        return self.layer.cnn(t, x) + self.drive()
+        return self.layer.cnn(t, x) + self.layer.drive(self.u)
 
 
 def cases(layer: TuringLayer, deq_iters: list[int]) -> dict:

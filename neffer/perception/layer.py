@@ -153,12 +153,19 @@ class TuringLayer(nn.Module):
         raise ValueError(f"TuringLayer input must have shape (B, {n}, {n}) or "
                          f"(B, 2, {n}, {n}) with B >= 1 (size={n}), got {tuple(u.shape)}")
 
+    def drive(self, x0: torch.Tensor) -> torch.Tensor:
+        """The control term ``B * u`` (B, 2, N, N) of the initial states ``x0`` (B, 2, N, N),
+        zero-flux as ``A * y`` (``input="control"`` only)."""
+        if self.B is None:
+            raise RuntimeError("TuringLayer.drive: only input='control' has a control template")
+        return F.conv2d(F.pad(x0, (1, 1, 1, 1), mode="replicate"), self.B)
+
     def forward(self, u: torch.Tensor) -> torch.Tensor:
         """The settled pattern's feature (B, F) for the inputs ``u`` (class docstring)."""
         x0 = self._initial_state(u)
         drive = None
         if self.input == "control":
-            drive = F.conv2d(F.pad(x0, (1, 1, 1, 1), mode="replicate"), self.B)
+            drive = self.drive(x0)
         elif x0.requires_grad and torch.is_grad_enabled():
             x0 = _ZeroGradNotice.apply(x0, self)
         settled = self.cnn.settle(x0, solver=self.solver, t_max=self.t_max, grad=self.grad,
