@@ -43,7 +43,9 @@ from neffer.perception import (
 from neffer.perception.features import FEATURES, feature_dim, pattern_feature
 from neffer.protocol import (
     CLAIMS,
+    PRUNE_RULES,
     RF_KEYS,
+    STOP_RULES,
     Experiment,
     Interrupted,
     ProtocolConfig,
@@ -60,6 +62,7 @@ from neffer.sensing import (
     Scaling,
     afferent_map,
     cs_vector,
+    pruned_mask,
     scale,
     scale_readings,
     sensor_like,
@@ -97,7 +100,7 @@ __all__ = [
     # sensing
     "OBSTACLE_SENSORS", "TARGET_SENSORS", "CS_NAMES", "AFFERENT_CELLS", "AFFERENT_MODES",
     "Scaling", "scale",
-    "cs_vector", "scale_readings", "afferent_map", "sensor_like",
+    "cs_vector", "scale_readings", "afferent_map", "sensor_like", "pruned_mask",
     # perception
     "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
     "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle", "OdeintSettle",
@@ -113,7 +116,8 @@ __all__ = [
     "Navigation", "MAP_ACTS", "DesignedController",
     # loop and protocol
     "Agent", "Iteration", "Loop", "Modes", "Perception", "RobotRNG", "Experiment", "ProtocolConfig",
-    "Interrupted", "ResumeError", "CLAIMS", "RF_KEYS", "claims_hold",
+    "Interrupted", "ResumeError", "CLAIMS", "RF_KEYS", "claims_hold", "PRUNE_RULES",
+    "STOP_RULES",
     # tuning
     "Tuner", "TuningConfig", "FullTemplates", "TuringScalars", "PolicyObjective",
     "ReadoutObjective", "ReplayBuffer", "BlackBoxTuner", "BlackBoxConfig", "save_templates",

@@ -285,7 +285,7 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
     exp = Experiment(make_agent=parts.make_agent, world_config=parts.world,
                      layout=parts.layout, eval_layouts=parts.eval_layouts, seeds=parts.seeds,
                      protocol=parts.protocol, run_dir=out_dir, fingerprint=fingerprint(cfg),
-                     logger=logger)
+                     logger=logger, pruned=parts.pruned)
     t0 = time.perf_counter()
     interrupted = None
     try:
@@ -444,7 +444,8 @@ def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float,
     for r in runs:
         w = " ".join(f"{k}={v:+.3g}" for k, v in r["rf_weights"].items())
         held = sum(r["claims"].values())
-        print(f"  seed {r['seed']}: RF {w}  ({held}/{len(r['claims'])} claims hold)")
+        pruned = f"; pruned: {' '.join(r['pruned'])}" if r.get("pruned") else ""
+        print(f"  seed {r['seed']}: RF {w}  ({held}/{len(r['claims'])} claims hold{pruned})")
     arenas = [k[len("eval_"):] for k in runs[0] if k.startswith("eval_")]
     for r in runs:
         lines = verdict(r, arenas)

@@ -40,7 +40,7 @@ from neffer.navigation import Navigation
 from neffer.perception import RDCNN, Settled
 from neffer.perception.features import feature_dim, pattern_feature
 from neffer.reflexes import US_NONE, Reflexes
-from neffer.sensing import afferent_map
+from neffer.sensing import CS_NAMES, afferent_map
 from neffer.world import Reading, StepResult, WorldBatch
 
 __all__ = ["Agent", "Iteration", "Loop", "Modes", "Perception"]
@@ -134,6 +134,9 @@ class Perception:
     without a net)."""
     settled: Settled | None
     """The settled patterns of ``x0`` (None without a net)."""
+    unpruned: Reading | None = None
+    """The reading before pruning, which the reflexes read (None: nothing is pruned, it is
+    ``reading``)."""
 
 
 @dataclass
@@ -141,7 +144,7 @@ class Iteration:
     """What one iteration did, all batched over B robots."""
 
     reading: Reading
-    """The sensors at the start of the iteration."""
+    """The sensors at the start of the iteration (without the pruned CSs)."""
     x0: torch.Tensor | None
     """(B, 2, N, N) the RD-CNN's initial state set by the reading (None without a net)."""
     pattern: torch.Tensor | None
@@ -186,12 +189,19 @@ class Loop:
     last action (a US of the next reading) and the motor map's last input, action and winner
     (rated by the next DRF). ``state_dict``/``load_state_dict`` checkpoint it together with
     the world, the learners and the random streams.
+
+    ``pruned`` (B, 9) bool (order of ``neffer.sensing.CS_NAMES``), default None (nothing
+    pruned): the CSs each robot does without. Their sensors read "none" for everything the
+    CSs feed (the RD-CNN, the RF, the motor map's gate, the designed controller); the reflexes
+    keep the full reading of their USs. A robot's RF weights of its pruned CSs must be 0
+    (``RewardFunction.prune``): with the CS at 0 they then stay 0.
     """
 
     _LINKS = ("found", "prev_v", "prev_u", "prev_winner", "prev_mm")
     """The loop's links between iterations (tensors with leading B)."""
 
-    def __init__(self, world: WorldBatch, agent: Agent, rng: RobotRNG | None = None) -> None:
+    def __init__(self, world: WorldBatch, agent: Agent, rng: RobotRNG | None = None,
+                 pruned: torch.Tensor | None = None) -> None:
         b = world.batch_size
         if rng is not None and len(rng) != b:
             raise ValueError(f"Loop: rng has {len(rng)} streams for a batch of {b} robots")
@@ -211,6 +221,8 @@ class Loop:
                              "rng=RobotRNG(seeds)")
         self.world, self.agent, self.rng = world, agent, rng
         self.batch_size = b
+        self.pruned: torch.Tensor | None = None
+        self.set_pruned(pruned)
         width = feature_dim(agent.feature, agent.net.size) if agent.net is not None else 0
         dtype = agent.motor_map.w_in.dtype if agent.motor_map is not None else torch.float64
         self.found = torch.zeros(b, dtype=torch.bool)
@@ -226,6 +238,21 @@ class Loop:
         self._no_winner = torch.full((b,), -1, dtype=torch.int64)
         self._no_us = torch.full((b,), US_NONE, dtype=torch.int64)
 
+    def set_pruned(self, pruned: torch.Tensor | None) -> None:
+        """The CSs each robot does without from the next sensing on: ``pruned`` (B, 9) bool
+        (None or all False: none; see the class docstring)."""
+        b = self.batch_size
+        if pruned is not None:
+            if not (isinstance(pruned, torch.Tensor) and pruned.dtype == torch.bool
+                    and pruned.shape == (b, len(CS_NAMES))):
+                what = (f"{pruned.dtype} tensor of shape {tuple(pruned.shape)}"
+                        if isinstance(pruned, torch.Tensor) else type(pruned).__name__)
+                raise ValueError(f"Loop: pruned must be a ({b}, {len(CS_NAMES)}) bool tensor "
+                                 f"(robots x CSs), got {what}")
+            pruned = pruned.clone() if bool(pruned.any()) else None
+        self.pruned = pruned
+        self._seen = None
+
     # ------------------------------------------------------------------ steps 1-2
     def observe(self) -> Perception:
         """Sense and perceive the world as it stands (steps 1 and 2); the next :meth:`step`
@@ -234,14 +261,17 @@ class Loop:
         if self._seen is None:
             with torch.inference_mode():
                 agent = self.agent
-                reading = self.world.sense()
+                reading = unpruned = self.world.sense()
+                if self.pruned is not None:
+                    reading = unpruned.without(self.pruned)
                 x0 = settled = None
                 if agent.net is not None:
                     net = agent.net
                     x0 = afferent_map(reading.cs, size=net.size, dtype=net.A.dtype,
                                       side=agent.navigation.side(reading.target_orientation))
                     settled = net.settle(x0, **agent.settle)
-                self._seen = Perception(reading, x0, settled)
+                self._seen = Perception(reading, x0, settled,
+                                        None if self.pruned is None else unpruned)
         return self._seen
 
     # ------------------------------------------------------------------ one iteration
@@ -298,7 +328,8 @@ class Loop:
                                                        self.prev_winner, drf, rated)
 
         # choose: reflexes override; else explore, the caller's action, or the motor map
-        chosen, us, used_mm, winner = self._choose(reading, v, noise, modes, action)
+        chosen, us, used_mm, winner = self._choose(reading, seen.unpruned or reading, v, noise,
+                                                   modes, action)
 
         # act
         result = self.world.step(chosen)
@@ -315,17 +346,17 @@ class Loop:
                          used_mm=used_mm, winner=winner, action=chosen, result=result,
                          modes=modes)
 
-    def _choose(self, reading: Reading, v: torch.Tensor | None, noise: torch.Tensor | None,
-                modes: Modes, action: torch.Tensor | None
+    def _choose(self, reading: Reading, unpruned: Reading, v: torch.Tensor | None,
+                noise: torch.Tensor | None, modes: Modes, action: torch.Tensor | None
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Step 4: (action (B, 2) float64, us (B,) int64, used_mm (B,) bool, winner (B,)
-        int64, -1 where the motor map did not act)."""
+        int64, -1 where the motor map did not act). The reflexes read ``unpruned``."""
         agent, no_winner = self.agent, self._no_winner
         reflexes = agent.reflexes
         if reflexes is None:
             return action, self._no_us, self._none, no_winner
         turn = None if reflexes.turn_noise == 0 else noise[:, 0]
-        reflex = reflexes(reading, noise=turn)
+        reflex = reflexes(unpruned, noise=turn)
         free = reflex.us == US_NONE
         if action is not None:
             return (torch.where(free[:, None], action, reflex.action), reflex.us, self._none,

@@ -73,8 +73,12 @@ class Navigation:
 
     def side(self, target_orientation: torch.Tensor) -> torch.Tensor | None:
         """The ``side`` argument of :func:`~neffer.sensing.afferent_map` for a reading's
-        ``target_orientation`` (B,): the orientation where ``afferent="sided"``, else None."""
-        return target_orientation if self.afferent == "sided" else None
+        ``target_orientation`` (B,): the orientation where ``afferent="sided"``, else None.
+        An orientation that reads "none" (``inf``: no target, or the O sensor pruned) tells no
+        side: the target's CSs go on both of their cells."""
+        if self.afferent != "sided":
+            return None
+        return target_orientation.nan_to_num(posinf=0.0, neginf=0.0)
 
     def where(self, cs: torch.Tensor) -> torch.Tensor | None:
         """(B,) bool: where the map may act for the CS vectors ``cs`` (B, 9), or None where it

@@ -12,6 +12,7 @@ Everything here is batched over leading dimensions and has no state.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -40,6 +41,27 @@ AFFERENT_CELLS: dict[str, tuple[tuple[int, int], ...]] = {
     "T": ((1, 1), (1, 3)),
     "O": ((3, 1), (3, 3)),
 }
+
+
+def pruned_mask(names: Sequence[str], field: str = "sensing.pruned") -> torch.Tensor:
+    """(9,) bool, True at the CSs ``names`` (from ``CS_NAMES``) that the robot does without.
+
+    A pruned CS is gone for the robot's high-level pathway (paper §4's "pruning of the
+    low-weighted high level sensors"): its sensor reads "none", so its CS is 0, its CNN cells
+    stay 0 and its RF weight stays 0 (``neffer.loop.Loop``). A name that is not a CS, or a
+    name given twice, is refused, naming ``field`` and the known names."""
+    if isinstance(names, str):
+        raise ValueError(f"{field} must be a list of CS names from {list(CS_NAMES)}, "
+                         f"got the string {names!r}")
+    names = list(names)
+    unknown = [n for n in names if n not in CS_NAMES]
+    if unknown:
+        raise ValueError(f"{field}: unknown CS names {unknown}; known: {list(CS_NAMES)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"{field}: each CS may be named once, got {names}")
+    mask = torch.zeros(len(CS_NAMES), dtype=torch.bool)
+    mask[[CS_NAMES.index(n) for n in names]] = True
+    return mask
 
 
 EDGE_EXPONENT = 3.0

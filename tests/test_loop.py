@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 from conftest import compose_config
 
 from neffer import Agent, Loop, Modes, Reflexes, RobotRNG, WorldBatch, load_arena
 from neffer.config import build
-from neffer.reflexes import US_NONE
+from neffer.reflexes import US_NONE, US_PROXIMITY
+from neffer.sensing import CS_NAMES
 
 
 def _agent_and_world(batch: int = 2, seeds=(0, 1)):
@@ -223,3 +226,34 @@ def test_the_loops_inference_mode_leaves_autograd_working():
     out = net.settle(afferent_map(cs, size=net.size, dtype=net.A.dtype)).state
     out.sum().backward()
     assert net.A.grad is not None and torch.isfinite(net.A.grad).all()
+
+
+def test_a_pruned_robot_senses_none_where_its_cs_are_pruned_and_reflexes_keep_theirs():
+    # two robots at the same pose 30 px from a target, robot 1 without T, O and FL: its
+    # CSs and the CNN cells they set read 0, and its approach reflex still turns to the target
+    loop = _robots([0, 1])
+    pruned = torch.zeros(2, len(CS_NAMES), dtype=torch.bool)
+    pruned[1, [CS_NAMES.index(n) for n in ("T", "O", "FL")]] = True
+    loop.set_pruned(pruned)
+    for i in range(2):
+        loop.world.place_robot(560.0, 400.0, 90.0, index=i)  # the target at (580, 420)
+    it = loop.step(Modes.fill(2, learn_rf=True))
+    full, cut = it.reading[0], it.reading[1]
+    assert (full.cs[7:] > 0).all() and torch.isfinite(full.target_orientation)
+    assert (cut.cs[7:] == 0).all() and cut.target_distance == math.inf
+    assert cut.distance[CS_NAMES.index("FL")] == math.inf
+    assert torch.equal(cut.cs[[0, 2, 3, 4, 5, 6]], full.cs[[0, 2, 3, 4, 5, 6]])
+    assert it.x0[1].abs().sum() < it.x0[0].abs().sum()
+    assert int(it.us[0]) == int(it.us[1]) == US_PROXIMITY
+    assert torch.equal(it.action[0], it.action[1])  # the approach reads its own sensors
+    with pytest.raises(ValueError, match=r"pruned must be a \(2, 9\) bool tensor"):
+        loop.set_pruned(torch.zeros(2, 7, dtype=torch.bool))
+
+
+def test_pruning_nothing_is_the_unpruned_loop_bit_for_bit():
+    a, b = _robots([4]), _robots([4])
+    b.set_pruned(torch.zeros(1, len(CS_NAMES), dtype=torch.bool))
+    modes = Modes.fill(1, learn_rf=True, use_mm=True, learn_mm=True, explore_mm=True)
+    for _ in range(100):
+        x, y = a.step(modes), b.step(modes)
+        assert torch.equal(x.action, y.action) and torch.equal(x.rf, y.rf)

@@ -17,18 +17,21 @@ import neffer.loop as loop_module
 from neffer import Experiment, Interrupted, ProtocolConfig
 from neffer.app import strip_timing
 from neffer.config import build
+from neffer.protocol.config import RF_KEYS
+from neffer.sensing import CS_NAMES
 
 TINY = dict(phase1_rf_updates=3, phase1_max_iterations=300, phase2_iterations=120,
             eval_iterations=40, eval_arenas=("heldout_easy",), checkpoint_every=50,
             log_every=10)
 
 
-def make(tmp_path=None, seeds=(0,), overrides=(), **protocol):
+def make(tmp_path=None, seeds=(0,), overrides=(), pruned=(), **protocol):
     parts = build(compose_config(*overrides))
     cfg = ProtocolConfig(**{**TINY, **protocol})
     return Experiment(make_agent=parts.make_agent, world_config=parts.world,
                       layout=parts.layout, eval_layouts=parts.eval_layouts, seeds=list(seeds),
-                      protocol=cfg, run_dir=tmp_path, fingerprint={"protocol": str(cfg)})
+                      protocol=cfg, run_dir=tmp_path, fingerprint={"protocol": str(cfg)},
+                      pruned=pruned)
 
 
 def test_phase_switch_after_the_set_number_of_rf_updates():
@@ -142,8 +145,73 @@ def test_resume_with_another_config_is_refused(tmp_path):
         make(tmp_path, eval_iterations=20).run(resume=True, progress_bar=False)
 
 
+def test_prune_lowest_prunes_the_smallest_weights_of_phase_1_for_the_rest():
+    (s,) = make(seeds=(2,), prune_lowest=3).run(progress_bar=False)
+    (plain,) = make(seeds=(2,)).run(progress_bar=False)
+    assert s["phase1_rf_weights"] == plain["phase1_rf_weights"]  # phase 1 is the same robot
+    w = s["phase1_rf_weights"]
+    smallest = sorted(w, key=lambda k: abs(w[k]))[:3]
+    names = dict(zip(RF_KEYS, CS_NAMES, strict=True))
+    assert s["pruned"] == [names[k] for k in RF_KEYS if k in smallest]
+    for k in smallest:  # fixed at 0 through phase 2's updates and decay
+        assert s["rf_weights"][k] == 0.0 and s["control"]["rf_weights"][k] == 0.0
+    assert s["phase_2"]["rf_updates"] > 0
+    assert s["rf_weights"] != plain["rf_weights"]
+
+
+def test_a_robot_without_its_target_sensors_never_lets_the_target_navigator_act():
+    # sensing.pruned from the start: T and O read none, so the map (which acts where a target
+    # is sensed) never acts
+    (s,) = make(seeds=(1,), pruned=("T", "O"), phase2_iterations=400).run(progress_bar=False)
+    assert s["pruned"] == ["T", "O"]
+    assert s["rf_weights"]["target_distance"] == s["rf_weights"]["target_orientation"] == 0.0
+    assert s["phase1_rf_weights"]["target_distance"] == 0.0
+    assert s["phase_2"]["mm_updates"] == 0 and s["eval_training"]["mm_updates"] == 0
+
+
+def test_stable_stop_ends_phase_1_when_the_signature_held():
+    (s,) = make(phase1_stop="stable", phase1_stable_window=6,
+                phase1_max_iterations=3000).run(progress_bar=False)
+    assert s["phase1_stop"] == "stable" and s["phase1_reached_rf_updates"]
+    assert s["phase1_rf_update_count"] >= 7  # the one that set it, then six without a change
+    (cap,) = make(phase1_stop="stable", phase1_stable_window=10**5,
+                  phase1_max_iterations=80).run(progress_bar=False)
+    assert not cap["phase1_reached_rf_updates"] and cap["phase_switch_iteration"] == 80
+
+
+def test_run_with_pruning_and_stable_stop_resumes_to_the_same_summary(tmp_path, monkeypatch):
+    kw = dict(prune_random=2, prune_draw=1, phase1_stop="stable", phase1_stable_window=4)
+    reference = make(tmp_path / "ref", **kw).run(progress_bar=False)
+    exp = make(tmp_path / "run", **kw)
+    step = loop_module.Loop.step
+    calls = {"n": 0}
+
+    def counting(self, modes=None):
+        calls["n"] += 1
+        if calls["n"] == reference[0]["phase_switch_iteration"] + 60:  # in phase 2
+            exp._on_signal(2, None)
+        return step(self, modes)
+
+    monkeypatch.setattr(loop_module.Loop, "step", counting)
+    with pytest.raises(Interrupted):
+        exp.run(progress_bar=False)
+    monkeypatch.setattr(loop_module.Loop, "step", step)
+    resumed = make(tmp_path / "run", **kw).run(resume=True, progress_bar=False)
+    assert strip_timing(resumed) == strip_timing(reference)
+    assert len(reference[0]["pruned"]) == 2
+
+
+def test_pruning_more_than_is_left_names_the_fields():
+    with pytest.raises(ValueError, match=r"protocol.prune_lowest: 2 .* only 1 .* sensing.pruned"):
+        make(pruned=CS_NAMES[:8], prune_lowest=2)
+    with pytest.raises(ValueError, match="sensing.pruned: unknown CS names"):
+        make(pruned=("front",))
+
+
 @pytest.mark.parametrize("field, value", [("phase2_iterations", -1), ("log_every", 0),
-                                          ("eval_arenas", "heldout_easy"), ("control", 1)])
+                                          ("eval_arenas", "heldout_easy"), ("control", 1),
+                                          ("phase1_stop", "never"), ("prune_lowest", 10),
+                                          ("phase1_stable_tol", 2.0)])
 def test_bad_protocol_values_name_the_field(field, value):
     with pytest.raises(ValueError, match=f"ProtocolConfig.{field}"):
         ProtocolConfig(**{field: value})

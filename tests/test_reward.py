@@ -328,3 +328,21 @@ def test_step_follows_buffers_replaced_by_assign():
         got, want = rf.step(y, hit, ~hit), other.step(y, hit, ~hit)
         assert all(torch.equal(a, b) for a, b in zip(got, want, strict=True))
     assert torch.equal(rf.m, other.m) and rf.m.data_ptr() != other.m.data_ptr()
+
+
+def test_pruned_weights_are_zero_and_stay_zero_while_their_cs_reads_zero():
+    y, col, fnd = _readings()
+    rf = RewardFunction(batch_size=2, quiet_before_decay=1)
+    for t in range(4):  # some history first, with both CSs seen
+        rf.step(y[t], torch.tensor(col[t]), torch.tensor(fnd[t]))
+    pruned = torch.zeros(2, 9, dtype=torch.bool)
+    pruned[0, [F, TAR]] = True
+    before = rf.m.clone()
+    rf.prune(pruned)
+    assert (rf.m[0, [F, TAR]] == 0).all() and torch.equal(rf.m[1], before[1])
+    for t in range(4, 8):  # from now on the loop gives the pruned CSs as 0
+        rf.step(y[t].masked_fill(pruned, 0.0), torch.tensor(col[t]), torch.tensor(fnd[t]))
+    assert (rf.m[0, [F, TAR]] == 0).all() and rf.n_updates[0] > 2
+    assert (rf.m[0, [ORI]] != before[0, [ORI]]).all()
+    with pytest.raises(ValueError, match=r"pruned must be a \(2, 9\) bool tensor"):
+        rf.prune(torch.zeros(2, 7, dtype=torch.bool))

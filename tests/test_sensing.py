@@ -14,6 +14,7 @@ from neffer import (
     Scaling,
     afferent_map,
     cs_vector,
+    pruned_mask,
     scale,
     sensor_like,
 )
@@ -120,3 +121,13 @@ def test_afferent_map_casts_like_to_and_keeps_autograd(size, dtype, grad):
     if grad:
         x0.sum().backward()
         assert torch.equal(cs.grad.sum(-1), torch.full((3, 4), 11.0, dtype=torch.float64))
+
+
+def test_pruned_mask_names_the_cs_and_refuses_others():
+    mask = pruned_mask(["T", "FL"])
+    assert [c for c, x in zip(CS_NAMES, mask.tolist(), strict=True) if x] == ["FL", "T"]
+    assert not pruned_mask([]).any()
+    for bad, match in [(["front"], r"sensing.pruned: unknown CS names \['front'\]; known"),
+                       (["F", "F"], "each CS may be named once"), ("F", "must be a list")]:
+        with pytest.raises(ValueError, match=match):
+            pruned_mask(bad)

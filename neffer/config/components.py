@@ -28,6 +28,7 @@ from neffer.perception.settle import check_settle_options
 from neffer.protocol import LoggerConfig, ProtocolConfig
 from neffer.protocol.loggers import require_tensorboard
 from neffer.reflexes import Reflexes
+from neffer.sensing import pruned_mask
 from neffer.tuning import BlackBoxConfig, BlackBoxTuner, Tuner, TuningConfig
 from neffer.world import Layout, WorldConfig, arena_names, load_arena, parse_layout
 
@@ -74,6 +75,8 @@ class Components:
     """The tuning options where ``cnn.templates`` is ``tuned`` or ``blackbox``, else None."""
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     """Where the metrics go (``logger=csv`` or ``logger=tensorboard``)."""
+    pruned: tuple[str, ...] = ()
+    """The CSs every robot does without (``sensing.pruned``)."""
 
     def make_agent(self, batch_size: int) -> Agent:
         """A fresh :class:`~neffer.loop.Agent` for ``batch_size`` robots (the reflexes are
@@ -210,6 +213,11 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
             raise ConfigError(f"motor_map.action_low/action_high: the {name} range "
                               f"[{lo[k]:g}, {hi[k]:g}] must lie within the world's "
                               f"[{wlo:g}, {whi:g}] (world.max_turn, max_back, max_forward)")
+    pruned = tuple(_group(cfg, "sensing").get("pruned", ()))
+    try:
+        pruned_mask(pruned)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
     seeds = _seeds(to_plain(cfg.get("seed", 0)))
     if tuning is not None and len(seeds) > 1:
         raise ConfigError(f"seed: cnn={cnn['templates']} tunes one robot's templates, so it "
@@ -219,4 +227,4 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
                       eval_layouts=eval_layouts, reflexes=reflexes, reward=reward,
                       motor_map=motor_map, navigation=navigation, designed=designed,
                       protocol=protocol, seeds=seeds,
-                      feature=cnn["feature"], tuning=tuning, logger=logger)
+                      feature=cnn["feature"], tuning=tuning, logger=logger, pruned=pruned)

@@ -158,6 +158,22 @@ class RewardFunction(nn.Module):
         self.n_s.masked_fill_(mask, 0)
         self.quiet.masked_fill_(mask, 0)
 
+    @no_grad
+    def prune(self, pruned: torch.Tensor) -> None:
+        """Set the weights of the pruned CSs ``pruned`` (B, 9) bool to 0, and forget their
+        last reading and S history. A pruned CS reads 0 from then on (``neffer.loop.Loop``),
+        so its S is 0, eq. (3), and its weight stays 0 through eqs. (4)-(5) and the decay."""
+        m = self._buffers["m"]
+        if not (isinstance(pruned, torch.Tensor) and pruned.dtype == torch.bool
+                and pruned.shape == (self.batch_size, N_CS)):
+            raise ValueError(f"pruned must be a ({self.batch_size}, {N_CS}) bool tensor in the "
+                             f"order {CS_NAMES}, got {getattr(pruned, 'dtype', type(pruned))} "
+                             f"{tuple(getattr(pruned, 'shape', ()))}")
+        pruned = pruned.to(m.device)
+        m.masked_fill_(pruned, 0)
+        self.y_prev.masked_fill_(pruned, 0)
+        self.s_hist.masked_fill_(pruned[:, None], 0)
+
     # ------------------------------------------------------------------ helpers
     # The buffers are read through ``self._buffers`` in the per-iteration methods: ``self.m``
     # goes through ``nn.Module.__getattr__``, which costs more than many of the small ops here.

@@ -3,8 +3,12 @@ reflex-only control, for B seeds in lockstep, with checkpoints and resume.
 
 1. **Phase 1**, learning of the RF weights only: the robot explores (forward moves) and its
    reflexes fire on USs; every US updates the RF (eqs. (3)-(6)). A robot leaves phase 1 after
-   ``phase1_rf_updates`` RF updates (§2.3: "after a prefixed number of RF weight updates"), or
-   at ``phase1_max_iterations`` (then flagged in the summary).
+   ``phase1_rf_updates`` RF updates (§2.3: "after a prefixed number of RF weight updates"),
+   or, with ``phase1_stop="stable"``, once its weights' signs and rank order have held for
+   ``phase1_stable_window`` updates (``neffer.protocol.phase1``); at the latest at
+   ``phase1_max_iterations`` (then flagged in the summary). Where a pruning is set
+   (``prune_lowest`` and the like), the robot then does without the CSs it names, for phase 2
+   and the evaluation; ``pruned`` names CSs it does without from the start.
 2. **Phase 2**, refinement of the RF and learning of the motor map, for
    ``phase2_iterations``: where no US is sensed the motor map acts, and learns from DRF.
 3. **Evaluation**, learning frozen, on the training arena and on each held-out arena, for
@@ -46,8 +50,9 @@ from neffer.protocol.checkpoint import (
 )
 from neffer.protocol.config import RF_KEYS, ProtocolConfig, claims_hold
 from neffer.protocol.loggers import CsvLogger, MetricsLogger
+from neffer.protocol.phase1 import Stability, choose_pruned
 from neffer.protocol.records import Records
-from neffer.sensing import CS_NAMES
+from neffer.sensing import CS_NAMES, pruned_mask
 from neffer.world import Layout, WorldBatch, WorldConfig
 
 __all__ = ["Experiment"]
@@ -63,6 +68,9 @@ class _Progress:
     switch: torch.Tensor | None = None  # (B,) iteration of the switch to phase 2 (-1: none)
     end: torch.Tensor | None = None  # (B,) iteration at which the robot's training ends
     reached: torch.Tensor | None = None  # (B,) bool: phase 1 reached its RF updates
+    pruned: torch.Tensor | None = None  # (B, 9) bool: the CSs each robot does without
+    m_switch: torch.Tensor | None = None  # (B, 9) the RF weights when phase 1 ended
+    updates_switch: torch.Tensor | None = None  # (B,) RF updates when phase 1 ended
 
     def state_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -85,19 +93,27 @@ class Experiment:
             compared on resume.
         logger: where the metrics rows go (:mod:`neffer.protocol.loggers`); default
             ``metrics.csv``.
+        pruned: names of ``neffer.sensing.CS_NAMES`` that every robot does without from the
+            start (``sensing.pruned``).
     """
 
     def __init__(self, *, make_agent: Callable[[int], Agent], world_config: WorldConfig,
                  layout: Layout, eval_layouts: Mapping[str, Layout], seeds: Sequence[int],
                  protocol: ProtocolConfig, run_dir: str | Path | None = None,
                  fingerprint: Mapping[str, Any] | None = None,
-                 logger: MetricsLogger | None = None) -> None:
+                 logger: MetricsLogger | None = None, pruned: Sequence[str] = ()) -> None:
         self.seeds = [int(s) for s in seeds]
         if not self.seeds:
             raise ValueError("seed: at least one seed is needed")
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seed: the seeds must differ, got {self.seeds}")
         self.protocol = protocol
+        start_pruned = pruned_mask(pruned)
+        rule, n_prune = protocol.prune
+        if n_prune + int(start_pruned.sum()) > len(CS_NAMES):
+            raise ValueError(f"protocol.prune_{rule}: {n_prune} CSs to prune after phase 1, but "
+                             f"only {len(CS_NAMES) - int(start_pruned.sum())} are left after "
+                             f"sensing.pruned={list(pruned)}")
         self.n = n = len(self.seeds)
         self.groups = ["learner"] + (["control"] if protocol.control else []) + (
             ["designed"] if protocol.designed else [])
@@ -117,6 +133,7 @@ class Experiment:
         mm = self.agent.motor_map
         self.agent.motor_map.reset_parameters(
             uniform=self.rng.uniform(mm.w_in.shape[1] * (mm.w_in.shape[2] + 2)))
+        self.agent.reward.prune(start_pruned.expand(self.batch_size, -1).clone())
         self.stages = ["train"] + [f"eval_{a}" for a in self.eval_layouts]
         segs = ["phase_1", "phase_2", "control", "designed"]
         for a in self.eval_layouts:
@@ -130,7 +147,12 @@ class Experiment:
         self.progress = _Progress(phase=torch.ones(b, dtype=torch.int64),
                                   switch=torch.full((b,), -1, dtype=torch.int64),
                                   end=torch.full((b,), -1, dtype=torch.int64),
-                                  reached=torch.zeros(b, dtype=torch.bool))
+                                  reached=torch.zeros(b, dtype=torch.bool),
+                                  pruned=start_pruned.expand(b, -1).clone(),
+                                  m_switch=torch.full((b, len(CS_NAMES)), float("nan"),
+                                                      dtype=torch.float64),
+                                  updates_switch=torch.full((b,), -1, dtype=torch.int64))
+        self.stability = Stability(b, len(CS_NAMES), protocol.phase1_stable_tol)
         self.loop: Loop | None = None
         self._csv_rows = 0
         self._stop: str | None = None
@@ -188,7 +210,7 @@ class Experiment:
         stage = self.stages[self.progress.stage]
         p = self.protocol
         if self.loop is None:
-            self.loop = Loop(self._stage_world(), self.agent, self.rng)
+            self.loop = Loop(self._stage_world(), self.agent, self.rng, self.progress.pruned)
             if self.progress.stage == 0 and self.progress.t == 0:
                 self._checkpoint()  # an interrupt before the first periodic one restarts here
         seg_index = {s: i for i, s in enumerate(self.records.segments)}
@@ -208,7 +230,7 @@ class Experiment:
                 else:
                     self.records.track_eval(stage, it)
                 self.progress.t += 1
-                if stage == "train" and self._advance_phases():
+                if stage == "train" and self._advance_phases(it):
                     bar.total = self._stage_total(stage)
                     bar.refresh()
                 if self.progress.t % p.log_every == 0:
@@ -268,20 +290,38 @@ class Experiment:
                                       seg_index[f"control_eval_{arena}"]))
         return modes, seg, torch.ones(b, dtype=torch.bool)
 
-    def _advance_phases(self) -> bool:
-        """Learners that reached the RF updates (or the cap) switch to phase 2; their controls
-        get the same end. Returns whether any switched."""
+    def _advance_phases(self, it: Iteration) -> bool:
+        """Learners whose phase 1 is over by its stop criterion (or the cap) switch to phase 2,
+        with their pruning; the other robots of their seed get the same end and the same
+        pruning. Returns whether any switched."""
         pr, p, t = self.progress, self.protocol, self.progress.t
-        updates = self.agent.reward.n_updates
-        due = self.learner & (pr.phase == 1) & ((updates >= p.phase1_rf_updates)
-                                                 | (t >= p.phase1_max_iterations))
+        reward = self.agent.reward
+        updates = reward.n_updates
+        in_phase1 = self.learner & (pr.phase == 1)
+        if p.phase1_stop == "stable":
+            streak = self.stability.update(reward.m, it.rf_updated & in_phase1)
+            stopped = streak >= p.phase1_stable_window
+        else:
+            stopped = updates >= p.phase1_rf_updates
+        due = in_phase1 & (stopped | (t >= p.phase1_max_iterations))
         if not bool(due.any()):
             return False
-        pr.reached |= due & (updates >= p.phase1_rf_updates)
+        pr.reached |= due & stopped
         pr.phase = torch.where(due, 2, pr.phase)
         pr.switch = torch.where(due, t, pr.switch)
+        pr.m_switch = torch.where(due[:, None], reward.m, pr.m_switch)
+        pr.updates_switch = torch.where(due, updates, pr.updates_switch)
         pr.end = torch.where(due, t + p.phase2_iterations, pr.end)
-        pr.end = pr.end[:self.n].repeat(len(self.groups))  # the other groups end with theirs
+        groups = len(self.groups)
+        pr.end = pr.end[:self.n].repeat(groups)  # the other groups end with theirs
+        rule, n_prune = p.prune
+        if n_prune > 0:
+            chosen = choose_pruned(rule, n_prune, reward.m[:self.n], pr.pruned[:self.n],
+                                   self.seeds, p.prune_draw)
+            mine = due[:self.n, None].repeat(groups, 1)  # a seed's robots prune together
+            pr.pruned = torch.where(mine, chosen.repeat(groups, 1), pr.pruned)
+            reward.prune(pr.pruned)
+            self.loop.set_pruned(pr.pruned)
         return True
 
     def _track(self, it: Iteration) -> None:
@@ -330,7 +370,7 @@ class Experiment:
         agent = self.agent
         state = {"fingerprint": self.fingerprint, "seeds": self.seeds,
                  "progress": self.progress.state_dict(), "records": self.records.state_dict(),
-                 "csv_rows": self._csv_rows,
+                 "csv_rows": self._csv_rows, "stability": self.stability.state_dict(),
                  "tuner": agent.tuner.checkpoint() if agent.tuner is not None else None}
         if self.loop is not None:
             state["loop"] = self.loop.state_dict()
@@ -349,8 +389,10 @@ class Experiment:
         if self.agent.tuner is not None:
             self.agent.tuner.restore(state["tuner"])
         self._csv_rows = state["csv_rows"]  # rows logged (metrics.csv or not) before it
+        if "stability" in state:
+            self.stability.load_state_dict(state["stability"])
         if "loop" in state:
-            self.loop = Loop(self._stage_world(), self.agent, self.rng)
+            self.loop = Loop(self._stage_world(), self.agent, self.rng, self.progress.pruned)
             self.loop.load_state_dict(state["loop"])
         else:
             learners = state["learners"]
@@ -372,6 +414,11 @@ class Experiment:
                 "claims": claims_hold(weights),
                 "phase_switch_iteration": int(pr.switch[i]),
                 "phase1_reached_rf_updates": bool(pr.reached[i]),
+                "phase1_stop": self.protocol.phase1_stop,
+                "phase1_rf_update_count": int(pr.updates_switch[i]),
+                "phase1_rf_weights": dict(zip(RF_KEYS, pr.m_switch[i].tolist(), strict=True)),
+                "pruned": [c for c, x in zip(CS_NAMES, pr.pruned[i].tolist(), strict=True)
+                           if x],
                 "phase_1": rec.segment("phase_1", i),
                 "phase_2": rec.segment("phase_2", i),
             }

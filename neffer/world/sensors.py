@@ -85,6 +85,21 @@ class Reading:
         """Index the batch dimension: ``reading[i]`` is world i's reading."""
         return Reading(*(getattr(self, f.name)[index] for f in fields(self)))
 
+    def without(self, pruned: torch.Tensor) -> Reading:
+        """The reading of a robot without the CS sensors ``pruned`` (B, 9) bool (order of
+        ``neffer.sensing.CS_NAMES``, e.g. rows of :func:`neffer.sensing.pruned_mask`): their
+        distance, target distance or orientation reads "none" (``inf``) and their CS is 0.
+        The USs (contacts, target proximity) are the reflexes' own sensors and stay."""
+        n = len(OBSTACLE_SENSORS)
+        none = torch.tensor(math.inf, dtype=self.distance.dtype)
+        return Reading(contact=self.contact,
+                       distance=torch.where(pruned[..., :n], none, self.distance),
+                       target_proximity=self.target_proximity,
+                       target_distance=torch.where(pruned[..., n], none, self.target_distance),
+                       target_orientation=torch.where(pruned[..., n + 1], none,
+                                                      self.target_orientation),
+                       cs=self.cs.masked_fill(pruned, 0.0))
+
     @property
     def us_contact(self) -> torch.Tensor:
         """Aversive US: any contact sensor fired, shape (...)."""
