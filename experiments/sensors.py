@@ -1,0 +1,380 @@
+"""The paper's future work on sensors (§4): pruning by the learned RF weights, and a stop
+criterion for the RF learning (``make sensors`` -> ``docs/sensors.md``).
+
+    .venv/bin/python experiments/sensors.py [--seeds 10] [--first-seed 1000] [--jobs 2]
+        [--studies prune,stop] [--out outputs/sensors] [--doc docs/sensors.md] [--doc-only]
+        [extra overrides...]
+
+1. **Pruning** (``prune``): the default navigator, frozen, with k = 1..5 CSs pruned after
+   phase 1 (a) by the lowest ``|RF weight|`` (``protocol.prune_lowest``, the paper's
+   proposal), (b) at random (``protocol.prune_random``, :data:`DRAWS` draws per seed) and
+   (c) by the highest weight (``protocol.prune_highest``), against k = 0 (with its reflex-only
+   control). If (a) keeps the navigator's targets and collisions better than (b) and (c),
+   the learned weights are a sensor-selection test, as the paper proposes.
+2. **Stop criterion** (``stop``): first the defaults of ``protocol.phase1_stop=stable`` from
+   a grid of windows and tolerances on phase 1 alone, on seeds ``--tune-first-seed`` .. (0..:
+   not the seeds of the evaluation), against the weights after :data:`LONG_UPDATES` updates;
+   then the whole protocol with ``phase1_stop=stable`` against the fixed count (the k = 0 run
+   of the pruning study) on the evaluation seeds: iterations saved, the claims, the navigator.
+
+Every configuration is one ``python -m neffer`` run of all the seeds in lockstep, in
+``<out>/<study>/<name>/`` (its log in ``run.log``); a run with a ``summary.json`` is skipped
+(an interrupted study resumes). ``--jobs`` runs go at once. Extra arguments are Hydra overrides
+for every run (the tests use them for a tiny run). The hand-written discussion below the
+``<!-- discussion -->`` marker of an existing doc is kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from _stats import cell, ms, paired, write_doc_keeping_discussion
+
+from neffer.app import summary_runs
+from neffer.protocol import CLAIMS, RF_KEYS, claims_hold
+from neffer.sensing import CS_NAMES
+
+ROOT = Path(__file__).resolve().parent.parent
+ARENAS = ("training", "heldout_easy", "heldout_hard")
+MEASURES = ("targets_per_1000", "collisions_per_1000")
+KS = (1, 2, 3, 4, 5)
+RULES = ("lowest", "random", "highest")
+DRAWS = 3
+"""Random draws per seed and k (each draw prunes a different random set per seed)."""
+LONG_UPDATES = 400
+"""RF updates of the reference phase 1 that the stop criterion is judged against."""
+WINDOWS = (5, 10, 20, 40)
+TOLS = (0.02, 0.05, 0.1)
+LEARNER_ONLY = ("protocol.control=false", "protocol.designed=false")
+PHASE1_ONLY = ("protocol.phase2_iterations=0", "protocol.eval_iterations=0",
+               "protocol.eval_arenas=[]", "protocol.phase1_max_iterations=40000",
+               *LEARNER_ONLY)
+
+
+# ---------------------------------------------------------------------------- the runs
+def plan(studies: list[str], ks: tuple[int, ...] = KS, draws: int = DRAWS,
+         windows: tuple[int, ...] = WINDOWS, tols: tuple[float, ...] = TOLS
+         ) -> dict[str, tuple[str, ...]]:
+    """Run name (``<study>/<name>``) -> its overrides (seeds are added per study)."""
+    runs: dict[str, tuple[str, ...]] = {}
+    if "prune" in studies or "stop" in studies:
+        runs["prune/k0"] = ("protocol.designed=false",)  # also the stop study's fixed count
+    if "prune" in studies:
+        for k in ks:
+            runs[f"prune/lowest_k{k}"] = (f"protocol.prune_lowest={k}", *LEARNER_ONLY)
+            runs[f"prune/highest_k{k}"] = (f"protocol.prune_highest={k}", *LEARNER_ONLY)
+            for d in range(draws):
+                runs[f"prune/random_k{k}_d{d}"] = (f"protocol.prune_random={k}",
+                                                   f"protocol.prune_draw={d}", *LEARNER_ONLY)
+    if "stop" in studies:
+        runs["stop_tune/long"] = (f"protocol.phase1_rf_updates={LONG_UPDATES}", *PHASE1_ONLY)
+        runs["stop_tune/fixed"] = PHASE1_ONLY  # the paper's fixed count, judged the same way
+        for w in windows:
+            for tol in tols:
+                runs[f"stop_tune/w{w}_tol{tol:g}"] = (
+                    "protocol.phase1_stop=stable", f"protocol.phase1_stable_window={w}",
+                    f"protocol.phase1_stable_tol={tol}", *PHASE1_ONLY)
+        runs["stop/stable"] = ("protocol.phase1_stop=stable", "protocol.designed=false")
+    return runs
+
+
+def run_one(name: str, overrides: tuple[str, ...], seeds: str, out: Path,
+            extra: list[str]) -> float:
+    """One ``python -m neffer`` run into ``out/name``; its wall time (0 if it was done)."""
+    run_dir = out / name
+    if (run_dir / "summary.json").exists():
+        return 0.0
+    run_dir.mkdir(parents=True, exist_ok=True)
+    cmd = [sys.executable, "-m", "neffer", seeds, *overrides, f"hydra.run.dir={run_dir}",
+           *extra]
+    t0 = time.perf_counter()
+    with (run_dir / "run.log").open("w") as log:
+        subprocess.run(cmd, cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT)
+    wall = time.perf_counter() - t0
+    print(f"{name}: {wall:.0f} s", flush=True)
+    return wall
+
+
+def load(out: Path, name: str) -> list[dict] | None:
+    path = out / name / "summary.json"
+    return summary_runs(json.loads(path.read_text())) if path.exists() else None
+
+
+# ---------------------------------------------------------------------------- pruning
+def _frozen(runs: list[dict], arena: str, m: str) -> np.ndarray:
+    return np.array([r[f"eval_{arena}"][m] for r in runs], float)
+
+
+def _rule_runs(out: Path, rule: str, k: int) -> list[list[dict]]:
+    """The runs of one rule and k: one list of seeds per draw (one draw for lowest/highest)."""
+    names = ([f"prune/random_k{k}_d{d}" for d in range(DRAWS)] if rule == "random"
+             else [f"prune/{rule}_k{k}"])
+    return [r for r in (load(out, n) for n in names) if r is not None]
+
+
+def _per_seed(draws: list[list[dict]], arena: str, m: str) -> np.ndarray:
+    """Per seed, the mean over the draws."""
+    return np.mean([_frozen(runs, arena, m) for runs in draws], axis=0)
+
+
+def prune_tables(out: Path) -> list[str]:
+    base = load(out, "prune/k0")
+    if base is None:
+        return ["(the pruning study has not run)"]
+    n = len(base)
+    n_draws = max((len(_rule_runs(out, "random", k)) for k in KS), default=0)
+    lines = [f"Frozen evaluation per 1000 iterations, mean ± sd over {n} seeds (random: per seed "
+             f"the mean of its {n_draws} draws first). k = 0 is the navigator with all nine CSs; "
+             "the reflex-only control does not read the CSs, so pruning cannot change it.", "",
+             "| pruned | rule | " + " | ".join(f"{a}: {m.split('_per')[0]}" for a in ARENAS
+                                                for m in MEASURES) + " |",
+             "|---:|---|" + "---:|" * (2 * len(ARENAS))]
+    lines.append("| 0 | none | " + " | ".join(ms(_frozen(base, a, m)) for a in ARENAS
+                                               for m in MEASURES) + " |")
+    lines.append("| — | reflex-only control | " + " | ".join(
+        ms([r[f"control_eval_{a}"][m] for r in base]) for a in ARENAS for m in MEASURES) + " |")
+    for k in KS:
+        for rule in RULES:
+            draws = _rule_runs(out, rule, k)
+            if not draws:
+                continue
+            lines.append(f"| {k} | {rule} | " + " | ".join(
+                ms(_per_seed(draws, a, m)) for a in ARENAS for m in MEASURES) + " |")
+    lines += ["", "Does the lowest weight keep more than the others? Paired over seeds, lowest "
+              "minus random and lowest minus highest, targets per 1000 (collisions: the same "
+              "difference, so negative is better), with the bootstrap 95% interval and the "
+              "paired t-test p:", "",
+              "| pruned | arena | targets: lowest − random | p | targets: lowest − highest | p "
+              "| collisions: lowest − random | p | collisions: lowest − highest | p |",
+              "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for k in KS:
+        low, rnd, high = (_rule_runs(out, r, k) for r in RULES)
+        if not (low and rnd and high):
+            continue
+        for a in ARENAS:
+            cells = []
+            for m in MEASURES:
+                for other in (rnd, high):
+                    c = paired(_per_seed(low, a, m), _per_seed(other, a, m))
+                    cells += [f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}]",
+                              f"{c['t_p']:.2g}"]
+            lines.append(f"| {k} | {a} | " + " | ".join(cells) + " |")
+    ks = [k for k in KS if load(out, f"prune/lowest_k{k}") is not None]
+    lines += ["", "Which CSs the lowest weights pruned (seeds out of "
+              f"{n}), and the learned weights after phase 1 (mean ± sd):", "",
+              "| CS | weight after phase 1 | " + " | ".join(f"pruned at k = {k}" for k in ks)
+              + " |", "|---|---:|" + "---:|" * len(ks)]
+    for cs, key in zip(CS_NAMES, RF_KEYS, strict=True):
+        row = f"| {cs} | {ms([r['phase1_rf_weights'][key] for r in base])} |"
+        for k in ks:
+            runs = load(out, f"prune/lowest_k{k}")
+            row += f" {sum(cs in r['pruned'] for r in runs)} |"
+        lines.append(row)
+    return lines
+
+
+def prune_figure(out: Path, path: Path) -> bool:
+    base = load(out, "prune/k0")
+    if base is None:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, len(ARENAS), figsize=(12, 6.5), sharex=True)
+    for col, a in enumerate(ARENAS):
+        for row, m in enumerate(MEASURES):
+            ax = axes[row, col]
+            for rule, style in zip(RULES, ("o-", "s--", "^:"), strict=True):
+                xs, ys, es = [0], [_frozen(base, a, m).mean()], [0.0]
+                for k in KS:
+                    draws = _rule_runs(out, rule, k)
+                    if draws:
+                        v = _per_seed(draws, a, m)
+                        xs.append(k)
+                        ys.append(v.mean())
+                        es.append(v.std(ddof=1) / np.sqrt(len(v)))
+                ax.errorbar(xs, ys, yerr=es, fmt=style, capsize=3, label=rule)
+            ctrl = np.mean([r[f"control_eval_{a}"][m] for r in base])
+            ax.axhline(ctrl, color="grey", lw=1, label="reflex-only control")
+            ax.set_title(f"{a}: {m.split('_per')[0]} / 1000")
+            if row == 1:
+                ax.set_xlabel("CSs pruned after phase 1")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("The navigator with k CSs pruned by the lowest weight, at random, by the "
+                 "highest (mean ± s.e. over seeds)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+# ---------------------------------------------------------------------------- stop
+def _signs(w: dict[str, float], tol: float) -> tuple[int, ...]:
+    top = max(abs(v) for v in w.values())
+    return tuple(0 if abs(w[k]) <= tol * top else int(np.sign(w[k])) for k in RF_KEYS)
+
+
+def _ranks(w: dict[str, float]) -> list[str]:
+    return sorted(RF_KEYS, key=lambda k: -w[k])
+
+
+def stop_tune_table(out: Path) -> list[str]:
+    long = load(out, "stop_tune/long")
+    if long is None:
+        return ["(the stop study has not run)"]
+    ref = {r["seed"]: r["phase1_rf_weights"] for r in long}
+    n = len(long)
+    lines = [f"Phase 1 alone, seeds {min(ref)}..{max(ref)}. The reference is each seed's weights "
+             f"after {LONG_UPDATES} RF updates (median iteration "
+             f"{int(np.median([r['phase_switch_iteration'] for r in long]))}). Per window W "
+             "(updates) and tolerance: the median iteration and RF update at which phase 1 "
+             "ended, the seeds whose signs at the stop (at the tolerance 0.05) are the "
+             "reference's, the seeds whose order of the four largest weights is the "
+             "reference's, and the seeds where each claim of Fig. 4 agrees with the "
+             "reference's verdict (all five agreeing).", "",
+             "| W | tol | stop iteration | RF updates | signs as the reference | top-4 order as "
+             "the reference | claims as the reference | reached (not capped) |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    ref_claims = {s: claims_hold(w) for s, w in ref.items()}
+    rows = [("fixed count", "", load(out, "stop_tune/fixed"))]
+    for w in WINDOWS:
+        for tol in TOLS:
+            rows.append((w, f"{tol:g}", load(out, f"stop_tune/w{w}_tol{tol:g}")))
+    rows = [row for row in rows if row[2] is not None]
+    for w, tol, runs in rows:
+        signs = sum(_signs(r["phase1_rf_weights"], 0.05) == _signs(ref[r["seed"]], 0.05)
+                    for r in runs)
+        top = sum(_ranks(r["phase1_rf_weights"])[:4] == _ranks(ref[r["seed"]])[:4]
+                  for r in runs)
+        claims = sum(claims_hold(r["phase1_rf_weights"]) == ref_claims[r["seed"]]
+                     for r in runs)
+        reached = sum(r["phase1_reached_rf_updates"] for r in runs)
+        lines.append(f"| {w} | {tol} | "
+                     f"{int(np.median([r['phase_switch_iteration'] for r in runs]))} | "
+                     f"{int(np.median([r['phase1_rf_update_count'] for r in runs]))} | "
+                     f"{signs}/{n} | {top}/{n} | {claims}/{n} | {reached}/{n} |")
+    return lines
+
+
+def stop_eval_tables(out: Path) -> list[str]:
+    fixed, stable = load(out, "prune/k0"), load(out, "stop/stable")
+    if fixed is None or stable is None:
+        return ["(the stop criterion's evaluation has not run)"]
+    n = len(fixed)
+    it_f = [r["phase_switch_iteration"] for r in fixed]
+    it_s = [r["phase_switch_iteration"] for r in stable]
+    up_f = [r["phase1_rf_update_count"] for r in fixed]
+    up_s = [r["phase1_rf_update_count"] for r in stable]
+    c = paired(it_s, it_f)
+    lines = [f"The whole protocol on the evaluation seeds ({n}), phase 1 ended by the fixed "
+             "count (the paper's, the default) or by `phase1_stop=stable` with its defaults:",
+             "", "| | fixed count | stable | stable − fixed [95% CI] | t p |",
+             "|---|---:|---:|---:|---:|",
+             f"| phase-1 iterations | {ms(it_f)} | {ms(it_s)} | {c['diff']:+.3g} "
+             f"[{c['lo']:+.3g}, {c['hi']:+.3g}] | {c['t_p']:.2g} |",
+             f"| phase-1 RF updates | {ms(up_f)} | {ms(up_s)} | | |"]
+    for when, claims in (("end of phase 1", _claims1), ("end of phase 2", _claims2)):
+        for key, text in CLAIMS.items():
+            lines.append(f"| claim: {cell(text)} ({when}) | "
+                         f"{sum(claims(r)[key] for r in fixed)}/{n} | "
+                         f"{sum(claims(r)[key] for r in stable)}/{n} | | |")
+    for a in ARENAS:
+        for m in MEASURES:
+            x, y = _frozen(stable, a, m), _frozen(fixed, a, m)
+            c = paired(x, y)
+            lines.append(f"| {a}: {m.split('_per')[0]} / 1000 | {ms(y)} | {ms(x)} | "
+                         f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}] | "
+                         f"{c['t_p']:.2g} |")
+    return lines
+
+
+def _claims1(r: dict) -> dict[str, bool]:
+    return claims_hold(r["phase1_rf_weights"])
+
+
+def _claims2(r: dict) -> dict[str, bool]:
+    return r["claims"]
+
+
+# ---------------------------------------------------------------------------- the doc
+def write_doc(doc: Path, out: Path, command: str, wall: float) -> None:
+    fig = doc.parent / "figures" / "sensors_pruning.png"
+    lines = ["# Sensors: which ones matter, and when the RF has learned",
+             "",
+             f"Generated by `{command}` ({wall / 60:.1f} min of run time); the tables come "
+             "from the runs in `outputs/sensors/`. The paper's §4 proposes \"a pruning of the "
+             "low-weighted high level sensors\" and \"a more precise stop criterium for the RF "
+             "learning algorithm\"; this page measures both on the default navigator "
+             "(`docs/learners.md`).",
+             "",
+             "## Pruning: do the learned weights pick the sensors that matter?",
+             "",
+             "`protocol.prune_lowest=k` prunes, after phase 1, the k CSs with the smallest "
+             "|RF weight|: for phase 2 and the evaluation their sensors read none, their CNN "
+             "cells stay 0 and their weights stay 0 (`sensing.pruned` does the same from the "
+             "start). `prune_random` and `prune_highest` are the references.",
+             "", *prune_tables(out), ""]
+    if prune_figure(out, fig):
+        lines += [f"![pruning](figures/{fig.name})", ""]
+    lines += ["## A stop criterion for the RF learning", "",
+              "`protocol.phase1_stop=stable` ends phase 1 once the signs and the rank order "
+              "of the RF weights (weights below `phase1_stable_tol` x the largest count as "
+              "0) have not changed for `phase1_stable_window` RF updates in a row.", "",
+              "### Choosing the window and the tolerance", "", *stop_tune_table(out), "",
+              "### Against the fixed count", "", *stop_eval_tables(out), ""]
+    write_doc_keeping_discussion(doc, lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--first-seed", type=int, default=1000,
+                    help="evaluation seeds first-seed .. first-seed + seeds - 1")
+    ap.add_argument("--tune-first-seed", type=int, default=0,
+                    help="the stop criterion's defaults are chosen on these seeds")
+    ap.add_argument("--studies", default="prune,stop")
+    ap.add_argument("--ks", default=",".join(map(str, KS)), help="CSs pruned, comma list")
+    ap.add_argument("--draws", type=int, default=DRAWS, help="random draws per k")
+    ap.add_argument("--windows", default=",".join(map(str, WINDOWS)),
+                    help="stop criterion windows of the grid, comma list")
+    ap.add_argument("--tols", default=",".join(f"{t:g}" for t in TOLS),
+                    help="stop criterion tolerances of the grid, comma list")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--out", default="outputs/sensors")
+    ap.add_argument("--doc", default="docs/sensors.md")
+    ap.add_argument("--doc-only", action="store_true",
+                    help="write the doc from the runs already in --out, without running")
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides for every run")
+    args = ap.parse_args(argv)
+    out = Path(args.out).resolve()
+
+    def seed_list(first: int) -> str:
+        return "seed=[" + ",".join(str(s) for s in range(first, first + args.seeds)) + "]"
+
+    runs = plan(args.studies.split(","), tuple(int(k) for k in args.ks.split(",")),
+                args.draws, tuple(int(w) for w in args.windows.split(",")),
+                tuple(float(t) for t in args.tols.split(",")))
+    if not args.doc_only:
+        jobs = [(name, ov, seed_list(args.tune_first_seed if name.startswith("stop_tune/")
+                                     else args.first_seed)) for name, ov in runs.items()]
+        with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+            list(pool.map(lambda j: run_one(*j, out, args.overrides), jobs))
+    wall = sum(json.loads((out / n / "summary.json").read_text())["wall_time_s"]
+               for n in runs if (out / n / "summary.json").exists())
+    command = "make sensors" if argv is None and len(sys.argv) == 1 else \
+        "python experiments/sensors.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    write_doc(Path(args.doc), out, command, wall)
+
+
+if __name__ == "__main__":
+    main()
