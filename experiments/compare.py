@@ -349,6 +349,8 @@ def _rl_rows(arms: dict[str, list[dict]], rl: dict[str, list[dict]]
         rows["hand-designed controller"] = [evals(r, "designed_") for r in arms["handset"]]
     for runs in rl.values():
         rows[rl_label(runs[0])] = [evals(r) for r in runs]
+        if all("sampled" in r for r in runs):
+            rows[rl_label(runs[0]) + ", sampled actions"] = [r["sampled"] for r in runs]
     return rows
 
 

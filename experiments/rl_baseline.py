@@ -21,7 +21,10 @@ iterations until 100 RF updates + 20000 phase-2 iterations = 22000):
 
 Each trained policy is then frozen (deterministic actions) and run for one ``--eval-steps``
 episode on each arena from the layout's start pose, reflexes on: the evaluation of the paper's
-learner. Counts match ``neffer.protocol.records.Records``: ``collisions`` is the number of
+learner. PPO's policy is also evaluated with its actions sampled (``sampled`` in the summary,
+torch seeded with the run's seed per arena): a Gaussian policy's mean action is not what it
+was trained with, and its deterministic evaluation can lose what the sampled one finds. A
+finished PPO run without it gets it from its ``model.zip`` on the next sweep. Counts match ``neffer.protocol.records.Records``: ``collisions`` is the number of
 iterations whose reading had a contact sensor firing, ``targets`` the number of iterations where
 a target was found, per 1000 iterations (here read from the env's ``info`` after each step, the
 result of that step's action; the protocol counts the reading at the start of each iteration,
@@ -310,15 +313,46 @@ def run_one(arm: Arm, seed: int, args: argparse.Namespace) -> dict[str, Any]:
             return model.predict(obs, deterministic=True)[0]
     train_s = time.perf_counter() - start
 
-    # 2. evaluate frozen on every arena
+    # 2. evaluate frozen on every arena (PPO also with sampled actions)
     evals = {f"eval_{arena}": evaluate(policy, arm, arena, args.eval_steps, seed)
              for arena in ARENAS}
+    sampled = sampled_evals(model, arm, seed, args) if arm.algo == "ppo" else None
 
     # 3. write the summary
     summary = {"arm": arm.name, "algo": arm.algo, "obs": arm.obs, "budget": arm.budget,
                "layouts": arm.layouts, "seed": seed, "n_envs": args.n_envs,
                "train_steps": train_steps, "train_time_s": train_s,
                "wall_time_s": time.perf_counter() - start, **evals, "curve": curve}
+    if sampled is not None:
+        summary["sampled"] = sampled
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def sampled_evals(model, arm: Arm, seed: int, args: argparse.Namespace) -> dict[str, Any]:
+    """PPO's frozen evaluation with its actions sampled from the policy (torch seeded with
+    ``seed`` before each arena)."""
+    import torch
+
+    out = {}
+    for arena in ARENAS:
+        torch.manual_seed(seed)
+        out[f"eval_{arena}"] = evaluate(lambda obs: model.predict(obs, deterministic=False)[0],
+                                        arm, arena, args.eval_steps, seed)
+    return out
+
+
+def add_sampled(arm: Arm, seed: int, args: argparse.Namespace) -> dict[str, Any]:
+    """A finished PPO run's ``sampled`` evaluation, from its ``model.zip``; the summary is
+    rewritten with it."""
+    import torch
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(1)
+    run_dir = args.out / "runs" / f"{arm.name}_seed{seed}"
+    summary = json.loads((run_dir / "summary.json").read_text())
+    model = PPO.load(run_dir / "model.zip", device="cpu")
+    summary["sampled"] = sampled_evals(model, arm, seed, args)
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
     return summary
 
@@ -328,28 +362,34 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     args = parse_args(argv)
 
     # 1. the runs to do (resume: skip those with a summary)
-    todo, done = [], []
+    todo, done, backfill = [], [], []
     for arm in args.arms:
         n = args.seeds if arm.budget == 1 else args.long_seeds
         for seed in range(args.first_seed, args.first_seed + n):
             path = args.out / "runs" / f"{arm.name}_seed{seed}" / "summary.json"
             if path.exists() and not args.force:
-                done.append(json.loads(path.read_text()))
+                s = json.loads(path.read_text())
+                if arm.algo == "ppo" and "sampled" not in s:
+                    backfill.append((arm, seed))
+                else:
+                    done.append(s)
             else:
                 todo.append((arm, seed))
     todo.sort(key=lambda t: -t[0].budget)  # the long runs first: the pool ends level
-    print(f"{len(todo)} runs to do, {len(done)} already done, in {args.out}", flush=True)
+    print(f"{len(todo)} runs to do, {len(done) + len(backfill)} already done "
+          f"({len(backfill)} to evaluate with sampled actions), in {args.out}", flush=True)
 
     # 2. run them (in --jobs worker processes)
     start = time.perf_counter()
-    if args.jobs <= 1 or len(todo) <= 1:
-        results = [run_one(a, s, args) for a, s in todo]
+    jobs = [(run_one, a, s) for a, s in todo] + [(add_sampled, a, s) for a, s in backfill]
+    if args.jobs <= 1 or len(jobs) <= 1:
+        results = [fn(a, s, args) for fn, a, s in jobs]
     else:
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
-            futures = [pool.submit(run_one, a, s, args) for a, s in todo]
+            futures = [pool.submit(fn, a, s, args) for fn, a, s in jobs]
             results = []
-            for (a, s), f in zip(todo, futures, strict=True):
+            for (_, a, s), f in zip(jobs, futures, strict=True):
                 results.append(f.result())
                 print(f"{a.name} seed {s}: {results[-1]['wall_time_s']:.1f} s", flush=True)
     print(f"sweep wall time {time.perf_counter() - start:.1f} s")
@@ -375,6 +415,11 @@ def table(summaries: list[dict[str, Any]]) -> list[str]:
             for key in MEASURES:
                 cells.append(ms_iqm([r[f"eval_{arena}"][key] for r in rows]))
         lines.append(f"| {arm.name} | {len(rows)} | " + " | ".join(cells) + " |")
+        sampled = [r["sampled"] for r in rows if "sampled" in r]
+        if sampled:
+            lines.append(f"| {arm.name}, sampled actions | {len(sampled)} | " + " | ".join(
+                ms_iqm([r[f"eval_{arena}"][key] for r in sampled]) for arena in ARENAS
+                for key in MEASURES) + " |")
     return lines
 
 

@@ -41,9 +41,13 @@ def test_summaries_have_the_keys_and_consistent_counts(tiny_runs):
     for s in summaries:
         path = out / "runs" / f"{s['arm']}_seed0" / "summary.json"
         assert json.loads(path.read_text()) == s
-        assert set(s) == KEYS and s["seed"] == 0 and s["wall_time_s"] > 0
-        for arena in rl_baseline.ARENAS:
-            e = s[f"eval_{arena}"]
+        sampled = s["algo"] == "ppo"  # PPO is also evaluated with sampled actions
+        assert set(s) == KEYS | ({"sampled"} if sampled else set())
+        assert s["seed"] == 0 and s["wall_time_s"] > 0
+        evals = [s[f"eval_{a}"] for a in rl_baseline.ARENAS]
+        if sampled:
+            evals += [s["sampled"][f"eval_{a}"] for a in rl_baseline.ARENAS]
+        for e in evals:
             assert set(e) == {"iterations", "targets_per_1000", "collisions_per_1000"}
             assert e["iterations"] == 50
             for key in ("targets_per_1000", "collisions_per_1000"):
@@ -122,3 +126,17 @@ def test_iqm_and_its_stratified_bootstrap_interval():
 def test_detectable_effect_is_the_paired_t_tests_80_percent_power_point(n, d):
     assert stats.detectable_effect(n) == pytest.approx(d, abs=2e-3)
     assert stats.detectable_effect(2) == float("inf")
+
+
+def test_a_ppo_run_without_its_sampled_evaluation_gets_it_from_its_model(tiny_runs, tmp_path):
+    import shutil
+
+    out, summaries = tiny_runs
+    (ppo,) = [s for s in summaries if s["arm"] == "ppo_cs_1x"]
+    shutil.copytree(out / "runs" / "ppo_cs_1x_seed0", tmp_path / "runs" / "ppo_cs_1x_seed0")
+    path = tmp_path / "runs" / "ppo_cs_1x_seed0" / "summary.json"
+    path.write_text(json.dumps({k: v for k, v in ppo.items() if k != "sampled"}))
+    (again,) = rl_baseline.main([*TINY, "--arms", "ppo_cs_1x", "--out", str(tmp_path)])
+    assert again["sampled"] == ppo["sampled"]  # the same numbers as in the run itself
+    assert json.loads(path.read_text()) == again
+    assert any("sampled actions" in line for line in rl_baseline.table([again]))
