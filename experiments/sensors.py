@@ -46,7 +46,7 @@ ARENAS = ("training", "heldout_easy", "heldout_hard")
 MEASURES = ("targets_per_1000", "collisions_per_1000")
 KS = (1, 2, 3, 4, 5)
 RULES = ("lowest", "random", "highest")
-DRAWS = 3
+DRAWS = 2
 """Random draws per seed and k (each draw prunes a different random set per seed)."""
 LONG_UPDATES = 400
 """RF updates of the reference phase 1 that the stop criterion is judged against."""
@@ -66,11 +66,13 @@ def plan(studies: list[str], ks: tuple[int, ...] = KS, draws: int = DRAWS,
     runs: dict[str, tuple[str, ...]] = {}
     if "prune" in studies or "stop" in studies:
         runs["prune/k0"] = ("protocol.designed=false",)  # also the stop study's fixed count
-    if "prune" in studies:
+    if "prune" in studies:  # rule by rule, draw by draw: a study cut short has whole rows
         for k in ks:
             runs[f"prune/lowest_k{k}"] = (f"protocol.prune_lowest={k}", *LEARNER_ONLY)
+        for k in ks:
             runs[f"prune/highest_k{k}"] = (f"protocol.prune_highest={k}", *LEARNER_ONLY)
-            for d in range(draws):
+        for d in range(draws):
+            for k in ks:
                 runs[f"prune/random_k{k}_d{d}"] = (f"protocol.prune_random={k}",
                                                    f"protocol.prune_draw={d}", *LEARNER_ONLY)
     if "stop" in studies:
@@ -247,9 +249,11 @@ def stop_tune_table(out: Path) -> list[str]:
              "|---:|---:|---:|---:|---:|---:|---:|---:|"]
     ref_claims = {s: claims_hold(w) for s, w in ref.items()}
     rows = [("fixed count", "", load(out, "stop_tune/fixed"))]
-    for w in WINDOWS:
-        for tol in TOLS:
-            rows.append((w, f"{tol:g}", load(out, f"stop_tune/w{w}_tol{tol:g}")))
+    grid = [p.name for p in (out / "stop_tune").glob("w*_tol*")]
+    for name in sorted(grid, key=lambda g: (int(g[1:g.index("_")]),
+                                            float(g[g.index("tol") + 3:]))):
+        w, tol = name[1:name.index("_")], name[name.index("tol") + 3:]
+        rows.append((w, tol, load(out, f"stop_tune/{name}")))
     rows = [row for row in rows if row[2] is not None]
     for w, tol, runs in rows:
         signs = sum(_signs(r["phase1_rf_weights"], 0.05) == _signs(ref[r["seed"]], 0.05)

@@ -1,0 +1,78 @@
+"""The sensors study (make sensors): the plan of runs, a tiny study into its doc, one CLI run."""
+
+from __future__ import annotations
+
+import json
+
+from conftest import TINY, compose_config, load_experiment
+
+from neffer.app import run_experiment
+
+sensors = load_experiment("sensors")
+
+SMALL = ["--seeds", "2", "--ks", "2", "--draws", "1", "--windows", "3", "--tols", "0.05"]
+
+
+def test_the_plan_names_every_rule_k_and_draw():
+    runs = sensors.plan(["prune", "stop"])
+    assert len([n for n in runs if n.startswith("prune/")]) == 1 + len(sensors.KS) * (
+        2 + sensors.DRAWS)
+    assert "protocol.prune_random=3" in runs["prune/random_k3_d1"]
+    assert "protocol.prune_draw=1" in runs["prune/random_k3_d1"]
+    assert "protocol.control=false" in runs["prune/lowest_k2"]  # the control is k = 0's
+    assert "protocol.control=false" not in runs["prune/k0"]
+    assert len([n for n in runs if n.startswith("stop_tune/w")]) == (
+        len(sensors.WINDOWS) * len(sensors.TOLS))
+    assert "protocol.phase1_stop=stable" in runs["stop/stable"]
+    assert set(sensors.plan(["stop"])) >= {"prune/k0", "stop/stable"}  # k0 is the fixed count
+
+
+def test_a_tiny_study_writes_every_table_and_keeps_the_discussion(tmp_path, monkeypatch):
+    # each run in this process (a CLI run costs seconds of start-up); the last test runs one
+    def in_process(name, overrides, seeds, out, extra):
+        if (out / name / "summary.json").exists():
+            return 0.0
+        cfg = compose_config(*TINY, "protocol.eval_arenas=[heldout_easy,heldout_hard]",
+                             seeds, *overrides, *extra)
+        run_experiment(cfg, out / name, progress_bar=False)
+        return 1.0
+
+    monkeypatch.setattr(sensors, "run_one", in_process)
+    doc = tmp_path / "docs" / "sensors.md"
+    doc.parent.mkdir()
+    doc.write_text("old\n<!-- discussion -->\nwhat it means\n")
+    sensors.main([*SMALL, "--out", str(tmp_path / "out"), "--doc", str(doc), "--jobs", "1",
+                  "protocol.phase2_iterations=60", "protocol.eval_iterations=20",
+                  "protocol.phase1_max_iterations=150"])
+    text = doc.read_text()
+    assert text.endswith("<!-- discussion -->\nwhat it means\n") and "old" not in text
+    for row in ("| 0 | none |", "| — | reflex-only control |", "| 2 | lowest |",
+                "| 2 | random |", "| 2 | highest |", "| 2 | heldout_hard |",
+                "| fixed count |", "| 3 | 0.05 |", "| phase-1 iterations |",
+                "| heldout_easy: targets / 1000 |"):
+        assert row in text, row
+    assert (doc.parent / "figures" / "sensors_pruning.png").exists()
+    # what the lowest rule pruned is what its runs recorded
+    low = json.loads((tmp_path / "out" / "prune" / "lowest_k2" / "summary.json").read_text())
+    for run in low["runs"]:
+        w = run["phase1_rf_weights"]
+        assert len(run["pruned"]) == 2
+        assert max(abs(w[k]) for k in w if k in _keys(run["pruned"])) <= min(
+            abs(w[k]) for k in w if k not in _keys(run["pruned"]))
+
+
+def _keys(names):
+    from neffer.protocol import RF_KEYS
+    from neffer.sensing import CS_NAMES
+
+    return {RF_KEYS[CS_NAMES.index(n)] for n in names}
+
+
+def test_one_run_from_the_command_line(tmp_path):
+    out = tmp_path / "out"
+    wall = sensors.run_one("prune/lowest_k1", sensors.plan(["prune"], ks=(1,))["prune/lowest_k1"],
+                           "seed=[3]", out, [*TINY, "protocol.phase2_iterations=40"])
+    summary = json.loads((out / "prune" / "lowest_k1" / "summary.json").read_text())
+    assert wall > 0 and len(summary["runs"][0]["pruned"]) == 1
+    assert "control" not in summary["runs"][0]
+    assert sensors.run_one("prune/lowest_k1", (), "seed=[3]", out, []) == 0.0  # done: skipped
