@@ -27,6 +27,7 @@ for every run (the tests use them for a tiny run). The hand-written discussion b
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import json
 import subprocess
 import sys
@@ -356,6 +357,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", default="outputs/sensors")
     ap.add_argument("--doc", default="docs/sensors.md")
+    ap.add_argument("--runs", default="*",
+                    help="run only the planned runs whose names match one of these globs "
+                         "(comma list, e.g. 'prune/lowest_*,stop_tune/*'); the doc reads all")
     ap.add_argument("--doc-only", action="store_true",
                     help="write the doc from the runs already in --out, without running")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for every run")
@@ -369,8 +373,10 @@ def main(argv: list[str] | None = None) -> None:
                 args.draws, tuple(int(w) for w in args.windows.split(",")),
                 tuple(float(t) for t in args.tols.split(",")))
     if not args.doc_only:
+        globs = args.runs.split(",")
         jobs = [(name, ov, seed_list(args.tune_first_seed if name.startswith("stop_tune/")
-                                     else args.first_seed)) for name, ov in runs.items()]
+                                     else args.first_seed)) for name, ov in runs.items()
+                if any(fnmatch.fnmatch(name, g) for g in globs)]
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
             list(pool.map(lambda j: run_one(*j, out, args.overrides), jobs))
     wall = sum(json.loads((out / n / "summary.json").read_text())["wall_time_s"]
