@@ -16,7 +16,7 @@ TESTS       := $(VENV)/.installed-tests
 EXPERIMENT_EXTRAS := study,rl,bench
 TEST_EXTRAS       := dev,study,cluster,rl,tb,bench
 
-.PHONY: setup run test lint bench pictures reproduce compare layer clean
+.PHONY: setup run test lint bench pictures reproduce compare layer sensors clean
 
 # $(call install,<extras>): the venv, torch, and neffer (editable) with those extras
 define install
@@ -71,6 +71,9 @@ compare: $(EXPERIMENTS)
 
 layer: $(EXPERIMENTS)
 	$(BIN)/python experiments/layer_example.py --seeds 3 --epochs 15 --doc docs/layer.md
+
+sensors: $(EXPERIMENTS)
+	$(BIN)/python experiments/sensors.py --seeds 10 --jobs 2 --doc docs/sensors.md
 
 clean:
 	rm -rf $(VENV) outputs multirun .pytest_cache .ruff_cache *.egg-info
