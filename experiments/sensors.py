@@ -256,6 +256,7 @@ def stop_tune_table(out: Path) -> list[str]:
         w, tol = name[1:name.index("_")], name[name.index("tol") + 3:]
         rows.append((w, tol, load(out, f"stop_tune/{name}")))
     rows = [row for row in rows if row[2] is not None]
+    scores = []
     for w, tol, runs in rows:
         signs = sum(_signs(r["phase1_rf_weights"], 0.05) == _signs(ref[r["seed"]], 0.05)
                     for r in runs)
@@ -264,10 +265,21 @@ def stop_tune_table(out: Path) -> list[str]:
         claims = sum(claims_hold(r["phase1_rf_weights"]) == ref_claims[r["seed"]]
                      for r in runs)
         reached = sum(r["phase1_reached_rf_updates"] for r in runs)
-        lines.append(f"| {w} | {tol} | "
-                     f"{int(np.median([r['phase_switch_iteration'] for r in runs]))} | "
+        stop = int(np.median([r["phase_switch_iteration"] for r in runs]))
+        scores.append((w, tol, stop, signs, claims))
+        lines.append(f"| {w} | {tol} | {stop} | "
                      f"{int(np.median([r['phase1_rf_update_count'] for r in runs]))} | "
                      f"{signs}/{n} | {top}/{n} | {claims}/{n} | {reached}/{n} |")
+    if scores and scores[0][0] == "fixed count":
+        _, _, _, f_signs, f_claims = scores[0]
+        ok = sorted((stop, w, tol) for w, tol, stop, signs, claims in scores[1:]
+                    if signs >= f_signs and claims >= f_claims)
+        lines += ["", "The rule for the defaults: the grid point with the fewest phase-1 "
+                  "iterations whose stop agrees with the reference at least as often as the "
+                  f"fixed count's, on the signs ({f_signs}/{n}) and on the claims "
+                  f"({f_claims}/{n}): "
+                  + (f"W = {ok[0][1]}, tol = {ok[0][2]} (median {ok[0][0]} iterations)."
+                     if ok else "none of the grid.")]
     return lines
 
 

@@ -51,6 +51,7 @@ def test_a_tiny_study_writes_every_table_and_keeps_the_discussion(tmp_path, monk
                 "| fixed count |", "| 3 | 0.05 |", "| phase-1 iterations |",
                 "| heldout_easy: targets / 1000 |"):
         assert row in text, row
+    assert "The rule for the defaults" in text
     assert (doc.parent / "figures" / "sensors_pruning.png").exists()
     # what the lowest rule pruned is what its runs recorded
     low = json.loads((tmp_path / "out" / "prune" / "lowest_k2" / "summary.json").read_text())

@@ -36,7 +36,8 @@ class ProtocolConfig:
     phase1_rf_updates: int = 100
     """RF updates (USs) after which a robot enters phase 2 (``phase1_stop="updates"``)."""
     phase1_stable_window: int = 20
-    """``phase1_stop="stable"``: RF updates in a row without a change of the signature."""
+    """``phase1_stop="stable"``: RF updates in a row without a change of the signature (20
+    and the tolerance 0.05: the study of ``docs/sensors.md``)."""
     phase1_stable_tol: float = 0.05
     """``phase1_stop="stable"``: weights with ``|m_i| <= tol * max |m|`` count as 0 in the
     signature (their sign and place in the order are not compared)."""
