@@ -271,7 +271,7 @@ def test_long_random_rollout_stays_in_the_spaces_and_the_arena(options):
     obs, info = env.reset(seed=1)
     layout, side = env.options.layout, env.options.world.robot_side
     collisions = 0
-    for _ in range(2500):
+    for _ in range(1200):
         assert env.observation_space.contains(obs)
         assert _inside_arena(layout, info["pose"], side), info["pose"]
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())

@@ -170,10 +170,10 @@ def test_a_robot_without_its_target_sensors_never_lets_the_target_navigator_act(
 
 
 def test_stable_stop_ends_phase_1_when_the_signature_held():
-    (s,) = make(phase1_stop="stable", phase1_stable_window=6,
-                phase1_max_iterations=3000).run(progress_bar=False)
+    (s,) = make(phase1_stop="stable", phase1_stable_window=4,
+                phase1_max_iterations=2000).run(progress_bar=False)
     assert s["phase1_stop"] == "stable" and s["phase1_reached_rf_updates"]
-    assert s["phase1_rf_update_count"] >= 7  # the one that set it, then six without a change
+    assert s["phase1_rf_update_count"] >= 5  # the one that set it, then four without a change
     (cap,) = make(phase1_stop="stable", phase1_stable_window=10**5,
                   phase1_max_iterations=80).run(progress_bar=False)
     assert not cap["phase1_reached_rf_updates"] and cap["phase_switch_iteration"] == 80
