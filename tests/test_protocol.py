@@ -34,6 +34,23 @@ def make(tmp_path=None, seeds=(0,), overrides=(), pruned=(), **protocol):
                       pruned=pruned)
 
 
+def interrupt_at(monkeypatch, exp, stop_at):
+    """Run ``exp`` until a SIGINT arrives at its ``stop_at``-th loop step: it stops there."""
+    step = loop_module.Loop.step
+    calls = {"n": 0}
+
+    def counting(self, modes=None):
+        calls["n"] += 1
+        if calls["n"] == stop_at:
+            exp._on_signal(2, None)  # SIGINT
+        return step(self, modes)
+
+    monkeypatch.setattr(loop_module.Loop, "step", counting)
+    with pytest.raises(Interrupted):
+        exp.run(progress_bar=False)
+    monkeypatch.setattr(loop_module.Loop, "step", step)
+
+
 def test_phase_switch_after_the_set_number_of_rf_updates():
     exp = make(phase1_rf_updates=4)
     (s,) = exp.run(progress_bar=False)
@@ -119,20 +136,7 @@ def test_taking_checkpoints_does_not_change_the_run(tmp_path):
 @pytest.mark.parametrize("stop_at", [37, 260, 330])  # phase 1 / phase 2 / evaluation
 def test_interrupted_run_resumes_to_the_same_summary(tmp_path, monkeypatch, stop_at):
     reference = make(tmp_path / "ref").run(progress_bar=False)
-    exp = make(tmp_path / "run")
-    calls = {"n": 0}
-    step = loop_module.Loop.step
-
-    def counting(self, modes=None):
-        calls["n"] += 1
-        if calls["n"] == stop_at:
-            exp._on_signal(2, None)  # SIGINT
-        return step(self, modes)
-
-    monkeypatch.setattr(loop_module.Loop, "step", counting)
-    with pytest.raises(Interrupted):
-        exp.run(progress_bar=False)
-    monkeypatch.setattr(loop_module.Loop, "step", step)
+    interrupt_at(monkeypatch, make(tmp_path / "run"), stop_at)
     resumed = make(tmp_path / "run").run(resume=True, progress_bar=False)
     assert strip_timing(resumed) == strip_timing(reference)
     ref_rows = (tmp_path / "ref" / "metrics.csv").read_text()
@@ -182,20 +186,8 @@ def test_stable_stop_ends_phase_1_when_the_signature_held():
 def test_run_with_pruning_and_stable_stop_resumes_to_the_same_summary(tmp_path, monkeypatch):
     kw = dict(prune_random=2, prune_draw=1, phase1_stop="stable", phase1_stable_window=4)
     reference = make(tmp_path / "ref", **kw).run(progress_bar=False)
-    exp = make(tmp_path / "run", **kw)
-    step = loop_module.Loop.step
-    calls = {"n": 0}
-
-    def counting(self, modes=None):
-        calls["n"] += 1
-        if calls["n"] == reference[0]["phase_switch_iteration"] + 60:  # in phase 2
-            exp._on_signal(2, None)
-        return step(self, modes)
-
-    monkeypatch.setattr(loop_module.Loop, "step", counting)
-    with pytest.raises(Interrupted):
-        exp.run(progress_bar=False)
-    monkeypatch.setattr(loop_module.Loop, "step", step)
+    interrupt_at(monkeypatch, make(tmp_path / "run", **kw),
+                 reference[0]["phase_switch_iteration"] + 60)  # in phase 2
     resumed = make(tmp_path / "run", **kw).run(resume=True, progress_bar=False)
     assert strip_timing(resumed) == strip_timing(reference)
     assert len(reference[0]["pruned"]) == 2
@@ -228,20 +220,8 @@ def test_tuned_run_interrupted_in_phase_2_resumes_to_the_same_templates(tmp_path
     ref = make(tmp_path / "ref", **kw)
     reference = ref.run(progress_bar=False)
     assert len(ref.agent.tuner.log) >= 5  # it did tune
-    exp = make(tmp_path / "run", **kw)
-    calls = {"n": 0}
-    step = loop_module.Loop.step
-
-    def counting(self, modes=None):
-        calls["n"] += 1
-        if calls["n"] == reference[0]["phase_switch_iteration"] + 130:
-            exp._on_signal(2, None)
-        return step(self, modes)
-
-    monkeypatch.setattr(loop_module.Loop, "step", counting)
-    with pytest.raises(Interrupted):
-        exp.run(progress_bar=False)
-    monkeypatch.setattr(loop_module.Loop, "step", step)
+    interrupt_at(monkeypatch, make(tmp_path / "run", **kw),
+                 reference[0]["phase_switch_iteration"] + 130)
     again = make(tmp_path / "run", **kw)
     assert strip_timing(again.run(resume=True, progress_bar=False)) == strip_timing(reference)
     assert again.agent.tuner.log == ref.agent.tuner.log
