@@ -24,8 +24,9 @@ episode on each arena from the layout's start pose, reflexes on: the evaluation 
 learner. PPO's policy is also evaluated with its actions sampled (``sampled`` in the summary,
 torch seeded with the run's seed per arena): a Gaussian policy's mean action is not what it
 was trained with, and its deterministic evaluation can lose what the sampled one finds. A
-finished PPO run without it gets it from its ``model.zip`` on the next sweep. Counts match ``neffer.protocol.records.Records``: ``collisions`` is the number of
-iterations whose reading had a contact sensor firing, ``targets`` the number of iterations where
+finished PPO run without it gets it from its ``model.zip`` on the next sweep. Counts match
+``neffer.protocol.records.Records``: ``collisions`` is the number of iterations whose reading
+had a contact sensor firing, ``targets`` the number of iterations where
 a target was found, per 1000 iterations (here read from the env's ``info`` after each step, the
 result of that step's action; the protocol counts the reading at the start of each iteration,
 so the two windows differ by one iteration at each end).

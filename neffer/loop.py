@@ -220,6 +220,7 @@ class Loop:
             raise ValueError("Loop: a motor map explores with the loop's random streams: pass "
                              "rng=RobotRNG(seeds)")
         self.world, self.agent, self.rng = world, agent, rng
+        self._cells = world.config.afferent_cells  # None: the paper's layout
         self.batch_size = b
         self.pruned: torch.Tensor | None = None
         self.set_pruned(pruned)
@@ -268,7 +269,8 @@ class Loop:
                 if agent.net is not None:
                     net = agent.net
                     x0 = afferent_map(reading.cs, size=net.size, dtype=net.A.dtype,
-                                      side=agent.navigation.side(reading.target_orientation))
+                                      side=agent.navigation.side(reading.target_orientation),
+                                      cells=self._cells)
                     settled = net.settle(x0, **agent.settle)
                 self._seen = Perception(reading, x0, settled,
                                         None if self.pruned is None else unpruned)

@@ -12,8 +12,9 @@ Everything here is batched over leading dimensions and has no state.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 
@@ -167,7 +168,8 @@ target is on, both when it is straight ahead; see :func:`afferent_map`)."""
 
 
 def afferent_map(cs: torch.Tensor, size: int = 5, dtype: torch.dtype | None = None,
-                 side: torch.Tensor | None = None) -> torch.Tensor:
+                 side: torch.Tensor | None = None,
+                 cells: Mapping[str, Sequence[tuple[int, int]]] | None = None) -> torch.Tensor:
     """The afferent layer of Fig. 2b: CS vector -> initial state of the RD-CNN.
 
     ``cs`` (..., 9) in the order of ``CS_NAMES``; returns ``x0`` (..., 2, size, size) in
@@ -181,6 +183,10 @@ def afferent_map(cs: torch.Tensor, size: int = 5, dtype: torch.dtype | None = No
     cells (column 1 of Fig. 2b), where it is < 0 only on their right cells (column 3), where
     it is 0 on both. The symmetric map cannot tell a target on the left from one on the right
     (the orientation CS is ``exp(-gamma |angle|)``); the sided one can.
+
+    ``cells`` (default None: :data:`AFFERENT_CELLS`, Fig. 2b): each CS name's cells (row,
+    column) on the 5x5 grid, for a robot whose sensors sit elsewhere
+    (``WorldConfig.afferent_cells``; the world config checks them).
     """
     if not isinstance(cs, torch.Tensor):
         cs = torch.as_tensor(cs)
@@ -191,9 +197,11 @@ def afferent_map(cs: torch.Tensor, size: int = 5, dtype: torch.dtype | None = No
         raise ValueError(f"size must be an int >= 5 to hold the 11 afferent cells, got {size!r}")
     dtype = cs.dtype if dtype is None else dtype
     cs = cs.to(dtype)
+    layout = None if cells is None else _cells_key(cells)
     if side is None:
         # one gather from the CS vector padded with a 0: every cell names its CS or the 0
-        x0 = torch.constant_pad_nd(cs, (0, 1)).index_select(-1, _afferent_index(size, cs.device))
+        x0 = torch.constant_pad_nd(cs, (0, 1)).index_select(
+            -1, _afferent_index(size, cs.device, layout=layout))
         return x0.view(cs.shape[:-1] + (2, size, size))
     if not isinstance(side, torch.Tensor):
         side = torch.as_tensor(side)
@@ -205,23 +213,33 @@ def afferent_map(cs: torch.Tensor, size: int = 5, dtype: torch.dtype | None = No
     right = (side <= 0).to(dtype).unsqueeze(-1)
     target = cs[..., len(OBSTACLE_SENSORS):]
     ext = torch.cat([torch.constant_pad_nd(cs, (0, 1)), target * left, target * right], dim=-1)
-    x0 = ext.index_select(-1, _afferent_index(size, cs.device, sided=True))
+    x0 = ext.index_select(-1, _afferent_index(size, cs.device, sided=True, layout=layout))
     return x0.view(cs.shape[:-1] + (2, size, size))
 
 
-_AFFERENT_INDEX: dict[tuple[int, torch.device, bool], torch.Tensor] = {}
+_AFFERENT_INDEX: dict[tuple[int, torch.device, bool, Any], torch.Tensor] = {}
 
 
-def _afferent_cells(size: int, sided: bool = False) -> list[int]:
+def _cells_key(cells: Mapping[str, Sequence[tuple[int, int]]]) -> tuple:
+    """``cells`` as a hashable key, the CSs in the order of ``CS_NAMES``."""
+    missing = [n for n in CS_NAMES if n not in cells]
+    if missing:
+        raise ValueError(f"cells must give the cells of every CS {list(CS_NAMES)}; missing "
+                         f"{missing}")
+    return tuple(tuple((int(r), int(c)) for r, c in cells[n]) for n in CS_NAMES)
+
+
+def _afferent_cells(size: int, sided: bool = False, layout: tuple | None = None) -> list[int]:
     """For a ``size`` grid: (2 * size * size,) for each cell of the state its CS index, or
     ``len(CS_NAMES)`` (no CS: the cell starts at 0). ``sided``: the target cells index the
     sided entries of :func:`afferent_map`'s extended vector instead (T left, O left, T right,
-    O right after the 0)."""
+    O right after the 0). ``layout``: :func:`_cells_key` of the cells (None: Fig. 2b's)."""
     stretch = (size - 1) / 4
     cells = [len(CS_NAMES)] * (2 * size * size)
     n_obs = len(OBSTACLE_SENSORS)
     for i, name in enumerate(CS_NAMES):
-        for k, (r, c) in enumerate(AFFERENT_CELLS[name]):
+        where = AFFERENT_CELLS[name] if layout is None else layout[i]
+        for k, (r, c) in enumerate(where):
             index = i
             if sided and i >= n_obs:  # cell k = 0 is the left one, k = 1 the right one
                 index = len(CS_NAMES) + 1 + 2 * k + (i - n_obs)
@@ -229,15 +247,16 @@ def _afferent_cells(size: int, sided: bool = False) -> list[int]:
     return cells
 
 
-def _afferent_index(size: int, device: torch.device, sided: bool = False) -> torch.Tensor:
+def _afferent_index(size: int, device: torch.device, sided: bool = False,
+                    layout: tuple | None = None) -> torch.Tensor:
     """:func:`_afferent_cells` as a tensor on ``device``, for the gather of
-    :func:`afferent_map` (cached per size, device and mode)."""
-    key = (size, device, sided)
+    :func:`afferent_map` (cached per size, device, mode and cells)."""
+    key = (size, device, sided, layout)
     index = _AFFERENT_INDEX.get(key)
     if index is None:
         with torch.inference_mode(False):  # a normal tensor: autograd saves it for backward
-            index = _AFFERENT_INDEX[key] = torch.tensor(_afferent_cells(size, sided),
-                                                        device=device)
+            index = _AFFERENT_INDEX[key] = torch.tensor(
+                _afferent_cells(size, sided, layout), device=device)
     return index
 
 

@@ -30,9 +30,9 @@ def ray_angles(cfg: WorldConfig) -> np.ndarray:
     return np.linspace(-cfg.cone_half_angle, cfg.cone_half_angle, cfg.rays_per_cone)
 
 
-def sensor_origin(pose, name, side=20.0):
+def sensor_origin(pose, name, side=20.0, places=SENSOR_PLACES):
     x, y, hd = pose
-    px, py, _ = SENSOR_PLACES[name]
+    px, py, _ = places[name]
     c, s = math.cos(math.radians(hd)), math.sin(math.radians(hd))
     return x + (c * px - s * py) * side / 2, y + (s * px + c * py) * side / 2
 
@@ -65,9 +65,10 @@ def ray_to_circle(ox, oy, a_deg, cx, cy, r):
 
 def expected_walls(pose, cfg):
     out = []
+    places = cfg.sensor_places
     for name in OBSTACLE_SENSORS:
-        ox, oy = sensor_origin(pose, name, cfg.robot_side)
-        d = min(ray_to_walls(ox, oy, pose[2] + SENSOR_PLACES[name][2] + a)
+        ox, oy = sensor_origin(pose, name, cfg.robot_side, places)
+        d = min(ray_to_walls(ox, oy, pose[2] + places[name][2] + a)
                 for a in ray_angles(cfg))
         out.append(d if d <= cfg.obstacle_range else math.inf)
     return np.array(out)
@@ -116,8 +117,10 @@ def set_pose_unchecked(batch, i, pose):
 
 @pytest.mark.parametrize("pose", [(330, 150, 0), (200, 240, 90), (70, 150, 180), (200, 45, -90),
                                   (350, 250, 30), (60, 60, -135)])
-def test_wall_distances_match_geometry(pose):
-    world = World(EMPTY)
+@pytest.mark.parametrize("sensors", [None, {"FL": {"aim": 0}, "FR": {"aim": 0},
+                                            "L": {"place": [0.5, 1.0], "aim": 60}}])
+def test_wall_distances_match_geometry(pose, sensors):
+    world = World(EMPTY, **({} if sensors is None else {"sensors": sensors}))
     world.place_robot(*pose)
     got = world.sense().distance.double().numpy()
     np.testing.assert_allclose(got, expected_walls(pose, world.config), rtol=1e-5, atol=1e-4)

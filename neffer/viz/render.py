@@ -20,7 +20,7 @@ from matplotlib import patches  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from neffer.sensing import OBSTACLE_SENSORS  # noqa: E402
-from neffer.world import SENSOR_PLACES, Layout, WorldConfig  # noqa: E402
+from neffer.world import Layout, WorldConfig  # noqa: E402
 from neffer.world.layout import robot_vertices  # noqa: E402
 
 _OBSTACLE = dict(facecolor="0.45", edgecolor="0.15", linewidth=0.8, zorder=3)
@@ -100,7 +100,7 @@ def draw_robot(ax: plt.Axes, pose: Sequence[float], distance: Sequence[float],
     nose = (x + c * side * 0.5, y + s * side * 0.5)
     ax.plot([x, nose[0]], [y, nose[1]], color="w", linewidth=1.5, zorder=9)
     for name, d in zip(OBSTACLE_SENSORS, distance, strict=True):
-        px, py, ang = SENSOR_PLACES[name]
+        px, py, ang = config.sensor_places[name]
         ox = x + (c * px - s * py) * side / 2
         oy = y + (s * px + c * py) * side / 2
         hit = math.isfinite(d)

@@ -8,12 +8,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
 
 from neffer.sensing import OBSTACLE_SENSORS, Scaling
+from neffer.world.sensor_layout import (
+    PAPER_SENSORS,
+    afferent_cells,
+    contact_sectors,
+    parse_sensors,
+)
 
 __all__ = ["WorldConfig"]
 
@@ -76,6 +82,11 @@ class WorldConfig:
     scaling: Scaling | None = None
     """The gammas of eq. (1) per sensor kind (a mapping is converted); None derives them from
     the sensor ranges (``Scaling.for_ranges``), so that they follow the ranges."""
+    sensors: Mapping[str, Any] = field(default_factory=lambda: {
+        s.name: s.as_config() for s in PAPER_SENSORS})
+    """The obstacle sensors' places, aims and afferent cells, ``name -> {place: [x, y], aim:
+    degrees, cell: [row, column]}`` (``neffer.world.sensor_layout``; default the paper's seven,
+    Fig. 2). Stored checked as a tuple of ``SensorSpec`` in the order of ``OBSTACLE_SENSORS``."""
 
     def __post_init__(self) -> None:
         if isinstance(self.scaling, Mapping):
@@ -91,6 +102,7 @@ class WorldConfig:
             raise ValueError(f"WorldConfig.broken_contacts must list distinct contact sensors "
                              f"from {OBSTACLE_SENSORS}, got {list(broken)}")
         object.__setattr__(self, "broken_contacts", broken)
+        object.__setattr__(self, "sensors", parse_sensors(self.sensors))
         _check_range("robot_side", self.robot_side, 0, 200, lo_open=True, unit="px")
         _check_range("max_turn", self.max_turn, 0, 180, lo_open=True, unit="degrees")
         _check_range("max_forward", self.max_forward, 0, 100, lo_open=True, unit="px")
@@ -112,6 +124,30 @@ class WorldConfig:
         if self.scaling is None:  # after the range checks: the gammas follow the ranges
             object.__setattr__(self, "scaling", Scaling.for_ranges(
                 float(self.obstacle_range), float(self.target_range)))
+
+    @property
+    def sensor_places(self) -> dict[str, tuple[float, float, float]]:
+        """``name -> (x, y, aim)`` of the obstacle sensors, in the order of
+        ``OBSTACLE_SENSORS`` (what ``SENSOR_PLACES`` is for the paper's layout)."""
+        return {s.name: (*s.place, s.aim) for s in self.sensors}
+
+    @property
+    def paper_sensors(self) -> bool:
+        """Whether the sensors are the paper's layout (places, aims and cells)."""
+        return self.sensors == PAPER_SENSORS
+
+    @property
+    def afferent_cells(self) -> dict[str, tuple[tuple[int, int], ...]] | None:
+        """The afferent map's cells of the nine CSs for
+        :func:`neffer.sensing.afferent_map`'s ``cells``; None for the paper's layout (the
+        default map)."""
+        return None if self.paper_sensors else afferent_cells(self.sensors)
+
+    @property
+    def contact_sectors(self) -> np.ndarray:
+        """(8, 7) bool: the contact sensors each 45-degree sector of contact directions fires
+        (``neffer.world.sensor_layout.contact_sectors``)."""
+        return contact_sectors(self.sensors)
 
     @classmethod
     def from_kwargs(cls, config: WorldConfig | None = None, **kwargs: Any) -> WorldConfig:

@@ -81,6 +81,7 @@ class RobotSpace:
 
     def __init__(self, layout: Layout, config: WorldConfig) -> None:
         self.config = config
+        self.sectors = config.contact_sectors
         space = pymunk.Space()
         space.gravity = (0.0, 0.0)
         obstacle_filter = pymunk.ShapeFilter(categories=_CAT_OBSTACLE)
@@ -193,7 +194,7 @@ class RobotSpace:
                 pts = info.contact_point_set.points
                 if pts:
                     px, py = _mean_point(pts)
-                    out |= classify(px - bx, py - by, angle)
+                    out |= classify(px - bx, py - by, angle, self.sectors)
         return out
 
 
@@ -208,6 +209,7 @@ class Physics:
                  config: WorldConfig) -> None:
         self.config = config
         self.geometry = geometry
+        self.sectors = config.contact_sectors
         self.spaces = [RobotSpace(lay, config) for lay in layouts]
         self.substep_px = np.array([substep_px(lay, config) for lay in layouts])
         self.limits = np.array([config.max_turn, config.max_back, config.max_forward],
@@ -270,7 +272,7 @@ class Physics:
                 space = self.spaces[i]
                 new_pos[i] = space.act(x, y, a0, w, n_turn, a1, vx, vy, n_move)
                 for dx, dy, at in space.hits:
-                    contact[i] |= classify(dx, dy, at)
+                    contact[i] |= classify(dx, dy, at, self.sectors)
             contact[slow] |= self._resting(slow, new_pos[slow], new_angle[slow])
         contact &= self.working
         return action, new_pos, new_heading, new_angle, contact

@@ -1,8 +1,9 @@
 """The robot's sensors (paper §2.1, Fig. 2a): where they sit, what they read, and the batched
 sensing of B worlds.
 
-:data:`SENSOR_PLACES` gives where the seven obstacle sensors sit on the body and where they
-look; :class:`Reading` is what the robot senses, :class:`StepResult` what one action did.
+:data:`SENSOR_PLACES` gives where the paper's seven obstacle sensors sit on the body and where
+they look (a world's own are its config's ``sensors``, ``neffer.world.sensor_layout``);
+:class:`Reading` is what the robot senses, :class:`StepResult` what one action did.
 :class:`Sensors` reads the sensors of B worlds from their poses:
 
 * obstacle distance (CS): the rays of the seven cones (:func:`ray_fan`), cast against each
@@ -31,20 +32,12 @@ from neffer.sensing import OBSTACLE_SENSORS, scale_readings
 from neffer.world import _sensors_kernel
 from neffer.world.config import WorldConfig
 from neffer.world.geometry import Geometry
+from neffer.world.sensor_layout import PAPER_SENSORS, SENSOR_PLACES, contact_sectors
 
 __all__ = ["OBSTACLE_SENSORS", "SENSOR_PLACES", "Reading", "StepResult", "Sensors"]
 
-SENSOR_PLACES: dict[str, tuple[float, float, float]] = {
-    "F": (1.0, 0.0, 0.0),
-    "FL": (1.0, 1.0, 45.0),
-    "FR": (1.0, -1.0, -45.0),
-    "L": (0.0, 1.0, 90.0),
-    "R": (0.0, -1.0, -90.0),
-    "BL": (-1.0, 1.0, 135.0),
-    "BR": (-1.0, -1.0, -135.0),
-}
-"""Sensor place on the body as (x, y) in half robot sides in the robot frame (x forward, y left)
-and the direction it looks, in degrees from the heading (Fig. 2a)."""
+
+_PAPER_SECTORS = contact_sectors(PAPER_SENSORS)
 
 DEG = math.pi / 180.0
 """Radians per degree: a heading in radians is always ``heading_deg * DEG``, one rounding,
@@ -54,13 +47,6 @@ RAY_BACKOFF = 1.0
 """Pixels the rays start inside the body, so that a slightly overlapping obstacle (the solver
 allows ~0.1 px) is still hit from outside and reads ~0 rather than its far side."""
 
-# The eight 45-degree contact sectors, counter-clockwise from the front, and the sensors each
-# one fires (the back sector, which has no sensor of its own, fires both back corners).
-_SECTOR_SENSORS = np.zeros((8, len(OBSTACLE_SENSORS)), dtype=bool)
-for _k, _names in enumerate([("F",), ("FL",), ("L",), ("BL",), ("BL", "BR"), ("BR",), ("R",),
-                             ("FR",)]):
-    for _n in _names:
-        _SECTOR_SENSORS[_k, OBSTACLE_SENSORS.index(_n)] = True
 
 
 @dataclass(frozen=True)
@@ -139,11 +125,13 @@ class StepResult:
                    pose=torch.from_numpy(pose))
 
 
-def classify(dx: float, dy: float, heading_rad: float) -> np.ndarray:
+def classify(dx: float, dy: float, heading_rad: float,
+             sectors: np.ndarray = _PAPER_SECTORS) -> np.ndarray:
     """(7,) bool: the contact sensor(s) in the direction (dx, dy) (world frame) from the centre
-    of a robot with the given heading; one of eight 45-degree sectors."""
+    of a robot with the given heading; one of eight 45-degree sectors, each firing the sensors
+    of its row of ``sectors`` (8, 7) (``WorldConfig.contact_sectors``; default the paper's)."""
     sector = round((math.atan2(dy, dx) - heading_rad) / (math.pi / 4)) % 8
-    return _SECTOR_SENSORS[sector]
+    return sectors[sector]
 
 
 def ray_fan(config: WorldConfig) -> np.ndarray:
@@ -155,7 +143,7 @@ def ray_fan(config: WorldConfig) -> np.ndarray:
     n = config.rays_per_cone
     spread = (np.linspace(-config.cone_half_angle, config.cone_half_angle, n) if n > 1
               else [0.0])
-    places = np.array([SENSOR_PLACES[s] for s in OBSTACLE_SENSORS])
+    places = np.array(list(config.sensor_places.values()))
     angle = np.radians(np.repeat(places[:, 2], n) + np.tile(spread, len(places)))
     direction = np.stack([np.cos(angle), np.sin(angle)], axis=1)
     origin = np.repeat(places[:, :2] * (config.robot_side / 2.0), n, axis=0)
