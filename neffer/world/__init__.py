@@ -46,6 +46,8 @@ Modules:
 * :mod:`neffer.world.layout`: arena layouts (Fig. 3): parsing, validation, the shipped arenas
   (``conf/arena``), random layouts;
 * :mod:`neffer.world.geometry`: the static geometry of B arenas as the kernels read it;
+* :mod:`neffer.world.sensor_layout`: where the obstacle sensors sit, aim and write on the
+  RD-CNN (``WorldConfig.sensors``, Fig. 2a-b), their checks and the contact sectors;
 * :mod:`neffer.world.sensors`: :data:`SENSOR_PLACES`, :class:`Reading`, :class:`StepResult` and
   the batched sensing (Fig. 2a), with its compiled ray cast ``neffer.world._sensors_kernel``;
 * :mod:`neffer.world.physics`: motion and contact sensors, one pymunk space per world, with its
