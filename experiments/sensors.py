@@ -1,8 +1,8 @@
-"""The paper's future work on sensors (§4): pruning by the learned RF weights, and a stop
-criterion for the RF learning (``make sensors`` -> ``docs/sensors.md``).
+"""The paper's future work on sensors (§4): pruning by the learned RF weights, a stop
+criterion for the RF learning, where the sensors go (``make sensors`` -> ``docs/sensors.md``).
 
     .venv/bin/python experiments/sensors.py [--seeds 10] [--first-seed 1000] [--jobs 2]
-        [--studies prune,stop] [--out outputs/sensors] [--doc docs/sensors.md] [--doc-only]
+        [--studies prune,stop,place] [--out outputs/sensors] [--doc docs/sensors.md] [--doc-only]
         [extra overrides...]
 
 1. **Pruning** (``prune``): the default navigator, frozen, with k = 1..5 CSs pruned after
@@ -16,6 +16,9 @@ criterion for the RF learning (``make sensors`` -> ``docs/sensors.md``).
    not the seeds of the evaluation), against the weights after :data:`LONG_UPDATES` updates;
    then the whole protocol with ``phase1_stop=stable`` against the fixed count (the k = 0 run
    of the pruning study) on the evaluation seeds: iterations saved, the claims, the navigator.
+3. **Placement** (``place``): the paper's layout against the front corners aimed ahead
+   (:data:`PLACEMENTS`, ``world.sensors``): the claims (is k_F the largest obstacle weight
+   then?), the contacts felt, the navigator.
 
 Every configuration is one ``python -m neffer`` run of all the seeds in lockstep, in
 ``<out>/<study>/<name>/`` (its log in ``run.log``); a run with a ``summary.json`` is skipped
@@ -53,6 +56,8 @@ LONG_UPDATES = 400
 """RF updates of the reference phase 1 that the stop criterion is judged against."""
 WINDOWS = (5, 10, 20, 40)
 TOLS = (0.02, 0.05, 0.1)
+PLACEMENTS = {"corners_ahead": ("world.sensors.FL.aim=0", "world.sensors.FR.aim=0")}
+"""The placement study's layouts beside the paper's: name -> world overrides."""
 LEARNER_ONLY = ("protocol.control=false", "protocol.designed=false")
 PHASE1_ONLY = ("protocol.phase2_iterations=0", "protocol.eval_iterations=0",
                "protocol.eval_arenas=[]", "protocol.phase1_max_iterations=40000",
@@ -65,8 +70,9 @@ def plan(studies: list[str], ks: tuple[int, ...] = KS, draws: int = DRAWS,
          ) -> dict[str, tuple[str, ...]]:
     """Run name (``<study>/<name>``) -> its overrides (seeds are added per study)."""
     runs: dict[str, tuple[str, ...]] = {}
-    if "prune" in studies or "stop" in studies:
-        runs["prune/k0"] = ("protocol.designed=false",)  # also the stop study's fixed count
+    if {"prune", "stop", "place"} & set(studies):
+        # k = 0: also the stop study's fixed count and the placement study's paper layout
+        runs["prune/k0"] = ("protocol.designed=false",)
     if "prune" in studies:  # rule by rule, draw by draw: a study cut short has whole rows
         for k in ks:
             runs[f"prune/lowest_k{k}"] = (f"protocol.prune_lowest={k}", *LEARNER_ONLY)
@@ -85,6 +91,9 @@ def plan(studies: list[str], ks: tuple[int, ...] = KS, draws: int = DRAWS,
                     "protocol.phase1_stop=stable", f"protocol.phase1_stable_window={w}",
                     f"protocol.phase1_stable_tol={tol}", *PHASE1_ONLY)
         runs["stop/stable"] = ("protocol.phase1_stop=stable", "protocol.designed=false")
+    if "place" in studies:
+        for name, overrides in PLACEMENTS.items():
+            runs[f"place/{name}"] = (*overrides, "protocol.designed=false")
     return runs
 
 
@@ -323,6 +332,50 @@ def _claims2(r: dict) -> dict[str, bool]:
     return r["claims"]
 
 
+# ---------------------------------------------------------------------------- placement
+def _k_ratio(w: dict[str, float]) -> float:
+    others = [w[k] for k in RF_KEYS[1:7]]
+    return w["F"] / max(others) if max(others) > 0 else float("nan")
+
+
+def place_tables(out: Path) -> list[str]:
+    base = load(out, "prune/k0")
+    layouts = {name: load(out, f"place/{name}") for name in PLACEMENTS}
+    layouts = {k: v for k, v in layouts.items() if v is not None}
+    if base is None or not layouts:
+        return ["(the placement study has not run)"]
+    n = len(base)
+    rows = {"paper (corners at ±45)": base, **layouts}
+    lines = [f"{n} seeds, the whole protocol; the claims at the end of phase 2 (seeds where "
+             "each holds), the median k_F / max(other k_i), the contacts each sensor felt in "
+             "phase 1 (all seeds), and the frozen navigator per 1000 iterations:", "",
+             "| layout | " + " | ".join(cell(t) for t in CLAIMS.values())
+             + " | k_F / max other k | phase-1 contacts F, FL, FR | "
+             + " | ".join(f"{a}: {m.split('_per')[0]}" for a in ARENAS for m in MEASURES)
+             + " |", "|---|" + "---:|" * (len(CLAIMS) + 2 + 2 * len(ARENAS))]
+    for name, runs in rows.items():
+        claims = " | ".join(f"{sum(r['claims'][c] for r in runs)}/{n}" for c in CLAIMS)
+        ratio = np.median([_k_ratio(r["rf_weights"]) for r in runs])
+        felt = [sum(r["phase_1"]["contacts_per_sensor"][s] for r in runs)
+                for s in ("F", "FL", "FR")]
+        nav = " | ".join(ms(_frozen(runs, a, m)) for a in ARENAS for m in MEASURES)
+        lines.append(f"| {name} | {claims} | {ratio:.2f} | {', '.join(map(str, felt))} | "
+                     f"{nav} |")
+    lines += ["", "Paired against the paper's layout (layout − paper [95% CI], t p):", "",
+              "| layout | " + " | ".join(f"{a}: {m.split('_per')[0]}" for a in ARENAS
+                                         for m in MEASURES) + " |",
+              "|---|" + "---:|" * (2 * len(ARENAS))]
+    for name, runs in layouts.items():
+        cells = []
+        for a in ARENAS:
+            for m in MEASURES:
+                c = paired(_frozen(runs, a, m), _frozen(base, a, m))
+                cells.append(f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}], "
+                             f"{c['t_p']:.2g}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
 # ---------------------------------------------------------------------------- the doc
 def write_doc(doc: Path, out: Path, command: str, wall: float) -> None:
     fig = doc.parent / "figures" / "sensors_pruning.png"
@@ -348,7 +401,13 @@ def write_doc(doc: Path, out: Path, command: str, wall: float) -> None:
               "of the RF weights (weights below `phase1_stable_tol` x the largest count as "
               "0) have not changed for `phase1_stable_window` RF updates in a row.", "",
               "### Choosing the window and the tolerance", "", *stop_tune_table(out), "",
-              "### Against the fixed count", "", *stop_eval_tables(out), ""]
+              "### Against the fixed count", "", *stop_eval_tables(out), "",
+              "## Where the sensors go", "",
+              "`world.sensors` sets each obstacle sensor's place, aim and afferent cell "
+              "(docs/world.md). The reproduction found k_F never the largest obstacle weight "
+              "(docs/reproduction.md): the front corners, aimed at ±45 degrees, meet walls "
+              "first. Aimed ahead (`corners_ahead`), do they leave the front to F?", "",
+              *place_tables(out), ""]
     write_doc_keeping_discussion(doc, lines)
 
 
@@ -359,7 +418,7 @@ def main(argv: list[str] | None = None) -> None:
                     help="evaluation seeds first-seed .. first-seed + seeds - 1")
     ap.add_argument("--tune-first-seed", type=int, default=0,
                     help="the stop criterion's defaults are chosen on these seeds")
-    ap.add_argument("--studies", default="prune,stop")
+    ap.add_argument("--studies", default="prune,stop,place")
     ap.add_argument("--ks", default=",".join(map(str, KS)), help="CSs pruned, comma list")
     ap.add_argument("--draws", type=int, default=DRAWS, help="random draws per k")
     ap.add_argument("--windows", default=",".join(map(str, WINDOWS)),

@@ -25,6 +25,8 @@ def test_the_plan_names_every_rule_k_and_draw():
         len(sensors.WINDOWS) * len(sensors.TOLS))
     assert "protocol.phase1_stop=stable" in runs["stop/stable"]
     assert set(sensors.plan(["stop"])) >= {"prune/k0", "stop/stable"}  # k0 is the fixed count
+    assert set(sensors.plan(["place"])) == {"prune/k0", "place/corners_ahead"}
+    assert "world.sensors.FL.aim=0" in sensors.plan(["place"])["place/corners_ahead"]
 
 
 def test_a_tiny_study_writes_every_table_and_keeps_the_discussion(tmp_path, monkeypatch):
@@ -40,16 +42,17 @@ def test_a_tiny_study_writes_every_table_and_keeps_the_discussion(tmp_path, monk
     monkeypatch.setattr(sensors, "run_one", in_process)
     doc = tmp_path / "docs" / "sensors.md"
     doc.parent.mkdir()
-    doc.write_text("old\n<!-- discussion -->\nwhat it means\n")
+    doc.write_text("stale tables\n<!-- discussion -->\nwhat it means\n")
     sensors.main([*SMALL, "--out", str(tmp_path / "out"), "--doc", str(doc), "--jobs", "1",
                   "protocol.phase2_iterations=60", "protocol.eval_iterations=20",
                   "protocol.phase1_max_iterations=150"])
     text = doc.read_text()
-    assert text.endswith("<!-- discussion -->\nwhat it means\n") and "old" not in text
+    assert text.endswith("<!-- discussion -->\nwhat it means\n") and "stale tables" not in text
     for row in ("| 0 | none |", "| — | reflex-only control |", "| 2 | lowest |",
                 "| 2 | random |", "| 2 | highest |", "| 2 | heldout_hard |",
                 "| fixed count |", "| 3 | 0.05 |", "| phase-1 iterations |",
-                "| heldout_easy: targets / 1000 |"):
+                "| heldout_easy: targets / 1000 |", "| corners_ahead |",
+                "| paper (corners at ±45) |"):
         assert row in text, row
     assert "The rule for the defaults" in text
     assert (doc.parent / "figures" / "sensors_pruning.png").exists()
