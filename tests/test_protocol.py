@@ -163,6 +163,19 @@ def test_prune_lowest_prunes_the_smallest_weights_of_phase_1_for_the_rest():
     assert s["rf_weights"] != plain["rf_weights"]
 
 
+def test_seeds_that_end_phase_1_apart_prune_each_their_own():
+    # seed 0 ends phase 1 before seed 1: the later pruning leaves the earlier one's alone,
+    # and five of nine pruned is allowed though the earlier robot has only four left
+    runs = make(seeds=(0, 1), prune_highest=5, phase2_iterations=60).run(progress_bar=False)
+    assert len({r["phase_switch_iteration"] for r in runs}) == 2
+    for r in runs:
+        w = r["phase1_rf_weights"]
+        names = dict(zip(RF_KEYS, CS_NAMES, strict=True))
+        assert r["pruned"] == [names[k] for k in RF_KEYS
+                               if k in sorted(w, key=lambda k: -abs(w[k]))[:5]]
+        assert all(r["rf_weights"][k] == 0.0 for k in RF_KEYS if names[k] in r["pruned"])
+
+
 def test_a_robot_without_its_target_sensors_never_lets_the_target_navigator_act():
     # sensing.pruned from the start: T and O read none, so the map (which acts where a target
     # is sensed) never acts

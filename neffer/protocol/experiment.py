@@ -315,10 +315,12 @@ class Experiment:
         groups = len(self.groups)
         pr.end = pr.end[:self.n].repeat(groups)  # the other groups end with theirs
         rule, n_prune = p.prune
-        if n_prune > 0:
-            chosen = choose_pruned(rule, n_prune, reward.m[:self.n], pr.pruned[:self.n],
-                                   self.seeds, p.prune_draw)
-            mine = due[:self.n, None].repeat(groups, 1)  # a seed's robots prune together
+        if n_prune > 0:  # the learners due now choose; a seed's other robots follow
+            rows = due[:self.n].nonzero().squeeze(1)
+            chosen = pr.pruned[:self.n].clone()
+            chosen[rows] = choose_pruned(rule, n_prune, reward.m[rows], chosen[rows],
+                                         [self.seeds[i] for i in rows.tolist()], p.prune_draw)
+            mine = due[:self.n, None].repeat(groups, 1)
             pr.pruned = torch.where(mine, chosen.repeat(groups, 1), pr.pruned)
             reward.prune(pr.pruned)
             self.loop.set_pruned(pr.pruned)
