@@ -45,9 +45,9 @@ hydra:
                        ${neffer_options:cnn}
         perception     the RD-CNN's Turing templates and its settle (§2.2)
                        ${neffer_options:perception}
-        sensing        the perception demo's sensor-like inputs
+        sensing        the CSs the robot does without (pruned); the demo's sensor-like inputs
                        ${neffer_options:sensing}
-        world          the robot's body, sensors and physics (§2.1)
+        world          the robot's body, sensors (places, aims, cells) and physics (§2.1)
                        ${neffer_options:world}
         reflexes       the unconditioned responses to contacts and targets (§2.3)
                        ${neffer_options:reflexes}
@@ -82,6 +82,9 @@ hydra:
         --config-dir DIR arena=NAME      train on your own arena, DIR/arena/NAME.yaml (the
                                          format of conf/arena/*.yaml); evaluate on it with
                                          protocol.eval_arenas=[NAME]
+        sensing.pruned=[BL,BR]           a robot without those CSs; protocol.prune_lowest=3:
+                                         without the 3 lowest-weighted after phase 1
+        world.sensors.FL.aim=0           where a sensor sits and looks (docs/world.md)
         resume=RUN_DIR                   continue an interrupted run with its own overrides
         --cfg job                        print the composed config and exit
         --version                        neffer's version; --hydra-help: Hydra's own flags

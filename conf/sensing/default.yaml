@@ -1,4 +1,5 @@
-# The perception demo's sensor-like inputs (neffer.sensing.sensor_like).
+# The CSs the robot does without (pruned: []) and the perception demo's sensor-like inputs
+# (neffer.sensing.sensor_like).
 defaults:
   - base_sensing
   - _self_
