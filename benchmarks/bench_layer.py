@@ -27,22 +27,13 @@ patterns: the fraction of samples whose first-layer output signs equal ``TuringL
 from __future__ import annotations
 
 import argparse
-import time
 
 import torch
+from bench_settle import median_s
 from torchdiffeq import odeint
 
 from neffer import TuringLayer, afferent_map, sensor_like
 from neffer.perception import stability_bound
-
-
-def median_s(fn, reps: int) -> float:
-    times = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return sorted(times)[len(times) // 2]
 
 
 def signs(x: torch.Tensor) -> torch.Tensor:

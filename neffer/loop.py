@@ -330,8 +330,8 @@ class Loop:
                                                        self.prev_winner, drf, rated)
 
         # choose: reflexes override; else explore, the caller's action, or the motor map
-        chosen, us, used_mm, winner = self._choose(reading, seen.unpruned or reading, v, noise,
-                                                   modes, action)
+        unpruned = reading if seen.unpruned is None else seen.unpruned
+        chosen, us, used_mm, winner = self._choose(reading, unpruned, v, noise, modes, action)
 
         # act
         result = self.world.step(chosen)

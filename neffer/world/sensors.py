@@ -32,12 +32,10 @@ from neffer.sensing import OBSTACLE_SENSORS, scale_readings
 from neffer.world import _sensors_kernel
 from neffer.world.config import WorldConfig
 from neffer.world.geometry import Geometry
-from neffer.world.sensor_layout import PAPER_SENSORS, SENSOR_PLACES, contact_sectors
+from neffer.world.sensor_layout import SENSOR_PLACES
 
 __all__ = ["OBSTACLE_SENSORS", "SENSOR_PLACES", "Reading", "StepResult", "Sensors"]
 
-
-_PAPER_SECTORS = contact_sectors(PAPER_SENSORS)
 
 DEG = math.pi / 180.0
 """Radians per degree: a heading in radians is always ``heading_deg * DEG``, one rounding,
@@ -125,11 +123,10 @@ class StepResult:
                    pose=torch.from_numpy(pose))
 
 
-def classify(dx: float, dy: float, heading_rad: float,
-             sectors: np.ndarray = _PAPER_SECTORS) -> np.ndarray:
+def classify(dx: float, dy: float, heading_rad: float, sectors: np.ndarray) -> np.ndarray:
     """(7,) bool: the contact sensor(s) in the direction (dx, dy) (world frame) from the centre
     of a robot with the given heading; one of eight 45-degree sectors, each firing the sensors
-    of its row of ``sectors`` (8, 7) (``WorldConfig.contact_sectors``; default the paper's)."""
+    of its row of ``sectors`` (8, 7) (``WorldConfig.contact_sectors``)."""
     sector = round((math.atan2(dy, dx) - heading_rad) / (math.pi / 4)) % 8
     return sectors[sector]
 
