@@ -61,7 +61,6 @@ from neffer.protocol import (
     CHECKPOINT,
     CLAIMS,
     METRICS,
-    RF_KEYS,
     Experiment,
     Interrupted,
     ResumeError,
@@ -309,7 +308,7 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
     summary = _write_summary(out_dir / "summary.json", summary)
     history = exp.weight_history()[:, : exp.n]
     partial = " (partial)" if interrupted else ""
-    rf_weights_png(out_dir / "rf_weights.png", history, RF_KEYS,
+    rf_weights_png(out_dir / "rf_weights.png", history, parts.world.rf_keys,
                    [r["phase_switch_iteration"] for r in runs], parts.seeds,
                    title=(f"seed {parts.seeds[0]}" if len(runs) == 1 else
                           f"{len(runs)} seeds") + partial)

@@ -36,11 +36,11 @@ from neffer._rng import RobotRNG
 from neffer.designed import DesignedController
 from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
-from neffer.navigation import Navigation
+from neffer.navigation import FRONT, Navigation
 from neffer.perception import RDCNN, Settled
 from neffer.perception.features import feature_dim, pattern_feature
 from neffer.reflexes import US_NONE, Reflexes
-from neffer.sensing import CS_NAMES, afferent_map
+from neffer.sensing import afferent_map
 from neffer.world import Reading, StepResult, WorldBatch
 
 __all__ = ["Agent", "Iteration", "Loop", "Modes", "Perception"]
@@ -169,7 +169,9 @@ class Iteration:
     found: torch.Tensor
     """(B,) bool: appetitive US, the previous action found a target."""
     us: torch.Tensor
-    """(B,) int64 reflex code (``neffer.reflexes``): -1 none, 0..6 escape, 7 approach."""
+    """(B,) int64 reflex code (``neffer.reflexes``): -1 none, 0..6 escape (by the paper's
+    sensors, ``OBSTACLE_SENSORS``; an extra sensor's contact escapes as its role), 7
+    approach."""
     used_mm: torch.Tensor
     """(B,) bool: the action came from the motor map."""
     winner: torch.Tensor
@@ -190,7 +192,12 @@ class Loop:
     (rated by the next DRF). ``state_dict``/``load_state_dict`` checkpoint it together with
     the world, the learners and the random streams.
 
-    ``pruned`` (B, 9) bool (order of ``neffer.sensing.CS_NAMES``), default None (nothing
+    The robots carry the sensors of ``world.config`` (the paper's seven, or more): the CS
+    vector, the RF and the afferent map have one entry per sensor (``WorldConfig.cs_names``);
+    the reflexes and the designed controller, defined on the paper's seven, read each extra
+    sensor as its role (``Reading.by_role``).
+
+    ``pruned`` (B, C) bool (order of ``WorldConfig.cs_names``), default None (nothing
     pruned): the CSs each robot does without. Their sensors read "none" for everything the
     CSs feed (the RD-CNN, the RF, the motor map's gate, the designed controller); the reflexes
     keep the full reading of their USs. A robot's RF weights of its pruned CSs must be 0
@@ -220,7 +227,16 @@ class Loop:
             raise ValueError("Loop: a motor map explores with the loop's random streams: pass "
                              "rng=RobotRNG(seeds)")
         self.world, self.agent, self.rng = world, agent, rng
-        self._cells = world.config.afferent_cells  # None: the paper's layout
+        config = world.config
+        self._cells = config.afferent_cells  # None: the paper's layout
+        self.n_cs = len(config.cs_names)
+        roles = config.roles  # None: the paper's seven, each its own role
+        self._roles = None if roles is None else torch.from_numpy(roles)
+        self._front = [i for i, s in enumerate(config.sensors) if s.role in FRONT]
+        if agent.reward is not None and agent.reward.n_cs != self.n_cs:
+            raise ValueError(f"Loop: Agent.reward has {agent.reward.n_cs} CSs, the world's "
+                             f"sensors give {self.n_cs} ({list(config.cs_names)}): build it "
+                             f"with n_cs=len(world.config.cs_names)")
         self.batch_size = b
         self.pruned: torch.Tensor | None = None
         self.set_pruned(pruned)
@@ -240,15 +256,15 @@ class Loop:
         self._no_us = torch.full((b,), US_NONE, dtype=torch.int64)
 
     def set_pruned(self, pruned: torch.Tensor | None) -> None:
-        """The CSs each robot does without from the next sensing on: ``pruned`` (B, 9) bool
+        """The CSs each robot does without from the next sensing on: ``pruned`` (B, C) bool
         (None or all False: none; see the class docstring)."""
         b = self.batch_size
         if pruned is not None:
             if not (isinstance(pruned, torch.Tensor) and pruned.dtype == torch.bool
-                    and pruned.shape == (b, len(CS_NAMES))):
+                    and pruned.shape == (b, self.n_cs)):
                 what = (f"{pruned.dtype} tensor of shape {tuple(pruned.shape)}"
                         if isinstance(pruned, torch.Tensor) else type(pruned).__name__)
-                raise ValueError(f"Loop: pruned must be a ({b}, {len(CS_NAMES)}) bool tensor "
+                raise ValueError(f"Loop: pruned must be a ({b}, {self.n_cs}) bool tensor "
                                  f"(robots x CSs), got {what}")
             pruned = pruned.clone() if bool(pruned.any()) else None
         self.pruned = pruned
@@ -358,7 +374,7 @@ class Loop:
         if reflexes is None:
             return action, self._no_us, self._none, no_winner
         turn = None if reflexes.turn_noise == 0 else noise[:, 0]
-        reflex = reflexes(unpruned, noise=turn)
+        reflex = reflexes(unpruned.by_role(self._roles), noise=turn)
         free = reflex.us == US_NONE
         if action is not None:
             return (torch.where(free[:, None], action, reflex.action), reflex.us, self._none,
@@ -369,14 +385,16 @@ class Loop:
                 designed = modes.designed & free
                 # the designed robot does not use the motor map's noise: its wander does
                 wander = None if noise is None else noise[:, 1]
-                chosen = torch.where(designed[:, None], agent.designed(reading, wander), chosen)
+                chosen = torch.where(designed[:, None],
+                                     agent.designed(reading.by_role(self._roles), wander),
+                                     chosen)
         elif modes is not self._checked and bool(modes.designed.any()):
             raise ValueError("Loop.step: Modes.designed is set but the Agent has no designed "
                              "controller (Agent.designed)")
         self._checked = modes  # checked once per Modes object: a loop often reuses its modes
         used_mm = modes.use_mm & free
         nav = agent.navigation
-        where = nav.where(reading.cs)
+        where = nav.where(reading.cs, self._front)
         if where is not None:
             used_mm = used_mm & where
         if v is None or not bool(used_mm.any()):

@@ -35,8 +35,11 @@ MAP_ACTS: tuple[str, ...] = ("free", "target", "target_front")
 """Values of ``Navigation.map_acts``: every US-free iteration (paper), where a target is
 sensed, or where a target or an obstacle ahead (the F, FL or FR distance sensor) is sensed."""
 
-_TARGET = CS_NAMES.index("T")
-_FRONT = [CS_NAMES.index(n) for n in ("F", "FL", "FR")]
+FRONT: tuple[str, ...] = ("F", "FL", "FR")
+"""The sensors ahead (``map_acts="target_front"``); an extra sensor counts by its role."""
+
+_TARGET = CS_NAMES.index("T") - len(CS_NAMES)  # from the end: T and O close every CS vector
+_FRONT = [CS_NAMES.index(n) for n in FRONT]
 
 
 @dataclass(frozen=True)
@@ -80,12 +83,14 @@ class Navigation:
             return None
         return target_orientation.nan_to_num(posinf=0.0, neginf=0.0)
 
-    def where(self, cs: torch.Tensor) -> torch.Tensor | None:
-        """(B,) bool: where the map may act for the CS vectors ``cs`` (B, 9), or None where it
-        may act everywhere (``map_acts="free"``)."""
+    def where(self, cs: torch.Tensor, front: list[int] | None = None) -> torch.Tensor | None:
+        """(B,) bool: where the map may act for the CS vectors ``cs`` (B, C), or None where it
+        may act everywhere (``map_acts="free"``). ``front``: the CS indices of the sensors
+        ahead (default those of :data:`FRONT` in ``CS_NAMES``; for other sensors the ones
+        whose role is in :data:`FRONT`)."""
         if self.map_acts == "free":
             return None
         seen = cs[:, _TARGET] > 0
         if self.map_acts == "target_front":
-            seen = seen | (cs[:, _FRONT] > 0).any(dim=1)
+            seen = seen | (cs[:, _FRONT if front is None else front] > 0).any(dim=1)
         return seen

@@ -215,7 +215,7 @@ def test_pruning_more_than_is_left_names_the_fields():
 
 @pytest.mark.parametrize("field, value", [("phase2_iterations", -1), ("log_every", 0),
                                           ("eval_arenas", "heldout_easy"), ("control", 1),
-                                          ("phase1_stop", "never"), ("prune_lowest", 10),
+                                          ("phase1_stop", "never"), ("prune_lowest", 65),
                                           ("phase1_stable_tol", 2.0)])
 def test_bad_protocol_values_name_the_field(field, value):
     with pytest.raises(ValueError, match=f"ProtocolConfig.{field}"):

@@ -41,9 +41,17 @@ def test_cs_vector_orders_and_scales_each_kind():
     assert cs[7] == pytest.approx(math.exp(-1)) and cs[8] == pytest.approx(math.exp(-1.8))
 
 
-def test_cs_vector_rejects_a_wrong_number_of_obstacle_sensors():
-    with pytest.raises(ValueError, match=r"\(\.\.\., 7\)"):
-        cs_vector(torch.zeros(3, 6), torch.zeros(3), torch.zeros(3))
+def test_cs_vector_takes_any_number_of_obstacle_sensors_and_puts_the_target_last():
+    g = Scaling(obstacle=0.1, target=0.01, orientation=0.02)
+    cs = cs_vector(torch.full((3, 9), 10.0), torch.full((3,), 100.0), torch.zeros(3), g)
+    assert cs.shape == (3, 11)
+    assert torch.allclose(cs[:, :9], torch.tensor(math.exp(-1.0)))
+    assert torch.allclose(cs[:, 9], torch.tensor(math.exp(-1.0))) and bool((cs[:, 10] == 1).all())
+
+
+def test_cs_vector_rejects_no_obstacle_sensors():
+    with pytest.raises(ValueError, match=r"S >= 1 obstacle sensors"):
+        cs_vector(torch.zeros(3, 0), torch.zeros(3), torch.zeros(3))
 
 
 @pytest.mark.parametrize("field", ["obstacle", "target", "orientation"])

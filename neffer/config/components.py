@@ -88,7 +88,8 @@ class Components:
             tuner = _make_tuner(net, self.tuning, self.feature, self.settle, self.seeds[0])
         width = feature_dim(self.feature, net.size)
         return Agent(reflexes=self.reflexes, net=net, settle=self.settle,
-                     reward=RewardFunction(batch_size=batch_size, **self.reward),
+                     reward=RewardFunction(batch_size=batch_size,
+                                           n_cs=len(self.world.cs_names), **self.reward),
                      motor_map=MotorMap(batch_size=batch_size, input_dim=width,
                                         **self.motor_map),
                      feature=self.feature, tuner=tuner, navigation=self.navigation,
@@ -215,7 +216,7 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
                               f"[{wlo:g}, {whi:g}] (world.max_turn, max_back, max_forward)")
     pruned = tuple(_group(cfg, "sensing").get("pruned", ()))
     try:
-        pruned_mask(pruned)
+        pruned_mask(pruned, cs_names=world.cs_names)
     except ValueError as exc:
         raise ConfigError(str(exc)) from exc
     seeds = _seeds(to_plain(cfg.get("seed", 0)))

@@ -145,7 +145,7 @@ PerceptionSchema = _schema_of(
            ("settle", SettleSchema, field(default_factory=SettleSchema))))
 WorldSchema = _schema_of(WorldConfig)
 ReflexesSchema = _schema_of(Reflexes)
-RewardSchema = _schema_of(RewardFunction, exclude=("batch_size", "dtype"))
+RewardSchema = _schema_of(RewardFunction, exclude=("batch_size", "n_cs", "dtype"))
 MotorMapSchema = _schema_of(MotorMap, exclude=("batch_size", "input_dim", "dtype"))
 ProtocolSchema = _schema_of(ProtocolConfig)
 NavigationSchema = _schema_of(Navigation)

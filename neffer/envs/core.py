@@ -36,7 +36,7 @@ import torch
 
 from neffer._rng import RobotRNG
 from neffer.envs.options import NavigationOptions
-from neffer.learners.reward import N_CS, RewardFunction
+from neffer.learners.reward import RewardFunction
 from neffer.loop import Agent, Loop, Modes
 from neffer.reflexes import US_NONE
 from neffer.world import Layout, Reading, WorldBatch
@@ -49,7 +49,8 @@ class Transition:
     """What one step (or start) did to the B robots, as numpy arrays with leading B."""
 
     cs: np.ndarray
-    """(B, 9) float32: the CS vector of eq. (1) after the action, in [0, 1]."""
+    """(B, C) float32: the CS vector of eq. (1) after the action, in [0, 1] (C = 9 for the
+    paper's sensors)."""
     pattern: np.ndarray | None
     """(B, N, N) float32: the settled first-layer output in [-1, 1] (None: not observed)."""
     converged: np.ndarray | None
@@ -65,7 +66,7 @@ class Transition:
     collision: np.ndarray
     """(B,) bool: aversive US, a contact sensor fired after the action."""
     contact: np.ndarray
-    """(B, 7) bool: the contact sensors after the action."""
+    """(B, S) bool: the contact sensors after the action (S = 7 for the paper's)."""
     target_found: np.ndarray
     """(B,) bool: appetitive US, the action found a target."""
     found_target: np.ndarray
@@ -124,7 +125,8 @@ class NavigationCore:
     def __init__(self, options: NavigationOptions, batch_size: int) -> None:
         self.options = options
         self.batch_size = b = int(batch_size)
-        self.rf = RewardFunction(batch_size=b, **options.reward_kwargs)
+        self.rf = RewardFunction(batch_size=b, n_cs=len(options.world.cs_names),
+                                 **options.reward_kwargs)
         fixed = options.rf_weights is not None
         if fixed:
             with torch.no_grad():
@@ -174,7 +176,7 @@ class NavigationCore:
             rng = rngs[i]
             if opt.rf_weights is None and (reseeded[i] or not self._drawn[i]):
                 # the draw of RewardFunction.reset_parameters, from this robot's stream
-                u = torch.from_numpy(rng.random(N_CS))
+                u = torch.from_numpy(rng.random(rf.n_cs))
                 with torch.no_grad():
                     rf.m[i] = rf.init_range * (2 * u - 1)
                 self._drawn[i] = True

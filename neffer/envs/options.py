@@ -6,8 +6,9 @@ it is driven, how it is rewarded, and the experiment's blocks it is built from.
 spaces:
 
 * observations: the CS vector of eq. (1) (paper §2.1), ``Box(0, 1, (9,))`` in the order of
-  :data:`neffer.sensing.CS_NAMES`; the settled Turing pattern of the RD-CNN's first layer
-  (§2.2), ``Box(-1, 1, (N, N))``; or both, as a ``Dict``;
+  :data:`neffer.sensing.CS_NAMES` (one entry per sensor of ``world.sensors``, ``cs_names``);
+  the settled Turing pattern of the RD-CNN's first layer (§2.2), ``Box(-1, 1, (N, N))``; or
+  both, as a ``Dict``;
 * actions: ``(turn_deg, forward_px)`` in the world's limits (``Box``), the same scaled to
   ``[-1, 1]`` (``normalized``), or one of a set of turns with a fixed forward step
   (``Discrete``);
@@ -28,8 +29,6 @@ import numpy as np
 from gymnasium import spaces
 
 from neffer._checks import check_bool, check_float, check_one_of, is_float
-from neffer.learners.reward import N_CS
-from neffer.sensing import CS_NAMES
 from neffer.world import Layout, arena_names, load_arena, parse_layout
 
 __all__ = ["ACTIONS", "DEFAULT_MAX_EPISODE_STEPS", "DEFAULT_TURNS", "LAYOUTS", "OBSERVATIONS",
@@ -105,8 +104,9 @@ class NavigationOptions:
     drf_weight: float = 0.0
     """Weight of the paper's DRF (eq. (7)) added to the task reward."""
     rf_weights: tuple[float, ...] | None = None
-    """Fixed RF weights ``(k_F .. k_BR, h, p)`` of eq. (2), in the order of ``CS_NAMES``; None:
-    the RF learns online on the USs as in the paper (eqs. (3)-(6))."""
+    """Fixed RF weights ``(k_F .. k_BR, h, p)`` of eq. (2), in the order of ``CS_NAMES`` (of
+    the world's ``cs_names`` where ``overrides`` give it other sensors); None: the RF learns
+    online on the USs as in the paper (eqs. (3)-(6))."""
     overrides: tuple[str, ...] = ()
     """Hydra overrides of the packaged experiment config (e.g. ``"world.max_forward=5"``,
     ``"reflexes.turn_noise=0"``); ``arena`` picks the layout."""
@@ -154,9 +154,10 @@ class NavigationOptions:
         put("drf_weight", check_float(_OWNER, "drf_weight", self.drf_weight))
         if self.rf_weights is not None:
             w = _seq(self.rf_weights)
-            if w is None or len(w) != N_CS or not all(is_float(x) for x in w):
-                raise ValueError(f"{_OWNER}.rf_weights must be None or {N_CS} finite floats "
-                                 f"in the order {CS_NAMES}, got {self.rf_weights!r}")
+            names = wc.cs_names
+            if w is None or len(w) != len(names) or not all(is_float(x) for x in w):
+                raise ValueError(f"{_OWNER}.rf_weights must be None or {len(names)} finite "
+                                 f"floats in the order {names}, got {self.rf_weights!r}")
             put("rf_weights", tuple(float(x) for x in w))
         turns = _seq(self.turns)
         if (not turns or not all(is_float(t) for t in turns)
@@ -177,10 +178,11 @@ class NavigationOptions:
         return self.observation != "cs"
 
     def observation_space(self) -> spaces.Space:
-        """``Box(0, 1, (9,), float32)`` (cs), ``Box(-1, 1, (N, N), float32)`` (pattern) or a
-        ``Dict`` of both (keys ``cs``, ``pattern``)."""
+        """``Box(0, 1, (C,), float32)`` (cs; C = 9 for the paper's sensors, else
+        ``len(world.cs_names)``), ``Box(-1, 1, (N, N), float32)`` (pattern) or a ``Dict`` of
+        both (keys ``cs``, ``pattern``)."""
         n = self.net.size
-        cs = spaces.Box(0.0, 1.0, (N_CS,), dtype=np.float32)
+        cs = spaces.Box(0.0, 1.0, (len(self.world.cs_names),), dtype=np.float32)
         pattern = spaces.Box(-1.0, 1.0, (n, n), dtype=np.float32)
         if self.observation == "cs":
             return cs

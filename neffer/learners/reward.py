@@ -51,7 +51,8 @@ from neffer._checks import (
 from neffer.sensing import CS_NAMES
 
 N_CS = len(CS_NAMES)
-"""Number of conditioned stimuli (9): the width of ``y``, ``S`` and ``m``."""
+"""Number of the paper's conditioned stimuli (9): the default width of ``y``, ``S`` and ``m``
+(``RewardFunction(n_cs=...)`` for a robot with other sensors)."""
 
 WEIGHT_NAMES: tuple[str, ...] = CS_NAMES[:-2] + ("target_distance", "target_orientation")
 """Names of the RF weights in the order of ``m``: ``k_F .. k_BR``, ``h``, ``p``."""
@@ -62,6 +63,8 @@ class RewardFunction(nn.Module):
 
     Args (keyword only):
         batch_size: number of robots ``B``, int >= 1.
+        n_cs: number of CSs ``C``, the obstacle sensors then T and O (default 9, the paper's
+            ``CS_NAMES``; ``len(WorldConfig.cs_names)`` for a robot with other sensors).
         window: number of S values summed when a US is sensed, eq. (4) (paper: 5).
         c_collision: ``c`` of eq. (6) on a collision (paper: 1).
         c_target: ``c`` of eq. (6) on a target found (paper: -10).
@@ -74,9 +77,9 @@ class RewardFunction(nn.Module):
         dtype: floating dtype of the weights and histories (default float64). The buffers
             are built on the CPU; ``.to(device)`` moves them (e.g. to CUDA).
 
-    Buffers (``B`` robots, 9 CSs in the order of ``CS_NAMES``):
-        ``m`` (B, 9) weights ``k_F..k_BR, h, p``; ``y_prev`` (B, 9) last reading;
-        ``has_prev`` (B,) bool; ``s_hist`` (B, window+1, 9) shifted history of S, newest at
+    Buffers (``B`` robots, ``C`` CSs in the order of ``CS_NAMES``, 9 for the paper's):
+        ``m`` (B, C) weights ``k_F..k_BR, h, p``; ``y_prev`` (B, C) last reading;
+        ``has_prev`` (B,) bool; ``s_hist`` (B, window+1, C) shifted history of S, newest at
         index 0; ``n_s`` (B,) int64 S values seen; ``quiet`` (B,) int64 consecutive
         iterations without a US; ``n_updates`` (B,) int64 US-driven updates done.
 
@@ -91,13 +94,15 @@ class RewardFunction(nn.Module):
     quiet: torch.Tensor
     n_updates: torch.Tensor
 
-    def __init__(self, *, batch_size: int, window: int = 5, c_collision: float = 1.0,
+    def __init__(self, *, batch_size: int, n_cs: int = N_CS, window: int = 5,
+                 c_collision: float = 1.0,
                  c_target: float = -10.0, init_range: float = 0.01, decay: float = 0.9999,
                  quiet_before_decay: int = 10, dt: float = 1.0,
                  include_us_reading: bool = False, dtype: torch.dtype = torch.float64) -> None:
         super().__init__()
         own = type(self).__name__
         self.batch_size = check_int(own, "batch_size", batch_size, 1)
+        self.n_cs = check_int(own, "n_cs", n_cs, 3, 64)
         self.window = check_int(own, "window", window, 1, 100)
         self.c_collision = check_float(own, "c_collision", c_collision)
         self.c_target = check_float(own, "c_target", c_target)
@@ -109,10 +114,11 @@ class RewardFunction(nn.Module):
         dtype = check_dtype(own, dtype)
         b, w = self.batch_size, self.window
         kw: dict[str, Any] = {"dtype": dtype}
-        self.register_buffer("m", torch.zeros(b, N_CS, **kw))
-        self.register_buffer("y_prev", torch.zeros(b, N_CS, **kw))
+        c = self.n_cs
+        self.register_buffer("m", torch.zeros(b, c, **kw))
+        self.register_buffer("y_prev", torch.zeros(b, c, **kw))
         self.register_buffer("has_prev", torch.zeros(b, dtype=torch.bool))
-        self.register_buffer("s_hist", torch.zeros(b, w + 1, N_CS, **kw))
+        self.register_buffer("s_hist", torch.zeros(b, w + 1, c, **kw))
         self.register_buffer("n_s", torch.zeros(b, dtype=torch.int64))
         self.register_buffer("quiet", torch.zeros(b, dtype=torch.int64))
         self.register_buffer("n_updates", torch.zeros(b, dtype=torch.int64))
@@ -123,7 +129,7 @@ class RewardFunction(nn.Module):
 
     # ------------------------------------------------------------------ setup
     def extra_repr(self) -> str:
-        return (f"batch_size={self.batch_size}, window={self.window}, "
+        return (f"batch_size={self.batch_size}, n_cs={self.n_cs}, window={self.window}, "
                 f"c_collision={self.c_collision:g}, c_target={self.c_target:g}, "
                 f"init_range={self.init_range:g}, decay={self.decay:g}, "
                 f"quiet_before_decay={self.quiet_before_decay}, dt={self.dt:g}, "
@@ -134,12 +140,12 @@ class RewardFunction(nn.Module):
                          uniform: torch.Tensor | None = None) -> None:
         """Draw the weights ``m`` uniform in ``[-init_range, init_range]`` (§2.3).
 
-        ``uniform`` (B, 9): values in [0, 1) drawn by the caller (e.g. one generator per
+        ``uniform`` (B, C): values in [0, 1) drawn by the caller (e.g. one generator per
         robot, so a robot's weights do not depend on the batch it runs in); else they are
         drawn from ``generator``; with neither, from a fresh generator seeded 0 (deterministic;
         the global RNG is never used). Histories are left alone (see :meth:`reset_state`).
         """
-        shape = (self.batch_size, N_CS)
+        shape = (self.batch_size, self.n_cs)
         uniform = uniform_draws(shape, generator, uniform)
         u = uniform.to(device=self.m.device, dtype=self.m.dtype)
         self.m.copy_(self.init_range * (2 * u - 1))
@@ -160,14 +166,14 @@ class RewardFunction(nn.Module):
 
     @no_grad
     def prune(self, pruned: torch.Tensor) -> None:
-        """Set the weights of the pruned CSs ``pruned`` (B, 9) bool to 0, and forget their
+        """Set the weights of the pruned CSs ``pruned`` (B, C) bool to 0, and forget their
         last reading and S history. A pruned CS reads 0 from then on (``neffer.loop.Loop``),
         so its S is 0, eq. (3), and its weight stays 0 through eqs. (4)-(5) and the decay."""
         m = self._buffers["m"]
         if not (isinstance(pruned, torch.Tensor) and pruned.dtype == torch.bool
-                and pruned.shape == (self.batch_size, N_CS)):
-            raise ValueError(f"pruned must be a ({self.batch_size}, {N_CS}) bool tensor in the "
-                             f"order {CS_NAMES}, got {getattr(pruned, 'dtype', type(pruned))} "
+                and pruned.shape == (self.batch_size, self.n_cs)):
+            raise ValueError(f"pruned must be a ({self.batch_size}, {self.n_cs}) bool tensor in "
+                             f"the order of the CSs, got {getattr(pruned, 'dtype', type(pruned))} "
                              f"{tuple(getattr(pruned, 'shape', ()))}")
         pruned = pruned.to(m.device)
         m.masked_fill_(pruned, 0)
@@ -192,23 +198,25 @@ class RewardFunction(nn.Module):
         m = self._buffers["m"]
         if not (isinstance(y, torch.Tensor) and y.dtype == m.dtype and y.device == m.device):
             y = torch.as_tensor(y, device=m.device, dtype=m.dtype)
-        if tuple(y.shape[-2:]) != (self.batch_size, N_CS):
-            raise ValueError(f"{name} must have shape (..., {self.batch_size}, {N_CS}) in the "
-                             f"order {CS_NAMES}, got {tuple(y.shape)}")
+        if tuple(y.shape[-2:]) != (self.batch_size, self.n_cs):
+            raise ValueError(f"{name} must have shape (..., {self.batch_size}, {self.n_cs}) in "
+                             f"the order of the CSs ({CS_NAMES} for the paper's nine), got "
+                             f"{tuple(y.shape)}")
         return y
 
     def _reading(self, y: torch.Tensor) -> torch.Tensor:
-        """``y`` checked as one iteration's reading, (B, 9)."""
+        """``y`` checked as one iteration's reading, (B, C)."""
         y = self._cs(y)
         if y.dim() != 2:
-            raise ValueError(f"y must have shape ({self.batch_size}, {N_CS}), "
+            raise ValueError(f"y must have shape ({self.batch_size}, {self.n_cs}), "
                              f"got {tuple(y.shape)}")
         return y
 
     # ------------------------------------------------------------------ the RF
     @property
     def k(self) -> torch.Tensor:
-        """(B, 7) obstacle weights ``k_F .. k_BR`` of eq. (2) (a view of ``m``)."""
+        """(B, C - 2) obstacle weights ``k_F .. k_BR`` (and the extra sensors') of eq. (2)
+        (a view of ``m``)."""
         return self.m[:, :-2]
 
     @property
@@ -224,7 +232,7 @@ class RewardFunction(nn.Module):
     def value(self, y: torch.Tensor) -> torch.Tensor:
         """Eq. (2): ``RF = -sum_i k_i y_obs,i - h y_tar - p y_or = -(m * y).sum(-1)``.
 
-        ``y`` (B, 9) scaled CSs in [0, 1] (leading dims allowed: (..., B, 9)); returns (B,)
+        ``y`` (B, C) scaled CSs in [0, 1] (leading dims allowed: (..., B, C)); returns (B,)
         (or (..., B)).
         """
         return self._value(self._cs(y))
@@ -238,7 +246,7 @@ class RewardFunction(nn.Module):
         """Eq. (7): ``DRF = RF(y) - RF(y_prev)``, both with the *current* weights.
 
         The same weights on both readings make DRF measure the change of the situation, not a
-        change of the weights between the two iterations. ``y``, ``y_prev`` (B, 9); returns
+        change of the weights between the two iterations. ``y``, ``y_prev`` (B, C); returns
         (B,). Without ``y_prev`` the stored previous reading is used (call before
         :meth:`observe`); robots without one get DRF = 0.
         """
@@ -257,10 +265,10 @@ class RewardFunction(nn.Module):
     def observe(self, y: torch.Tensor, active: torch.Tensor | None = None) -> torch.Tensor:
         """Eq. (3): ``S(t) = (y(t) - y(t-Δt)) / Δt * max(y(t), y(t-Δt))`` per CS.
 
-        ``y`` (B, 9) the reading of this iteration, in the order of ``CS_NAMES``. A robot's
+        ``y`` (B, C) the reading of this iteration, in the order of ``CS_NAMES``. A robot's
         first observation (no previous reading) gives S = 0. S is pushed into ``s_hist`` and
         ``y`` becomes ``y_prev``. ``active`` (B,) bool (default all): inactive robots keep
-        their state and get S = 0. Returns S (B, 9).
+        their state and get S = 0. Returns S (B, C).
         """
         return self._observe(self._reading(y),
                              None if active is None else self._mask(active, "active"))
@@ -287,7 +295,7 @@ class RewardFunction(nn.Module):
         return s
 
     def s_hat(self) -> torch.Tensor:
-        """Eq. (4): the sum of the last ``window`` S values, (B, 9).
+        """Eq. (4): the sum of the last ``window`` S values, (B, C).
 
         Default window ``S(t-1) .. S(t-window)`` (the reading after the US left out);
         ``include_us_reading``: ``S(t) .. S(t-window+1)``. Missing values count as 0.
@@ -338,7 +346,7 @@ class RewardFunction(nn.Module):
         """One iteration of the loop: ``rf = value(y)``, ``drf = delta(y)``, ``observe(y)``
         and ``learn(collision, found, active)``, in that order.
 
-        ``y`` (B, 9) this iteration's reading; ``collision``, ``found`` (B,) bool its USs;
+        ``y`` (B, C) this iteration's reading; ``collision``, ``found`` (B,) bool its USs;
         ``active`` (B,) bool, default all: the robots that learn (every robot observes).
         Returns ``(rf (B,), drf (B,), updated (B,) bool)``.
         """

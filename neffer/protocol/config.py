@@ -12,7 +12,8 @@ from neffer.sensing import OBSTACLE_SENSORS
 
 __all__ = ["CLAIMS", "RF_KEYS", "ProtocolConfig", "claims_hold"]
 
-RF_KEYS: tuple[str, ...] = OBSTACLE_SENSORS + ("target_distance", "target_orientation")
+_TARGET_KEYS = ("target_distance", "target_orientation")
+RF_KEYS: tuple[str, ...] = OBSTACLE_SENSORS + _TARGET_KEYS
 """Names of the nine RF weights of eq. (2) in the summary: k_F .. k_BR, h, p."""
 
 CLAIMS: dict[str, str] = {
@@ -78,7 +79,7 @@ class ProtocolConfig:
         check_float("ProtocolConfig", "phase1_stable_tol", self.phase1_stable_tol, 0.0, 1.0)
         for rule in PRUNE_RULES:
             check_int("ProtocolConfig", f"prune_{rule}", getattr(self, f"prune_{rule}"), 0,
-                      len(RF_KEYS))
+                      64)  # at most the robot's CSs: the experiment checks against its sensors
         rules = [f"prune_{r}" for r in PRUNE_RULES if getattr(self, f"prune_{r}") > 0]
         if len(rules) > 1:
             raise ValueError(f"ProtocolConfig: at most one of prune_lowest, prune_highest, "
@@ -109,9 +110,15 @@ class ProtocolConfig:
 
 
 def claims_hold(weights: Mapping[str, float]) -> dict[str, bool]:
-    """Which claims of :data:`CLAIMS` a set of RF weights (keys :data:`RF_KEYS`) satisfies."""
-    k = [weights[n] for n in OBSTACLE_SENSORS]
+    """Which claims of :data:`CLAIMS` a set of RF weights (keys :data:`RF_KEYS`, or a robot's
+    ``WorldConfig.rf_keys``) satisfies. With extra obstacle sensors, "all k_i > 0" and "k_F
+    the largest" are over all obstacle weights, the extra ones' too."""
+    k = [v for n, v in weights.items() if n not in _TARGET_KEYS]
+    if "F" not in weights or not set(_TARGET_KEYS) <= set(weights):
+        raise ValueError(f"claims_hold: the weights must name F and {list(_TARGET_KEYS)}, got "
+                         f"{sorted(weights)}")
     h, p = weights["target_distance"], weights["target_orientation"]
     return {"all_k_positive": all(v > 0 for v in k),
-            "k_F_largest": all(weights["F"] > v for v in k[1:]),
+            "k_F_largest": all(weights["F"] > v for n, v in weights.items()
+                               if n not in _TARGET_KEYS and n != "F"),
             "h_negative": h < 0, "p_negative": p < 0, "abs_h_gt_abs_p": abs(h) > abs(p)}

@@ -48,11 +48,11 @@ from neffer.protocol.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from neffer.protocol.config import RF_KEYS, ProtocolConfig, claims_hold
+from neffer.protocol.config import ProtocolConfig, claims_hold
 from neffer.protocol.loggers import CsvLogger, MetricsLogger
 from neffer.protocol.phase1 import Stability, choose_pruned
-from neffer.protocol.records import Records
-from neffer.sensing import CS_NAMES, pruned_mask
+from neffer.protocol.records import Records, metric_columns
+from neffer.sensing import pruned_mask
 from neffer.world import Layout, WorldBatch, WorldConfig
 
 __all__ = ["Experiment"]
@@ -93,7 +93,7 @@ class Experiment:
             compared on resume.
         logger: where the metrics rows go (:mod:`neffer.protocol.loggers`); default
             ``metrics.csv``.
-        pruned: names of ``neffer.sensing.CS_NAMES`` that every robot does without from the
+        pruned: names of ``world_config.cs_names`` that every robot does without from the
             start (``sensing.pruned``).
     """
 
@@ -108,11 +108,13 @@ class Experiment:
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seed: the seeds must differ, got {self.seeds}")
         self.protocol = protocol
-        start_pruned = pruned_mask(pruned)
+        self.cs_names, self.rf_keys = world_config.cs_names, world_config.rf_keys
+        n_cs = len(self.cs_names)
+        start_pruned = pruned_mask(pruned, cs_names=self.cs_names)
         rule, n_prune = protocol.prune
-        if n_prune + int(start_pruned.sum()) > len(CS_NAMES):
+        if n_prune + int(start_pruned.sum()) > n_cs:
             raise ValueError(f"protocol.prune_{rule}: {n_prune} CSs to prune after phase 1, but "
-                             f"only {len(CS_NAMES) - int(start_pruned.sum())} are left after "
+                             f"only {n_cs - int(start_pruned.sum())} are left after "
                              f"sensing.pruned={list(pruned)}")
         self.n = n = len(self.seeds)
         self.groups = ["learner"] + (["control"] if protocol.control else []) + (
@@ -129,7 +131,7 @@ class Experiment:
         robot_seeds = self.seeds * len(self.groups)
         self.rng = RobotRNG(robot_seeds)
         # initial weights from each robot's own stream: a control starts as its learner
-        self.agent.reward.reset_parameters(uniform=self.rng.uniform(len(CS_NAMES)))
+        self.agent.reward.reset_parameters(uniform=self.rng.uniform(n_cs))
         mm = self.agent.motor_map
         self.agent.motor_map.reset_parameters(
             uniform=self.rng.uniform(mm.w_in.shape[1] * (mm.w_in.shape[2] + 2)))
@@ -138,7 +140,7 @@ class Experiment:
         segs = ["phase_1", "phase_2", "control", "designed"]
         for a in self.eval_layouts:
             segs += [f"eval_{a}", f"control_eval_{a}", f"designed_eval_{a}"]
-        self.records = Records(segs, self.batch_size)
+        self.records = Records(segs, self.batch_size, world_config.obstacle_names)
         group = torch.arange(self.batch_size) // n
         self.learner = group == 0
         self.designed = (group == self.groups.index("designed") if protocol.designed
@@ -149,10 +151,10 @@ class Experiment:
                                   end=torch.full((b,), -1, dtype=torch.int64),
                                   reached=torch.zeros(b, dtype=torch.bool),
                                   pruned=start_pruned.expand(b, -1).clone(),
-                                  m_switch=torch.full((b, len(CS_NAMES)), float("nan"),
+                                  m_switch=torch.full((b, n_cs), float("nan"),
                                                       dtype=torch.float64),
                                   updates_switch=torch.full((b,), -1, dtype=torch.int64))
-        self.stability = Stability(b, len(CS_NAMES), protocol.phase1_stable_tol)
+        self.stability = Stability(b, n_cs, protocol.phase1_stable_tol)
         self.loop: Loop | None = None
         self._csv_rows = 0
         self._stop: str | None = None
@@ -165,11 +167,12 @@ class Experiment:
         if resume:
             self._load_checkpoint()
             # the checkpoint follows the log of its iteration: the next step is the first unlogged
-            self.logger.open(self.run_dir, resume=(self._csv_rows, self._log_step() + 1))
+            self.logger.open(self.run_dir, resume=(self._csv_rows, self._log_step() + 1),
+                             columns=metric_columns(self.rf_keys))
         elif self.run_dir is not None:  # a new run: nothing of an older one in its files
             self.run_dir.mkdir(parents=True, exist_ok=True)
             (self.run_dir / CHECKPOINT).unlink(missing_ok=True)
-            self.logger.open(self.run_dir)
+            self.logger.open(self.run_dir, columns=metric_columns(self.rf_keys))
         old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             for s in old:
@@ -409,7 +412,7 @@ class Experiment:
         rec, pr = self.records, self.progress
         m = self.agent.reward.m
         for i, seed in enumerate(self.seeds):
-            weights = dict(zip(RF_KEYS, m[i].tolist(), strict=True))
+            weights = dict(zip(self.rf_keys, m[i].tolist(), strict=True))
             s: dict[str, Any] = {
                 "seed": seed,
                 "rf_weights": weights,
@@ -418,8 +421,8 @@ class Experiment:
                 "phase1_reached_rf_updates": bool(pr.reached[i]),
                 "phase1_stop": self.protocol.phase1_stop,
                 "phase1_rf_update_count": int(pr.updates_switch[i]),
-                "phase1_rf_weights": dict(zip(RF_KEYS, pr.m_switch[i].tolist(), strict=True)),
-                "pruned": [c for c, x in zip(CS_NAMES, pr.pruned[i].tolist(), strict=True)
+                "phase1_rf_weights": dict(zip(self.rf_keys, pr.m_switch[i].tolist(), strict=True)),
+                "pruned": [c for c, x in zip(self.cs_names, pr.pruned[i].tolist(), strict=True)
                            if x],
                 "phase_1": rec.segment("phase_1", i),
                 "phase_2": rec.segment("phase_2", i),
@@ -428,7 +431,7 @@ class Experiment:
                 s[f"eval_{a}"] = rec.segment(f"eval_{a}", i)
             if self.protocol.control:
                 c = self.groups.index("control") * self.n + i
-                cw = dict(zip(RF_KEYS, m[c].tolist(), strict=True))
+                cw = dict(zip(self.rf_keys, m[c].tolist(), strict=True))
                 s["control"] = {**rec.segment("control", c), "rf_weights": cw,
                                 "claims": claims_hold(cw)}
                 for a in self.eval_layouts:
@@ -446,5 +449,5 @@ class Experiment:
         """(K, B, 10): iteration and the nine RF weights of every robot at each log point of
         the training stage."""
         if not self.records.weights:
-            return np.zeros((0, self.batch_size, 1 + len(RF_KEYS)))
+            return np.zeros((0, self.batch_size, 1 + len(self.rf_keys)))
         return np.stack(self.records.weights)

@@ -32,9 +32,12 @@ __all__ = ["LOGGERS", "TB_EXTRA", "CsvLogger", "LoggerConfig", "MetricsLogger",
 TB_EXTRA = "pip install 'neffer[tb]'"
 """What installs the TensorBoard writer (the ``tb`` extra)."""
 
-_FORMATS = {"rf": ".6g", "drf": ".6g", "settle_time": ".4g",
-            **{c: ".6g" for c in METRIC_COLUMNS if c.startswith("m_")}}
-"""How ``metrics.csv`` writes its float columns."""
+_FORMATS = {"rf": ".6g", "drf": ".6g", "settle_time": ".4g"}
+"""How ``metrics.csv`` writes its float columns (and every RF weight ``m_<name>``: .6g)."""
+
+
+def _format(column: str) -> str | None:
+    return ".6g" if column.startswith("m_") else _FORMATS.get(column)
 
 _TEXT = frozenset({"stage", "iteration", "seed", "robot", "phase"})
 """The columns that say which robot and when; the others are the scalars of TensorBoard."""
@@ -61,15 +64,19 @@ class MetricsLogger:
 
     output = ""
     """What it writes in the run directory, for the run's closing message."""
+    columns: list[str] = METRIC_COLUMNS
+    """The columns of a row (``neffer.protocol.records.metric_columns``), set by :meth:`open`."""
 
-    def open(self, run_dir: Path, *, resume: tuple[int, int] | None = None) -> None:
+    def open(self, run_dir: Path, *, resume: tuple[int, int] | None = None,
+             columns: Sequence[str] = METRIC_COLUMNS) -> None:
         """Start writing into ``run_dir``: ``resume`` None starts anew (an older run's files
         go), else ``(rows, step)``: keep the first ``rows`` rows and drop what was logged from
-        the global step ``step`` on."""
+        the global step ``step`` on. ``columns``: a row's (default :data:`METRIC_COLUMNS`,
+        the paper's sensors)."""
         raise NotImplementedError
 
     def write(self, step: int, rows: Sequence[Sequence[Any]]) -> None:
-        """Log ``rows`` (each in the order of ``METRIC_COLUMNS``) at the global ``step``."""
+        """Log ``rows`` (each in the order of :attr:`columns`) at the global ``step``."""
         raise NotImplementedError
 
     def flush(self) -> None:
@@ -88,7 +95,9 @@ class CsvLogger(MetricsLogger):
     def __init__(self) -> None:
         self.path: Path | None = None
 
-    def open(self, run_dir: Path, *, resume: tuple[int, int] | None = None) -> None:
+    def open(self, run_dir: Path, *, resume: tuple[int, int] | None = None,
+             columns: Sequence[str] = METRIC_COLUMNS) -> None:
+        self.columns = list(columns)
         self.path = Path(run_dir) / METRICS
         if resume is None:
             self.path.unlink(missing_ok=True)
@@ -103,9 +112,10 @@ class CsvLogger(MetricsLogger):
         with self.path.open("a", newline="") as fh:
             writer = csv.writer(fh)
             if new:
-                writer.writerow(METRIC_COLUMNS)
-            writer.writerows([[format(v, _FORMATS[c]) if c in _FORMATS else v
-                               for c, v in zip(METRIC_COLUMNS, row, strict=True)]
+                writer.writerow(self.columns)
+            formats = [_format(c) for c in self.columns]
+            writer.writerows([[v if f is None else format(v, f)
+                               for f, v in zip(formats, row, strict=True)]
                               for row in rows])
 
 
@@ -123,8 +133,10 @@ class TensorBoardLogger(MetricsLogger):
         self.purge_step: int | None = None
         self._writers: dict[str, Any] = {}
 
-    def open(self, run_dir: Path, *, resume: tuple[int, int] | None = None) -> None:
+    def open(self, run_dir: Path, *, resume: tuple[int, int] | None = None,
+             columns: Sequence[str] = METRIC_COLUMNS) -> None:
         require_tensorboard()
+        self.columns = list(columns)
         self.root = Path(run_dir) / self.DIRNAME
         if resume is None:
             shutil.rmtree(self.root, ignore_errors=True)
@@ -147,12 +159,12 @@ class TensorBoardLogger(MetricsLogger):
 
     def write(self, step: int, rows: Sequence[Sequence[Any]]) -> None:
         for row in rows:
-            r = dict(zip(METRIC_COLUMNS, row, strict=True))
+            r = dict(zip(self.columns, row, strict=True))
             w = self._writer(f"{r['robot']}_seed{r['seed']}")
             stage = r["stage"]
             if stage == "train" and str(r["phase"]).startswith("phase_"):
                 w.add_scalar("train/phase", int(str(r["phase"])[len("phase_"):]), step)
-            for c in METRIC_COLUMNS:
+            for c in self.columns:
                 if c not in _TEXT:
                     w.add_scalar(f"{stage}/{c}", float(r[c]), step)
 

@@ -17,12 +17,21 @@ from neffer.loop import Iteration
 from neffer.protocol.config import RF_KEYS
 from neffer.sensing import OBSTACLE_SENSORS
 
-__all__ = ["CELL_PX", "METRICS", "METRIC_COLUMNS", "Records", "truncate_csv"]
+__all__ = ["CELL_PX", "METRICS", "METRIC_COLUMNS", "Records", "metric_columns", "truncate_csv"]
 
 METRICS = "metrics.csv"
-METRIC_COLUMNS = (["stage", "iteration", "seed", "robot", "phase", "collisions", "targets",
-                   "rf", "drf"] + [f"m_{k}" for k in RF_KEYS] + ["winner", "settle_time"])
-"""The columns of ``metrics.csv``: one row per robot every ``log_every`` iterations."""
+
+
+def metric_columns(rf_keys: Sequence[str] = RF_KEYS) -> list[str]:
+    """The columns of ``metrics.csv`` for a robot whose RF weights are ``rf_keys`` (default
+    the paper's nine; ``WorldConfig.rf_keys``): one row per robot every ``log_every``
+    iterations."""
+    return (["stage", "iteration", "seed", "robot", "phase", "collisions", "targets", "rf",
+             "drf"] + [f"m_{k}" for k in rf_keys] + ["winner", "settle_time"])
+
+
+METRIC_COLUMNS = metric_columns()
+"""The columns of ``metrics.csv`` for the paper's sensors (:func:`metric_columns`)."""
 
 _COUNTS = ("iterations", "collisions", "targets", "settle_sum", "settle_max", "unsettled",
            "rf_updates", "mm_updates", "wall")
@@ -34,18 +43,20 @@ class Records:
     visited; the learners' training trajectories, every robot's evaluation paths and the RF
     weight history for the plots. Everything here is checkpointed."""
 
-    def __init__(self, segments: Sequence[str], batch_size: int) -> None:
+    def __init__(self, segments: Sequence[str], batch_size: int,
+                 sensors: Sequence[str] = OBSTACLE_SENSORS) -> None:
         self.segments = list(segments)
+        self.sensors = tuple(sensors)
         s, b = len(segments), batch_size
         self.acc = {k: torch.zeros(s, b, dtype=torch.float64) for k in _COUNTS}
-        self.contacts = torch.zeros(s, b, len(OBSTACLE_SENSORS), dtype=torch.int64)
+        self.contacts = torch.zeros(s, b, len(self.sensors), dtype=torch.int64)
         self.patterns: list[list[set[bytes]]] = [[set() for _ in range(b)] for _ in range(s)]
         self.cells: list[list[set[tuple[int, int]]]] = [[set() for _ in range(b)]
                                                         for _ in range(s)]
         self.interval = torch.zeros(2, b, dtype=torch.int64)  # collisions, targets since log
         self.trajectory: list[np.ndarray] = []  # blocks (T, n_learners, 5): x y phase hit found
         self._rows: list[np.ndarray] = []
-        self.weights: list[np.ndarray] = []  # (n_robots, 1 + 9): iteration, RF weights
+        self.weights: list[np.ndarray] = []  # (n_robots, 1 + C): iteration, RF weights
         self.tracks: dict[str, list[np.ndarray]] = {}  # per evaluation stage: (B, 4) rows
 
     def add(self, seg: torch.Tensor, active: torch.Tensor, it: Iteration, wall: float) -> None:
@@ -134,7 +145,7 @@ class Records:
             "unsettled": int(self.acc["unsettled"][s, r]),
             "rf_updates": int(self.acc["rf_updates"][s, r]),
             "mm_updates": int(self.acc["mm_updates"][s, r]),
-            "contacts_per_sensor": dict(zip(OBSTACLE_SENSORS,
+            "contacts_per_sensor": dict(zip(self.sensors,
                                             self.contacts[s, r].tolist(), strict=True)),
             "wall_time_s": float(self.acc["wall"][s, r]),
         }

@@ -19,7 +19,9 @@ from neffer.viz.render import draw_arena  # noqa: E402
 WEIGHT_COLOURS = {"F": "red", "FL": "cyan", "FR": "darkviolet", "L": "blue", "R": "black",
                   "BL": "gold", "BR": "green", "target_distance": "gold",
                   "target_orientation": "blue"}
-_OBSTACLE_KEYS = ("F", "FL", "FR", "L", "R", "BL", "BR")
+_TARGET_KEYS = ("target_distance", "target_orientation")
+_EXTRA_COLOURS = ("tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:gray", "tab:purple")
+"""Colours of extra obstacle sensors' weights, in their order."""
 
 
 def rf_weights_png(path: str | Path, history: np.ndarray, keys: Sequence[str],
@@ -28,16 +30,20 @@ def rf_weights_png(path: str | Path, history: np.ndarray, keys: Sequence[str],
     the iteration, one line per weight and seed (all seeds in one figure, as Fig. 4 shows one
     run); a dotted vertical line marks each seed's switch to phase 2.
 
-    ``history`` (K, n, 1 + 9): iteration and the nine weights of each of the n learners."""
+    ``history`` (K, n, 1 + C): iteration and the C weights (named ``keys``, the obstacle
+    sensors' then the target's two) of each of the n learners."""
+    obstacle = [k for k in keys if k not in _TARGET_KEYS]
+    extra = iter(_EXTRA_COLOURS * len(obstacle))
+    colours = {k: WEIGHT_COLOURS.get(k) or next(extra) for k in keys}
     fig, axes = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
     alpha = 1.0 if len(seeds) == 1 else max(0.35, 1.0 / len(seeds) ** 0.5)
     t = history[:, 0, 0] if len(history) else np.zeros(0)
-    for panel, names in ((0, _OBSTACLE_KEYS), (1, ("target_distance", "target_orientation"))):
+    for panel, names in ((0, obstacle), (1, _TARGET_KEYS)):
         ax = axes[panel]
         for name in names:
             j = 1 + list(keys).index(name)
             for r in range(len(seeds)):
-                ax.plot(t, history[:, r, j], color=WEIGHT_COLOURS[name], linewidth=0.9,
+                ax.plot(t, history[:, r, j], color=colours[name], linewidth=0.9,
                         alpha=alpha, label=name if r == 0 else None)
         for s in switches:
             if s >= 0:

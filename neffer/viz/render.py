@@ -19,7 +19,6 @@ import numpy as np  # noqa: E402
 from matplotlib import patches  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from neffer.sensing import OBSTACLE_SENSORS  # noqa: E402
 from neffer.world import Layout, WorldConfig  # noqa: E402
 from neffer.world.layout import robot_vertices  # noqa: E402
 
@@ -99,8 +98,7 @@ def draw_robot(ax: plt.Axes, pose: Sequence[float], distance: Sequence[float],
     c, s = math.cos(th), math.sin(th)
     nose = (x + c * side * 0.5, y + s * side * 0.5)
     ax.plot([x, nose[0]], [y, nose[1]], color="w", linewidth=1.5, zorder=9)
-    for name, d in zip(OBSTACLE_SENSORS, distance, strict=True):
-        px, py, ang = config.sensor_places[name]
+    for (px, py, ang), d in zip(config.sensor_places.values(), distance, strict=True):
         ox = x + (c * px - s * py) * side / 2
         oy = y + (s * px + c * py) * side / 2
         hit = math.isfinite(d)
@@ -115,10 +113,10 @@ def run_gif(path: str | Path, layout: Layout, poses: np.ndarray, distances: np.n
             enabled: np.ndarray | None = None, config: WorldConfig | None = None,
             every: int = 1, fps: int = 12, dpi: int = 70, tail: int = 60) -> Path:
     """Write a GIF of a run segment: one frame per ``every`` iterations with the robot, its
-    seven sensor cones (red up to the hit when the sensor sees an obstacle, cyan out to the
+    sensor cones (red up to the hit when the sensor sees an obstacle, cyan out to the
     range when it sees none), the recent trajectory and the targets (grey while disabled).
 
-    ``poses`` (N, 3), ``distances`` (N, 7) the obstacle readings at each pose, ``enabled``
+    ``poses`` (N, 3), ``distances`` (N, S) the obstacle readings at each pose, ``enabled``
     (N, T) the target mask. Returns the path.
     """
     config = config or WorldConfig()

@@ -10,18 +10,22 @@ them.
 Coordinates are pixels with y up; headings are degrees counter-clockwise from +x. In the robot's
 own frame x points forward and y to its left.
 
-Sensors (all at the places of Fig. 2a, order :data:`OBSTACLE_SENSORS`):
+Sensors (by default the paper's seven at the places of Fig. 2a, order :data:`OBSTACLE_SENSORS`;
+``WorldConfig.sensors`` moves them, re-aims them and adds more, ``neffer.world.sensor_layout``):
 
-* **contact** (7 binary, US): from real pymunk contacts. A sensor fires when, during the move
-  phase of the last action, the solver had to push the robot back at that place (a collision),
-  or when an obstacle is within ``contact_margin`` of that place at the end of the action
-  (resting contact, found with a pymunk shape query). The place of a contact is the direction of
-  its contact points from the robot's centre, in eight 45-degree sectors: F (front side centre),
-  FL, FR (front corners), L, R (side centres), BL, BR (back corners); a contact in the back
-  sector (the centre of the back side) fires both BL and BR. A turn in place that brushes an
-  obstacle is not a collision; what still touches after the action is.
-* **obstacle distance** (7, CS): each sensor looks outward from its place on the body (F 0, FL
-  +45, FR -45, L +90, R -90, BL +135, BR -135 degrees from the heading) through a cone of
+* **contact** (one binary per obstacle sensor, US): from real pymunk contacts. A sensor fires
+  when, during the move phase of the last action, the solver had to push the robot back at
+  that place (a collision), or when an obstacle is within ``contact_margin`` of that place at
+  the end of the action (resting contact, found with a pymunk shape query). The place of a
+  contact is the direction of its contact points from the robot's centre, in
+  ``contact_sectors`` equal sectors, each firing the sensor nearest in direction; for the
+  paper's eight 45-degree sectors: F (front side centre), FL, FR (front corners), L, R (side
+  centres), BL, BR (back corners); a contact in the back sector (the centre of the back side)
+  fires both BL and BR. A turn in place that brushes an obstacle is not a collision; what
+  still touches after the action is.
+* **obstacle distance** (one per obstacle sensor, CS): each sensor looks outward from its place
+  on the body (F 0, FL +45, FR -45, L +90, R -90, BL +135, BR -135 degrees from the heading)
+  through a cone of
   half-angle ``cone_half_angle`` covered by ``rays_per_cone`` rays; it reads the nearest hit in
   pixels from its place (a touching obstacle reads 0), or ``inf`` ("none") beyond
   ``obstacle_range``. Walls are obstacles; targets are not.

@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from neffer.sensing import OBSTACLE_SENSORS
 from neffer.world import _physics_kernel
 from neffer.world.config import WorldConfig
 from neffer.world.geometry import Geometry
@@ -80,7 +79,7 @@ class WorldBatch:
         self._heading = np.zeros(n_b)  # degrees in [-180, 180): the state
         self._angle = np.zeros(n_b)  # radians, always self._heading * DEG
         self._enabled = self._geom.target_valid.copy()
-        self._contact = np.zeros((n_b, len(OBSTACLE_SENSORS)), dtype=bool)
+        self._contact = np.zeros((n_b, len(cfg.sensors)), dtype=bool)
         self.reset()
 
     # ---------------------------------------------------------------- state
@@ -159,7 +158,7 @@ class WorldBatch:
         """Everything that changes while stepping, each once, as plain tensors (copies):
 
         ``poses`` (B, 3) float64, each robot's (x, y, heading_deg) as :attr:`poses`;
-        ``enabled`` (B, T) bool, the target mask as :attr:`enabled`; ``contact`` (B, 7) bool,
+        ``enabled`` (B, T) bool, the target mask as :attr:`enabled`; ``contact`` (B, S) bool,
         the contact sensors of the last action (or placement).
 
         Taking it changes nothing. Restore it with :meth:`load_state_dict` into a batch built
@@ -190,7 +189,7 @@ class WorldBatch:
         poses = _state_value(state, "poses", (n_b, 3), "float", "(x, y, heading_deg) per world")
         enabled = _state_value(state, "enabled", (n_b, n_t), "bool",
                                "target mask, padded to the most targets of any layout")
-        contact = _state_value(state, "contact", (n_b, len(OBSTACLE_SENSORS)), "bool",
+        contact = _state_value(state, "contact", (n_b, len(self.config.sensors)), "bool",
                                "contact sensors per world")
         if not np.isfinite(poses).all():
             raise ValueError("state['poses'] must be finite")

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from neffer.sensing import OBSTACLE_SENSORS, Scaling
+from neffer.sensing import OBSTACLE_SENSORS, TARGET_SENSORS, Scaling
 from neffer.world.sensor_layout import (
     PAPER_SENSORS,
     afferent_cells,
@@ -84,9 +84,16 @@ class WorldConfig:
     the sensor ranges (``Scaling.for_ranges``), so that they follow the ranges."""
     sensors: Mapping[str, Any] = field(default_factory=lambda: {
         s.name: s.as_config() for s in PAPER_SENSORS})
-    """The obstacle sensors' places, aims and afferent cells, ``name -> {place: [x, y], aim:
-    degrees, cell: [row, column]}`` (``neffer.world.sensor_layout``; default the paper's seven,
-    Fig. 2). Stored checked as a tuple of ``SensorSpec`` in the order of ``OBSTACLE_SENSORS``."""
+    """The obstacle sensors' places, aims, afferent cells and roles, ``name -> {place: [x, y],
+    aim: degrees, cell: [row, column], role: name}`` (``neffer.world.sensor_layout``; default
+    the paper's seven, Fig. 2; more may be added, each with the paper sensor whose reflex it
+    triggers as its role). Stored checked as a tuple of ``SensorSpec``: the paper's seven in
+    the order of ``OBSTACLE_SENSORS``, then the extra ones (:attr:`obstacle_names`)."""
+    contact_sectors: int = 8
+    """Equal sectors the direction of a contact is taken in; each fires the contact sensor(s)
+    nearest in direction to its centre (the paper's 45-degree table: 8). A layout with sensors
+    between the paper's needs more (refused, naming this field, where a sensor would never
+    fire)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.scaling, Mapping):
@@ -97,12 +104,15 @@ class WorldConfig:
         if not isinstance(self.turn_contacts, bool):
             raise ValueError(f"WorldConfig.turn_contacts must be true or false, "
                              f"got {self.turn_contacts!r}")
+        object.__setattr__(self, "sensors", parse_sensors(_plain_mapping(self.sensors)))
         broken = tuple(self.broken_contacts)
-        if not set(broken) <= set(OBSTACLE_SENSORS) or len(set(broken)) != len(broken):
+        names = self.obstacle_names
+        if not set(broken) <= set(names) or len(set(broken)) != len(broken):
             raise ValueError(f"WorldConfig.broken_contacts must list distinct contact sensors "
-                             f"from {OBSTACLE_SENSORS}, got {list(broken)}")
+                             f"from {list(names)}, got {list(broken)}")
         object.__setattr__(self, "broken_contacts", broken)
-        object.__setattr__(self, "sensors", parse_sensors(self.sensors))
+        _check_range("contact_sectors", self.contact_sectors, 4, 360, integer=True)
+        contact_sectors(self.sensors, self.contact_sectors)  # every sensor must fire somewhere
         _check_range("robot_side", self.robot_side, 0, 200, lo_open=True, unit="px")
         _check_range("max_turn", self.max_turn, 0, 180, lo_open=True, unit="degrees")
         _check_range("max_forward", self.max_forward, 0, 100, lo_open=True, unit="px")
@@ -128,8 +138,34 @@ class WorldConfig:
     @property
     def sensor_places(self) -> dict[str, tuple[float, float, float]]:
         """``name -> (x, y, aim)`` of the obstacle sensors, in the order of
-        ``OBSTACLE_SENSORS`` (what ``SENSOR_PLACES`` is for the paper's layout)."""
+        :attr:`obstacle_names` (what ``SENSOR_PLACES`` is for the paper's layout)."""
         return {s.name: (*s.place, s.aim) for s in self.sensors}
+
+    @property
+    def obstacle_names(self) -> tuple[str, ...]:
+        """The obstacle sensors, in the order of the readings, the contacts and the CS vector:
+        ``OBSTACLE_SENSORS``, then the extra ones."""
+        return tuple(s.name for s in self.sensors)
+
+    @property
+    def cs_names(self) -> tuple[str, ...]:
+        """The CSs, in the order of the CS vector and the RF weights: :attr:`obstacle_names`,
+        then T and O (``neffer.sensing.CS_NAMES`` for the paper's seven)."""
+        return self.obstacle_names + TARGET_SENSORS
+
+    @property
+    def rf_keys(self) -> tuple[str, ...]:
+        """The RF weights' names in the records, in the order of :attr:`cs_names`
+        (``neffer.protocol.RF_KEYS`` for the paper's seven)."""
+        return self.obstacle_names + ("target_distance", "target_orientation")
+
+    @property
+    def roles(self) -> np.ndarray | None:
+        """(S,) int64: each obstacle sensor's role, an index into ``OBSTACLE_SENSORS``; None
+        for the paper's seven alone (each is its own role)."""
+        if len(self.sensors) == len(OBSTACLE_SENSORS):
+            return None
+        return np.array([OBSTACLE_SENSORS.index(s.role) for s in self.sensors], dtype=np.int64)
 
     @property
     def paper_sensors(self) -> bool:
@@ -138,16 +174,16 @@ class WorldConfig:
 
     @property
     def afferent_cells(self) -> dict[str, tuple[tuple[int, int], ...]] | None:
-        """The afferent map's cells of the nine CSs for
+        """The afferent map's cells of the CSs for
         :func:`neffer.sensing.afferent_map`'s ``cells``; None for the paper's layout (the
         default map)."""
         return None if self.paper_sensors else afferent_cells(self.sensors)
 
     @property
-    def contact_sectors(self) -> np.ndarray:
-        """(8, 7) bool: the contact sensors each 45-degree sector of contact directions fires
-        (``neffer.world.sensor_layout.contact_sectors``)."""
-        return contact_sectors(self.sensors)
+    def contact_table(self) -> np.ndarray:
+        """(contact_sectors, S) bool: the contact sensors each sector of contact directions
+        fires (``neffer.world.sensor_layout.contact_sectors``)."""
+        return contact_sectors(self.sensors, self.contact_sectors)
 
     @classmethod
     def from_kwargs(cls, config: WorldConfig | None = None, **kwargs: Any) -> WorldConfig:

@@ -39,7 +39,6 @@ import numpy as np
 import pymunk
 from pymunk._chipmunk_cffi import lib as _cp
 
-from neffer.sensing import OBSTACLE_SENSORS
 from neffer.world import _physics_kernel
 from neffer.world.config import WorldConfig
 from neffer.world.geometry import Geometry, wall_boxes
@@ -81,7 +80,7 @@ class RobotSpace:
 
     def __init__(self, layout: Layout, config: WorldConfig) -> None:
         self.config = config
-        self.sectors = config.contact_sectors
+        self.sectors = config.contact_table
         space = pymunk.Space()
         space.gravity = (0.0, 0.0)
         obstacle_filter = pymunk.ShapeFilter(categories=_CAT_OBSTACLE)
@@ -184,9 +183,9 @@ class RobotSpace:
         return pos.x, pos.y
 
     def resting_contacts(self, angle: float) -> np.ndarray:
-        """(7,) bool: the contact sensors at which an obstacle lies within ``contact_margin``
+        """(S,) bool: the contact sensors at which an obstacle lies within ``contact_margin``
         of the body where it stands (heading ``angle`` radians)."""
-        out = np.zeros(len(OBSTACLE_SENSORS), dtype=bool)
+        out = np.zeros(self.sectors.shape[1], dtype=bool)
         infos = self.space.shape_query(self.probe)
         if infos:
             bx, by = self.body.position
@@ -209,7 +208,7 @@ class Physics:
                  config: WorldConfig) -> None:
         self.config = config
         self.geometry = geometry
-        self.sectors = config.contact_sectors
+        self.sectors = config.contact_table
         self.spaces = [RobotSpace(lay, config) for lay in layouts]
         self.substep_px = np.array([substep_px(lay, config) for lay in layouts])
         self.limits = np.array([config.max_turn, config.max_back, config.max_forward],
@@ -222,23 +221,24 @@ class Physics:
         self.free_reach = self.probe_reach
         """A move whose path keeps farther than this from every obstacle meets nothing and
         is done without the solver (infinity: every move goes through the solver)."""
-        self.working = np.array([n not in config.broken_contacts for n in OBSTACLE_SENSORS])
+        self.working = np.array([n not in config.broken_contacts
+                                 for n in config.obstacle_names])
         self.solver_moves = 0
         """How many world-actions went through the solver so far (the others met nothing)."""
 
     def place(self, worlds: np.ndarray, pos: np.ndarray, angle: np.ndarray) -> np.ndarray:
         """Put the robots of ``worlds`` (K,) at ``pos`` (K, 2) with headings ``angle`` (K,)
-        radians, at rest; returns their contact sensors (K, 7)."""
+        radians, at rest; returns their contact sensors (K, S)."""
         for k, i in enumerate(worlds):
             self.spaces[i].rest_at(float(pos[k, 0]), float(pos[k, 1]), float(angle[k]))
         return self._resting(worlds, pos, angle)
 
     def _resting(self, worlds: np.ndarray, pos: np.ndarray, angle: np.ndarray) -> np.ndarray:
-        """Resting contacts (K, 7) of the robots of ``worlds`` at ``pos`` (K, 2), queried only
+        """Resting contacts (K, S) of the robots of ``worlds`` at ``pos`` (K, 2), queried only
         for those with an edge or circle within the probe's reach of the centre (the others'
         queries would find nothing)."""
         g = self.geometry
-        out = np.zeros((len(worlds), len(OBSTACLE_SENSORS)), dtype=bool)
+        out = np.zeros((len(worlds), len(self.working)), dtype=bool)
         near = np.empty(len(worlds), dtype=bool)
         _physics_kernel.near_obstacles(pos, g.edges, g.circles, g.spans[worlds],
                                        self.probe_reach, near)
@@ -251,7 +251,7 @@ class Physics:
         """Apply the actions ``u`` (B, 2) to robots at ``pos`` (B, 2) with headings
         ``heading`` (B,) degrees (``angle`` (B,) the same in radians). Returns the clipped
         actions (B, 2), the new positions (B, 2), headings (B,) degrees and radians, and the
-        contact sensors (B, 7) bool."""
+        contact sensors (B, S) bool."""
         n_b, g = len(u), self.geometry
         action, new_pos = np.empty((n_b, 2)), np.empty((n_b, 2))
         new_heading, new_angle, turn_w = np.empty(n_b), np.empty(n_b), np.empty(n_b)
@@ -261,7 +261,7 @@ class Physics:
                                      self.half_diagonal, g.edges, g.circles, g.spans,
                                      self.free_reach, action, new_heading, new_angle, turn_w,
                                      counts, velocity, new_pos, free)
-        contact = np.zeros((n_b, len(OBSTACLE_SENSORS)), dtype=bool)
+        contact = np.zeros((n_b, len(self.working)), dtype=bool)
         slow = np.flatnonzero(~free)
         self.solver_moves += len(slow)
         if len(slow):

@@ -1,11 +1,18 @@
 """Where the obstacle sensors sit on the robot, where they look, and which cell of the RD-CNN
 each one sets (paper Fig. 2a and 2b): the world config's ``sensors``.
 
-Each of the seven obstacle sensors is a distance sensor (a cone of rays from its place, along
-its aim) and a contact sensor at the same place: a contact fires the sensor whose place is
-nearest in direction, seen from the robot's centre (:func:`contact_sectors`). Its CS sets one
-cell of the first layer (the afferent map, :func:`neffer.sensing.afferent_map`); the target's
-CSs keep their cells of Fig. 2b. :data:`PAPER_SENSORS` is the paper's layout, the default.
+Each obstacle sensor is a distance sensor (a cone of rays from its place, along its aim) and a
+contact sensor at the same place: a contact fires the sensor whose place is nearest in
+direction, seen from the robot's centre, with the directions taken in equal sectors
+(:func:`contact_sectors`). Its CS sets one cell of the first layer (the afferent map,
+:func:`neffer.sensing.afferent_map`); the target's CSs keep their cells of Fig. 2b.
+
+:data:`PAPER_SENSORS` is the paper's layout, the default. The paper's seven are always there
+(the reflexes of §2.3 are defined on them); a robot may carry more (the paper's §4: more
+sensors "to verify the sensor fusion allowed by the framework"). Each extra sensor has a
+``role``, the paper sensor whose reflex its contact triggers and whose place it takes for the
+hand-designed controller (:attr:`SensorSpec.role`); its CS is a CS of its own, with its own
+cell and RF weight.
 """
 
 from __future__ import annotations
@@ -17,25 +24,34 @@ from typing import Any
 
 import numpy as np
 
-from neffer.sensing import AFFERENT_CELLS, CS_NAMES, OBSTACLE_SENSORS
+from neffer.sensing import AFFERENT_CELLS, OBSTACLE_SENSORS, TARGET_SENSORS
 
 __all__ = ["PAPER_SENSORS", "SENSOR_PLACES", "SensorSpec", "contact_sectors", "parse_sensors"]
+
+_KEYS = ("place", "aim", "cell", "role")
 
 
 @dataclass(frozen=True)
 class SensorSpec:
-    """One obstacle sensor: ``name`` (of ``OBSTACLE_SENSORS``), ``place`` (x, y) on the body in
-    half robot sides in the robot frame (x forward, y left; ``max(|x|, |y|) <= 1``), ``aim``
-    degrees from the heading (counter-clockwise), ``cell`` (row, column) of the 5x5 first
-    layer (row 0 at the robot's front, column 0 on its left)."""
+    """One obstacle sensor: ``name``, ``place`` (x, y) on the body in half robot sides in the
+    robot frame (x forward, y left; ``max(|x|, |y|) <= 1``), ``aim`` degrees from the heading
+    (counter-clockwise), ``cell`` (row, column) of the 5x5 first layer (row 0 at the robot's
+    front, column 0 on its left), ``role`` the paper sensor (of ``OBSTACLE_SENSORS``) it acts
+    as for the reflexes and the designed controller (a paper sensor's is its own name)."""
 
     name: str
     place: tuple[float, float]
     aim: float
     cell: tuple[int, int]
+    role: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.role:
+            object.__setattr__(self, "role", self.name)
 
     def as_config(self) -> dict[str, Any]:
-        return {"place": list(self.place), "aim": self.aim, "cell": list(self.cell)}
+        return {"place": list(self.place), "aim": self.aim, "cell": list(self.cell),
+                "role": self.role}
 
 
 PAPER_SENSORS: tuple[SensorSpec, ...] = (
@@ -53,39 +69,55 @@ SENSOR_PLACES: dict[str, tuple[float, float, float]] = {
     s.name: (*s.place, s.aim) for s in PAPER_SENSORS}
 """The paper's places and aims as ``name -> (x, y, aim)`` (:data:`PAPER_SENSORS`)."""
 
-_TARGET_CELLS = {cell for name in CS_NAMES[len(OBSTACLE_SENSORS):] for cell in AFFERENT_CELLS[name]}
+_TARGET_CELLS = {cell for name in TARGET_SENSORS for cell in AFFERENT_CELLS[name]}
 
 
 def parse_sensors(value: Any, field: str = "WorldConfig.sensors") -> tuple[SensorSpec, ...]:
     """The sensors of a config, checked: a mapping ``name -> {place: [x, y], aim: deg, cell:
-    [row, col]}`` (a sensor or a key not given keeps the paper's value) or a sequence of
-    :class:`SensorSpec`; returns them in the order of ``OBSTACLE_SENSORS``. A bad value is
-    refused naming ``field``, the sensor and the allowed range."""
+    [row, col], role: name}`` or a sequence of :class:`SensorSpec`. A paper sensor not named,
+    or a key of it not given, keeps the paper's value; an extra sensor gives all four keys
+    (its ``role`` one of the paper's seven). Returns the paper's seven in the order of
+    ``OBSTACLE_SENSORS``, then the extra ones in the order given. A bad value is refused
+    naming ``field``, the sensor and the allowed range."""
     if value is None:
         return PAPER_SENSORS
+    paper = {s.name: s for s in PAPER_SENSORS}
     if isinstance(value, (tuple, list)) and all(isinstance(s, SensorSpec) for s in value):
-        specs = {s.name: s for s in value}
+        if len({s.name for s in value}) != len(value):
+            raise ValueError(f"{field}: each sensor may be named once, got "
+                             f"{[s.name for s in value]}")
+        specs = {s.name: _spec(s.name, s.as_config(), field, extra=s.name not in paper)
+                 for s in value}  # checked as a mapping's would be
     elif isinstance(value, Mapping):
-        paper = {s.name: s for s in PAPER_SENSORS}
         specs = dict(paper)  # a sensor not named keeps the paper's place, aim and cell
         for name, spec in value.items():
-            if name not in paper:
-                raise ValueError(f"{field}: unknown sensor {name!r}; the sensors are "
-                                 f"{list(OBSTACLE_SENSORS)}")
             spec = dict(spec or {})
-            unknown = set(spec) - {"place", "aim", "cell"}
+            unknown = set(spec) - set(_KEYS)
             if unknown:
                 raise ValueError(f"{field}.{name}: unknown keys {sorted(unknown)}; known: "
-                                 f"place, aim, cell")
-            base = paper[name].as_config()
-            specs[name] = _spec(name, {**base, **spec}, field)
+                                 f"{', '.join(_KEYS)}")
+            if name in paper:
+                specs[name] = _spec(name, {**paper[name].as_config(), **spec}, field)
+                continue
+            if not (isinstance(name, str) and name.isidentifier()) or name in TARGET_SENSORS:
+                raise ValueError(f"{field}: a sensor's name must be an identifier other than "
+                                 f"the target's CSs {list(TARGET_SENSORS)}, got {name!r}")
+            missing = [k for k in _KEYS if k not in spec]
+            if missing:
+                raise ValueError(f"{field}.{name}: an extra sensor (not one of the paper's "
+                                 f"{list(OBSTACLE_SENSORS)}) must give {', '.join(_KEYS)}; "
+                                 f"missing {missing}")
+            specs[name] = _spec(name, spec, field, extra=True)
     else:
-        raise ValueError(f"{field} must be a mapping sensor name -> {{place, aim, cell}}, "
+        raise ValueError(f"{field} must be a mapping sensor name -> {{place, aim, cell, role}}, "
                          f"got {value!r}")
-    if set(specs) != set(OBSTACLE_SENSORS):
-        raise ValueError(f"{field} must name the seven sensors {list(OBSTACLE_SENSORS)} (the "
-                         f"CS vector's obstacle entries), got {sorted(specs)}")
-    ordered = tuple(specs[n] for n in OBSTACLE_SENSORS)
+    absent = [n for n in OBSTACLE_SENSORS if n not in specs]
+    if absent:
+        raise ValueError(f"{field} must keep the paper's seven sensors {list(OBSTACLE_SENSORS)} "
+                         f"(the reflexes act on them; prune a CS with sensing.pruned), missing "
+                         f"{absent}")
+    ordered = tuple(specs[n] for n in OBSTACLE_SENSORS) + tuple(
+        s for n, s in specs.items() if n not in paper)
     seen: dict[tuple[int, int], str] = {}
     for s in ordered:
         if s.cell in _TARGET_CELLS:
@@ -98,8 +130,16 @@ def parse_sensors(value: Any, field: str = "WorldConfig.sensors") -> tuple[Senso
     return ordered
 
 
-def _spec(name: str, d: Mapping[str, Any], field: str) -> SensorSpec:
+def _spec(name: str, d: Mapping[str, Any], field: str, extra: bool = False) -> SensorSpec:
     where = f"{field}.{name}"
+    role = d["role"]
+    if extra and role not in OBSTACLE_SENSORS:
+        raise ValueError(f"{where}.role must be one of the paper's sensors "
+                         f"{list(OBSTACLE_SENSORS)} (whose reflex its contact triggers), "
+                         f"got {role!r}")
+    if not extra and role != name:
+        raise ValueError(f"{where}.role of a paper sensor is its own name {name!r}, got "
+                         f"{role!r}")
     place = d["place"]
     if not (_numbers(place, 2) and max(abs(float(v)) for v in place) <= 1.0):
         raise ValueError(f"{where}.place must be [x, y] in half robot sides with "
@@ -114,7 +154,7 @@ def _spec(name: str, d: Mapping[str, Any], field: str) -> SensorSpec:
         raise ValueError(f"{where}.cell must be [row, column] with ints in [0, 4] (the 5x5 "
                          f"first layer of Fig. 2b), got {cell!r}")
     return SensorSpec(name, (float(place[0]), float(place[1])), float(aim),
-                      (int(cell[0]), int(cell[1])))
+                      (int(cell[0]), int(cell[1])), str(role))
 
 
 def _numbers(x: Any, n: int) -> bool:
@@ -123,20 +163,29 @@ def _numbers(x: Any, n: int) -> bool:
                     and not isinstance(v, bool) and math.isfinite(float(v)) for v in x))
 
 
-def contact_sectors(sensors: tuple[SensorSpec, ...]) -> np.ndarray:
-    """(8, 7) bool: for each 45-degree sector of contact directions from the robot's centre
-    (counter-clockwise from the front), the contact sensors it fires: those whose place is
-    nearest in direction (all of them on a tie). For the paper's layout the back sector,
-    which has no sensor of its own, fires both back corners."""
+def contact_sectors(sensors: tuple[SensorSpec, ...], n: int = 8,
+                    field: str = "WorldConfig.contact_sectors") -> np.ndarray:
+    """(n, S) bool: for each of ``n`` equal sectors of contact directions from the robot's
+    centre (sector k centred on ``k * 360 / n`` degrees counter-clockwise from the front), the
+    contact sensors it fires: those whose place is nearest in direction to the sector's centre
+    (all of them on a tie). For the paper's layout and n = 8 the back sector, which has no
+    sensor of its own, fires both back corners. A sensor that no sector fires is refused,
+    naming ``field``: its contacts would go to its neighbours."""
     angles = np.array([math.atan2(s.place[1], s.place[0]) for s in sensors])
-    out = np.zeros((8, len(sensors)), dtype=bool)
-    for k in range(8):
-        gap = np.abs((angles - k * math.pi / 4 + math.pi) % (2 * math.pi) - math.pi)
+    out = np.zeros((n, len(sensors)), dtype=bool)
+    for k in range(n):
+        gap = np.abs((angles - k * 2 * math.pi / n + math.pi) % (2 * math.pi) - math.pi)
         out[k] = gap <= gap.min() + 1e-9
+    never = [s.name for s, fired in zip(sensors, out.any(axis=0), strict=True) if not fired]
+    if never:
+        raise ValueError(f"{field} = {n}: no sector of contact directions is nearest to the "
+                         f"place of {never}, so their contacts would never fire; use more "
+                         f"sectors (e.g. {2 * n})")
     return out
 
 
 def afferent_cells(sensors: tuple[SensorSpec, ...]) -> dict[str, tuple[tuple[int, int], ...]]:
-    """The afferent map's cells of all nine CSs: the sensors' own, the target's of Fig. 2b."""
+    """The afferent map's cells of all CSs: the sensors' own, in their order, then the
+    target's of Fig. 2b."""
     return {**{s.name: (s.cell,) for s in sensors},
-            **{n: AFFERENT_CELLS[n] for n in CS_NAMES[len(OBSTACLE_SENSORS):]}}
+            **{n: AFFERENT_CELLS[n] for n in TARGET_SENSORS}}

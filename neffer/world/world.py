@@ -70,7 +70,8 @@ class World:
         self._batch.place_robot(x, y, heading_deg, index=0)
 
     def sense(self) -> Reading:
-        """All sensors (:class:`Reading` with shapes (7,), (7,), (), (), (), (9,))."""
+        """All sensors (:class:`Reading` with shapes (S,), (S,), (), (), (), (S + 2,); S = 7
+        for the paper's sensors)."""
         return self._batch.sense()[0]
 
     def step(self, u: Any) -> StepResult:
@@ -81,7 +82,7 @@ class World:
 
     def state_dict(self) -> dict[str, torch.Tensor]:
         """The batch's :meth:`WorldBatch.state_dict`: ``poses`` (1, 3) float64, ``enabled``
-        (1, T) bool, ``contact`` (1, 7) bool."""
+        (1, T) bool, ``contact`` (1, S) bool."""
         return self._batch.state_dict()
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
