@@ -16,9 +16,10 @@ criterion for the RF learning, where the sensors go (``make sensors`` -> ``docs/
    not the seeds of the evaluation), against the weights after :data:`LONG_UPDATES` updates;
    then the whole protocol with ``phase1_stop=stable`` against the fixed count (the k = 0 run
    of the pruning study) on the evaluation seeds: iterations saved, the claims, the navigator.
-3. **Placement** (``place``): the paper's layout against the front corners aimed ahead
-   (:data:`PLACEMENTS`, ``world.sensors``): the claims (is k_F the largest obstacle weight
-   then?), the contacts felt, the navigator.
+3. **Placement** (``place``): the paper's layout against the front corners aimed ahead and
+   against two extra front sensors (:data:`PLACEMENTS`, ``world/sensors``): the claims (is
+   k_F the largest obstacle weight then?), which weight is the largest, the contacts felt,
+   the navigator.
 
 Every configuration is one ``python -m neffer`` run of all the seeds in lockstep, in
 ``<out>/<study>/<name>/`` (its log in ``run.log``); a run with a ``summary.json`` is skipped
@@ -56,8 +57,12 @@ LONG_UPDATES = 400
 """RF updates of the reference phase 1 that the stop criterion is judged against."""
 WINDOWS = (5, 10, 20, 40)
 TOLS = (0.02, 0.05, 0.1)
-PLACEMENTS = {"corners_ahead": ("world.sensors.FL.aim=0", "world.sensors.FR.aim=0")}
-"""The placement study's layouts beside the paper's: name -> world overrides."""
+PLACEMENTS = {"corners_ahead": ("world/sensors=corners_ahead",),
+              "front_pair": ("world/sensors=front_pair",),
+              "front_fan": ("world/sensors=front_fan",)}
+"""The placement study's layouts beside the paper's (``conf/world/sensors``): name -> world
+overrides. ``front_pair`` and ``front_fan`` carry two extra front sensors (nine in all)."""
+_TARGET_KEYS = ("target_distance", "target_orientation")
 LEARNER_ONLY = ("protocol.control=false", "protocol.designed=false")
 PHASE1_ONLY = ("protocol.phase2_iterations=0", "protocol.eval_iterations=0",
                "protocol.eval_arenas=[]", "protocol.phase1_max_iterations=40000",
@@ -333,9 +338,20 @@ def _claims2(r: dict) -> dict[str, bool]:
 
 
 # ---------------------------------------------------------------------------- placement
+def _obstacle(w: dict[str, float]) -> dict[str, float]:
+    return {k: v for k, v in w.items() if k not in _TARGET_KEYS}
+
+
 def _k_ratio(w: dict[str, float]) -> float:
-    others = [w[k] for k in RF_KEYS[1:7]]
+    others = [v for k, v in _obstacle(w).items() if k != "F"]
     return w["F"] / max(others) if max(others) > 0 else float("nan")
+
+
+def _largest(runs: list[dict]) -> str:
+    """Which obstacle weight is the largest at the end of phase 2, over the seeds."""
+    top = [max(_obstacle(r["rf_weights"]).items(), key=lambda kv: kv[1])[0] for r in runs]
+    counts = sorted({k: top.count(k) for k in top}.items(), key=lambda kv: -kv[1])
+    return ", ".join(f"{k} {c}" for k, c in counts)
 
 
 def place_tables(out: Path) -> list[str]:
@@ -347,20 +363,27 @@ def place_tables(out: Path) -> list[str]:
     n = len(base)
     rows = {"paper (corners at ±45)": base, **layouts}
     lines = [f"{n} seeds, the whole protocol; the claims at the end of phase 2 (seeds where "
-             "each holds), the median k_F / max(other k_i), the contacts each sensor felt in "
-             "phase 1 (all seeds), and the frozen navigator per 1000 iterations:", "",
-             "| layout | " + " | ".join(cell(t) for t in CLAIMS.values())
-             + " | k_F / max other k | phase-1 contacts F, FL, FR | "
-             + " | ".join(f"{a}: {m.split('_per')[0]}" for a in ARENAS for m in MEASURES)
-             + " |", "|---|" + "---:|" * (len(CLAIMS) + 2 + 2 * len(ARENAS))]
+             "each holds; with extra sensors \"k_F the largest\" and \"all k_i > 0\" are over "
+             "all obstacle weights), the largest obstacle weight (seeds), the median k_F / "
+             "max(other k_i), and the contacts each front sensor felt in phase 1 (all seeds):",
+             "", "| layout | " + " | ".join(cell(t) for t in CLAIMS.values())
+             + " | largest k | k_F / max other k | phase-1 contacts |",
+             "|---|" + "---:|" * (len(CLAIMS) + 1) + "---|---|"]
     for name, runs in rows.items():
         claims = " | ".join(f"{sum(r['claims'][c] for r in runs)}/{n}" for c in CLAIMS)
         ratio = np.median([_k_ratio(r["rf_weights"]) for r in runs])
-        felt = [sum(r["phase_1"]["contacts_per_sensor"][s] for r in runs)
-                for s in ("F", "FL", "FR")]
+        sensors = [s for s in runs[0]["phase_1"]["contacts_per_sensor"]
+                   if s not in ("L", "R", "BL", "BR")]
+        felt = ", ".join(f"{s} {sum(r['phase_1']['contacts_per_sensor'][s] for r in runs)}"
+                         for s in sensors)
+        lines.append(f"| {name} | {claims} | {_largest(runs)} | {ratio:.2f} | {felt} |")
+    lines += ["", "The frozen navigator per 1000 iterations:", "",
+              "| layout | " + " | ".join(f"{a}: {m.split('_per')[0]}" for a in ARENAS
+                                         for m in MEASURES) + " |",
+              "|---|" + "---:|" * (2 * len(ARENAS))]
+    for name, runs in rows.items():
         nav = " | ".join(ms(_frozen(runs, a, m)) for a in ARENAS for m in MEASURES)
-        lines.append(f"| {name} | {claims} | {ratio:.2f} | {', '.join(map(str, felt))} | "
-                     f"{nav} |")
+        lines.append(f"| {name} | {nav} |")
     lines += ["", "Paired against the paper's layout (layout − paper [95% CI], t p):", "",
               "| layout | " + " | ".join(f"{a}: {m.split('_per')[0]}" for a in ARENAS
                                          for m in MEASURES) + " |",
@@ -404,10 +427,15 @@ def write_doc(doc: Path, out: Path, command: str, wall: float) -> None:
               "### Choosing the window and the tolerance", "", *stop_tune_table(out), "",
               "### Against the fixed count", "", *stop_eval_tables(out), "",
               "## Where the sensors go", "",
-              "`world.sensors` sets each obstacle sensor's place, aim and afferent cell "
-              "(docs/world.md). The reproduction found k_F never the largest obstacle weight "
-              "(docs/reproduction.md): the front corners, aimed at ±45 degrees, meet walls "
-              "first. Aimed ahead (`corners_ahead`), do they leave the front to F?", "",
+              "`world.sensors` sets each obstacle sensor's place, aim and afferent cell, and "
+              "adds sensors of its own (docs/world.md); `world/sensors=<layout>` picks one of "
+              "`conf/world/sensors`. The reproduction found k_F never the largest obstacle "
+              "weight (docs/reproduction.md): the front corners, aimed at ±45 degrees, meet "
+              "walls first. Aimed ahead (`corners_ahead`), do they leave the front to F? And "
+              "with two extra front sensors halfway between F and the corners (`front_pair` "
+              "aimed ahead, `front_fan` at ±22.5 degrees; nine obstacle sensors, 16 contact "
+              "sectors, each extra one escaping as the corner beside it), does the front's "
+              "weight grow, and what does the navigator gain?", "",
               *place_tables(out), ""]
     write_doc_keeping_discussion(doc, lines)
 

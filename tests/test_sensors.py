@@ -25,8 +25,9 @@ def test_the_plan_names_every_rule_k_and_draw():
         len(sensors.WINDOWS) * len(sensors.TOLS))
     assert "protocol.phase1_stop=stable" in runs["stop/stable"]
     assert set(sensors.plan(["stop"])) >= {"prune/k0", "stop/stable"}  # k0 is the fixed count
-    assert set(sensors.plan(["place"])) == {"prune/k0", "place/corners_ahead"}
-    assert "world.sensors.FL.aim=0" in sensors.plan(["place"])["place/corners_ahead"]
+    assert set(sensors.plan(["place"])) == {"prune/k0", "place/corners_ahead",
+                                            "place/front_pair", "place/front_fan"}
+    assert "world/sensors=front_pair" in sensors.plan(["place"])["place/front_pair"]
 
 
 def test_a_tiny_study_writes_every_table_and_keeps_the_discussion(tmp_path, monkeypatch):
@@ -52,8 +53,9 @@ def test_a_tiny_study_writes_every_table_and_keeps_the_discussion(tmp_path, monk
                 "| 2 | random |", "| 2 | highest |", "| 2 | heldout_hard |",
                 "| fixed count |", "| 3 | 0.05 |", "| phase-1 iterations |",
                 "| heldout_easy: targets / 1000 |", "| corners_ahead |",
-                "| paper (corners at ±45) |"):
+                "| paper (corners at ±45) |", "| front_pair |", "| front_fan |"):
         assert row in text, row
+    assert "FML" in text.split("## Where the sensors go")[1]  # the extra sensors' contacts
     assert "The rule for the defaults" in text
     assert (doc.parent / "figures" / "sensors_pruning.png").exists()
     # what the lowest rule pruned is what its runs recorded
