@@ -85,6 +85,8 @@ hydra:
         sensing.pruned=[BL,BR]           a robot without those CSs; protocol.prune_lowest=3:
                                          without the 3 lowest-weighted after phase 1
         world.sensors.FL.aim=0           where a sensor sits and looks (docs/world.md)
+        world/sensors=front_pair         a sensor layout of conf/world/sensors (here two
+                                         extra front sensors, nine in all)
         resume=RUN_DIR                   continue an interrupted run with its own overrides
         --cfg job                        print the composed config and exit
         --version                        neffer's version; --hydra-help: Hydra's own flags

@@ -19,6 +19,10 @@ from neffer.protocol import LoggerConfig
 
 GROUP_OPTIONS = sorted((g.name, p.stem) for g in CONF.iterdir() if g.is_dir()
                        and not g.name.startswith("_") for p in g.glob("*.yaml"))
+NESTED_OPTIONS = sorted((f"{g.parent.name}/{g.name}", p.stem) for g in CONF.glob("*/*")
+                        if g.is_dir() and g.parent.name != "hydra" for p in g.glob("*.yaml"))
+"""Options of the groups inside a block's group (``world/sensors``; the launchers are
+test_launchers.py's)."""
 
 
 # groups that are not a block: the task, and the study's variants (added with +study=...)
@@ -36,7 +40,7 @@ def test_every_block_has_a_group_with_a_schema():
     assert groups == set(SCHEMAS) | EXTRA_GROUPS
 
 
-@pytest.mark.parametrize("group, option", GROUP_OPTIONS)
+@pytest.mark.parametrize("group, option", GROUP_OPTIONS + NESTED_OPTIONS)
 def test_every_group_option_composes_and_builds(group, option):
     cfg = compose_config(f"{'+' if group == 'study' else ''}{group}={option}")
     parts = build(cfg)

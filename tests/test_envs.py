@@ -118,9 +118,20 @@ def test_both_env_checkers_pass(observation, action):
     {"drf_weight": 1.0, "rf_weights": [0.1] * 9, "arena": "heldout_hard"},
     {"overrides": ["world.max_turn=90", "reflexes.turn_noise=0"], "action": "discrete",
      "turns": [-90, 0, 90], "forward": 5},
+    {"overrides": ["world/sensors=front_pair"], "observation": "both"},
 ])
 def test_env_checker_passes_other_options(options):
     _quiet(check_env, NavigationEnv(**options))
+
+
+def test_a_robot_with_extra_sensors_observes_one_cs_per_sensor():
+    env = NavigationEnv(overrides=["world/sensors=front_pair"])
+    assert env.observation_space.shape == (11,)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (11,) and env.step(env.action_space.sample())[0].shape == (11,)
+    with pytest.raises(ValueError, match=r"rf_weights must be None or 11 finite floats in the "
+                                         r"order \('F', .*'FML', 'FMR', 'T', 'O'\)"):
+        NavigationEnv(overrides=["world/sensors=front_pair"], rf_weights=[0.0] * 9)
 
 
 def test_render_rgb_array():
