@@ -365,10 +365,11 @@ def place_tables(out: Path) -> list[str]:
     lines = [f"{n} seeds, the whole protocol; the claims at the end of phase 2 (seeds where "
              "each holds; with extra sensors \"k_F the largest\" and \"all k_i > 0\" are over "
              "all obstacle weights), the largest obstacle weight (seeds), the median k_F / "
-             "max(other k_i), and the contacts each front sensor felt in phase 1 (all seeds):",
+             "max(other k_i), the median weight of each front sensor, and the contacts each "
+             "front sensor felt in phase 1 (all seeds):",
              "", "| layout | " + " | ".join(cell(t) for t in CLAIMS.values())
-             + " | largest k | k_F / max other k | phase-1 contacts |",
-             "|---|" + "---:|" * (len(CLAIMS) + 1) + "---|---|"]
+             + " | largest k | k_F / max other k | median front k | phase-1 contacts |",
+             "|---|" + "---:|" * (len(CLAIMS) + 1) + "---|---|---|"]
     for name, runs in rows.items():
         claims = " | ".join(f"{sum(r['claims'][c] for r in runs)}/{n}" for c in CLAIMS)
         ratio = np.median([_k_ratio(r["rf_weights"]) for r in runs])
@@ -376,7 +377,10 @@ def place_tables(out: Path) -> list[str]:
                    if s not in ("L", "R", "BL", "BR")]
         felt = ", ".join(f"{s} {sum(r['phase_1']['contacts_per_sensor'][s] for r in runs)}"
                          for s in sensors)
-        lines.append(f"| {name} | {claims} | {_largest(runs)} | {ratio:.2f} | {felt} |")
+        front = ", ".join(f"{s} {np.median([r['rf_weights'][s] for r in runs]):.0f}"
+                          for s in sensors)
+        lines.append(f"| {name} | {claims} | {_largest(runs)} | {ratio:.2f} | {front} | "
+                     f"{felt} |")
     lines += ["", "The frozen navigator per 1000 iterations:", "",
               "| layout | " + " | ".join(f"{a}: {m.split('_per')[0]}" for a in ARENAS
                                          for m in MEASURES) + " |",

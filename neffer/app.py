@@ -234,10 +234,12 @@ def warm_up(parts: Components, task: str = "experiment") -> bool:
 
     with _CompileNotice() as notice, torch.no_grad():
         if task == "demo":
-            cs = sensor_like(2, torch.Generator().manual_seed(0), scaling=parts.world.scaling,
-                             obstacle_range=parts.world.obstacle_range,
-                             target_range=parts.world.target_range)
-            parts.net.settle(afferent_map(cs, size=parts.net.size), **parts.settle)
+            w = parts.world
+            cs = sensor_like(2, torch.Generator().manual_seed(0), scaling=w.scaling,
+                             obstacle_range=w.obstacle_range, target_range=w.target_range,
+                             n_obstacle=len(w.sensors))
+            parts.net.settle(afferent_map(cs, size=parts.net.size, cells=w.afferent_cells),
+                             **parts.settle)
         else:
             b = len(parts.seeds) * (2 if parts.protocol.control else 1)
             agent = dataclasses.replace(parts, tuning=None).make_agent(b)
@@ -477,8 +479,9 @@ def run_demo(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     report = turing_analysis(p.mu, p.eps, p.s, p.d1, p.d2, size=net.size)
     gen = torch.Generator().manual_seed(parts.seeds[0])
     cs = sensor_like(demo.n_inputs, gen, p_none=cfg.sensing.p_none, scaling=world.scaling,
-                     obstacle_range=world.obstacle_range, target_range=world.target_range)
-    x0 = afferent_map(cs, size=net.size)
+                     obstacle_range=world.obstacle_range, target_range=world.target_range,
+                     n_obstacle=len(world.sensors))
+    x0 = afferent_map(cs, size=net.size, cells=world.afferent_cells)
 
     patterns, times, converged = [], [], []
     interrupted = False
