@@ -86,9 +86,8 @@ def parse_sensors(value: Any, field: str = "WorldConfig.sensors") -> tuple[Senso
         if len({s.name for s in value}) != len(value):
             raise ValueError(f"{field}: each sensor may be named once, got "
                              f"{[s.name for s in value]}")
-        specs = {s.name: _spec(s.name, s.as_config(), field, extra=s.name not in paper)
-                 for s in value}  # checked as a mapping's would be
-    elif isinstance(value, Mapping):
+        value = {s.name: s.as_config() for s in value}  # checked as a mapping
+    if isinstance(value, Mapping):
         specs = dict(paper)  # a sensor not named keeps the paper's place, aim and cell
         for name, spec in value.items():
             spec = dict(spec or {})
