@@ -206,6 +206,23 @@ def test_run_with_pruning_and_stable_stop_resumes_to_the_same_summary(tmp_path, 
     assert len(reference[0]["pruned"]) == 2
 
 
+def test_a_robot_with_extra_sensors_prunes_them_by_weight_and_resumes(tmp_path, monkeypatch):
+    kw = dict(overrides=("world/sensors=front_pair",), prune_lowest=3)
+    reference = make(tmp_path / "ref", **kw).run(progress_bar=False)
+    (r,) = reference
+    assert list(r["rf_weights"])[7:9] == ["FML", "FMR"]
+    assert set(r["phase_1"]["contacts_per_sensor"]) == {*CS_NAMES[:7], "FML", "FMR"}
+    w = r["phase1_rf_weights"]
+    cs = {"target_distance": "T", "target_orientation": "O"}
+    assert sorted(r["pruned"]) == sorted(cs.get(k, k)
+                                         for k in sorted(w, key=lambda k: abs(w[k]))[:3])
+    header = (tmp_path / "ref" / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert "m_FML" in header and "m_FMR" in header
+    interrupt_at(monkeypatch, make(tmp_path / "run", **kw), r["phase_switch_iteration"] + 60)
+    resumed = make(tmp_path / "run", **kw).run(resume=True, progress_bar=False)
+    assert strip_timing(resumed) == strip_timing(reference)
+
+
 def test_pruning_more_than_is_left_names_the_fields():
     with pytest.raises(ValueError, match=r"protocol.prune_lowest: 2 .* only 1 .* sensing.pruned"):
         make(pruned=CS_NAMES[:8], prune_lowest=2)
