@@ -329,6 +329,58 @@ def stop_eval_tables(out: Path) -> list[str]:
     return lines
 
 
+def stop_figure(out: Path, path: Path) -> bool:
+    """The weights of the long phase 1 (:data:`LONG_UPDATES` updates) against the iteration:
+    the median over seeds of each, and each seed's rank of k_F among the obstacle weights,
+    with the median switch of the fixed count and of the stable stop's defaults."""
+    metrics = out / "stop_tune" / "long" / "metrics.csv"
+    if not metrics.exists():
+        return False
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with metrics.open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["robot"] == "learner"]
+    seeds = sorted({int(r["seed"]) for r in rows})
+    keys = [c[2:] for c in rows[0] if c.startswith("m_")]
+    by_seed = {s: [r for r in rows if int(r["seed"]) == s] for s in seeds}
+    n = min(len(v) for v in by_seed.values())
+    it = np.array([int(r["iteration"]) for r in by_seed[seeds[0]][:n]])
+    w = np.array([[[float(r[f"m_{k}"]) for k in keys] for r in by_seed[s][:n]] for s in seeds])
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    for j, k in enumerate(keys):
+        ax.plot(it, np.median(w[:, :, j], axis=0), label=k, lw=1.2)
+    obstacle = [j for j, k in enumerate(keys) if k not in _TARGET_KEYS]
+    f = keys.index("F")
+    rank = 1 + (w[:, :, obstacle] > w[:, :, [f]]).sum(axis=2)
+    for i in range(len(seeds)):  # one line per seed, offset a little to tell them apart
+        bx.plot(it, rank[i] + 0.04 * (i - len(seeds) / 2), lw=0.8, alpha=0.7)
+    for name, style, what in (("stop_tune/fixed", "--", "fixed count (100 updates)"),
+                              ("stop_tune/w20_tol0.05", ":", "stable, W = 20, tol = 0.05")):
+        runs = load(out, name)
+        if runs:
+            t = np.median([r["phase_switch_iteration"] for r in runs])
+            ax.axvline(t, color="k", ls=style, lw=1)
+            bx.axvline(t, color="k", ls=style, lw=1, label=f"phase 1 ends (median): {what}")
+    bx.legend(fontsize=7, loc="lower right")
+    ax.set_ylabel("RF weight (median over seeds)")
+    ax.legend(fontsize=7, ncol=3)
+    bx.set_ylabel("rank of k_F among the obstacle weights")
+    bx.set_xlabel("phase-1 iteration")
+    bx.invert_yaxis()
+    fig.suptitle(f"Phase 1 for {LONG_UPDATES} RF updates (seeds {seeds[0]}..{seeds[-1]}): "
+                 "the weights keep growing and k_F's rank keeps changing")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
 def _claims1(r: dict) -> dict[str, bool]:
     return claims_hold(r["phase1_rf_weights"])
 
@@ -403,6 +455,45 @@ def place_tables(out: Path) -> list[str]:
     return lines
 
 
+def place_figure(out: Path, path: Path) -> bool:
+    """Per layout, the median weight of each obstacle sensor at the end of phase 2 and the
+    contacts each felt in phase 1 (all seeds)."""
+    rows = {"paper": load(out, "prune/k0"),
+            **{name: load(out, f"place/{name}") for name in PLACEMENTS}}
+    rows = {k: v for k, v in rows.items() if v is not None}
+    if "paper" not in rows or len(rows) < 2:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names: list[str] = []
+    for runs in rows.values():
+        names += [k for k in _obstacle(runs[0]["rf_weights"]) if k not in names]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.2))
+    width = 0.8 / len(rows)
+    x = np.arange(len(names))
+    for i, (layout, runs) in enumerate(rows.items()):
+        med = [np.median([r["rf_weights"][k] for r in runs]) if k in runs[0]["rf_weights"]
+               else np.nan for k in names]
+        felt = [sum(r["phase_1"]["contacts_per_sensor"].get(k, 0) for r in runs)
+                if k in runs[0]["rf_weights"] else np.nan for k in names]
+        ax.bar(x + i * width, med, width, label=layout)
+        bx.bar(x + i * width, felt, width, label=layout)
+    for a, title in ((ax, "median RF weight at the end of phase 2"),
+                     (bx, "contacts felt in phase 1 (all seeds)")):
+        a.set_xticks(x + 0.4 - width / 2, names)
+        a.set_title(title, fontsize=9)
+    ax.legend(fontsize=8)
+    fig.suptitle("Where the sensors go: the front sensors weigh alike, whatever they touch")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
 # ---------------------------------------------------------------------------- the doc
 def write_doc(doc: Path, out: Path, command: str, wall: float, doc_only: bool = False) -> None:
     fig = doc.parent / "figures" / "sensors_pruning.png"
@@ -431,7 +522,11 @@ def write_doc(doc: Path, out: Path, command: str, wall: float, doc_only: bool = 
               "of the RF weights (weights below `phase1_stable_tol` x the largest count as "
               "0) have not changed for `phase1_stable_window` RF updates in a row.", "",
               "### Choosing the window and the tolerance", "", *stop_tune_table(out), "",
-              "### Against the fixed count", "", *stop_eval_tables(out), "",
+              "### Against the fixed count", "", *stop_eval_tables(out), ""]
+    stop_fig = doc.parent / "figures" / "sensors_stop.png"
+    if stop_figure(out, stop_fig):
+        lines += [f"![the weights of a long phase 1](figures/{stop_fig.name})", ""]
+    lines += [
               "## Where the sensors go", "",
               "`world.sensors` sets each obstacle sensor's place, aim and afferent cell, and "
               "adds sensors of its own (docs/world.md); `world/sensors=<layout>` picks one of "
@@ -443,6 +538,9 @@ def write_doc(doc: Path, out: Path, command: str, wall: float, doc_only: bool = 
               "sectors, each extra one escaping as the corner beside it), does the front's "
               "weight grow, and what does the navigator gain?", "",
               *place_tables(out), ""]
+    place_fig = doc.parent / "figures" / "sensors_placement.png"
+    if place_figure(out, place_fig):
+        lines += [f"![weights and contacts per layout](figures/{place_fig.name})", ""]
     write_doc_keeping_discussion(doc, lines)
 
 

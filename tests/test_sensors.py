@@ -57,7 +57,8 @@ def test_a_tiny_study_writes_every_table_and_keeps_the_discussion(tmp_path, monk
         assert row in text, row
     assert "FML" in text.split("## Where the sensors go")[1]  # the extra sensors' contacts
     assert "The rule for the defaults" in text
-    assert (doc.parent / "figures" / "sensors_pruning.png").exists()
+    for fig in ("sensors_pruning.png", "sensors_stop.png", "sensors_placement.png"):
+        assert (doc.parent / "figures" / fig).exists() and f"figures/{fig}" in text, fig
     # what the lowest rule pruned is what its runs recorded
     low = json.loads((tmp_path / "out" / "prune" / "lowest_k2" / "summary.json").read_text())
     for run in low["runs"]:
