@@ -156,10 +156,10 @@ LoggerSchema = _schema_of(LoggerConfig)
 @dataclass
 class SensingSchema:
     """``sensing``: the CSs the robot does without (``pruned``, names of
-    ``neffer.sensing.CS_NAMES``: their sensors read "none", their CNN cells stay 0, their RF
-    weights stay 0), and the sensor-like inputs of the perception demo (``p_none``,
-    ``neffer.sensing.sensor_like``). The eq. (1) gammas are the world's (``world.scaling``),
-    derived from its sensor ranges."""
+    ``neffer.sensing.CS_NAMES``, or of the world's ``cs_names`` where ``world.sensors`` adds
+    sensors: their sensors read "none", their CNN cells stay 0, their RF weights stay 0), and
+    the sensor-like inputs of the perception demo (``p_none``, ``neffer.sensing.sensor_like``).
+    The eq. (1) gammas are the world's (``world.scaling``), derived from its sensor ranges."""
 
     pruned: list[str] = field(default_factory=list)
     p_none: float = 0.5
