@@ -346,6 +346,7 @@ def test_fixed_rf_weights_give_eq2_and_eq7():
 def test_online_rf_learns_on_uss_and_is_redrawn_on_a_seeded_reset():
     env = NavigationEnv(arena="heldout_hard", reflexes=True)
     env.reset(seed=5)
+    env.action_space.seed(5)  # the random actions too: an unseeded walk may meet no US
     m0 = env.core.rf.m.clone()
     assert (m0.abs() <= env.core.rf.init_range).all()
     for _ in range(400):
