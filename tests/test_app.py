@@ -34,7 +34,7 @@ from neffer.app import (
     version,
     warm_up,
 )
-from neffer.config import build
+from neffer.config import ConfigError, build
 from neffer.protocol import CLAIMS, RF_KEYS
 from neffer.tuning import TuringScalars, load_templates
 
@@ -125,13 +125,12 @@ def test_cli_run_writes_outputs_and_multirun_sweeps(tmp_path):
     assert "results.md" in multi.stdout and (tmp_path / "multi" / "results.md").exists()
 
 
+# one bad value per path through the app: a range the build checks, a key the composition
+# refuses, a type the schema refuses (the other blocks' checks: test_bad_values_name_the_field)
 @pytest.mark.parametrize("override, code, names", [
     ("world.robot_side=-1", 2, ("world", "robot_side", "(0, 200]")),
-    ("reflexes.turn_noise=-1", 2, ("reflexes", "turn_noise", "[0, 180]")),
-    ("protocol.phase2_iterations=-1", 2, ("protocol", "phase2_iterations")),
     ("+world.nonexistent=1", 2, ("world", "nonexistent")),
     ("perception.d2=abc", 1, ("perception.d2", "abc")),
-    ("seed=x", 2, ("seed",)),
 ])
 def test_bad_overrides_exit_nonzero_naming_the_field(tmp_path, override, code, names):
     out = tmp_path / "never"
@@ -141,6 +140,18 @@ def test_bad_overrides_exit_nonzero_naming_the_field(tmp_path, override, code, n
         assert name in run.stderr
     assert "Traceback" not in run.stderr
     assert not out.exists()  # nothing written before the config was checked
+
+
+@pytest.mark.parametrize("override, names", [
+    ("reflexes.turn_noise=-1", ("reflexes", "turn_noise", "[0, 180]")),
+    ("protocol.phase2_iterations=-1", ("protocol", "phase2_iterations")),
+    ("seed=x", ("seed",)),
+])
+def test_bad_values_name_the_field(override, names):
+    with pytest.raises(ConfigError) as err:
+        build(compose_config(override))
+    for name in names:
+        assert name in str(err.value)
 
 
 def test_cli_resume_with_another_config_is_refused(tmp_path):
@@ -162,8 +173,10 @@ def test_two_runs_never_share_a_directory(tmp_path):
 
 def test_cli_interrupt_then_the_hinted_command_resumes_the_uninterrupted_run(tmp_path):
     args = (*TINY, "protocol.phase2_iterations=1500")
-    ref = _cli(*args, f"hydra.run.dir={tmp_path / 'ref'}")
-    assert ref.returncode == 0, ref.stderr
+    # the reference runs beside the run that is interrupted (two cores, half the wall time)
+    ref = subprocess.Popen([sys.executable, "-m", "neffer", *args,
+                            f"hydra.run.dir={tmp_path / 'ref'}"], cwd=ROOT,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     run_dir = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "neffer", *args, f"hydra.run.dir={run_dir}"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -185,6 +198,8 @@ def test_cli_interrupt_then_the_hinted_command_resumes_the_uninterrupted_run(tmp
     resumed = subprocess.run([sys.executable, *hint[1:]], cwd=ROOT, capture_output=True,
                              text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
+    _, ref_err = ref.communicate(timeout=300)
+    assert ref.returncode == 0, ref_err
     a = json.loads((tmp_path / "ref" / "summary.json").read_text())
     b = json.loads((run_dir / "summary.json").read_text())
     assert strip_timing(a) == strip_timing(b)
