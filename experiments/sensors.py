@@ -197,6 +197,16 @@ def prune_tables(out: Path) -> list[str]:
     return lines
 
 
+def _save(fig, path: Path, title: str) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def prune_figure(out: Path, path: Path) -> bool:
     base = load(out, "prune/k0")
     if base is None:
@@ -226,12 +236,8 @@ def prune_figure(out: Path, path: Path) -> bool:
             if row == 1:
                 ax.set_xlabel("CSs pruned after phase 1")
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle("The navigator with k CSs pruned by the lowest weight, at random, by the "
-                 "highest (mean ± s.e. over seeds)")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path, "The navigator with k CSs pruned by the lowest weight, at random, by "
+                     "the highest (mean ± s.e. over seeds)")
     return True
 
 
@@ -372,12 +378,8 @@ def stop_figure(out: Path, path: Path) -> bool:
     bx.set_ylabel("rank of k_F among the obstacle weights")
     bx.set_xlabel("phase-1 iteration")
     bx.invert_yaxis()
-    fig.suptitle(f"Phase 1 for {LONG_UPDATES} RF updates (seeds {seeds[0]}..{seeds[-1]}): "
-                 "the weights keep growing and k_F's rank keeps changing")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path, f"Phase 1 for {LONG_UPDATES} RF updates (seeds {seeds[0]}..{seeds[-1]}):"
+                     " the weights keep growing and k_F's rank keeps changing")
     return True
 
 
@@ -486,11 +488,7 @@ def place_figure(out: Path, path: Path) -> bool:
         a.set_xticks(x + 0.4 - width / 2, names)
         a.set_title(title, fontsize=9)
     ax.legend(fontsize=8)
-    fig.suptitle("Where the sensors go: the front sensors weigh alike, whatever they touch")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path, "Where the sensors go: the front sensors weigh alike, whatever they touch")
     return True
 
 
