@@ -44,7 +44,7 @@ from _stats import cell, ms, paired, write_doc_keeping_discussion
 
 from neffer.app import summary_runs
 from neffer.protocol import CLAIMS, RF_KEYS, claims_hold
-from neffer.sensing import CS_NAMES
+from neffer.sensing import CS_NAMES, TARGET_WEIGHTS
 
 ROOT = Path(__file__).resolve().parent.parent
 ARENAS = ("training", "heldout_easy", "heldout_hard")
@@ -62,7 +62,6 @@ PLACEMENTS = {"corners_ahead": ("world/sensors=corners_ahead",),
               "front_fan": ("world/sensors=front_fan",)}
 """The placement study's layouts beside the paper's (``conf/world/sensors``): name -> world
 overrides. ``front_pair`` and ``front_fan`` carry two extra front sensors (nine in all)."""
-_TARGET_KEYS = ("target_distance", "target_orientation")
 LEARNER_ONLY = ("protocol.control=false", "protocol.designed=false")
 PHASE1_ONLY = ("protocol.phase2_iterations=0", "protocol.eval_iterations=0",
                "protocol.eval_arenas=[]", "protocol.phase1_max_iterations=40000",
@@ -360,7 +359,7 @@ def stop_figure(out: Path, path: Path) -> bool:
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
     for j, k in enumerate(keys):
         ax.plot(it, np.median(w[:, :, j], axis=0), label=k, lw=1.2)
-    obstacle = [j for j, k in enumerate(keys) if k not in _TARGET_KEYS]
+    obstacle = [j for j, k in enumerate(keys) if k not in TARGET_WEIGHTS]
     f = keys.index("F")
     rank = 1 + (w[:, :, obstacle] > w[:, :, [f]]).sum(axis=2)
     for i in range(len(seeds)):  # one line per seed, offset a little to tell them apart
@@ -393,7 +392,7 @@ def _claims2(r: dict) -> dict[str, bool]:
 
 # ---------------------------------------------------------------------------- placement
 def _obstacle(w: dict[str, float]) -> dict[str, float]:
-    return {k: v for k, v in w.items() if k not in _TARGET_KEYS}
+    return {k: v for k, v in w.items() if k not in TARGET_WEIGHTS}
 
 
 def _k_ratio(w: dict[str, float]) -> float:

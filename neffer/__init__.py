@@ -59,6 +59,7 @@ from neffer.sensing import (
     CS_NAMES,
     OBSTACLE_SENSORS,
     TARGET_SENSORS,
+    TARGET_WEIGHTS,
     Scaling,
     afferent_map,
     cs_vector,
@@ -98,8 +99,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     # sensing
-    "OBSTACLE_SENSORS", "TARGET_SENSORS", "CS_NAMES", "AFFERENT_CELLS", "AFFERENT_MODES",
-    "Scaling", "scale",
+    "OBSTACLE_SENSORS", "TARGET_SENSORS", "TARGET_WEIGHTS", "CS_NAMES", "AFFERENT_CELLS",
+    "AFFERENT_MODES", "Scaling", "scale",
     "cs_vector", "scale_readings", "afferent_map", "sensor_like", "pruned_mask",
     # perception
     "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",

@@ -42,6 +42,7 @@ from neffer.perception.features import feature_dim, pattern_feature
 from neffer.reflexes import US_NONE, Reflexes
 from neffer.sensing import afferent_map
 from neffer.world import Reading, StepResult, WorldBatch
+from neffer.world.sensors import role_members
 
 __all__ = ["Agent", "Iteration", "Loop", "Modes", "Perception"]
 
@@ -230,8 +231,7 @@ class Loop:
         config = world.config
         self._cells = config.afferent_cells  # None: the paper's layout
         self.n_cs = len(config.cs_names)
-        roles = config.roles  # None: the paper's seven, each its own role
-        self._roles = None if roles is None else torch.from_numpy(roles)
+        self._members = role_members(config.roles)  # None: the paper's seven, each its own role
         self._front = [i for i, s in enumerate(config.sensors) if s.role in FRONT]
         if agent.reward is not None and agent.reward.n_cs != self.n_cs:
             raise ValueError(f"Loop: Agent.reward has {agent.reward.n_cs} CSs, the world's "
@@ -374,7 +374,7 @@ class Loop:
         if reflexes is None:
             return action, self._no_us, self._none, no_winner
         turn = None if reflexes.turn_noise == 0 else noise[:, 0]
-        reflex = reflexes(unpruned.by_role(self._roles), noise=turn)
+        reflex = reflexes(unpruned.by_role(self._members), noise=turn)
         free = reflex.us == US_NONE
         if action is not None:
             return (torch.where(free[:, None], action, reflex.action), reflex.us, self._none,
@@ -386,7 +386,7 @@ class Loop:
                 # the designed robot does not use the motor map's noise: its wander does
                 wander = None if noise is None else noise[:, 1]
                 chosen = torch.where(designed[:, None],
-                                     agent.designed(reading.by_role(self._roles), wander),
+                                     agent.designed(reading.by_role(self._members), wander),
                                      chosen)
         elif modes is not self._checked and bool(modes.designed.any()):
             raise ValueError("Loop.step: Modes.designed is set but the Agent has no designed "

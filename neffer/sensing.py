@@ -26,6 +26,10 @@ everywhere: readings, CS vectors, RF weights."""
 TARGET_SENSORS: tuple[str, ...] = ("T", "O")
 """Target distance (T) and target orientation (O) sensors."""
 
+TARGET_WEIGHTS: tuple[str, ...] = ("target_distance", "target_orientation")
+"""The names of T's and O's RF weights (``h``, ``p`` of eq. (2)) in the records; an obstacle
+sensor's weight goes by the sensor's name."""
+
 CS_NAMES: tuple[str, ...] = OBSTACLE_SENSORS + TARGET_SENSORS
 """The paper's nine conditioned stimuli: the order of the CS vector and of the RF weights of
 eq. (2). A robot with other obstacle sensors has its own (``WorldConfig.cs_names``): its
@@ -200,8 +204,8 @@ def afferent_map(cs: torch.Tensor, size: int = 5, dtype: torch.dtype | None = No
     """
     if not isinstance(cs, torch.Tensor):
         cs = torch.as_tensor(cs)
-    layout = None if cells is None else _cells_key(cells)
     names = CS_NAMES if cells is None else _cs_order(cells)
+    layout = None if cells is None else _cells_key(cells, names)
     if cs.shape[-1:] != (len(names),):
         raise ValueError(f"cs must have shape (..., {len(names)}) in the order {names}, "
                          f"got {tuple(cs.shape)}")
@@ -240,13 +244,13 @@ def _cs_order(cells: Mapping[str, Sequence[tuple[int, int]]]) -> tuple[str, ...]
     return tuple(n for n in cells if n not in TARGET_SENSORS) + TARGET_SENSORS
 
 
-def _cells_key(cells: Mapping[str, Sequence[tuple[int, int]]]) -> tuple:
-    """``cells`` as a hashable key, the CSs in the order of :func:`_cs_order`."""
+def _cells_key(cells: Mapping[str, Sequence[tuple[int, int]]], names: tuple[str, ...]) -> tuple:
+    """``cells`` as a hashable key, the CSs in the order ``names`` (:func:`_cs_order`)."""
     for name in TARGET_SENSORS:
-        if name in cells and len(cells[name]) != 2:
+        if len(cells[name]) != 2:
             raise ValueError(f"cells[{name!r}] must be two cells (left, right), got "
                              f"{cells[name]!r}")
-    return tuple(tuple((int(r), int(c)) for r, c in cells[n]) for n in _cs_order(cells))
+    return tuple(tuple((int(r), int(c)) for r, c in cells[n]) for n in names)
 
 
 def _afferent_cells(size: int, sided: bool = False, layout: tuple | None = None) -> list[int]:

@@ -88,6 +88,14 @@ def test_hand_computed_sequence(device):
     assert (w["F"], w["target_distance"], w["target_orientation"]) == (3.4375, 2.0625, 2.5)
 
 
+def test_weights_of_a_robot_with_more_sensors_go_by_its_names():
+    rf = RewardFunction(batch_size=1, n_cs=11)
+    keys = tuple(WEIGHT_NAMES[:7]) + ("FML", "FMR") + tuple(WEIGHT_NAMES[7:])
+    assert list(rf.weights_dict(0, keys)) == list(keys)
+    with pytest.raises(ValueError, match=r"9 names for 11 weights.*WorldConfig.rf_keys"):
+        rf.weights_dict(0)
+
+
 def test_first_observation_and_eq3():
     rf = RewardFunction(batch_size=1, dt=0.5)
     y0 = torch.full((1, 9), 0.25, dtype=torch.float64)

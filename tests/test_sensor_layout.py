@@ -123,7 +123,9 @@ def test_by_role_reads_the_papers_seven_for_the_reflexes():
     distance[1, 1], distance[1, 7], distance[1, 8] = 30.0, 12.0, 5.0
     r = Reading(contact, distance, torch.zeros(2, dtype=torch.bool), torch.full((2,), inf),
                 torch.full((2,), inf), torch.zeros(2, 11))
-    seen = r.by_role(torch.from_numpy(cfg.roles))
+    from neffer.world.sensors import role_members
+
+    seen = r.by_role(role_members(cfg.roles))
     assert seen.contact.shape == (2, 7) and seen.contact[0].tolist() == [
         False, True, False, False, False, False, False]
     assert seen.distance[1, 1] == 12.0 and seen.distance[1, 2] == 5.0  # the nearest of a role

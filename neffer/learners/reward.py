@@ -48,13 +48,13 @@ from neffer._checks import (
     no_grad,
     uniform_draws,
 )
-from neffer.sensing import CS_NAMES
+from neffer.sensing import CS_NAMES, TARGET_WEIGHTS
 
 N_CS = len(CS_NAMES)
 """Number of the paper's conditioned stimuli (9): the default width of ``y``, ``S`` and ``m``
 (``RewardFunction(n_cs=...)`` for a robot with other sensors)."""
 
-WEIGHT_NAMES: tuple[str, ...] = CS_NAMES[:-2] + ("target_distance", "target_orientation")
+WEIGHT_NAMES: tuple[str, ...] = CS_NAMES[:-2] + TARGET_WEIGHTS
 """Names of the RF weights in the order of ``m``: ``k_F .. k_BR``, ``h``, ``p``."""
 
 
@@ -358,8 +358,13 @@ class RewardFunction(nn.Module):
         return rf, drf, self._learn(col, fnd, act)
 
     # ------------------------------------------------------------------ reporting
-    def weights_dict(self, i: int) -> dict[str, float]:
-        """Robot ``i``'s weights by name: ``F FL FR L R BL BR target_distance
-        target_orientation`` (``k_F .. k_BR``, ``h``, ``p``)."""
+    def weights_dict(self, i: int, names: tuple[str, ...] | None = None) -> dict[str, float]:
+        """Robot ``i``'s weights by name: ``names`` (default :data:`WEIGHT_NAMES`, ``F FL FR
+        L R BL BR target_distance target_orientation``: ``k_F .. k_BR``, ``h``, ``p``; for
+        other sensors ``WorldConfig.rf_keys``)."""
+        names = WEIGHT_NAMES if names is None else tuple(names)
+        if len(names) != self.n_cs:
+            raise ValueError(f"weights_dict: {len(names)} names for {self.n_cs} weights; pass "
+                             f"the robot's names (WorldConfig.rf_keys)")
         row = self.m[i].detach().cpu().tolist()
-        return dict(zip(WEIGHT_NAMES, row, strict=True))
+        return dict(zip(names, row, strict=True))

@@ -8,12 +8,11 @@ from dataclasses import dataclass
 
 from neffer._checks import check_bool, check_float, check_int, check_one_of
 from neffer.protocol.phase1 import PRUNE_RULES, STOP_RULES
-from neffer.sensing import OBSTACLE_SENSORS
+from neffer.sensing import OBSTACLE_SENSORS, TARGET_WEIGHTS
 
 __all__ = ["CLAIMS", "RF_KEYS", "ProtocolConfig", "claims_hold"]
 
-_TARGET_KEYS = ("target_distance", "target_orientation")
-RF_KEYS: tuple[str, ...] = OBSTACLE_SENSORS + _TARGET_KEYS
+RF_KEYS: tuple[str, ...] = OBSTACLE_SENSORS + TARGET_WEIGHTS
 """Names of the nine RF weights of eq. (2) in the summary: k_F .. k_BR, h, p."""
 
 CLAIMS: dict[str, str] = {
@@ -113,12 +112,11 @@ def claims_hold(weights: Mapping[str, float]) -> dict[str, bool]:
     """Which claims of :data:`CLAIMS` a set of RF weights (keys :data:`RF_KEYS`, or a robot's
     ``WorldConfig.rf_keys``) satisfies. With extra obstacle sensors, "all k_i > 0" and "k_F
     the largest" are over all obstacle weights, the extra ones' too."""
-    k = [v for n, v in weights.items() if n not in _TARGET_KEYS]
-    if "F" not in weights or not set(_TARGET_KEYS) <= set(weights):
-        raise ValueError(f"claims_hold: the weights must name F and {list(_TARGET_KEYS)}, got "
-                         f"{sorted(weights)}")
+    if "F" not in weights or not set(TARGET_WEIGHTS) <= set(weights):
+        raise ValueError(f"claims_hold: the weights must name F and {list(TARGET_WEIGHTS)}, "
+                         f"got {sorted(weights)}")
+    k = {n: v for n, v in weights.items() if n not in TARGET_WEIGHTS}
     h, p = weights["target_distance"], weights["target_orientation"]
-    return {"all_k_positive": all(v > 0 for v in k),
-            "k_F_largest": all(weights["F"] > v for n, v in weights.items()
-                               if n not in _TARGET_KEYS and n != "F"),
+    return {"all_k_positive": all(v > 0 for v in k.values()),
+            "k_F_largest": all(k["F"] > v for n, v in k.items() if n != "F"),
             "h_negative": h < 0, "p_negative": p < 0, "abs_h_gt_abs_p": abs(h) > abs(p)}

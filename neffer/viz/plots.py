@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
+from neffer.sensing import TARGET_WEIGHTS  # noqa: E402
 from neffer.viz.render import draw_arena  # noqa: E402
 
 # Fig. 4's caption: F red, FR violet, FL cyan, R black, L blue, BR green, BL yellow; target
@@ -19,7 +20,6 @@ from neffer.viz.render import draw_arena  # noqa: E402
 WEIGHT_COLOURS = {"F": "red", "FL": "cyan", "FR": "darkviolet", "L": "blue", "R": "black",
                   "BL": "gold", "BR": "green", "target_distance": "gold",
                   "target_orientation": "blue"}
-_TARGET_KEYS = ("target_distance", "target_orientation")
 _EXTRA_COLOURS = ("tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:gray", "tab:purple")
 """Colours of extra obstacle sensors' weights, in their order."""
 
@@ -32,13 +32,13 @@ def rf_weights_png(path: str | Path, history: np.ndarray, keys: Sequence[str],
 
     ``history`` (K, n, 1 + C): iteration and the C weights (named ``keys``, the obstacle
     sensors' then the target's two) of each of the n learners."""
-    obstacle = [k for k in keys if k not in _TARGET_KEYS]
+    obstacle = [k for k in keys if k not in TARGET_WEIGHTS]
     extra = iter(_EXTRA_COLOURS * len(obstacle))
     colours = {k: WEIGHT_COLOURS.get(k) or next(extra) for k in keys}
     fig, axes = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
     alpha = 1.0 if len(seeds) == 1 else max(0.35, 1.0 / len(seeds) ** 0.5)
     t = history[:, 0, 0] if len(history) else np.zeros(0)
-    for panel, names in ((0, obstacle), (1, _TARGET_KEYS)):
+    for panel, names in ((0, obstacle), (1, TARGET_WEIGHTS)):
         ax = axes[panel]
         for name in names:
             j = 1 + list(keys).index(name)

@@ -25,10 +25,9 @@ Sensors (by default the paper's seven at the places of Fig. 2a, order :data:`OBS
   still touches after the action is.
 * **obstacle distance** (one per obstacle sensor, CS): each sensor looks outward from its place
   on the body (F 0, FL +45, FR -45, L +90, R -90, BL +135, BR -135 degrees from the heading)
-  through a cone of
-  half-angle ``cone_half_angle`` covered by ``rays_per_cone`` rays; it reads the nearest hit in
-  pixels from its place (a touching obstacle reads 0), or ``inf`` ("none") beyond
-  ``obstacle_range``. Walls are obstacles; targets are not.
+  through a cone of half-angle ``cone_half_angle`` covered by ``rays_per_cone`` rays; it reads
+  the nearest hit in pixels from its place (a touching obstacle reads 0), or ``inf`` ("none")
+  beyond ``obstacle_range``. Walls are obstacles; targets are not.
 * **target proximity** (binary, US): an enabled target within ``proximity_range`` of the centre.
 * **target distance / orientation** (CS): distance (pixels) from the centre to the nearest enabled
   target within ``target_range``, and the signed angle (degrees, in (-180, 180], positive = target

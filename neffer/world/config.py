@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from neffer.sensing import OBSTACLE_SENSORS, TARGET_SENSORS, Scaling
+from neffer.sensing import OBSTACLE_SENSORS, TARGET_SENSORS, TARGET_WEIGHTS, Scaling
 from neffer.world.sensor_layout import (
     PAPER_SENSORS,
     afferent_cells,
@@ -112,7 +112,10 @@ class WorldConfig:
                              f"from {list(names)}, got {list(broken)}")
         object.__setattr__(self, "broken_contacts", broken)
         _check_range("contact_sectors", self.contact_sectors, 4, 360, integer=True)
-        contact_sectors(self.sensors, self.contact_sectors)  # every sensor must fire somewhere
+        # built once, checked here (every sensor must fire somewhere); the physics reads it
+        table = contact_sectors(self.sensors, self.contact_sectors)
+        table.flags.writeable = False
+        object.__setattr__(self, "_contact_table", table)
         _check_range("robot_side", self.robot_side, 0, 200, lo_open=True, unit="px")
         _check_range("max_turn", self.max_turn, 0, 180, lo_open=True, unit="degrees")
         _check_range("max_forward", self.max_forward, 0, 100, lo_open=True, unit="px")
@@ -157,7 +160,7 @@ class WorldConfig:
     def rf_keys(self) -> tuple[str, ...]:
         """The RF weights' names in the records, in the order of :attr:`cs_names`
         (``neffer.protocol.RF_KEYS`` for the paper's seven)."""
-        return self.obstacle_names + ("target_distance", "target_orientation")
+        return self.obstacle_names + TARGET_WEIGHTS
 
     @property
     def roles(self) -> np.ndarray | None:
@@ -182,8 +185,8 @@ class WorldConfig:
     @property
     def contact_table(self) -> np.ndarray:
         """(contact_sectors, S) bool: the contact sensors each sector of contact directions
-        fires (``neffer.world.sensor_layout.contact_sectors``)."""
-        return contact_sectors(self.sensors, self.contact_sectors)
+        fires (``neffer.world.sensor_layout.contact_sectors``), read-only."""
+        return self._contact_table
 
     @classmethod
     def from_kwargs(cls, config: WorldConfig | None = None, **kwargs: Any) -> WorldConfig:

@@ -86,15 +86,14 @@ class Reading:
                                                       self.target_orientation),
                        cs=self.cs.masked_fill(pruned, 0.0))
 
-    def by_role(self, roles: torch.Tensor | None) -> Reading:
+    def by_role(self, member: torch.Tensor | None) -> Reading:
         """The reading as the paper's seven sensors (``OBSTACLE_SENSORS``) see it, for the
         reflexes and the hand-designed controller, which are defined on them: each reads the
-        nearest distance and fires on any contact of the sensors whose role it is. ``roles``
-        (S,) int64 (``WorldConfig.roles``); None: the reading is the paper's seven already."""
-        if roles is None:
+        nearest distance and fires on any contact of the sensors whose role it is. ``member``
+        (S, 7) bool, sensor s plays role r (:func:`role_members` of ``WorldConfig.roles``);
+        None: the reading is the paper's seven already."""
+        if member is None:
             return self
-        # member[s, r]: sensor s plays role r
-        member = roles[:, None] == torch.arange(len(OBSTACLE_SENSORS))
         none = torch.tensor(math.inf, dtype=self.distance.dtype)
         distance = torch.where(member, self.distance[..., :, None], none).amin(dim=-2)
         contact = (self.contact[..., :, None] & member).any(dim=-2)
@@ -107,6 +106,15 @@ class Reading:
     def us_contact(self) -> torch.Tensor:
         """Aversive US: any contact sensor fired, shape (...)."""
         return self.contact.any(dim=-1)
+
+
+def role_members(roles: np.ndarray | None) -> torch.Tensor | None:
+    """(S, 7) bool: ``[s, r]`` is whether sensor s plays the paper sensor r (of
+    ``OBSTACLE_SENSORS``), for :meth:`Reading.by_role`, from ``roles`` (S,) int
+    (``WorldConfig.roles``); None for None (the paper's seven)."""
+    if roles is None:
+        return None
+    return torch.from_numpy(roles)[:, None] == torch.arange(len(OBSTACLE_SENSORS))
 
 
 @dataclass(frozen=True)
