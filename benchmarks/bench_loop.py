@@ -51,7 +51,7 @@ def _make(parts, batch: int, seeds):
     mm = agent.motor_map
     mm.reset_parameters(uniform=rng.uniform(mm.w_in.shape[1] * (mm.w_in.shape[2] + 2)))
     world = WorldBatch(parts.layout, batch_size=batch, config=parts.world)
-    return Loop(world, agent, rng), Modes.fill(batch, learn_rf=True, use_mm=True,
+    return Loop(world, agent, rng), Modes.fill(batch, learn_rf=True, policy=0,
                                                learn_mm=True, explore_mm=True)
 
 

@@ -245,11 +245,11 @@ def warm_up(parts: Components, task: str = "experiment") -> bool:
             agent = dataclasses.replace(parts, tuning=None).make_agent(b)
             loop = Loop(WorldBatch(parts.layout, batch_size=b, config=parts.world), agent,
                         RobotRNG(list(range(b))))
-            learning = Modes.fill(b, learn_rf=True, use_mm=True, learn_mm=True,
-                                  explore_mm=True)
+            mm = agent.policy_index("motor_map")
+            learning = Modes.fill(b, learn_rf=True, policy=mm, learn_mm=True, explore_mm=True)
             for _ in range(3):  # the motor map learns from its previous action
                 loop.step(learning)
-            loop.step(Modes.fill(b, use_mm=True))
+            loop.step(Modes.fill(b, policy=mm))
     return notice.t0 is not None
 
 

@@ -10,19 +10,19 @@ One *iteration* (§2: "the set of operations leading to a single robot action"):
    weights (eqs. (4)-(6)); DRF (eq. (7)) = RF(t) - RF(t-1), with the current weights, rates
    the robot's previous action, and the motor map learns from it where that action was its
    own and DRF passed its gate (§2.3);
-4. **choose**: a reflex (UR) wherever a US is sensed; otherwise the explorative forward move,
-   or, where the motor map is on (and, by the agent's :class:`~neffer.navigation.Navigation`,
-   may act), its winner neuron's action plus exploration noise, or the hand-designed
-   controller's action, or an action given by the caller (an agent of the Gymnasium
-   environment);
+4. **choose**: a reflex (UR) wherever a US is sensed; elsewhere the robot's policy
+   (``neffer.policies``: the motor map, the hand-designed controller, a module of one's own),
+   named per robot by ``Modes.policy``, or, for a robot without one, the explorative forward
+   move; or an action given by the caller (an agent of the Gymnasium environment);
 5. **act**: one ``WorldBatch.step``; a target found is an appetitive US of the next iteration.
 
-Per-robot switches (:class:`Modes`) say which robots learn the RF, use and learn the motor map
-and explore with it, so the two phases of the protocol, the frozen evaluation and the
-reflex-only control robot are the same loop (``neffer.protocol``). All random numbers come
-from one stream per robot (``RobotRNG``). Every block runs on tensors of the whole batch; the
-loop has no Python loop over robots. What an iteration did is its :class:`Iteration` record,
-which observers (the tuners, the protocol's records) read.
+Per-robot switches (:class:`Modes`) say which robots learn the RF, which policy acts for each,
+which learn the motor map and explore with it, so the two phases of the protocol, the frozen
+evaluation, the reflex-only control and the hand-designed robot are the same loop
+(``neffer.protocol``). All random numbers come from one stream per robot (``RobotRNG``). Every
+block runs on tensors of the whole batch; the loop has no Python loop over robots. What an
+iteration did is its :class:`Iteration` record, which observers (the tuners, the protocol's
+records) read.
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ from neffer.learners.reward import RewardFunction
 from neffer.navigation import FRONT, Navigation
 from neffer.perception import RDCNN, Settled
 from neffer.perception.features import feature_dim, pattern_feature
+from neffer.policies import NO_POLICY, DesignedPolicy, MotorMapPolicy, Observation, Policy
 from neffer.reflexes import US_NONE, Reflexes
 from neffer.sensing import afferent_map
 from neffer.world import Reading, StepResult, WorldBatch
@@ -74,35 +75,58 @@ class Agent:
     """Where and how the motor map acts, and the afferent map's mode (``Navigation.paper()``
     for the paper's reading)."""
     designed: DesignedController | None = None
-    """The hand-designed controller, for the robots whose ``Modes.designed`` is set."""
+    """The hand-designed controller (the policy ``"designed"``)."""
+    policies: dict[str, Policy] = field(default_factory=dict)
+    """What acts where no reflex fires, by name; ``Modes.policy`` indexes them in order.
+    Given empty, ``"motor_map"`` (a :class:`~neffer.policies.MotorMapPolicy` of
+    ``motor_map`` and ``navigation``) and ``"designed"`` (of ``designed``) are put in, for the
+    parts the agent has."""
+
+    def __post_init__(self) -> None:
+        if not self.policies:
+            if self.motor_map is not None:
+                forward = self.reflexes.explore_forward if self.reflexes is not None else None
+                self.policies["motor_map"] = MotorMapPolicy(self.motor_map, self.navigation,
+                                                            forward)
+            if self.designed is not None:
+                self.policies["designed"] = DesignedPolicy(self.designed)
+        for name, policy in self.policies.items():
+            if not isinstance(policy, Policy):
+                raise ValueError(f"Agent.policies[{name!r}] must be a neffer.policies.Policy, "
+                                 f"got {type(policy).__name__}")
+
+    def policy_index(self, name: str) -> int:
+        """The ``Modes.policy`` value of the policy ``name``."""
+        names = list(self.policies)
+        if name not in names:
+            raise ValueError(f"Agent: no policy {name!r}; it has {names}")
+        return names.index(name)
 
 
 @dataclass
 class Modes:
-    """Per-robot switches, each (B,) bool, checked on construction."""
+    """Per-robot switches, each (B,), checked on construction."""
 
     learn_rf: torch.Tensor
-    """Update the RF weights on USs (phase 1, phase 2, control)."""
-    use_mm: torch.Tensor
-    """Act by the motor map when no US is sensed (phase 2, evaluation)."""
+    """bool: update the RF weights on USs (phase 1, phase 2, control)."""
+    policy: torch.Tensor
+    """int64: the index in ``Agent.policies`` of the policy that acts where no US is sensed
+    (:meth:`Agent.policy_index`); -1 (``NO_POLICY``): the explorative move."""
     learn_mm: torch.Tensor
-    """Update the motor map where DRF passes its gate (phase 2)."""
+    """bool: update the motor map where DRF passes its gate (phase 2)."""
     explore_mm: torch.Tensor
-    """Add the motor map's exploration noise to its actions (phase 2)."""
-    designed: torch.Tensor | None = None
-    """Act by the agent's hand-designed controller when no US is sensed (None: nowhere)."""
+    """bool: add the motor map's exploration noise to its actions (phase 2)."""
 
     def __post_init__(self) -> None:
         shape = None
-        if self.designed is None:
-            object.__setattr__(self, "designed", torch.zeros_like(self.learn_rf)
-                               if isinstance(self.learn_rf, torch.Tensor) else None)
         for f in fields(self):
             x = getattr(self, f.name)
-            if not (isinstance(x, torch.Tensor) and x.dtype == torch.bool and x.dim() == 1):
+            dtype = torch.int64 if f.name == "policy" else torch.bool
+            if not (isinstance(x, torch.Tensor) and x.dtype == dtype and x.dim() == 1):
                 what = (f"{x.dtype} tensor of shape {tuple(x.shape)}"
                         if isinstance(x, torch.Tensor) else type(x).__name__)
-                raise ValueError(f"Modes.{f.name} must be a (B,) bool tensor, got {what}")
+                raise ValueError(f"Modes.{f.name} must be a (B,) {str(dtype)[6:]} tensor, "
+                                 f"got {what}")
             if shape is not None and x.shape != shape:
                 raise ValueError(f"Modes.{f.name} has shape {tuple(x.shape)}, the other "
                                  f"switches {tuple(shape)}: one entry per robot")
@@ -114,14 +138,13 @@ class Modes:
         return self.learn_rf.shape[0]
 
     @classmethod
-    def fill(cls, batch_size: int, *, learn_rf: bool = False, use_mm: bool = False,
-             learn_mm: bool = False, explore_mm: bool = False, designed: bool = False
-             ) -> Modes:
+    def fill(cls, batch_size: int, *, learn_rf: bool = False, policy: int = NO_POLICY,
+             learn_mm: bool = False, explore_mm: bool = False) -> Modes:
         """The same switches for every robot."""
         def full(v: bool) -> torch.Tensor:
             return torch.full((batch_size,), v, dtype=torch.bool)
-        return cls(full(learn_rf), full(use_mm), full(learn_mm), full(explore_mm),
-                   full(designed))
+        return cls(full(learn_rf), torch.full((batch_size,), int(policy), dtype=torch.int64),
+                   full(learn_mm), full(explore_mm))
 
 
 @dataclass(frozen=True)
@@ -174,7 +197,7 @@ class Iteration:
     sensors, ``OBSTACLE_SENSORS``; an extra sensor's contact escapes as its role), 7
     approach."""
     used_mm: torch.Tensor
-    """(B,) bool: the action came from the motor map."""
+    """(B,) bool: the action came from the motor map (a policy's decision with a winner)."""
     winner: torch.Tensor
     """(B,) int64 winner neuron of the motor map (-1 where it did not act)."""
     action: torch.Tensor
@@ -330,7 +353,7 @@ class Loop:
         collision = reading.contact.any(dim=-1)
         found = self.found
         v = None
-        if settled is not None and agent.motor_map is not None:
+        if settled is not None and (agent.motor_map is not None or agent.policies):
             v = pattern_feature(settled, agent.feature).to(self.prev_v.dtype)
 
         # learn: the RF from the USs, the motor map from DRF
@@ -347,7 +370,8 @@ class Loop:
 
         # choose: reflexes override; else explore, the caller's action, or the motor map
         unpruned = reading if seen.unpruned is None else seen.unpruned
-        chosen, us, used_mm, winner = self._choose(reading, unpruned, v, noise, modes, action)
+        chosen, us, used_mm, winner = self._choose(reading, unpruned, v, settled, noise,
+                                                   modes, action)
 
         # act
         result = self.world.step(chosen)
@@ -365,10 +389,13 @@ class Loop:
                          modes=modes)
 
     def _choose(self, reading: Reading, unpruned: Reading, v: torch.Tensor | None,
-                noise: torch.Tensor | None, modes: Modes, action: torch.Tensor | None
+                settled: Settled | None, noise: torch.Tensor | None, modes: Modes,
+                action: torch.Tensor | None
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Step 4: (action (B, 2) float64, us (B,) int64, used_mm (B,) bool, winner (B,)
-        int64, -1 where the motor map did not act). The reflexes read ``unpruned``."""
+        int64, -1 where the motor map did not act). The reflexes read ``unpruned``; where
+        they do not fire, each robot's policy acts (``Modes.policy``), where it has none the
+        explorative move."""
         agent, no_winner = self.agent, self._no_winner
         reflexes = agent.reflexes
         if reflexes is None:
@@ -379,33 +406,39 @@ class Loop:
         if action is not None:
             return (torch.where(free[:, None], action, reflex.action), reflex.us, self._none,
                     no_winner)
-        chosen = reflex.action
-        if agent.designed is not None:
-            if bool(modes.designed.any()):
-                designed = modes.designed & free
-                # the designed robot does not use the motor map's noise: its wander does
-                wander = None if noise is None else noise[:, 1]
-                chosen = torch.where(designed[:, None],
-                                     agent.designed(reading.by_role(self._members), wander),
-                                     chosen)
-        elif modes is not self._checked and bool(modes.designed.any()):
-            raise ValueError("Loop.step: Modes.designed is set but the Agent has no designed "
-                             "controller (Agent.designed)")
-        self._checked = modes  # checked once per Modes object: a loop often reuses its modes
-        used_mm = modes.use_mm & free
-        nav = agent.navigation
-        where = nav.where(reading.cs, self._front)
-        if where is not None:
-            used_mm = used_mm & where
-        if v is None or not bool(used_mm.any()):
-            return chosen, reflex.us, used_mm, no_winner
-        # noise 0.5 is xi = 0: the greedy action where exploration is off
-        mm_noise = torch.where(modes.explore_mm[:, None], noise[:, 1:], 0.5)
-        mm_action, mm_winner = agent.motor_map.act(v, mm_noise)
-        if nav.turn_only:  # the step stays the explorative one
-            mm_action[:, 1] = reflexes.explore_forward
-        return (torch.where(used_mm[:, None], mm_action, chosen), reflex.us, used_mm,
-                torch.where(used_mm, mm_winner, no_winner))
+        chosen, winner = reflex.action, no_winner
+        if modes is not self._checked:
+            self._check_policy(modes)
+        policy = modes.policy
+        if not bool((policy >= 0).any()):
+            return chosen, reflex.us, self._none, no_winner
+        # without streams (no noise anywhere) a policy's uniforms are 0.5: no wander, greedy
+        own = noise[:, 1:] if noise is not None else torch.full((self.batch_size, 2), 0.5,
+                                                                dtype=torch.float64)
+        obs = Observation(reading=reading, member=self._members, feature=v, settled=settled,
+                          noise=own, explore=modes.explore_mm, front=self._front)
+        for k, pol in enumerate(agent.policies.values()):
+            rows = (policy == k) & free
+            if not bool(rows.any()):
+                continue
+            decision = pol(obs)
+            if decision.acts is not None:
+                rows = rows & decision.acts
+            chosen = torch.where(rows[:, None], decision.action, chosen)
+            if decision.winner is not None:
+                winner = torch.where(rows, decision.winner, winner)
+        return chosen, reflex.us, winner >= 0, winner
+
+    def _check_policy(self, modes: Modes) -> None:
+        """``Modes.policy`` names a policy of the agent (checked once per Modes object: a loop
+        often reuses its modes)."""
+        n = len(self.agent.policies)
+        bad = (modes.policy < NO_POLICY) | (modes.policy >= n)
+        if bool(bad.any()):
+            raise ValueError(f"Loop.step: Modes.policy must lie in [-1, {n - 1}] (-1: none; "
+                             f"the Agent's policies {list(self.agent.policies)}), got "
+                             f"{sorted(set(modes.policy[bad].tolist()))}")
+        self._checked = modes
 
     # ------------------------------------------------------------------ episodes
     def restart(self, rows: torch.Tensor) -> None:

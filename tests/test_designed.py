@@ -68,7 +68,7 @@ def test_in_the_arena_it_collides_less_and_finds_more_than_the_reflexes_alone():
     for designed in (False, True):
         loop = Loop(WorldBatch("training", batch_size=2), Agent(
             reflexes, designed=DesignedController()), RobotRNG([0, 1]))
-        modes = Modes.fill(2, designed=designed)
+        modes = Modes.fill(2, policy=0 if designed else -1)
         col = found = 0
         for _ in range(1500):
             it = loop.step(modes)

@@ -39,7 +39,7 @@ def test_reflexes_override_the_motor_map_and_control_never_uses_it():
     _, agent, world, rng = _agent_and_world()
     world.place_robot(600.0, 240.0, 0.0)  # close to the right wall: USs come soon
     loop = Loop(world, agent, rng)
-    modes = Modes(learn_rf=torch.tensor([True, True]), use_mm=torch.tensor([True, False]),
+    modes = Modes(learn_rf=torch.tensor([True, True]), policy=torch.tensor([0, -1]),
                   learn_mm=torch.tensor([True, False]), explore_mm=torch.tensor([True, False]))
     seen_us = False
     for _ in range(300):
@@ -58,7 +58,7 @@ def test_rf_learns_only_where_switched_on():
     _, agent, world, rng = _agent_and_world()
     loop = Loop(world, agent, rng)
     m0 = agent.reward.m.clone()
-    modes = Modes(learn_rf=torch.tensor([True, False]), use_mm=torch.tensor([False, False]),
+    modes = Modes(learn_rf=torch.tensor([True, False]), policy=torch.tensor([-1, -1]),
                   learn_mm=torch.tensor([False, False]), explore_mm=torch.tensor([False, False]))
     updated = torch.zeros(2, dtype=torch.bool)
     for _ in range(400):
@@ -69,7 +69,7 @@ def test_rf_learns_only_where_switched_on():
 
 def test_state_dict_continues_bit_for_bit():
     _, agent, world, rng = _agent_and_world()
-    modes = Modes.fill(2, learn_rf=True, use_mm=True, learn_mm=True, explore_mm=True)
+    modes = Modes.fill(2, learn_rf=True, policy=0, learn_mm=True, explore_mm=True)
     loop = Loop(world, agent, rng)
     for _ in range(80):
         loop.step(modes)
@@ -135,9 +135,9 @@ def test_a_robots_run_depends_only_on_its_seed(feature):
     # other switches (a reflex-only robot, one whose motor map acts greedily): the same
     # iterations, bit for bit
     alone, batch = _robots([3], feature), _robots([5, 3, 8], feature)
-    on = Modes.fill(1, learn_rf=True, use_mm=True, learn_mm=True, explore_mm=True)
+    on = Modes.fill(1, learn_rf=True, policy=0, learn_mm=True, explore_mm=True)
     mixed = Modes(learn_rf=torch.tensor([True, True, False]),
-                  use_mm=torch.tensor([False, True, True]),
+                  policy=torch.tensor([-1, 0, 0]),
                   learn_mm=torch.tensor([False, True, False]),
                   explore_mm=torch.tensor([False, True, False]))
     used = 0
@@ -182,7 +182,7 @@ def test_observe_is_what_the_next_step_starts_from():
 
 def test_restart_forgets_the_links_and_the_rf_history():
     loop = _robots([0, 1])
-    modes = Modes.fill(2, learn_rf=True, use_mm=True, learn_mm=True, explore_mm=True)
+    modes = Modes.fill(2, learn_rf=True, policy=0, learn_mm=True, explore_mm=True)
     for _ in range(50):
         loop.step(modes)
     rows = torch.tensor([True, False])
@@ -197,13 +197,14 @@ def test_restart_forgets_the_links_and_the_rf_history():
 
 @pytest.mark.parametrize(("kw", "match"), [
     ({"learn_rf": torch.zeros(2)}, "learn_rf must be a \\(B,\\) bool tensor"),
-    ({"use_mm": [True, False]}, "use_mm must be a \\(B,\\) bool tensor"),
+    ({"policy": [0, 0]}, "policy must be a \\(B,\\) int64 tensor"),
+    ({"policy": torch.zeros(2, dtype=torch.bool)}, "policy must be a \\(B,\\) int64 tensor"),
     ({"explore_mm": torch.zeros(3, dtype=torch.bool)}, "explore_mm has shape \\(3,\\)"),
     ({"learn_mm": torch.zeros(2, 1, dtype=torch.bool)}, "learn_mm must be"),
 ])
 def test_modes_are_checked(kw, match):
-    fields = {k: torch.zeros(2, dtype=torch.bool)
-              for k in ("learn_rf", "use_mm", "learn_mm", "explore_mm")}
+    fields = {k: torch.zeros(2, dtype=torch.bool) for k in ("learn_rf", "learn_mm", "explore_mm")}
+    fields["policy"] = torch.full((2,), -1)
     with pytest.raises(ValueError, match=match):
         Modes(**{**fields, **kw})
 
@@ -253,7 +254,7 @@ def test_a_pruned_robot_senses_none_where_its_cs_are_pruned_and_reflexes_keep_th
 def test_pruning_nothing_is_the_unpruned_loop_bit_for_bit():
     a, b = _robots([4]), _robots([4])
     b.set_pruned(torch.zeros(1, len(CS_NAMES), dtype=torch.bool))
-    modes = Modes.fill(1, learn_rf=True, use_mm=True, learn_mm=True, explore_mm=True)
+    modes = Modes.fill(1, learn_rf=True, policy=0, learn_mm=True, explore_mm=True)
     for _ in range(100):
         x, y = a.step(modes), b.step(modes)
         assert torch.equal(x.action, y.action) and torch.equal(x.rf, y.rf)

@@ -40,7 +40,7 @@ def test_the_configs_are_the_paper_and_the_target_navigator():
 @pytest.mark.parametrize("navigation", ["target", "paper"])
 def test_the_map_acts_where_the_navigation_says(navigation):
     parts, loop = _loop(f"navigation={navigation}")
-    modes = Modes.fill(2, learn_rf=True, use_mm=True, learn_mm=True, explore_mm=True)
+    modes = Modes.fill(2, learn_rf=True, policy=0, learn_mm=True, explore_mm=True)
     acted = target_free = 0
     for _ in range(400):
         it = loop.step(modes)
@@ -78,8 +78,9 @@ def test_sided_afferent_map_checks_the_side_shape():
         afferent_map(torch.zeros(4, 9), side=torch.zeros(3))
 
 
-def test_designed_modes_need_a_designed_controller():
+@pytest.mark.parametrize("policy", [2, -2])
+def test_a_policy_the_agent_lacks_is_refused(policy):
     _, loop = _loop()
-    loop.agent.designed = None
-    with pytest.raises(ValueError, match="Agent.designed"):
-        loop.step(Modes.fill(2, designed=True))
+    with pytest.raises(ValueError, match=r"Modes.policy must lie in \[-1, 1\].*'motor_map', "
+                                         r"'designed'"):
+        loop.step(Modes.fill(2, policy=policy))

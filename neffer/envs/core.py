@@ -38,6 +38,7 @@ from neffer._rng import RobotRNG
 from neffer.envs.options import NavigationOptions
 from neffer.learners.reward import RewardFunction
 from neffer.loop import Agent, Loop, Modes
+from neffer.policies import NO_POLICY
 from neffer.reflexes import US_NONE
 from neffer.world import Layout, Reading, WorldBatch
 
@@ -134,6 +135,7 @@ class NavigationCore:
         self._learn = torch.full((b,), not fixed, dtype=torch.bool)
         self._drawn = np.full(b, fixed)  # rows whose RF weights are set
         self._off = torch.zeros(b, dtype=torch.bool)
+        self._no_policy = torch.full((b,), NO_POLICY, dtype=torch.int64)
         self.agent = Agent(reflexes=options.reflex_rules if options.reflexes else None,
                            net=options.net if options.pattern else None,
                            settle=dict(options.settle), reward=self.rf)
@@ -198,7 +200,8 @@ class NavigationCore:
         their transition is their start."""
         go = torch.from_numpy(stepping)
         off = self._off
-        modes = Modes(learn_rf=self._learn & go, use_mm=off, learn_mm=off, explore_mm=off)
+        modes = Modes(learn_rf=self._learn & go, policy=self._no_policy, learn_mm=off,
+                      explore_mm=off)
         it = self.loop.step(modes, action=torch.from_numpy(np.where(stepping[:, None], u, 0.0)))
         restarting = ~stepping
         if restarting.any():

@@ -42,6 +42,7 @@ import torch
 
 from neffer._rng import RobotRNG
 from neffer.loop import Agent, Iteration, Loop, Modes
+from neffer.policies import NO_POLICY
 from neffer.protocol.checkpoint import (
     CHECKPOINT,
     Interrupted,
@@ -279,19 +280,28 @@ class Experiment:
             end = self.progress.end
             active = (end < 0) | (self.progress.t < end)
             phase2 = lr & (self.progress.phase == 2) & active
-            modes = Modes(learn_rf=active & ~dz, use_mm=phase2, learn_mm=phase2,
-                          explore_mm=phase2, designed=dz)
+            modes = Modes(learn_rf=active & ~dz, policy=self._policy(phase2), learn_mm=phase2,
+                          explore_mm=phase2)
             seg = torch.where(lr, torch.where(self.progress.phase == 2, seg_index["phase_2"],
                                               seg_index["phase_1"]),
                               torch.where(dz, seg_index["designed"], seg_index["control"]))
             return modes, seg, active
         arena = stage[len("eval_"):]
         explore = lr if self.protocol.eval_explore else none
-        modes = Modes(learn_rf=none, use_mm=lr, learn_mm=none, explore_mm=explore, designed=dz)
+        modes = Modes(learn_rf=none, policy=self._policy(lr), learn_mm=none, explore_mm=explore)
         seg = torch.where(lr, seg_index[f"eval_{arena}"],
                           torch.where(dz, seg_index[f"designed_eval_{arena}"],
                                       seg_index[f"control_eval_{arena}"]))
         return modes, seg, torch.ones(b, dtype=torch.bool)
+
+    def _policy(self, map_acts: torch.Tensor) -> torch.Tensor:
+        """``Modes.policy``: the motor map where ``map_acts``, the designed controller for the
+        designed robots, none (the explorative move) elsewhere."""
+        agent = self.agent
+        policy = torch.where(map_acts, agent.policy_index("motor_map"), NO_POLICY)
+        if self.protocol.designed:
+            policy = torch.where(self.designed, agent.policy_index("designed"), policy)
+        return policy
 
     def _advance_phases(self, it: Iteration) -> bool:
         """Learners whose phase 1 is over by its stop criterion (or the cap) switch to phase 2,
