@@ -16,6 +16,7 @@ defaults:
   - designed: default     # the hand-designed controller, the ceiling row
   - protocol: default     # phases, evaluation, control, checkpoints (§3)
   - logger: csv           # where the metrics go: csv (metrics.csv) | tensorboard (event files)
+  - eval: light           # the suite the trained robots are evaluated on: light | full | heldout | procedural | none
   - _self_
 
 seed: 0          # an int, or a list of ints: one learner (and one control) per seed, in lockstep
@@ -65,6 +66,8 @@ hydra:
                        ${neffer_options:protocol}
         logger         where the metrics go: metrics.csv, or TensorBoard event files
                        ${neffer_options:logger}
+        eval           the suite (layouts x start poses) the trained robots are evaluated on
+                       ${neffer_options:eval}
         study          a variant of the study of what decides each claim, added: +study=NAME
                        ${neffer_options:study}
         hydra/launcher how a --multirun's jobs run (joblib: extra study; slurm, ray: cluster)
@@ -94,7 +97,9 @@ hydra:
       == Outputs ==
         a run        outputs/<date_time>-<us>-<pid>/: summary.json, metrics.csv (or
                      tensorboard/), rf_weights.png, trajectory.png, eval_<arena>.png,
-                     checkpoint.pt, .hydra/ (the composed config and the overrides)
+                     evaluation.json and evaluation_paths.png (the eval suite; again on
+                     another: python -m neffer.evaluate RUN_DIR eval=full), checkpoint.pt,
+                     .hydra/ (the composed config and the overrides)
         --multirun   multirun/<date_time>/<job number>/, the same per job, and results.csv,
                      results.md: one row per job (python -m neffer.collect DIR makes them again)
         README.md    the whole story; docs/ the details

@@ -11,8 +11,12 @@ One module per block of the paper (Fig. 1):
 - ``neffer.navigation``: where and how the motor map acts in phase 2, and what the afferent
   map shows of the target (the departures from the paper, docs/learners.md)
 - ``neffer.designed``: the hand-designed controller, the ceiling learning is measured against
+- ``neffer.policies``: what acts where no reflex fires (the motor map, the designed
+  controller, a module of one's own), the face the loop and the evaluation ask
 - ``neffer.loop``: one sensing-perception-action iteration of B robots (§2, Fig. 1)
 - ``neffer.protocol``: the two-phase experiment, evaluation and control (§3)
+- ``neffer.evaluation``: frozen robots on suites of many layouts and start poses, the
+  normalised scores and the field's statistics (``python -m neffer.evaluate``)
 - ``neffer.tuning``: gradient tuning of the RD-CNN's templates through the settled pattern,
   and the black-box (Optuna) arm it is compared with (docs/tuning.md)
 - ``neffer.envs``: the task as a Gymnasium environment, on the same loop (docs/envs.md)
@@ -22,6 +26,16 @@ One module per block of the paper (Fig. 1):
 
 from neffer._rng import RobotRNG
 from neffer.designed import DesignedController
+from neffer.evaluation import (
+    Entrant,
+    Episode,
+    Evaluation,
+    SuiteConfig,
+    build_suite,
+    evaluate_experiment,
+    load_run,
+    run_suite,
+)
 from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
 from neffer.loop import Agent, Iteration, Loop, Modes, Perception
@@ -41,6 +55,15 @@ from neffer.perception import (
     turing_templates,
 )
 from neffer.perception.features import FEATURES, feature_dim, pattern_feature
+from neffer.policies import (
+    NO_POLICY,
+    Decision,
+    DesignedPolicy,
+    ModulePolicy,
+    MotorMapPolicy,
+    Observation,
+    Policy,
+)
 from neffer.protocol import (
     CLAIMS,
     PRUNE_RULES,
@@ -83,6 +106,7 @@ from neffer.tuning import (
 )
 from neffer.world import (
     SENSOR_PLACES,
+    TRAINING_LAYOUT_SEEDS,
     LayoutError,
     Reading,
     StepResult,
@@ -109,12 +133,17 @@ __all__ = [
     # world
     "World", "WorldBatch", "WorldConfig", "Reading", "StepResult", "SENSOR_PLACES",
     "LayoutError", "load_arena", "parse_layout", "random_layout", "arena_names",
+    "TRAINING_LAYOUT_SEEDS",
     # reflexes
     "Reflexes", "ReflexAction", "US_NONE", "US_PROXIMITY",
     # reward function and motor map
     "RewardFunction", "MotorMap",
     # navigation and the designed controller
     "Navigation", "MAP_ACTS", "DesignedController",
+    # policies and evaluation
+    "Policy", "Decision", "Observation", "MotorMapPolicy", "DesignedPolicy", "ModulePolicy",
+    "NO_POLICY", "SuiteConfig", "Episode", "Entrant", "Evaluation", "build_suite", "run_suite",
+    "evaluate_experiment", "load_run",
     # loop and protocol
     "Agent", "Iteration", "Loop", "Modes", "Perception", "RobotRNG", "Experiment", "ProtocolConfig",
     "Interrupted", "ResumeError", "CLAIMS", "RF_KEYS", "claims_hold", "PRUNE_RULES",

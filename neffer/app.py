@@ -297,6 +297,12 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
     wall = time.perf_counter() - t0
     summary = {"layout": "runs", "seeds": parts.seeds, "runs": runs,
                "aggregate": aggregate(runs)}
+    evaluated = None
+    if interrupted is None and not parts.suite.empty:
+        evaluated = _evaluate_suite(parts, exp, out_dir, progress_bar)
+        summary["evaluation"] = {k: evaluated[k] for k in (
+            "suite", "levels", "procedural_levels", "by_level", "primary_endpoint",
+            "fallback_layouts", "wall_time_s") if k in evaluated}
     summary["wall_time_s"] = wall
     summary["templates"] = _templates_summary(exp.agent)
     if exp.agent.tuner is not None:
@@ -331,13 +337,34 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
                                   parts.world, paths,
                                   title=f"{name}, seed {parts.seeds[0]}: {track.shape[0]} "
                                         f"frozen iterations{partial}")
-    _print_experiment(runs, out_dir, wall, logger.output)
+    _print_experiment(runs, out_dir, wall, logger.output, evaluated)
     if interrupted:
         where = summary["stopped_at"]
         print(f"neffer: {interrupted} at {where['stage']} iteration {where['iteration']} "
               f"(summary.json is partial); {hint}", file=sys.stderr)
         sys.exit(EXIT_INTERRUPTED)
     return summary
+
+
+def _evaluate_suite(parts: Components, exp: Experiment, out_dir: Path,
+                    progress_bar: bool) -> dict[str, Any]:
+    """The trained robots on the run's suite (``eval``): ``evaluation.json`` and
+    ``evaluation_paths.png`` in ``out_dir``; returns the report."""
+    from neffer.evaluation.trained import (
+        evaluate_experiment,
+        report,
+        suite_episodes,
+        write_outputs,
+    )
+
+    t0 = time.perf_counter()
+    evaluation = evaluate_experiment(parts, exp.agent, exp.progress.pruned, exp.seeds,
+                                     exp.groups, suite_episodes(parts),
+                                     progress_bar=progress_bar)
+    rep = report(evaluation, parts.suite)
+    rep["wall_time_s"] = time.perf_counter() - t0
+    write_outputs(out_dir, evaluation, rep, parts.world)
+    return rep
 
 
 def resume_command(run_dir: Path) -> str:
@@ -430,7 +457,7 @@ def verdict(run: dict[str, Any], arenas: Sequence[str]) -> list[str]:
 
 
 def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float,
-                      metrics: str = METRICS) -> None:
+                      metrics: str = METRICS, evaluated: dict[str, Any] | None = None) -> None:
     print(f"\nneffer experiment: {len(runs)} seed(s), {wall:.1f} s")
     print(f"  {'segment':<26}{'iterations':>11}{'targets/1000':>14}{'collisions/1000':>17}"
           f"{'patterns':>10}{'cells':>8}")
@@ -448,13 +475,22 @@ def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float,
         pruned = f"; pruned: {' '.join(r['pruned'])}" if r.get("pruned") else ""
         print(f"  seed {r['seed']}: RF {w}  ({held}/{len(r['claims'])} claims hold{pruned})")
     arenas = [k[len("eval_"):] for k in runs[0] if k.startswith("eval_")]
-    for r in runs:
+    for r in runs if evaluated is None else []:  # the suite's verdict, where there is one
         lines = verdict(r, arenas)
         if lines:
             print(f"  verdict, seed {r['seed']} (frozen evaluation):")
             print("\n".join(lines))
-    print(f"  wrote {metrics}, summary.json, rf_weights.png, trajectory.png, eval_*.png in "
-          f"{out_dir}")
+    if evaluated is not None:
+        from neffer.evaluation.trained import verdict_lines
+
+        suite = evaluated["suite"]
+        print(f"  verdict on the {suite['name']} suite ({len(evaluated['episodes'])} episodes, "
+              f"{len(runs)} seed(s); normalised targets score: 0 the reflexes alone, 1 the "
+              f"designed controller; 95% t interval):")
+        print("\n".join(verdict_lines(evaluated)))
+    extra = ", evaluation.json, evaluation_paths.png" if evaluated is not None else ""
+    print(f"  wrote {metrics}, summary.json, rf_weights.png, trajectory.png, eval_*.png{extra} "
+          f"in {out_dir}")
 
 
 # ----------------------------------------------------------------------------------- demo

@@ -30,8 +30,10 @@ def load_experiment(name: str) -> ModuleType:
 TINY = ("protocol.phase1_rf_updates=3", "protocol.phase1_max_iterations=300",
         "protocol.phase2_iterations=120", "protocol.eval_iterations=40",
         "protocol.eval_arenas=[heldout_easy]", "protocol.checkpoint_every=50",
-        "protocol.log_every=10")
-"""Overrides of a short experiment (a few seconds): what the tests run."""
+        "protocol.log_every=10", "eval.iterations=30", "eval.starts=1",
+        "eval.arenas=[heldout_easy]", "eval.layouts=1")
+"""Overrides of a short experiment (a few seconds), its suite one named arena and one
+procedural layout per level from one start: what the tests run."""
 
 
 @pytest.fixture

@@ -8,6 +8,7 @@ import csv
 import importlib.metadata
 import json
 import os
+import re
 import select
 import shlex
 import signal
@@ -38,7 +39,8 @@ from neffer.config import ConfigError, build
 from neffer.protocol import CLAIMS, RF_KEYS
 from neffer.tuning import TuringScalars, load_templates
 
-OUTPUTS = ("metrics.csv", "summary.json", "rf_weights.png", "trajectory.png")
+OUTPUTS = ("metrics.csv", "summary.json", "rf_weights.png", "trajectory.png", "evaluation.json",
+           "evaluation_paths.png")
 
 
 def _cli(*args: str, cwd: Path = ROOT, env: dict | None = None, python: str = sys.executable):
@@ -107,7 +109,9 @@ def test_cli_run_writes_outputs_and_multirun_sweeps(tmp_path):
     run = _cli(*TINY, f"hydra.run.dir={tmp_path / 'run'}")
     assert run.returncode == 0, run.stderr
     assert "targets/1000" in run.stdout
-    assert "verdict, seed 0 (frozen evaluation)" in run.stdout and "learning " in run.stdout
+    assert "verdict on the light suite" in run.stdout
+    # the verdict reads the suite: one line per level, a score with its interval
+    assert re.search(r"^  (easy|hard) +score [+-]\d\.\d\d", run.stdout, re.M), run.stdout
     assert COMPILING not in run.stderr  # said only when numba compiles
     for name in OUTPUTS:
         assert (tmp_path / "run" / name).exists(), name

@@ -81,6 +81,11 @@ def test_gammas_follow_the_sensor_ranges():
     ("cnn.tuning.lr=0", "cnn: tuning.lr must be"),
     ("cnn.tuning.every=0", "cnn: tuning.every must be"),
     ("+world.nonexistent=1", "world: "),  # Hydra lets '+' add the key; the build refuses it
+    ("eval.starts=0", "eval: SuiteConfig.starts must be an int in [1, 64]"),
+    ("eval.first_seed=5", "eval: SuiteConfig.first_seed=5: the procedural layouts' seeds must "
+                          "not overlap the training layouts'"),
+    ("eval.levels.easy.n_obstacles=-1", "eval: SuiteConfig.levels.easy.n_obstacles must be"),
+    ("eval.arenas=[nowhere]", "eval.arenas: unknown arena 'nowhere'"),
 ])
 def test_bad_values_fail_at_build_naming_the_key(override, key):
     cfg = compose_config(override)

@@ -18,6 +18,7 @@ from omegaconf import DictConfig
 
 from neffer.config.groups import to_plain
 from neffer.designed import DesignedController
+from neffer.evaluation.suite import SuiteConfig
 from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
 from neffer.loop import Agent
@@ -77,6 +78,11 @@ class Components:
     """Where the metrics go (``logger=csv`` or ``logger=tensorboard``)."""
     pruned: tuple[str, ...] = ()
     """The CSs every robot does without (``sensing.pruned``)."""
+    suite: SuiteConfig = field(default_factory=lambda: SuiteConfig(name="none", arenas=(),
+                                                                   layouts=0))
+    """The suite the trained robots are evaluated on (``eval``)."""
+    suite_arenas: dict[str, Layout] = field(default_factory=dict)
+    """The suite's named arenas, loaded."""
 
     def make_agent(self, batch_size: int) -> Agent:
         """A fresh :class:`~neffer.loop.Agent` for ``batch_size`` robots (the reflexes are
@@ -146,7 +152,8 @@ def build_settle(settle: Mapping[str, Any]) -> dict[str, Any]:
     return {"solver": solver, **s}
 
 
-def _arena_file(name: str, config_dirs: Sequence[str | Path]) -> str | Path:
+def _arena_file(name: str, config_dirs: Sequence[str | Path],
+                key: str = "protocol.eval_arenas") -> str | Path:
     """Where the arena ``name`` of ``protocol.eval_arenas`` is: a shipped arena's name as
     given, else ``<dir>/arena/<name>.yaml`` of the first extra config directory that has it
     (the order of Hydra's search path, where the shipped tree comes first)."""
@@ -158,7 +165,7 @@ def _arena_file(name: str, config_dirs: Sequence[str | Path]) -> str | Path:
             return path
     dirs = ", ".join(str(Path(d) / "arena") for d in config_dirs)
     also = f" and the .yaml files in {dirs}" if dirs else ""
-    raise ConfigError(f"protocol.eval_arenas: unknown arena {name!r}; known: "
+    raise ConfigError(f"{key}: unknown arena {name!r}; known: "
                       f"{arena_names()}{also}")
 
 
@@ -196,6 +203,13 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
         where = _arena_file(name, config_dirs)
         eval_layouts[name] = checked(f"protocol.eval_arenas[{name}]", lambda w=where: load_arena(
             w, robot_side=world.robot_side))
+    suite = checked("eval", lambda: SuiteConfig(**_tuples(_group(cfg, "eval")))) if (
+        "eval" in cfg) else SuiteConfig(name="none", arenas=(), layouts=0)
+    suite_arenas = {}
+    for name in suite.arenas:
+        where = _arena_file(name, config_dirs, key="eval.arenas")
+        suite_arenas[name] = checked(f"eval.arenas[{name}]", lambda w=where: load_arena(
+            w, robot_side=world.robot_side))
     logger = checked("logger", lambda: LoggerConfig(**_group(cfg, "logger")))
     if logger.name == "tensorboard":
         try:
@@ -228,4 +242,5 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
                       eval_layouts=eval_layouts, reflexes=reflexes, reward=reward,
                       motor_map=motor_map, navigation=navigation, designed=designed,
                       protocol=protocol, seeds=seeds,
-                      feature=cnn["feature"], tuning=tuning, logger=logger, pruned=pruned)
+                      feature=cnn["feature"], tuning=tuning, logger=logger, pruned=pruned,
+                      suite=suite, suite_arenas=suite_arenas)

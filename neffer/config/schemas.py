@@ -2,7 +2,7 @@
 
 Each group of the config tree (``perception``, ``sensing``, ``world``, ``reflexes``, ``arena``,
 ``reward``, ``motor_map``, ``navigation``, ``designed``, ``protocol``, ``cnn``, ``logger``,
-``task``) is
+``eval``, ``task``) is
 backed by a schema, so that composition rejects an unknown key or a wrong type with the key
 named. The schemas are *generated* from the objects they configure (the ``WorldConfig``,
 ``Reflexes``, ``Navigation`` and ``DesignedController`` dataclasses, the constructors of
@@ -24,6 +24,7 @@ from dataclasses import MISSING, dataclass, field
 from typing import Any, Optional, Union
 
 from neffer.designed import DesignedController
+from neffer.evaluation.suite import SuiteConfig
 from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
 from neffer.navigation import Navigation
@@ -151,6 +152,7 @@ ProtocolSchema = _schema_of(ProtocolConfig)
 NavigationSchema = _schema_of(Navigation)
 DesignedSchema = _schema_of(DesignedController)
 LoggerSchema = _schema_of(LoggerConfig)
+EvalSchema = _schema_of(SuiteConfig, name="EvalSchema")
 
 
 @dataclass
@@ -221,6 +223,7 @@ SCHEMAS: dict[str, type] = {
     "reflexes": ReflexesSchema, "arena": ArenaSchema, "reward": RewardSchema,
     "motor_map": MotorMapSchema, "protocol": ProtocolSchema, "cnn": CNNSchema,
     "navigation": NavigationSchema, "designed": DesignedSchema, "logger": LoggerSchema,
+    "eval": EvalSchema,
 }
 """Config group -> schema; each is stored as ``base_<group>`` in its group."""
 
@@ -245,6 +248,7 @@ class RootSchema:
     protocol: Any = MISSING
     cnn: Any = MISSING
     logger: Any = MISSING
+    eval: Any = MISSING
     seed: Any = 0
     """An int, or a list of ints: robots run in lockstep, one per seed."""
     resume: Optional[str] = None  # noqa: UP045 - OmegaConf needs Optional

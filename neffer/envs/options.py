@@ -270,12 +270,13 @@ def draw_layout(options: NavigationOptions, rng: np.random.Generator) -> Layout:
     """A new :func:`~neffer.world.random_layout` of ``options.layout``'s size for
     ``layouts="random"``, its seed drawn from ``rng`` (a seed whose layout cannot be placed
     is passed over)."""
-    from neffer.world import LayoutError, random_layout
+    from neffer.world import TRAINING_LAYOUT_SEEDS, LayoutError, random_layout
 
+    seeds = TRAINING_LAYOUT_SEEDS
     for _ in range(100):
         try:
-            return random_layout(int(rng.integers(2**31)), size=options.layout.size,
-                                 robot_side=options.world.robot_side)
+            return random_layout(int(rng.integers(seeds.start, seeds.stop)),
+                                 size=options.layout.size, robot_side=options.world.robot_side)
         except LayoutError:
             continue
     raise RuntimeError(f"{_OWNER}: no random layout of size {options.layout.size} could be "

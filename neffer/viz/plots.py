@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -123,5 +124,42 @@ def eval_trajectories_png(path: str | Path, layout, config, paths: dict[str, np.
     fig.suptitle(title or f"arena '{layout.name}'", fontsize=9)
     path = Path(path)
     fig.savefig(path, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def episodes_png(path: str | Path, rows: list[tuple[Any, dict[str, np.ndarray], str]],
+                 config) -> Path:
+    """Several evaluation episodes, one row each, one panel per robot: each row is
+    ``(layout, {role: (T, 4) x, y, collision, found}, title)``; paths coloured by time,
+    collisions marked (x), targets found (*)."""
+    n_cols = max(len(p) for _, p, _ in rows)
+    fig, axes = plt.subplots(len(rows), n_cols, figsize=(3.6 * n_cols, 3.0 * len(rows) + 0.4),
+                             squeeze=False)
+    for r, (layout, paths, title) in enumerate(rows):
+        for c in range(n_cols):
+            ax = axes[r][c]
+            if c >= len(paths):
+                ax.axis("off")
+                continue
+            role, tr = list(paths.items())[c]
+            draw_arena(ax, layout, config)
+            tr = np.asarray(tr, dtype=np.float64)
+            if len(tr) > 1:
+                pts = tr[:, None, :2]
+                segs = np.concatenate([pts[:-1], pts[1:]], axis=1)
+                colours = plt.get_cmap("viridis")(np.linspace(0.0, 1.0, len(segs)))
+                ax.add_collection(LineCollection(segs, colors=colours, linewidths=0.6,
+                                                 zorder=6))
+                hits = tr[tr[:, 2] > 0]
+                ax.plot(hits[:, 0], hits[:, 1], "x", color="crimson", markersize=3,
+                        alpha=0.5, zorder=7)
+                found = tr[tr[:, 3] > 0]
+                ax.plot(found[:, 0], found[:, 1], "*", color="k", markersize=7, zorder=8)
+            ax.set_title(f"{title}\n{role}: {int((tr[:, 3] > 0).sum())} targets, "
+                         f"{int((tr[:, 2] > 0).sum())} collisions", fontsize=7)
+    fig.suptitle("evaluation episodes (path colour: time, dark to light)", fontsize=9)
+    path = Path(path)
+    fig.savefig(path, dpi=90, bbox_inches="tight")
     plt.close(fig)
     return path

@@ -64,6 +64,7 @@ from neffer.sensing import OBSTACLE_SENSORS
 from neffer.world.batch import WorldBatch
 from neffer.world.config import WorldConfig
 from neffer.world.layout import (
+    TRAINING_LAYOUT_SEEDS,
     Layout,
     LayoutError,
     arena_names,
@@ -87,5 +88,6 @@ __all__ = [
     "load_arena",
     "parse_layout",
     "random_layout",
+    "TRAINING_LAYOUT_SEEDS",
     "arena_names",
 ]

@@ -413,16 +413,23 @@ def load_config_file(path: Traversable | str) -> Any:
     return cfg
 
 
+TRAINING_LAYOUT_SEEDS = range(0, 2**31)
+"""The seeds of :func:`random_layout` that training draws from (the environment's
+``layouts="random"``); an evaluation suite's procedural layouts take theirs above it."""
+
+
 def random_layout(seed: int, *, size: tuple[float, float] = (640.0, 480.0),
                   n_obstacles: int = 8, n_targets: int = 4, robot_side: float = 20.0,
                   gap: float | None = None, target_spacing: float = 100.0,
-                  kinds: Sequence[str] = _KINDS, max_tries: int = 2000) -> Layout:
+                  kinds: Sequence[str] = _KINDS, max_tries: int = 2000,
+                  obstacle_scale: float = 1.0) -> Layout:
     """A random valid layout, the same for the same arguments.
 
-    Obstacles (sizes 30-120 px) keep at least ``gap`` pixels (default 2 robot sides) from each
-    other and from the walls, so every free region is connected by passages the robot fits
-    through; targets keep one robot side from obstacles and walls and ``target_spacing`` from
-    each other; the start pose keeps ``gap / 2`` from obstacles and 2 robot sides from targets.
+    Obstacles (sizes 30-120 px, times ``obstacle_scale``) keep at least ``gap`` pixels (default
+    2 robot sides) from each other and from the walls, so every free region is connected by
+    passages the robot fits through; targets keep one robot side from obstacles and walls and
+    ``target_spacing`` from each other; the start pose keeps ``gap / 2`` from obstacles and 2
+    robot sides from targets.
     Raises :class:`LayoutError` if an item cannot be placed in ``max_tries`` draws.
     """
     unknown = set(kinds) - set(_KINDS)
@@ -430,6 +437,8 @@ def random_layout(seed: int, *, size: tuple[float, float] = (640.0, 480.0),
         raise ValueError(f"kinds must be a non-empty subset of {_KINDS}, got {list(kinds)}")
     if n_obstacles < 0 or n_targets < 0:
         raise ValueError("n_obstacles and n_targets must be >= 0")
+    if not 0.25 <= obstacle_scale <= 4.0:
+        raise ValueError(f"obstacle_scale must be in [0.25, 4], got {obstacle_scale!r}")
     rng = np.random.default_rng(seed)
     w, h = float(size[0]), float(size[1])
     gap = 2.0 * robot_side if gap is None else float(gap)
@@ -441,7 +450,8 @@ def random_layout(seed: int, *, size: tuple[float, float] = (640.0, 480.0),
     obstacles: list[Obstacle] = []
     for i in range(n_obstacles):
         for _ in range(max_tries):
-            ob = _random_obstacle(rng, str(rng.choice(list(kinds))), w, h, gap, i)
+            ob = _random_obstacle(rng, str(rng.choice(list(kinds))), w, h, gap, i,
+                                  obstacle_scale)
             if ob is not None and clear(ob, obstacles + walls, gap):
                 obstacles.append(ob)
                 break
@@ -482,14 +492,14 @@ def _wall_obstacles(w: float, h: float, t: float = 50.0) -> list[Obstacle]:
 
 
 def _random_obstacle(rng: np.random.Generator, kind: str, w: float, h: float, gap: float,
-                     i: int) -> Obstacle | None:
+                     i: int, scale: float = 1.0) -> Obstacle | None:
     if kind == "box":
-        bw, bh = rng.uniform(30, 120, size=2)
+        bw, bh = rng.uniform(30, 120, size=2) * scale
         if bw + 2 * gap > w or bh + 2 * gap > h:
             return None
         x, y = rng.uniform(gap, w - gap - bw), rng.uniform(gap, h - gap - bh)
         return Obstacle("box", tuple(round(float(v), 2) for v in (x, y, bw, bh)), i)
-    r = float(rng.uniform(15, 50)) if kind == "circle" else float(rng.uniform(25, 60))
+    r = (float(rng.uniform(15, 50)) if kind == "circle" else float(rng.uniform(25, 60))) * scale
     if 2 * (r + gap) > min(w, h):
         return None
     cx, cy = rng.uniform(gap + r, w - gap - r), rng.uniform(gap + r, h - gap - r)

@@ -1,0 +1,186 @@
+"""Frozen robots on a suite of episodes, all in one lockstep batch (paper §3's evaluation, on
+many layouts and start poses).
+
+Every :class:`Entrant` (a frozen robot: the learner of a seed, its reflex-only control, its
+designed robot, a trained RL model, a module of one's own) runs every episode of the suite:
+robot ``i * E + e`` of the batch is entrant ``i`` on episode ``e``. An entrant's learned state
+(its RF weights, its motor map, the CSs it does without) is replicated over its episodes;
+nothing learns. The streams of robot ``(i, e)`` are seeded from the entrant's seed and the
+episode's key alone, so the entrants of one seed meet the same noise on the same episode
+(common random numbers), and an episode run alone gives the same bits as in the batch (a
+world's run depends on its own layout, state and actions; the loop's learners and policies are
+per-robot arithmetic).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from neffer._rng import RobotRNG
+from neffer.evaluation.suite import Episode
+from neffer.loop import Agent, Loop, Modes
+from neffer.policies import NO_POLICY
+from neffer.protocol.records import CELL_PX
+from neffer.world import WorldBatch, WorldConfig
+
+__all__ = ["Entrant", "Evaluation", "run_suite", "stream_seed"]
+
+
+@dataclass(frozen=True)
+class Entrant:
+    """A frozen robot to evaluate."""
+
+    agent: str
+    """Its kind: ``"learner"``, ``"control"``, ``"designed"``, an RL arm's or one's own name."""
+    seed: int
+    """The run's seed it was trained with; with the episode's key it seeds its streams."""
+    row: int = 0
+    """Its row in the trained agent's batch (its RF weights, motor map and pruned CSs)."""
+    policy: str | None = None
+    """The name of the policy (``Agent.policies``) that acts for it; None: the explorative move
+    (the reflex-only robot)."""
+
+
+@dataclass
+class Evaluation:
+    """What :func:`run_suite` measured: one record per entrant and episode."""
+
+    entrants: list[Entrant]
+    episodes: list[Episode]
+    records: list[dict[str, Any]]
+    """Per entrant x episode (entrant-major): ``agent``, ``seed``, ``layout``, ``level``,
+    ``start``, ``iterations``, ``targets``, ``collisions``, ``targets_per_1000``,
+    ``collisions_per_1000``, ``cells_visited``."""
+    paths: dict[tuple[int, int], np.ndarray] = field(default_factory=dict)
+    """(entrant, episode) -> (T, 4) float32 x, y, collision, found, for the episodes whose
+    paths were kept."""
+
+
+def stream_seed(seed: int, episode: Episode) -> int:
+    """The random stream's seed of a robot of run seed ``seed`` on ``episode``."""
+    state = np.random.SeedSequence([int(seed), episode.key]).generate_state(2, np.uint32)
+    return int((int(state[0]) << 31) ^ int(state[1]))
+
+
+def _batched_keys(make_agent: Callable[[int], Agent]) -> dict[str, set[str]]:
+    """Per learner (``reward``, ``motor_map``): the state keys with a leading robot dim (those
+    whose shape follows the batch size)."""
+    one, two = make_agent(1), make_agent(2)
+    keys = {}
+    for name in ("reward", "motor_map"):
+        a, b = getattr(one, name), getattr(two, name)
+        if a is None:
+            continue
+        sa, sb = a.state_dict(), b.state_dict()
+        keys[name] = {k for k in sa if sa[k].shape != sb[k].shape}
+    return keys
+
+
+def _replicate(make_agent: Callable[[int], Agent], trained: Agent | None, rows: torch.Tensor
+               ) -> Agent:
+    """An agent for ``len(rows)`` robots whose robot ``j`` has the learned state of the
+    trained agent's robot ``rows[j]``."""
+    agent = make_agent(len(rows))
+    if trained is None:
+        return agent
+    batched = _batched_keys(make_agent)
+    for name, keys in batched.items():
+        src, dst = getattr(trained, name), getattr(agent, name)
+        if src is None or dst is None:
+            continue
+        state = src.state_dict()
+        dst.load_state_dict({k: v.index_select(0, rows).clone() if k in keys else v.clone()
+                             for k, v in state.items()})
+    return agent
+
+
+def run_suite(make_agent: Callable[[int], Agent], entrants: Sequence[Entrant],
+              episodes: Sequence[Episode], world: WorldConfig, *,
+              trained: Agent | None = None, pruned: torch.Tensor | None = None,
+              keep_paths: Callable[[int, Episode], bool] | None = None,
+              progress_bar: bool = False) -> Evaluation:
+    """Run every entrant on every episode, frozen, in one lockstep batch.
+
+    ``make_agent(B)`` builds the agent for B robots (its policies by name; with the reflexes);
+    ``trained``: the agent whose robots' learned state the entrants' ``row`` names (None: the
+    agents hold no learned state, e.g. a trained RL model's policy); ``pruned`` (R, C) bool:
+    the CSs each trained robot does without. ``keep_paths(i, episode)``: whether to keep the
+    path of entrant ``i`` on that episode (default: none). Returns the :class:`Evaluation`.
+    """
+    entrants, episodes = list(entrants), list(episodes)
+    if not entrants or not episodes:
+        raise ValueError(f"run_suite: needs at least one entrant and one episode, got "
+                         f"{len(entrants)} and {len(episodes)}")
+    n_e = len(episodes)
+    b = len(entrants) * n_e
+    rows = torch.tensor([en.row for en in entrants]).repeat_interleave(n_e)
+    agent = _replicate(make_agent, trained, rows)
+    names = list(agent.policies)
+    for en in entrants:
+        if en.policy is not None and en.policy not in names:
+            raise ValueError(f"run_suite: entrant {en.agent!r} acts by policy {en.policy!r}, "
+                             f"the agent has {names}")
+    policy = torch.tensor([NO_POLICY if en.policy is None else names.index(en.policy)
+                           for en in entrants]).repeat_interleave(n_e)
+    world_batch = WorldBatch([ep.layout for ep in episodes] * len(entrants), config=world)
+    starts = np.array([ep.start for ep in episodes] * len(entrants), dtype=np.float64)
+    world_batch.place_robot(starts[:, 0], starts[:, 1], starts[:, 2])
+    rng = RobotRNG([stream_seed(en.seed, ep) for en in entrants for ep in episodes])
+    if pruned is not None:
+        pruned = pruned.index_select(0, rows)
+    loop = Loop(world_batch, agent, rng, pruned)
+    loop.restart(torch.ones(b, dtype=torch.bool))  # an episode's first DRF knows no history
+    off = torch.zeros(b, dtype=torch.bool)
+    modes = Modes(learn_rf=off, policy=policy, learn_mm=off, explore_mm=off)
+
+    length = torch.tensor([ep.iterations for ep in episodes] * len(entrants))
+    t_max = int(length.max())
+    targets = torch.zeros(b, dtype=torch.int64)
+    collisions = torch.zeros(b, dtype=torch.int64)
+    size = np.array([max(ep.layout.size[0] for ep in episodes),
+                     max(ep.layout.size[1] for ep in episodes)])
+    grid = np.ceil(size / CELL_PX).astype(np.int64) + 1
+    visited = np.zeros((b, int(grid[0] * grid[1])), dtype=bool)
+    kept = [i * n_e + e for i in range(len(entrants)) for e, ep in enumerate(episodes)
+            if keep_paths is not None and keep_paths(i, ep)]
+    track = np.zeros((t_max, len(kept), 4), dtype=np.float32)
+    robot = np.arange(b)
+    for t in tqdm(range(t_max), desc="evaluation", unit="it", disable=not progress_bar,
+                  leave=False, dynamic_ncols=True):
+        it = loop.step(modes)
+        on = length > t
+        collisions += it.collision & on
+        targets += it.found & on
+        pose = it.result.pose.numpy()
+        cell = np.clip(np.floor(pose[:, :2] / CELL_PX).astype(np.int64), 0, grid - 1)
+        live = on.numpy()
+        visited[robot[live], (cell[:, 0] * grid[1] + cell[:, 1])[live]] = True
+        if kept:
+            track[t, :, :2] = pose[kept, :2]
+            track[t, :, 2] = it.result.collided.numpy()[kept]
+            track[t, :, 3] = it.result.found.numpy()[kept]
+
+    cells = visited.sum(axis=1)
+    records = []
+    for i, en in enumerate(entrants):
+        for e, ep in enumerate(episodes):
+            r = i * n_e + e
+            n = int(length[r])
+            records.append({
+                "agent": en.agent, "seed": en.seed, "layout": ep.layout.name,
+                "level": ep.level, "start": ep.start_index, "iterations": n,
+                "targets": int(targets[r]), "collisions": int(collisions[r]),
+                "targets_per_1000": 1000.0 * int(targets[r]) / n,
+                "collisions_per_1000": 1000.0 * int(collisions[r]) / n,
+                "cells_visited": int(cells[r])})
+    paths = {}
+    for k, r in enumerate(kept):
+        i, e = divmod(r, n_e)
+        paths[(i, e)] = track[: episodes[e].iterations, k].copy()
+    return Evaluation(entrants, episodes, records, paths)

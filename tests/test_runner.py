@@ -1,0 +1,77 @@
+"""Frozen robots on a suite in one lockstep batch: the same bits alone as in the batch, common
+random numbers, nothing learns."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from conftest import TINY, compose_config
+
+from neffer import Entrant, Experiment, run_suite
+from neffer.config import build
+from neffer.evaluation.trained import evaluate_experiment, experiment_entrants, frozen_agents
+from neffer.evaluation.trained import suite_episodes as episodes_of
+
+
+@pytest.fixture(scope="module")
+def trained():
+    parts = build(compose_config(*TINY, "seed=[0,1]", "eval.starts=2", "eval.iterations=60",
+                                 "protocol.prune_lowest=1"))
+    exp = Experiment(make_agent=parts.make_agent, world_config=parts.world,
+                     layout=parts.layout, eval_layouts=parts.eval_layouts, seeds=parts.seeds,
+                     protocol=parts.protocol)
+    exp.run(progress_bar=False)
+    return parts, exp, episodes_of(parts)
+
+
+def test_every_robot_of_the_run_meets_every_episode(trained):
+    parts, exp, eps = trained
+    ev = evaluate_experiment(parts, exp.agent, exp.progress.pruned, exp.seeds, exp.groups, eps)
+    assert len(ev.records) == 6 * len(eps)
+    seen = {(r["agent"], r["seed"], r["layout"], r["start"]) for r in ev.records}
+    assert len(seen) == len(ev.records)
+    assert {r["agent"] for r in ev.records} == {"learner", "control", "designed"}
+    for r in ev.records:
+        assert r["iterations"] == 60 and 0 <= r["targets"] <= 60 and r["cells_visited"] >= 1
+        assert r["targets_per_1000"] == pytest.approx(1000 * r["targets"] / 60)
+    assert ev.paths  # the first seed's robots on the first episode of some levels
+
+
+@pytest.mark.parametrize("which", [0, 3, 5])
+def test_an_episode_alone_gives_the_same_bits_as_in_the_batch(trained, which):
+    parts, exp, eps = trained
+    entrants = experiment_entrants(exp.seeds, exp.groups)
+    make = frozen_agents(parts, exp.agent.net)
+    batch = run_suite(make, entrants, eps, parts.world, trained=exp.agent,
+                      pruned=exp.progress.pruned, keep_paths=lambda i, ep: True)
+    e = len(eps) - 1 - which
+    alone = run_suite(make, [entrants[which]], [eps[e]], parts.world, trained=exp.agent,
+                      pruned=exp.progress.pruned, keep_paths=lambda i, ep: True)
+    assert alone.records[0] == batch.records[which * len(eps) + e]
+    assert (alone.paths[(0, 0)] == batch.paths[(which, e)]).all()
+
+
+def test_nothing_learns_and_the_trained_robots_are_untouched(trained):
+    parts, exp, eps = trained
+    before = {k: v.clone() for k, v in exp.agent.motor_map.state_dict().items()}
+    m = exp.agent.reward.m.clone()
+    evaluate_experiment(parts, exp.agent, exp.progress.pruned, exp.seeds, exp.groups, eps[:2])
+    assert all(torch.equal(v, exp.agent.motor_map.state_dict()[k]) for k, v in before.items())
+    assert torch.equal(m, exp.agent.reward.m)
+
+
+def test_a_seeds_robots_share_their_streams_on_an_episode(trained):
+    # common random numbers: the control and the designed robot of a seed draw what the
+    # learner draws; another seed draws otherwise
+    from neffer.evaluation import stream_seed
+
+    _, exp, eps = trained
+    assert stream_seed(0, eps[0]) == stream_seed(0, eps[0])
+    assert len({stream_seed(s, e) for s in (0, 1) for e in eps}) == 2 * len(eps)
+
+
+def test_an_entrant_whose_policy_the_agent_lacks_is_refused(trained):
+    parts, exp, eps = trained
+    with pytest.raises(ValueError, match="acts by policy 'ppo'"):
+        run_suite(frozen_agents(parts, exp.agent.net), [Entrant("rl", 0, 0, "ppo")], eps[:1],
+                  parts.world, trained=exp.agent)
