@@ -39,16 +39,16 @@ from typing import Any
 import numpy as np
 import yaml
 from _stats import (
-    bootstrap_ci,
     detectable_effect,
+    mean_ci,
     ms,
     ms_iqm,
     paired,
-    stratified_iqm,
     write_doc_keeping_discussion,
 )
 
 from neffer.app import summary_runs
+from neffer.evaluation.statistics import iqm_interval
 from neffer.protocol import RF_KEYS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -108,7 +108,7 @@ def _eval_table(arms: dict[str, list[dict]]) -> list[str]:
             vals = {a: [r[key][m] for r in arms[a]] for a in ARMS}
             cells = []
             for a in ARMS:
-                lo, hi = bootstrap_ci(vals[a])
+                lo, hi = mean_ci(vals[a])
                 cells.append(f"{ms(vals[a])} [{lo:.3g}, {hi:.3g}]")
             for a in TUNED_ARMS:
                 c = paired(vals[a], vals["handset"])
@@ -392,7 +392,7 @@ def _rl_aggregate(arms: dict[str, list[dict]], rl: dict[str, list[dict]]) -> lis
         for m, where in (("targets_per_1000", ["training"]), ("targets_per_1000", held),
                          ("collisions_per_1000", held)):
             scores = np.array([[e[f"eval_{a}"][m] for a in where] for e in ev])
-            q, lo, hi = stratified_iqm(scores)
+            q, lo, hi = iqm_interval(scores)
             cells.append(f"{q:.3g} [{lo:.3g}, {hi:.3g}]")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines

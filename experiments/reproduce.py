@@ -1,28 +1,33 @@
 """Reproduction of Fig. 4 with the numbers, the study of what decides each claim, and the
 sensor fault (``make reproduce`` -> ``docs/reproduction.md``).
 
-    .venv/bin/python experiments/reproduce.py [--seeds 10] [--first-seed 1000]
-        [--out outputs/reproduce] [--doc docs/reproduction.md]
-        [--study all | none | name,name] [extra overrides...]
+    .venv/bin/python experiments/reproduce.py [--seeds 20] [--study-seeds 10]
+        [--first-seed 1000] [--suite full] [--out outputs/reproduce]
+        [--doc docs/reproduction.md] [--study all | none | name,name] [--jobs 2]
+        [extra overrides...]
 
-1. **Main run**: ``python -m neffer`` with the default config and ``seed=[S..S+N-1]``
+1. **Main run**: ``python -m neffer`` with the default config, ``seed=[S..S+N-1]``
    (``S = --first-seed``, 1000: seeds no study of the defaults ran on; one learner, its
-   reflex-only control and the hand-designed controller per seed, in lockstep). For each claim
-   of Fig. 4 the fraction of seeds where it holds; the final RF weights; and whether learning
-   pays: targets and collisions per 1000 iterations in the frozen evaluation, learner against
-   control, on the training arena and on the held-out ones, mean and sd over seeds, the paired
-   difference with a bootstrap 95% interval, a paired t-test and a Wilcoxon signed-rank test
-   (scipy), beside the hand-designed ceiling.
+   reflex-only control and the hand-designed controller per seed, in lockstep) and
+   ``eval=full``: after training every robot is evaluated, frozen, on the full suite (the
+   named arenas and 32 procedural layouts, each from 4 start poses; docs/evaluation.md). For
+   each claim of Fig. 4 the fraction of seeds where it holds; the final RF weights; and
+   whether learning pays: the primary endpoint (the t interval over seeds of the learner's
+   normalised targets score on the procedural layouts), per level the means, IQM and
+   probability of improvement (rliable), the secondary paired tests with Holm's correction,
+   the equivalence of the collision rates by TOST, counts of seeds with Wilson intervals.
 2. **Study**: a Hydra multirun, ``python -m neffer --multirun +study=<variants>`` (the
    variants are ``conf/study/*.yaml``: sensor cones, ranges, gamma, reflex rules, step
-   sizes, the eq. (4) window, the arena), the same seeds, learners only, and for each variant
-   the fraction of seeds where each claim holds. The navigator's variants (:data:`NAVIGATOR`:
-   the paper-literal navigator and each of the default's departures undone alone, and two more
-   options) run whole, with control and
-   evaluations, for the table of what each choice buys.
+   sizes, the eq. (4) window, the arena), ``--study-seeds`` seeds, learners only, and for
+   each variant the fraction of seeds where each claim holds. The navigator's variants
+   (:data:`NAVIGATOR`: the paper-literal navigator and each of the default's departures
+   undone alone, and two more options), with the default (``baseline``), run whole and are
+   evaluated on the light suite, for the table of what each choice buys.
 3. **Sensor fault**: the ``fault_F`` variant (front contact sensor broken) against the
    baseline: is k_F still learned?
 
+A variant's seeds run as one lockstep job (``seed=[...]``), the variants as the jobs of the
+multirun (``--jobs`` at once).
 Extra arguments are Hydra overrides applied to every run (the tests use them for a tiny run).
 The hand-written discussion below the ``<!-- discussion -->`` marker of an existing doc is kept.
 """
@@ -37,9 +42,10 @@ import sys
 import time
 from pathlib import Path
 
+import _suite
 import numpy as np
 import yaml
-from _stats import cell, ms, paired, write_doc_keeping_discussion
+from _stats import cell, ms, write_doc_keeping_discussion
 
 from neffer.app import summary_runs
 from neffer.protocol import CLAIMS, RF_KEYS
@@ -85,56 +91,34 @@ def _weights_table(runs: list[dict]) -> list[str]:
     return lines
 
 
-def _pays_table(runs: list[dict]) -> list[str]:
-    designed = "designed_eval_training" in runs[0]
-    lines = ["| arena | measure (per 1000 iterations) | learner | reflex-only control | "
-             "learner − control [95% CI] | paired t p | Wilcoxon p | seeds learner better |"
-             + (" hand-designed |" if designed else ""),
-             "|---|---|---:|---:|---:|---:|---:|---:|" + ("---:|" if designed else "")]
-    for arena in ARENAS:
-        key = f"eval_{arena}"
-        if key not in runs[0]:
-            continue
-        for m in ("targets_per_1000", "collisions_per_1000", "cells_visited"):
-            if m not in runs[0][key]:
-                continue
-            a = [r[key][m] for r in runs]
-            b = [r[f"control_{key}"][m] for r in runs]
-            c = paired(a, b)
-            better = sum((x < y) if m == "collisions_per_1000" else (x > y)
-                         for x, y in zip(a, b, strict=True))
-            row = (f"| {arena} | {m.split('_per')[0].replace('_', ' ')} | {ms(a)} | {ms(b)} | "
-                   f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}] | {c['t_p']:.3g} | "
-                   f"{c['w_p']:.3g} | {better}/{len(a)} |")
-            if designed:
-                row += f" {ms([r[f'designed_{key}'][m] for r in runs])} |"
-            lines.append(row)
-    return lines
+def _navigator_table(nav: dict[str, Path], family: _suite.Family) -> tuple[list[str], list]:
+    """Per navigator variant (its run's ``evaluation.json`` on the light suite): the learner's
+    normalised targets score on the procedural layouts with its t interval over seeds (the
+    primary endpoint's measure; its test against 0 is secondary, in the document's Holm
+    family), its collisions relative to its control's, cells visited."""
+    rows = []
+    for name, path in nav.items():
+        rep = _suite.load(path)
+        pe = _suite.primary(rep)
+        ratio = [s["collision_ratio"] for s in rep["scores"] if s["agent"] == "learner"
+                 and s["level"] in pe["levels"] and s["collision_ratio"] is not None]
+        cells = _suite.seed_means(rep, "learner", pe["levels"], "cells_visited")
+        ctl = _suite.seed_means(rep, "control", pe["levels"], "cells_visited")
+        rows.append((name, pe, float(np.mean(ratio)) if ratio else float("nan"),
+                     list(cells.values()), list(ctl.values()),
+                     family.add(f"navigator {name}: score > 0", pe["p"])))
+    return rows
 
 
-def _navigator_table(nav: dict[str, list[dict]]) -> list[str]:
-    """Per navigator variant and arena: learner and control, targets and collisions."""
-    lines = ["| variant | what changes | arena | targets: learner | control | learner − control "
-             "[95% CI] | seeds better | collisions: learner | control | learner − control "
-             "[95% CI] | seeds better | cells visited: learner | control |",
-             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for name, runs in nav.items():
-        doc = _variant_doc(name)
-        for arena in ARENAS:
-            key = f"eval_{arena}"
-            if key not in runs[0] or f"control_{key}" not in runs[0]:
-                continue
-            cells = []
-            for m, lower in (("targets_per_1000", False), ("collisions_per_1000", True)):
-                a = [r[key][m] for r in runs]
-                b = [r[f"control_{key}"][m] for r in runs]
-                c = paired(a, b)
-                better = sum((x < y) if lower else (x > y) for x, y in zip(a, b, strict=True))
-                cells += [ms(a), ms(b), f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}]",
-                          f"{better}/{len(a)}"]
-            cells += [ms([r[key]["cells_visited"] for r in runs]),
-                      ms([r[f"control_{key}"]["cells_visited"] for r in runs])]
-            lines.append(f"| {name} | {doc} | {arena} | " + " | ".join(cells) + " |")
+def _navigator_lines(rows, adjusted) -> list[str]:
+    lines = ["| variant | what changes | learner's normalised score, procedural [95% t] | "
+             "t p | Holm p | learner's collisions / control's | cells visited: learner | "
+             "control |", "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for name, pe, ratio, cells, ctl, key in rows:
+        adj = adjusted[key]
+        lines.append(f"| {name} | {_variant_doc(name)} | {pe['mean']:+.3f} [{pe['lo']:+.3f}, "
+                     f"{pe['hi']:+.3f}] | {pe['p']:.2g} | {adj.p:.2g} | {ratio:.2f} | "
+                     f"{ms(cells)} | {ms(ctl)} |")
     return lines
 
 
@@ -238,18 +222,38 @@ def _fault_lines(study: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
+def _study_evaluations(sweep: Path) -> dict[str, Path]:
+    """Variant -> its job's ``evaluation.json`` in a sweep directory."""
+    out: dict[str, Path] = {}
+    if not sweep.exists():
+        return out
+    for job in sorted(sweep.glob("*/evaluation.json"), key=lambda p: int(p.parent.name)):
+        overrides = yaml.safe_load((job.parent / ".hydra" / "overrides.yaml").read_text())
+        out[next(o.split("=", 1)[1] for o in overrides if o.startswith("+study="))] = job
+    return out
+
+
 def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
               wall: float, nav_dir: Path | None = None, summed: bool = False) -> None:
-    """Write ``doc`` from the runs' summaries (keeping the discussion below the marker)."""
+    """Write ``doc`` from the runs' summaries and evaluations (keeping the discussion below
+    the marker)."""
     runs = _runs(main_dir / "summary.json")
-    nav = _study_rows(nav_dir) if nav_dir is not None else {}
+    rep = _suite.load(main_dir / "evaluation.json")
+    nav = _study_evaluations(nav_dir) if nav_dir is not None else {}
     figures = doc.parent / "figures"
     figures.mkdir(parents=True, exist_ok=True)
-    for name in ("rf_weights.png", "trajectory.png", "eval_heldout_hard.png"):
+    for name in ("rf_weights.png", "trajectory.png", "evaluation_paths.png"):
         if (main_dir / name).exists():
             shutil.copy(main_dir / name, figures / f"reproduction_{name}")
     study = _study_rows(study_dir) if study_dir is not None and study_dir.exists() else {}
     first = runs[0]
+    suite = rep["suite"]
+    family = _suite.Family()
+    secondary = _suite.secondary_tests(rep, family)
+    _, equivalence = _suite.equivalence_lines(rep, family)
+    nav_rows = _navigator_table(nav, family) if nav else []
+    adjusted = family.adjusted()
+    n_ep = len(rep["episodes"])
     text = [
         "# Reproduction of Fig. 4", "",
         f"Generated by `{command}` ({len(runs)} seeds, {wall / 60:.1f} min "
@@ -257,27 +261,40 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
         "every number below comes from that run. Default config (`python -m neffer`), "
         f"phase 1 until {first['phase_1']['rf_updates']} RF updates (median switch at "
         f"iteration {int(np.median([r['phase_switch_iteration'] for r in runs]))}), phase 2 "
-        f"{first['phase_2']['iterations']} iterations, frozen evaluations of "
-        f"{first['eval_training']['iterations']} iterations from each arena's start.", "",
+        f"{first['phase_2']['iterations']} iterations; then every robot frozen on the "
+        f"`eval={suite['name']}` suite: {n_ep} episodes of {suite['iterations']} iterations "
+        f"(the arenas {', '.join(suite['arenas'])} and {suite['layouts']} procedural layouts "
+        f"per level, each from {suite['starts']} start poses; docs/evaluation.md).", "",
+        *_suite.primary_lines(rep), "",
         "## The claims of Fig. 4", "", *_claims_table(runs), "",
         "Final RF weights over the seeds (eq. (2); the control robot learns its RF with the "
         "phase-1 behaviour for as many iterations):", "", *_weights_table(runs), "",
         "![RF weights of all seeds](figures/reproduction_rf_weights.png)", "",
         "## Does learning pay?", "",
-        f"Frozen evaluation (no learning, greedy motor map), seeds {runs[0]['seed']}.."
-        f"{runs[-1]['seed']}, learner against the reflex-only control of the same seed "
-        "(seeds better: where the learner found more targets, or collided less, than its "
-        "control), and the hand-designed controller (`neffer.designed`, no learning: the "
-        "ceiling):", "", *_pays_table(runs), "",
+        f"Every robot of seeds {runs[0]['seed']}..{runs[-1]['seed']} (the learner, its "
+        "reflex-only control, the hand-designed controller, `neffer.designed`: the ceiling), "
+        "frozen (greedy motor map), on the same episodes with the same random streams per "
+        "seed and episode. Per level, mean ± sd over seeds of each seed's mean over the "
+        "level's episodes, per 1000 iterations; the normalised score is "
+        "(learner − control) / (designed − control) of targets per layout:", "",
+        *_suite.level_table(rep), "",
+        *_suite.rliable_lines(rep), "",
+        *_suite.seed_count_lines(rep), "",
+        "Secondary tests, learner against its control (paired over seeds; Holm over every "
+        f"test of this document, {len(family.p)} in all):", "",
+        *_suite.secondary_table(secondary, adjusted), "",
+        "Does the learner collide no more than its control? Only an equivalence test can say "
+        f"so: TOST with the margin ±{int(_suite.EQUIVALENCE_MARGIN * 100)}% of the control's "
+        "mean collision rate on the level:", "",
+        *_suite.equivalence_table(equivalence, adjusted), "",
         *(["### The navigator's choices, one at a time", "",
-           "`python -m neffer --multirun +study=...` with the same seeds, each variant run "
-           "whole (learner and control, frozen evaluations); the default row is the main run "
-           "above. Per 1000 iterations, mean ± sd over seeds:", "",
-           *_navigator_table({"default": runs, **nav}), "",
+           "`python -m neffer --multirun +study=...` with the study's seeds, each variant run "
+           "whole (learner, control, designed robot) and evaluated on the `light` suite:", "",
+           *_navigator_lines(nav_rows, adjusted), "",
            "Their claims of Fig. 4 are in the study table below."] if nav else []), "",
-        *([f"![frozen paths on heldout_hard, seed {first['seed']}: learner, control, designed]"
-           "(figures/reproduction_eval_heldout_hard.png)", ""]
-          if (figures / "reproduction_eval_heldout_hard.png").exists() else []),
+        *([f"![frozen paths, seed {first['seed']}: learner, control, designed, on a few "
+           "episodes](figures/reproduction_evaluation_paths.png)", ""]
+          if (figures / "reproduction_evaluation_paths.png").exists() else []),
         "The runs themselves (mean ± sd over seeds):", "", *_phase_table(runs), "",
         "Contact sensors that fired (iterations with the sensor on):", "",
         *_contacts_table(runs), "",
@@ -285,7 +302,6 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
         "",
         "What the motor maps learned:", "", *_motor_map_lines(main_dir, len(runs)), "",
     ]
-    study = {**study, **{k: v for k, v in nav.items() if k not in study}}
     if study:
         n = len(next(iter(study.values())))
         text += ["## What decides each claim", "",
@@ -302,7 +318,9 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--seeds", type=int, default=20, help="seeds of the main run")
+    ap.add_argument("--study-seeds", type=int, default=10, help="seeds of the study runs")
+    ap.add_argument("--suite", default="full", help="the main run's eval suite")
     ap.add_argument("--first-seed", type=int, default=1000,
                     help="the seeds are first-seed .. first-seed + seeds - 1 (1000 on: seeds "
                          "no study of the defaults ran on)")
@@ -316,8 +334,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for every run")
     args = ap.parse_args(argv)
     out = Path(args.out).resolve()
-    seeds = "seed=[" + ",".join(str(s) for s in range(args.first_seed,
-                                                          args.first_seed + args.seeds)) + "]"
+    def seed_list(n: int) -> str:
+        return "seed=[" + ",".join(str(s) for s in range(args.first_seed,
+                                                         args.first_seed + n)) + "]"
+    seeds, study_seeds = seed_list(args.seeds), seed_list(args.study_seeds)
     t0 = time.perf_counter()
     main_dir = out / "main"
     if args.doc_only:
@@ -327,7 +347,8 @@ def main(argv: list[str] | None = None) -> None:
         write_doc(Path(args.doc), main_dir, out / "study", "make reproduce", wall,
                   out / "navigator", summed=True)
         return
-    _neffer(seeds, f"hydra.run.dir={main_dir}", *args.overrides)
+    _neffer(seeds, f"eval={args.suite}", "protocol.eval_iterations=0",
+            f"hydra.run.dir={main_dir}", *args.overrides)
     study_dir = nav_dir = None
     if args.study != "none":
         names = (sorted(p.stem for p in STUDY_DIR.glob("*.yaml")) if args.study == "all"
@@ -338,15 +359,15 @@ def main(argv: list[str] | None = None) -> None:
         shutil.rmtree(nav_dir, ignore_errors=True)
         launch = (["hydra/launcher=joblib", f"hydra.launcher.n_jobs={args.jobs}"]
                   if args.jobs > 1 else [])
-        _neffer("--multirun", f"+study={','.join(claims)}", seeds, "protocol.control=false",
-                "protocol.designed=false", "protocol.eval_iterations=0",
-                "protocol.eval_arenas=[]", f"hydra.sweep.dir={study_dir}", *launch,
-                *args.overrides)
+        _neffer("--multirun", f"+study={','.join(claims)}", study_seeds,
+                "protocol.control=false", "protocol.designed=false",
+                "protocol.eval_iterations=0", "protocol.eval_arenas=[]", "eval=none",
+                f"hydra.sweep.dir={study_dir}", *launch, *args.overrides)
         navigator = [n for n in names if n in NAVIGATOR]
         if navigator:
-            _neffer("--multirun", f"+study={','.join(navigator)}", seeds,
-                    "protocol.designed=false", f"hydra.sweep.dir={nav_dir}", *launch,
-                    *args.overrides)
+            _neffer("--multirun", f"+study={','.join(['baseline', *navigator])}", study_seeds,
+                    "eval=light", "protocol.eval_iterations=0", f"hydra.sweep.dir={nav_dir}",
+                    *launch, *args.overrides)
     command = "make reproduce" if argv is None and len(sys.argv) == 1 else \
         "python experiments/reproduce.py " + " ".join(argv if argv is not None else sys.argv[1:])
     write_doc(Path(args.doc), main_dir, study_dir, command, time.perf_counter() - t0, nav_dir)

@@ -281,6 +281,7 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
     from neffer.viz.plots import eval_trajectories_png, rf_weights_png, trajectory_png
 
     parts = build(cfg, config_dirs=config_dirs)
+    torch.set_num_threads(parts.threads)
     out_dir.mkdir(parents=True, exist_ok=True)
     logger = make_logger(parts.logger)
     exp = Experiment(make_agent=parts.make_agent, world_config=parts.world,
@@ -510,6 +511,7 @@ def run_demo(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     if not 0.0 <= cfg.sensing.p_none <= 1.0:
         raise ConfigError(f"sensing.p_none must be in [0, 1], got {cfg.sensing.p_none!r}")
     parts = build(cfg)
+    torch.set_num_threads(parts.threads)
     net, kwargs, world = parts.net, parts.settle, parts.world
     p = cfg.perception
     report = turing_analysis(p.mu, p.eps, p.s, p.d1, p.d2, size=net.size)

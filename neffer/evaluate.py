@@ -38,6 +38,8 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
                    help="eval=light|full|heldout|procedural, eval.KEY=VALUE (e.g. eval.starts=2)")
     p.add_argument("--out", type=Path, default=None, help="where to write (default RUN_DIR)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch's intra-op threads (default: the run's threads)")
     return p.parse_args(list(argv))
 
 
@@ -65,6 +67,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     except (FileNotFoundError, ConfigError, LayoutError, ValueError) as exc:
         print(f"neffer.evaluate: error: {exc}", file=sys.stderr)
         sys.exit(EXIT_USAGE)
+    import torch
+
+    torch.set_num_threads(run.parts.threads if args.threads is None else max(1, args.threads))
     t0 = time.perf_counter()
     evaluation = evaluate_experiment(run.parts, run.agent, run.pruned, run.seeds, run.groups,
                                      episodes, progress_bar=not args.no_progress)

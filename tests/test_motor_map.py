@@ -33,6 +33,117 @@ def test_winner_is_the_nearest_input_weight_lowest_index_on_ties(device):
     assert mm.winner(v).dtype == torch.int64
 
 
+def _sq_dist(v, w_in):
+    """(B, N) squared distances of ``v`` (B, D) to every unit of ``w_in`` (B, N, D)."""
+    return (v[:, None] - w_in).pow(2).sum(-1)
+
+
+def _reference_winner(v, w_in):
+    """The plain rule the winner must follow: the argmin of those distances."""
+    return _sq_dist(v, w_in).argmin(-1)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("batch, shape", [(1, {}), (8, {}), (64, {}), (512, {}),
+                                          (7, {"input_dim": 3, "rows": 1, "cols": 4}),
+                                          (5, {"input_dim": 50, "rows": 3, "cols": 5})])
+@pytest.mark.parametrize("scale", [1.0, 1e-4, 1e4])
+@pytest.mark.parametrize("seed", range(3))
+def test_winner_is_the_plain_distance_argmin_on_random_draws(device, batch, shape, scale, seed):
+    g = torch.Generator().manual_seed(seed)
+    mm = MotorMap(batch_size=batch, **shape).to(device)
+    w = torch.randn(mm.w_in.shape, generator=g, dtype=torch.float64) * scale
+    v = (torch.rand(batch, mm.input_dim, generator=g, dtype=torch.float64) * 2 - 1) * scale
+    mm.w_in.copy_(w.to(device))
+    v = v.to(device)
+    assert torch.equal(mm.winner(v), _reference_winner(v, mm.w_in))
+    # v near one unit of each robot: the nearest distance far below the others
+    pick = torch.randint(mm.n_units, (batch,), generator=g)
+    near = w[torch.arange(batch), pick] + 1e-6 * scale * torch.randn(batch, mm.input_dim,
+                                                                     generator=g,
+                                                                     dtype=torch.float64)
+    s = mm.winner(near.to(device))
+    assert torch.equal(s, _reference_winner(near.to(device), mm.w_in))
+    assert torch.equal(s.cpu(), pick)
+
+
+@pytest.mark.parametrize("n_patterns", [1, 2, 8, 200])
+@pytest.mark.parametrize("kind", ["pm1", "mixed"])
+@pytest.mark.parametrize("gate", GATES)
+def test_winner_is_the_plain_distance_argmin_on_a_learning_map(n_patterns, kind, gate):
+    # settled patterns lie in [-1, 1], most entries exactly +-1; with few patterns the units
+    # converge onto them (distances down to ~1e-30 against |w|^2 ~ 25), where an expanded
+    # |w|^2 - 2 v.w winner is wrong on most steps
+    batch = 16
+    g = torch.Generator().manual_seed(n_patterns)
+    mm = MotorMap(batch_size=batch, t_max=500, gate=gate)
+    mm.reset_parameters(generator=g)
+    pats = torch.where(torch.rand(n_patterns, 25, generator=g) < 0.5, -1.0, 1.0).double()
+    if kind == "mixed":  # about a third of the entries not saturated
+        free = torch.rand(n_patterns, 25, generator=g) < 0.3
+        pats = torch.where(free, torch.rand(n_patterns, 25, generator=g).double() * 2 - 1, pats)
+    for step in range(400):
+        v = pats[torch.randint(n_patterns, (batch,), generator=g)]
+        s = mm.winner(v)
+        assert torch.equal(s, _reference_winner(v, mm.w_in)), step
+        u, s_act = mm.act(v, generator=g)
+        assert torch.equal(s_act, s), step
+        drf = torch.rand(batch, generator=g, dtype=torch.float64) - 0.2
+        mm.learn(v, u, s, drf)
+    # (batch, n_patterns): each map's nearest unit to each pattern
+    d_min = (pats[None, :, None] - mm.w_in[:, None]).pow(2).sum(-1).amin(-1)
+    if n_patterns <= 2:  # converged: down to the ~1e-14 rounding of |w|^2 - 2 v.w
+        assert d_min.median() < 1e-14
+    # on the patterns themselves, after learning
+    v = pats[torch.arange(batch) % n_patterns]
+    assert torch.equal(mm.winner(v), _reference_winner(v, mm.w_in))
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("units", [(0, 1), (0, 63), (40, 17), (62, 63), (27, 9, 3),
+                                   tuple(range(64))])
+@pytest.mark.parametrize("offset", [0.0, 1e-3, 0.5])
+def test_exact_ties_go_to_the_lowest_index(device, units, offset):
+    g = torch.Generator().manual_seed(len(units))
+    batch = 6
+    mm = MotorMap(batch_size=batch).to(device)
+    mm.reset_parameters(generator=g)
+    v = torch.where(torch.rand(batch, 25, generator=g) < 0.5, -1.0, 1.0).double()
+    v[-1] = torch.rand(25, generator=g, dtype=torch.float64) * 2 - 1  # one not saturated
+    # identical copies of one unit, nearer to v than every other unit (offset 0: on v)
+    copy_ = v + offset * torch.randn(batch, 25, generator=g, dtype=torch.float64) / 5
+    for r in units:
+        mm.w_in[:, r] = copy_.to(device)
+    v = v.to(device)
+    assert mm.winner(v).cpu().tolist() == [min(units)] * batch
+    assert torch.equal(mm.winner(v), _reference_winner(v, mm.w_in))
+
+
+@pytest.mark.parametrize("dtype, rtol", [(torch.float64, 1e-12), (torch.float32, 1e-5)])
+@pytest.mark.parametrize("scale", [0.1, 1e-3, 1e-100])
+@pytest.mark.parametrize("seed", range(5))
+def test_near_ties_differ_only_by_rounding(dtype, rtol, scale, seed):
+    # units whose differences from v are permutations of one another are at one distance in
+    # exact arithmetic; summed in another order they round apart, so which of them wins is
+    # rounding: the winner must be within rounding of the reference's nearest distance
+    g = torch.Generator().manual_seed(seed)
+    batch, d = 64, 25
+    mm = MotorMap(batch_size=batch, dtype=dtype)
+    mm.reset_parameters(generator=g)
+    v = torch.where(torch.rand(batch, d, generator=g) < 0.5, -1.0, 1.0).to(dtype)
+    diff = (scale * torch.randn(batch, d, generator=g, dtype=torch.float64)).to(dtype)
+    group = torch.randperm(mm.n_units, generator=g)[:16]
+    for r in group.tolist():
+        mm.w_in[:, r] = v - diff[:, torch.randperm(d, generator=g)]
+    s, ref = mm.winner(v), _reference_winner(v, mm.w_in)
+    d2 = _sq_dist(v, mm.w_in)
+    rows = torch.arange(batch)
+    assert torch.isin(s, group).all()
+    assert (d2[rows, s] - d2[rows, ref] <= rtol * d2[rows, ref]).all()
+    if scale == 0.1:  # the group's distances did round apart, so this tested something
+        assert (d2[:, group].amax(-1) > d2[:, group].amin(-1)).any()
+
+
 def _one_step(device, drf, active=None):
     mm = _line_map(batch_size=2, eps=(0.5, 0.5), eps_out=(0.25, 0.25), sigma=(1.0, 1.0),
                    sigma_out=(2.0, 2.0), device=device)

@@ -9,6 +9,7 @@ start-up, before it writes anything (``neffer.app``'s start callback).
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -83,6 +84,8 @@ class Components:
     """The suite the trained robots are evaluated on (``eval``)."""
     suite_arenas: dict[str, Layout] = field(default_factory=dict)
     """The suite's named arenas, loaded."""
+    threads: int = 1
+    """torch's intra-op threads (``threads``)."""
 
     def make_agent(self, batch_size: int) -> Agent:
         """A fresh :class:`~neffer.loop.Agent` for ``batch_size`` robots (the reflexes are
@@ -169,6 +172,19 @@ def _arena_file(name: str, config_dirs: Sequence[str | Path],
                       f"{arena_names()}{also}")
 
 
+@functools.lru_cache(maxsize=64)
+def _arena(where: str | Path, robot_side: float, mtime: float) -> Layout:
+    """An arena file, loaded once per file, version (``mtime``) and robot size: every run
+    builds its arenas at start-up, and a sweep or a test session builds many runs."""
+    return load_arena(where, robot_side=robot_side)
+
+
+def _load_arena(where: str | Path, robot_side: float) -> Layout:
+    path = Path(where) if not isinstance(where, str) or where not in arena_names() else None
+    mtime = path.stat().st_mtime if path is not None and path.exists() else 0.0
+    return _arena(where, robot_side, mtime)
+
+
 def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
     """Build and validate every block that a run uses; a bad value raises
     :class:`ConfigError` naming the key and its allowed range. ``config_dirs``: the run's
@@ -201,15 +217,15 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
     eval_layouts = {}
     for name in protocol.eval_arenas:
         where = _arena_file(name, config_dirs)
-        eval_layouts[name] = checked(f"protocol.eval_arenas[{name}]", lambda w=where: load_arena(
-            w, robot_side=world.robot_side))
+        eval_layouts[name] = checked(f"protocol.eval_arenas[{name}]", lambda w=where: _load_arena(
+            w, world.robot_side))
     suite = checked("eval", lambda: SuiteConfig(**_tuples(_group(cfg, "eval")))) if (
         "eval" in cfg) else SuiteConfig(name="none", arenas=(), layouts=0)
     suite_arenas = {}
     for name in suite.arenas:
         where = _arena_file(name, config_dirs, key="eval.arenas")
-        suite_arenas[name] = checked(f"eval.arenas[{name}]", lambda w=where: load_arena(
-            w, robot_side=world.robot_side))
+        suite_arenas[name] = checked(f"eval.arenas[{name}]", lambda w=where: _load_arena(
+            w, world.robot_side))
     logger = checked("logger", lambda: LoggerConfig(**_group(cfg, "logger")))
     if logger.name == "tensorboard":
         try:
@@ -234,6 +250,10 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
     except ValueError as exc:
         raise ConfigError(str(exc)) from exc
     seeds = _seeds(to_plain(cfg.get("seed", 0)))
+    threads = cfg.get("threads", 1)
+    if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= 256:
+        raise ConfigError(f"threads must be an int in [1, 256] (torch's intra-op threads), "
+                          f"got {threads!r}")
     if tuning is not None and len(seeds) > 1:
         raise ConfigError(f"seed: cnn={cnn['templates']} tunes one robot's templates, so it "
                           f"runs one seed per run (got {seeds}); sweep the seeds with "
@@ -243,4 +263,4 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
                       motor_map=motor_map, navigation=navigation, designed=designed,
                       protocol=protocol, seeds=seeds,
                       feature=cnn["feature"], tuning=tuning, logger=logger, pruned=pruned,
-                      suite=suite, suite_arenas=suite_arenas)
+                      suite=suite, suite_arenas=suite_arenas, threads=threads)

@@ -251,5 +251,8 @@ class RootSchema:
     eval: Any = MISSING
     seed: Any = 0
     """An int, or a list of ints: robots run in lockstep, one per seed."""
+    threads: int = 1
+    """torch's intra-op threads for the run (``torch.set_num_threads``): 1 suits a sweep whose
+    jobs share the cores (docs/performance.md)."""
     resume: Optional[str] = None  # noqa: UP045 - OmegaConf needs Optional
     """A run directory to continue from its last checkpoint, with the run's own overrides."""

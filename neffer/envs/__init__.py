@@ -16,7 +16,9 @@ the DRF of eq. (7). Modules:
 * :mod:`neffer.envs.options`: :class:`NavigationOptions`, the options, their checks, the spaces;
 * :mod:`neffer.envs.core`: :class:`NavigationCore`, one step of B robots (both envs run it);
 * :mod:`neffer.envs.navigation`: :class:`NavigationEnv`, the single environment;
-* :mod:`neffer.envs.vector`: :class:`NavigationVectorEnv`, N robots in one ``WorldBatch``.
+* :mod:`neffer.envs.vector`: :class:`NavigationVectorEnv`, N robots in one ``WorldBatch``;
+* :mod:`neffer.envs.policy`: :class:`ModelPolicy`, a trained model (stable-baselines3) as a
+  policy of the loop, for the evaluation on the experiment's suites.
 
 See ``docs/envs.md``. The core package does not import this subpackage.
 """
@@ -40,11 +42,12 @@ from neffer.envs.options import (
     STARTS,
     NavigationOptions,
 )
+from neffer.envs.policy import ModelPolicy, model_agents
 from neffer.envs.vector import NavigationVectorEnv
 
 __all__ = ["ENV_ID", "ACTIONS", "DEFAULT_MAX_EPISODE_STEPS", "DEFAULT_TURNS", "LAYOUTS",
-           "OBSERVATIONS", "STARTS", "NavigationCore", "NavigationEnv", "NavigationOptions",
-           "NavigationVectorEnv", "Transition"]
+           "OBSERVATIONS", "STARTS", "ModelPolicy", "NavigationCore", "NavigationEnv",
+           "NavigationOptions", "NavigationVectorEnv", "Transition", "model_agents"]
 
 ENV_ID = "neffer/Navigation-v0"
 """The registered id."""
