@@ -44,9 +44,10 @@ setup: $(TESTS)
 run: $(CORE)
 	$(BIN)/python -m neffer
 
+# the tests in as many processes as there are cores (pytest-xdist): each runs one torch thread
 test: $(TESTS)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto
 
 lint: $(TESTS)
 	$(BIN)/ruff check .
@@ -58,12 +59,13 @@ bench: $(EXPERIMENTS)
 	$(BIN)/python benchmarks/bench_tuning.py
 	$(BIN)/python benchmarks/bench_env.py
 	$(BIN)/python benchmarks/bench_layer.py
+	$(BIN)/python benchmarks/bench_eval.py
 
 pictures: $(CORE)
 	$(BIN)/python experiments/pictures.py --arena training --steps 300 --seed 0 --out outputs/pictures
 
 reproduce: $(EXPERIMENTS)
-	$(BIN)/python experiments/reproduce.py --seeds 10 --jobs 2 --doc docs/reproduction.md
+	$(BIN)/python experiments/reproduce.py --seeds 20 --study-seeds 10 --jobs 2 --doc docs/reproduction.md
 
 compare: $(EXPERIMENTS)
 	$(BIN)/python experiments/rl_baseline.py --seeds 10 --jobs 2

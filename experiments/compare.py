@@ -68,6 +68,7 @@ def run_sweep(out: Path, seeds: int, jobs: int, launcher: str, overrides: list[s
     shutil.rmtree(out / "runs", ignore_errors=True)  # no job of an older sweep in the tables
     cmd = [sys.executable, "-m", "neffer", "--multirun", f"seed={seed_list}",
            f"cnn={','.join(ARMS)}", "cnn.feature=tanh",
+           "eval=none",  # this doc still reads the protocol's per-arena evaluations
            f"hydra/launcher={launcher}",
            f"hydra.sweep.dir={out / 'runs'}",
            *overrides]

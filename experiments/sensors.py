@@ -108,8 +108,9 @@ def run_one(name: str, overrides: tuple[str, ...], seeds: str, out: Path,
     if (run_dir / "summary.json").exists():
         return 0.0
     run_dir.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, "-m", "neffer", seeds, *overrides, f"hydra.run.dir={run_dir}",
-           *extra]
+    # eval=none: this doc still reads the protocol's per-arena evaluations
+    cmd = [sys.executable, "-m", "neffer", seeds, "eval=none", *overrides,
+           f"hydra.run.dir={run_dir}", *extra]
     t0 = time.perf_counter()
     with (run_dir / "run.log").open("w") as log:
         subprocess.run(cmd, cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT)

@@ -8,9 +8,14 @@ from pathlib import Path
 from types import ModuleType
 
 import pytest
+import torch
 
 import neffer.app  # noqa: F401  (registers the structured configs and resolvers)
 from neffer.config import compose_config
+
+# one torch thread per test process, as the app's default (threads=1): `make test` runs the
+# tests in a process per core
+torch.set_num_threads(1)
 
 ROOT = Path(__file__).resolve().parent.parent
 CONF = ROOT / "conf"

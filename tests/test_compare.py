@@ -14,7 +14,7 @@ compare = load_experiment("compare")
 TINY = ["protocol.phase1_rf_updates=3", "protocol.phase1_max_iterations=200",
         "protocol.phase2_iterations=150", "protocol.eval_iterations=20",
         "protocol.checkpoint_every=100", "cnn.tuning.every=10", "cnn.tuning.min_samples=16",
-        "cnn.blackbox.segment=20"]
+        "cnn.blackbox.segment=20", "eval=none"]
 
 
 @pytest.mark.skipif(importlib.util.find_spec("hydra_plugins.hydra_joblib_launcher") is None,

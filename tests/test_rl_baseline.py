@@ -109,17 +109,13 @@ def test_sb3_adapter_steps_the_vector_env_with_sb3_time_limits(obs):
     assert np.array_equal(single.reset(seed=7)[0], first[1])
 
 
-def test_iqm_and_its_stratified_bootstrap_interval():
+def test_the_table_cell_gives_the_iqm_of_rliable_with_its_interval():
     x = [1, 2, 3, 4, 5, 6, 7, 100]
-    assert stats.iqm(x) == pytest.approx(4.5)  # the middle half: 3, 4, 5, 6
-    q, lo, hi = stats.iqm_ci(x)
+    text = stats.ms_iqm(x)  # the middle half: 3, 4, 5, 6
+    q, lo, hi = (float(v) for v in text.split("IQM ")[1].replace("[", "").replace("]", "")
+                 .replace(",", "").split())
     assert q == pytest.approx(4.5) and lo <= q <= hi
-    assert stats.iqm_ci([2.0] * 5) == (2.0, 2.0, 2.0)
-    # stratified: each task's runs are resampled on their own; a constant task stays put
-    scores = np.column_stack([np.arange(10.0), np.full(10, 3.0)])
-    q, lo, hi = stats.stratified_iqm(scores)
-    assert q == pytest.approx(stats.iqm(scores)) and lo < q < hi
-    assert stats.stratified_iqm(scores) == stats.stratified_iqm(scores)  # seeded
+    assert text.startswith("16 ± ") and stats.ms_iqm(x) == text  # seeded: the same interval
 
 
 @pytest.mark.parametrize("n,d", [(5, 1.68), (10, 0.996), (30, 0.529)])

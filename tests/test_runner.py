@@ -75,3 +75,14 @@ def test_an_entrant_whose_policy_the_agent_lacks_is_refused(trained):
     with pytest.raises(ValueError, match="acts by policy 'ppo'"):
         run_suite(frozen_agents(parts, exp.agent.net), [Entrant("rl", 0, 0, "ppo")], eps[:1],
                   parts.world, trained=exp.agent)
+
+
+@pytest.mark.parametrize("cls", ["MotorMap", "RewardFunction"])
+def test_the_learners_name_every_per_robot_entry_of_their_state(cls):
+    # what the evaluation replicates over a robot's episodes: exactly the entries whose shape
+    # follows the batch
+    import neffer
+
+    learner = getattr(neffer, cls)
+    one, two = learner(batch_size=1).state_dict(), learner(batch_size=2).state_dict()
+    assert sorted(learner.PER_ROBOT) == sorted(k for k in one if one[k].shape != two[k].shape)

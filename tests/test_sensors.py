@@ -46,7 +46,7 @@ def test_a_tiny_study_writes_every_table_and_keeps_the_discussion(tmp_path, monk
     doc.write_text("stale tables\n<!-- discussion -->\nwhat it means\n")
     sensors.main([*SMALL, "--out", str(tmp_path / "out"), "--doc", str(doc), "--jobs", "1",
                   "protocol.phase2_iterations=60", "protocol.eval_iterations=20",
-                  "protocol.phase1_max_iterations=150"])
+                  "protocol.phase1_max_iterations=150", "eval=none"])
     text = doc.read_text()
     assert text.endswith("<!-- discussion -->\nwhat it means\n") and "stale tables" not in text
     for row in ("| 0 | none |", "| — | reflex-only control |", "| 2 | lowest |",

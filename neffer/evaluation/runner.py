@@ -68,20 +68,6 @@ def stream_seed(seed: int, episode: Episode) -> int:
     return int((int(state[0]) << 31) ^ int(state[1]))
 
 
-def _batched_keys(make_agent: Callable[[int], Agent]) -> dict[str, set[str]]:
-    """Per learner (``reward``, ``motor_map``): the state keys with a leading robot dim (those
-    whose shape follows the batch size)."""
-    one, two = make_agent(1), make_agent(2)
-    keys = {}
-    for name in ("reward", "motor_map"):
-        a, b = getattr(one, name), getattr(two, name)
-        if a is None:
-            continue
-        sa, sb = a.state_dict(), b.state_dict()
-        keys[name] = {k for k in sa if sa[k].shape != sb[k].shape}
-    return keys
-
-
 def _replicate(make_agent: Callable[[int], Agent], trained: Agent | None, rows: torch.Tensor
                ) -> Agent:
     """An agent for ``len(rows)`` robots whose robot ``j`` has the learned state of the
@@ -89,11 +75,11 @@ def _replicate(make_agent: Callable[[int], Agent], trained: Agent | None, rows: 
     agent = make_agent(len(rows))
     if trained is None:
         return agent
-    batched = _batched_keys(make_agent)
-    for name, keys in batched.items():
+    for name in ("reward", "motor_map"):
         src, dst = getattr(trained, name), getattr(agent, name)
         if src is None or dst is None:
             continue
+        keys = set(type(src).PER_ROBOT)
         state = src.state_dict()
         dst.load_state_dict({k: v.index_select(0, rows).clone() if k in keys else v.clone()
                              for k, v in state.items()})

@@ -29,6 +29,7 @@ comes only from caller-given uniform draws or generators, never the global RNG.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable
 from typing import Any
@@ -92,6 +93,9 @@ class MotorMap(nn.Module):
     ``rate_table`` (t_max + 1, 6) the annealed rates and the denominators ``2 sigma^2`` at
     every count (empty above ``t_max = 2**16``, where they are computed per step).
     """
+
+    PER_ROBOT: tuple[str, ...] = ("w_in", "w_out", "amp", "b", "t", "wins")
+    """The state's entries with a leading robot dimension (B, ...): a robot's own map."""
 
     w_in: torch.Tensor
     w_out: torch.Tensor
@@ -162,7 +166,8 @@ class MotorMap(nn.Module):
         self.register_buffer("neg_d2", -(grid[None, :, :] - grid[:, None, :]).square().sum(-1),
                              persistent=False)
         self.register_buffer("offsets", torch.arange(b) * n, persistent=False)
-        table = (self._with_denominators(self._schedule(range(self.t_max + 1)))
+        table = (self._with_denominators(_schedule_table(
+                     self.t_max, *(tuple(getattr(self, name)) for name in _RATES)))
                  if self.t_max <= _TABLE_MAX_T else torch.zeros(0, 6, **kw))
         self.register_buffer("rate_table", table, persistent=False)
         self.reset_parameters()
@@ -225,14 +230,9 @@ class MotorMap(nn.Module):
         return dict(zip(_RATES, r.unbind(0), strict=True))
 
     def _schedule(self, ts: Iterable[int]) -> torch.Tensor:
-        """(len(ts), 4) float64: ``eps, eps_out, sigma, sigma_out`` at the counts ``ts``.
-
-        Scalar ``math.pow``, i.e. the values :meth:`anneal` gives for one robot, whatever the
-        batch (a vectorised ``torch.pow`` may differ from it in the last bit)."""
-        t_max = self.t_max
-        pairs = [getattr(self, name) for name in _RATES]
-        return torch.tensor([[x_i * math.pow(x_f / x_i, min(t, t_max) / t_max)
-                              for x_i, x_f in pairs] for t in ts], dtype=torch.float64)
+        """(len(ts), 4) float64: ``eps, eps_out, sigma, sigma_out`` at the counts ``ts``
+        (:func:`_schedule_rows`)."""
+        return _schedule_rows(ts, self.t_max, [tuple(getattr(self, name)) for name in _RATES])
 
     def _with_denominators(self, r: torch.Tensor) -> torch.Tensor:
         """(K, 4) float64 rates -> (K, 6) in the weights' dtype: the rates, then the
@@ -388,3 +388,19 @@ class MotorMap(nn.Module):
     def distinct_winners(self) -> torch.Tensor:
         """(B,) int64: how many units have been updated as the winner at least once."""
         return (self.wins > 0).sum(-1)
+
+
+def _schedule_rows(ts: Iterable[int], t_max: int,
+                   pairs: list[tuple[float, float]]) -> torch.Tensor:
+    """(len(ts), 4) float64 annealed rates at the counts ``ts``: scalar ``math.pow``, i.e.
+    the values :meth:`MotorMap.anneal` gives for one robot, whatever the batch (a vectorised
+    ``torch.pow`` may differ from it in the last bit)."""
+    return torch.tensor([[x_i * math.pow(x_f / x_i, min(t, t_max) / t_max)
+                          for x_i, x_f in pairs] for t in ts], dtype=torch.float64)
+
+
+@functools.lru_cache(maxsize=16)
+def _schedule_table(t_max: int, *pairs: tuple[float, float]) -> torch.Tensor:
+    """The rates at every count 0..t_max, computed once per schedule: every motor map of a
+    run (the evaluation builds several) shares it (callers copy it, never write it)."""
+    return _schedule_rows(range(t_max + 1), t_max, list(pairs))

@@ -86,6 +86,10 @@ class RewardFunction(nn.Module):
     Per iteration, call ``S = rf.observe(y)`` and then ``rf.learn(collision, found)``.
     """
 
+    PER_ROBOT: tuple[str, ...] = ("m", "y_prev", "has_prev", "s_hist", "n_s", "quiet",
+                                  "n_updates")
+    """The state's entries with a leading robot dimension (B, ...): a robot's own RF."""
+
     m: torch.Tensor
     y_prev: torch.Tensor
     has_prev: torch.Tensor
