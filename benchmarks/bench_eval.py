@@ -2,7 +2,7 @@
 robot-iteration, with the thread count on an idle and on a busy machine.
 
     .venv/bin/python benchmarks/bench_eval.py [--seeds 7] [--iters 150] [--rounds 3]
-        [--alone 12] [--protocol-seeds 21] [--threads 1,2]
+        [--alone 12] [--protocol-seeds 21] [--protocol-iters 600] [--threads 1,2]
 
 Cases, each timed ``--rounds`` times (medians; the rounds take turns, so a slow spell of the
 shared machine falls on every case):
@@ -14,8 +14,9 @@ shared machine falls on every case):
    batch of one), on ``--alone`` of them; robot-iterations per second;
 3. **protocol vs the bare loop**: the experiment (``neffer.protocol.Experiment``, its records,
    logging and phase bookkeeping) of ``--protocol-seeds`` seeds (3 robots each) against the
-   bare ``Loop.step`` of as many robots in the same modes (``bench_loop``'s case): seconds per
-   robot-iteration, and their ratio;
+   bare ``Loop.step`` of as many robots in the same modes (``bench_loop``'s case), each built
+   and run whole for ``--protocol-iters`` iterations: seconds per robot-iteration, and their
+   ratio;
 4. **threads**: the suite in lockstep at each ``--threads`` count, on the idle machine and with
    a busy-loop process on one core (as in a ``--jobs 2`` sweep, where the other job holds the
    other core).
@@ -84,8 +85,10 @@ def _alone_rate(parts, exp, episodes, entrants, iters: int, n: int) -> float:
 
 
 def _protocol_vs_loop(seeds: int, iters: int) -> tuple[float, float]:
-    """Seconds per robot-iteration: the experiment's phase 2 (all learners in it from the
-    start: phase1_rf_updates=0) and the bare loop of as many robots in its modes."""
+    """Seconds per robot-iteration, each run built and run whole: the experiment's phase 2
+    (all learners in it from the start: phase1_rf_updates=0; its records, logging and phase
+    bookkeeping), against the bare loop of as many robots in its modes (its world and agent
+    built the same way)."""
     import torch
 
     from neffer import Experiment, Loop, Modes, RobotRNG, WorldBatch
@@ -96,21 +99,25 @@ def _protocol_vs_loop(seeds: int, iters: int) -> tuple[float, float]:
                                  f"protocol.phase2_iterations={iters}",
                                  "protocol.eval_iterations=0",
                                  f"seed=[{','.join(map(str, seed_list))}]"))
-    exp = Experiment(make_agent=parts.make_agent, world_config=parts.world, layout=parts.layout,
-                     eval_layouts={}, seeds=parts.seeds, protocol=parts.protocol)
-    b = exp.batch_size
     t0 = time.perf_counter()
+    exp = Experiment(make_agent=parts.make_agent, world_config=parts.world,
+                     layout=parts.layout, eval_layouts={}, seeds=parts.seeds,
+                     protocol=parts.protocol)
     exp.run(progress_bar=False)
+    b = exp.batch_size
     protocol = (time.perf_counter() - t0) / (b * iters)
-    agent = parts.make_agent(b)
-    loop = Loop(WorldBatch(parts.layout, batch_size=b, config=parts.world), agent,
-                RobotRNG(seed_list * 3))
     n = seeds
-    policy = torch.tensor([0] * n + [-1] * n + [1] * n)
     lr = torch.tensor([True] * n + [False] * 2 * n)
-    modes = Modes(learn_rf=torch.tensor([True] * 2 * n + [False] * n), policy=policy,
-                  learn_mm=lr, explore_mm=lr)
+    modes = Modes(learn_rf=torch.tensor([True] * 2 * n + [False] * n),
+                  policy=torch.tensor([0] * n + [-1] * n + [1] * n), learn_mm=lr,
+                  explore_mm=lr)
     t0 = time.perf_counter()
+    agent = parts.make_agent(b)
+    rng = RobotRNG(seed_list * 3)
+    agent.reward.reset_parameters(uniform=rng.uniform(len(parts.world.cs_names)))
+    mm = agent.motor_map
+    mm.reset_parameters(uniform=rng.uniform(mm.w_in.shape[1] * (mm.w_in.shape[2] + 2)))
+    loop = Loop(WorldBatch(parts.layout, batch_size=b, config=parts.world), agent, rng)
     for _ in range(iters):
         loop.step(modes)
     bare = (time.perf_counter() - t0) / (b * iters)
@@ -124,6 +131,7 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--alone", type=int, default=12, help="robot-episodes run one by one")
     p.add_argument("--protocol-seeds", type=int, default=21)
+    p.add_argument("--protocol-iters", type=int, default=600)
     p.add_argument("--threads", default="1,2")
     args = p.parse_args()
     import torch
@@ -146,11 +154,11 @@ def main() -> None:
     print(f"| suite in lockstep ({b} robots) | {m_lock:,.0f} | {m_lock / m_alone:.1f}x |")
     print(f"| one by one ({args.alone} robot-episodes) | {m_alone:,.0f} | 1.0x |")
 
-    prot, bare = zip(*[_protocol_vs_loop(args.protocol_seeds, args.iters)
+    prot, bare = zip(*[_protocol_vs_loop(args.protocol_seeds, args.protocol_iters)
                        for _ in range(args.rounds)], strict=True)
     mp, mb = statistics.median(prot), statistics.median(bare)
     print(f"\nprotocol vs the bare loop: {args.protocol_seeds} seeds = "
-          f"{3 * args.protocol_seeds} robots, phase 2, {args.iters} iterations")
+          f"{3 * args.protocol_seeds} robots, phase 2, {args.protocol_iters} iterations")
     print("| case | us / robot-iteration | ratio |\n|---|---:|---:|")
     print(f"| Experiment (records, logging, phases) | {mp * 1e6:.1f} | {mp / mb:.2f}x |")
     print(f"| bare Loop.step, same modes | {mb * 1e6:.1f} | 1.00x |")

@@ -58,10 +58,20 @@ NAVIGATOR = ("paper_literal", "nav_free", "nav_turn_and_step", "nav_symmetric",
 """Study variants of the navigator: run whole (control and evaluations), not learners only."""
 
 
-def _neffer(*args: str) -> None:
+def _neffer(*args: str, wait: bool = True) -> subprocess.Popen:
+    """Run ``python -m neffer`` with ``args``; ``wait=False``: in the background (the caller
+    waits, :func:`_done`)."""
     cmd = [sys.executable, "-m", "neffer", *args]
     print("$", " ".join(cmd), flush=True)
-    subprocess.run(cmd, cwd=ROOT, check=True)
+    proc = subprocess.Popen(cmd, cwd=ROOT)
+    if wait:
+        _done(proc)
+    return proc
+
+
+def _done(proc: subprocess.Popen) -> None:
+    if proc.wait() != 0:
+        raise subprocess.CalledProcessError(proc.returncode, proc.args)
 
 
 def _runs(summary_path: Path) -> list[dict]:
@@ -246,6 +256,8 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
         if (main_dir / name).exists():
             shutil.copy(main_dir / name, figures / f"reproduction_{name}")
     study = _study_rows(study_dir) if study_dir is not None and study_dir.exists() else {}
+    if nav_dir is not None:  # the navigator variants' claims (and the baseline's) too
+        study = {**study, **{k: v for k, v in _study_rows(nav_dir).items() if k not in study}}
     first = runs[0]
     suite = rep["suite"]
     family = _suite.Family()
@@ -347,27 +359,41 @@ def main(argv: list[str] | None = None) -> None:
         write_doc(Path(args.doc), main_dir, out / "study", "make reproduce", wall,
                   out / "navigator", summed=True)
         return
-    _neffer(seeds, f"eval={args.suite}", "protocol.eval_iterations=0",
-            f"hydra.run.dir={main_dir}", *args.overrides)
+    # the main run in the background, beside the claims sweep (one core each); then the
+    # navigator sweep on every core
+    main_run = _neffer(seeds, f"eval={args.suite}", "protocol.eval_iterations=0",
+                       f"hydra.run.dir={main_dir}", *args.overrides, wait=False)
     study_dir = nav_dir = None
-    if args.study != "none":
-        names = (sorted(p.stem for p in STUDY_DIR.glob("*.yaml")) if args.study == "all"
-                 else args.study.split(","))
-        claims = ["baseline"] + [n for n in names if n != "baseline" and n not in NAVIGATOR]
-        study_dir, nav_dir = out / "study", out / "navigator"
-        shutil.rmtree(study_dir, ignore_errors=True)
-        shutil.rmtree(nav_dir, ignore_errors=True)
-        launch = (["hydra/launcher=joblib", f"hydra.launcher.n_jobs={args.jobs}"]
-                  if args.jobs > 1 else [])
-        _neffer("--multirun", f"+study={','.join(claims)}", study_seeds,
-                "protocol.control=false", "protocol.designed=false",
-                "protocol.eval_iterations=0", "protocol.eval_arenas=[]", "eval=none",
-                f"hydra.sweep.dir={study_dir}", *launch, *args.overrides)
-        navigator = [n for n in names if n in NAVIGATOR]
-        if navigator:
-            _neffer("--multirun", f"+study={','.join(['baseline', *navigator])}", study_seeds,
-                    "eval=light", "protocol.eval_iterations=0", f"hydra.sweep.dir={nav_dir}",
-                    *launch, *args.overrides)
+    try:
+        if args.study != "none":
+            names = (sorted(p.stem for p in STUDY_DIR.glob("*.yaml")) if args.study == "all"
+                     else args.study.split(","))
+            navigator = [n for n in names if n in NAVIGATOR]
+            # the navigator sweep runs the baseline whole; its claims come from there
+            claims = ([] if navigator else ["baseline"]) + [
+                n for n in names if n != "baseline" and n not in NAVIGATOR]
+            study_dir, nav_dir = out / "study", out / "navigator"
+            shutil.rmtree(study_dir, ignore_errors=True)
+            shutil.rmtree(nav_dir, ignore_errors=True)
+
+            def launch(jobs: int) -> list[str]:
+                return (["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"]
+                        if jobs > 1 else [])
+            if claims:
+                _neffer("--multirun", f"+study={','.join(claims)}", study_seeds,
+                        "protocol.control=false", "protocol.designed=false",
+                        "protocol.eval_iterations=0", "protocol.eval_arenas=[]", "eval=none",
+                        f"hydra.sweep.dir={study_dir}", *launch(max(1, args.jobs - 1)),
+                        *args.overrides)
+            _done(main_run)
+            if navigator:
+                _neffer("--multirun", f"+study={','.join(['baseline', *navigator])}",
+                        study_seeds, "eval=light", "protocol.eval_iterations=0",
+                        f"hydra.sweep.dir={nav_dir}", *launch(args.jobs), *args.overrides)
+        _done(main_run)
+    finally:
+        if main_run.poll() is None:
+            main_run.terminate()
     command = "make reproduce" if argv is None and len(sys.argv) == 1 else \
         "python experiments/reproduce.py " + " ".join(argv if argv is not None else sys.argv[1:])
     write_doc(Path(args.doc), main_dir, study_dir, command, time.perf_counter() - t0, nav_dir)

@@ -213,6 +213,8 @@ class Experiment:
 
         stage = self.stages[self.progress.stage]
         p = self.protocol
+        if self.loop is None and stage != "train" and self._stage_done(stage):
+            return  # an evaluation of 0 iterations: no world to build
         if self.loop is None:
             self.loop = Loop(self._stage_world(), self.agent, self.rng, self.progress.pruned)
             if self.progress.stage == 0 and self.progress.t == 0:

@@ -58,6 +58,13 @@ class Records:
         self._rows: list[np.ndarray] = []
         self.weights: list[np.ndarray] = []  # (n_robots, 1 + C): iteration, RF weights
         self.tracks: dict[str, list[np.ndarray]] = {}  # per evaluation stage: (B, 4) rows
+        self._forget_last(b)
+
+    def _forget_last(self, b: int) -> None:
+        """No last iteration to compare with (what :meth:`add` skips is then added anew)."""
+        self._last_cell = np.full((b, 2), np.iinfo(np.int64).min, dtype=np.int64)
+        self._last_seg = np.full(b, -1, dtype=np.int64)
+        self._last_key: np.ndarray | None = None
 
     def add(self, seg: torch.Tensor, active: torch.Tensor, it: Iteration, wall: float) -> None:
         """Accumulate one iteration: robot r into segment ``seg[r]`` where ``active[r]``."""
@@ -82,12 +89,23 @@ class Records:
             cur = acc["settle_max"][seg, cols]
             acc["settle_max"][seg, cols] = torch.where(active, torch.maximum(cur, st), cur)
             keys = it.pattern.sign().to(torch.int8).reshape(b, -1).numpy()
-        cells = np.floor(it.result.pose[:, :2].numpy() / CELL_PX).astype(np.int64).tolist()
-        segs = seg.tolist()
-        for r in active.nonzero().squeeze(1).tolist():
-            self.cells[segs[r]][r].add(tuple(cells[r]))
-            if keys is not None:
+        cells = np.floor(it.result.pose[:, :2].numpy() / CELL_PX).astype(np.int64)
+        segs = seg.numpy()
+        on = active.numpy()
+        # a robot stays in its cell, and often on its pattern, for several iterations: only
+        # what differs from its last iteration (or is in another segment) can be new to a set
+        same_seg = segs == self._last_seg
+        new_cell = on & ~(same_seg & (cells == self._last_cell).all(axis=1))
+        for r in np.flatnonzero(new_cell).tolist():
+            self.cells[segs[r]][r].add((int(cells[r, 0]), int(cells[r, 1])))
+        if keys is not None:
+            last = self._last_key
+            fresh = last is None or last.shape != keys.shape
+            new_key = on if fresh else on & ~(same_seg & (keys == last).all(axis=1))
+            for r in np.flatnonzero(new_key).tolist():
                 self.patterns[segs[r]][r].add(keys[r].tobytes())
+            self._last_key = keys
+        self._last_cell, self._last_seg = cells, np.where(on, segs, -1)
 
     def state_dict(self) -> dict[str, Any]:
         self._flush()
@@ -98,6 +116,7 @@ class Records:
         for k, v in state.items():
             setattr(self, k, v)
         self._rows = []
+        self._forget_last(self.acc["iterations"].shape[1])
 
     def track(self, row: np.ndarray) -> None:
         """One iteration of the learners' trajectory (n, 5)."""
