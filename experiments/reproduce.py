@@ -26,8 +26,9 @@ sensor fault (``make reproduce`` -> ``docs/reproduction.md``).
 3. **Sensor fault**: the ``fault_F`` variant (front contact sensor broken) against the
    baseline: is k_F still learned?
 
-A variant's seeds run as one lockstep job (``seed=[...]``), the variants as the jobs of the
-multirun (``--jobs`` at once).
+A variant's seeds run as one lockstep job (``seed=[...]``), the variants one after the other;
+with ``--jobs 2`` the main run and then the navigator sweep run on one core, the claims sweep
+on the other.
 Extra arguments are Hydra overrides applied to every run (the tests use them for a tiny run).
 The hand-written discussion below the ``<!-- discussion -->`` marker of an existing doc is kept.
 """
@@ -48,6 +49,7 @@ import yaml
 from _stats import cell, ms, write_doc_keeping_discussion
 
 from neffer.app import summary_runs
+from neffer.evaluation.statistics import paired_t
 from neffer.protocol import CLAIMS, RF_KEYS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -101,33 +103,45 @@ def _weights_table(runs: list[dict]) -> list[str]:
     return lines
 
 
-def _navigator_table(nav: dict[str, Path], family: _suite.Family) -> tuple[list[str], list]:
+def _navigator_table(nav: dict[str, Path], family: _suite.Family) -> list[tuple]:
     """Per navigator variant (its run's ``evaluation.json`` on the light suite): the learner's
     normalised targets score on the procedural layouts with its t interval over seeds (the
-    primary endpoint's measure; its test against 0 is secondary, in the document's Holm
-    family), its collisions relative to its control's, cells visited."""
+    primary endpoint's measure), its paired difference from the default's (``baseline``, the
+    same seeds; the test is secondary, in the document's Holm family), its collisions
+    relative to its control's, cells visited."""
+    reps = {name: _suite.load(path) for name, path in nav.items()}
+    base = _suite.primary(reps["baseline"]) if "baseline" in reps else None
     rows = []
-    for name, path in nav.items():
-        rep = _suite.load(path)
+    for name, rep in reps.items():
         pe = _suite.primary(rep)
         ratio = [s["collision_ratio"] for s in rep["scores"] if s["agent"] == "learner"
                  and s["level"] in pe["levels"] and s["collision_ratio"] is not None]
         cells = _suite.seed_means(rep, "learner", pe["levels"], "cells_visited")
         ctl = _suite.seed_means(rep, "control", pe["levels"], "cells_visited")
-        rows.append((name, pe, float(np.mean(ratio)) if ratio else float("nan"),
-                     list(cells.values()), list(ctl.values()),
-                     family.add(f"navigator {name}: score > 0", pe["p"])))
+        vs = key = None
+        if base is not None and name != "baseline":
+            seeds = sorted(set(pe["per_seed"]) & set(base["per_seed"]))
+            vs = paired_t([pe["per_seed"][k] for k in seeds],
+                          [base["per_seed"][k] for k in seeds])
+            key = family.add(f"navigator {name} vs baseline", vs["p"])
+        rows.append((name, pe, vs, key, float(np.mean(ratio)) if ratio else float("nan"),
+                     list(cells.values()), list(ctl.values())))
     return rows
 
 
 def _navigator_lines(rows, adjusted) -> list[str]:
     lines = ["| variant | what changes | learner's normalised score, procedural [95% t] | "
-             "t p | Holm p | learner's collisions / control's | cells visited: learner | "
-             "control |", "|---|---|---:|---:|---:|---:|---:|---:|"]
-    for name, pe, ratio, cells, ctl, key in rows:
-        adj = adjusted[key]
+             "− baseline [95% t] | paired t p | Holm p | learner's collisions / control's | "
+             "cells visited: learner | control |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for name, pe, vs, key, ratio, cells, ctl in rows:
+        diff = p_t = p_h = ""
+        if vs is not None:
+            adj = adjusted[key]
+            diff = f"{vs['diff']:+.3f} [{vs['lo']:+.3f}, {vs['hi']:+.3f}]"
+            p_t, p_h = f"{vs['p']:.2g}", f"{adj.p:.2g}{' (rejected)' if adj.reject else ''}"
         lines.append(f"| {name} | {_variant_doc(name)} | {pe['mean']:+.3f} [{pe['lo']:+.3f}, "
-                     f"{pe['hi']:+.3f}] | {pe['p']:.2g} | {adj.p:.2g} | {ratio:.2f} | "
+                     f"{pe['hi']:+.3f}] | {diff} | {p_t} | {p_h} | {ratio:.2f} | "
                      f"{ms(cells)} | {ms(ctl)} |")
     return lines
 
@@ -301,7 +315,8 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
         *_suite.equivalence_table(equivalence, adjusted), "",
         *(["### The navigator's choices, one at a time", "",
            "`python -m neffer --multirun +study=...` with the study's seeds, each variant run "
-           "whole (learner, control, designed robot) and evaluated on the `light` suite:", "",
+           "whole (learner, control, designed robot) and evaluated on the `light` suite; each "
+           "variant against the default (`baseline`), paired over the seeds:", "",
            *_navigator_lines(nav_rows, adjusted), "",
            "Their claims of Fig. 4 are in the study table below."] if nav else []), "",
         *([f"![frozen paths, seed {first['seed']}: learner, control, designed, on a few "
@@ -340,12 +355,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--doc", default="docs/reproduction.md")
     ap.add_argument("--study", default="all", help="all, none, or variant names (comma list)")
     ap.add_argument("--jobs", type=int, default=1,
-                    help="jobs of the study multiruns at once (Hydra's joblib launcher)")
+                    help="2: the runs on two cores (the main run then the navigator sweep, "
+                         "beside the claims sweep); 1: one after the other")
     ap.add_argument("--doc-only", action="store_true",
                     help="write the doc from the runs already in --out, without running")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for every run")
     args = ap.parse_args(argv)
     out = Path(args.out).resolve()
+
     def seed_list(n: int) -> str:
         return "seed=[" + ",".join(str(s) for s in range(args.first_seed,
                                                          args.first_seed + n)) + "]"
@@ -359,11 +376,13 @@ def main(argv: list[str] | None = None) -> None:
         write_doc(Path(args.doc), main_dir, out / "study", "make reproduce", wall,
                   out / "navigator", summed=True)
         return
-    # the main run in the background, beside the claims sweep (one core each); then the
-    # navigator sweep on every core
+    # two lines of work, one core each: the main run then the navigator sweep, beside the
+    # claims sweep (with --jobs 1, one after the other)
+    parallel = args.jobs > 1
     main_run = _neffer(seeds, f"eval={args.suite}", "protocol.eval_iterations=0",
-                       f"hydra.run.dir={main_dir}", *args.overrides, wait=False)
+                       f"hydra.run.dir={main_dir}", *args.overrides, wait=not parallel)
     study_dir = nav_dir = None
+    running = [main_run]
     try:
         if args.study != "none":
             names = (sorted(p.stem for p in STUDY_DIR.glob("*.yaml")) if args.study == "all"
@@ -375,25 +394,24 @@ def main(argv: list[str] | None = None) -> None:
             study_dir, nav_dir = out / "study", out / "navigator"
             shutil.rmtree(study_dir, ignore_errors=True)
             shutil.rmtree(nav_dir, ignore_errors=True)
-
-            def launch(jobs: int) -> list[str]:
-                return (["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"]
-                        if jobs > 1 else [])
             if claims:
-                _neffer("--multirun", f"+study={','.join(claims)}", study_seeds,
-                        "protocol.control=false", "protocol.designed=false",
-                        "protocol.eval_iterations=0", "protocol.eval_arenas=[]", "eval=none",
-                        f"hydra.sweep.dir={study_dir}", *launch(max(1, args.jobs - 1)),
-                        *args.overrides)
+                running.append(_neffer(
+                    "--multirun", f"+study={','.join(claims)}", study_seeds,
+                    "protocol.control=false", "protocol.designed=false",
+                    "protocol.eval_iterations=0", "protocol.eval_arenas=[]", "eval=none",
+                    f"hydra.sweep.dir={study_dir}", *args.overrides, wait=not parallel))
             _done(main_run)
             if navigator:
-                _neffer("--multirun", f"+study={','.join(['baseline', *navigator])}",
-                        study_seeds, "eval=light", "protocol.eval_iterations=0",
-                        f"hydra.sweep.dir={nav_dir}", *launch(args.jobs), *args.overrides)
-        _done(main_run)
+                running.append(_neffer(
+                    "--multirun", f"+study={','.join(['baseline', *navigator])}",
+                    study_seeds, "eval=light", "protocol.eval_iterations=0",
+                    f"hydra.sweep.dir={nav_dir}", *args.overrides, wait=not parallel))
+        for proc in running:
+            _done(proc)
     finally:
-        if main_run.poll() is None:
-            main_run.terminate()
+        for proc in running:
+            if proc.poll() is None:
+                proc.terminate()
     command = "make reproduce" if argv is None and len(sys.argv) == 1 else \
         "python experiments/reproduce.py " + " ".join(argv if argv is not None else sys.argv[1:])
     write_doc(Path(args.doc), main_dir, study_dir, command, time.perf_counter() - t0, nav_dir)

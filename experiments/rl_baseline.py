@@ -44,6 +44,7 @@ import argparse
 import json
 import multiprocessing
 import time
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -120,6 +121,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", type=Path, default=Path("outputs/rl"), help="output folder")
     p.add_argument("--force", action="store_true",
                    help="rerun runs that already have a summary.json")
+    p.add_argument("--suite", default="light",
+                   help="the eval suite (conf/eval) every trained policy is evaluated on, "
+                        "beside a reflex-only control and the designed robot: "
+                        "evaluation.json per run (none: no suite evaluation)")
+    p.add_argument("--suite-overrides", nargs="*", default=[],
+                   help="overrides of the suite (eval.iterations=200 eval.starts=1 ...)")
     args = p.parse_args(argv)
     names = list(ARMS) if args.arms == "all" else [a.strip() for a in args.arms.split(",")
                                                     if a.strip()]
@@ -217,6 +224,45 @@ def training_env(arm: Arm, args: argparse.Namespace):
 
 
 # ---------------------------------------------------------------------------- evaluation
+class RandomModel:
+    """The random floor as a model: uniform actions over the arm's action space, from its
+    own generator (one draw per robot and call, so not per-robot streams: the random arm's
+    robots do not meet the control's noise)."""
+
+    def __init__(self, space, seed: int) -> None:
+        self.space, self.rng = space, np.random.default_rng(seed)
+
+    def predict(self, obs, deterministic: bool = True):
+        b = len(obs)
+        low, high = self.space.low, self.space.high
+        return self.rng.uniform(low, high, size=(b, *low.shape)).astype(np.float32), None
+
+
+def suite_evaluation(model, arm: Arm, seed: int, suite: str, run_dir: Path,
+                     overrides: Sequence[str] = ()) -> dict[str, Any]:
+    """The frozen policy on the ``suite`` (``neffer.envs.ModelPolicy``, deterministic
+    actions) beside a reflex-only control and the designed robot of the same seed, on the same
+    episodes, as the experiment's robots are (``neffer.evaluation``): ``evaluation.json`` and
+    ``evaluation_paths.png`` in ``run_dir``; returns the report's summary."""
+    from neffer.config import build, compose_config
+    from neffer.envs import NavigationOptions, model_agents
+    from neffer.evaluation import Entrant, run_suite
+    from neffer.evaluation.trained import report, shown_episodes, suite_episodes, write_outputs
+
+    parts = build(compose_config(f"eval={suite}", *overrides))
+    options = NavigationOptions(observation=arm.obs, action=ACTION[arm.algo])
+    episodes = suite_episodes(parts)
+    entrants = [Entrant(arm.name, seed, 0, "model"), Entrant("control", seed, 0, None),
+                Entrant("designed", seed, 0, "designed")]
+    shown = shown_episodes(episodes)
+    index = {id(ep): e for e, ep in enumerate(episodes)}
+    ev = run_suite(model_agents(model, options, parts.designed), entrants, episodes,
+                   options.world, keep_paths=lambda i, ep: index[id(ep)] in shown)
+    rep = report(ev, parts.suite)
+    write_outputs(run_dir, ev, rep, options.world)
+    return {"suite": suite, "by_level": rep["by_level"]}
+
+
 def rates(targets: int, collisions: int, n: int) -> tuple[float, float]:
     """Per 1000 iterations, as ``neffer.protocol.records.Records.segment``."""
     per = 1000.0 / n if n else float("nan")
@@ -291,6 +337,7 @@ def run_one(arm: Arm, seed: int, args: argparse.Namespace) -> dict[str, Any]:
 
         def policy(obs):
             return space.sample()
+        model = RandomModel(space, seed)
     else:
         from stable_baselines3 import DQN, PPO
 
@@ -318,6 +365,8 @@ def run_one(arm: Arm, seed: int, args: argparse.Namespace) -> dict[str, Any]:
     evals = {f"eval_{arena}": evaluate(policy, arm, arena, args.eval_steps, seed)
              for arena in ARENAS}
     sampled = sampled_evals(model, arm, seed, args) if arm.algo == "ppo" else None
+    evaluated = (suite_evaluation(model, arm, seed, args.suite, run_dir, args.suite_overrides)
+                 if args.suite != "none" else None)
 
     # 3. write the summary
     summary = {"arm": arm.name, "algo": arm.algo, "obs": arm.obs, "budget": arm.budget,
@@ -326,6 +375,28 @@ def run_one(arm: Arm, seed: int, args: argparse.Namespace) -> dict[str, Any]:
                "wall_time_s": time.perf_counter() - start, **evals, "curve": curve}
     if sampled is not None:
         summary["sampled"] = sampled
+    if evaluated is not None:
+        summary["evaluation"] = evaluated
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def add_suite(arm: Arm, seed: int, args: argparse.Namespace) -> dict[str, Any]:
+    """A finished run's suite evaluation, from its ``model.zip`` (the random arm: its seed);
+    the summary is rewritten with it."""
+    import torch
+
+    torch.set_num_threads(1)
+    run_dir = args.out / "runs" / f"{arm.name}_seed{seed}"
+    summary = json.loads((run_dir / "summary.json").read_text())
+    if arm.algo == "random":
+        model = RandomModel(make_env("training", arm, 1).action_space, seed)
+    else:
+        from stable_baselines3 import DQN, PPO
+
+        model = {"ppo": PPO, "dqn": DQN}[arm.algo].load(run_dir / "model.zip", device="cpu")
+    summary["evaluation"] = suite_evaluation(model, arm, seed, args.suite, run_dir,
+                                             args.suite_overrides)
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
     return summary
 
@@ -363,7 +434,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     args = parse_args(argv)
 
     # 1. the runs to do (resume: skip those with a summary)
-    todo, done, backfill = [], [], []
+    todo, done, backfill, unevaluated = [], [], [], []
     for arm in args.arms:
         n = args.seeds if arm.budget == 1 else args.long_seeds
         for seed in range(args.first_seed, args.first_seed + n):
@@ -372,6 +443,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
                 s = json.loads(path.read_text())
                 if arm.algo == "ppo" and "sampled" not in s:
                     backfill.append((arm, seed))
+                elif args.suite != "none" and not (path.parent / "evaluation.json").exists():
+                    unevaluated.append((arm, seed))
                 else:
                     done.append(s)
             else:
@@ -382,7 +455,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
 
     # 2. run them (in --jobs worker processes)
     start = time.perf_counter()
-    jobs = [(run_one, a, s) for a, s in todo] + [(add_sampled, a, s) for a, s in backfill]
+    jobs = ([(run_one, a, s) for a, s in todo] + [(add_sampled, a, s) for a, s in backfill]
+            + [(add_suite, a, s) for a, s in unevaluated])
     if args.jobs <= 1 or len(jobs) <= 1:
         results = [fn(a, s, args) for fn, a, s in jobs]
     else:

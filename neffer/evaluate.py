@@ -13,7 +13,8 @@ frozen. Writes into ``--out`` (default RUN_DIR):
 - ``evaluation_paths.png``: the first seed's robots on the first episode of a few levels;
 
 and prints the table and the verdict per level. A bad argument exits with status 2 and a
-message naming it.
+message naming it; Ctrl-C exits with status 130 and writes nothing (the evaluation takes
+minutes, and a cut episode has no score).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from typing import Any
 __all__ = ["main"]
 
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
 
 
 def _parse(argv: Sequence[str]) -> argparse.Namespace:
@@ -71,8 +73,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
     torch.set_num_threads(run.parts.threads if args.threads is None else max(1, args.threads))
     t0 = time.perf_counter()
-    evaluation = evaluate_experiment(run.parts, run.agent, run.pruned, run.seeds, run.groups,
-                                     episodes, progress_bar=not args.no_progress)
+    try:
+        evaluation = evaluate_experiment(run.parts, run.agent, run.pruned, run.seeds,
+                                         run.groups, episodes,
+                                         progress_bar=not args.no_progress)
+    except KeyboardInterrupt:  # an episode cut short scores nothing: nothing is written
+        print("\nneffer.evaluate: interrupted; nothing written (the run is as it was)",
+              file=sys.stderr)
+        sys.exit(EXIT_INTERRUPTED)
     wall = time.perf_counter() - t0
     rep = report(evaluation, suite)
     rep["run"] = str(run.run_dir)

@@ -24,7 +24,8 @@ from neffer.evaluation.suite import Episode, SuiteConfig, build_suite, levels_of
 from neffer.loop import Agent
 
 __all__ = ["EVALUATION", "GROUP_POLICY", "TrainedRun", "evaluate_experiment",
-           "experiment_entrants", "frozen_agents", "load_run", "report", "suite_episodes",
+           "experiment_entrants", "frozen_agents", "load_run", "report", "shown_episodes",
+           "suite_episodes",
            "table_lines", "verdict_lines", "write_outputs", "write_report"]
 
 EVALUATION = "evaluation.json"
@@ -59,6 +60,15 @@ def suite_episodes(parts: Any, suite: SuiteConfig | None = None,
     return build_suite(suite, parts.world, lambda name: arenas[name])
 
 
+def shown_episodes(episodes: Sequence[Episode], levels: int = 4) -> set[int]:
+    """The indices of the first episode of each of the first ``levels`` levels: the episodes
+    whose paths the evaluation keeps for its picture."""
+    first: dict[str, int] = {}
+    for e, ep in enumerate(episodes):
+        first.setdefault(ep.level, e)
+    return set(list(first.values())[:levels])
+
+
 def evaluate_experiment(parts: Any, agent: Agent, pruned: torch.Tensor | None,
                         seeds: Sequence[int], groups: Sequence[str],
                         episodes: Sequence[Episode], *, paths: int = 4,
@@ -66,10 +76,7 @@ def evaluate_experiment(parts: Any, agent: Agent, pruned: torch.Tensor | None,
     """Every robot of a trained experiment (its ``agent``, the CSs each does without) on
     ``episodes``, frozen; the paths of the first seed's robots are kept on the first episode
     of up to ``paths`` levels."""
-    first = {}
-    for e, ep in enumerate(episodes):
-        first.setdefault(ep.level, e)
-    shown = set(list(first.values())[:paths])
+    shown = shown_episodes(episodes, paths)
     entrants = experiment_entrants(seeds, groups)
     index = {id(ep): e for e, ep in enumerate(episodes)}
     return run_suite(frozen_agents(parts, agent.net), entrants, episodes, parts.world,

@@ -97,6 +97,26 @@ def trajectory_png(path: str | Path, layout, config, trajectory: np.ndarray,
     return path
 
 
+def _path_panel(ax, layout, config, tr: np.ndarray) -> tuple[int, int]:
+    """One robot's path on its arena: coloured by time, collisions marked (x), targets found
+    (*); returns (targets, collisions). ``tr`` (T, 4): x, y, collision, target found."""
+    draw_arena(ax, layout, config)
+    tr = np.asarray(tr, dtype=np.float64)
+    if len(tr) > 1:
+        pts = tr[:, None, :2]
+        segs = np.concatenate([pts[:-1], pts[1:]], axis=1)
+        colours = plt.get_cmap("viridis")(np.linspace(0.0, 1.0, len(segs)))
+        ax.add_collection(LineCollection(segs, colors=colours, linewidths=0.6, zorder=6))
+        hits = tr[tr[:, 2] > 0]
+        ax.plot(hits[:, 0], hits[:, 1], "x", color="crimson", markersize=3, alpha=0.5,
+                zorder=7)
+        found = tr[tr[:, 3] > 0]
+        ax.plot(found[:, 0], found[:, 1], "*", color="k", markersize=7, zorder=8)
+    if not len(tr):
+        return 0, 0
+    return int((tr[:, 3] > 0).sum()), int((tr[:, 2] > 0).sum())
+
+
 def eval_trajectories_png(path: str | Path, layout, config, paths: dict[str, np.ndarray],
                           title: str = "") -> Path:
     """One evaluation arena, one panel per robot (learner, reflex-only control, designed
@@ -107,20 +127,8 @@ def eval_trajectories_png(path: str | Path, layout, config, paths: dict[str, np.
     fig, axes = plt.subplots(1, len(paths), figsize=(4.2 * len(paths), 4.2 * h / w + 0.6),
                              squeeze=False)
     for ax, (role, tr) in zip(axes[0], paths.items(), strict=True):
-        draw_arena(ax, layout, config)
-        tr = np.asarray(tr, dtype=np.float64)
-        hits = tr[tr[:, 2] > 0] if len(tr) else tr
-        if len(tr) > 1:
-            pts = tr[:, None, :2]
-            segs = np.concatenate([pts[:-1], pts[1:]], axis=1)
-            colours = plt.get_cmap("viridis")(np.linspace(0.0, 1.0, len(segs)))
-            ax.add_collection(LineCollection(segs, colors=colours, linewidths=0.6, zorder=6))
-            ax.plot(hits[:, 0], hits[:, 1], "x", color="crimson", markersize=3, alpha=0.5,
-                    zorder=7)
-            found = tr[tr[:, 3] > 0]
-            ax.plot(found[:, 0], found[:, 1], "*", color="k", markersize=7, zorder=8)
-        found_n = int((tr[:, 3] > 0).sum()) if len(tr) else 0
-        ax.set_title(f"{role}: {found_n} targets, {len(hits)} collisions", fontsize=8)
+        found, hits = _path_panel(ax, layout, config, tr)
+        ax.set_title(f"{role}: {found} targets, {hits} collisions", fontsize=8)
     fig.suptitle(title or f"arena '{layout.name}'", fontsize=9)
     path = Path(path)
     fig.savefig(path, dpi=100, bbox_inches="tight")
@@ -137,27 +145,15 @@ def episodes_png(path: str | Path, rows: list[tuple[Any, dict[str, np.ndarray], 
     fig, axes = plt.subplots(len(rows), n_cols, figsize=(3.6 * n_cols, 3.0 * len(rows) + 0.4),
                              squeeze=False)
     for r, (layout, paths, title) in enumerate(rows):
+        panels = list(paths.items())
         for c in range(n_cols):
             ax = axes[r][c]
-            if c >= len(paths):
+            if c >= len(panels):
                 ax.axis("off")
                 continue
-            role, tr = list(paths.items())[c]
-            draw_arena(ax, layout, config)
-            tr = np.asarray(tr, dtype=np.float64)
-            if len(tr) > 1:
-                pts = tr[:, None, :2]
-                segs = np.concatenate([pts[:-1], pts[1:]], axis=1)
-                colours = plt.get_cmap("viridis")(np.linspace(0.0, 1.0, len(segs)))
-                ax.add_collection(LineCollection(segs, colors=colours, linewidths=0.6,
-                                                 zorder=6))
-                hits = tr[tr[:, 2] > 0]
-                ax.plot(hits[:, 0], hits[:, 1], "x", color="crimson", markersize=3,
-                        alpha=0.5, zorder=7)
-                found = tr[tr[:, 3] > 0]
-                ax.plot(found[:, 0], found[:, 1], "*", color="k", markersize=7, zorder=8)
-            ax.set_title(f"{title}\n{role}: {int((tr[:, 3] > 0).sum())} targets, "
-                         f"{int((tr[:, 2] > 0).sum())} collisions", fontsize=7)
+            role, tr = panels[c]
+            found, hits = _path_panel(ax, layout, config, tr)
+            ax.set_title(f"{title}\n{role}: {found} targets, {hits} collisions", fontsize=7)
     fig.suptitle("evaluation episodes (path colour: time, dark to light)", fontsize=9)
     path = Path(path)
     fig.savefig(path, dpi=90, bbox_inches="tight")
