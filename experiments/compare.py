@@ -44,6 +44,7 @@ from _stats import (
     ms,
     ms_iqm,
     paired,
+    with_instrument_note,
     write_doc_keeping_discussion,
 )
 
@@ -507,7 +508,7 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
             "resampling the runs of each arena on its own):", "",
             *_rl_aggregate(arms, rl), "",
             *rl_figure(arms, rl, doc.parent / "figures"), ""]
-    write_doc_keeping_discussion(doc, text)
+    write_doc_keeping_discussion(doc, with_instrument_note(text))
 
 
 def main(argv: list[str] | None = None) -> None:

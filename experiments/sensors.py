@@ -40,7 +40,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from _stats import cell, ms, paired, write_doc_keeping_discussion
+from _stats import cell, ms, paired, with_instrument_note, write_doc_keeping_discussion
 
 from neffer.app import summary_runs
 from neffer.protocol import CLAIMS, RF_KEYS, claims_hold
@@ -539,7 +539,7 @@ def write_doc(doc: Path, out: Path, command: str, wall: float, doc_only: bool = 
     place_fig = doc.parent / "figures" / "sensors_placement.png"
     if place_figure(out, place_fig):
         lines += [f"![weights and contacts per layout](figures/{place_fig.name})", ""]
-    write_doc_keeping_discussion(doc, lines)
+    write_doc_keeping_discussion(doc, with_instrument_note(lines))
 
 
 def main(argv: list[str] | None = None) -> None:

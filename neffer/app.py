@@ -298,12 +298,6 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
     wall = time.perf_counter() - t0
     summary = {"layout": "runs", "seeds": parts.seeds, "runs": runs,
                "aggregate": aggregate(runs)}
-    evaluated = None
-    if interrupted is None and not parts.suite.empty:
-        evaluated = _evaluate_suite(parts, exp, out_dir, progress_bar)
-        summary["evaluation"] = {k: evaluated[k] for k in (
-            "suite", "levels", "procedural_levels", "by_level", "primary_endpoint",
-            "fallback_layouts", "wall_time_s") if k in evaluated}
     summary["wall_time_s"] = wall
     summary["templates"] = _templates_summary(exp.agent)
     if exp.agent.tuner is not None:
@@ -315,6 +309,15 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
         summary["stopped_at"] = {"stage": stage, "iteration": int(exp.progress.t)}
         summary["interrupted"] = f"{interrupted}; {hint}"
     summary = _write_summary(out_dir / "summary.json", summary)
+    evaluated = None
+    if interrupted is None and not parts.suite.empty:
+        # the training's summary is on disk first: a Ctrl-C in the suite loses nothing (a
+        # resume of the finished run evaluates again)
+        evaluated = _evaluate_suite(parts, exp, out_dir, progress_bar)
+        summary["evaluation"] = {k: evaluated[k] for k in (
+            "suite", "levels", "procedural_levels", "by_level", "primary_endpoint",
+            "fallback_layouts", "wall_time_s") if k in evaluated}
+        summary = _write_summary(out_dir / "summary.json", summary)
     history = exp.weight_history()[:, : exp.n]
     partial = " (partial)" if interrupted else ""
     rf_weights_png(out_dir / "rf_weights.png", history, parts.world.rf_keys,

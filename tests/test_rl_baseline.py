@@ -16,11 +16,12 @@ stats = load_experiment("_stats")
 
 KEYS = {"arm", "algo", "obs", "budget", "layouts", "seed", "n_envs", "train_steps",
         "train_time_s", "wall_time_s", "eval_training", "eval_heldout_easy",
-        "eval_heldout_hard", "curve"}
+        "eval_heldout_hard", "curve", "evaluation"}
 ARMS = ["ppo_cs_1x", "dqn_pattern_1x", "random_cs_1x", "dqn_cs_10x_random_layouts"]
 TINY = ["--steps", "30", "--seeds", "1", "--long-seeds", "1", "--n-envs", "2",
         "--eval-steps", "50", "--jobs", "1", "--curve-window", "100", "--ppo-n-steps", "15",
-        "--ppo-batch-size", "30"]
+        "--ppo-batch-size", "30", "--suite", "light", "--suite-overrides", "eval.iterations=20",
+        "eval.starts=1", "eval.layouts=1", "eval.arenas=[heldout_easy]"]
 UNTIMED = ("wall_time_s", "train_time_s")
 
 
@@ -53,6 +54,11 @@ def test_summaries_have_the_keys_and_consistent_counts(tiny_runs):
             for key in ("targets_per_1000", "collisions_per_1000"):
                 assert 0 <= e[key] <= 1000
                 assert e[key] * 50 / 1000 == pytest.approx(round(e[key] * 50 / 1000))
+        # the frozen policy on the suite, beside its control and designed robot
+        ev = json.loads((path.parent / "evaluation.json").read_text())
+        assert {r["agent"] for r in ev["records"]} == {s["arm"], "control", "designed"}
+        assert len(ev["records"]) == 3 * 3 and s["evaluation"]["suite"] == "light"
+        assert all(r["iterations"] == 20 for r in ev["records"])
         if s["algo"] == "random":
             assert s["train_steps"] == 0 and s["curve"] == []
             assert not (path.parent / "model.zip").exists()

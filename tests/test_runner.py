@@ -70,11 +70,15 @@ def test_a_seeds_robots_share_their_streams_on_an_episode(trained):
     assert len({stream_seed(s, e) for s in (0, 1) for e in eps}) == 2 * len(eps)
 
 
-def test_an_entrant_whose_policy_the_agent_lacks_is_refused(trained):
+@pytest.mark.parametrize("entrant, match", [
+    (Entrant("rl", 0, 0, "ppo"), "acts by policy 'ppo'"),
+    (Entrant("learner", 0, 6, "motor_map"), r"names row 6; the trained robots are rows 0..5"),
+])
+def test_an_entrant_the_agent_cannot_run_is_refused(trained, entrant, match):
     parts, exp, eps = trained
-    with pytest.raises(ValueError, match="acts by policy 'ppo'"):
-        run_suite(frozen_agents(parts, exp.agent.net), [Entrant("rl", 0, 0, "ppo")], eps[:1],
-                  parts.world, trained=exp.agent)
+    with pytest.raises(ValueError, match=match):
+        run_suite(frozen_agents(parts, exp.agent.net), [entrant], eps[:1], parts.world,
+                  trained=exp.agent)
 
 
 @pytest.mark.parametrize("cls", ["MotorMap", "RewardFunction"])

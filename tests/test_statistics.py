@@ -205,3 +205,13 @@ def test_a_one_dimensional_score_array_is_one_task():
     assert st.iqm_interval(x, reps=100) == st.iqm_interval(x[:, None], reps=100)
     assert st.probability_of_improvement(x, x - 1, reps=50) == \
         st.probability_of_improvement(x[:, None], x[:, None] - 1, reps=50)
+
+
+def test_rliables_logging_never_holds_a_redirected_stderr():
+    # absl.logging (imported by rliable) would close the stderr it was imported under when an
+    # app (Hydra) configures logging anew: it must hold the process's own stderr
+    import sys
+
+    st.iqm_interval(np.ones((3, 2)), reps=10)
+    stream = sys.modules["absl.logging"].get_absl_handler().python_handler.stream
+    assert stream is sys.__stderr__

@@ -105,6 +105,15 @@ def run_suite(make_agent: Callable[[int], Agent], entrants: Sequence[Entrant],
                          f"{len(entrants)} and {len(episodes)}")
     n_e = len(episodes)
     b = len(entrants) * n_e
+    have = None
+    if trained is not None:
+        have = next(m.batch_size for m in (trained.reward, trained.motor_map) if m is not None)
+    if pruned is not None:
+        have = pruned.shape[0] if have is None else min(have, pruned.shape[0])
+    bad = [en for en in entrants if en.row < 0 or (have is not None and en.row >= have)]
+    if bad:
+        raise ValueError(f"run_suite: entrant {bad[0].agent!r} (seed {bad[0].seed}) names row "
+                         f"{bad[0].row}; the trained robots are rows 0..{(have or 1) - 1}")
     rows = torch.tensor([en.row for en in entrants]).repeat_interleave(n_e)
     agent = _replicate(make_agent, trained, rows)
     names = list(agent.policies)

@@ -62,10 +62,26 @@ class Adjusted(NamedTuple):
 def _lib(owner: str, module: str) -> ModuleType:
     """``module`` imported, or an ``ImportError`` saying how to install it."""
     try:
-        return importlib.import_module(module)
+        lib = importlib.import_module(module)
     except ImportError as e:
         raise ImportError(f"{owner} needs {module.split('.')[0]}, which the 'study' extra "
                           f"installs: pip install 'neffer[study]'") from e
+    if module.startswith("rliable"):
+        _unbind_absl_stderr()
+    return lib
+
+
+def _unbind_absl_stderr() -> None:
+    """rliable imports absl.logging, whose handler keeps the ``sys.stderr`` of the moment it
+    was imported and closes that stream when logging is configured anew (Hydra does at every
+    app start) unless it is the process's own: where stderr was redirected (a test's capture,
+    a notebook), that closes the redirection's file. Point it at ``sys.__stderr__``, which it
+    never closes."""
+    import sys
+
+    absl_logging = sys.modules.get("absl.logging")
+    if absl_logging is not None and sys.__stderr__ is not None:
+        absl_logging.get_absl_handler().python_handler.stream = sys.__stderr__
 
 
 def _got(arr: np.ndarray | None, x: Any) -> str:
