@@ -140,11 +140,10 @@ def secondary_table(rows: Sequence[Mapping[str, Any]], adjusted: Mapping[str, An
     return lines
 
 
-def equivalence_lines(rep: Mapping[str, Any], family: Family) -> list[str]:
-    """TOST per level: the learner's collisions per 1000 within ±10% of its control's
-    (the margin: :data:`EQUIVALENCE_MARGIN` of the control's mean on the level)."""
-    lines = ["| level | learner − control collisions [90% t] | margin (±10% of control's "
-             "mean) | TOST p | Holm p | equivalent |", "|---|---:|---:|---:|---:|---|"]
+def equivalence_tests(rep: Mapping[str, Any], family: Family) -> list[tuple]:
+    """TOST per level: the learner's collisions per 1000 within ±10% of its control's (the
+    margin: :data:`EQUIVALENCE_MARGIN` of the control's mean on the level), added to
+    ``family``; returns the rows for :func:`equivalence_table`."""
     rows = []
     for level in rep["levels"]:
         a = seed_means(rep, "learner", [level], "collisions_per_1000")
@@ -156,7 +155,7 @@ def equivalence_lines(rep: Mapping[str, Any], family: Family) -> list[str]:
         margin = EQUIVALENCE_MARGIN * base
         t = tost_paired([a[s] for s in seeds], [b[s] for s in seeds], margin)
         rows.append((level, t, margin, family.add(f"TOST {level}: collisions", t["p"])))
-    return lines, rows
+    return rows
 
 
 def equivalence_table(rows, adjusted) -> list[str]:

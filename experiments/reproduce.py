@@ -276,7 +276,7 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
     suite = rep["suite"]
     family = _suite.Family()
     secondary = _suite.secondary_tests(rep, family)
-    _, equivalence = _suite.equivalence_lines(rep, family)
+    equivalence = _suite.equivalence_tests(rep, family)
     nav_rows = _navigator_table(nav, family) if nav else []
     adjusted = family.adjusted()
     n_ep = len(rep["episodes"])

@@ -19,7 +19,7 @@ from typing import Any
 import torch
 
 from neffer.evaluation.runner import Entrant, Evaluation, run_suite
-from neffer.evaluation.scores import normalise, primary_endpoint, t_interval
+from neffer.evaluation.scores import MIN_GAP, normalise, primary_endpoint, t_interval
 from neffer.evaluation.suite import Episode, SuiteConfig, build_suite, levels_of
 from neffer.loop import Agent
 
@@ -109,7 +109,7 @@ def _level_verdict(records: Sequence[Mapping[str, Any]], scores: Mapping[tuple, 
         for r in learner:
             c = control.get((r["seed"], r["layout"], r["start"]))
             gap = gaps[r["layout"]]["gap"]
-            if c is not None and gap >= 1.0:
+            if c is not None and gap >= MIN_GAP:
                 diffs.append((r["targets_per_1000"] - c["targets_per_1000"]) / gap)
         est, over = t_interval(diffs), "episodes"
     return {**est, "over": over}
