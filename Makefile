@@ -69,8 +69,8 @@ reproduce: $(EXPERIMENTS)
 	$(BIN)/python experiments/reproduce.py --seeds 20 --study-seeds 10 --jobs 2 --doc docs/reproduction.md
 
 compare: $(EXPERIMENTS)
-	$(BIN)/python experiments/rl_baseline.py --seeds 10 --jobs 2
-	$(BIN)/python experiments/compare.py --seeds 10 --jobs 2 --doc docs/comparison.md
+	$(BIN)/python experiments/rl_baseline.py --seeds 10 --jobs 2 --suite full
+	$(BIN)/python experiments/compare.py --seeds 20 --secondary-seeds 10 --jobs 2 --doc docs/comparison.md
 
 layer: $(EXPERIMENTS)
 	$(BIN)/python experiments/layer_example.py --seeds 3 --epochs 15 --doc docs/layer.md

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from _stats import ms
 
-from neffer.evaluation.scores import per_seed
+from neffer.evaluation.scores import normalise, per_seed
 from neffer.evaluation.statistics import (
     holm,
     iqm_interval,
@@ -214,3 +214,87 @@ def seed_count_lines(rep: Mapping[str, Any]) -> list[str]:
     lo, hi = wilson(k, pe["n"])
     return [f"Seeds whose learner scores above its control on the procedural layouts: {k}/"
             f"{pe['n']} [95% Wilson {lo:.2f}, {hi:.2f}]."]
+
+
+# ---------------------------------------------------------------------------- merged runs
+ROLES = ("control", "designed")
+"""The reference robots of every seed: the same in every arm (checked by :func:`merge`)."""
+
+
+def merge(sources: dict[str, list[tuple[int, Path]]]) -> dict[str, Any]:
+    """One evaluation over every arm: agent -> [(seed, run directory)] of the runs whose
+    ``evaluation.json`` holds that agent (an experiment's ``"learner"`` records are renamed
+    to the agent; an RL run's are already named after its arm), with each seed's control and
+    designed robot taken once.
+
+    Every run is evaluated on the same suite, and a seed's control and designed robot meet
+    the same episodes and the same noise whatever the arm (their streams are seeded from the
+    seed and the episode), so their records must agree across the runs that hold them:
+    ``mismatches`` counts the records where they do not. The scores are normalised once over
+    all of it (:func:`neffer.evaluation.scores.normalise`), so every agent is divided by the
+    same per-layout gaps."""
+    cache: dict[Path, dict] = {}
+    records: list[dict] = []
+    reference: dict[tuple, tuple] = {}
+    mismatches, meta = 0, None
+    for agent, runs in sources.items():
+        for seed, run_dir in runs:
+            rep = cache.get(run_dir)
+            if rep is None:
+                rep = cache[run_dir] = json.loads((run_dir / "evaluation.json").read_text())
+            if meta is None:
+                meta = rep
+            elif [(e["layout"], e["start"]) for e in rep["episodes"]] != \
+                    [(e["layout"], e["start"]) for e in meta["episodes"]]:
+                raise SystemExit(f"merge: {run_dir} was evaluated on another suite "
+                                 f"({rep['suite']['name']}) than {meta['suite']['name']}")
+            for r in rep["records"]:
+                if r["seed"] != seed:
+                    continue
+                if r["agent"] in ("learner", agent):  # a run's learner, or an RL run's model
+                    records.append({**r, "agent": agent})
+                elif r["agent"] in ROLES:
+                    key = (r["agent"], seed, r["layout"], r["start"])
+                    value = (r["targets"], r["collisions"], r["cells_visited"])
+                    if key not in reference:
+                        reference[key] = value
+                        records.append(dict(r))
+                    elif reference[key] != value:
+                        mismatches += 1
+    norm = normalise(records)
+    return {"records": records, **norm, "episodes": meta["episodes"], "suite": meta["suite"],
+            "levels": meta["levels"], "procedural_levels": meta["procedural_levels"],
+            "agents": list(sources) + list(ROLES), "mismatches": mismatches}
+
+
+def per_seed_of(rep: dict, agent: str, levels, key: str = "targets_score") -> dict[int, float]:
+    """Seed -> the mean of ``key`` over the layouts of ``levels`` of ``agent``'s scores."""
+    return per_seed(rep["scores"], agent, list(levels), key)
+
+
+def paired_of(rep: dict, a: str, b: str, levels, key: str = "targets_score"
+              ) -> tuple[list[float], list[float]]:
+    """:func:`per_seed_of` of agents ``a`` and ``b`` on their common seeds, in seed order."""
+    x, y = per_seed_of(rep, a, levels, key), per_seed_of(rep, b, levels, key)
+    seeds = sorted(set(x) & set(y))
+    return [x[s] for s in seeds], [y[s] for s in seeds]
+
+
+def score_cell(values: list[float]) -> str:
+    """``mean [95% t]`` of per-seed values (the value alone for one seed)."""
+    if len(values) < 2:
+        return f"{values[0]:+.3f}" if values else ""
+    est = one_sample_t(values)
+    return f"{est['mean']:+.3f} [{est['lo']:+.3f}, {est['hi']:+.3f}]"
+
+
+def layout_matrix(rep: dict, agent: str, key: str) -> np.ndarray | None:
+    """(seeds, procedural layouts) of ``key`` for ``agent``; None where it has no scores."""
+    levels = rep["procedural_levels"]
+    layouts = sorted({s["layout"] for s in rep["scores"] if s["level"] in levels})
+    d = {(s["seed"], s["layout"]): s[key] for s in rep["scores"] if s["agent"] == agent}
+    seeds = sorted({sd for sd, _ in d})
+    cols = [lay for lay in layouts if all(d.get((sd, lay)) is not None for sd in seeds)]
+    if not seeds or not cols:
+        return None
+    return np.array([[d[(sd, lay)] for lay in cols] for sd in seeds], dtype=float)

@@ -1,26 +1,28 @@
 """Is the gradient worth it? Hand-set, gradient-tuned and black-box-searched templates on the same
-seeds and budget (``make compare`` -> ``docs/comparison.md``).
+seeds, budget and evaluation suite, beside the RL baselines (``make compare`` ->
+``docs/comparison.md``).
 
-    .venv/bin/python experiments/compare.py [--seeds 10] [--jobs 2] [--out outputs/compare]
-        [--doc docs/comparison.md] [--launcher joblib] [--doc-only] [extra overrides...]
+    .venv/bin/python experiments/compare.py [--seeds 20] [--secondary-seeds 10] [--jobs 2]
+        [--suite full] [--out outputs/compare] [--doc docs/comparison.md]
+        [--rl-out outputs/rl] [--doc-only] [extra overrides...]
 
-1. **Runs**: one Hydra multirun, ``python -m neffer --multirun seed=1000..1000+N-1
-   cnn=handset,tuned,tuned_readout,blackbox cnn.feature=tanh hydra/launcher=joblib``: four
-   arms x N seeds, one job each, ``--jobs`` in parallel. All arms read the same feature of the
-   settled state (``cnn.feature=tanh``), so only the templates differ: the hand-set Turing templates
-   (paper), the same tuned by gradient during phase 2 (``neffer.tuning.Tuner``; the default
-   policy objective, and the readout objective as ``tuned_readout``), and the best of an
-   Optuna search over the Turing scalars during phase 2 (``neffer.tuning.BlackBoxTuner``);
-   every arm has the same phases, iterations and seeds.
-2. **Aggregation**: targets and collisions per 1000 iterations in the frozen evaluations
-   (training arena and both held-out arenas), mean ± sd, bootstrap 95% intervals, and the
-   paired difference of each tuned arm from the hand-set one with a paired t-test and a
-   Wilcoxon signed-rank test (scipy); final RF weights; pattern vocabulary, settle time,
-   growing modes and Turing scalars of the final templates; wall time. Figures: learning
-   curves with bands over seeds (phase-2 collisions and targets, the gradient arm's loss) and
-   per-seed points of the evaluation.
+1. **Runs** (:func:`plan`): ``python -m neffer ... cnn.feature=tanh eval=<suite>`` per arm, so
+   only the templates differ: ``handset`` (the paper's templates; its seeds in lockstep, one
+   run), ``tuned`` (gradient tuning during phase 2, ``neffer.tuning.Tuner``, the policy
+   objective), ``tuned_readout`` (the readout objective) and ``blackbox`` (Optuna over the
+   Turing scalars, ``neffer.tuning.BlackBoxTuner``), one run per seed (a tuner tunes one
+   template set). ``handset`` and ``tuned`` (the primary endpoint) run ``--seeds`` seeds, the
+   others ``--secondary-seeds``. Each run lives in ``<out>/runs/<arm>/<run>/``; one with its
+   ``evaluation.json`` is skipped, so an interrupted sweep resumes.
+2. **Aggregation** (``_suite.merge``): every arm's learner, and every RL arm of
+   ``experiments/rl_baseline.py`` found in ``--rl-out``, on the same suite, scored with the
+   same per-layout gaps. The primary endpoint (declared first): tuned minus hand-set in the
+   normalised targets score on the procedural layouts, paired over seeds, with its t interval.
+   Secondary tests Holm-corrected within the document; equivalence only by TOST (margin
+   :data:`TOST_MARGIN`); IQM and probability of improvement from rliable; what the seeds can
+   detect; final RF weights, the Turing scalars and what tuning did; learning curves.
 
-Extra arguments are Hydra overrides applied to every job (the tests use them for a tiny run).
+Extra arguments are Hydra overrides applied to every run (the tests use them for a tiny run).
 The hand-written discussion below the ``<!-- discussion -->`` marker of an existing doc is kept.
 """
 
@@ -29,23 +31,23 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import shutil
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
-from _stats import (
-    detectable_effect,
-    mean_ci,
-    ms,
-    ms_iqm,
-    paired,
-    with_instrument_note,
-    write_doc_keeping_discussion,
+from _stats import detectable_effect, ms, write_doc_keeping_discussion
+from _suite import (
+    ROLES,
+    Family,
+    layout_matrix,
+    merge,
+    paired_of,
+    per_seed_of,
+    score_cell,
 )
 
 from neffer.app import summary_runs
@@ -61,100 +63,244 @@ MEASURES = ("targets_per_1000", "collisions_per_1000")
 
 
 # ---------------------------------------------------------------------------- the runs
-def run_sweep(out: Path, seeds: int, jobs: int, launcher: str, overrides: list[str],
-              first_seed: int = 1000) -> None:
-    """The multirun over seeds x arms; each job writes ``out/runs/<job number>/`` (its arm
-    and seed are in its ``.hydra/overrides.yaml``)."""
-    seed_list = ",".join(str(s) for s in range(first_seed, first_seed + seeds))
-    shutil.rmtree(out / "runs", ignore_errors=True)  # no job of an older sweep in the tables
-    cmd = [sys.executable, "-m", "neffer", "--multirun", f"seed={seed_list}",
-           f"cnn={','.join(ARMS)}", "cnn.feature=tanh",
-           "eval=none",  # this doc still reads the protocol's per-arena evaluations
-           f"hydra/launcher={launcher}",
-           f"hydra.sweep.dir={out / 'runs'}",
-           *overrides]
-    if launcher == "joblib":
-        cmd.append(f"hydra.launcher.n_jobs={jobs}")
-    print("$", " ".join(cmd), flush=True)
-    subprocess.run(cmd, cwd=ROOT, check=True)
+HEADLINE_ARMS = ("handset", "tuned")
+"""The arms of the primary endpoint (``--seeds`` seeds); the others get ``--secondary-seeds``."""
+
+
+def seeds_of(arm: str, seeds: int, secondary_seeds: int, first_seed: int) -> list[int]:
+    """The seeds an arm runs: the first ``seeds`` (headline arms) or ``secondary_seeds``."""
+    n = seeds if arm in HEADLINE_ARMS else min(secondary_seeds, seeds)
+    return list(range(first_seed, first_seed + n))
+
+
+def plan(seeds: int, secondary_seeds: int, first_seed: int) -> list[tuple[str, str, list[str]]]:
+    """The runs of the sweep, longest first: (arm, run name, overrides). The hand-set arm has
+    no per-robot tuning, so its seeds run in lockstep as one run (``seed=[...]``); a tuned
+    arm tunes one template set per run, so it runs one seed per run."""
+    hand = seeds_of("handset", seeds, secondary_seeds, first_seed)
+    jobs = [("handset", "lockstep", [f"seed=[{','.join(map(str, hand))}]", "cnn=handset"])]
+    for seed in range(first_seed, first_seed + seeds):
+        for arm in TUNED_ARMS:
+            if seed in seeds_of(arm, seeds, secondary_seeds, first_seed):
+                jobs.append((arm, f"seed{seed}", [f"seed={seed}", f"cnn={arm}"]))
+    return jobs
+
+
+def run_sweep(out: Path, seeds: int, secondary_seeds: int, jobs: int, suite: str,
+              overrides: list[str], first_seed: int = 1000) -> None:
+    """Every run of :func:`plan` as ``python -m neffer`` in ``out/runs/<arm>/<run>/`` (its log
+    in ``run.log``), ``jobs`` at once; a run with its ``evaluation.json`` (written last) is
+    skipped, so an interrupted sweep resumes where it stopped. Every run reads
+    ``cnn.feature=tanh`` and is evaluated on the ``eval=<suite>`` suite."""
+    todo = []
+    for arm, name, arm_overrides in plan(seeds, secondary_seeds, first_seed):
+        run_dir = out / "runs" / arm / name
+        if (run_dir / "evaluation.json").exists():
+            continue
+        cmd = [sys.executable, "-m", "neffer", *arm_overrides, "cnn.feature=tanh",
+               f"eval={suite}", "protocol.eval_iterations=0",  # the suite replaces it
+               f"hydra.run.dir={run_dir}", *overrides]
+        todo.append((run_dir, cmd))
+    print(f"compare: {len(todo)} runs to do in {out / 'runs'}", flush=True)
+
+    def go(item: tuple[Path, list[str]]) -> None:
+        run_dir, cmd = item
+        run_dir.mkdir(parents=True, exist_ok=True)
+        print("$", " ".join(cmd), flush=True)
+        with open(run_dir / "run.log", "w") as log:
+            subprocess.run(cmd, cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT)
+
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        list(pool.map(go, todo))
 
 
 def load_runs(out: Path) -> dict[str, list[dict]]:
-    """Arm -> summaries (sorted by seed), each with its run directory under ``"_dir"``."""
+    """Arm -> per-seed summaries (sorted by seed), each with its run directory under
+    ``"_dir"``; a lockstep run gives one entry per seed. A run still on its suite (no
+    ``evaluation.json`` yet) is left out."""
     arms: dict[str, list[dict]] = {a: [] for a in ARMS}
-    for path in sorted((out / "runs").glob("*/summary.json")):
-        s = summary_runs(json.loads(path.read_text()))[0]
-        s["_dir"] = path.parent
-        overrides = yaml.safe_load((path.parent / ".hydra" / "overrides.yaml").read_text())
-        arm = next(o.split("=", 1)[1] for o in overrides if o.startswith("cnn="))
-        arms[arm].append(s)
+    for path in sorted((out / "runs").glob("*/*/summary.json")):
+        arm = path.parent.parent.name
+        if arm not in arms or not (path.parent / "evaluation.json").exists():
+            continue
+        for s in summary_runs(json.loads(path.read_text())):
+            s["_dir"] = path.parent
+            arms[arm].append(s)
     for runs in arms.values():
         runs.sort(key=lambda r: r["seed"])
-    seeds = {a: [r["seed"] for r in runs] for a, runs in arms.items()}
-    if len({tuple(v) for v in seeds.values()}) != 1 or not seeds["handset"]:
-        raise SystemExit(f"compare: the arms must have the same seeds, got {seeds}")
+    if not arms["handset"]:
+        raise SystemExit(f"compare: no hand-set runs in {out / 'runs'}")
+    hand = {r["seed"] for r in arms["handset"]}
+    extra = {a: sorted({r["seed"] for r in runs} - hand) for a, runs in arms.items()}
+    if any(extra.values()):
+        raise SystemExit(f"compare: every seed of an arm must have its hand-set run, "
+                         f"missing for {extra}")
     return arms
 
 
-# ---------------------------------------------------------------------------- tables
-def _eval_table(arms: dict[str, list[dict]]) -> list[str]:
-    lines = ["| arena | per 1000 iterations | " + " | ".join(
-        f"{a}: mean ± sd [95% CI]" for a in ARMS) + " | " + " | ".join(
-        f"{a} − handset [95% CI], t p, Wilcoxon p" for a in TUNED_ARMS) + " |",
-        "|---|---|" + "---:|" * (len(ARMS) + len(TUNED_ARMS))]
-    for arena in ARENAS:
-        key = f"eval_{arena}"
-        if key not in arms["handset"][0]:
+# ---------------------------------------------------------------------------- the suite
+TOST_MARGIN = 0.10
+"""Equivalence margin of an arm's primary endpoint against the hand-set arm's: ±0.10 of the
+normalised score (a tenth of the designed controller's gain over the reflexes)."""
+
+
+def template_sources(arms: dict[str, list[dict]]) -> dict[str, list[tuple[int, Path]]]:
+    return {a: [(r["seed"], r["_dir"]) for r in runs] for a, runs in arms.items() if runs}
+
+
+def rl_sources(rl: dict[str, list[dict]]) -> dict[str, list[tuple[int, Path]]]:
+    return {name: [(r["seed"], r["_dir"]) for r in runs if (r["_dir"] / "evaluation.json").exists()]
+            for name, runs in rl.items()}
+
+
+def primary(rep: dict) -> dict[str, Any]:
+    """The primary endpoint: the paired t interval over seeds of tuned minus hand-set in the
+    learner's mean normalised targets score on the procedural layouts."""
+    from neffer.evaluation.statistics import paired_t
+
+    a, b = paired_of(rep, "tuned", "handset", rep["procedural_levels"])
+    if len(a) < 2:
+        return {"n": len(a), "levels": rep["procedural_levels"]}
+    return {**paired_t(a, b), "levels": rep["procedural_levels"]}
+
+
+def score_table(rep: dict, agents: list[str]) -> list[str]:
+    """Per agent: seeds, the normalised targets score per level [95% t over seeds], its IQM
+    over seeds x procedural layouts [95% stratified bootstrap], the probability of improvement
+    over the hand-set learner on a layout, and the collision ratio on the procedural layouts."""
+    from neffer.evaluation.statistics import probability_of_improvement
+
+    proc = rep["procedural_levels"]
+    named = [lv for lv in rep["levels"] if lv not in proc]
+    hand = layout_matrix(rep, "handset", "targets_score")
+    lines = ["| agent | seeds | procedural layouts: score [95% t] | " + " | ".join(
+        f"{lv} [95% t]" for lv in [*proc, *named]) + " | IQM, procedural [95% bootstrap] | "
+        "P(score > hand-set's on a layout) [95%] | collisions / control's, procedural |",
+        "|---|---:|---:|" + "---:|" * (len(proc) + len(named)) + "---:|---:|---:|"]
+    for agent in agents:
+        per = per_seed_of(rep, agent, proc)
+        if not per:
             continue
-        for m in MEASURES:
-            vals = {a: [r[key][m] for r in arms[a]] for a in ARMS}
-            cells = []
-            for a in ARMS:
-                lo, hi = mean_ci(vals[a])
-                cells.append(f"{ms(vals[a])} [{lo:.3g}, {hi:.3g}]")
-            for a in TUNED_ARMS:
-                c = paired(vals[a], vals["handset"])
-                cells.append(f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}], "
-                             f"{c['t_p']:.2g}, {c['w_p']:.2g}")
-            lines.append(f"| {arena} | {m.split('_per')[0]} | " + " | ".join(cells) + " |")
+        cells = [str(len(per)), score_cell(list(per.values()))]
+        cells += [score_cell(list(per_seed_of(rep, agent, [lv]).values()))
+                  for lv in [*proc, *named]]
+        sc = layout_matrix(rep, agent, "targets_score")
+        q, lo, hi = iqm_interval(sc)
+        cells.append(f"{q:+.3f} [{lo:+.3f}, {hi:+.3f}]")
+        if agent != "handset" and hand is not None and sc.shape[1] == hand.shape[1]:
+            p, plo, phi = probability_of_improvement(sc, hand, reps=200)
+            cells.append(f"{p:.2f} [{plo:.2f}, {phi:.2f}]")
+        else:
+            cells.append("")
+        ratio = per_seed_of(rep, agent, proc, "collision_ratio")
+        cells.append(f"{np.mean(list(ratio.values())):.2f}" if ratio else "")
+        lines.append(f"| {agent} | " + " | ".join(cells) + " |")
     return lines
 
 
-def _power_lines(arms: dict[str, list[dict]]) -> list[str]:
-    """What this many seeds can detect: per arena and measure, the smallest mean difference
-    from the hand-set arm that the paired t-test finds with 80% power at the 5% level, given
-    the sd of the paired differences each tuned arm showed."""
-    n = len(arms["handset"])
-    d = detectable_effect(n)
-    lines = [f"With {n} paired seeds a two-sided paired t-test at the 5% level has 80% power "
-             f"for an effect of {d:.2f} sd of the paired differences (noncentral t). In the "
-             "units of the table, from the differences each tuned arm showed (and as a "
-             "fraction of the hand-set mean):", "",
-             "| arena | per 1000 iterations | hand-set mean | " + " | ".join(
-                 f"{a}: detectable difference" for a in TUNED_ARMS) + " |",
-             "|---|---|---:|" + "---:|" * len(TUNED_ARMS)]
-    for arena in ARENAS:
-        key = f"eval_{arena}"
-        if key not in arms["handset"][0]:
+def raw_table(rep: dict, agents: list[str]) -> list[str]:
+    """Per level and agent: targets / collisions per 1000 and cells visited (mean ± sd over
+    the per-seed means)."""
+    lines = ["| level | episodes per seed | " + " | ".join(agents) + " |",
+             "|---|---:|" + "---:|" * len(agents)]
+    for level in rep["levels"]:
+        n_ep = sum(e["level"] == level for e in rep["episodes"])
+        cells = []
+        for a in agents:
+            t = list(per_seed_of(rep, a, [level], "targets_per_1000").values())
+            c = list(per_seed_of(rep, a, [level], "collisions_per_1000").values())
+            v = [r["cells_visited"] for r in rep["records"]
+                 if r["agent"] == a and r["level"] == level]
+            cells.append(f"{ms(t)} / {ms(c)} / {np.mean(v):.0f}" if t else "")
+        lines.append(f"| {level} | {n_ep} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def secondary(rep: dict, others: list[str], family: Family) -> list[dict]:
+    """Each arm against the hand-set arm, paired over their common seeds: the normalised
+    targets score per level and on all procedural layouts (except tuned's there: the primary
+    endpoint), and the collisions per 1000 on the procedural layouts; added to ``family``."""
+    from neffer.evaluation.statistics import paired_t
+
+    proc = rep["procedural_levels"]
+    groups = [("procedural", proc), *((lv, [lv]) for lv in rep["levels"])]
+    rows = []
+    for arm in others:
+        for where, levels in groups:
+            for key in ("targets_score", "collisions_per_1000"):
+                if key == "collisions_per_1000" and where != "procedural":
+                    continue
+                if arm == "tuned" and where == "procedural" and key == "targets_score":
+                    continue  # the primary endpoint
+                a, b = paired_of(rep, arm, "handset", levels, key)
+                if len(a) < 2:
+                    continue
+                c = paired_t(a, b)
+                name = family.add(f"{arm} − handset, {where}: {key}", c["p"])
+                rows.append({"name": name, "arm": arm, "where": where, "key": key, **c})
+    return rows
+
+
+def secondary_table(rows: list[dict], adjusted: dict) -> list[str]:
+    lines = ["| arm − handset | where | measure | difference [95% t] | seeds | paired t p | "
+             "Holm p |", "|---|---|---|---:|---:|---:|---:|"]
+    for r in rows:
+        adj = adjusted[r["name"]]
+        what = "normalised targets score" if r["key"] == "targets_score" else "collisions / 1000"
+        lines.append(f"| {r['arm']} | {r['where']} | {what} | {r['diff']:+.3f} "
+                     f"[{r['lo']:+.3f}, {r['hi']:+.3f}] | {r['n']} | {r['p']:.2g} | "
+                     f"{adj.p:.2g}{' (rejected)' if adj.reject else ''} |")
+    return lines
+
+
+def equivalence(rep: dict, others: list[str], family: Family) -> list[tuple]:
+    """TOST per arm: its procedural score within ±:data:`TOST_MARGIN` of the hand-set arm's,
+    paired over the common seeds; added to ``family``."""
+    from neffer.evaluation.statistics import tost_paired
+
+    rows = []
+    for arm in others:
+        a, b = paired_of(rep, arm, "handset", rep["procedural_levels"])
+        if len(a) < 2:
             continue
-        for m in MEASURES:
-            base = np.array([r[key][m] for r in arms["handset"]])
-            cells = []
-            for a in TUNED_ARMS:
-                diff = np.array([r[key][m] for r in arms[a]]) - base
-                mde = d * diff.std(ddof=1) if n > 1 else float("nan")
-                rel = f" ({mde / base.mean():.0%})" if base.mean() > 0 else ""
-                cells.append(f"{mde:.3g}{rel}")
-            lines.append(f"| {arena} | {m.split('_per')[0]} | {base.mean():.3g} | "
-                         + " | ".join(cells) + " |")
+        t = tost_paired(a, b, TOST_MARGIN)
+        rows.append((arm, t, family.add(f"TOST {arm} vs handset: procedural score", t["p"])))
+    return rows
+
+
+def equivalence_table(rows: list[tuple], adjusted: dict) -> list[str]:
+    lines = ["| arm | arm − handset, procedural score [90% t] | margin | TOST p | Holm p | "
+             "equivalent after Holm |", "|---|---:|---:|---:|---:|---|"]
+    for arm, t, name in rows:
+        adj = adjusted[name]
+        lines.append(f"| {arm} | {t['diff']:+.3f} [{t['lo']:+.3f}, {t['hi']:+.3f}] | "
+                     f"±{TOST_MARGIN:.2f} | {t['p']:.2g} | {adj.p:.2g} | "
+                     f"{'yes' if adj.reject else 'no'} |")
+    return lines
+
+
+def power_lines(rep: dict, others: list[str]) -> list[str]:
+    """What the seeds can detect on the primary endpoint's scale: per arm, the smallest mean
+    difference from the hand-set arm that a paired t-test finds with 80% power at the 5% level,
+    given the sd of the paired differences the arm showed."""
+    lines = ["| arm | seeds | sd of the paired differences | detectable difference (80% "
+             "power, 5% level) |", "|---|---:|---:|---:|"]
+    for arm in others:
+        a, b = paired_of(rep, arm, "handset", rep["procedural_levels"])
+        if len(a) < 2:
+            continue
+        sd = float(np.std(np.subtract(a, b), ddof=1))
+        d = detectable_effect(len(a))
+        lines.append(f"| {arm} | {len(a)} | {sd:.3f} | {d * sd:.3f} ({d:.2f} sd) |")
     return lines
 
 
 def _weights_table(arms: dict[str, list[dict]]) -> list[str]:
-    lines = ["| RF weight | " + " | ".join(ARMS) + " |", "|---|" + "---:|" * len(ARMS)]
+    present = [a for a in ARMS if arms[a]]
+    lines = ["| RF weight | " + " | ".join(present) + " |", "|---|" + "---:|" * len(present)]
     for k in RF_KEYS:
         lines.append(f"| {k} | " + " | ".join(ms([r["rf_weights"][k] for r in arms[a]])
-                                             for a in ARMS) + " |")
+                                             for a in present) + " |")
     return lines
 
 
@@ -176,11 +322,7 @@ def _motor_map(r: dict) -> dict[str, float]:
 def _perception_table(arms: dict[str, list[dict]]) -> list[str]:
     rows = {
         "distinct patterns, phase 2": lambda r: r["phase_2"]["distinct_patterns"],
-        "distinct patterns, evaluation (training arena)":
-            lambda r: r["eval_training"]["distinct_patterns"],
         "settle time, phase 2 (CNN time units)": lambda r: r["phase_2"]["settle_time_mean"],
-        "settle time, evaluation (training arena)":
-            lambda r: r["eval_training"]["settle_time_mean"],
         "growing modes of the final templates": lambda r: r["templates"]["unstable_modes"],
         "Turing conditions hold at the end (fraction)":
             lambda r: (r["templates"]["turing"] or {}).get("conditions_ok", float("nan")),
@@ -194,10 +336,11 @@ def _perception_table(arms: dict[str, list[dict]]) -> list[str]:
             lambda r: _motor_map(r)["empty_forward"],
         "wall time of the run (s)": lambda r: r["wall_time_s"],
     }
-    lines = ["| measure | " + " | ".join(ARMS) + " |", "|---|" + "---:|" * len(ARMS)]
+    present = [a for a in ARMS if arms[a]]
+    lines = ["| measure | " + " | ".join(present) + " |", "|---|" + "---:|" * len(present)]
     for name, get in rows.items():
-        lines.append(f"| {name} | " + " | ".join(ms([get(r) for r in arms[a]]) for a in ARMS)
-                     + " |")
+        lines.append(f"| {name} | " + " | ".join(ms([get(r) for r in arms[a]])
+                                                  for a in present) + " |")
     return lines
 
 
@@ -246,7 +389,7 @@ def _curve(run_dir: Path, column: str, bins: np.ndarray, phase: str | None = "ph
     return sums * 1000.0 / np.diff(bins)
 
 
-def figures(arms: dict[str, list[dict]], fig_dir: Path) -> list[str]:
+def figures(arms: dict[str, list[dict]], rep: dict, fig_dir: Path) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -261,7 +404,7 @@ def figures(arms: dict[str, list[dict]], fig_dir: Path) -> list[str]:
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     for ax, column, title in ((axes[0], "collisions", "phase-2 collisions / 1000"),
                               (axes[1], "targets", "phase-2 targets / 1000")):
-        for a in ARMS:
+        for a in (a for a in ARMS if arms[a]):
             curves = np.array([_curve(r["_dir"], column, bins) for r in arms[a]])
             m, sd = np.nanmean(curves, 0), np.nanstd(curves, 0)
             ax.plot(mid, m, color=colours[a], label=a)
@@ -288,24 +431,26 @@ def figures(arms: dict[str, list[dict]], fig_dir: Path) -> list[str]:
     fig.savefig(fig_dir / "comparison_curves.png", dpi=90)
     plt.close(fig)
 
-    arenas = [a for a in ARENAS if f"eval_{a}" in arms["handset"][0]]
-    fig, axes = plt.subplots(len(MEASURES), len(arenas), figsize=(4 * len(arenas), 6),
-                             squeeze=False)
-    for j, arena in enumerate(arenas):
-        for i, m in enumerate(MEASURES):
-            ax = axes[i][j]
-            for x, a in enumerate(ARMS):
-                v = [r[f"eval_{arena}"][m] for r in arms[a]]
-                jitter = np.linspace(-0.15, 0.15, len(v))
-                ax.scatter(x + jitter, v, color=colours[a], s=14)
+    levels = [*rep["procedural_levels"], *(lv for lv in rep["levels"]
+                                            if lv not in rep["procedural_levels"])]
+    fig, axes = plt.subplots(1, len(levels), figsize=(3.6 * len(levels), 3.6), squeeze=False)
+    for j, level in enumerate(levels):
+        ax = axes[0][j]
+        present = [a for a in ARMS if arms[a]]
+        for x, a in enumerate(present):
+            v = list(per_seed_of(rep, a, [level]).values())
+            jitter = np.linspace(-0.15, 0.15, len(v))
+            ax.scatter(x + jitter, v, color=colours[a], s=14)
+            if v:
                 ax.hlines(np.mean(v), x - 0.3, x + 0.3, color="k")
-            ax.set_xticks(range(len(ARMS)), ARMS)
-            ax.set_title(f"eval {arena}: {m.replace('_', ' ')}", fontsize=9)
+        ax.axhline(0, color="grey", lw=0.8, ls=":")
+        ax.set_xticks(range(len(present)), present, rotation=30, fontsize=8)
+        ax.set_title(f"{level}: normalised targets score", fontsize=9)
     fig.tight_layout()
     fig.savefig(fig_dir / "comparison_points.png", dpi=90)
     plt.close(fig)
     return ["![learning curves](figures/comparison_curves.png)", "",
-            "![per-seed evaluation](figures/comparison_points.png)"]
+            "![per-seed normalised scores on the suite](figures/comparison_points.png)"]
 
 
 # ---------------------------------------------------------------------------- standard RL
@@ -319,6 +464,7 @@ def load_rl(rl_out: Path) -> dict[str, list[dict]]:
     for path in sorted((rl_out / "runs").glob("*/summary.json")):
         s = json.loads(path.read_text())
         if "arm" in s:
+            s["_dir"] = path.parent
             arms.setdefault(s["arm"], []).append(s)
     for runs in arms.values():
         runs.sort(key=lambda r: r["seed"])
@@ -336,67 +482,32 @@ def rl_label(run: dict) -> str:
             f"trained on {where}")
 
 
-def _rl_rows(arms: dict[str, list[dict]], rl: dict[str, list[dict]]
-             ) -> dict[str, list[dict[str, Any]]]:
-    """Row name -> per-seed evaluation dicts (``eval_<arena>`` -> measures) of every agent:
-    the paper's learners (each template arm), the reflex-only control and the hand-designed
-    controller (of the hand-set arm's runs), and the RL arms."""
-    def evals(r: dict, prefix: str = "") -> dict[str, Any]:
-        return {k[len(prefix):]: r[k] for k in r if k.startswith(prefix + "eval_")}
-
-    rows: dict[str, list[dict[str, Any]]] = {
-        f"learner, {a} templates": [evals(r) for r in arms[a]] for a in ARMS}
-    rows["reflex-only control"] = [evals(r, "control_") for r in arms["handset"]]
-    if "designed_eval_training" in arms["handset"][0]:
-        rows["hand-designed controller"] = [evals(r, "designed_") for r in arms["handset"]]
-    for runs in rl.values():
-        rows[rl_label(runs[0])] = [evals(r) for r in runs]
-        if all("sampled" in r for r in runs):
-            rows[rl_label(runs[0]) + ", sampled actions"] = [r["sampled"] for r in runs]
-    return rows
-
-
 def _rl_summary(rl: dict[str, list[dict]]) -> list[str]:
     """Seeds, training steps, robots in lockstep and time per run of each RL arm."""
-    return [f"- `{name}`: {len(runs)} seeds x {runs[0]['train_steps']} training steps "
-            f"({runs[0].get('n_envs', 1)} robots in lockstep), "
+    return [f"- `{name}` ({rl_label(runs[0])}): {len(runs)} seeds x {runs[0]['train_steps']} "
+            f"training steps ({runs[0].get('n_envs', 1)} robots in lockstep), "
             f"{np.mean([r['wall_time_s'] for r in runs]):.0f} s per run"
             for name, runs in rl.items()]
 
 
-def _rl_table(arms: dict[str, list[dict]], rl: dict[str, list[dict]]) -> list[str]:
-    """Per agent and arena: mean ± sd and IQM [95% stratified-bootstrap CI] over seeds."""
-    rows = _rl_rows(arms, rl)
-    arenas = [a for a in ARENAS if f"eval_{a}" in arms["handset"][0]]
-    lines = ["| agent | seeds | " + " | ".join(
-        f"{a}: {m.split('_per')[0]} / 1000" for a in arenas for m in MEASURES) + " |",
-        "|---|---:|" + "---:|" * (len(arenas) * len(MEASURES))]
-    for name, ev in rows.items():
-        cells = []
-        for a in arenas:
-            for m in MEASURES:
-                cells.append(ms_iqm([e[f"eval_{a}"][m] for e in ev]))
-        lines.append(f"| {name} | {len(ev)} | " + " | ".join(cells) + " |")
-    return lines
-
-
-def _rl_aggregate(arms: dict[str, list[dict]], rl: dict[str, list[dict]]) -> list[str]:
-    """Targets / 1000 aggregated over the held-out arenas (the arenas no agent trained on):
-    IQM with the stratified bootstrap over the two arenas, and the mean."""
-    rows = _rl_rows(arms, rl)
-    held = [a for a in ARENAS[1:] if f"eval_{a}" in arms["handset"][0]]
-    if not held:
-        return []
-    lines = ["| agent | training arena: targets IQM [95% CI] | held-out arenas: targets IQM "
-             "[95% CI] | held-out arenas: collisions IQM [95% CI] |", "|---|---:|---:|---:|"]
-    for name, ev in rows.items():
-        cells = []
-        for m, where in (("targets_per_1000", ["training"]), ("targets_per_1000", held),
-                         ("collisions_per_1000", held)):
-            scores = np.array([[e[f"eval_{a}"][m] for a in where] for e in ev])
-            q, lo, hi = iqm_interval(scores)
-            cells.append(f"{q:.3g} [{lo:.3g}, {hi:.3g}]")
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+def memorisation_lines(rep: dict, rl: dict[str, list[dict]]) -> list[str]:
+    """Each RL arm trained on random layouts beside its twin trained on the training arena
+    (same algorithm, observation and budget): targets per 1000 on the training arena and on
+    the procedural layouts, and the normalised procedural score. An arm that memorised its
+    arena scores on it and not on new layouts; one that learned the task scores on both."""
+    lines = ["| arm | seeds | training arena: targets / 1000 | procedural layouts: targets / "
+             "1000 | procedural layouts: normalised score [95% t] |", "|---|---:|---:|---:|---:|"]
+    proc = rep["procedural_levels"]
+    for name in rl:
+        if name not in rep["agents"]:
+            continue
+        per = per_seed_of(rep, name, proc)
+        if not per:
+            continue
+        train = list(per_seed_of(rep, name, ["training"], "targets_per_1000").values())
+        held = list(per_seed_of(rep, name, proc, "targets_per_1000").values())
+        lines.append(f"| {name} | {len(per)} | {ms(train) if train else ''} | {ms(held)} | "
+                     f"{score_cell(list(per.values()))} |")
     return lines
 
 
@@ -463,28 +574,79 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
     baseline's runs (keeping the discussion below the marker)."""
     arms = load_runs(out)
     rl = load_rl(rl_out) if rl_out is not None else {}
-    n = len(arms["handset"])
+    rl = {k: v for k, v in rl.items() if all((r["_dir"] / "evaluation.json").exists()
+                                             for r in v)}
+    rep = merge({**template_sources(arms), **rl_sources(rl)})
+    present = [a for a in ARMS if arms[a]]
+    others = [a for a in present if a != "handset"]
     first = arms["handset"][0]
+    suite = rep["suite"]
+    n_layouts = len({e["layout"] for e in rep["episodes"]})
+    family = Family()
+    rows = secondary(rep, others, family)
+    eq_rows = equivalence(rep, others, family)
+    adjusted = family.adjusted()
+    pe = primary(rep) if "tuned" in others else None
+    seeds = ", ".join(f"{a} {len(arms[a])}" for a in present)
     text = [
         "# Hand-set, gradient-tuned and black-box templates", "",
-        f"Generated by `{command}` ({n} seeds x {len(ARMS)} arms, {wall / 60:.1f} min on this "
-        "machine); every number below comes from that run. All arms: the default config with "
-        "`cnn.feature=tanh` (the motor map reads tanh of both layers' settled state), phase 1 "
-        f"until {first['phase_1']['rf_updates']} RF updates, phase 2 "
-        f"{first['phase_2']['iterations']} iterations (where the two tuned arms tune), frozen "
-        f"evaluations of {first['eval_training']['iterations']} iterations per arena. Arms: "
-        "`handset` (`cnn=handset`, the paper's templates), `tuned` (`cnn=tuned`, gradient "
-        "tuning, `neffer.tuning.Tuner`), `blackbox` (`cnn=blackbox`, Optuna over the five "
-        "Turing scalars, `neffer.tuning.BlackBoxTuner`), and `tuned_readout` "
-        "(`cnn=tuned_readout`: gradient tuning with the alternative objective, a readout "
-        "that predicts DRF).", "",
-        "## Frozen evaluation", "", *_eval_table(arms), "",
-        "## What the seeds can detect", "", *_power_lines(arms), "",
+        f"Generated by `{command}` ({wall / 60:.1f} min on this machine; seeds per arm: "
+        f"{seeds}, from 1000); every number below comes from that run. All arms: the default "
+        "config with `cnn.feature=tanh` (the motor map reads tanh of both layers' settled "
+        f"state), phase 1 until {first['phase_1']['rf_updates']} RF updates, phase 2 "
+        f"{first['phase_2']['iterations']} iterations (where the tuned arms tune), then every "
+        f"robot frozen on the `eval={suite['name']}` suite: {len(rep['episodes'])} episodes of "
+        f"{suite['iterations']} iterations on {n_layouts} layouts (the arenas "
+        f"{', '.join(suite['arenas'])} and {suite['layouts']} procedural layouts per level "
+        f"{', '.join(rep['procedural_levels'])}, each from {suite['starts']} start poses; "
+        "docs/evaluation.md). Arms: `handset` (`cnn=handset`, the paper's templates; its seeds "
+        "in lockstep, one run), `tuned` (`cnn=tuned`, gradient tuning, `neffer.tuning.Tuner`, "
+        "the policy objective), `tuned_readout` (`cnn=tuned_readout`: the readout objective, "
+        "a readout that predicts DRF) and `blackbox` (`cnn=blackbox`, Optuna over the five "
+        "Turing scalars, `neffer.tuning.BlackBoxTuner`), one seed per run. A seed's reflex-only "
+        "control and hand-designed robot are the same in every arm (they meet the same "
+        f"episodes and noise; records that differ between arms: {rep['mismatches']}), and "
+        "every score is normalised by the same per-layout gaps, over all the runs in this "
+        "document.", ""]
+    if pe is not None and "diff" not in pe:
+        text += [f"**Primary endpoint**: tuned minus hand-set in the learner's mean normalised "
+                 f"targets score on the procedural layouts, paired over seeds; not computable "
+                 f"here: {pe['n']} seeds with a score on both arms (a layout has no score "
+                 f"where the designed controller finds no more than the reflexes).", ""]
+    elif pe is not None:
+        text += [
+            f"**Primary endpoint** (declared before any table): tuned minus hand-set in the "
+            f"learner's mean normalised targets score on the procedural held-out layouts "
+            f"(levels {', '.join(pe['levels'])}; 0 = the reflexes alone, 1 = the hand-designed "
+            f"controller), paired over {pe['n']} seeds, with its t interval: "
+            f"**{pe['diff']:+.3f} [{pe['lo']:+.3f}, {pe['hi']:+.3f}]** (paired t p = "
+            f"{pe['p']:.2g}, Wilcoxon p = {pe['wilcoxon_p']:.2g}). Every other test below is "
+            f"secondary, Holm-corrected within this document ({len(adjusted)} tests).", ""]
+    text += [
+        "## Scores on the suite", "",
+        "Per agent: the normalised targets score (per seed the mean over the layouts of a "
+        "level, then the mean over seeds with its t interval), its IQM over seeds x procedural "
+        "layouts with rliable's stratified-bootstrap interval, the probability that the arm "
+        "scores above the hand-set arm on a procedural layout (rliable), and the collisions "
+        "relative to the control's.", "",
+        *score_table(rep, present), "",
+        "Targets / collisions per 1000 iterations / cells visited per episode (mean ± sd over "
+        "seeds):", "",
+        *raw_table(rep, [*present, *ROLES]), "",
+        "## Each arm against the hand-set one", "",
+        *secondary_table(rows, adjusted), "",
+        f"Equivalence (TOST, margin ±{TOST_MARGIN:.2f} of the normalised score: a tenth of "
+        "the designed controller's gain over the reflexes):", "",
+        *equivalence_table(eq_rows, adjusted), "",
+        "## What the seeds can detect", "",
+        "On the primary endpoint's scale (the paired difference of the procedural score), "
+        "from the sd of the differences each arm showed (noncentral t):", "",
+        *power_lines(rep, others), "",
         "## Final RF weights (mean ± sd)", "", *_weights_table(arms), "",
         "## What tuning did to the perception (and what the motor map learned)", "",
         *_perception_table(arms), "",
         *_tuning_lines(arms), "",
-        "## Figures", "", *figures(arms, doc.parent / "figures"), "",
+        "## Figures", "", *figures(arms, rep, doc.parent / "figures"), "",
     ]
     if rl:
         text += [
@@ -497,27 +659,30 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
             "(`pattern`), for the paper's budget of robot iterations (1x: the protocol's "
             "phase 1 + phase 2) or ten times it, on the training arena from its start pose "
             "or on a new random layout and start pose every episode (the arm trained for "
-            "generalisation); then the learner's frozen evaluation (2000 iterations from "
-            "each arena's start, reflexes on). The learner, control and hand-designed rows "
-            "are the sweep's runs above. Runs:", "", *_rl_summary(rl), "",
-            "Each cell: mean ± sd over seeds; IQM: the interquartile mean with its 95% "
-            "stratified-bootstrap interval (the RL field's aggregate, as `rliable` computes "
-            "it).", "",
-            *_rl_table(arms, rl), "",
-            "Aggregated over arenas (IQM of all runs x arenas, the stratified bootstrap "
-            "resampling the runs of each arena on its own):", "",
-            *_rl_aggregate(arms, rl), "",
+            "generalisation; its layouts are drawn from `neffer.world.TRAINING_LAYOUT_SEEDS`, "
+            "none of the suite's). Each trained policy is frozen (deterministic actions) and "
+            "evaluated on the same suite as the learners, beside its own seed's control and "
+            "designed robot, through `neffer.envs.ModelPolicy`; scored with the same gaps. "
+            "Runs:", "", *_rl_summary(rl), "",
+            *score_table(rep, [*present[:1], *rl]), "",
+            "Targets / collisions per 1000 / cells visited:", "",
+            *raw_table(rep, list(rl)), "",
+            "Memorised or learned: each arm's targets on the arena it trained on against "
+            "the procedural layouts that no arm trained on:", "",
+            *memorisation_lines(rep, rl), "",
             *rl_figure(arms, rl, doc.parent / "figures"), ""]
-    write_doc_keeping_discussion(doc, with_instrument_note(text))
+    write_doc_keeping_discussion(doc, text)
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--seeds", type=int, default=20, help="seeds of the arms handset and tuned")
     ap.add_argument("--first-seed", type=int, default=1000,
                     help="the first seed (1000..: seeds no study that chose a default ran on)")
-    ap.add_argument("--jobs", type=int, default=2, help="parallel jobs (joblib launcher)")
-    ap.add_argument("--launcher", default="joblib", help="hydra/launcher of the sweep")
+    ap.add_argument("--secondary-seeds", type=int, default=10,
+                    help="seeds of the arms other than handset and tuned")
+    ap.add_argument("--jobs", type=int, default=2, help="runs at once")
+    ap.add_argument("--suite", default="full", help="the eval suite of every run (conf/eval)")
     ap.add_argument("--out", default="outputs/compare")
     ap.add_argument("--doc", default="docs/comparison.md")
     ap.add_argument("--rl-out", default="outputs/rl",
@@ -538,7 +703,8 @@ def main(argv: list[str] | None = None) -> None:
         else:
             wall = sum(r["wall_time_s"] for runs in load_runs(out).values() for r in runs)
     else:
-        run_sweep(out, args.seeds, args.jobs, args.launcher, args.overrides, args.first_seed)
+        run_sweep(out, args.seeds, args.secondary_seeds, args.jobs, args.suite,
+                  args.overrides, args.first_seed)
         wall = time.perf_counter() - t0
         (out / "sweep.json").write_text(json.dumps({"command": command, "wall_s": wall}))
     write_doc(Path(args.doc), out, command, wall, Path(args.rl_out).resolve())

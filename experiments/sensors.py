@@ -2,14 +2,14 @@
 criterion for the RF learning, where the sensors go (``make sensors`` -> ``docs/sensors.md``).
 
     .venv/bin/python experiments/sensors.py [--seeds 10] [--first-seed 1000] [--jobs 2]
-        [--studies prune,stop,place] [--out outputs/sensors] [--doc docs/sensors.md] [--doc-only]
-        [extra overrides...]
+        [--studies prune,stop,place] [--suite light] [--out outputs/sensors]
+        [--doc docs/sensors.md] [--doc-only] [extra overrides...]
 
 1. **Pruning** (``prune``): the default navigator, frozen, with k = 1..5 CSs pruned after
    phase 1 (a) by the lowest ``|RF weight|`` (``protocol.prune_lowest``, the paper's
    proposal), (b) at random (``protocol.prune_random``, :data:`DRAWS` draws per seed) and
-   (c) by the highest weight (``protocol.prune_highest``), against k = 0 (with its reflex-only
-   control). If (a) keeps the navigator's targets and collisions better than (b) and (c),
+   (c) by the highest weight (``protocol.prune_highest``), against k = 0, on the suite. If
+   (a) keeps the navigator's targets and collisions better than (b) and (c),
    the learned weights are a sensor-selection test, as the paper proposes.
 2. **Stop criterion** (``stop``): first the defaults of ``protocol.phase1_stop=stable`` from
    a grid of windows and tolerances on phase 1 alone, on seeds ``--tune-first-seed`` .. (0..:
@@ -22,10 +22,15 @@ criterion for the RF learning, where the sensors go (``make sensors`` -> ``docs/
    the navigator.
 
 Every configuration is one ``python -m neffer`` run of all the seeds in lockstep, in
-``<out>/<study>/<name>/`` (its log in ``run.log``); a run with a ``summary.json`` is skipped
-(an interrupted study resumes). ``--jobs`` runs go at once. Extra arguments are Hydra overrides
-for every run (the tests use them for a tiny run). The hand-written discussion below the
-``<!-- discussion -->`` marker of an existing doc is kept.
+``<out>/<study>/<name>/`` (its log in ``run.log``); a finished run is skipped (an interrupted
+study resumes). ``--jobs`` runs go at once. The pruning runs train only their learner and are
+evaluated on the ``--suite`` suite (the control and designed robot join there, the same robots
+in every run), with the primary endpoint (lowest minus random at k = :data:`PRIMARY_K`), Holm
+and TOST; the stop and placement studies still read the protocol's per-arena evaluations and
+say so. Each study writes its own section of the doc, between ``<!-- section:NAME -->`` marks;
+a section whose runs are not in ``--out`` is kept as it was. Extra arguments are Hydra
+overrides for every run (the tests use them for a tiny run). The hand-written discussion below
+the ``<!-- discussion -->`` marker of an existing doc is kept.
 """
 
 from __future__ import annotations
@@ -38,11 +43,14 @@ import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from _stats import cell, ms, paired, with_instrument_note, write_doc_keeping_discussion
+from _stats import cell, ms, paired, write_doc_keeping_discussion
+from _suite import Family, merge, per_seed_of, score_cell
 
 from neffer.app import summary_runs
+from neffer.evaluation.statistics import paired_t, tost_paired, wilson
 from neffer.protocol import CLAIMS, RF_KEYS, claims_hold
 from neffer.sensing import CS_NAMES, TARGET_WEIGHTS
 
@@ -63,6 +71,17 @@ PLACEMENTS = {"corners_ahead": ("world/sensors=corners_ahead",),
 """The placement study's layouts beside the paper's (``conf/world/sensors``): name -> world
 overrides. ``front_pair`` and ``front_fan`` carry two extra front sensors (nine in all)."""
 LEARNER_ONLY = ("protocol.control=false", "protocol.designed=false")
+PRUNED = (*LEARNER_ONLY, "protocol.eval_iterations=0")
+"""A pruned navigator's run: only its learner trains (the suite adds the control and the
+designed robot, which read nothing a run learns), and only the suite evaluates it."""
+SUITE_STUDIES = ("prune",)
+"""The studies whose runs are evaluated on the suite (``--suite``); the others read the
+protocol's per-arena evaluations (``eval=none``)."""
+PRIMARY_K = 3
+"""The primary endpoint's k: lowest minus random with a third of the nine CSs pruned."""
+TOST_MARGIN = 0.10
+"""Equivalence margin of "pruning k by the lowest weight keeps what the navigator had": ±0.10
+of the normalised score."""
 PHASE1_ONLY = ("protocol.phase2_iterations=0", "protocol.eval_iterations=0",
                "protocol.eval_arenas=[]", "protocol.phase1_max_iterations=40000",
                *LEARNER_ONLY)
@@ -79,13 +98,13 @@ def plan(studies: list[str], ks: tuple[int, ...] = KS, draws: int = DRAWS,
         runs["prune/k0"] = ("protocol.designed=false",)
     if "prune" in studies:  # rule by rule, draw by draw: a study cut short has whole rows
         for k in ks:
-            runs[f"prune/lowest_k{k}"] = (f"protocol.prune_lowest={k}", *LEARNER_ONLY)
+            runs[f"prune/lowest_k{k}"] = (f"protocol.prune_lowest={k}", *PRUNED)
         for k in ks:
-            runs[f"prune/highest_k{k}"] = (f"protocol.prune_highest={k}", *LEARNER_ONLY)
+            runs[f"prune/highest_k{k}"] = (f"protocol.prune_highest={k}", *PRUNED)
         for d in range(draws):
             for k in ks:
                 runs[f"prune/random_k{k}_d{d}"] = (f"protocol.prune_random={k}",
-                                                   f"protocol.prune_draw={d}", *LEARNER_ONLY)
+                                                   f"protocol.prune_draw={d}", *PRUNED)
     if "stop" in studies:
         runs["stop_tune/long"] = (f"protocol.phase1_rf_updates={LONG_UPDATES}", *PHASE1_ONLY)
         runs["stop_tune/fixed"] = PHASE1_ONLY  # the paper's fixed count, judged the same way
@@ -101,15 +120,21 @@ def plan(studies: list[str], ks: tuple[int, ...] = KS, draws: int = DRAWS,
     return runs
 
 
+def on_suite(name: str) -> bool:
+    return name.split("/", 1)[0] in SUITE_STUDIES
+
+
 def run_one(name: str, overrides: tuple[str, ...], seeds: str, out: Path,
-            extra: list[str]) -> float:
-    """One ``python -m neffer`` run into ``out/name``; its wall time (0 if it was done)."""
+            extra: list[str], suite: str = "light") -> float:
+    """One ``python -m neffer`` run into ``out/name``; its wall time (0 if it was done: its
+    ``summary.json``, and on a suite its ``evaluation.json``, written last, are there)."""
     run_dir = out / name
-    if (run_dir / "summary.json").exists():
+    suite = suite if on_suite(name) else "none"
+    if (run_dir / "summary.json").exists() and (
+            suite == "none" or (run_dir / "evaluation.json").exists()):
         return 0.0
     run_dir.mkdir(parents=True, exist_ok=True)
-    # eval=none: this doc still reads the protocol's per-arena evaluations
-    cmd = [sys.executable, "-m", "neffer", seeds, "eval=none", *overrides,
+    cmd = [sys.executable, "-m", "neffer", seeds, f"eval={suite}", *overrides,
            f"hydra.run.dir={run_dir}", *extra]
     t0 = time.perf_counter()
     with (run_dir / "run.log").open("w") as log:
@@ -125,75 +150,187 @@ def load(out: Path, name: str) -> list[dict] | None:
 
 
 # ---------------------------------------------------------------------------- pruning
-def _frozen(runs: list[dict], arena: str, m: str) -> np.ndarray:
-    return np.array([r[f"eval_{arena}"][m] for r in runs], float)
+def _prune_names(out: Path) -> dict[tuple[str, int], list[str]]:
+    """(rule, k) -> the pruning runs on the suite that are done (random: one per draw)."""
+    found: dict[tuple[str, int], list[str]] = {}
+    for k in KS:
+        for rule in RULES:
+            names = ([f"prune/random_k{k}_d{d}" for d in range(DRAWS)] if rule == "random"
+                     else [f"prune/{rule}_k{k}"])
+            done = [n for n in names if (out / n / "evaluation.json").exists()]
+            if done:
+                found[(rule, k)] = done
+    return found
 
 
-def _rule_runs(out: Path, rule: str, k: int) -> list[list[dict]]:
-    """The runs of one rule and k: one list of seeds per draw (one draw for lowest/highest)."""
-    names = ([f"prune/random_k{k}_d{d}" for d in range(DRAWS)] if rule == "random"
-             else [f"prune/{rule}_k{k}"])
-    return [r for r in (load(out, n) for n in names) if r is not None]
+def prune_suite(out: Path) -> dict[str, Any] | None:
+    """Every pruning run's learner and the k = 0 navigator on their suite, one evaluation with
+    the references of all of them (``_suite.merge``); None before the k = 0 run is done."""
+    if not (out / "prune/k0" / "evaluation.json").exists():
+        return None
+    names = ["prune/k0", *(n for ns in _prune_names(out).values() for n in ns)]
+    sources = {}
+    for name in names:
+        seeds = [r["seed"] for r in load(out, name)]
+        sources[name.split("/", 1)[1]] = [(s, out / name) for s in seeds]
+    return merge(sources)
 
 
-def _per_seed(draws: list[list[dict]], arena: str, m: str) -> np.ndarray:
-    """Per seed, the mean over the draws."""
-    return np.mean([_frozen(runs, arena, m) for runs in draws], axis=0)
+def _rule_scores(rep: dict, names: list[str], levels, key: str = "targets_score"
+                 ) -> dict[int, float]:
+    """Seed -> the mean over a rule's draws of its per-seed score."""
+    per = [per_seed_of(rep, n.split("/", 1)[1], levels, key) for n in names]
+    seeds = sorted(set.intersection(*(set(p) for p in per))) if per else []
+    return {s: float(np.mean([p[s] for p in per])) for s in seeds}
+
+
+def _pair(x: dict[int, float], y: dict[int, float]) -> tuple[list[float], list[float]]:
+    seeds = sorted(set(x) & set(y))
+    return [x[s] for s in seeds], [y[s] for s in seeds]
+
+
+def prune_primary(rep: dict, found: dict) -> dict[str, Any] | None:
+    """The primary endpoint: lowest minus random at k = :data:`PRIMARY_K`, the navigator's
+    normalised targets score on the procedural layouts, paired over seeds."""
+    if ("lowest", PRIMARY_K) not in found or ("random", PRIMARY_K) not in found:
+        return None
+    proc = rep["procedural_levels"]
+    a, b = _pair(_rule_scores(rep, found[("lowest", PRIMARY_K)], proc),
+                 _rule_scores(rep, found[("random", PRIMARY_K)], proc))
+    if len(a) < 2:
+        return None
+    wins = sum(x > y for x, y in zip(a, b, strict=True))
+    return {**paired_t(a, b), "wins": wins}
 
 
 def prune_tables(out: Path) -> list[str]:
+    rep = prune_suite(out)
     base = load(out, "prune/k0")
-    if base is None:
-        return ["(the pruning study has not run)"]
+    if rep is None or base is None:
+        return ["(the pruning study has not run on the suite)"]
+    found = _prune_names(out)
+    proc = rep["procedural_levels"]
+    named = [lv for lv in rep["levels"] if lv not in proc]
+    suite = rep["suite"]
     n = len(base)
-    n_draws = max((len(_rule_runs(out, "random", k)) for k in KS), default=0)
-    lines = [f"Frozen evaluation per 1000 iterations, mean ± sd over {n} seeds (random: per seed "
-             f"the mean of its {n_draws} draws first). k = 0 is the navigator with all nine CSs; "
-             "the reflex-only control does not read the CSs, so pruning cannot change it.", "",
-             "| pruned | rule | " + " | ".join(f"{a}: {m.split('_per')[0]}" for a in ARENAS
-                                                for m in MEASURES) + " |",
-             "|---:|---|" + "---:|" * (2 * len(ARENAS))]
-    lines.append("| 0 | none | " + " | ".join(ms(_frozen(base, a, m)) for a in ARENAS
-                                               for m in MEASURES) + " |")
-    lines.append("| — | reflex-only control | " + " | ".join(
-        ms([r[f"control_eval_{a}"][m] for r in base]) for a in ARENAS for m in MEASURES) + " |")
+    lines = [f"Every run frozen on the `eval={suite['name']}` suite ({len(rep['episodes'])} "
+             f"episodes of {suite['iterations']} iterations: the arenas "
+             f"{', '.join(suite['arenas'])} and {suite['layouts']} procedural layouts per "
+             f"level, each from {suite['starts']} start poses; docs/evaluation.md), {n} seeds "
+             f"({base[0]['seed']}..{base[-1]['seed']}), all scored with the same per-layout gaps "
+             "(0 = the reflexes alone, 1 = the hand-designed controller; a seed's control and "
+             f"designed robot are the same in every run: records that differ: "
+             f"{rep['mismatches']}).", ""]
+    pe = prune_primary(rep, found)
+    if pe is not None:
+        lo, hi = wilson(pe["wins"], pe["n"])
+        lines += [f"**Primary endpoint** (declared before any table): pruning the k = "
+                  f"{PRIMARY_K} CSs of lowest |RF weight| minus pruning {PRIMARY_K} at random "
+                  f"(per seed the mean of its {DRAWS} draws), the navigator's mean normalised "
+                  f"targets score on the procedural layouts, paired over {pe['n']} seeds: "
+                  f"**{pe['diff']:+.3f} [{pe['lo']:+.3f}, {pe['hi']:+.3f}]** (95% t; paired t "
+                  f"p = {pe['p']:.2g}, Wilcoxon p = {pe['wilcoxon_p']:.2g}); lowest above random "
+                  f"in {pe['wins']}/{pe['n']} seeds [95% Wilson {lo:.2f}, {hi:.2f}]. Every other "
+                  "test of this section is secondary, Holm-corrected together.", ""]
+    lines += ["| pruned | rule | seeds | procedural layouts: score [95% t] | " + " | ".join(
+        f"{lv} [95% t]" for lv in [*proc, *named]) + " | collisions / control's, procedural |",
+        "|---:|---|---:|---:|" + "---:|" * (len(proc) + len(named)) + "---:|"]
+
+    def row(label: str, names: list[str]) -> str:
+        per = _rule_scores(rep, names, proc)
+        cells = [str(len(per)), score_cell(list(per.values()))]
+        cells += [score_cell(list(_rule_scores(rep, names, [lv]).values()))
+                  for lv in [*proc, *named]]
+        ratio = _rule_scores(rep, names, proc, "collision_ratio")
+        cells.append(f"{np.mean(list(ratio.values())):.2f}" if ratio else "")
+        return f"| {label} | " + " | ".join(cells) + " |"
+
+    lines.append(row("0 | none", ["prune/k0"]))
     for k in KS:
         for rule in RULES:
-            draws = _rule_runs(out, rule, k)
-            if not draws:
-                continue
-            lines.append(f"| {k} | {rule} | " + " | ".join(
-                ms(_per_seed(draws, a, m)) for a in ARENAS for m in MEASURES) + " |")
-    lines += ["", "Does the lowest weight keep more than the others? Paired over seeds, lowest "
-              "minus random and lowest minus highest, targets per 1000 (collisions: the same "
-              "difference, so negative is better), with the bootstrap 95% interval and the "
-              "paired t-test p:", "",
-              "| pruned | arena | targets: lowest − random | p | targets: lowest − highest | p "
-              "| collisions: lowest − random | p | collisions: lowest − highest | p |",
-              "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+            if (rule, k) in found:
+                lines.append(row(f"{k} | {rule}", found[(rule, k)]))
+    lines += ["", "Targets / collisions per 1000 on the procedural layouts (mean ± sd over "
+              "seeds; the control's and the designed robot's for reference: "
+              f"{ms(list(per_seed_of(rep, 'control', proc, 'targets_per_1000').values()))} / "
+              f"{ms(list(per_seed_of(rep, 'control', proc, 'collisions_per_1000').values()))} and "
+              f"{ms(list(per_seed_of(rep, 'designed', proc, 'targets_per_1000').values()))} / "
+              f"{ms(list(per_seed_of(rep, 'designed', proc, 'collisions_per_1000').values()))}):",
+              "", "| pruned | " + " | ".join(RULES) + " |", "|---:|" + "---:|" * len(RULES)]
+    k0 = {m: ms(list(per_seed_of(rep, "k0", proc, m).values()))
+          for m in ("targets_per_1000", "collisions_per_1000")}
+    lines.append(f"| 0 | {k0['targets_per_1000']} / {k0['collisions_per_1000']} (all nine "
+                 "CSs) | | |")
     for k in KS:
-        low, rnd, high = (_rule_runs(out, r, k) for r in RULES)
-        if not (low and rnd and high):
-            continue
-        for a in ARENAS:
-            cells = []
-            for m in MEASURES:
-                for other in (rnd, high):
-                    c = paired(_per_seed(low, a, m), _per_seed(other, a, m))
-                    cells += [f"{c['diff']:+.3g} [{c['lo']:+.3g}, {c['hi']:+.3g}]",
-                              f"{c['t_p']:.2g}"]
-            lines.append(f"| {k} | {a} | " + " | ".join(cells) + " |")
+        cells = []
+        for rule in RULES:
+            names = found.get((rule, k), [])
+            t = list(_rule_scores(rep, names, proc, "targets_per_1000").values()) if names else []
+            c = list(_rule_scores(rep, names, proc, "collisions_per_1000").values()) \
+                if names else []
+            cells.append(f"{ms(t)} / {ms(c)}" if t else "")
+        lines.append(f"| {k} | " + " | ".join(cells) + " |")
+
+    # secondary tests, Holm-corrected together
+    family = Family()
+    tests = []
+    for k in KS:
+        for rule, other in (("lowest", "random"), ("lowest", "highest")):
+            if k == PRIMARY_K and other == "random":
+                continue  # the primary endpoint
+            if (rule, k) in found and (other, k) in found:
+                a, b = _pair(_rule_scores(rep, found[(rule, k)], proc),
+                             _rule_scores(rep, found[(other, k)], proc))
+                if len(a) >= 2:
+                    c = paired_t(a, b)
+                    tests.append((f"k = {k}: lowest − {other}", c,
+                                  family.add(f"k{k} lowest-{other}", c["p"])))
+        for rule in RULES:
+            if (rule, k) in found:
+                a, b = _pair(_rule_scores(rep, found[(rule, k)], proc),
+                             per_seed_of(rep, "k0", proc))
+                if len(a) >= 2:
+                    c = paired_t(a, b)
+                    tests.append((f"k = {k}: {rule} − none", c,
+                                  family.add(f"k{k} {rule}-none", c["p"])))
+    equivalent = []
+    for k in KS:
+        if ("lowest", k) in found:
+            a, b = _pair(_rule_scores(rep, found[("lowest", k)], proc),
+                         per_seed_of(rep, "k0", proc))
+            if len(a) >= 2:
+                t = tost_paired(a, b, TOST_MARGIN)
+                equivalent.append((k, t, family.add(f"TOST k{k} lowest vs none", t["p"])))
+    adjusted = family.adjusted()
+    lines += ["", f"Secondary tests on the procedural score, paired over seeds (random: per seed "
+              f"the mean of its draws), Holm over the {len(adjusted)} tests of this section:", "",
+              "| comparison | difference [95% t] | seeds | paired t p | Holm p |",
+              "|---|---:|---:|---:|---:|"]
+    for label, c, name in tests:
+        adj = adjusted[name]
+        lines.append(f"| {label} | {c['diff']:+.3f} [{c['lo']:+.3f}, {c['hi']:+.3f}] | "
+                     f"{c['n']} | {c['p']:.2g} | {adj.p:.2g}{' (rejected)' if adj.reject else ''}"
+                     " |")
+    lines += ["", f"Does pruning by the lowest weight keep what the navigator had? TOST of the "
+              f"procedural score against k = 0, margin ±{TOST_MARGIN:.2f}:", "",
+              "| pruned (lowest) | difference [90% t] | TOST p | Holm p | equivalent after Holm |",
+              "|---:|---:|---:|---:|---|"]
+    for k, t, name in equivalent:
+        adj = adjusted[name]
+        lines.append(f"| {k} | {t['diff']:+.3f} [{t['lo']:+.3f}, {t['hi']:+.3f}] | "
+                     f"{t['p']:.2g} | {adj.p:.2g} | {'yes' if adj.reject else 'no'} |")
+
     ks = [k for k in KS if load(out, f"prune/lowest_k{k}") is not None]
     lines += ["", "Which CSs the lowest weights pruned (seeds out of "
               f"{n}), and the learned weights after phase 1 (mean ± sd):", "",
               "| CS | weight after phase 1 | " + " | ".join(f"pruned at k = {k}" for k in ks)
               + " |", "|---|---:|" + "---:|" * len(ks)]
     for cs, key in zip(CS_NAMES, RF_KEYS, strict=True):
-        row = f"| {cs} | {ms([r['phase1_rf_weights'][key] for r in base])} |"
+        line = f"| {cs} | {ms([r['phase1_rf_weights'][key] for r in base])} |"
         for k in ks:
             runs = load(out, f"prune/lowest_k{k}")
-            row += f" {sum(cs in r['pruned'] for r in runs)} |"
-        lines.append(row)
+            line += f" {sum(cs in r['pruned'] for r in runs)} |"
+        lines.append(line)
     return lines
 
 
@@ -208,40 +345,44 @@ def _save(fig, path: Path, title: str) -> None:
 
 
 def prune_figure(out: Path, path: Path) -> bool:
-    base = load(out, "prune/k0")
-    if base is None:
+    rep = prune_suite(out)
+    if rep is None:
         return False
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, len(ARENAS), figsize=(12, 6.5), sharex=True)
-    for col, a in enumerate(ARENAS):
-        for row, m in enumerate(MEASURES):
-            ax = axes[row, col]
-            for rule, style in zip(RULES, ("o-", "s--", "^:"), strict=True):
-                xs, ys, es = [0], [_frozen(base, a, m).mean()], [0.0]
-                for k in KS:
-                    draws = _rule_runs(out, rule, k)
-                    if draws:
-                        v = _per_seed(draws, a, m)
-                        xs.append(k)
-                        ys.append(v.mean())
-                        es.append(v.std(ddof=1) / np.sqrt(len(v)))
-                ax.errorbar(xs, ys, yerr=es, fmt=style, capsize=3, label=rule)
-            ctrl = np.mean([r[f"control_eval_{a}"][m] for r in base])
-            ax.axhline(ctrl, color="grey", lw=1, label="reflex-only control")
-            ax.set_title(f"{a}: {m.split('_per')[0]} / 1000")
-            if row == 1:
-                ax.set_xlabel("CSs pruned after phase 1")
-    axes[0, 0].legend(fontsize=8)
+    found = _prune_names(out)
+    proc = rep["procedural_levels"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, key, title in ((axes[0], "targets_score", "normalised targets score"),
+                           (axes[1], "collision_ratio", "collisions / control's")):
+        for rule, style in zip(RULES, ("o-", "s--", "^:"), strict=True):
+            xs, ys, es = [], [], []
+            for k in (0, *KS):
+                names = ["prune/k0"] if k == 0 else found.get((rule, k))
+                if names:
+                    v = np.array(list(_rule_scores(rep, names, proc, key).values()))
+                    xs.append(k)
+                    ys.append(v.mean())
+                    es.append(v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else 0.0)
+            ax.errorbar(xs, ys, yerr=es, fmt=style, capsize=3, label=rule)
+        ax.axhline(0.0 if key == "targets_score" else 1.0, color="grey", lw=1,
+                   label="reflex-only control")
+        ax.set(title=f"procedural layouts: {title}", xlabel="CSs pruned after phase 1")
+    axes[0].legend(fontsize=8)
     _save(fig, path, "The navigator with k CSs pruned by the lowest weight, at random, by "
                      "the highest (mean ± s.e. over seeds)")
     return True
 
 
 # ---------------------------------------------------------------------------- stop
+def _frozen(runs: list[dict], arena: str, m: str) -> np.ndarray:
+    """The protocol's per-arena evaluation of each seed (the runs with ``eval=none``)."""
+    return np.array([r[f"eval_{arena}"][m] for r in runs], float)
+
+
 def _signs(w: dict[str, float], tol: float) -> tuple[int, ...]:
     top = max(abs(v) for v in w.values())
     return tuple(0 if abs(w[k]) <= tol * top else int(np.sign(w[k])) for k in RF_KEYS)
@@ -493,21 +634,44 @@ def place_figure(out: Path, path: Path) -> bool:
 
 
 # ---------------------------------------------------------------------------- the doc
-def write_doc(doc: Path, out: Path, command: str, wall: float, doc_only: bool = False) -> None:
-    fig = doc.parent / "figures" / "sensors_pruning.png"
-    lines = ["# Sensors: which ones matter, when the RF has learned, where they go",
-             "",
-             f"Generated by `{command}`"
-             + (" (its runs; this text by `--doc-only`)" if doc_only else "")
-             + f" ({wall / 60:.1f} min of run time summed over the runs, several at once on "
-             "this machine's two cores); the tables come from the runs in `outputs/sensors/`. "
-             "The paper's §4 proposes \"a pruning of the low-weighted high level sensors\", "
-             "\"a more precise stop criterium for the RF learning algorithm\", and more "
-             "sensors and their places; this page measures "
-             "these on the default navigator (`docs/learners.md`).",
-             "",
-             "## Pruning: do the learned weights pick the sensors that matter?",
-             "",
+PER_ARENA = ("**Instrument.** This section reads the protocol's one episode per arena from its "
+             "file's start (`protocol.eval_arenas`; its runs are not on the evaluation suite of "
+             "docs/evaluation.md), so its intervals are as thin as that instrument, and its "
+             "p-values are not corrected for multiple tests: read each as one test alone, and "
+             "none as a verdict of the document.")
+"""What a section still on the protocol's per-arena evaluation says first."""
+SECTIONS = ("prune", "stop", "place")
+
+
+def _section_marks(name: str) -> tuple[str, str]:
+    return f"<!-- section:{name} -->", f"<!-- /section:{name} -->"
+
+
+def old_sections(doc: Path) -> dict[str, str]:
+    """The sections of an existing doc, between their marks."""
+    text = doc.read_text() if doc.exists() else ""
+    found = {}
+    for name in SECTIONS:
+        begin, end = _section_marks(name)
+        if begin in text and end in text.split(begin, 1)[1]:
+            found[name] = text.split(begin, 1)[1].split(end, 1)[0].strip("\n")
+    return found
+
+
+def _study_runs(out: Path, study: str) -> list[str]:
+    """The finished runs of a study (``prune``: those on the suite)."""
+    prefixes = {"prune": ("prune/",), "stop": ("stop_tune/", "stop/"), "place": ("place/",)}
+    done = []
+    for path in sorted(out.glob("*/*/summary.json")):
+        name = f"{path.parent.parent.name}/{path.parent.name}"
+        if name.startswith(prefixes[study]) and (
+                not on_suite(name) or (path.parent / "evaluation.json").exists()):
+            done.append(name)
+    return done
+
+
+def _prune_section(out: Path, fig: Path) -> list[str]:
+    lines = ["## Pruning: do the learned weights pick the sensors that matter?", "",
              "`protocol.prune_lowest=k` prunes, after phase 1, the k CSs with the smallest "
              "|RF weight|: for phase 2 and the evaluation their sensors read none, their CNN "
              "cells stay 0 and their weights stay 0 (`sensing.pruned` does the same from the "
@@ -515,31 +679,74 @@ def write_doc(doc: Path, out: Path, command: str, wall: float, doc_only: bool = 
              "", *prune_tables(out), ""]
     if prune_figure(out, fig):
         lines += [f"![pruning](figures/{fig.name})", ""]
-    lines += ["## A stop criterion for the RF learning", "",
-              "`protocol.phase1_stop=stable` ends phase 1 once the signs and the rank order "
-              "of the RF weights (weights below `phase1_stable_tol` x the largest count as "
-              "0) have not changed for `phase1_stable_window` RF updates in a row.", "",
-              "### Choosing the window and the tolerance", "", *stop_tune_table(out), "",
-              "### Against the fixed count", "", *stop_eval_tables(out), ""]
-    stop_fig = doc.parent / "figures" / "sensors_stop.png"
-    if stop_figure(out, stop_fig):
-        lines += [f"![the weights of a long phase 1](figures/{stop_fig.name})", ""]
-    lines += [
-              "## Where the sensors go", "",
-              "`world.sensors` sets each obstacle sensor's place, aim and afferent cell, and "
-              "adds sensors of its own (docs/world.md); `world/sensors=<layout>` picks one of "
-              "`conf/world/sensors`. The reproduction found k_F never the largest obstacle "
-              "weight (docs/reproduction.md): the front corners, aimed at ±45 degrees, meet "
-              "walls first. Aimed ahead (`corners_ahead`), do they leave the front to F? And "
-              "with two extra front sensors halfway between F and the corners (`front_pair` "
-              "aimed ahead, `front_fan` at ±22.5 degrees; nine obstacle sensors, 16 contact "
-              "sectors, each extra one escaping as the corner beside it), does the front's "
-              "weight grow, and what does the navigator gain?", "",
-              *place_tables(out), ""]
-    place_fig = doc.parent / "figures" / "sensors_placement.png"
-    if place_figure(out, place_fig):
-        lines += [f"![weights and contacts per layout](figures/{place_fig.name})", ""]
-    write_doc_keeping_discussion(doc, with_instrument_note(lines))
+    return lines
+
+
+def _stop_section(out: Path, fig: Path) -> list[str]:
+    lines = ["## A stop criterion for the RF learning", "", PER_ARENA, "",
+             "`protocol.phase1_stop=stable` ends phase 1 once the signs and the rank order "
+             "of the RF weights (weights below `phase1_stable_tol` x the largest count as "
+             "0) have not changed for `phase1_stable_window` RF updates in a row.", "",
+             "### Choosing the window and the tolerance", "", *stop_tune_table(out), "",
+             "### Against the fixed count", "", *stop_eval_tables(out), ""]
+    if stop_figure(out, fig):
+        lines += [f"![the weights of a long phase 1](figures/{fig.name})", ""]
+    return lines
+
+
+def _place_section(out: Path, fig: Path) -> list[str]:
+    lines = ["## Where the sensors go", "", PER_ARENA, "",
+             "`world.sensors` sets each obstacle sensor's place, aim and afferent cell, and "
+             "adds sensors of its own (docs/world.md); `world/sensors=<layout>` picks one of "
+             "`conf/world/sensors`. The reproduction found k_F never the largest obstacle "
+             "weight (docs/reproduction.md): the front corners, aimed at ±45 degrees, meet "
+             "walls first. Aimed ahead (`corners_ahead`), do they leave the front to F? And "
+             "with two extra front sensors halfway between F and the corners (`front_pair` "
+             "aimed ahead, `front_fan` at ±22.5 degrees; nine obstacle sensors, 16 contact "
+             "sectors, each extra one escaping as the corner beside it), does the front's "
+             "weight grow, and what does the navigator gain?", "",
+             *place_tables(out), ""]
+    if place_figure(out, fig):
+        lines += [f"![weights and contacts per layout](figures/{fig.name})", ""]
+    return lines
+
+
+def write_doc(doc: Path, out: Path, command: str) -> None:
+    """Write ``doc``: each section from its study's runs in ``out``; a section whose runs are
+    not there is kept from the doc as it was (and the discussion below the marker)."""
+    figs = doc.parent / "figures"
+    build = {"prune": lambda: _prune_section(out, figs / "sensors_pruning.png"),
+             "stop": lambda: _stop_section(out, figs / "sensors_stop.png"),
+             "place": lambda: _place_section(out, figs / "sensors_placement.png")}
+    kept = old_sections(doc)
+    body, made, left = [], [], []
+    for name in SECTIONS:
+        runs = _study_runs(out, name)
+        # the pruning section needs its k = 0 run; the others their runs
+        ready = "prune/k0" in runs if name == "prune" else bool(runs)
+        if ready:
+            wall = sum(json.loads((out / n / "summary.json").read_text())["wall_time_s"]
+                       for n in runs)
+            made.append(f"{name}: {len(runs)} runs, {wall / 60:.1f} min of run time")
+            section = build[name]()
+        elif name in kept:
+            left.append(name)
+            section = [kept[name], ""]
+        else:
+            section = [f"(the {name} study has not run)", ""]
+        begin, end = _section_marks(name)
+        body += [begin, *section, end, ""]
+    generated = "; ".join(made) if made else "no runs"
+    kept_note = (f" The sections {', '.join(left)} are kept from the doc's previous generation: "
+                 "their runs are not in this `outputs/sensors/`." if left else "")
+    lines = ["# Sensors: which ones matter, when the RF has learned, where they go", "",
+             f"Generated by `{command}` from the runs in `outputs/sensors/` ({generated}; "
+             "several runs at once on this machine's two cores)." + kept_note
+             + " The paper's §4 proposes \"a pruning of the low-weighted high level sensors\", "
+             "\"a more precise stop criterium for the RF learning algorithm\", and more "
+             "sensors and their places; this page measures these on the default navigator "
+             "(`docs/learners.md`).", "", *body]
+    write_doc_keeping_discussion(doc, lines)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -557,6 +764,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--tols", default=",".join(f"{t:g}" for t in TOLS),
                     help="stop criterion tolerances of the grid, comma list")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--suite", default="light",
+                    help="the eval suite (conf/eval) of the pruning runs")
     ap.add_argument("--out", default="outputs/sensors")
     ap.add_argument("--doc", default="docs/sensors.md")
     ap.add_argument("--runs", default="*",
@@ -580,14 +789,12 @@ def main(argv: list[str] | None = None) -> None:
                                      else args.first_seed)) for name, ov in runs.items()
                 if any(fnmatch.fnmatch(name, g) for g in globs)]
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-            list(pool.map(lambda j: run_one(*j, out, args.overrides), jobs))
-    wall = sum(json.loads((out / n / "summary.json").read_text())["wall_time_s"]
-               for n in runs if (out / n / "summary.json").exists())
+            list(pool.map(lambda j: run_one(*j, out, args.overrides, args.suite), jobs))
     command = "make sensors" if argv is None and len(sys.argv) == 1 else \
         "python experiments/sensors.py " + " ".join(argv if argv is not None else sys.argv[1:])
     if args.doc_only:
         command = "make sensors"
-    write_doc(Path(args.doc), out, command, wall, args.doc_only)
+    write_doc(Path(args.doc), out, command)
 
 
 if __name__ == "__main__":

@@ -1,9 +1,9 @@
-"""The comparison script (make compare) on a tiny multirun: 2 seeds x the three arms through the
-joblib launcher, aggregated into the doc's tables and figures."""
+"""The comparison script (make compare) on a tiny sweep: the hand-set arm's seeds in lockstep,
+each tuned arm one run per seed, all on the same small suite, aggregated with the RL baseline's
+runs into the doc's tables and figures."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import pytest
@@ -11,54 +11,104 @@ from conftest import load_experiment
 
 compare = load_experiment("compare")
 
+SUITE = ["eval.iterations=30", "eval.starts=1", "eval.layouts=1", "eval.arenas=[heldout_easy]"]
 TINY = ["protocol.phase1_rf_updates=3", "protocol.phase1_max_iterations=200",
-        "protocol.phase2_iterations=150", "protocol.eval_iterations=20",
-        "protocol.checkpoint_every=100", "cnn.tuning.every=10", "cnn.tuning.min_samples=16",
-        "cnn.blackbox.segment=20", "eval=none"]
+        "protocol.phase2_iterations=150", "protocol.checkpoint_every=100",
+        "cnn.tuning.every=10", "cnn.tuning.min_samples=16", "cnn.blackbox.segment=20", *SUITE]
 
 
-@pytest.mark.skipif(importlib.util.find_spec("hydra_plugins.hydra_joblib_launcher") is None,
-                    reason="hydra-joblib-launcher is not installed: pip install 'neffer[study]'")
-def test_compare_runs_the_arms_and_writes_the_doc(tmp_path):
-    doc = tmp_path / "docs" / "comparison.md"
+def test_the_plan_runs_the_hand_set_seeds_in_lockstep_and_the_tuned_ones_alone():
+    jobs = compare.plan(seeds=3, secondary_seeds=2, first_seed=1000)
+    assert jobs[0] == ("handset", "lockstep", ["seed=[1000,1001,1002]", "cnn=handset"])
+    by_arm = {}
+    for arm, name, overrides in jobs[1:]:
+        by_arm.setdefault(arm, []).append(name)
+        assert overrides == [f"seed={name[4:]}", f"cnn={arm}"]
+    assert by_arm == {"tuned": ["seed1000", "seed1001", "seed1002"],
+                      "tuned_readout": ["seed1000", "seed1001"],
+                      "blackbox": ["seed1000", "seed1001"]}
+
+
+@pytest.fixture(scope="module")
+def tiny_sweep(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("compare")
+    doc = tmp / "docs" / "comparison.md"
     doc.parent.mkdir()
     doc.write_text("old\n<!-- discussion -->\nkept by hand\n")
-    compare.main(["--seeds", "2", "--jobs", "2", "--out", str(tmp_path / "out"), "--doc",
-                  str(doc), "--rl-out", str(tmp_path / "no_rl"), *TINY])
-    arms = compare.load_runs(tmp_path / "out")
-    assert {a: [r["seed"] for r in runs] for a, runs in arms.items()} == \
-        {a: [1000, 1001] for a in ("handset", "tuned", "tuned_readout", "blackbox")}
+    compare.main(["--seeds", "2", "--secondary-seeds", "1", "--jobs", "2", "--suite", "light",
+                  "--out", str(tmp / "out"), "--doc", str(doc), "--rl-out", str(tmp / "no_rl"),
+                  *TINY])
+    return tmp, doc
+
+
+def test_compare_runs_the_arms_on_the_suite_and_writes_the_doc(tiny_sweep):
+    tmp, doc = tiny_sweep
+    arms = compare.load_runs(tmp / "out")
+    assert {a: [r["seed"] for r in runs] for a, runs in arms.items()} == {
+        "handset": [1000, 1001], "tuned": [1000, 1001], "tuned_readout": [1000],
+        "blackbox": [1000]}
     assert all(r["templates"]["feature"] == "tanh" for runs in arms.values() for r in runs)
+    rep = compare.merge(compare.template_sources(arms))
+    # a seed's control and designed robot are the same robots in every arm
+    assert rep["mismatches"] == 0
+    assert {r["agent"] for r in rep["records"]} == {*compare.ARMS, "control", "designed"}
     text = doc.read_text()
-    for head in ("## Frozen evaluation", "## What the seeds can detect", "## Final RF weights",
-                 "## What tuning did"):
+    assert "**Primary endpoint** (declared before any table): tuned minus hand-set" in text
+    for head in ("## Scores on the suite", "## Each arm against the hand-set one",
+                 "## What the seeds can detect", "## Final RF weights", "## What tuning did"):
         assert head in text
-    assert "| heldout_hard | collisions |" in text and "tuned − handset" in text
-    assert "80% power for an effect of inf sd" in text  # 2 seeds: no finite effect
+    assert "seeds per arm: handset 2, tuned 2, tuned_readout 1, blackbox 1" in text
+    assert "| tuned_readout | 1 |" in text  # one seed: a score without an interval
+    assert "Equivalence (TOST, margin ±0.10" in text
     assert text.endswith("<!-- discussion -->\nkept by hand\n")
     for name in ("comparison_curves.png", "comparison_points.png"):
         assert (doc.parent / "figures" / name).stat().st_size > 5000
     assert "## Standard RL" not in text  # no RL runs yet
-    # the doc regenerates from the runs alone, with the RL baseline's runs where there are any
-    ev = {"iterations": 20, "targets_per_1000": 0.0, "collisions_per_1000": 50.0}
-    for arm, seed in (("ppo_cs_1x", 0), ("ppo_cs_1x", 1), ("random_cs_1x", 0),
-                      ("dqn_cs_10x_random_layouts", 0)):
-        run = tmp_path / "rl" / "runs" / f"{arm}_seed{seed}"
-        run.mkdir(parents=True)
-        algo, budget = arm.split("_")[0], 10 if "10x" in arm else 1
-        (run / "summary.json").write_text(json.dumps({
-            "arm": arm, "algo": algo, "obs": "cs", "budget": budget,
-            "layouts": "random" if "random_layouts" in arm else "fixed", "seed": seed,
-            "n_envs": 8, "train_steps": 0 if algo == "random" else 300 * budget,
-            "wall_time_s": 1.0, "curve": [[100, 0.0, 10.0], [300, 0.0, 5.0]],
-            **{f"eval_{a}": ev for a in ("training", "heldout_easy", "heldout_hard")}}))
-    compare.main(["--doc-only", "--out", str(tmp_path / "out"), "--doc", str(doc),
-                  "--rl-out", str(tmp_path / "rl")])
+
+
+def test_an_interrupted_sweep_resumes_and_a_missing_hand_set_seed_is_refused(tiny_sweep):
+    tmp, _ = tiny_sweep
+    out = tmp / "out"
+    before = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/*/evaluation.json")}
+    compare.run_sweep(out, 2, 1, 1, "light", TINY)  # everything has its summary: nothing runs
+    assert {p: p.stat().st_mtime_ns for p in before} == before
+    lone = out / "runs" / "tuned" / "seed1005"
+    lone.mkdir()
+    for name in ("summary.json", "evaluation.json"):
+        (lone / name).write_text((out / "runs" / "tuned" / "seed1000" / name).read_text()
+                                 .replace('"seed": 1000', '"seed": 1005'))
+    try:
+        with pytest.raises(SystemExit, match="hand-set run"):
+            compare.load_runs(out)
+        (lone / "evaluation.json").unlink()  # a run still on its suite is left out
+        assert [r["seed"] for r in compare.load_runs(out)["tuned"]] == [1000, 1001]
+    finally:
+        for path in lone.iterdir():
+            path.unlink()
+        lone.rmdir()
+
+
+def test_the_rl_arms_join_the_doc_on_the_same_suite(tiny_sweep, tmp_path):
+    pytest.importorskip("stable_baselines3")
+    rl_baseline = load_experiment("rl_baseline")
+    tmp, _ = tiny_sweep
+    rl_out = tmp_path / "rl"
+    rl_baseline.main(["--arms", "random_cs_1x,dqn_cs_1x", "--steps", "30", "--seeds", "1",
+                      "--n-envs", "2", "--eval-steps", "20", "--jobs", "1",
+                      "--curve-window", "100", "--out", str(rl_out), "--suite", "light",
+                      "--suite-overrides", *SUITE])
+    doc = tmp_path / "comparison.md"
+    compare.main(["--doc-only", "--out", str(tmp / "out"), "--doc", str(doc),
+                  "--rl-out", str(rl_out)])
     text = doc.read_text()
-    assert "## Frozen evaluation" in text and "## Standard RL on the same task" in text
-    assert "| PPO, cs obs, 1x budget, trained on training arena | 2 |" in text
-    assert "| DQN, cs obs, 10x budget, trained on random layouts | 1 |" in text
-    assert "| reflex-only control | 2 |" in text and "| random policy | 1 |" in text
-    assert "| hand-designed controller | 2 |" in text
-    assert "| 0 ± 0; IQM 0 [0, 0] | 50 ± 0; IQM 50 [50, 50] |" in text
+    assert "## Scores on the suite" in text and "## Standard RL on the same task" in text
+    assert "- `dqn_cs_1x` (DQN, cs obs, 1x budget, trained on training arena): 1 seeds" in text
+    assert "| random_cs_1x | 1 |" in text and "| dqn_cs_1x | 1 |" in text
+    assert "Memorised or learned" in text
     assert (doc.parent / "figures" / "comparison_rl_curves.png").stat().st_size > 5000
+    # the RL agents are scored with the same gaps as the learners: their records join the merge
+    arms = compare.load_runs(tmp / "out")
+    rep = compare.merge({**compare.template_sources(arms),
+                         **compare.rl_sources(compare.load_rl(rl_out))})
+    assert {"random_cs_1x", "dqn_cs_1x"} <= set(rep["agents"]) and rep["mismatches"] == 0
+    assert json.loads((tmp / "out" / "sweep.json").read_text())["wall_s"] > 0

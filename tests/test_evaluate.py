@@ -48,6 +48,30 @@ def test_another_suite_evaluates_every_robot_on_its_episodes(run_dir, tmp_path, 
     assert saved["by_level"].keys() == {"training", "heldout_easy", "heldout_hard"}
 
 
+@pytest.mark.parametrize("prune", [[], ["protocol.prune_lowest=2"]])
+def test_a_run_that_trained_only_its_learner_is_scored_against_the_same_references(
+        run_dir, tmp_path, prune):
+    """The control and the designed robot read nothing a run learns: a run that did not train
+    them gets them on its suite all the same (reading every CS), the same bits as a run that
+    trained them."""
+    cfg = compose_config(*TINY, "seed=[0,1]", "protocol.control=false",
+                         "protocol.designed=false", *prune)
+    summary = run_experiment(cfg, tmp_path, progress_bar=False)
+    alone = json.loads((tmp_path / "evaluation.json").read_text())
+    full = json.loads((run_dir / "evaluation.json").read_text())
+
+    def refs(rep):
+        return [r for r in rep["records"] if r["agent"] in ("control", "designed")]
+
+    assert refs(alone) and refs(alone) == refs(full)
+    assert {r["agent"] for r in alone["records"]} == {"learner", "control", "designed"}
+    if prune:
+        assert all(len(r["pruned"]) == 2 for r in summary["runs"])
+    else:  # the same learner too: only the robots beside it differ
+        assert [r for r in alone["records"] if r["agent"] == "learner"] == \
+            [r for r in full["records"] if r["agent"] == "learner"]
+
+
 @pytest.mark.parametrize("args, says", [
     (["nowhere"], "no such run directory"),
     (["{run}", "protocol.phase2_iterations=5"], "only the eval group can be overridden"),

@@ -40,8 +40,11 @@ class Entrant:
     """Its kind: ``"learner"``, ``"control"``, ``"designed"``, an RL arm's or one's own name."""
     seed: int
     """The run's seed it was trained with; with the episode's key it seeds its streams."""
-    row: int = 0
-    """Its row in the trained agent's batch (its RF weights, motor map and pruned CSs)."""
+    row: int | None = 0
+    """Its row in the trained agent's batch (its RF weights, motor map and pruned CSs); None:
+    a robot that did not train with it (a reference robot: the control or the designed robot
+    of a run that trained only its learner), which reads every CS and whose policy reads no
+    learned state."""
     policy: str | None = None
     """The name of the policy (``Agent.policies``) that acts for it; None: the explorative move
     (the reflex-only robot)."""
@@ -110,11 +113,14 @@ def run_suite(make_agent: Callable[[int], Agent], entrants: Sequence[Entrant],
         have = next(m.batch_size for m in (trained.reward, trained.motor_map) if m is not None)
     if pruned is not None:
         have = pruned.shape[0] if have is None else min(have, pruned.shape[0])
-    bad = [en for en in entrants if en.row < 0 or (have is not None and en.row >= have)]
+    bad = [en for en in entrants if en.row is not None and (
+        en.row < 0 or (have is not None and en.row >= have))]
     if bad:
         raise ValueError(f"run_suite: entrant {bad[0].agent!r} (seed {bad[0].seed}) names row "
                          f"{bad[0].row}; the trained robots are rows 0..{(have or 1) - 1}")
-    rows = torch.tensor([en.row for en in entrants]).repeat_interleave(n_e)
+    # a robot of no row takes row 0's learned state, which its policy does not read
+    rows = torch.tensor([0 if en.row is None else en.row for en in entrants]
+                        ).repeat_interleave(n_e)
     agent = _replicate(make_agent, trained, rows)
     names = list(agent.policies)
     for en in entrants:
@@ -128,7 +134,8 @@ def run_suite(make_agent: Callable[[int], Agent], entrants: Sequence[Entrant],
     world_batch.place_robot(starts[:, 0], starts[:, 1], starts[:, 2])
     rng = RobotRNG([stream_seed(en.seed, ep) for en in entrants for ep in episodes])
     if pruned is not None:
-        pruned = pruned.index_select(0, rows)
+        untrained = torch.tensor([en.row is None for en in entrants]).repeat_interleave(n_e)
+        pruned = pruned.index_select(0, rows) & ~untrained[:, None]
     loop = Loop(world_batch, agent, rng, pruned)
     loop.restart(torch.ones(b, dtype=torch.bool))  # an episode's first DRF knows no history
     off = torch.zeros(b, dtype=torch.bool)

@@ -36,12 +36,20 @@ GROUP_POLICY: dict[str, str | None] = {"learner": "motor_map", "control": None,
 move)."""
 
 
+REFERENCES = ("control", "designed")
+"""The robots every suite is scored against (:mod:`neffer.evaluation.scores`)."""
+
+
 def experiment_entrants(seeds: Sequence[int], groups: Sequence[str]) -> list[Entrant]:
     """The entrants of an experiment's batch: robot ``g * n + i`` is group ``groups[g]`` of
-    ``seeds[i]``."""
+    ``seeds[i]``; then, per seed, each reference robot (:data:`REFERENCES`) the run did not
+    train, of no row (neither reads what a run learns, so one that did not train is the same
+    robot as one that did)."""
     n = len(seeds)
-    return [Entrant(group, int(seed), g * n + i, GROUP_POLICY[group])
-            for g, group in enumerate(groups) for i, seed in enumerate(seeds)]
+    trained = [Entrant(group, int(seed), g * n + i, GROUP_POLICY[group])
+               for g, group in enumerate(groups) for i, seed in enumerate(seeds)]
+    return trained + [Entrant(group, int(seed), None, GROUP_POLICY[group])
+                      for group in REFERENCES if group not in groups for seed in seeds]
 
 
 def frozen_agents(parts: Any, net: torch.nn.Module) -> Callable[[int], Agent]:
