@@ -6,6 +6,7 @@ defaults:
   - task: experiment      # experiment (the paper's, §3) | demo (perception demo)
   - cnn: handset          # where the templates come from
   - perception: default   # RD-CNN templates and settle (§2.2)
+  - encoder: turing       # what the motor map reads: turing (the settled pattern) | afferent | cs | random | no_diffusion (after perception: it sets perception.d1, d2)
   - sensing: default      # sensor-like inputs of the demo (eq. (1) gammas: world.scaling)
   - world: default        # robot body, sensors, physics (§2.1)
   - reflexes: default     # unconditioned responses (§2.3)
@@ -47,6 +48,8 @@ hydra:
                        ${neffer_options:cnn}
         perception     the RD-CNN's Turing templates and its settle (§2.2)
                        ${neffer_options:perception}
+        encoder        what the motor map reads: the settled pattern, or a code without it
+                       ${neffer_options:encoder}
         sensing        the CSs the robot does without (pruned); the demo's sensor-like inputs
                        ${neffer_options:sensing}
         world          the robot's body, sensors (places, aims, cells) and physics (§2.1)

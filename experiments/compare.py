@@ -4,7 +4,7 @@ seeds, budget and evaluation suite, beside the RL baselines (``make compare`` ->
 
     .venv/bin/python experiments/compare.py [--seeds 20] [--secondary-seeds 10] [--jobs 2]
         [--suite full] [--out outputs/compare] [--doc docs/comparison.md]
-        [--rl-out outputs/rl] [--doc-only] [extra overrides...]
+        [--rl-out outputs/rl] [--doc-only | --print-runs] [extra overrides...]
 
 1. **Runs** (:func:`plan`): ``python -m neffer ... cnn.feature=tanh eval=<suite>`` per arm, so
    only the templates differ: ``handset`` (the paper's templates; its seeds in lockstep, one
@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import shlex
 import subprocess
 import sys
 import time
@@ -86,21 +87,28 @@ def plan(seeds: int, secondary_seeds: int, first_seed: int) -> list[tuple[str, s
     return jobs
 
 
+def commands(out: Path, seeds: int, secondary_seeds: int, suite: str, overrides: list[str],
+             first_seed: int = 1000) -> list[tuple[Path, list[str]]]:
+    """(run directory, command) of every run of :func:`plan`."""
+    out_cmds = []
+    for arm, name, arm_overrides in plan(seeds, secondary_seeds, first_seed):
+        run_dir = out / "runs" / arm / name
+        cmd = [sys.executable, "-m", "neffer", *arm_overrides, "cnn.feature=tanh",
+               f"eval={suite}", "protocol.eval_iterations=0",  # the suite replaces it
+               f"hydra.run.dir={run_dir}", *overrides]
+        out_cmds.append((run_dir, cmd))
+    return out_cmds
+
+
 def run_sweep(out: Path, seeds: int, secondary_seeds: int, jobs: int, suite: str,
               overrides: list[str], first_seed: int = 1000) -> None:
     """Every run of :func:`plan` as ``python -m neffer`` in ``out/runs/<arm>/<run>/`` (its log
     in ``run.log``), ``jobs`` at once; a run with its ``evaluation.json`` (written last) is
     skipped, so an interrupted sweep resumes where it stopped. Every run reads
     ``cnn.feature=tanh`` and is evaluated on the ``eval=<suite>`` suite."""
-    todo = []
-    for arm, name, arm_overrides in plan(seeds, secondary_seeds, first_seed):
-        run_dir = out / "runs" / arm / name
-        if (run_dir / "evaluation.json").exists():
-            continue
-        cmd = [sys.executable, "-m", "neffer", *arm_overrides, "cnn.feature=tanh",
-               f"eval={suite}", "protocol.eval_iterations=0",  # the suite replaces it
-               f"hydra.run.dir={run_dir}", *overrides]
-        todo.append((run_dir, cmd))
+    todo = [(run_dir, cmd) for run_dir, cmd in commands(out, seeds, secondary_seeds, suite,
+                                                         overrides, first_seed)
+            if not (run_dir / "evaluation.json").exists()]
     print(f"compare: {len(todo)} runs to do in {out / 'runs'}", flush=True)
 
     def go(item: tuple[Path, list[str]]) -> None:
@@ -689,12 +697,20 @@ def main(argv: list[str] | None = None) -> None:
                     help="experiments/rl_baseline.py's output folder (its runs join the doc)")
     ap.add_argument("--doc-only", action="store_true",
                     help="write the doc from the runs already in --out, without running")
+    ap.add_argument("--print-runs", action="store_true",
+                    help="print the command of every run, one per line, and exit (a scheduler "
+                         "runs them as its jobs; then --doc-only)")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for every job")
     args = ap.parse_args(argv)
     out = Path(args.out).resolve()
     t0 = time.perf_counter()
     command = "make compare" if argv is None and len(sys.argv) == 1 else \
         "python experiments/compare.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    if args.print_runs:
+        for _, cmd in commands(out, args.seeds, args.secondary_seeds, args.suite,
+                               args.overrides, args.first_seed):
+            print(shlex.join(cmd))
+        return
     if args.doc_only:  # the sweep's own record, where it left one
         record = out / "sweep.json"
         if record.exists():

@@ -226,7 +226,8 @@ def prune_tables(out: Path) -> list[str]:
         lo, hi = wilson(pe["wins"], pe["n"])
         lines += [f"**Primary endpoint** (declared before any table): pruning the k = "
                   f"{PRIMARY_K} CSs of lowest |RF weight| minus pruning {PRIMARY_K} at random "
-                  f"(per seed the mean of its {DRAWS} draws), the navigator's mean normalised "
+                  f"(per seed the mean of its {len(found[('random', PRIMARY_K)])} draws), the "
+                  f"navigator's mean normalised "
                   f"targets score on the procedural layouts, paired over {pe['n']} seeds: "
                   f"**{pe['diff']:+.3f} [{pe['lo']:+.3f}, {pe['hi']:+.3f}]** (95% t; paired t "
                   f"p = {pe['p']:.2g}, Wilcoxon p = {pe['wilcoxon_p']:.2g}); lowest above random "

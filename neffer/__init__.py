@@ -3,7 +3,8 @@
 One module per block of the paper (Fig. 1):
 
 - ``neffer.sensing``: eq. (1) scaling and the afferent map onto the CNN (§2.1-2.2, Fig. 2b)
-- ``neffer.perception``: the two-layer RD-CNN, its settle and its gradients (§2.2)
+- ``neffer.perception``: the two-layer RD-CNN, its settle and its gradients (§2.2), and what
+  the motor map reads (``Encoder``: the settled pattern, the paper's, or a code without it)
 - ``neffer.world``: the pymunk arena, the square robot and its sensors (§2.1, §3)
 - ``neffer.reflexes``: the unconditioned responses (§2.3)
 - ``neffer.learners``: the reward function the robot learns, eqs. (2)-(7) (``reward``), and
@@ -42,7 +43,9 @@ from neffer.loop import Agent, Iteration, Loop, Modes, Perception
 from neffer.navigation import MAP_ACTS, Navigation
 from neffer.perception import (
     DEFAULT_TURING,
+    ENCODERS,
     RDCNN,
+    Encoder,
     FastSettle,
     NotSettledError,
     OdeintSettle,
@@ -53,6 +56,7 @@ from neffer.perception import (
     TuringReport,
     turing_analysis,
     turing_templates,
+    winner_change_fraction,
 )
 from neffer.perception.features import FEATURES, feature_dim, pattern_feature
 from neffer.policies import (
@@ -129,7 +133,8 @@ __all__ = [
     # perception
     "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
     "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle", "OdeintSettle",
-    "FEATURES", "feature_dim", "pattern_feature", "TuringLayer",
+    "FEATURES", "feature_dim", "pattern_feature", "TuringLayer", "Encoder", "ENCODERS",
+    "winner_change_fraction",
     # world
     "World", "WorldBatch", "WorldConfig", "Reading", "StepResult", "SENSOR_PLACES",
     "LayoutError", "load_arena", "parse_layout", "random_layout", "arena_names",

@@ -9,8 +9,9 @@ into the run directory:
 - ``summary.json`` (strict JSON: a statistic without data is ``null``): per seed, the learned
   RF weights, which claims of Fig. 4 hold, and for phase 1, phase 2, each frozen evaluation
   and the reflex-only control: iterations, targets and collisions per 1000 iterations,
-  distinct patterns, settle statistics, wall time; ``partial`` (true for an interrupted run,
-  with ``stopped_at`` and ``interrupted``, the command that continues it);
+  distinct patterns, settle statistics (null where the encoder runs no settle), wall time;
+  ``partial`` (true for an interrupted run, with ``stopped_at`` and ``interrupted``, the
+  command that continues it);
 - ``rf_weights.png``: the Fig. 4 analogue; ``trajectory.png``: the learner's path;
 - ``checkpoint.pt``: the last checkpoint (``resume=<run dir>`` continues from it, with the
   overrides the run was started with, read from its ``.hydra/overrides.yaml``).
@@ -378,10 +379,10 @@ def resume_command(run_dir: Path) -> str:
 
 
 def _templates_summary(agent: Any) -> dict[str, Any]:
-    """What the run's templates were at its end: where they came from, the feature the motor
-    map read, the growing modes of the linear region and the Turing scalars (hand-set: read
-    back from the templates; tuned: the tuner's, where it tunes them; None for full
-    templates)."""
+    """What the run's templates were at its end: where they came from, the feature and the
+    code (``encoder``) the motor map read, the growing modes of the linear region and the
+    Turing scalars (hand-set: read back from the templates; tuned: the tuner's, where it
+    tunes them; None for full templates)."""
     tuner = agent.tuner
     try:
         turing = TuringScalars(agent.net).turing() if tuner is None else tuner.param.turing()
@@ -389,7 +390,7 @@ def _templates_summary(agent: Any) -> dict[str, Any]:
         turing = None
     source = "handset" if tuner is None else {"gradient": "tuned", "blackbox": "blackbox"}[
         tuner.describe()["method"]]
-    return {"source": source, "feature": agent.feature,
+    return {"source": source, "feature": agent.feature, "encoder": agent.encoder.name,
             "unstable_modes": unstable_modes(agent.net), "turing": turing}
 
 
@@ -470,9 +471,11 @@ def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float,
         n = sum(r["iterations"] for r in rows) / len(rows)
         tg = sum(r["targets_per_1000"] for r in rows) / len(rows)
         co = sum(r["collisions_per_1000"] for r in rows) / len(rows)
-        pa = sum(r["distinct_patterns"] for r in rows) / len(rows)
+        # None: the encoder reads no settled pattern, so there are no patterns to count
+        pa = (f"{sum(r['distinct_patterns'] for r in rows) / len(rows):>10.0f}"
+              if rows[0]["distinct_patterns"] is not None else f"{'-':>10}")
         ce = sum(r["cells_visited"] for r in rows) / len(rows)
-        print(f"  {seg:<26}{n:>11.0f}{tg:>14.2f}{co:>17.2f}{pa:>10.0f}{ce:>8.0f}")
+        print(f"  {seg:<26}{n:>11.0f}{tg:>14.2f}{co:>17.2f}{pa}{ce:>8.0f}")
     for r in runs:
         w = " ".join(f"{k}={v:+.3g}" for k, v in r["rf_weights"].items())
         held = sum(r["claims"].values())

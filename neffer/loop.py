@@ -5,7 +5,9 @@ One *iteration* (§2: "the set of operations leading to a single robot action"):
 1. **sense**: all sensors of all robots (``WorldBatch.sense``): the CSs scaled by eq. (1), the
    contact sensors and the target proximity sensor (the USs);
 2. **perceive**: the CSs set the RD-CNN's first layer through the afferent map (Fig. 2b) and
-   one batched settle gives every robot's Turing pattern;
+   one batched settle gives every robot's Turing pattern; the agent's encoder
+   (``neffer.perception.encoders``) says what of it the motor map reads (the paper's: the
+   settled pattern; a code without the dynamics runs no settle);
 3. **learn**: the RF observes the new CSs (eq. (3)) and, where a US was sensed, updates its
    weights (eqs. (4)-(6)); DRF (eq. (7)) = RF(t) - RF(t-1), with the current weights, rates
    the robot's previous action, and the motor map learns from it where that action was its
@@ -38,7 +40,7 @@ from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
 from neffer.navigation import FRONT, Navigation
 from neffer.perception import RDCNN, Settled
-from neffer.perception.features import feature_dim, pattern_feature
+from neffer.perception.encoders import Encoder
 from neffer.policies import NO_POLICY, DesignedPolicy, MotorMapPolicy, Observation, Policy
 from neffer.reflexes import US_NONE, Reflexes
 from neffer.sensing import afferent_map
@@ -69,6 +71,10 @@ class Agent:
     motor_map: MotorMap | None = None
     feature: str = "output"
     """What the motor map reads of the settled pattern (``neffer.perception.features``)."""
+    encoder: Encoder = field(default_factory=Encoder)
+    """The code the motor map reads (``neffer.perception.encoders``): the settled pattern's
+    ``feature`` (``turing``, the paper's), or a code that needs no settle (then the loop runs
+    none, and the iterations have no pattern)."""
     tuner: Any = None
     """A :class:`~neffer.tuning.Tuner` or :class:`~neffer.tuning.BlackBoxTuner`, or None."""
     navigation: Navigation = field(default_factory=Navigation)
@@ -157,7 +163,8 @@ class Perception:
     """(B, 2, N, N) the RD-CNN's initial state, the afferent map of ``reading.cs`` (None
     without a net)."""
     settled: Settled | None
-    """The settled patterns of ``x0`` (None without a net)."""
+    """The settled patterns of ``x0`` (None without a net, or where the agent's encoder reads
+    no settled pattern)."""
     unpruned: Reading | None = None
     """The reading before pruning, which the reflexes read (None: nothing is pruned, it is
     ``reading``)."""
@@ -172,11 +179,12 @@ class Iteration:
     x0: torch.Tensor | None
     """(B, 2, N, N) the RD-CNN's initial state set by the reading (None without a net)."""
     pattern: torch.Tensor | None
-    """(B, N, N) settled first-layer output (None without a net)."""
+    """(B, N, N) settled first-layer output (None without a net, or without a settle: the
+    agent's encoder reads no settled pattern)."""
     settle_time: torch.Tensor | None
-    """(B,) CNN time to the settle certificate."""
+    """(B,) CNN time to the settle certificate (None without a settle)."""
     converged: torch.Tensor | None
-    """(B,) bool."""
+    """(B,) bool (None without a settle)."""
     rf: torch.Tensor | None
     """(B,) RF(t), eq. (2), with the weights before this iteration's update."""
     drf: torch.Tensor | None
@@ -263,7 +271,14 @@ class Loop:
         self.batch_size = b
         self.pruned: torch.Tensor | None = None
         self.set_pruned(pruned)
-        width = feature_dim(agent.feature, agent.net.size) if agent.net is not None else 0
+        width = 0
+        if agent.net is not None:
+            agent.encoder.check_net(agent.net)
+            width = agent.encoder.dim(agent.feature, agent.net.size, self.n_cs)
+        if agent.motor_map is not None and agent.motor_map.input_dim != width:
+            raise ValueError(f"Loop: Agent.motor_map reads {agent.motor_map.input_dim} inputs, "
+                             f"the {agent.encoder.name!r} code of feature {agent.feature!r} "
+                             f"has {width}: build it with input_dim=Encoder.dim(...)")
         dtype = agent.motor_map.w_in.dtype if agent.motor_map is not None else torch.float64
         self.found = torch.zeros(b, dtype=torch.bool)
         self.prev_v = torch.zeros(b, width, dtype=dtype)
@@ -310,7 +325,8 @@ class Loop:
                     x0 = afferent_map(reading.cs, size=net.size, dtype=net.A.dtype,
                                       side=agent.navigation.side(reading.target_orientation),
                                       cells=self._cells)
-                    settled = net.settle(x0, **agent.settle)
+                    if agent.encoder.needs_settle:
+                        settled = net.settle(x0, **agent.settle)
                 self._seen = Perception(reading, x0, settled,
                                         None if self.pruned is None else unpruned)
         return self._seen
@@ -353,8 +369,8 @@ class Loop:
         collision = reading.contact.any(dim=-1)
         found = self.found
         v = None
-        if settled is not None and (agent.motor_map is not None or agent.policies):
-            v = pattern_feature(settled, agent.feature).to(self.prev_v.dtype)
+        if seen.x0 is not None and (agent.motor_map is not None or agent.policies):
+            v = agent.encoder(reading.cs, seen.x0, settled, agent.feature).to(self.prev_v.dtype)
 
         # learn: the RF from the USs, the motor map from DRF
         rf = drf = None

@@ -3,12 +3,12 @@
 The loop composes by priority, as the paper's robot does: wherever a US is sensed the reflexes
 (UR) act; elsewhere the robot's :class:`Policy` does, or, for a robot without one, the
 explorative forward move of phase 1 (the reflex-only robot, the control). A policy reads what
-the robot perceives now (an :class:`Observation`: the reading, the motor map's input taken from
-the settled pattern, its own uniforms) and returns a :class:`Decision` for every robot of the
-batch. Which policy acts for which robot is a per-robot index, ``Modes.policy``, into the
-agent's named policies (``Agent.policies``), so the learner, its control and the designed
-robot of one seed run in one lockstep batch. A new controller is a new class here (or in a
-user's code), nothing else.
+the robot perceives now (an :class:`Observation`: the reading, the motor map's input (the
+agent's code, by default taken from the settled pattern), its own uniforms) and returns a
+:class:`Decision` for every robot of the batch. Which policy acts for which robot is a
+per-robot index, ``Modes.policy``, into the agent's named policies (``Agent.policies``), so the
+learner, its control and the designed robot of one seed run in one lockstep batch. A new
+controller is a new class here (or in a user's code), nothing else.
 
 - :class:`MotorMapPolicy`: the learner's motor map, where its :class:`~neffer.navigation.
   Navigation` lets it act (the action DRF rates for the map's learning: ``Decision.winner``);
@@ -56,10 +56,11 @@ class Observation:
     """(S, 7) bool: which of the paper's seven roles each sensor plays (None: the paper's
     seven), for :attr:`by_role`."""
     feature: torch.Tensor | None
-    """(B, D) the motor map's input, the feature of the settled pattern (None without a net
-    or a motor map)."""
+    """(B, D) the motor map's input, the agent's code (``Agent.encoder``: the feature of the
+    settled pattern, the paper's, or a code without the settle; None without a net or a
+    motor map)."""
     settled: Settled | None
-    """The settled patterns (None without a net)."""
+    """The settled patterns (None without a net, or where the encoder reads none)."""
     noise: torch.Tensor
     """(B, 2) uniforms in [0, 1) of each robot's own stream for its policy (the motor map's
     exploration, the designed controller's wander)."""

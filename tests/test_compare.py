@@ -29,6 +29,18 @@ def test_the_plan_runs_the_hand_set_seeds_in_lockstep_and_the_tuned_ones_alone()
                       "blackbox": ["seed1000", "seed1001"]}
 
 
+def test_print_runs_gives_one_command_per_run_for_a_scheduler(tmp_path, capsys):
+    compare.main(["--seeds", "3", "--secondary-seeds", "2", "--out", str(tmp_path),
+                  "--print-runs", "protocol.phase2_iterations=10"])
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 1 + 3 + 2 + 2
+    assert all(" -m neffer " in line and line.endswith("protocol.phase2_iterations=10")
+               for line in lines)
+    assert f"hydra.run.dir={tmp_path}/runs/blackbox/seed1001" in lines[-2]
+    assert f"hydra.run.dir={tmp_path}/runs/tuned/seed1002" in lines[-1]
+    assert not (tmp_path / "runs").exists()  # nothing ran
+
+
 @pytest.fixture(scope="module")
 def tiny_sweep(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("compare")

@@ -1,9 +1,10 @@
 """Every block of a run, built and validated from the composed config.
 
-:func:`build` builds the RD-CNN, the settle options, the world, the arenas, the reflexes, the
-learners' options, the protocol, the logger, the seeds and the tuning options of a config, and
-raises :class:`ConfigError` naming the key where a value is out of range; every run does it at
-start-up, before it writes anything (``neffer.app``'s start callback).
+:func:`build` builds the RD-CNN, the settle options, the encoder (what the motor map reads),
+the world, the arenas, the reflexes, the learners' options, the protocol, the logger, the seeds
+and the tuning options of a config, and raises :class:`ConfigError` naming the key where a
+value is out of range; every run does it at start-up, before it writes anything
+(``neffer.app``'s start callback).
 """
 
 from __future__ import annotations
@@ -24,8 +25,8 @@ from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
 from neffer.loop import Agent
 from neffer.navigation import Navigation
-from neffer.perception import RDCNN, FastSettle, OdeintSettle
-from neffer.perception.features import FEATURES, feature_dim
+from neffer.perception import RDCNN, Encoder, FastSettle, OdeintSettle
+from neffer.perception.features import FEATURES
 from neffer.perception.settle import check_settle_options
 from neffer.protocol import LoggerConfig, ProtocolConfig
 from neffer.protocol.loggers import require_tensorboard
@@ -53,6 +54,8 @@ def checked(group: str, build: Callable[[], Any]) -> Any:
 
 
 _TEMPLATE_SOURCES = ("handset", "tuned", "blackbox")
+_TUNED = ("tuned", "blackbox")
+"""The template sources that tune the templates (through the settled pattern)."""
 _SOLVERS = {"fast": FastSettle, "odeint": OdeintSettle}
 
 
@@ -73,6 +76,8 @@ class Components:
     protocol: ProtocolConfig
     seeds: list[int]
     feature: str = "output"
+    encoder: Encoder = field(default_factory=Encoder)
+    """What the motor map reads (``encoder``)."""
     tuning: TuningConfig | BlackBoxConfig | None = None
     """The tuning options where ``cnn.templates`` is ``tuned`` or ``blackbox``, else None."""
     logger: LoggerConfig = field(default_factory=LoggerConfig)
@@ -95,14 +100,14 @@ class Components:
         if self.tuning is not None:
             net = copy.deepcopy(self.net)
             tuner = _make_tuner(net, self.tuning, self.feature, self.settle, self.seeds[0])
-        width = feature_dim(self.feature, net.size)
+        width = self.encoder.dim(self.feature, net.size, len(self.world.cs_names))
         return Agent(reflexes=self.reflexes, net=net, settle=self.settle,
                      reward=RewardFunction(batch_size=batch_size,
                                            n_cs=len(self.world.cs_names), **self.reward),
                      motor_map=MotorMap(batch_size=batch_size, input_dim=width,
                                         **self.motor_map),
-                     feature=self.feature, tuner=tuner, navigation=self.navigation,
-                     designed=self.designed)
+                     feature=self.feature, encoder=self.encoder, tuner=tuner,
+                     navigation=self.navigation, designed=self.designed)
 
 
 def _make_tuner(net: RDCNN, options: TuningConfig | BlackBoxConfig, feature: str,
@@ -155,6 +160,24 @@ def build_settle(settle: Mapping[str, Any]) -> dict[str, Any]:
     return {"solver": solver, **s}
 
 
+def _check_encoder(encoder: Encoder, templates: str, perception: Mapping[str, Any]) -> None:
+    """The encoder fits the run: ``no_diffusion`` reads an RD-CNN without diffusion, and the
+    tuners tune the templates through the settled pattern the motor map reads."""
+    if encoder.spec.uncoupled and (perception["d1"] != 0 or perception["d2"] != 0):
+        raise ConfigError(f"perception.d1, perception.d2: encoder={encoder.name} reads an "
+                          f"RD-CNN without spatial coupling, so both must be 0 (the option "
+                          f"sets them; leave them unset), got d1={perception['d1']!r}, "
+                          f"d2={perception['d2']!r}")
+    if templates in _TUNED and encoder.name != "turing":
+        why = ("both tuners tune D1 and D2 too, which would move them off 0"
+               if encoder.needs_settle else
+               "this code reads no settled pattern, so the templates would change nothing "
+               "the motor map reads")
+        raise ConfigError(f"encoder: cnn={templates} tunes the templates through the settled "
+                          f"pattern the motor map reads (encoder=turing); with "
+                          f"encoder={encoder.name} {why}. Use cnn=handset with this encoder")
+
+
 def _arena_file(name: str, config_dirs: Sequence[str | Path],
                 key: str = "protocol.eval_arenas") -> str | Path:
     """Where the arena ``name`` of ``protocol.eval_arenas`` is: a shipped arena's name as
@@ -200,6 +223,10 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
     perception = _group(cfg, "perception")
     net = build_net(perception)
     settle = build_settle(perception["settle"])
+    # a run's config from before the encoder group had none: it read the settled pattern
+    encoder = checked("encoder", lambda: Encoder(**_group(cfg, "encoder"))) if (
+        "encoder" in cfg) else Encoder()
+    _check_encoder(encoder, cnn["templates"], perception)
     # the options are checked in every run (a typo fails even where they are unused)
     options = {"tuned": checked("cnn", lambda: TuningConfig(**cnn["tuning"])),
                "blackbox": checked("cnn", lambda: BlackBoxConfig(**_tuples(cnn["blackbox"])))}
@@ -235,8 +262,8 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
     reward = _tuples(_group(cfg, "reward"))
     motor_map = _tuples(_group(cfg, "motor_map"))
     checked("reward", lambda: RewardFunction(batch_size=1, **reward))
-    checked("motor_map", lambda: MotorMap(batch_size=1, input_dim=feature_dim(
-        cnn["feature"], net.size), **motor_map))
+    checked("motor_map", lambda: MotorMap(batch_size=1, input_dim=encoder.dim(
+        cnn["feature"], net.size, len(world.cs_names)), **motor_map))
     lo, hi = motor_map["action_low"], motor_map["action_high"]
     limits = ((-world.max_turn, world.max_turn), (-world.max_back, world.max_forward))
     for k, (name, (wlo, whi)) in enumerate(zip(("turn", "forward"), limits, strict=True)):
@@ -262,5 +289,6 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
                       eval_layouts=eval_layouts, reflexes=reflexes, reward=reward,
                       motor_map=motor_map, navigation=navigation, designed=designed,
                       protocol=protocol, seeds=seeds,
-                      feature=cnn["feature"], tuning=tuning, logger=logger, pruned=pruned,
+                      feature=cnn["feature"], encoder=encoder, tuning=tuning, logger=logger,
+                      pruned=pruned,
                       suite=suite, suite_arenas=suite_arenas, threads=threads)

@@ -1,16 +1,14 @@
 """The structured configs: one dataclass schema per config group.
 
 Each group of the config tree (``perception``, ``sensing``, ``world``, ``reflexes``, ``arena``,
-``reward``, ``motor_map``, ``navigation``, ``designed``, ``protocol``, ``cnn``, ``logger``,
-``eval``, ``task``) is
-backed by a schema, so that composition rejects an unknown key or a wrong type with the key
-named. The schemas are *generated* from the objects they configure (the ``WorldConfig``,
-``Reflexes``, ``Navigation`` and ``DesignedController`` dataclasses, the constructors of
-``RewardFunction`` and ``MotorMap``, the settle option objects, ``ProtocolConfig``,
-``LoggerConfig``): every
-default lives once, in the code of the block it belongs to, and the YAML files only name the
-schema and set what differs from it. Value ranges are checked by building the objects
-(:func:`neffer.config.build`).
+``reward``, ``motor_map``, ``navigation``, ``designed``, ``protocol``, ``cnn``, ``encoder``,
+``logger``, ``eval``, ``task``) is backed by a schema, so that composition rejects an unknown
+key or a wrong type with the key named. The schemas are *generated* from the objects they
+configure (the ``WorldConfig``, ``Reflexes``, ``Navigation``, ``DesignedController`` and
+``Encoder`` dataclasses, the constructors of ``RewardFunction`` and ``MotorMap``, the settle
+option objects, ``ProtocolConfig``, ``LoggerConfig``): every default lives once, in the code of
+the block it belongs to, and the YAML files only name the schema and set what differs from it.
+Value ranges are checked by building the objects (:func:`neffer.config.build`).
 """
 
 from __future__ import annotations
@@ -28,7 +26,7 @@ from neffer.evaluation.suite import SuiteConfig
 from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
 from neffer.navigation import Navigation
-from neffer.perception import FastSettle, OdeintSettle, TuringParams
+from neffer.perception import Encoder, FastSettle, OdeintSettle, TuringParams
 from neffer.protocol import LoggerConfig, ProtocolConfig
 from neffer.reflexes import Reflexes
 from neffer.tuning import BlackBoxConfig, TuningConfig
@@ -153,6 +151,9 @@ NavigationSchema = _schema_of(Navigation)
 DesignedSchema = _schema_of(DesignedController)
 LoggerSchema = _schema_of(LoggerConfig)
 EvalSchema = _schema_of(SuiteConfig, name="EvalSchema")
+EncoderSchema = _schema_of(Encoder)
+"""``encoder``: what the motor map reads (``name``, ``neffer.perception.encoders.ENCODERS``)
+and the ``random`` code's matrix seed."""
 
 
 @dataclass
@@ -223,7 +224,7 @@ SCHEMAS: dict[str, type] = {
     "reflexes": ReflexesSchema, "arena": ArenaSchema, "reward": RewardSchema,
     "motor_map": MotorMapSchema, "protocol": ProtocolSchema, "cnn": CNNSchema,
     "navigation": NavigationSchema, "designed": DesignedSchema, "logger": LoggerSchema,
-    "eval": EvalSchema,
+    "eval": EvalSchema, "encoder": EncoderSchema,
 }
 """Config group -> schema; each is stored as ``base_<group>`` in its group."""
 
@@ -247,6 +248,7 @@ class RootSchema:
     designed: Any = MISSING
     protocol: Any = MISSING
     cnn: Any = MISSING
+    encoder: Any = MISSING
     logger: Any = MISSING
     eval: Any = MISSING
     seed: Any = 0

@@ -25,12 +25,17 @@ One module per concept, the imports running one way (a module imports only those
   drivers (``SOLVERS``), ``Settled`` and ``NotSettledError``;
 - ``_kernel``: the compiled CPU settle loop the fast settle runs on CPU;
 - ``features``: what the motor map reads of a settled pattern;
+- ``encoders``: what the motor map reads, made a choice (``Encoder``, ``ENCODERS``): the
+  settled pattern's feature (the paper's), or a code without the dynamics (the initial state,
+  the CS vector, a random projection of it) or without the diffusion; and the stability of
+  a code under sensor noise (``winner_change_fraction``);
 - ``layer``: ``TuringLayer``, the RD-CNN as a layer of a PyTorch network (``forward(u)``: the
   settled pattern's feature), with the paper's input (the initial state) or a control input.
 
 Usage: ``RDCNN().settle(x0, solver=OdeintSettle(method="rk4"), grad="implicit")``.
 """
 
+from neffer.perception.encoders import ENCODERS, Encoder, winner_change_fraction
 from neffer.perception.layer import INPUT_MODES, TuringLayer
 from neffer.perception.rdcnn import RDCNN
 from neffer.perception.settle import (
@@ -53,5 +58,6 @@ from neffer.perception.turing import (
 __all__ = [
     "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
     "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle", "OdeintSettle",
-    "stability_bound", "check_settle_options", "TuringLayer", "INPUT_MODES",
+    "stability_bound", "check_settle_options", "TuringLayer", "INPUT_MODES", "Encoder",
+    "ENCODERS", "winner_change_fraction",
 ]

@@ -30,6 +30,7 @@ for bit, and taking a checkpoint does not change the run.
 
 from __future__ import annotations
 
+import math
 import signal
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -129,6 +130,11 @@ class Experiment:
         self.agent = make_agent(self.batch_size)
         if self.agent.reward is None or self.agent.motor_map is None or self.agent.net is None:
             raise ValueError("the experiment needs an Agent with net, reward and motor_map")
+        if self.agent.tuner is not None and self.agent.encoder.name != "turing":
+            # the tuners tune the templates through the settled pattern the motor map reads
+            raise ValueError(f"Agent.tuner tunes the templates through the settled pattern "
+                             f"(Encoder('turing')); the motor map reads the "
+                             f"{self.agent.encoder.name!r} code")
         robot_seeds = self.seeds * len(self.groups)
         self.rng = RobotRNG(robot_seeds)
         # initial weights from each robot's own stream: a control starts as its learner
@@ -141,7 +147,8 @@ class Experiment:
         segs = ["phase_1", "phase_2", "control", "designed"]
         for a in self.eval_layouts:
             segs += [f"eval_{a}", f"control_eval_{a}", f"designed_eval_{a}"]
-        self.records = Records(segs, self.batch_size, world_config.obstacle_names)
+        self.records = Records(segs, self.batch_size, world_config.obstacle_names,
+                               settles=self.agent.encoder.needs_settle)
         group = torch.arange(self.batch_size) // n
         self.learner = group == 0
         self.designed = (group == self.groups.index("designed") if protocol.designed
@@ -362,6 +369,7 @@ class Experiment:
             self.records.interval.zero_()
             return
         interval = self.records.interval
+        settle = it.settle_time  # None: the encoder reads no settled pattern, a NaN column
         rows = []
         for r in active.nonzero().squeeze(1).tolist():
             role = self.groups[r // self.n]
@@ -372,7 +380,7 @@ class Experiment:
             rows.append([stage, t, self.seeds[r % self.n], role,
                          phase, int(interval[0, r]), int(interval[1, r]),
                          float(it.rf[r]), float(it.drf[r]), *m[r].tolist(), int(it.winner[r]),
-                         float(it.settle_time[r])])
+                         math.nan if settle is None else float(settle[r])])
         interval.zero_()
         self.logger.write(self._log_step(), rows)
         self._csv_rows += len(rows)

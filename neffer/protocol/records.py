@@ -41,12 +41,17 @@ class Records:
     """Per segment (phase_1, phase_2, control, designed, eval_<arena>, control_eval_<arena>,
     designed_eval_<arena>) and robot: counts, contacts per sensor, distinct patterns, cells
     visited; the learners' training trajectories, every robot's evaluation paths and the RF
-    weight history for the plots. Everything here is checkpointed."""
+    weight history for the plots. Everything here is checkpointed.
+
+    ``settles``: the robots settle their RD-CNN every iteration (the agent's encoder reads the
+    settled pattern, ``Encoder.needs_settle``); without, a segment's distinct patterns and
+    settle statistics are None (``null`` in ``summary.json``), not counts of nothing."""
 
     def __init__(self, segments: Sequence[str], batch_size: int,
-                 sensors: Sequence[str] = OBSTACLE_SENSORS) -> None:
+                 sensors: Sequence[str] = OBSTACLE_SENSORS, settles: bool = True) -> None:
         self.segments = list(segments)
         self.sensors = tuple(sensors)
+        self.settles = bool(settles)
         s, b = len(segments), batch_size
         self.acc = {k: torch.zeros(s, b, dtype=torch.float64) for k in _COUNTS}
         self.contacts = torch.zeros(s, b, len(self.sensors), dtype=torch.int64)
@@ -151,17 +156,22 @@ class Records:
         s = self.segments.index(name)
         n = float(self.acc["iterations"][s, r])
         per = 1000.0 / n if n else math.nan
+
+        def settled(value: Any) -> Any:  # a pattern statistic: None where nothing settles
+            return value if self.settles else None
+
         return {
             "iterations": int(n),
             "targets": int(self.acc["targets"][s, r]),
             "collisions": int(self.acc["collisions"][s, r]),
             "targets_per_1000": float(self.acc["targets"][s, r]) * per,
             "collisions_per_1000": float(self.acc["collisions"][s, r]) * per,
-            "distinct_patterns": len(self.patterns[s][r]),
+            "distinct_patterns": settled(len(self.patterns[s][r])),
             "cells_visited": len(self.cells[s][r]),
-            "settle_time_mean": float(self.acc["settle_sum"][s, r]) / n if n else math.nan,
-            "settle_time_max": float(self.acc["settle_max"][s, r]),
-            "unsettled": int(self.acc["unsettled"][s, r]),
+            "settle_time_mean": settled(float(self.acc["settle_sum"][s, r]) / n if n
+                                        else math.nan),
+            "settle_time_max": settled(float(self.acc["settle_max"][s, r])),
+            "unsettled": settled(int(self.acc["unsettled"][s, r])),
             "rf_updates": int(self.acc["rf_updates"][s, r]),
             "mm_updates": int(self.acc["mm_updates"][s, r]),
             "contacts_per_sensor": dict(zip(self.sensors,
