@@ -67,6 +67,7 @@ from neffer.policies import (
     MotorMapPolicy,
     Observation,
     Policy,
+    ScriptedPolicy,
 )
 from neffer.protocol import (
     CLAIMS,
@@ -146,9 +147,9 @@ __all__ = [
     # navigation and the designed controller
     "Navigation", "MAP_ACTS", "DesignedController",
     # policies and evaluation
-    "Policy", "Decision", "Observation", "MotorMapPolicy", "DesignedPolicy", "ModulePolicy",
-    "NO_POLICY", "SuiteConfig", "Episode", "Entrant", "Evaluation", "build_suite", "run_suite",
-    "evaluate_experiment", "load_run",
+    "Policy", "Decision", "Observation", "MotorMapPolicy", "ScriptedPolicy", "DesignedPolicy",
+    "ModulePolicy", "NO_POLICY", "SuiteConfig", "Episode", "Entrant", "Evaluation",
+    "build_suite", "run_suite", "evaluate_experiment", "load_run",
     # loop and protocol
     "Agent", "Iteration", "Loop", "Modes", "Perception", "RobotRNG", "Experiment", "ProtocolConfig",
     "Interrupted", "ResumeError", "CLAIMS", "RF_KEYS", "claims_hold", "PRUNE_RULES",

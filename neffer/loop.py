@@ -41,7 +41,14 @@ from neffer.learners.reward import RewardFunction
 from neffer.navigation import FRONT, Navigation
 from neffer.perception import RDCNN, Settled
 from neffer.perception.encoders import Encoder
-from neffer.policies import NO_POLICY, DesignedPolicy, MotorMapPolicy, Observation, Policy
+from neffer.policies import (
+    NO_POLICY,
+    DesignedPolicy,
+    MotorMapPolicy,
+    Observation,
+    Policy,
+    ScriptedPolicy,
+)
 from neffer.reflexes import US_NONE, Reflexes
 from neffer.sensing import afferent_map
 from neffer.world import Reading, StepResult, WorldBatch
@@ -85,21 +92,34 @@ class Agent:
     policies: dict[str, Policy] = field(default_factory=dict)
     """What acts where no reflex fires, by name; ``Modes.policy`` indexes them in order.
     Given empty, ``"motor_map"`` (a :class:`~neffer.policies.MotorMapPolicy` of
-    ``motor_map`` and ``navigation``) and ``"designed"`` (of ``designed``) are put in, for the
-    parts the agent has."""
+    ``motor_map`` and ``navigation``), ``"scripted"`` (a :class:`~neffer.policies.
+    ScriptedPolicy`, only where ``navigation.policy`` names it) and ``"designed"`` (of
+    ``designed``) are put in, for the parts the agent has."""
 
     def __post_init__(self) -> None:
         if not self.policies:
+            forward = self.reflexes.explore_forward if self.reflexes is not None else None
             if self.motor_map is not None:
-                forward = self.reflexes.explore_forward if self.reflexes is not None else None
                 self.policies["motor_map"] = MotorMapPolicy(self.motor_map, self.navigation,
                                                             forward)
+            if self.navigation.policy == "scripted":
+                if forward is None:
+                    raise ValueError("Agent: navigation.policy='scripted' steps the reflexes' "
+                                     "explorative forward step: the agent needs reflexes")
+                self.policies["scripted"] = ScriptedPolicy(self.navigation.scripted_turn,
+                                                           forward, self.navigation)
             if self.designed is not None:
                 self.policies["designed"] = DesignedPolicy(self.designed)
         for name, policy in self.policies.items():
             if not isinstance(policy, Policy):
                 raise ValueError(f"Agent.policies[{name!r}] must be a neffer.policies.Policy, "
                                  f"got {type(policy).__name__}")
+
+    @property
+    def learner_policy(self) -> str:
+        """The name of the policy the experiment's learner acts by (``navigation.policy``:
+        ``"motor_map"``, or ``"scripted"``, the arm without a map)."""
+        return self.navigation.policy
 
     def policy_index(self, name: str) -> int:
         """The ``Modes.policy`` value of the policy ``name``."""

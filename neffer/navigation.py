@@ -18,6 +18,10 @@ target navigator (``Navigation.target()``, config ``navigation=target``).
   pattern cannot tell a target on the left from one on the right, and a map that steers turns
   one way and loops. The target navigator's ``"sided"`` writes them on the side the target is
   on (:func:`neffer.sensing.afferent_map`).
+
+And what the learner acts by there (``policy``): its motor map, or, as an arm of the ablation
+(``docs/learners.md``), the navigator's prior alone (``"scripted"``: a fixed turn toward the
+target's side, :class:`neffer.policies.ScriptedPolicy`), no map.
 """
 
 from __future__ import annotations
@@ -26,20 +30,35 @@ from dataclasses import dataclass
 
 import torch
 
-from neffer._checks import check_bool, check_one_of
+from neffer._checks import check_bool, check_float, check_one_of
 from neffer.sensing import AFFERENT_MODES, CS_NAMES
 
-__all__ = ["MAP_ACTS", "Navigation"]
+__all__ = ["LEARNER_POLICIES", "MAP_ACTS", "Navigation", "target_side"]
 
 MAP_ACTS: tuple[str, ...] = ("free", "target", "target_front")
 """Values of ``Navigation.map_acts``: every US-free iteration (paper), where a target is
 sensed, or where a target or an obstacle ahead (the F, FL or FR distance sensor) is sensed."""
 
+LEARNER_POLICIES: tuple[str, ...] = ("motor_map", "scripted")
+"""Values of ``Navigation.policy``: what the learner acts by where the map would act, its
+motor map (§2.3) or the scripted turn toward the target (no map; an arm of the ablation)."""
+
 FRONT: tuple[str, ...] = ("F", "FL", "FR")
 """The sensors ahead (``map_acts="target_front"``); an extra sensor counts by its role."""
 
+SCRIPTED_TURN = 45.0
+"""The default of ``Navigation.scripted_turn`` (degrees): the best of 5, 10, 20, 30, 45 on the
+training seeds 0..3 (``docs/learners.md``, "Arms of the ablation")."""
+
 _TARGET = CS_NAMES.index("T") - len(CS_NAMES)  # from the end: T and O close every CS vector
 _FRONT = [CS_NAMES.index(n) for n in FRONT]
+
+
+def target_side(target_orientation: torch.Tensor) -> torch.Tensor:
+    """The side the target is on, as the sided afferent map reads it (its sign: > 0 left, < 0
+    right, 0 both or none): a reading's ``target_orientation`` (B,) degrees, with "none"
+    (``inf``: no target, or the O sensor pruned) read as 0."""
+    return target_orientation.nan_to_num(posinf=0.0, neginf=0.0)
 
 
 @dataclass(frozen=True)
@@ -56,11 +75,23 @@ class Navigation:
     learns both (paper)."""
     afferent: str = "symmetric"
     """``"symmetric"`` (paper) or ``"sided"``: see :data:`neffer.sensing.AFFERENT_MODES`."""
+    policy: str = "motor_map"
+    """What the learner acts by where the map would act (:data:`LEARNER_POLICIES`):
+    ``"motor_map"`` (§2.3) or ``"scripted"``, the navigator's prior without a map: turn
+    ``scripted_turn`` degrees toward the target's side (:func:`target_side`), the forward step
+    the explorative one (:class:`~neffer.policies.ScriptedPolicy`; the map is built but never
+    acts, so it never learns)."""
+    scripted_turn: float = SCRIPTED_TURN
+    """Degrees of the scripted turn (``policy="scripted"``), in (0, 180]: chosen on the
+    training seeds 0..3 (``docs/learners.md``, "Arms of the ablation")."""
 
     def __post_init__(self) -> None:
         check_one_of("Navigation", "map_acts", self.map_acts, MAP_ACTS)
         check_bool("Navigation", "turn_only", self.turn_only)
         check_one_of("Navigation", "afferent", self.afferent, AFFERENT_MODES)
+        check_one_of("Navigation", "policy", self.policy, LEARNER_POLICIES)
+        check_float("Navigation", "scripted_turn", self.scripted_turn, 0.0, 180.0,
+                    lo_open=True)
 
     @classmethod
     def paper(cls) -> Navigation:
@@ -81,7 +112,7 @@ class Navigation:
         side: the target's CSs go on both of their cells."""
         if self.afferent != "sided":
             return None
-        return target_orientation.nan_to_num(posinf=0.0, neginf=0.0)
+        return target_side(target_orientation)
 
     def where(self, cs: torch.Tensor, front: list[int] | None = None) -> torch.Tensor | None:
         """(B,) bool: where the map may act for the CS vectors ``cs`` (B, C), or None where it

@@ -12,6 +12,9 @@ controller is a new class here (or in a user's code), nothing else.
 
 - :class:`MotorMapPolicy`: the learner's motor map, where its :class:`~neffer.navigation.
   Navigation` lets it act (the action DRF rates for the map's learning: ``Decision.winner``);
+- :class:`ScriptedPolicy`: the navigator's prior alone, no map (an arm of the ablation,
+  ``navigation.policy=scripted``): a fixed turn toward the target's side where the map would
+  act;
 - :class:`DesignedPolicy`: the hand-designed controller (``neffer.designed``), the ceiling;
 - :class:`ModulePolicy`: any ``torch.nn.Module`` mapping the CS vector (or the pattern feature)
   to an action;
@@ -30,8 +33,9 @@ from typing import TYPE_CHECKING
 
 import torch
 
+from neffer._checks import check_float
 from neffer.designed import DesignedController
-from neffer.navigation import Navigation
+from neffer.navigation import Navigation, target_side
 
 if TYPE_CHECKING:
     from neffer.learners.motor_map import MotorMap
@@ -39,7 +43,7 @@ if TYPE_CHECKING:
     from neffer.world import Reading
 
 __all__ = ["NO_POLICY", "Decision", "DesignedPolicy", "ModulePolicy", "MotorMapPolicy",
-           "Observation", "Policy"]
+           "Observation", "Policy", "ScriptedPolicy"]
 
 NO_POLICY = -1
 """``Modes.policy`` of a robot that acts by no policy: the explorative move (phase 1, the
@@ -127,6 +131,40 @@ class MotorMapPolicy(Policy):
         if self.navigation.turn_only:
             action[:, 1] = self.forward
         return Decision(action, where, winner)
+
+
+class ScriptedPolicy(Policy):
+    """The target navigator's prior without a map (the ``scripted`` arm of the ablation,
+    ``docs/learners.md``): where the :class:`~neffer.navigation.Navigation` lets the map act
+    (``navigation=target``: where a target is sensed), turn ``turn_deg`` toward the side the
+    target is on, ``turn = turn_deg * sign(side)`` with ``side`` the sided afferent map's
+    (:func:`~neffer.navigation.target_side`: > 0 left, the positive turn), and step
+    ``forward`` (the explorative step, as ``turn_only``). A target straight ahead, or an
+    orientation that reads "none" (the O sensor pruned), gives no side: no turn.
+
+    It replaces the motor map's decision of §2.3 by a fixed rule: the map is neither asked nor
+    rated (``Decision.winner`` None), so it learns nothing; the RF learns as always.
+
+    Args:
+        turn_deg: the turn's size, degrees, in (0, 180].
+        forward: the forward step, pixels (``Reflexes.explore_forward``), in [0, 100].
+        navigation: where it acts (default :meth:`Navigation.target`, where a target is
+            sensed).
+    """
+
+    def __init__(self, turn_deg: float, forward: float,
+                 navigation: Navigation | None = None) -> None:
+        self.turn_deg = check_float("ScriptedPolicy", "turn_deg", turn_deg, 0.0, 180.0,
+                                    lo_open=True)
+        self.forward = check_float("ScriptedPolicy", "forward", forward, 0.0, 100.0)
+        self.navigation = Navigation.target() if navigation is None else navigation
+
+    def __call__(self, obs: Observation) -> Decision:
+        reading = obs.reading
+        side = target_side(torch.as_tensor(reading.target_orientation, dtype=torch.float64))
+        turn = side.sign().mul_(self.turn_deg)
+        action = torch.stack([turn, torch.full_like(turn, self.forward)], dim=-1)
+        return Decision(action, self.navigation.where(reading.cs, obs.front))
 
 
 class DesignedPolicy(Policy):

@@ -240,6 +240,11 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
     reflexes = checked("reflexes", lambda: Reflexes(**_tuples(_group(cfg, "reflexes"))))
     protocol = checked("protocol", lambda: ProtocolConfig(**_tuples(_group(cfg, "protocol"))))
     navigation = checked("navigation", lambda: Navigation(**_group(cfg, "navigation")))
+    if navigation.policy == "scripted" and navigation.scripted_turn > world.max_turn:
+        # the world would clip it: the arm would turn less than it says
+        raise ConfigError(f"navigation.scripted_turn: {navigation.scripted_turn:g} degrees "
+                          f"exceeds the world's largest turn, world.max_turn="
+                          f"{world.max_turn:g}")
     designed = checked("designed", lambda: DesignedController(**_group(cfg, "designed")))
     eval_layouts = {}
     for name in protocol.eval_arenas:

@@ -33,22 +33,26 @@ EVALUATION = "evaluation.json"
 GROUP_POLICY: dict[str, str | None] = {"learner": "motor_map", "control": None,
                                        "designed": "designed"}
 """The policy each robot of an experiment acts by, frozen (the control: none, the explorative
-move)."""
+move); the learner's is the run's ``navigation.policy`` (:func:`experiment_entrants`'s
+``learner``), the motor map by default."""
 
 
 REFERENCES = ("control", "designed")
 """The robots every suite is scored against (:mod:`neffer.evaluation.scores`)."""
 
 
-def experiment_entrants(seeds: Sequence[int], groups: Sequence[str]) -> list[Entrant]:
+def experiment_entrants(seeds: Sequence[int], groups: Sequence[str],
+                        learner: str | None = None) -> list[Entrant]:
     """The entrants of an experiment's batch: robot ``g * n + i`` is group ``groups[g]`` of
     ``seeds[i]``; then, per seed, each reference robot (:data:`REFERENCES`) the run did not
     train, of no row (neither reads what a run learns, so one that did not train is the same
-    robot as one that did)."""
+    robot as one that did). ``learner``: the policy the learner acts by
+    (``Agent.learner_policy``; default :data:`GROUP_POLICY`'s, the motor map)."""
     n = len(seeds)
-    trained = [Entrant(group, int(seed), g * n + i, GROUP_POLICY[group])
+    policy = dict(GROUP_POLICY) if learner is None else {**GROUP_POLICY, "learner": learner}
+    trained = [Entrant(group, int(seed), g * n + i, policy[group])
                for g, group in enumerate(groups) for i, seed in enumerate(seeds)]
-    return trained + [Entrant(group, int(seed), None, GROUP_POLICY[group])
+    return trained + [Entrant(group, int(seed), None, policy[group])
                       for group in REFERENCES if group not in groups for seed in seeds]
 
 
@@ -83,9 +87,10 @@ def evaluate_experiment(parts: Any, agent: Agent, pruned: torch.Tensor | None,
                         progress_bar: bool = False) -> Evaluation:
     """Every robot of a trained experiment (its ``agent``, the CSs each does without) on
     ``episodes``, frozen; the paths of the first seed's robots are kept on the first episode
-    of up to ``paths`` levels."""
+    of up to ``paths`` levels. The learner acts by the policy it trained by
+    (``Agent.learner_policy``)."""
     shown = shown_episodes(episodes, paths)
-    entrants = experiment_entrants(seeds, groups)
+    entrants = experiment_entrants(seeds, groups, agent.learner_policy)
     index = {id(ep): e for e, ep in enumerate(episodes)}
     return run_suite(frozen_agents(parts, agent.net), entrants, episodes, parts.world,
                      trained=agent, pruned=pruned,
@@ -124,10 +129,11 @@ def _level_verdict(records: Sequence[Mapping[str, Any]], scores: Mapping[tuple, 
 
 
 def report(evaluation: Evaluation, suite: SuiteConfig) -> dict[str, Any]:
-    """What ``evaluation.json`` holds: the suite, its episodes, one record per entrant x
-    episode (with the normalised scores of its seed and layout), the denominators, the
-    primary endpoint (on the procedural levels) and per level and agent the means and the
-    learner's normalised score with its interval (:func:`_level_verdict`)."""
+    """What ``evaluation.json`` holds: the suite, its episodes, the policy each agent acted
+    by (``policies``: the name in ``Agent.policies``, None for the explorative move), one
+    record per entrant x episode (with the normalised scores of its seed and layout), the
+    denominators, the primary endpoint (on the procedural levels) and per level and agent
+    the means and the learner's normalised score with its interval (:func:`_level_verdict`)."""
     records = [dict(r) for r in evaluation.records]
     episodes = [{"layout": ep.layout.name, "level": ep.level, "start": ep.start_index,
                  "pose": list(ep.start), "iterations": ep.iterations,
@@ -136,8 +142,10 @@ def report(evaluation: Evaluation, suite: SuiteConfig) -> dict[str, Any]:
     procedural = list(dict.fromkeys(ep.level for ep in evaluation.episodes
                                     if ep.layout_seed is not None))
     agents = list(dict.fromkeys(r["agent"] for r in records))
+    policies = {en.agent: en.policy for en in evaluation.entrants}
     out: dict[str, Any] = {"suite": dataclasses.asdict(suite), "episodes": episodes,
-                           "agents": agents, "levels": levels, "procedural_levels": procedural}
+                           "agents": agents, "policies": policies, "levels": levels,
+                           "procedural_levels": procedural}
     by_level: dict[str, Any] = {}
     for level in levels:
         rows = [r for r in records if r["level"] == level]

@@ -18,6 +18,11 @@ running baseline ``b_r``. One iteration:
 
    (the paper writes ``Δw = w + ε h (v − w)``; the evident intent, ``w += ε h (v − w)``, is
    implemented), and the winner's amplitude shrinks, ``amp_s *= noise_decay``, to a floor.
+   That is ``rule="paper"`` (§2.3's algorithm: both updates under the gate). ``rule="classic"``
+   is Ritter and Schulten's: ``w_in`` is a self-organising map of every input the map was asked
+   on, gate or not, and only ``w_out`` is reward-gated. ``frozen=True`` keeps the random
+   association of :meth:`MotorMap.reset_parameters` (an arm of the ablation: the map acts and
+   explores, but never learns).
 
 Rates and widths anneal geometrically in the robot's own count ``t`` of applied updates,
 ``x(t) = x_i (x_f / x_i) ^ (min(t, t_max) / t_max)``.
@@ -53,6 +58,10 @@ _TABLE_MAX_T = 1 << 16
 """Largest ``t_max`` whose whole rate schedule is tabulated (6 values per step)."""
 GATES: tuple[str, ...] = ("positive", "baseline")
 """Values of ``MotorMap.gate``: learn when ``DRF > 0`` (paper) or ``DRF > b_s`` (classic)."""
+RULES: tuple[str, ...] = ("paper", "classic")
+"""Values of ``MotorMap.rule``: what the gate gates. ``"paper"`` (§2.3): both ``w_in`` and
+``w_out`` move only where it passes; ``"classic"`` (Ritter and Schulten): ``w_in`` moves on
+every input the map was asked on, only ``w_out`` where it passes."""
 
 
 class MotorMap(nn.Module):
@@ -80,6 +89,13 @@ class MotorMap(nn.Module):
             ``DRF < 0`` (``DRF < b_s`` for ``"baseline"``) the winner's neighbourhood moves its
             *output* away from the action, ``w_out_r -= eps_out h'_rs (u - w_out_r)``, clipped
             to the limits (the paper: False, only rewarded actions are learned).
+        rule: ``"paper"`` (both ``w_in`` and ``w_out`` learn where the gate passes, §2.3) or
+            ``"classic"`` (``w_in`` learns on every input the map was asked on, as a
+            self-organising map; ``w_out`` where the gate passes): :data:`RULES`. The rates,
+            widths and their annealing in ``t`` (the count of gated updates) are the same.
+        frozen: the map never learns: ``learn`` changes nothing (no weight, amplitude,
+            baseline or count), so the random association of ``reset_parameters`` stays
+            (the untrained arm; the paper: False).
         dtype: floating dtype of the weights (default float64). The buffers are built on the
             CPU; ``.to(device)`` moves them (e.g. to CUDA).
 
@@ -118,6 +134,7 @@ class MotorMap(nn.Module):
                  t_max: int = 20000, noise_init: float = 0.5, noise_floor: float = 0.05,
                  noise_decay: float = 0.99, gate: str = "positive",
                  baseline_rate: float = 0.1, two_sided: bool = False,
+                 rule: str = "paper", frozen: bool = False,
                  dtype: torch.dtype = torch.float64) -> None:
         super().__init__()
         own = type(self).__name__
@@ -145,6 +162,8 @@ class MotorMap(nn.Module):
         self.baseline_rate = check_float(own, "baseline_rate", baseline_rate, 0.0, 1.0,
                                           lo_open=True)
         self.two_sided = check_bool(own, "two_sided", two_sided)
+        self.rule = check_one_of(own, "rule", rule, RULES)
+        self.frozen = check_bool(own, "frozen", frozen)
         if dtype not in FLOAT_DTYPES:
             raise ValueError(f"{own}.dtype must be a floating torch.dtype (one of "
                              f"{', '.join(map(str, FLOAT_DTYPES))}), got {dtype!r}")
@@ -188,7 +207,7 @@ class MotorMap(nn.Module):
                 f"action_high={self.action_high}, eps={self.eps}, eps_out={self.eps_out}, "
                 f"sigma={self.sigma}, sigma_out={self.sigma_out}, t_max={self.t_max}, "
                 f"noise=({self.noise_init:g} -> {self.noise_floor:g}, x{self.noise_decay:g}), "
-                f"gate={self.gate!r}")
+                f"gate={self.gate!r}, rule={self.rule!r}, frozen={self.frozen}")
 
     # ------------------------------------------------------------------ setup
     @no_grad
@@ -335,9 +354,12 @@ class MotorMap(nn.Module):
 
         (the paper's "Δw = w + ε h (v − w)" read as the evident ``w += ε h (v − w)``); the
         winner's ``amp *= noise_decay``, floored at ``noise_floor * half_range``; ``t += 1``;
-        ``wins[s] += 1``. A negative winner counts from the end, as an index does (the loop
-        passes -1 for the robots that did not act, which are inactive here). Returns (B,)
-        bool: where the update was applied.
+        ``wins[s] += 1``. With ``rule="classic"`` the ``w_in`` update is made for every active
+        robot, gate or not (at the same ``eps(t)``, ``sigma(t)``); the rest stays gated. With
+        ``frozen`` nothing changes. A negative winner counts from the end, as an index does
+        (the loop passes -1 for the robots that did not act, which are inactive here). Returns
+        (B,) bool: where the gated update was applied (``w_out``, amplitude, ``t``, ``wins``;
+        all False when ``frozen``).
         """
         bufs = self._buffers
         w_in, w_out = bufs["w_in"], bufs["w_out"]
@@ -346,6 +368,8 @@ class MotorMap(nn.Module):
         s = self._per_robot(winner, "winner", torch.int64).remainder(self.n_units)
         drf = self._per_robot(drf, "drf", w_in.dtype)
         act = None if active is None else self._per_robot(active, "active", torch.bool)
+        if self.frozen:  # the untrained arm: the random association stays, baselines too
+            return torch.zeros(self.batch_size, dtype=torch.bool, device=drf.device)
         flat = s + bufs["offsets"]
         if self.gate == "baseline":
             b = bufs["b"].view(-1)
@@ -361,8 +385,13 @@ class MotorMap(nn.Module):
             upd = upd.logical_and_(act)
             away = None if away is None else away.logical_and_(act)
         back = away is not None and bool(away.any())
-        if not (back or bool(upd.any())):  # the gate shut everywhere (about every other step)
-            return upd
+        # the classic rule: w_in learns on every input the map was asked on (None: the paper's,
+        # under the gate)
+        som = None
+        if self.rule == "classic":
+            som = torch.ones_like(upd) if act is None else act
+        if not (back or bool(upd.any()) or (som is not None and bool(som.any()))):
+            return upd  # the gate shut everywhere (about every other step)
         t = bufs["t"]
         r = self._rates_at(t)
         # h and h' of every unit around the winner, (B, 2, N)
@@ -370,10 +399,11 @@ class MotorMap(nn.Module):
         if back:  # two-sided: the output moves away from the action, within the limits
             w_out.lerp_(u[:, None, :], (g[:, 1] * (r[:, 1] * away)[:, None]).neg_()[:, :, None])
             torch.clamp(w_out, bufs["_low"], bufs["_high"], out=w_out)
-            if not bool(upd.any()):
+            if not (bool(upd.any()) or (som is not None and bool(som.any()))):
                 return upd
-        # eps h and eps_out h', 0 for the robots that do not learn
-        g.mul_((r[:, :2] * upd[:, None])[:, :, None])
+        # eps h and eps_out h', 0 for the robots that do not learn (classic: w_in's by som)
+        gated = upd[:, None] if som is None else torch.stack((som, upd), dim=1)
+        g.mul_((r[:, :2] * gated)[:, :, None])
         # w += g (x - w): one in-place pass over (B, N, D) (lerp), exact where g = 0
         w_in.lerp_(v[:, None, :], g[:, 0, :, None])
         w_out.lerp_(u[:, None, :], g[:, 1, :, None])

@@ -304,10 +304,11 @@ class Experiment:
         return modes, seg, torch.ones(b, dtype=torch.bool)
 
     def _policy(self, map_acts: torch.Tensor) -> torch.Tensor:
-        """``Modes.policy``: the motor map where ``map_acts``, the designed controller for the
+        """``Modes.policy``: the learner's policy (``Agent.learner_policy``: the motor map, or
+        the scripted turn of that arm) where ``map_acts``, the designed controller for the
         designed robots, none (the explorative move) elsewhere."""
         agent = self.agent
-        policy = torch.where(map_acts, agent.policy_index("motor_map"), NO_POLICY)
+        policy = torch.where(map_acts, agent.policy_index(agent.learner_policy), NO_POLICY)
         if self.protocol.designed:
             policy = torch.where(self.designed, agent.policy_index("designed"), policy)
         return policy
