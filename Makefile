@@ -16,7 +16,7 @@ TESTS       := $(VENV)/.installed-tests
 EXPERIMENT_EXTRAS := study,rl,bench
 TEST_EXTRAS       := dev,study,cluster,rl,tb,bench
 
-.PHONY: setup run test lint bench pictures reproduce compare layer sensors clean
+.PHONY: setup run test lint bench pictures reproduce compare ablations layer sensors clean
 
 # $(call install,<extras>): the venv, torch, and neffer (editable) with those extras
 define install
@@ -71,6 +71,9 @@ reproduce: $(EXPERIMENTS)
 compare: $(EXPERIMENTS)
 	$(BIN)/python experiments/rl_baseline.py --seeds 10 --jobs 2 --suite full
 	$(BIN)/python experiments/compare.py --seeds 20 --secondary-seeds 10 --jobs 2 --doc docs/comparison.md
+
+ablations: $(EXPERIMENTS)
+	$(BIN)/python experiments/ablations.py --seeds 20 --jobs 2 --doc docs/ablations.md
 
 layer: $(EXPERIMENTS)
 	$(BIN)/python experiments/layer_example.py --seeds 3 --epochs 15 --doc docs/layer.md

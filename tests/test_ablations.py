@@ -1,0 +1,61 @@
+"""The ablation study (make ablations) on a tiny budget: the plan of arms, every arm one run of
+its seeds in lockstep on the same suite, the decomposition with Holm, the verdict on the
+perception and the stability of each code."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from conftest import TINY, load_experiment
+
+ablations = load_experiment("ablations")
+
+ARMS = "turing,afferent,cs,untrained,scripted"
+
+
+def test_every_arm_is_the_default_with_one_override_and_only_the_learner_trains(tmp_path):
+    assert ablations.ARMS["turing"] == ()
+    assert all(len(o) == 1 for a, o in ablations.ARMS.items() if a != "turing")
+    cmd = ablations.command("cs", [3, 4], tmp_path, "light", ["protocol.phase2_iterations=5"])
+    assert "seed=[3,4]" in cmd and "encoder=cs" in cmd and "protocol.control=false" in cmd
+    assert cmd[-1] == "protocol.phase2_iterations=5" and f"hydra.run.dir={tmp_path / 'cs'}" in cmd
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("ablations")
+    doc = tmp / "docs" / "ablations.md"
+    doc.parent.mkdir()
+    doc.write_text("old\n<!-- discussion -->\nby hand\n")
+    ablations.main(["--seeds", "2", "--arms", ARMS, "--suite", "light", "--out",
+                    str(tmp / "out"), "--doc", str(doc), *TINY])
+    return tmp, doc
+
+
+def test_a_tiny_study_writes_the_decomposition_and_keeps_the_discussion(tiny_study):
+    tmp, doc = tiny_study
+    text = doc.read_text()
+    assert text.endswith("<!-- discussion -->\nby hand\n") and "old" not in text
+    assert "records that differ: 0" in text  # one control and designed robot per seed
+    for row in ("| prior | scripted − control |", "| learning | turing − untrained |",
+                "| learning | turing − scripted |", "| perception | turing − afferent |",
+                "| perception | turing − cs |", "| turing | `(default)` | 2 |",
+                "| cs | `encoder=cs` | 2 |", "| control (reference) |"):
+        assert row in text, row
+    assert "**The Turing perception" in text  # a verdict either way
+    assert "## How stable each code is" in text and "| untrained |" in text
+    assert "| scripted |" not in text.split("## How stable each code is")[1]  # no map
+    summary = json.loads((tmp / "out" / "cs" / "summary.json").read_text())
+    assert summary["templates"]["encoder"] == "cs" and "control" not in summary["runs"][0]
+
+
+def test_a_finished_arm_is_not_run_again(tiny_study):
+    tmp, _ = tiny_study
+    assert ablations.run_one("cs", [1000, 1001], tmp / "out", "light", list(TINY)) == 0.0
+
+
+def test_unknown_arms_are_refused(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        ablations.main(["--arms", "turing,nosuch", "--out", str(tmp_path)])
+    assert "unknown ['nosuch']" in capsys.readouterr().err
