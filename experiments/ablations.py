@@ -60,14 +60,16 @@ ARMS: dict[str, tuple[str, ...]] = {
     "turing": (),
     "afferent": ("encoder=afferent",),
     "cs": ("encoder=cs",),
-    "random": ("encoder=random",),
-    "no_diffusion": ("encoder=no_diffusion",),
-    "untrained": ("motor_map.frozen=true",),
     "scripted": ("navigation.policy=scripted",),
+    "untrained": ("motor_map.frozen=true",),
+    "random": ("encoder=random",),
     "classic": ("motor_map.rule=classic",),
     "baseline_gate": ("motor_map.gate=baseline",),
+    "no_diffusion": ("encoder=no_diffusion",),
 }
-"""Arm -> its overrides of the default learner (``turing``)."""
+"""Arm -> its overrides of the default learner (``turing``), in the order they run: the
+decomposition's first rows first, ``no_diffusion`` last (without diffusion no settle meets its
+certificate, so every settle runs to ``t_max``: the slowest arm)."""
 PERCEPTION = ("afferent", "cs", "random", "no_diffusion")
 LEARNER_ONLY = ("protocol.control=false", "protocol.designed=false",
                 "protocol.eval_iterations=0")
