@@ -59,8 +59,6 @@ ROOT = Path(__file__).resolve().parent.parent
 ARMS = ("handset", "tuned", "tuned_readout", "blackbox")
 """The arms: options of the ``cnn`` config group (``conf/cnn/``)."""
 TUNED_ARMS = ARMS[1:]
-ARENAS = ("training", "heldout_easy", "heldout_hard")
-MEASURES = ("targets_per_1000", "collisions_per_1000")
 
 
 # ---------------------------------------------------------------------------- the runs
