@@ -40,21 +40,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
-import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _runs import finished, run_logged
 from _stats import detectable_effect, ms, write_doc_keeping_discussion
 from _suite import ROLES, Family, layout_matrix, merge, paired_of, per_seed_of, score_cell
 
 from neffer.app import summary_runs
 from neffer.evaluation.statistics import iqm_interval, one_sample_t, paired_t
 
-ROOT = Path(__file__).resolve().parent.parent
 DEFAULT = "turing"
 ARMS: dict[str, tuple[str, ...]] = {
     "turing": (),
@@ -89,16 +87,9 @@ def command(arm: str, seeds: list[int], out: Path, suite: str, extra: list[str])
 def run_one(arm: str, seeds: list[int], out: Path, suite: str, extra: list[str]) -> float:
     """One arm's run into ``out/arm``; its wall time (0 where it was done)."""
     run_dir = out / arm
-    if (run_dir / "evaluation.json").exists():
+    if finished(run_dir):
         return 0.0
-    run_dir.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    with (run_dir / "run.log").open("w") as log:
-        subprocess.run(command(arm, seeds, out, suite, extra), cwd=ROOT, check=True,
-                       stdout=log, stderr=subprocess.STDOUT)
-    wall = time.perf_counter() - t0
-    print(f"{arm}: {wall:.0f} s", flush=True)
-    return wall
+    return run_logged(run_dir, command(arm, seeds, out, suite, extra), arm)
 
 
 def done_arms(out: Path) -> list[str]:

@@ -32,7 +32,6 @@ import argparse
 import csv
 import json
 import shlex
-import subprocess
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -40,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _runs import finished, run_logged
 from _stats import detectable_effect, ms, write_doc_keeping_discussion
 from _suite import (
     ROLES,
@@ -55,7 +55,6 @@ from neffer.app import summary_runs
 from neffer.evaluation.statistics import iqm_interval
 from neffer.protocol import RF_KEYS
 
-ROOT = Path(__file__).resolve().parent.parent
 ARMS = ("handset", "tuned", "tuned_readout", "blackbox")
 """The arms: options of the ``cnn`` config group (``conf/cnn/``)."""
 TUNED_ARMS = ARMS[1:]
@@ -106,18 +105,11 @@ def run_sweep(out: Path, seeds: int, secondary_seeds: int, jobs: int, suite: str
     ``cnn.feature=tanh`` and is evaluated on the ``eval=<suite>`` suite."""
     todo = [(run_dir, cmd) for run_dir, cmd in commands(out, seeds, secondary_seeds, suite,
                                                          overrides, first_seed)
-            if not (run_dir / "evaluation.json").exists()]
+            if not finished(run_dir)]
     print(f"compare: {len(todo)} runs to do in {out / 'runs'}", flush=True)
-
-    def go(item: tuple[Path, list[str]]) -> None:
-        run_dir, cmd = item
-        run_dir.mkdir(parents=True, exist_ok=True)
-        print("$", " ".join(cmd), flush=True)
-        with open(run_dir / "run.log", "w") as log:
-            subprocess.run(cmd, cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT)
-
     with ThreadPoolExecutor(max_workers=jobs) as pool:
-        list(pool.map(go, todo))
+        list(pool.map(lambda item: run_logged(item[0], item[1],
+                                              f"{item[0].parent.name}/{item[0].name}"), todo))
 
 
 def load_runs(out: Path) -> dict[str, list[dict]]:

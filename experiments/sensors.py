@@ -38,14 +38,13 @@ from __future__ import annotations
 import argparse
 import fnmatch
 import json
-import subprocess
 import sys
-import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _runs import finished, run_logged
 from _stats import cell, ms, paired, write_doc_keeping_discussion
 from _suite import Family, merge, per_seed_of, score_cell
 
@@ -54,7 +53,6 @@ from neffer.evaluation.statistics import paired_t, tost_paired, wilson
 from neffer.protocol import CLAIMS, RF_KEYS, claims_hold
 from neffer.sensing import CS_NAMES, TARGET_WEIGHTS
 
-ROOT = Path(__file__).resolve().parent.parent
 ARENAS = ("training", "heldout_easy", "heldout_hard")
 MEASURES = ("targets_per_1000", "collisions_per_1000")
 KS = (1, 2, 3, 4, 5)
@@ -130,18 +128,10 @@ def run_one(name: str, overrides: tuple[str, ...], seeds: str, out: Path,
     ``summary.json``, and on a suite its ``evaluation.json``, written last, are there)."""
     run_dir = out / name
     suite = suite if on_suite(name) else "none"
-    if (run_dir / "summary.json").exists() and (
-            suite == "none" or (run_dir / "evaluation.json").exists()):
+    if finished(run_dir, suite != "none"):
         return 0.0
-    run_dir.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, "-m", "neffer", seeds, f"eval={suite}", *overrides,
-           f"hydra.run.dir={run_dir}", *extra]
-    t0 = time.perf_counter()
-    with (run_dir / "run.log").open("w") as log:
-        subprocess.run(cmd, cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT)
-    wall = time.perf_counter() - t0
-    print(f"{name}: {wall:.0f} s", flush=True)
-    return wall
+    return run_logged(run_dir, [sys.executable, "-m", "neffer", seeds, f"eval={suite}",
+                                *overrides, f"hydra.run.dir={run_dir}", *extra], name)
 
 
 def load(out: Path, name: str) -> list[dict] | None:

@@ -64,6 +64,25 @@ RULES: tuple[str, ...] = ("paper", "classic")
 every input the map was asked on, only ``w_out`` where it passes."""
 
 
+def nearest_unit(v: torch.Tensor, w_in: torch.Tensor) -> torch.Tensor:
+    """The best-matching unit of §2.3, ``s = argmin_r ||v - w_in_r||`` (ties: the lowest
+    index), of each input ``v`` (B, D) among the units ``w_in`` (B, N, D) of its own map, or
+    (N, D) shared by all: (B,) int64."""
+    # Not the expanded ``||w_r||^2 - 2 v.w_r`` (a baddbmm, or cdist's matrix-product mode):
+    # once units converge onto a settled +-1 pattern, ``|v - w_r|^2`` (down to ~1e-30) is far
+    # below the rounding of terms ~25, so it picked another unit than the plain distance on
+    # most steps of a trained map, and re-ranking its top 2 exactly did not fix that (about
+    # 8 units per robot lie inside that rounding band). The direct mode sums ``(v - w_r)^2``
+    # per unit with the plain form's relative error, without building the (B, N, D)
+    # difference, which is what made this the slowest step (about 2x at B = 64). Its sum
+    # order (and the sqrt) may round differently from ``.sum(-1)``, so only units whose
+    # distances agree to rounding can trade places.
+    if w_in.dim() == 2:
+        return torch.cdist(v, w_in, compute_mode="donot_use_mm_for_euclid_dist").argmin(dim=-1)
+    d = torch.cdist(v[:, None, :], w_in, compute_mode="donot_use_mm_for_euclid_dist")
+    return d.squeeze(1).argmin(dim=-1)
+
+
 class MotorMap(nn.Module):
     """A batch of ``batch_size`` Ritter-Schulten motor maps (§2.3), one per robot.
 
@@ -296,18 +315,7 @@ class MotorMap(nn.Module):
         ``v`` (B, input_dim); returns (B,) int64.
         """
         v = self._vec(v, self.input_dim, "v")
-        # Not the expanded ``||w_r||^2 - 2 v.w_r`` (a baddbmm, or cdist's matrix-product mode):
-        # once units converge onto a settled +-1 pattern, ``|v - w_r|^2`` (down to ~1e-30) is far
-        # below the rounding of terms ~25, so it picked another unit than the plain distance on
-        # most steps of a trained map, and re-ranking its top 2 exactly did not fix that (about
-        # 8 units per robot lie inside that rounding band). The direct mode sums ``(v - w_r)^2``
-        # per unit with the plain form's relative error, without building the (B, N, D)
-        # difference, which is what made this the slowest step (about 2x at B = 64). Its sum
-        # order (and the sqrt) may round differently from ``.sum(-1)``, so only units whose
-        # distances agree to rounding can trade places.
-        d = torch.cdist(v[:, None, :], self._buffers["w_in"],
-                        compute_mode="donot_use_mm_for_euclid_dist")
-        return d.squeeze(1).argmin(dim=-1)
+        return nearest_unit(v, self._buffers["w_in"])
 
     @no_grad
     def act(self, v: torch.Tensor, noise: torch.Tensor | None = None, explore: bool = True,

@@ -83,7 +83,8 @@ def _cs(enc: Encoder, cs: torch.Tensor, x0: torch.Tensor | None, settled: Settle
 def _random(enc: Encoder, cs: torch.Tensor, x0: torch.Tensor | None, settled: Settled | None,
             feature: str) -> torch.Tensor:
     # x0 reads only as the grid: the width is the turing code's on the afferent map's grid
-    w = random_projection(enc.seed, cs.shape[-1], feature_dim(feature, x0.shape[-1]))
+    # the cached matrix itself, read only (no copy per iteration)
+    w = _projection(int(enc.seed), cs.shape[-1], feature_dim(feature, x0.shape[-1]))
     return cs @ w.to(dtype=cs.dtype, device=cs.device)
 
 
@@ -220,6 +221,8 @@ def winner_change_fraction(encoder: Encoder, w_in: torch.Tensor, cs: torch.Tenso
     [0, 1]; 0.02 is 2%). Both codes are taken by :meth:`Encoder.encode` on ``net`` (the
     afferent map with ``side``/``cells``, the settle with ``settle``); ``generator`` draws the
     noise. In [0, 1]; 0 with ``noise=0``."""
+    from neffer.learners.motor_map import nearest_unit  # the map's own winner rule
+
     if cs.dim() != 2 or w_in.dim() != 2 or cs.shape[0] == 0:
         raise ValueError(f"winner_change_fraction: cs must be (n, C) with n >= 1 and w_in "
                          f"(U, D), got cs {tuple(cs.shape)}, w_in {tuple(w_in.shape)}")
@@ -231,8 +234,5 @@ def winner_change_fraction(encoder: Encoder, w_in: torch.Tensor, cs: torch.Tenso
     with torch.no_grad():
         codes = [encoder.encode(x, net, feature=feature, settle=settle, side=side, cells=cells)
                  for x in (cs, noisy)]
-        # the motor map's own distance (MotorMap.winner: the direct mode, not the expanded one)
-        winners = [torch.cdist(v.to(w_in.dtype), w_in,
-                               compute_mode="donot_use_mm_for_euclid_dist").argmin(dim=-1)
-                   for v in codes]
+        winners = [nearest_unit(v.to(w_in.dtype), w_in) for v in codes]
     return float((winners[0] != winners[1]).to(torch.float64).mean())
