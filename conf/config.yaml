@@ -13,7 +13,7 @@ defaults:
   - arena: training       # the training layout (Fig. 3)
   - reward: default       # the learned reward function, eqs. (2)-(6)
   - motor_map: default    # the motor map (§2.3)
-  - navigation: target    # where and how the map acts: target | paper (docs/learners.md)
+  - navigation: target    # where and how the map acts: target | paper | avoid (docs/learners.md)
   - designed: default     # the hand-designed controller, the ceiling row
   - protocol: default     # phases, evaluation, control, checkpoints (§3)
   - logger: csv           # where the metrics go: csv (metrics.csv) | tensorboard (event files)

@@ -51,7 +51,8 @@ from _stats import detectable_effect, ms, write_doc_keeping_discussion
 from _suite import ROLES, Family, layout_matrix, merge, paired_of, per_seed_of, score_cell
 
 from neffer.app import summary_runs
-from neffer.evaluation.statistics import iqm_interval, one_sample_t, paired_t
+from neffer.evaluation.statistics import iqm_interval, one_sample_t, one_sided_t, paired_t
+from neffer.navigation import NEAR_RANGE
 
 DEFAULT = "turing"
 ARMS: dict[str, tuple[str, ...]] = {
@@ -63,6 +64,7 @@ ARMS: dict[str, tuple[str, ...]] = {
     "random": ("encoder=random",),
     "classic": ("motor_map.rule=classic",),
     "baseline_gate": ("motor_map.gate=baseline",),
+    "avoid": ("navigation=avoid",),
     "no_diffusion": ("encoder=no_diffusion",),
 }
 """Arm -> its overrides of the default learner (``turing``), in the order they run: the
@@ -74,6 +76,27 @@ LEARNER_ONLY = ("protocol.control=false", "protocol.designed=false",
 HELPS = 0.15
 """The Turing perception helps where it beats ``afferent`` and ``cs`` by at least this
 fraction of the default learner's procedural score (with Holm p < 0.05)."""
+SELECT: dict[str, tuple[str, ...]] = {
+    "target": (),
+    "near": ("navigation.map_acts=target_near",),
+    "near_classic": ("navigation.map_acts=target_near", "motor_map.rule=classic"),
+    "two_sided": ("motor_map.two_sided=true",),
+    "near_two_sided": ("navigation=avoid",),
+    "near_classic_two_sided": ("navigation=avoid", "motor_map.rule=classic"),
+    "near20_two_sided": ("navigation=avoid", "navigation.near_range=20"),
+    "near45_two_sided": ("navigation=avoid", "navigation.near_range=45"),
+    "front_two_sided": ("navigation=avoid", "navigation.map_acts=target_front"),
+    "near_two_sided_step": ("navigation=avoid", "navigation.turn_only=false"),
+}
+"""The candidate navigators whose map also acts near obstacles (and the default, ``target``),
+run on the tuning seeds (``--tune-seeds``, none of the evaluation seeds) on the ``light``
+suite; the one :func:`select` picks is the ``avoid`` arm (``navigation=avoid``) if it is
+``near_two_sided``, which the doc checks."""
+AVOID_RATIO = 0.5
+"""Bar of the avoiding navigator: at most this fraction of its control's collisions."""
+NONINFERIORITY = 0.10
+"""Non-inferiority margin of the avoiding navigator's procedural score against the default
+learner's (the same ±0.10 of the normalised score as the docs' equivalence margins)."""
 STABILITY_READINGS = 1000
 """Iterations of the reflex-only robot whose readings the stability measure perturbs."""
 
@@ -90,6 +113,45 @@ def run_one(arm: str, seeds: list[int], out: Path, suite: str, extra: list[str])
     if finished(run_dir):
         return 0.0
     return run_logged(run_dir, command(arm, seeds, out, suite, extra), arm)
+
+
+def select_one(name: str, seeds: list[int], out: Path, suite: str, extra: list[str]) -> float:
+    """One candidate navigator's run on the tuning seeds into ``out/select/name``."""
+    run_dir = out / "select" / name
+    if finished(run_dir):
+        return 0.0
+    return run_logged(run_dir, [sys.executable, "-m", "neffer",
+                                f"seed=[{','.join(map(str, seeds))}]", *SELECT[name],
+                                *LEARNER_ONLY, f"eval={suite}", f"hydra.run.dir={run_dir}",
+                                *extra], f"select/{name}")
+
+
+def select_report(out: Path) -> dict[str, Any] | None:
+    """The finished candidates on their suite, one evaluation (None: none has run)."""
+    sources = {}
+    for name in SELECT:
+        run_dir = out / "select" / name
+        if (run_dir / "evaluation.json").exists():
+            summary = json.loads((run_dir / "summary.json").read_text())
+            sources[name] = [(r["seed"], run_dir) for r in summary_runs(summary)]
+    return merge(sources) if sources else None
+
+
+def select(rep: dict) -> str | None:
+    """The rule, declared before the runs: among the candidates whose mean procedural
+    collision ratio (to the control) is at most :data:`AVOID_RATIO`, the one with the highest
+    mean procedural score; None where none is under the bar."""
+    proc = rep["procedural_levels"]
+    best, best_score = None, -np.inf
+    for name in SELECT:
+        if name not in rep["agents"]:
+            continue
+        ratio = per_seed_of(rep, name, proc, "collision_ratio")
+        score = per_seed_of(rep, name, proc)
+        if ratio and np.mean(list(ratio.values())) <= AVOID_RATIO \
+                and np.mean(list(score.values())) > best_score:
+            best, best_score = name, float(np.mean(list(score.values())))
+    return best
 
 
 def done_arms(out: Path) -> list[str]:
@@ -176,8 +238,41 @@ DECOMPOSITION = (
 """(part, a, b, what): the rows of the decomposition, each a minus b (b None: the control)."""
 
 
-def decomposition(rep: dict) -> tuple[list[dict], dict]:
+def avoid_tests(rep: dict, family: Family, arm: str = "avoid") -> dict[str, Any] | None:
+    """The bars of the avoiding navigator on the evaluation seeds (procedural layouts), each
+    test added to the document's Holm family: its collisions at most :data:`AVOID_RATIO` of
+    its control's (one-sided t of the per-seed mean collision ratio), its score non-inferior
+    to the default learner's (one-sided t of the paired difference against
+    ``-NONINFERIORITY``), and how much of the gap to the designed controller it closes."""
+    if arm not in rep["agents"] or DEFAULT not in rep["agents"]:
+        return None
+    proc = rep["procedural_levels"]
+    ratio = list(per_seed_of(rep, arm, proc, "collision_ratio").values())
+    x, y = paired_of(rep, arm, DEFAULT, proc)
+    if len(ratio) < 2 or len(x) < 2:
+        return None
+    col = one_sided_t(ratio, AVOID_RATIO, "less")
+    d = np.asarray(x) - np.asarray(y)
+    tgt = one_sided_t(d, -NONINFERIORITY, "greater")
+
+    def rate(agent: str, key: str) -> float:
+        return float(np.mean(list(per_seed_of(rep, agent, proc, key).values())))
+    c = {a: rate(a, "collisions_per_1000") for a in (arm, DEFAULT, "control", "designed")}
+    t = {a: rate(a, "targets_per_1000") for a in (arm, DEFAULT, "control", "designed")}
+    s_arm, s_def = float(np.mean(x)), float(np.mean(y))
+    return {"collisions": {**col, "name": family.add(f"{arm}: collisions < "
+                                                     f"{AVOID_RATIO:g} x control", col["p"])},
+            "targets": {**tgt, "name": family.add(f"{arm} − {DEFAULT}: non-inferior by "
+                                                  f"{NONINFERIORITY:g}", tgt["p"])},
+            "score": (s_arm, s_def), "collision_rate": c, "target_rate": t,
+            "gap_targets": (s_arm - s_def) / (1.0 - s_def) if s_def != 1.0 else float("nan"),
+            "gap_collisions": ((c[DEFAULT] - c[arm]) / (c[DEFAULT] - c["designed"])
+                               if c[DEFAULT] != c["designed"] else float("nan"))}
+
+
+def decomposition(rep: dict) -> tuple[list[dict], dict, dict[str, Any] | None]:
     family = Family()
+    avoid = avoid_tests(rep, family)
     rows = []
     for part, a, b, what in DECOMPOSITION:
         if a not in rep["agents"] or (b is not None and b not in rep["agents"]):
@@ -188,7 +283,7 @@ def decomposition(rep: dict) -> tuple[list[dict], dict]:
         name = family.add(f"{a} − {b or 'control'}", c["p"])
         rows.append({"part": part, "a": a, "b": b or "control", "what": what, "name": name,
                      **c})
-    return rows, family.adjusted()
+    return rows, family.adjusted(), avoid
 
 
 def verdict(rep: dict, rows: list[dict], adjusted: dict) -> str:
@@ -217,6 +312,112 @@ def verdict(rep: dict, rows: list[dict], adjusted: dict) -> str:
             f"p < 0.05; measured: " + "; ".join(parts) + ".")
 
 
+def where_lines(rep: dict, agents: list[str]) -> list[str]:
+    """Where each agent spends its procedural iterations, and where the ones that park are:
+    an episode parks where the robot visits fewer than half the cells its control visits on
+    the same episode."""
+    proc = rep["procedural_levels"]
+    ctrl = {(r["seed"], r["layout"], r["start"]): r["cells_visited"] for r in rep["records"]
+            if r["agent"] == "control" and r["level"] in proc}
+    lines = ["| agent | cells visited | a target in sight, per 1000 | an obstacle ahead within "
+             f"{NEAR_RANGE:g} px, per 1000 | parked episodes | where the parked ones are: "
+             "a target in sight / an obstacle near, per 1000 |",
+             "|---|---:|---:|---:|---:|---|"]
+    for a in [*agents, "control", "designed"]:
+        recs = [r for r in rep["records"] if r["agent"] == a and r["level"] in proc]
+        if not recs or "target_sensed_per_1000" not in recs[0]:
+            continue
+        parked = [r for r in recs
+                  if r["cells_visited"] < 0.5 * ctrl.get((r["seed"], r["layout"], r["start"]),
+                                                         0)]
+        where = (f"{np.mean([r['target_sensed_per_1000'] for r in parked]):.0f} / "
+                 f"{np.mean([r['near_obstacle_per_1000'] for r in parked]):.0f}"
+                 if parked else "")
+        lines.append(f"| {a} | {np.mean([r['cells_visited'] for r in recs]):.0f} | "
+                     f"{np.mean([r['target_sensed_per_1000'] for r in recs]):.0f} | "
+                     f"{np.mean([r['near_obstacle_per_1000'] for r in recs]):.0f} | "
+                     f"{len(parked)}/{len(recs)} | {where} |")
+    return lines
+
+
+def avoid_section(out: Path, rep: dict, avoid: dict[str, Any] | None,
+                  adjusted: dict) -> list[str]:
+    """The candidates on the tuning seeds, the rule that picked one, and its bars on the
+    evaluation seeds."""
+    lines = ["## A learner that avoids obstacles", ""]
+    sel = select_report(out)
+    if sel is not None:
+        proc = sel["procedural_levels"]
+        seeds = sorted({r["seed"] for r in sel["records"] if r["agent"] in SELECT})
+        chosen = select(sel)
+        lines += [f"**Selection** (tuning seeds {seeds[0]}..{seeds[-1]}, none of the "
+                  f"evaluation seeds; `eval={sel['suite']['name']}`, "
+                  f"{len(sel['episodes'])} episodes): the rule, fixed before the runs, picks "
+                  f"among the candidates whose procedural collisions are at most "
+                  f"{AVOID_RATIO:g} of the control's the one with the highest procedural "
+                  "score. Mean over the seeds:", "",
+                  "| candidate | overrides | procedural score | collisions / control's | "
+                  "targets / 1000 | collisions / 1000 |", "|---|---|---:|---:|---:|---:|"]
+        for name in SELECT:
+            if name not in sel["agents"]:
+                continue
+            sc = per_seed_of(sel, name, proc)
+            ratio = per_seed_of(sel, name, proc, "collision_ratio")
+            tg = per_seed_of(sel, name, proc, "targets_per_1000")
+            co = per_seed_of(sel, name, proc, "collisions_per_1000")
+            mark = " (picked)" if name == chosen else ""
+            lines.append(f"| {name}{mark} | `{' '.join(SELECT[name]) or '(default)'}` | "
+                         f"{np.mean(list(sc.values())):+.3f} | "
+                         f"{np.mean(list(ratio.values())):.2f} | "
+                         f"{np.mean(list(tg.values())):.1f} | "
+                         f"{np.mean(list(co.values())):.1f} |")
+        for role in ROLES:
+            tg = per_seed_of(sel, role, proc, "targets_per_1000")
+            co = per_seed_of(sel, role, proc, "collisions_per_1000")
+            lines.append(f"| {role} (reference) | | | | {np.mean(list(tg.values())):.1f} | "
+                         f"{np.mean(list(co.values())):.1f} |")
+        picked = ("it is `near_two_sided`, the `avoid` arm (`navigation=avoid`)"
+                  if chosen == "near_two_sided" else
+                  f"it is `{chosen}`, NOT the `avoid` arm's `near_two_sided`: the arm below "
+                  "is not the rule's pick" if chosen else
+                  "no candidate is under the collision bar")
+        lines += ["", f"The rule's pick: {picked}.", "",
+                  "Where the candidates spend their procedural iterations:", "",
+                  *where_lines(sel, [n for n in SELECT if n in sel["agents"]]), ""]
+    if avoid is None:
+        return [*lines, "(the `avoid` arm has not run on the evaluation seeds)", ""]
+    col, tgt = avoid["collisions"], avoid["targets"]
+    ca, ta = adjusted[col["name"]], adjusted[tgt["name"]]
+    c, t = avoid["collision_rate"], avoid["target_rate"]
+    s_arm, s_def = avoid["score"]
+    met_c = col["bound"] < AVOID_RATIO and ca.reject
+    met_t = tgt["bound"] > -NONINFERIORITY and ta.reject
+    lines += [f"**On the evaluation seeds** (the arms' {col['n']} seeds, procedural layouts "
+              "of the suite above), the `avoid` arm against its bars:", "",
+              "| bar | measured | one-sided 95% t bound | p | Holm p | met |",
+              "|---|---:|---:|---:|---:|---|",
+              f"| collisions at most {AVOID_RATIO:g} of the control's (per-seed mean "
+              f"collision ratio) | {col['mean']:.3f} | upper {col['bound']:.3f} | "
+              f"{col['p']:.2g} | {ca.p:.2g} | {'yes' if met_c else 'no'} |",
+              f"| score non-inferior to the default's by {NONINFERIORITY:g} (avoid − "
+              f"{DEFAULT}) | {tgt['mean']:+.3f} | lower {tgt['bound']:+.3f} | {tgt['p']:.2g} | "
+              f"{ta.p:.2g} | {'yes' if met_t else 'no'} |", "",
+              "| procedural, per 1000 | avoid | default (turing) | control | designed |",
+              "|---|---:|---:|---:|---:|",
+              f"| targets | {t['avoid']:.2f} | {t[DEFAULT]:.2f} | {t['control']:.2f} | "
+              f"{t['designed']:.2f} |",
+              f"| collisions | {c['avoid']:.2f} | {c[DEFAULT]:.2f} | {c['control']:.2f} | "
+              f"{c['designed']:.2f} |",
+              f"| normalised score | {s_arm:+.3f} | {s_def:+.3f} | 0 | 1 |", "",
+              f"Of the gap from the default learner to the designed controller, the `avoid` "
+              f"arm closes {avoid['gap_targets']:.0%} in the targets score and "
+              f"{avoid['gap_collisions']:.0%} in collisions per 1000.", "",
+              "Where the evaluation arms spend their procedural iterations (runs evaluated "
+              "before the runner counted these have no row):", "",
+              *where_lines(rep, [a for a in ARMS if a in rep["agents"]]), ""]
+    return lines
+
+
 def write_doc(doc: Path, out: Path, command_line: str, with_stability: bool = True) -> None:
     rep = load_report(out)
     arms = [a for a in ARMS if a in rep["agents"]]
@@ -226,7 +427,7 @@ def write_doc(doc: Path, out: Path, command_line: str, with_stability: bool = Tr
                  for a in arms}
     n = len(summaries[arms[0]]) if arms else 0
     wall = sum(json.loads((out / a / "summary.json").read_text())["wall_time_s"] for a in arms)
-    rows, adjusted = decomposition(rep)
+    rows, adjusted, avoid = decomposition(rep)
     lines = ["# What each part is worth: perception, learning, the navigator's prior", "",
              f"Generated by `{command_line}` ({len(arms)} arms x {n} seeds in lockstep, "
              f"{wall / 60:.1f} min of run time); every number below comes from the runs in "
@@ -292,6 +493,8 @@ def write_doc(doc: Path, out: Path, command_line: str, with_stability: bool = Tr
         lines.append(f"| {role} (reference) | | {len(t)} | targets {ms(t)}, collisions "
                      f"{ms(c)} per 1000 |" + " |" * (len(rep["levels"]) + 3))
 
+    lines += ["", *avoid_section(out, rep, avoid, adjusted)]
+
     if with_stability and arms:
         cs, orientation = readings(0)
         lines += ["", "## How stable each code is", "",
@@ -318,6 +521,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--jobs", type=int, default=2, help="runs at once")
     ap.add_argument("--suite", default="full", help="the eval suite of every run (conf/eval)")
     ap.add_argument("--arms", default="all", help=f"comma list of {list(ARMS)}, or 'all'")
+    ap.add_argument("--tune-seeds", type=int, default=4,
+                    help="seeds tune-first-seed .. of the candidate navigators (0: none run)")
+    ap.add_argument("--tune-first-seed", type=int, default=0)
+    ap.add_argument("--tune-suite", default="light", help="the candidates' eval suite")
+    ap.add_argument("--candidates", default="all",
+                    help=f"comma list of the candidate navigators {list(SELECT)}, or 'all'")
     ap.add_argument("--out", default="outputs/ablations")
     ap.add_argument("--doc", default="docs/ablations.md")
     ap.add_argument("--no-stability", action="store_true",
@@ -330,12 +539,21 @@ def main(argv: list[str] | None = None) -> None:
     bad = [a for a in arms if a not in ARMS]
     if bad:
         ap.error(f"--arms: unknown {bad}, allowed {list(ARMS)} or 'all'")
+    candidates = list(SELECT) if args.candidates == "all" else [
+        c.strip() for c in args.candidates.split(",")]
+    if [c for c in candidates if c not in SELECT]:
+        ap.error(f"--candidates: unknown {[c for c in candidates if c not in SELECT]}, "
+                 f"allowed {list(SELECT)} or 'all'")
     if args.seeds < 1:
         ap.error(f"--seeds must be >= 1, got {args.seeds}")
     out = Path(args.out).resolve()
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    tune = list(range(args.tune_first_seed, args.tune_first_seed + args.tune_seeds))
     if not args.doc_only:
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+            if tune:  # the candidates first: the avoid arm is the rule's pick among them
+                list(pool.map(lambda n: select_one(n, tune, out, args.tune_suite,
+                                                   args.overrides), candidates))
             list(pool.map(lambda a: run_one(a, seeds, out, args.suite, args.overrides), arms))
     command_line = "make ablations" if argv is None and len(sys.argv) == 1 else \
         "python experiments/ablations.py " + " ".join(argv if argv is not None else sys.argv[1:])

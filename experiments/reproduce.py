@@ -49,7 +49,7 @@ import yaml
 from _stats import cell, ms, write_doc_keeping_discussion
 
 from neffer.app import summary_runs
-from neffer.evaluation.statistics import paired_t
+from neffer.evaluation.statistics import paired_t, wilson
 from neffer.protocol import CLAIMS, RF_KEYS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -229,6 +229,38 @@ def _study_table(study: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
+APPETITIVE = ("proximity_literal_g03", "proximity_literal_g05", "proximity_literal_g10")
+"""The study rows of the appetitive US on the proximity sensor (``reward.appetitive=proximity``)
+with eq. (4)'s window taken literally, one per approach gain."""
+APPETITIVE_REFERENCES = ("baseline", "window_with_us")
+APPETITIVE_CLAIMS = ("h_negative", "p_negative", "abs_h_gt_abs_p")
+
+
+def _appetitive_lines(study: dict[str, list[dict]]) -> list[str]:
+    """Per row, the fraction of seeds where h < 0, p < 0 and |h| > |p| hold, with Wilson 95%
+    intervals, and where all three hold."""
+    rows = [n for n in (*APPETITIVE_REFERENCES, *APPETITIVE) if n in study]
+    if not any(n in study for n in APPETITIVE):
+        return ["(the study did not include the proximity rows)"]
+    lines = ["| variant | what changes | " + " | ".join(cell(CLAIMS[k]) for k in APPETITIVE_CLAIMS)
+             + " | all three | median abs(h) / abs(p) |", "|---|---|" + "---:|" * 5]
+    for name in rows:
+        runs = study[name]
+        n = len(runs)
+
+        def frac(hits: int, n: int = n) -> str:
+            lo, hi = wilson(hits, n)
+            return f"{hits}/{n} [{lo:.2f}, {hi:.2f}]"
+        held = [sum(r["claims"][k] for r in runs) for k in APPETITIVE_CLAIMS]
+        every = sum(all(r["claims"][k] for k in APPETITIVE_CLAIMS) for r in runs)
+        ratio = np.median([abs(r["rf_weights"]["target_distance"])
+                           / max(abs(r["rf_weights"]["target_orientation"]), 1e-12)
+                           for r in runs])
+        lines.append(f"| {name} | {_variant_doc(name)} | " + " | ".join(map(frac, held))
+                     + f" | {frac(every)} | {ratio:.2f} |")
+    return lines
+
+
 def _fault_lines(study: dict[str, list[dict]]) -> list[str]:
     if "fault_F" not in study or "baseline" not in study:
         return ["(the study did not include both `baseline` and `fault_F`)"]
@@ -339,7 +371,15 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
                  "20-px cells the robot visited in phase 1 and its mean targets found per "
                  "1000 phase-1 iterations.", "",
                  *_study_table(study), "",
-                 "## Sensor fault: a broken front contact sensor", "", *_fault_lines(study), ""]
+                 "## Sensor fault: a broken front contact sensor", "", *_fault_lines(study), "",
+                 "## The appetitive US: the proximity sensor, eq. (4) literally", "",
+                 "The default RF learns on the find (`reward.appetitive=found`) with the "
+                 "window of eq. (4) ending before the reading after the US. The rows below "
+                 "take the paper's other reading of §2.3, the US while the proximity sensor "
+                 "reveals a target (`reward.appetitive=proximity`), with eq. (4)'s window "
+                 "literally (`reward.include_us_reading=true`), at three approach gains; "
+                 "counts of seeds with Wilson 95% intervals:", "",
+                 *_appetitive_lines(study), ""]
     write_doc_keeping_discussion(doc, text)
 
 

@@ -59,6 +59,14 @@ __all__ = ["Agent", "Iteration", "Loop", "Modes", "Perception"]
 N_RANDOM = 3
 """Uniforms per robot and iteration: the escape-turn noise and the motor map's noise (2)."""
 
+APPETITIVE = {
+    "found": lambda reading, found: found,
+    "proximity": lambda reading, found: reading.target_proximity,
+}
+"""The signal the RF learns from as its appetitive US, by ``RewardFunction.appetitive``
+(``neffer.learners.reward.APPETITIVE_US``): the find of the previous action, or the proximity
+sensor of this iteration's reading."""
+
 
 @dataclass
 class Agent:
@@ -396,7 +404,8 @@ class Loop:
         rf = drf = None
         rf_updated = rated = mm_updated = self._none
         if agent.reward is not None:  # DRF is 0 where there is no previous reading
-            rf, drf, rf_updated = agent.reward.step(reading.cs, collision, found,
+            appetitive = APPETITIVE[agent.reward.appetitive](reading, found)
+            rf, drf, rf_updated = agent.reward.step(reading.cs, collision, appetitive,
                                                     active=modes.learn_rf)
             if agent.motor_map is not None:
                 rated = modes.learn_mm & self.prev_mm

@@ -27,17 +27,22 @@ target's side, :class:`neffer.policies.ScriptedPolicy`), no map.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 
 from neffer._checks import check_bool, check_float, check_one_of
 from neffer.sensing import AFFERENT_MODES, CS_NAMES
 
-__all__ = ["LEARNER_POLICIES", "MAP_ACTS", "Navigation", "target_side"]
+if TYPE_CHECKING:
+    from neffer.world import Reading
 
-MAP_ACTS: tuple[str, ...] = ("free", "target", "target_front")
+__all__ = ["LEARNER_POLICIES", "MAP_ACTS", "NEAR_RANGE", "Navigation", "target_side"]
+
+MAP_ACTS: tuple[str, ...] = ("free", "target", "target_front", "target_near")
 """Values of ``Navigation.map_acts``: every US-free iteration (paper), where a target is
-sensed, or where a target or an obstacle ahead (the F, FL or FR distance sensor) is sensed."""
+sensed, where a target or an obstacle ahead (the F, FL or FR distance sensor) is sensed, or
+where a target or an obstacle ahead nearer than ``Navigation.near_range`` is sensed."""
 
 LEARNER_POLICIES: tuple[str, ...] = ("motor_map", "scripted")
 """Values of ``Navigation.policy``: what the learner acts by where the map would act, its
@@ -45,6 +50,10 @@ motor map (§2.3) or the scripted turn toward the target (no map; an arm of the 
 
 FRONT: tuple[str, ...] = ("F", "FL", "FR")
 """The sensors ahead (``map_acts="target_front"``); an extra sensor counts by its role."""
+
+NEAR_RANGE = 30.0
+"""The default of ``Navigation.near_range`` (pixels): the hand-designed controller's
+``veer_range``, where a roboticist's robot starts to veer from an obstacle ahead."""
 
 SCRIPTED_TURN = 45.0
 """The default of ``Navigation.scripted_turn`` (degrees): the best of 5, 10, 20, 30, 45 on the
@@ -69,7 +78,11 @@ class Navigation:
     map_acts: str = "free"
     """``"free"``: the map acts wherever no US is sensed (paper); ``"target"``: only where a
     target is sensed, elsewhere the explorative move; ``"target_front"``: where a target or an
-    obstacle ahead is sensed."""
+    obstacle ahead is sensed (within the sensors' range, 80 px); ``"target_near"``: where a
+    target or an obstacle ahead nearer than ``near_range`` is sensed (the near zone)."""
+    near_range: float = NEAR_RANGE
+    """Pixels, in (0, 1000]: the near zone of ``map_acts="target_near"`` (default the designed
+    controller's veer range)."""
     turn_only: bool = False
     """The map's action is its turn, the forward step the explorative one; False: the map
     learns both (paper)."""
@@ -88,6 +101,7 @@ class Navigation:
     def __post_init__(self) -> None:
         check_one_of("Navigation", "map_acts", self.map_acts, MAP_ACTS)
         check_bool("Navigation", "turn_only", self.turn_only)
+        check_float("Navigation", "near_range", self.near_range, 0.0, 1000.0, lo_open=True)
         check_one_of("Navigation", "afferent", self.afferent, AFFERENT_MODES)
         check_one_of("Navigation", "policy", self.policy, LEARNER_POLICIES)
         check_float("Navigation", "scripted_turn", self.scripted_turn, 0.0, 180.0,
@@ -114,14 +128,18 @@ class Navigation:
             return None
         return target_side(target_orientation)
 
-    def where(self, cs: torch.Tensor, front: list[int] | None = None) -> torch.Tensor | None:
-        """(B,) bool: where the map may act for the CS vectors ``cs`` (B, C), or None where it
-        may act everywhere (``map_acts="free"``). ``front``: the CS indices of the sensors
+    def where(self, reading: Reading, front: list[int] | None = None) -> torch.Tensor | None:
+        """(B,) bool: where the map may act for a batched ``reading`` (its CS vectors ``cs``
+        (B, C) and, for the near zone, its obstacle ``distance`` (B, S) pixels), or None where
+        it may act everywhere (``map_acts="free"``). ``front``: the CS indices of the sensors
         ahead (default those of :data:`FRONT` in ``CS_NAMES``; for other sensors the ones
-        whose role is in :data:`FRONT`)."""
+        whose role is in :data:`FRONT`); a CS index is its obstacle sensor's index."""
         if self.map_acts == "free":
             return None
-        seen = cs[:, _TARGET] > 0
+        front = _FRONT if front is None else front
+        seen = reading.cs[:, _TARGET] > 0
         if self.map_acts == "target_front":
-            seen = seen | (cs[:, _FRONT if front is None else front] > 0).any(dim=1)
+            seen = seen | (reading.cs[:, front] > 0).any(dim=1)
+        elif self.map_acts == "target_near":
+            seen = seen | (reading.distance[:, front] < self.near_range).any(dim=1)
         return seen

@@ -124,7 +124,7 @@ class MotorMapPolicy(Policy):
         if obs.feature is None:
             raise ValueError("MotorMapPolicy: the observation has no pattern feature (the "
                              "Agent needs a net)")
-        where = self.navigation.where(obs.reading.cs, obs.front)
+        where = self.navigation.where(obs.reading, obs.front)
         # noise 0.5 is xi = 0: the greedy action where the robot does not explore
         noise = torch.where(obs.explore[:, None], obs.noise, 0.5)
         action, winner = self.motor_map.act(obs.feature, noise)
@@ -164,7 +164,7 @@ class ScriptedPolicy(Policy):
         side = target_side(torch.as_tensor(reading.target_orientation, dtype=torch.float64))
         turn = side.sign().mul_(self.turn_deg)
         action = torch.stack([turn, torch.full_like(turn, self.forward)], dim=-1)
-        return Decision(action, self.navigation.where(reading.cs, obs.front))
+        return Decision(action, self.navigation.where(reading, obs.front))
 
 
 class DesignedPolicy(Policy):

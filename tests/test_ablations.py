@@ -11,7 +11,7 @@ from conftest import TINY, load_experiment
 
 ablations = load_experiment("ablations")
 
-ARMS = "turing,afferent,cs,untrained,scripted"
+ARMS = "turing,afferent,cs,untrained,scripted,avoid"
 
 
 def test_every_arm_is_the_default_with_one_override_and_only_the_learner_trains(tmp_path):
@@ -29,7 +29,8 @@ def tiny_study(tmp_path_factory):
     doc.parent.mkdir()
     doc.write_text("old\n<!-- discussion -->\nby hand\n")
     ablations.main(["--seeds", "2", "--arms", ARMS, "--suite", "light", "--out",
-                    str(tmp / "out"), "--doc", str(doc), *TINY])
+                    str(tmp / "out"), "--doc", str(doc), "--tune-seeds", "2",
+                    "--candidates", "target,near,near_two_sided", *TINY])
     return tmp, doc
 
 
@@ -45,6 +46,12 @@ def test_a_tiny_study_writes_the_decomposition_and_keeps_the_discussion(tiny_stu
         assert row in text, row
     assert "**The Turing perception" in text  # a verdict either way
     assert "## How stable each code is" in text and "| untrained |" in text
+    # the avoiding navigator: candidates on the tuning seeds 0..1, the rule's pick, its bars
+    section = text.split("## A learner that avoids obstacles")[1]
+    assert "tuning seeds 0..1" in section and "| near_two_sided" in section
+    assert "The rule's pick:" in section and "| collisions at most 0.5 of the control's" \
+        in section and "closes" in section
+    assert "| avoid |" in section.split("Where the evaluation arms")[1]  # where it spends
     assert "| scripted |" not in text.split("## How stable each code is")[1]  # no map
     summary = json.loads((tmp / "out" / "cs" / "summary.json").read_text())
     assert summary["templates"]["encoder"] == "cs" and "control" not in summary["runs"][0]
@@ -53,6 +60,17 @@ def test_a_tiny_study_writes_the_decomposition_and_keeps_the_discussion(tiny_stu
 def test_a_finished_arm_is_not_run_again(tiny_study):
     tmp, _ = tiny_study
     assert ablations.run_one("cs", [1000, 1001], tmp / "out", "light", list(TINY)) == 0.0
+
+
+def test_the_selection_rule_picks_the_best_score_under_the_collision_bar():
+    def rep(rows):  # name -> (score, collision ratio), two seeds alike
+        scores = [{"agent": a, "seed": s, "layout": "p0", "level": "easy",
+                   "targets_score": sc, "collision_ratio": cr}
+                  for a, (sc, cr) in rows.items() for s in (0, 1)]
+        return {"agents": list(rows), "procedural_levels": ["easy"], "scores": scores}
+    assert ablations.select(rep({"target": (0.5, 0.9), "near": (0.3, 0.2),
+                                 "near_two_sided": (0.4, 0.5)})) == "near_two_sided"
+    assert ablations.select(rep({"target": (0.5, 0.9)})) is None
 
 
 def test_unknown_arms_are_refused(tmp_path, capsys):

@@ -251,6 +251,26 @@ def test_a_pruned_robot_senses_none_where_its_cs_are_pruned_and_reflexes_keep_th
         loop.set_pruned(torch.zeros(2, 7, dtype=torch.bool))
 
 
+@pytest.mark.parametrize("appetitive", ["found", "proximity"])
+def test_the_rf_learns_from_the_appetitive_us_its_option_names(appetitive):
+    # a robot 30 px from a target: the proximity sensor reveals it at once, the find comes
+    # some iterations later; the RF's appetitive US is the one ``reward.appetitive`` names
+    parts = build(compose_config(f"reward.appetitive={appetitive}"))
+    agent = parts.make_agent(1)
+    agent.reward.reset_parameters(uniform=RobotRNG([0]).uniform(9))
+    world = WorldBatch(parts.layout, batch_size=1, config=parts.world)
+    loop = Loop(world, agent, RobotRNG([0]))
+    world.place_robot(560.0, 400.0, 90.0)  # the target at (580, 420)
+    updates, proximity, finds = [], [], []
+    for _ in range(12):
+        it = loop.step(Modes.fill(1, learn_rf=True))
+        updates.append(bool(it.rf_updated[0]))
+        proximity.append(bool(it.reading.target_proximity[0]) and not bool(it.collision[0]))
+        finds.append(bool(it.found[0]))
+    assert proximity[0] and any(finds) and not finds[0]
+    assert updates == (proximity if appetitive == "proximity" else finds)
+
+
 def test_pruning_nothing_is_the_unpruned_loop_bit_for_bit():
     a, b = _robots([4]), _robots([4])
     b.set_pruned(torch.zeros(1, len(CS_NAMES), dtype=torch.bool))

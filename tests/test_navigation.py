@@ -23,7 +23,8 @@ def _loop(*overrides: str, batch: int = 2):
 
 
 @pytest.mark.parametrize("field, value", [("map_acts", "near"), ("afferent", "left"),
-                                          ("turn_only", "yes")])
+                                          ("turn_only", "yes"), ("near_range", 0.0),
+                                          ("near_range", 2000.0)])
 def test_bad_values_name_the_field(field, value):
     with pytest.raises(ValueError, match=f"Navigation.{field}"):
         Navigation(**{field: value})
@@ -53,6 +54,22 @@ def test_the_map_acts_where_the_navigation_says(navigation):
             # the map steers, the step stays the explorative one
             assert torch.all(it.action[it.used_mm, 1] == parts.reflexes.explore_forward)
     assert acted > 0 and target_free > 0
+
+
+def test_the_near_zone_is_a_target_or_an_obstacle_ahead_nearer_than_its_range():
+    parts, loop = _loop("navigation.map_acts=target_near", "navigation.near_range=30")
+    modes = Modes.fill(2, learn_rf=True, policy=0, learn_mm=True, explore_mm=True)
+    front = [CS_NAMES.index(n) for n in ("F", "FL", "FR")]
+    near = far = 0
+    for _ in range(600):
+        it = loop.step(modes)
+        free = it.us == US_NONE
+        ahead = it.reading.distance[:, front].amin(dim=1)
+        may = free & ((it.reading.cs[:, T] > 0) | (ahead < 30.0))
+        assert torch.equal(it.used_mm, may)
+        near += int((free & (ahead < 30.0) & (it.reading.cs[:, T] == 0)).sum())
+        far += int((free & (ahead >= 30.0) & (ahead < 80.0) & ~it.used_mm).sum())
+    assert near > 0 and far > 0  # it acts near an obstacle, and not between 30 and 80 px
 
 
 def test_sided_afferent_map_shows_the_targets_side():

@@ -198,6 +198,20 @@ def test_find_with_dropped_target_readings_keeps_h_and_p_negative():
         assert torch.sign(rf.h).item() == sign and torch.sign(rf.p).item() == sign
 
 
+def test_proximity_us_with_the_literal_window_learns_negative_h_and_p():
+    # appetitive="proximity": the US comes while the target is still read (y_tar, y_or rise
+    # during the approach), so eq. (4) taken literally, S(t) included, gives h, p < 0
+    rf = RewardFunction(batch_size=1, init_range=0.0, include_us_reading=True,
+                        appetitive="proximity")
+    for v in (0.0, 0.25, 0.5, 0.75, 1.0):
+        y = torch.zeros(1, 9, dtype=torch.float64)
+        y[0, TAR] = y[0, ORI] = v
+        rf.observe(y)
+        rf.learn(torch.tensor([False]), torch.tensor([v >= 0.5]))  # revealed from 0.5 on
+    assert rf.h.item() < 0 and rf.p.item() < 0
+    assert int(rf.n_updates[0]) == 3
+
+
 def test_state_dict_round_trip_continues_bit_identically():
     def run(rf, g, n):
         for _ in range(n):
@@ -246,6 +260,7 @@ def test_dtype_and_per_robot_uniform():
     ("quiet_before_decay", -1), ("quiet_before_decay", 1.0),
     ("dt", 0.0), ("dt", -1.0),
     ("include_us_reading", 1),
+    ("appetitive", "contact"), ("appetitive", 1),
     ("dtype", torch.int64),
 ])
 def test_bad_constructor_values_raise_naming_the_field(field, value):

@@ -65,6 +65,23 @@ def test_one_sample_t_is_paired_t_against_zero():
     assert math.isnan(st.one_sample_t([0.0, 0.0, 0.0])["p"])
 
 
+T_95_DF3 = 2.353363434801823
+"""The 95% quantile of Student's t with 3 degrees of freedom (tables)."""
+
+
+@pytest.mark.parametrize("alternative, value", [("less", 2.5), ("greater", 0.5)])
+def test_one_sided_t_bound_and_p_by_hand(alternative, value):
+    d = A - B  # mean 1.5, sd sqrt(1/3)
+    r = st.one_sided_t(d, value, alternative)
+    half = T_95_DF3 * math.sqrt(1 / 3) / 2
+    assert r["bound"] == pytest.approx(1.5 + half if alternative == "less" else 1.5 - half)
+    t = (1.5 - value) / (math.sqrt(1 / 3) / 2)
+    want = stats.t.cdf(t, 3) if alternative == "less" else stats.t.sf(t, 3)
+    assert r["p"] == pytest.approx(want) and r["p"] < 0.05  # 1.5 is 1 below 2.5, above 0.5
+    # the test rejects exactly where the bound is on the alternative's side of the value
+    assert (r["bound"] < value) if alternative == "less" else (r["bound"] > value)
+
+
 # ----------------------------------------------------------------------------- Holm
 
 def test_holm_matches_a_hand_computed_example():
@@ -175,6 +192,8 @@ def test_probability_of_improvement():
     (lambda: st.paired_t(A, B, alpha=1.5), "paired_t.alpha"),
     (lambda: st.one_sample_t([1.0]), "one_sample_t.x"),
     (lambda: st.one_sample_t(["a", "b"]), "one_sample_t.x"),
+    (lambda: st.one_sided_t(A, 0.5, "below"), "one_sided_t.alternative"),
+    (lambda: st.one_sided_t([1.0], 0.5, "less"), "one_sided_t.x"),
     (lambda: st.holm([0.1, 1.2]), r"holm.pvalues\[1\]"),
     (lambda: st.holm({"x": -0.1}), r"holm.pvalues\['x'\]"),
     (lambda: st.holm("0.1"), "holm.pvalues"),

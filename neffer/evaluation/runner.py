@@ -25,6 +25,7 @@ from tqdm import tqdm
 from neffer._rng import RobotRNG
 from neffer.evaluation.suite import Episode
 from neffer.loop import Agent, Loop, Modes
+from neffer.navigation import FRONT, NEAR_RANGE
 from neffer.policies import NO_POLICY
 from neffer.protocol.records import CELL_PX
 from neffer.world import WorldBatch, WorldConfig
@@ -59,7 +60,11 @@ class Evaluation:
     records: list[dict[str, Any]]
     """Per entrant x episode (entrant-major): ``agent``, ``seed``, ``layout``, ``level``,
     ``start``, ``iterations``, ``targets``, ``collisions``, ``targets_per_1000``,
-    ``collisions_per_1000``, ``cells_visited``."""
+    ``collisions_per_1000``, ``cells_visited``, and where the robot spent its iterations:
+    ``target_sensed_per_1000`` (a target in the sensors' range, its distance CS > 0) and
+    ``near_obstacle_per_1000`` (an obstacle ahead, F, FL or FR by role, nearer than
+    ``neffer.navigation.NEAR_RANGE``), which tell a robot that circles near a target from
+    one that parks in open space or against a wall."""
     paths: dict[tuple[int, int], np.ndarray] = field(default_factory=dict)
     """(entrant, episode) -> (T, 4) float32 x, y, collision, found, for the episodes whose
     paths were kept."""
@@ -145,6 +150,10 @@ def run_suite(make_agent: Callable[[int], Agent], entrants: Sequence[Entrant],
     t_max = int(length.max())
     targets = torch.zeros(b, dtype=torch.int64)
     collisions = torch.zeros(b, dtype=torch.int64)
+    sensed = torch.zeros(b, dtype=torch.int64)
+    near = torch.zeros(b, dtype=torch.int64)
+    front = [i for i, s in enumerate(world.sensors) if s.role in FRONT]
+    t_cs = len(world.sensors)  # the target distance CS follows the obstacle sensors' CSs
     size = np.array([max(ep.layout.size[0] for ep in episodes),
                      max(ep.layout.size[1] for ep in episodes)])
     grid = np.ceil(size / CELL_PX).astype(np.int64) + 1
@@ -159,6 +168,8 @@ def run_suite(make_agent: Callable[[int], Agent], entrants: Sequence[Entrant],
         on = length > t
         collisions += it.collision & on
         targets += it.found & on
+        sensed += (it.reading.cs[:, t_cs] > 0) & on
+        near += (it.reading.distance[:, front] < NEAR_RANGE).any(dim=1) & on
         pose = it.result.pose.numpy()
         cell = np.clip(np.floor(pose[:, :2] / CELL_PX).astype(np.int64), 0, grid - 1)
         live = on.numpy()
@@ -180,7 +191,9 @@ def run_suite(make_agent: Callable[[int], Agent], entrants: Sequence[Entrant],
                 "targets": int(targets[r]), "collisions": int(collisions[r]),
                 "targets_per_1000": 1000.0 * int(targets[r]) / n,
                 "collisions_per_1000": 1000.0 * int(collisions[r]) / n,
-                "cells_visited": int(cells[r])})
+                "cells_visited": int(cells[r]),
+                "target_sensed_per_1000": 1000.0 * int(sensed[r]) / n,
+                "near_obstacle_per_1000": 1000.0 * int(near[r]) / n})
     paths = {}
     for k, r in enumerate(kept):
         i, e = divmod(r, n_e)

@@ -39,6 +39,7 @@ __all__ = [
     "iqm",
     "iqm_interval",
     "one_sample_t",
+    "one_sided_t",
     "paired_t",
     "probability_of_improvement",
     "tost_paired",
@@ -196,6 +197,32 @@ def one_sample_t(x: Any, alpha: float = 0.05) -> dict[str, float]:
     mean, sd, lo, hi = _t_summary(stats, x, 1 - alpha)
     p = _t_p(lambda v: stats.ttest_1samp(v, 0.0), x, d=x)
     return {"mean": mean, "lo": lo, "hi": hi, "p": p, "n": x.size, "sd": sd}
+
+
+_SIDES = ("less", "greater")
+
+
+def one_sided_t(x: Any, value: float, alternative: str, alpha: float = 0.05) -> dict[str, float]:
+    """A one-sided t-test of the mean of ``x`` (1-D, n >= 2 seeds) against ``value``: the
+    alternative ``"less"`` (the mean is below ``value``: a bar not to exceed, e.g. at most half
+    the control's collisions) or ``"greater"`` (above it: non-inferiority with ``value`` =
+    ``-margin`` for a difference), by ``scipy.stats.ttest_1samp(x, value, alternative=...)``.
+
+    Returns ``mean``, ``bound`` (the one-sided ``1 - alpha`` t bound of the mean: the upper
+    one for ``"less"``, the lower for ``"greater"``; the test rejects exactly where it lies
+    on the alternative's side of ``value``), ``p`` (nan where ``x`` is constant and equal to
+    ``value``), ``n`` and ``sd``."""
+    x = _sample("one_sided_t", "x", x)
+    value = check_float("one_sided_t", "value", value)
+    if alternative not in _SIDES:
+        raise ValueError(f"one_sided_t.alternative must be one of {list(_SIDES)}, got "
+                         f"{alternative!r}")
+    alpha = _alpha("one_sided_t", alpha, hi=0.5)
+    stats = _lib("one_sided_t", "scipy.stats")
+    mean, sd, lo, hi = _t_summary(stats, x, 1 - 2 * alpha)
+    p = _t_p(lambda v: stats.ttest_1samp(v, value, alternative=alternative), x, d=x - value)
+    return {"mean": mean, "bound": hi if alternative == "less" else lo, "p": p, "n": x.size,
+            "sd": sd}
 
 
 def holm(pvalues: Mapping[str, float] | Sequence[float],

@@ -21,6 +21,12 @@ Choices the paper leaves open (see ``docs/learners.md``):
   positive. By default the window therefore ends at the S *before* the current reading,
   ``S(t-1) .. S(t-window)``; ``include_us_reading=True`` takes eq. (4) literally,
   ``S(t) .. S(t-window+1)``. Fewer S values than ``window``: the ones there are are summed.
+* **The appetitive US.** ``appetitive="found"`` (default): the US is the find (the robot
+  within the find radius, after which the target is disabled; eq. (6)'s "target found").
+  ``appetitive="proximity"``: the US is every iteration in which the proximity sensor reveals
+  a target (§2.3: "When the proximity sensor reveals a target, i.e. an appetitive US is
+  sensed"), while the target is still there to be read. The RF does not sense; the loop hands
+  :meth:`learn` the signal this option names (:data:`APPETITIVE_US`).
 * **Both USs in one iteration.** Each US drives the learning once: ``c = c_collision +
   c_target``.
 * **Decay.** Every quiet (US-free) iteration from the ``quiet_before_decay + 1``-th
@@ -45,6 +51,7 @@ from neffer._checks import (
     check_dtype,
     check_float,
     check_int,
+    check_one_of,
     no_grad,
     uniform_draws,
 )
@@ -53,6 +60,10 @@ from neffer.sensing import CS_NAMES, TARGET_WEIGHTS
 N_CS = len(CS_NAMES)
 """Number of the paper's conditioned stimuli (9): the default width of ``y``, ``S`` and ``m``
 (``RewardFunction(n_cs=...)`` for a robot with other sensors)."""
+
+APPETITIVE_US: tuple[str, ...] = ("found", "proximity")
+"""What counts as the appetitive US of eq. (6) (``RewardFunction(appetitive=...)``): the find,
+or every iteration the proximity sensor reveals a target (the paper's §2.3 wording)."""
 
 WEIGHT_NAMES: tuple[str, ...] = CS_NAMES[:-2] + TARGET_WEIGHTS
 """Names of the RF weights in the order of ``m``: ``k_F .. k_BR``, ``h``, ``p``."""
@@ -74,6 +85,9 @@ class RewardFunction(nn.Module):
         dt: the ``Δt`` of eq. (3), > 0.
         include_us_reading: sum ``S(t) .. S(t-window+1)`` (eq. (4) literally) instead of the
             default ``S(t-1) .. S(t-window)`` that leaves out the reading taken after the US.
+        appetitive: the appetitive US, one of :data:`APPETITIVE_US`: ``"found"`` (default,
+            the find) or ``"proximity"`` (every iteration the proximity sensor reveals a
+            target, §2.3's wording). The caller passes that signal as ``found``.
         dtype: floating dtype of the weights and histories (default float64). The buffers
             are built on the CPU; ``.to(device)`` moves them (e.g. to CUDA).
 
@@ -102,7 +116,8 @@ class RewardFunction(nn.Module):
                  c_collision: float = 1.0,
                  c_target: float = -10.0, init_range: float = 0.01, decay: float = 0.9999,
                  quiet_before_decay: int = 10, dt: float = 1.0,
-                 include_us_reading: bool = False, dtype: torch.dtype = torch.float64) -> None:
+                 include_us_reading: bool = False, appetitive: str = "found",
+                 dtype: torch.dtype = torch.float64) -> None:
         super().__init__()
         own = type(self).__name__
         self.batch_size = check_int(own, "batch_size", batch_size, 1)
@@ -115,6 +130,7 @@ class RewardFunction(nn.Module):
         self.quiet_before_decay = check_int(own, "quiet_before_decay", quiet_before_decay, 0)
         self.dt = check_float(own, "dt", dt, 0.0, lo_open=True)
         self.include_us_reading = check_bool(own, "include_us_reading", include_us_reading)
+        self.appetitive = check_one_of(own, "appetitive", appetitive, APPETITIVE_US)
         dtype = check_dtype(own, dtype)
         b, w = self.batch_size, self.window
         kw: dict[str, Any] = {"dtype": dtype}
@@ -137,7 +153,7 @@ class RewardFunction(nn.Module):
                 f"c_collision={self.c_collision:g}, c_target={self.c_target:g}, "
                 f"init_range={self.init_range:g}, decay={self.decay:g}, "
                 f"quiet_before_decay={self.quiet_before_decay}, dt={self.dt:g}, "
-                f"include_us_reading={self.include_us_reading}")
+                f"include_us_reading={self.include_us_reading}, appetitive={self.appetitive}")
 
     @no_grad
     def reset_parameters(self, generator: torch.Generator | None = None,
