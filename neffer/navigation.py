@@ -9,7 +9,9 @@ target navigator (``Navigation.target()``, config ``navigation=target``).
   a wall has steps where the wall leaves a cone, which are (``docs/learners.md``). The target
   navigator: ``"target"``, the map acts only where a target is sensed (its distance CS is
   > 0); elsewhere the explorative forward move and the reflexes run, in training and in
-  evaluation.
+  evaluation. The avoiding navigator (config ``navigation=avoid``, with
+  ``motor_map.two_sided``): ``"target_near"``, also where an obstacle ahead is nearer than
+  ``near_range`` (the near zone), so the map learns to veer (``docs/learners.md``).
 * **What the map's action is** (``turn_only``). The paper learns both components, turn and
   forward step. The target navigator learns the turn only; the forward step is the
   explorative one (``Reflexes.explore_forward``), so the map cannot learn to stop.
