@@ -61,10 +61,10 @@ ARMS: dict[str, tuple[str, ...]] = {
     "cs": ("encoder=cs",),
     "scripted": ("navigation.policy=scripted",),
     "untrained": ("motor_map.frozen=true",),
+    "avoid": ("navigation=avoid",),
     "random": ("encoder=random",),
     "classic": ("motor_map.rule=classic",),
     "baseline_gate": ("motor_map.gate=baseline",),
-    "avoid": ("navigation=avoid",),
     "no_diffusion": ("encoder=no_diffusion",),
 }
 """Arm -> its overrides of the default learner (``turing``), in the order they run: the
@@ -314,22 +314,23 @@ def verdict(rep: dict, rows: list[dict], adjusted: dict) -> str:
 
 def where_lines(rep: dict, agents: list[str]) -> list[str]:
     """Where each agent spends its procedural iterations, and where the ones that park are:
-    an episode parks where the robot visits fewer than half the cells its control visits on
-    the same episode."""
+    an episode parks where the robot finds no target and visits fewer than half the cells
+    its control visits on the same episode (a robot that goes from target to target also
+    visits few cells, but finds them)."""
     proc = rep["procedural_levels"]
     ctrl = {(r["seed"], r["layout"], r["start"]): r["cells_visited"] for r in rep["records"]
             if r["agent"] == "control" and r["level"] in proc}
     lines = ["| agent | cells visited | a target in sight, per 1000 | an obstacle ahead within "
-             f"{NEAR_RANGE:g} px, per 1000 | parked episodes | where the parked ones are: "
-             "a target in sight / an obstacle near, per 1000 |",
+             f"{NEAR_RANGE:g} px, per 1000 | parked episodes (no target, under half the "
+             "control's cells) | where the parked ones are: a target in sight / an obstacle "
+             "near, per 1000 |",
              "|---|---:|---:|---:|---:|---|"]
     for a in [*agents, "control", "designed"]:
         recs = [r for r in rep["records"] if r["agent"] == a and r["level"] in proc]
         if not recs or "target_sensed_per_1000" not in recs[0]:
             continue
-        parked = [r for r in recs
-                  if r["cells_visited"] < 0.5 * ctrl.get((r["seed"], r["layout"], r["start"]),
-                                                         0)]
+        parked = [r for r in recs if r["targets"] == 0 and r["cells_visited"]
+                  < 0.5 * ctrl.get((r["seed"], r["layout"], r["start"]), 0)]
         where = (f"{np.mean([r['target_sensed_per_1000'] for r in parked]):.0f} / "
                  f"{np.mean([r['near_obstacle_per_1000'] for r in parked]):.0f}"
                  if parked else "")
