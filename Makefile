@@ -68,8 +68,12 @@ pictures: $(CORE)
 reproduce: $(EXPERIMENTS)
 	$(BIN)/python experiments/reproduce.py --seeds 20 --study-seeds 10 --jobs 2 --doc docs/reproduction.md
 
+# the RL arms of docs/comparison.md: both observations at the paper's budget, CS at 10x on the
+# training arena and on random layouts (the pattern observation at 10x is in the plan, not run)
+RL_ARMS = ppo_cs_1x,dqn_cs_1x,ppo_pattern_1x,dqn_pattern_1x,random_cs_1x,ppo_cs_10x,dqn_cs_10x,ppo_cs_10x_random_layouts,dqn_cs_10x_random_layouts
+
 compare: $(EXPERIMENTS)
-	$(BIN)/python experiments/rl_baseline.py --seeds 10 --jobs 2 --suite full
+	$(BIN)/python experiments/rl_baseline.py --arms $(RL_ARMS) --seeds 5 --long-seeds 3 --jobs 2 --suite full
 	$(BIN)/python experiments/compare.py --seeds 20 --secondary-seeds 10 --jobs 2 --doc docs/comparison.md
 
 ablations: $(EXPERIMENTS)
@@ -79,7 +83,7 @@ layer: $(EXPERIMENTS)
 	$(BIN)/python experiments/layer_example.py --seeds 3 --epochs 15 --doc docs/layer.md
 
 sensors: $(EXPERIMENTS)
-	$(BIN)/python experiments/sensors.py --seeds 10 --jobs 2 --doc docs/sensors.md
+	$(BIN)/python experiments/sensors.py --seeds 20 --jobs 2 --doc docs/sensors.md
 
 clean:
 	rm -rf $(VENV) outputs multirun .pytest_cache .ruff_cache *.egg-info

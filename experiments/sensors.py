@@ -55,7 +55,9 @@ from neffer.sensing import CS_NAMES, TARGET_WEIGHTS
 
 ARENAS = ("training", "heldout_easy", "heldout_hard")
 MEASURES = ("targets_per_1000", "collisions_per_1000")
-KS = (1, 2, 3, 4, 5)
+KS = (1, 2, 3)
+"""CSs pruned: up to a third of the nine (the primary endpoint's k is the largest), the rows
+that run with the headline's 20 seeds."""
 RULES = ("lowest", "random", "highest")
 DRAWS = 2
 """Random draws per seed and k (each draw prunes a different random set per seed)."""
