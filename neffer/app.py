@@ -32,6 +32,7 @@ from __future__ import annotations
 import csv
 import datetime
 import json
+import logging
 import math
 import os
 import shlex
@@ -297,8 +298,14 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
         interrupted = str(exc)
         runs = exp.summaries()
     wall = time.perf_counter() - t0
+    for r in runs:
+        r["claims_failed"] = failed_claims(r)
     summary = {"layout": "runs", "seeds": parts.seeds, "runs": runs,
                "aggregate": aggregate(runs)}
+    arenas = [k[len("eval_"):] for k in runs[0] if k.startswith("eval_")] if runs else []
+    if parts.suite.empty:  # else the suite's verdict, below, once it has run
+        summary["verdict"] = {"on": "arenas", "seeds": [
+            {"seed": r["seed"], "arenas": arena_verdicts(r, arenas)} for r in runs]}
     summary["wall_time_s"] = wall
     summary["templates"] = _templates_summary(exp.agent)
     if exp.agent.tuner is not None:
@@ -318,6 +325,7 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
         summary["evaluation"] = {k: evaluated[k] for k in (
             "suite", "levels", "procedural_levels", "by_level", "primary_endpoint",
             "fallback_layouts", "wall_time_s") if k in evaluated}
+        summary["verdict"] = {"on": "suite", **suite_verdict(evaluated)}
         summary = _write_summary(out_dir / "summary.json", summary)
     history = exp.weight_history()[:, : exp.n]
     partial = " (partial)" if interrupted else ""
@@ -326,9 +334,11 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
                    title=(f"seed {parts.seeds[0]}" if len(runs) == 1 else
                           f"{len(runs)} seeds") + partial)
     traj = exp.records.trajectory_array()
+    written: list[str] = []
     for i, seed in enumerate(parts.seeds):
         name = "trajectory.png" if i == 0 else f"trajectory_seed{seed}.png"
         if traj.shape[0]:
+            written.append(name)
             trajectory_png(out_dir / name, parts.layout, parts.world, traj[:, i],
                            title=f"{parts.layout.name}, seed {seed}: {traj.shape[0]} training "
                                  f"iterations (phase 2 from {runs[i]['phase_switch_iteration']})"
@@ -336,19 +346,28 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
     for name in parts.eval_layouts:
         track = exp.records.eval_track(f"eval_{name}")
         if track.shape[0]:
+            written.append(f"eval_{name}.png")
             n = exp.n
             paths = {role: track[:, g * n] for g, role in enumerate(exp.groups)}
             eval_trajectories_png(out_dir / f"eval_{name}.png", parts.eval_layouts[name],
                                   parts.world, paths,
                                   title=f"{name}, seed {parts.seeds[0]}: {track.shape[0]} "
                                         f"frozen iterations{partial}")
-    _print_experiment(runs, out_dir, wall, logger.output, evaluated)
+    _print_experiment(runs, out_dir, wall, logger.output, evaluated,
+                      _short_list(written))
     if interrupted:
         where = summary["stopped_at"]
         print(f"neffer: {interrupted} at {where['stage']} iteration {where['iteration']} "
               f"(summary.json is partial); {hint}", file=sys.stderr)
         sys.exit(EXIT_INTERRUPTED)
     return summary
+
+
+def suite_verdict(rep: dict[str, Any]) -> dict[str, Any]:
+    """The suite's verdict (``neffer.evaluation.trained.verdict``)."""
+    from neffer.evaluation.trained import verdict as on_suite
+
+    return on_suite(rep)
 
 
 def _evaluate_suite(parts: Components, exp: Experiment, out_dir: Path,
@@ -440,32 +459,91 @@ def _segments(runs: list[dict[str, Any]]) -> list[str]:
             runs[0][k]]
 
 
-def verdict(run: dict[str, Any], arenas: Sequence[str]) -> list[str]:
-    """Lines saying, per arena, the learner's frozen targets and collisions per 1000
-    iterations against its reflex-only control's (and the designed controller's), and
-    whether learning paid on this seed: more targets and no more collisions."""
-    lines = []
+def _count(seg: dict[str, Any], key: str) -> int:
+    """A segment's count of ``key`` (``targets``, ``collisions``), from its rate if absent."""
+    if key in seg:
+        return int(seg[key])
+    return round(seg[f"{key}_per_1000"] * seg["iterations"] / 1000)
+
+
+def arena_verdicts(run: dict[str, Any], arenas: Sequence[str]) -> list[dict[str, Any]]:
+    """Per arena of the protocol's frozen evaluation (one episode each), whether learning
+    paid on this seed (more targets than the reflex-only control and no more collisions),
+    with the counts and the reason, as ``summary.json`` keeps them (``verdict``)."""
+    out = []
     for a in arenas:
         lr, ct = run.get(f"eval_{a}"), run.get(f"control_eval_{a}")
         if not lr or not ct or not lr["iterations"]:
             continue
         dz = run.get(f"designed_eval_{a}")
-        paid = (lr["targets_per_1000"] > ct["targets_per_1000"]
-                and lr["collisions_per_1000"] <= ct["collisions_per_1000"])
-        ceiling = (f"; designed {dz['targets_per_1000']:.1f} / {dz['collisions_per_1000']:.1f}"
-                   if dz else "")
-        lines.append(f"  {a:<14} learner {lr['targets_per_1000']:5.1f} targets, "
-                     f"{lr['collisions_per_1000']:5.1f} collisions per 1000; control "
-                     f"{ct['targets_per_1000']:.1f} / {ct['collisions_per_1000']:.1f}{ceiling}"
-                     f": learning {'paid' if paid else 'did not pay'}")
+        n = lr["iterations"]
+        lt, lc, ctt, ctc = (_count(lr, "targets"), _count(lr, "collisions"),
+                            _count(ct, "targets"), _count(ct, "collisions"))
+        more = lr["targets_per_1000"] > ct["targets_per_1000"]
+        no_more = lr["collisions_per_1000"] <= ct["collisions_per_1000"]
+        reason = (f"{'more' if more else 'no more'} targets ({lt} against the control's {ctt})"
+                  f" {'and' if more == no_more else 'but'} "
+                  f"{'no more' if no_more else 'more'} collisions ({lc} against {ctc}) in "
+                  f"{n} iterations; one target is {1000 / n:.1f} per 1000 here")
+        out.append({"arena": a, "paid": more and no_more, "reason": reason,
+                    "learner": {"targets": lt, "collisions": lc, "iterations": n},
+                    "control": {"targets": ctt, "collisions": ctc,
+                                "iterations": ct["iterations"]},
+                    "designed": ({"targets": _count(dz, "targets"),
+                                  "collisions": _count(dz, "collisions"),
+                                  "iterations": dz["iterations"]} if dz else None),
+                    "rates": {"learner": [lr["targets_per_1000"], lr["collisions_per_1000"]],
+                              "control": [ct["targets_per_1000"], ct["collisions_per_1000"]],
+                              "designed": ([dz["targets_per_1000"], dz["collisions_per_1000"]]
+                                           if dz else None)}})
+    return out
+
+
+def verdict(run: dict[str, Any], arenas: Sequence[str]) -> list[str]:
+    """Lines saying, per arena, the learner's frozen targets and collisions per 1000
+    iterations against its reflex-only control's (and the designed controller's), whether
+    learning paid on this seed (more targets and no more collisions) and why
+    (:func:`arena_verdicts`)."""
+    lines = []
+    for v in arena_verdicts(run, arenas):
+        (lt, lc), (ct, cc) = v["rates"]["learner"], v["rates"]["control"]
+        dz = v["rates"]["designed"]
+        ceiling = f"; designed {dz[0]:.1f} / {dz[1]:.1f}" if dz else ""
+        lines.append(f"  {v['arena']:<14} learner {lt:5.1f} targets, {lc:5.1f} collisions per "
+                     f"1000; control {ct:.1f} / {cc:.1f}{ceiling}: learning "
+                     f"{'paid' if v['paid'] else 'did not pay'}")
+        lines.append(f"  {'':<14} because: {v['reason']}")
     return lines
 
 
+def failed_claims(run: dict[str, Any]) -> list[str]:
+    """The claims of Fig. 4 that do not hold on this seed, by their names (``CLAIMS``)."""
+    return [CLAIMS[k] for k, held in run["claims"].items() if not held]
+
+
+def _short_list(names: list[str], keep: int = 3) -> list[str]:
+    """File names for the report: the first ``keep``, then how many more."""
+    return names if len(names) <= keep + 1 else [*names[:keep],
+                                                 f"{len(names) - keep} more PNGs"]
+
+
+def _report(lines: list[str]) -> None:
+    """Print the run's report and write it into the run's log (Hydra's ``app.log``, where
+    Hydra's job logging writes one), so that it is kept with the run."""
+    text = "\n".join(lines)
+    print(text)
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.FileHandler):
+            handler.stream.write(text + "\n")
+            handler.flush()
+
+
 def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float,
-                      metrics: str = METRICS, evaluated: dict[str, Any] | None = None) -> None:
-    print(f"\nneffer experiment: {len(runs)} seed(s), {wall:.1f} s")
-    print(f"  {'segment':<26}{'iterations':>11}{'targets/1000':>14}{'collisions/1000':>17}"
-          f"{'patterns':>10}{'cells':>8}")
+                      metrics: str = METRICS, evaluated: dict[str, Any] | None = None,
+                      written: Sequence[str] = ()) -> None:
+    out = [f"\nneffer experiment: {len(runs)} seed(s), {wall:.1f} s",
+           f"  {'segment':<26}{'iterations':>11}{'targets/1000':>14}{'collisions/1000':>17}"
+           f"{'patterns':>10}{'cells':>8}"]
     for seg in _segments(runs):
         rows = [r[seg] for r in runs]
         n = sum(r["iterations"] for r in rows) / len(rows)
@@ -475,29 +553,36 @@ def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float,
         pa = (f"{sum(r['distinct_patterns'] for r in rows) / len(rows):>10.0f}"
               if rows[0]["distinct_patterns"] is not None else f"{'-':>10}")
         ce = sum(r["cells_visited"] for r in rows) / len(rows)
-        print(f"  {seg:<26}{n:>11.0f}{tg:>14.2f}{co:>17.2f}{pa}{ce:>8.0f}")
+        out.append(f"  {seg:<26}{n:>11.0f}{tg:>14.2f}{co:>17.2f}{pa}{ce:>8.0f}")
     for r in runs:
         w = " ".join(f"{k}={v:+.3g}" for k, v in r["rf_weights"].items())
         held = sum(r["claims"].values())
+        fails = failed_claims(r)
+        failing = f"; fails: {', '.join(fails)}" if fails else ""
         pruned = f"; pruned: {' '.join(r['pruned'])}" if r.get("pruned") else ""
-        print(f"  seed {r['seed']}: RF {w}  ({held}/{len(r['claims'])} claims hold{pruned})")
+        out.append(f"  seed {r['seed']}: RF {w}  ({held}/{len(r['claims'])} claims hold"
+                   f"{failing}{pruned})")
     arenas = [k[len("eval_"):] for k in runs[0] if k.startswith("eval_")]
     for r in runs if evaluated is None else []:  # the suite's verdict, where there is one
         lines = verdict(r, arenas)
         if lines:
-            print(f"  verdict, seed {r['seed']} (frozen evaluation):")
-            print("\n".join(lines))
+            out.append(f"  verdict, seed {r['seed']} (frozen evaluation, one episode per "
+                       "arena):")
+            out += lines
     if evaluated is not None:
         from neffer.evaluation.trained import verdict_lines
 
         suite = evaluated["suite"]
-        print(f"  verdict on the {suite['name']} suite ({len(evaluated['episodes'])} episodes, "
-              f"{len(runs)} seed(s); normalised targets score: 0 the reflexes alone, 1 the "
-              f"designed controller; 95% t interval):")
-        print("\n".join(verdict_lines(evaluated)))
-    extra = ", evaluation.json, evaluation_paths.png" if evaluated is not None else ""
-    print(f"  wrote {metrics}, summary.json, rf_weights.png, trajectory.png, eval_*.png{extra} "
-          f"in {out_dir}")
+        out.append(f"  verdict on the {suite['name']} suite ({len(evaluated['episodes'])} "
+                   f"episodes, {len(runs)} seed(s); normalised targets score: 0 the reflexes "
+                   f"alone, 1 the designed controller; 95% t interval):")
+        out += verdict_lines(evaluated)
+    files = [metrics, "summary.json", "rf_weights.png", *written]
+    if evaluated is not None:
+        files += ["evaluation.json", "evaluation_paths.png"]
+    out.append(f"  wrote {', '.join(files)} in {out_dir} (the verdict is in summary.json "
+               "and app.log)")
+    _report(out)
 
 
 # ----------------------------------------------------------------------------------- demo

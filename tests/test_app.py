@@ -78,6 +78,17 @@ def test_experiment_writes_all_four_outputs(tiny_cfg, tmp_path):
     assert {"phase", "collisions", "targets", "rf", "drf", "m_F", "m_target_orientation",
             "winner", "settle_time"} <= set(header)
     assert strip_timing(summary) == strip_timing(on_disk)
+    # the verdict is kept: per level its outcome, the reason and the counts it rests on
+    kept = on_disk["verdict"]
+    assert kept["on"] == "suite" and kept["levels"]
+    for level in kept["levels"].values():
+        assert level["outcome"] in ("learning paid", "learning cost targets",
+                                    "no effect shown", "no score")
+        assert level["reason"]
+        if level["score"] is not None:
+            assert {"learner", "control", "designed"} <= set(level["counts"])
+            assert level["counts"]["learner"]["iterations"] > 0
+    assert run["claims_failed"] == [CLAIMS[k] for k, v in run["claims"].items() if not v]
 
 
 def test_several_seeds_in_lockstep(tiny_cfg, tmp_path):
@@ -99,6 +110,7 @@ def test_summary_is_strict_json_with_null_for_empty_statistics(tiny_cfg, tmp_pat
     summary = _strict_loads((tmp_path / "summary.json").read_text())
     assert summary["partial"] is False and "stopped_at" not in summary
     assert summary["layout"] == "runs" and summary["aggregate"]["seeds"] == 1
+    assert summary["verdict"]["on"] == "suite"
     empty = summary["runs"][0]["eval_training"]
     assert empty["iterations"] == 0
     assert empty["targets_per_1000"] is None and empty["settle_time_mean"] is None
@@ -115,6 +127,10 @@ def test_cli_run_writes_outputs_and_multirun_sweeps(tmp_path):
     assert COMPILING not in run.stderr  # said only when numba compiles
     for name in OUTPUTS:
         assert (tmp_path / "run" / name).exists(), name
+    log = (tmp_path / "run" / "app.log").read_text()  # the report is kept with the run
+    assert "verdict on the light suite" in log and "because " in log
+    wrote = next(line for line in run.stdout.splitlines() if "  wrote " in line)
+    assert "eval_heldout_easy.png" in wrote and "eval_*" not in wrote
     multi = _cli("--multirun", "task=demo", "task.n_inputs=30", "perception.d2=2.5,3.0",
                  f"hydra.sweep.dir={tmp_path / 'multi'}")
     assert multi.returncode == 0, multi.stderr
@@ -317,17 +333,24 @@ def test_warm_up_compiles_every_kernel_the_run_calls(tmp_path):
     assert "NEW {}" in run.stdout, run.stdout[-3000:]
 
 
-def test_verdict_says_whether_learning_paid_per_arena():
-    from neffer.app import verdict
+def test_verdict_says_whether_learning_paid_per_arena_and_why():
+    from neffer.app import arena_verdicts, verdict
 
-    def seg(t, c):
-        return {"iterations": 100, "targets_per_1000": t, "collisions_per_1000": c}
+    def seg(t, c, n=100):
+        return {"iterations": n, "targets_per_1000": t, "collisions_per_1000": c}
     run = {"eval_training": seg(10, 5), "control_eval_training": seg(4, 6),
-           "eval_heldout_easy": seg(10, 7), "control_eval_heldout_easy": seg(4, 6),
-           "designed_eval_training": seg(30, 0)}
+           "eval_heldout_easy": seg(8.0, 33.0, 2000), "control_eval_heldout_easy":
+           seg(4.5, 32.0, 2000), "designed_eval_training": seg(30, 0)}
     lines = verdict(run, ["training", "heldout_easy"])
     assert lines[0].endswith("learning paid") and "designed 30.0 / 0.0" in lines[0]
-    assert lines[1].endswith("learning did not pay")  # more targets, but more collisions
+    assert lines[2].endswith("learning did not pay")  # more targets, but more collisions
+    paid, not_paid = arena_verdicts(run, ["training", "heldout_easy"])
+    assert paid["paid"] and not not_paid["paid"]
+    assert not_paid["learner"] == {"targets": 16, "collisions": 66, "iterations": 2000}
+    assert not_paid["reason"] == ("more targets (16 against the control's 9) but more "
+                                  "collisions (66 against 64) in 2000 iterations; one target "
+                                  "is 0.5 per 1000 here")
+    assert "because: " + not_paid["reason"] in lines[3]
 
 
 def _main(monkeypatch, *args: str):

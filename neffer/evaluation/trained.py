@@ -149,11 +149,15 @@ def report(evaluation: Evaluation, suite: SuiteConfig) -> dict[str, Any]:
     by_level: dict[str, Any] = {}
     for level in levels:
         rows = [r for r in records if r["level"] == level]
-        by_level[level] = {a: {m: sum(r[m] for r in rows if r["agent"] == a)
-                               / max(1, sum(r["agent"] == a for r in rows))
-                               for m in ("targets_per_1000", "collisions_per_1000",
-                                         "cells_visited")}
-                           for a in agents}
+        by_level[level] = {}
+        for a in agents:
+            mine = [r for r in rows if r["agent"] == a]
+            by_level[level][a] = {
+                **{m: sum(r[m] for r in mine) / max(1, len(mine))
+                   for m in ("targets_per_1000", "collisions_per_1000", "cells_visited")},
+                # the counts the rates come from: what a reader weighs a verdict by
+                "episodes": len(mine), **{m: sum(r[m] for r in mine)
+                                          for m in ("iterations", "targets", "collisions")}}
     if {"control", "designed"} <= set(agents):
         norm = normalise(records)
         score = {(s["agent"], s["seed"], s["layout"]): s for s in norm["scores"]}
@@ -181,32 +185,75 @@ def report(evaluation: Evaluation, suite: SuiteConfig) -> dict[str, Any]:
     return out
 
 
-def verdict_lines(rep: Mapping[str, Any]) -> list[str]:
-    """Per level, the learner's normalised targets score with its 95% t interval and its
-    collisions relative to its control's, and whether learning paid there: the interval
-    above 0 (paid), below 0 (cost), or containing 0 (not shown)."""
-    lines = []
+OUTCOMES = ("learning paid", "learning cost targets", "no effect shown", "no score")
+"""What :func:`verdict` says per level: the learner's score interval above 0, below 0,
+containing 0, or no score (the designed controller finds no more targets than the reflexes)."""
+
+
+def _counts(v: Mapping[str, Any], agent: str) -> str:
+    c = v.get(agent) or {}
+    if "iterations" not in c:
+        return ""
+    return (f"{agent} {c['targets']} targets and {c['collisions']} collisions in "
+            f"{c['iterations']} iterations")
+
+
+def verdict(rep: Mapping[str, Any]) -> dict[str, Any]:
+    """The verdict of a run on its suite (``rep``: :func:`report`), saved in ``summary.json``
+    (``verdict``) and printed: per level the learner's normalised targets score with its 95%
+    t interval, its collisions relative to its control's, the outcome (:data:`OUTCOMES`) and
+    the reason, with the counts it rests on (episodes, iterations, targets and collisions of
+    the learner, its control and the designed controller)."""
+    levels: dict[str, Any] = {}
     for level in rep["levels"]:
         v = rep["by_level"][level]
         est = v.get("learner_score")
         if est is None:
             continue
+        counts = "; ".join(c for c in (_counts(v, a) for a in ("learner", "control",
+                                                                  "designed")) if c)
         if est["n"] == 0:
-            lines.append(f"  {level:<16} no score: the designed controller finds no more "
-                         f"targets than the reflexes here")
+            levels[level] = {"outcome": "no score", "score": None, "lo": None, "hi": None,
+                             "n": 0, "over": est["over"], "collision_ratio": None,
+                             "reason": "the designed controller finds no more targets than "
+                                       f"the reflexes here ({counts})", "counts": {}}
             continue
         lo, hi = est["lo"], est["hi"]
         if lo == lo and lo > 0:
-            word = "learning paid"
+            outcome, why = "learning paid", "the score's interval lies above 0"
         elif hi == hi and hi < 0:
-            word = "learning cost targets"
+            outcome, why = "learning cost targets", "the score's interval lies below 0"
+        elif lo == lo:
+            outcome, why = "no effect shown", "the score's interval contains 0"
         else:
-            word = "no effect shown"
+            outcome, why = "no effect shown", f"one {est['over'][:-1]}: no interval"
         ratio = v.get("learner_collision_ratio")
+        levels[level] = {
+            "outcome": outcome, "score": est["mean"], "lo": lo, "hi": hi, "n": est["n"],
+            "over": est["over"], "collision_ratio": ratio,
+            "reason": f"{why} ({counts})" if counts else why,
+            "counts": {a: {k: v[a][k] for k in ("episodes", "iterations", "targets",
+                                                  "collisions")}
+                       for a in ("learner", "control", "designed")
+                       if a in v and "iterations" in v[a]}}
+    return {"suite": rep["suite"]["name"], "episodes": len(rep["episodes"]), "levels": levels}
+
+
+def verdict_lines(rep: Mapping[str, Any]) -> list[str]:
+    """:func:`verdict` as lines: per level the score with its interval, the collisions
+    relative to the control's, the outcome, and the reason with its counts."""
+    lines = []
+    for level, v in verdict(rep)["levels"].items():
+        if v["score"] is None:
+            lines.append(f"  {level:<16} no score: {v['reason']}")
+            continue
+        lo, hi = v["lo"], v["hi"]
+        ratio = v["collision_ratio"]
         col = f"; collisions {ratio:.2f}x the control's" if ratio is not None else ""
         interval = f"[{lo:+.2f}, {hi:+.2f}]" if lo == lo else "[n/a]"
-        lines.append(f"  {level:<16} score {est['mean']:+.2f} {interval} over {est['n']} "
-                     f"{est['over']}{col}: {word}")
+        lines.append(f"  {level:<16} score {v['score']:+.2f} {interval} over {v['n']} "
+                     f"{v['over']}{col}: {v['outcome']}")
+        lines.append(f"  {'':<16} because {v['reason']}")
     return lines
 
 
