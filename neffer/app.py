@@ -68,6 +68,7 @@ from neffer.protocol import (
     ResumeError,
     make_logger,
 )
+from neffer.protocol.checkpoint import load_checkpoint
 from neffer.sensing import afferent_map, sensor_like
 from neffer.tuning import TuringScalars, save_templates, unstable_modes
 
@@ -284,6 +285,12 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
 
     parts = build(cfg, config_dirs=config_dirs)
     torch.set_num_threads(parts.threads)
+    if cfg.get("resume"):
+        done = _finished_summary(out_dir, parts, fingerprint(cfg))
+        if done is not None:  # nothing to continue: the run's outputs stay as they are
+            print(f"neffer: the run in {out_dir} has finished (summary.json"
+                  f"{'' if parts.suite.empty else ', evaluation.json'}); nothing to resume")
+            return done
     out_dir.mkdir(parents=True, exist_ok=True)
     logger = make_logger(parts.logger)
     exp = Experiment(make_agent=parts.make_agent, world_config=parts.world,
@@ -391,10 +398,49 @@ def _evaluate_suite(parts: Components, exp: Experiment, out_dir: Path,
     return rep
 
 
+def _finished_summary(run_dir: Path, parts: Components,
+                      config: dict[str, Any]) -> dict[str, Any] | None:
+    """The summary of the finished run in ``run_dir`` (its training done, its suite evaluated
+    where it has one), after checking that ``config`` (the resume's fingerprint) is the
+    checkpoint's (``ResumeError`` if not); None where the run has not finished."""
+    path = run_dir / "summary.json"
+    if not path.is_file():
+        return None
+    summary = json.loads(path.read_text())
+    if summary.get("partial", True) or (not parts.suite.empty and
+                                        not (run_dir / "evaluation.json").is_file()):
+        return None
+    load_checkpoint(run_dir, config)  # a resume with another config is refused even here
+    return summary
+
+
 def resume_command(run_dir: Path) -> str:
     """The command that continues the run in ``run_dir`` (its overrides come from the run's
-    own ``.hydra/overrides.yaml``; see :func:`resume_arguments`)."""
-    return f"python -m neffer resume={shlex.quote(str(run_dir))}"
+    own ``.hydra/overrides.yaml``; see :func:`resume_arguments`), with the interpreter that
+    runs now, so that it works outside an activated virtual environment."""
+    return f"{shlex.quote(sys.executable)} -m neffer resume={shlex.quote(str(run_dir))}"
+
+
+_SHOW_ONLY = ("--cfg", "-c", "--help", "-h", "--hydra-help", "--info", "-i")
+"""Hydra's flags that show the composed config or the help and run nothing."""
+
+
+def resume_refusal(args: Sequence[str]) -> str | None:
+    """What is wrong with the ``resume=<run dir>`` of ``args`` before anything is written
+    (no such folder, or no checkpoint in it); None where it names a run to continue or
+    ``args`` resume nothing."""
+    value = next((a[len("resume="):] for a in args if a.startswith("resume=")), None)
+    if not value or value in ("null", "None") or any(a in _SHOW_ONLY for a in args):
+        return None
+    path = Path(value)
+    if not path.exists():
+        return f"resume={value}: no such folder"
+    if not path.is_dir():
+        return f"resume={value}: not a folder (resume takes a run directory)"
+    if not (path / CHECKPOINT).is_file():
+        return (f"resume={value}: no {CHECKPOINT} in it (not a neffer run directory, or a "
+                "run that never reached its first checkpoint)")
+    return None
 
 
 def _templates_summary(agent: Any) -> dict[str, Any]:
@@ -786,7 +832,7 @@ def main() -> Any:
     if "--version" in args:
         print(f"neffer {version()}")
         return None
-    refusal = _arena_file_refusal(args)
+    refusal = _arena_file_refusal(args) or resume_refusal(args)
     if refusal:
         print(f"neffer: config error: {refusal}", file=sys.stderr)
         sys.exit(EXIT_CONFIG)

@@ -182,6 +182,23 @@ def test_cli_resume_with_another_config_is_refused(tmp_path):
     assert "protocol.eval_iterations" in again.stderr
 
 
+def test_resume_of_a_finished_run_leaves_its_outputs_and_a_bad_folder_is_refused(tmp_path):
+    run = _cli(*TINY, f"hydra.run.dir={tmp_path / 'run'}")
+    assert run.returncode == 0, run.stderr
+    before = {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir() if p.is_file()}
+    again = _cli(f"resume={tmp_path / 'run'}")
+    assert again.returncode == 0 and "has finished" in again.stdout, again.stderr
+    after = {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir() if p.is_file()}
+    assert after == before  # summary.json's wall time included
+    nosuch = _cli(f"resume={tmp_path / 'nosuch'}")
+    assert nosuch.returncode == 2 and "no such folder" in nosuch.stderr
+    assert not (tmp_path / "nosuch").exists()  # refused before anything is written
+    (tmp_path / "empty").mkdir()
+    empty = _cli(f"resume={tmp_path / 'empty'}")
+    assert empty.returncode == 2 and "no checkpoint.pt in it" in empty.stderr
+    assert list((tmp_path / "empty").iterdir()) == []
+
+
 def test_two_runs_never_share_a_directory(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     procs = [subprocess.Popen([sys.executable, "-m", "neffer", "task=demo", "task.n_inputs=5"],
@@ -214,9 +231,9 @@ def test_cli_interrupt_then_the_hinted_command_resumes_the_uninterrupted_run(tmp
     assert partial["stopped_at"]["stage"] == "train" and partial["stopped_at"]["iteration"] > 0
     # the hint, as printed, names the run dir only: the run's overrides come back from it
     hint = shlex.split(err.rsplit("continue with: ", 1)[1].splitlines()[0])
-    assert hint[:3] == ["python", "-m", "neffer"] and hint[3:] == [f"resume={run_dir}"]
-    resumed = subprocess.run([sys.executable, *hint[1:]], cwd=ROOT, capture_output=True,
-                             text=True, timeout=300)
+    # the interpreter that ran: the hint works outside an activated virtual environment
+    assert hint[:3] == [sys.executable, "-m", "neffer"] and hint[3:] == [f"resume={run_dir}"]
+    resumed = subprocess.run(hint, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     _, ref_err = ref.communicate(timeout=300)
     assert ref.returncode == 0, ref_err
