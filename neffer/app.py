@@ -823,6 +823,107 @@ def _arena_file_refusal(args: Sequence[str]) -> str | None:
     return None
 
 
+_MULTIRUN = ("--multirun", "-m")
+
+
+def _group_options(config_dirs: Sequence[Path]) -> dict[str, list[str]]:
+    """Every config group (``cnn``, ``world/sensors``) of the shipped tree and the
+    ``config_dirs`` -> its options (the schemas ``base_*`` left out)."""
+    from neffer.config import CONF_DIR
+
+    groups: dict[str, set[str]] = {}
+    for root in (CONF_DIR, *config_dirs):
+        for path in Path(root).rglob("*.yaml"):
+            group = path.parent.relative_to(root).as_posix()
+            if group != "." and not path.stem.startswith("base_"):
+                groups.setdefault(group, set()).add(path.stem)
+    return {g: sorted(o) for g, o in groups.items()}
+
+
+def _sweep_values(value: str) -> list[str] | None:
+    """The values of a sweep (``a,b``, ``choice(a,b)``), or None for one that cannot be
+    listed without Hydra's parser (``range(...)``, ``glob(...)``)."""
+    if value.startswith("choice(") and value.endswith(")"):
+        value = value[len("choice("):-1]
+    elif "(" in value:
+        return None
+    return [v.strip() for v in value.split(",")]
+
+
+def _did_you_mean(word: str, known: Sequence[str]) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(word, list(known), n=3, cutoff=0.6)
+    return f"; did you mean {' or '.join(close)}?" if close else ""
+
+
+def config_refusal(args: Sequence[str]) -> str | None:
+    """What is wrong with the overrides of ``args`` that Hydra would refuse with a traceback,
+    its advice or its search path (an option a group does not have, a key the config does not
+    have, a value of the wrong type): one line with a "did you mean" from the known options
+    and keys; None where the config composes."""
+    if any(a in _SHOW_ONLY for a in args):
+        return None
+    dirs, rest, it = [], [], iter(args)
+    for a in it:
+        if a in _CONFIG_DIR_FLAGS:
+            dirs.append(Path(next(it, ".")))
+        elif a.startswith("--config-dir="):
+            dirs.append(Path(a.split("=", 1)[1]))
+        elif "=" in a and not a.startswith("-"):
+            rest.append(a)
+    multirun = any(a in _MULTIRUN for a in args)
+    groups = _group_options(dirs)
+    compose_with = []
+    for a in rest:
+        key, value = a.split("=", 1)
+        bare = key.lstrip("+~")
+        if bare.replace("/", ".").split(".")[0] == "hydra":
+            continue  # Hydra's own node and groups (launchers, sweepers): Hydra checks them
+        if bare in groups and not key.startswith("~"):
+            for option in _sweep_values(value) or []:
+                if option not in groups[bare] and option != "null":
+                    return (f"{a}: the group {bare} has no option {option!r}"
+                            f"{_did_you_mean(option, groups[bare])} (options: "
+                            f"{', '.join(groups[bare])})")
+        values = _sweep_values(value) if multirun else [value]
+        if values is None:
+            continue  # a range or glob sweep: Hydra's own parser checks it
+        compose_with.append(f"{key}={values[0]}")
+    from neffer.config import compose_config
+
+    try:
+        compose_config(*compose_with, config_dirs=dirs)
+    except Exception as exc:  # Hydra's composition errors: the key or value named below
+        return _composition_refusal(exc, compose_with, groups)
+    return None
+
+
+def _composition_refusal(exc: Exception, overrides: Sequence[str],
+                         groups: dict[str, list[str]]) -> str:
+    """One line for a composition error: the override it names, the key's known siblings."""
+    from neffer.config import compose_config
+
+    cause = exc.__cause__ or exc  # Hydra wraps OmegaConf's error, which says what is wrong
+    text = str(cause).strip().splitlines()[0] if str(cause).strip() else type(exc).__name__
+    base = compose_config(*[o for o in overrides if o.split("=", 1)[0].lstrip("+~") in groups])
+    for o in overrides:
+        key = o.split("=", 1)[0]
+        if key.startswith(("+", "~")) or key.lstrip("+~") in groups:
+            continue
+        node, parts = base, key.split(".")
+        for i, part in enumerate(parts):
+            if not isinstance(node, DictConfig) or part not in node:
+                known = list(node.keys()) if isinstance(node, DictConfig) else []
+                if i == 0:
+                    known += list(groups)
+                where = ".".join(parts[:i]) or "the config"
+                return (f"{o}: {where} has no key {part!r}{_did_you_mean(part, known)} "
+                        "(a new key takes a leading +)")
+            node = node[part]
+    return f"{', '.join(overrides) or 'the config'}: {text}"
+
+
 def main() -> Any:
     """``python -m neffer`` / ``neffer``: Hydra's command line (``--help`` lists it), where
     ``resume=<run dir>`` brings back the overrides (and the ``--config-dir``) that run was
@@ -833,10 +934,12 @@ def main() -> Any:
         print(f"neffer {version()}")
         return None
     refusal = _arena_file_refusal(args) or resume_refusal(args)
+    args = resume_arguments(args)
+    refusal = refusal or config_refusal(args)
     if refusal:
         print(f"neffer: config error: {refusal}", file=sys.stderr)
         sys.exit(EXIT_CONFIG)
-    sys.argv[1:] = resume_arguments(args)
+    sys.argv[1:] = args
     return _hydra_main()
 
 

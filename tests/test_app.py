@@ -150,7 +150,12 @@ def test_cli_run_writes_outputs_and_multirun_sweeps(tmp_path):
 @pytest.mark.parametrize("override, code, names", [
     ("world.robot_side=-1", 2, ("world", "robot_side", "(0, 200]")),
     ("+world.nonexistent=1", 2, ("world", "nonexistent")),
-    ("perception.d2=abc", 1, ("perception.d2", "abc")),
+    ("perception.d2=abc", 2, ("perception.d2", "abc", "Float")),
+    ("protocol.phase2_iteratons=2000", 2, ("protocol", "'phase2_iteratons'",
+                                           "did you mean phase2_iterations")),
+    ("cnn=tunned", 2, ("cnn", "'tunned'", "did you mean tuned")),
+    ("arena=nosuch", 2, ("arena", "'nosuch'", "training")),
+    ("sed=3", 2, ("'sed'", "did you mean seed")),
 ])
 def test_bad_overrides_exit_nonzero_naming_the_field(tmp_path, override, code, names):
     out = tmp_path / "never"
@@ -158,7 +163,9 @@ def test_bad_overrides_exit_nonzero_naming_the_field(tmp_path, override, code, n
     assert run.returncode == code, run.stderr
     for name in names:
         assert name in run.stderr
-    assert "Traceback" not in run.stderr
+    assert "Traceback" not in run.stderr and "search path" not in run.stderr
+    assert run.stderr.strip().startswith("neffer: config error:")
+    assert len(run.stderr.strip().splitlines()) == 1  # one line, no Hydra advice after it
     assert not out.exists()  # nothing written before the config was checked
 
 

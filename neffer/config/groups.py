@@ -8,6 +8,8 @@ notebooks and tests.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
@@ -29,9 +31,11 @@ def register_configs() -> None:
         cs.store(group="task", name=f"base_{option}", node=schema)
 
 
-def compose_config(*overrides: str, hydra_node: bool = False) -> DictConfig:
+def compose_config(*overrides: str, hydra_node: bool = False,
+                   config_dirs: Sequence[str | Path] = ()) -> DictConfig:
     """The config tree with command-line style overrides, composed as ``python -m neffer``
-    composes it; ``hydra_node`` keeps Hydra's own ``hydra`` node (launchers, run dirs)."""
+    composes it; ``hydra_node`` keeps Hydra's own ``hydra`` node (launchers, run dirs);
+    ``config_dirs``: extra config directories searched first (``--config-dir``)."""
     from hydra import compose, initialize_config_dir, initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
 
@@ -43,7 +47,9 @@ def compose_config(*overrides: str, hydra_node: bool = False) -> DictConfig:
     else:
         init = initialize_config_dir(config_dir=CONF_SEARCH_PATH, version_base="1.3")
     with init:
-        return compose(config_name="config", overrides=list(overrides),
+        uris = ",".join(Path(d).resolve().as_uri() for d in config_dirs)
+        extra = [f"hydra.searchpath=[{uris}]"] if config_dirs else []
+        return compose(config_name="config", overrides=[*extra, *overrides],
                        return_hydra_config=hydra_node)
 
 
