@@ -10,6 +10,7 @@ import io
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -163,4 +164,69 @@ def pattern_gallery(path: str | Path, patterns: Sequence, counts: Sequence[int],
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return path
+
+
+_ROBOT_COLOURS = {"learner": "tab:blue", "control": "tab:gray"}
+
+
+def watch_gif(path: str | Path, played: Any, every: int = 2, fps: int = 12, dpi: int = 72,
+              tail: int = 80) -> Path:
+    """The animation of ``neffer.watch``: per frame (one per ``every`` iterations) the arena
+    with the learner (blue) and its reflex-only control (grey), their last ``tail`` steps and
+    their counts so far, and beside it the learner's settled first-layer pattern and its motor
+    map's lattice with the winner unit marked. ``played``: a :class:`neffer.watch.Played`.
+    Returns the path."""
+    layout, config = played.layout, played.world
+    w, h = layout.size
+    rows, cols = played.lattice
+    frames: list[Image.Image] = []
+    fig = plt.figure(figsize=(9.6, 5.2))
+    grid = fig.add_gridspec(2, 2, width_ratios=(2.2, 1.0))
+    ax, ax_p, ax_m = fig.add_subplot(grid[:, 0]), fig.add_subplot(grid[0, 1]), \
+        fig.add_subplot(grid[1, 1])
+    counts = np.cumsum(played.found, axis=0), np.cumsum(played.collided, axis=0)
+    for i in range(0, len(played.poses), max(1, every)):
+        for a in (ax, ax_p, ax_m):
+            a.clear()
+        draw_arena(ax, layout, config, regions=False, enabled=played.enabled[i, 0])
+        for r, name in enumerate(("learner", "control")):
+            seg = played.poses[max(0, i - tail): i + 1, r]
+            ax.plot(seg[:, 0], seg[:, 1], color=_ROBOT_COLOURS[name], linewidth=0.9,
+                    alpha=0.7, zorder=6,
+                    label=f"{name}: {counts[0][i, r]} targets, {counts[1][i, r]} collisions")
+            x, y, heading = played.poses[i, r]
+            ax.add_patch(patches.Polygon(robot_vertices(x, y, heading, config.robot_side),
+                                         closed=True, facecolor=_ROBOT_COLOURS[name],
+                                         edgecolor="k", zorder=8))
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.01), ncol=2,
+                  frameon=False)
+        ax.set_title(f"{layout.name}, seed {played.seed}: iteration {i + 1}", fontsize=9)
+        if played.pattern is not None:
+            ax_p.imshow(played.pattern[i], cmap="gray", vmin=-1, vmax=1)
+            ax_p.set_title("learner's settled pattern (layer 1)", fontsize=8)
+        else:
+            ax_p.text(0.5, 0.5, "this code settles no pattern", ha="center", va="center",
+                      fontsize=8)
+        ax_p.set_xticks([])
+        ax_p.set_yticks([])
+        grid_img = np.zeros((rows, cols))
+        unit = int(played.winner[i])
+        if unit >= 0:
+            grid_img[unit // cols, unit % cols] = 1.0
+        ax_m.imshow(grid_img, cmap="Blues", vmin=0, vmax=1)
+        what = (f"winner unit {unit}" if unit >= 0 else
+                "a reflex acts" if played.reflex[i] else "the explorative move")
+        ax_m.set_title(f"motor map ({rows}x{cols}): {what}", fontsize=8)
+        ax_m.set_xticks([])
+        ax_m.set_yticks([])
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi)
+        buf.seek(0)
+        frames.append(Image.open(buf).convert("P", palette=Image.ADAPTIVE))
+    plt.close(fig)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps),
+                   loop=0, optimize=False)
     return path
