@@ -13,7 +13,6 @@ from neffer.watch import main, play
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory):
     from conftest import TINY, compose_config
-
     from omegaconf import OmegaConf
 
     run_dir = tmp_path_factory.mktemp("run")
