@@ -458,3 +458,12 @@ def test_cli_runs_on_an_arena_of_a_config_dir_and_resume_brings_the_dir_back(tmp
     # the run's --config-dir is in its search path, not its overrides: resume puts it back
     assert resume_arguments([f"resume={run_dir}"])[:2] == ["--config-dir", str(conf)]
     assert "--config-dir" not in resume_arguments(["-cd", "elsewhere", f"resume={run_dir}"])[2:]
+
+
+def test_the_training_bars_know_their_totals_from_the_start(tiny_cfg, tmp_path, capsys):
+    run_experiment(tiny_cfg("eval=none"), tmp_path, progress_bar=True)
+    states = capsys.readouterr().err.replace("\r", "\n").splitlines()
+    phase1 = [s for s in states if s.startswith("phase 1 (RF updates)")]
+    phase2 = [s for s in states if s.startswith("phase 2")]
+    assert phase1 and all("/3 " in s for s in phase1)  # protocol.phase1_rf_updates=3
+    assert phase2 and all("/120 " in s for s in phase2)  # protocol.phase2_iterations=120

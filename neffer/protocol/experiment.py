@@ -227,8 +227,7 @@ class Experiment:
             if self.progress.stage == 0 and self.progress.t == 0:
                 self._checkpoint()  # an interrupt before the first periodic one restarts here
         seg_index = {s: i for i, s in enumerate(self.records.segments)}
-        bar = tqdm(total=self._stage_total(stage), initial=self.progress.t, desc=stage,
-                   unit="it", disable=not progress_bar, leave=False, dynamic_ncols=True)
+        bar = self._bar(stage, tqdm, progress_bar)
         try:
             while not self._stage_done(stage):
                 modes, seg, active = self._modes(stage, seg_index)
@@ -243,18 +242,56 @@ class Experiment:
                 else:
                     self.records.track_eval(stage, it)
                 self.progress.t += 1
-                if stage == "train" and self._advance_phases(it):
-                    bar.total = self._stage_total(stage)
-                    bar.refresh()
+                if stage == "train" and self._advance_phases(it) and self._phase1_over():
+                    bar.close()  # every learner in phase 2: its bar, of a known length
+                    bar = self._bar(stage, tqdm, progress_bar)
                 if self.progress.t % p.log_every == 0:
                     self._log(stage, it, active)
-                bar.update(1)
+                self._bar_update(stage, bar)
                 if self.progress.t % p.checkpoint_every == 0:
                     self._checkpoint()
                 if self._stop:
                     return
         finally:
             bar.close()
+
+    def _phase1_over(self) -> bool:
+        return bool((self.progress.phase[self.learner] == 2).all())
+
+    def _phase1_count(self) -> int:
+        """Phase 1's progress: the RF updates of the slowest learner still in phase 1."""
+        pr = self.progress
+        left = self.learner & (pr.phase == 1)
+        if not bool(left.any()):
+            return self.protocol.phase1_rf_updates
+        return int(self.agent.reward.n_updates[left].min())
+
+    def _bar(self, stage: str, tqdm: Any, enabled: bool) -> Any:
+        """The stage's progress bar, its total right from its start: an evaluation's
+        iterations; in training, phase 1 as the slowest learner's RF updates (of
+        ``phase1_rf_updates``; no total for the ``stable`` stop, whose length no count
+        says), then phase 2 as its iterations."""
+        p, kw = self.protocol, {"disable": not enabled, "leave": False, "dynamic_ncols": True}
+        if stage != "train":
+            return tqdm(total=p.eval_iterations, initial=self.progress.t, desc=stage,
+                        unit="it", **kw)
+        if not self._phase1_over():
+            total = p.phase1_rf_updates if p.phase1_stop == "updates" else None
+            return tqdm(total=total, initial=min(self._phase1_count(), total or 10**9),
+                        desc="phase 1 (RF updates)", unit="update", **kw)
+        end = int(self.progress.end.max())
+        return tqdm(total=p.phase2_iterations,
+                    initial=max(0, self.progress.t - (end - p.phase2_iterations)),
+                    desc="phase 2", unit="it", **kw)
+
+    def _bar_update(self, stage: str, bar: Any) -> None:
+        if stage == "train" and not self._phase1_over():
+            n = self._phase1_count() if self.protocol.phase1_stop == "updates" else \
+                bar.n + 1
+            if n != bar.n:
+                bar.update(n - bar.n)
+        else:
+            bar.update(1)
 
     def _stage_total(self, stage: str) -> int:
         """The iterations of a stage: in training, the last robot's end once every learner
