@@ -28,8 +28,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from neffer.protocol.config import CLAIMS
 
-__all__ = ["CollectError", "CollectSweep", "collect", "find_jobs", "job_row", "main",
-           "markdown_table", "write_csv"]
+__all__ = ["CollectError", "CollectSweep", "arm_table", "arms", "collect", "find_jobs",
+           "job_row", "main", "markdown_table", "seed_values", "write_csv"]
 
 RESULTS_CSV = "results.csv"
 RESULTS_MD = "results.md"
@@ -137,14 +137,22 @@ def _arena_segments(runs: Sequence[dict[str, Any]]) -> list[str]:
 
 
 def collect(sweep_dir: str | Path, *, csv_path: str | Path | None = None,
-            md_path: str | Path | None = None) -> list[dict[str, Any]]:
+            md_path: str | Path | None = None,
+            reference: dict[str, str] | None = None) -> list[dict[str, Any]]:
     """Read every job of the sweep in ``sweep_dir``; write ``results.csv`` and ``results.md``
-    (by default into ``sweep_dir``); return the rows."""
+    (by default into ``sweep_dir``: the jobs' table, then the per-arm table of
+    :func:`arm_table`, against ``reference`` where given); return the rows."""
     root = Path(sweep_dir)
     rows = [job_row(j, str(j.relative_to(root))) for j in find_jobs(root)]
     write_csv(rows, Path(csv_path) if csv_path else root / RESULTS_CSV)
     md = Path(md_path) if md_path else root / RESULTS_MD
-    md.write_text(markdown_table(rows, title=f"Sweep `{root}`: {len(rows)} jobs") + "\n")
+    text = markdown_table(rows, title=f"Sweep `{root}`: {len(rows)} jobs")
+    per_arm = arm_table(root, reference)
+    if per_arm:
+        text += ("\n\nPer arm (the swept keys other than the seed), over its seeds"
+                 + (" (paired differences against the reference arm over their common "
+                    "seeds)" if reference else "") + ":\n\n" + per_arm)
+    md.write_text(text + "\n")
     return rows
 
 
@@ -217,6 +225,105 @@ def markdown_table(rows: Sequence[dict[str, Any]], title: str = "") -> str:
     return "\n".join(lines)
 
 
+SEED_KEYS = ("seed",)
+"""Overrides that tell seeds apart, not arms: an arm is a sweep's setting of its other keys."""
+ARM_MEASURES = (("procedural_score", "procedural score"),
+                ("phase_2.targets_per_1000", "phase 2 targets/1000"),
+                ("phase_2.collisions_per_1000", "phase 2 collisions/1000"))
+"""What the per-arm table reports per seed: the learner's normalised targets score on the
+procedural layouts of its suite (the docs' primary endpoint; from ``evaluation.json``) and its
+phase-2 rates."""
+
+
+def seed_values(job: Path) -> dict[int, dict[str, float]]:
+    """Seed -> the :data:`ARM_MEASURES` of the job's learner on that seed (the ones its files
+    hold)."""
+    from neffer.app import summary_runs
+    from neffer.evaluation.scores import per_seed
+
+    path = job / "summary.json"
+    if not path.is_file():
+        return {}
+    summary = json.loads(path.read_text())
+    if summary.get("layout") != "runs" or summary.get("partial"):
+        return {}
+    out: dict[int, dict[str, float]] = {}
+    for r in summary_runs(summary):
+        out[int(r["seed"])] = {f"phase_2.{k}": r["phase_2"][k] for k in _RATES
+                               if r.get("phase_2", {}).get(k) is not None}
+    evaluation = job / "evaluation.json"
+    if evaluation.is_file():
+        rep = json.loads(evaluation.read_text())
+        if rep.get("scores") and rep.get("procedural_levels"):
+            for seed, v in per_seed(rep["scores"], "learner", rep["procedural_levels"]).items():
+                out.setdefault(int(seed), {})["procedural_score"] = v
+    return out
+
+
+def arms(sweep_dir: str | Path) -> dict[tuple[tuple[str, str], ...], dict[int, dict]]:
+    """The sweep's arms (its jobs' overrides other than :data:`SEED_KEYS`, as sorted
+    ``(key, value)`` pairs) -> seed -> measures, over every job of the arm (seeds run in
+    lockstep in one job, or one job per seed)."""
+    out: dict[tuple[tuple[str, str], ...], dict[int, dict]] = {}
+    for job in find_jobs(sweep_dir):
+        arm = tuple(sorted((k, v) for k, v in _overrides(job).items()
+                           if k not in SEED_KEYS and not k.startswith("hydra")))
+        out.setdefault(arm, {}).update(seed_values(job))
+    return out
+
+
+def _reference_of(arm: tuple[tuple[str, str], ...], reference: dict[str, str],
+                  all_arms: Sequence[tuple[tuple[str, str], ...]]
+                  ) -> tuple[tuple[str, str], ...] | None:
+    """The arm ``arm`` is compared with: the same values of the keys ``reference`` does not
+    name, the reference's values of those it names (None where the sweep has no such arm)."""
+    want = {**dict(arm), **reference}
+    return next((a for a in all_arms if dict(a) == want), None)
+
+
+def arm_table(sweep_dir: str | Path, reference: dict[str, str] | None = None) -> str:
+    """Per arm, each measure's mean ± sd over its seeds and, with ``reference`` (key ->
+    value, e.g. ``{"cnn": "handset"}``), the paired difference against the reference arm
+    over their common seeds: mean with its 95% t interval and the paired t-test's p
+    (``neffer.evaluation.statistics.paired_t``, the docs' statistics)."""
+    import numpy as np
+
+    from neffer.evaluation.statistics import paired_t
+
+    table = arms(sweep_dir)
+    names = list(table)
+    measures = [(k, label) for k, label in ARM_MEASURES
+                if any(k in v for seeds in table.values() for v in seeds.values())]
+    if not measures:
+        return ""
+    ref_text = " ".join(f"{k}={v}" for k, v in (reference or {}).items())
+    head = ["arm", "seeds"]
+    for _, label in measures:
+        head.append(f"{label} mean ± sd")
+        if reference:
+            head.append(f"{label} − {ref_text} [95% t], p")
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * len(head)) + "|"]
+    for arm in names:
+        seeds = table[arm]
+        cells = [" ".join(f"{k}={v}" for k, v in arm) or "(default)", str(len(seeds))]
+        ref = _reference_of(arm, reference, names) if reference else None
+        for key, _ in measures:
+            x = [v[key] for v in seeds.values() if key in v]
+            cells.append(f"{np.mean(x):.3g} ± {np.std(x, ddof=1):.2g}" if len(x) > 1 else
+                         (f"{x[0]:.3g}" if x else "n/a"))
+            if not reference:
+                continue
+            common = sorted(s for s in seeds if ref is not None and key in seeds[s]
+                            and key in table[ref].get(s, {}))
+            if ref is None or ref == arm or len(common) < 2:
+                cells.append("reference" if ref == arm else "n/a")
+                continue
+            d = paired_t([seeds[s][key] for s in common], [table[ref][s][key] for s in common])
+            cells.append(f"{d['diff']:+.3g} [{d['lo']:+.3g}, {d['hi']:+.3g}], p {d['p']:.2g}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 class CollectSweep(Callback):
     """At the end of a ``--multirun``: :func:`collect` into the sweep directory. A table that
     cannot be made is said, and leaves the sweep's own outcome alone."""
@@ -243,9 +350,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("sweep_dir", help="the sweep directory, e.g. multirun/<date_time>")
     ap.add_argument("--csv", help=f"where the CSV goes (default SWEEP_DIR/{RESULTS_CSV})")
     ap.add_argument("--md", help=f"where the markdown goes (default SWEEP_DIR/{RESULTS_MD})")
+    ap.add_argument("--reference", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="the reference arm (e.g. cnn=handset): each arm's paired difference "
+                         "against it, over their common seeds, with its 95%% t interval")
     args = ap.parse_args(argv)
+    bad = [r for r in args.reference if "=" not in r]
+    if bad:
+        ap.error(f"--reference takes KEY=VALUE, got {bad}")
+    reference = dict(r.split("=", 1) for r in args.reference) or None
     try:
-        collect(args.sweep_dir, csv_path=args.csv, md_path=args.md)
+        collect(args.sweep_dir, csv_path=args.csv, md_path=args.md, reference=reference)
     except CollectError as exc:
         print(f"neffer.collect: {exc}", file=sys.stderr)
         return 2

@@ -72,7 +72,43 @@ def test_one_row_per_job_with_its_overrides_and_key_figures(summary_file, tmp_pa
     cell = " / ".join(f"{agg[s]['targets_per_1000']:.1f}" for s in (
         "eval_heldout_easy", "control_eval_heldout_easy", "designed_eval_heldout_easy"))
     assert "| 0 | v0 | ok | 0 1 |" in md and cell in md.splitlines()[6]
-    assert len(md.splitlines()) == 4 + 2 + 5
+    assert len(md.split("\n\nPer arm")[0].splitlines()) == 4 + 2 + 5
+
+
+def _lockstep_summary(rates: dict[int, float]) -> dict:
+    claims = {"all_k_positive": True, "k_F_largest": False, "h_negative": True,
+              "p_negative": True, "abs_h_gt_abs_p": True}
+    return {"layout": "runs", "seeds": list(rates), "partial": False, "runs": [
+        {"seed": s, "claims": claims, "phase_2": {"targets_per_1000": t,
+                                                  "collisions_per_1000": 40.0}}
+        for s, t in rates.items()]}
+
+
+def _evaluation(job: Path, scores: dict[int, float]) -> None:
+    (job / "evaluation.json").write_text(json.dumps({"procedural_levels": ["easy"], "scores": [
+        {"agent": "learner", "seed": s, "layout": "p0", "level": "easy", "targets_score": v}
+        for s, v in scores.items()]}))
+
+
+def test_the_per_arm_table_pairs_each_arm_with_the_reference_over_common_seeds(tmp_path):
+    # handset: three seeds in lockstep in one job; tuned: one job per seed
+    sweep = tmp_path / "sweep"
+    job = _job(sweep, 0, ["cnn=handset", "seed=[0,1,2]"],
+               _lockstep_summary({0: 10.0, 1: 12.0, 2: 14.0}))
+    _evaluation(job, {0: 0.5, 1: 0.4, 2: 0.6})
+    for i, (t, sc) in enumerate(((11.0, 0.6), (14.0, 0.6), (15.0, 0.7))):
+        job = _job(sweep, 1 + i, ["cnn=tuned", f"seed={i}"], _lockstep_summary({i: t}))
+        _evaluation(job, {i: sc})
+    assert main([str(sweep), "--reference", "cnn=handset"]) == 0
+    md = (sweep / "results.md").read_text()
+    rows = {line.split(" | ")[0].strip("| "): line for line in md.splitlines()
+            if line.startswith("| cnn=")}
+    assert rows["cnn=handset"].count("reference") == 3
+    tuned = rows["cnn=tuned"]
+    assert "| 3 |" in tuned and "+0.133 [" in tuned  # score: (0.1 + 0.2 + 0.1) / 3
+    assert "+1.33 [" in tuned  # phase 2 targets: (1 + 2 + 1) / 3
+    with pytest.raises(SystemExit):
+        main([str(sweep), "--reference", "handset"])
 
 
 def test_demo_jobs_give_their_settle_figures(tmp_path):
