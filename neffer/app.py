@@ -340,8 +340,17 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
                    [r["phase_switch_iteration"] for r in runs], parts.seeds,
                    title=(f"seed {parts.seeds[0]}" if len(runs) == 1 else
                           f"{len(runs)} seeds") + partial)
-    traj = exp.records.trajectory_array()
+    from neffer.viz.plots import learning_curves, learning_curves_png
+
     written: list[str] = []
+    metrics_csv = out_dir / "metrics.csv"
+    if metrics_csv.is_file() and learning_curves_png(
+            out_dir / "learning_curves.png", learning_curves(metrics_csv),
+            [r["phase_switch_iteration"] for r in runs],
+            title=f"{len(runs)} seed(s): targets and collisions per 1000 training iterations "
+                  f"(band: lowest to highest seed){partial}"):
+        written.append("learning_curves.png")
+    traj = exp.records.trajectory_array()
     for i, seed in enumerate(parts.seeds):
         name = "trajectory.png" if i == 0 else f"trajectory_seed{seed}.png"
         if traj.shape[0]:

@@ -467,3 +467,20 @@ def test_the_training_bars_know_their_totals_from_the_start(tiny_cfg, tmp_path, 
     phase2 = [s for s in states if s.startswith("phase 2")]
     assert phase1 and all("/3 " in s for s in phase1)  # protocol.phase1_rf_updates=3
     assert phase2 and all("/120 " in s for s in phase2)  # protocol.phase2_iterations=120
+
+
+def test_learning_curves_count_what_the_metrics_logged(tiny_cfg, tmp_path):
+    from neffer.viz.plots import learning_curves
+
+    run_experiment(tiny_cfg("seed=[0,1]", "eval=none"), tmp_path, progress_bar=False)
+    assert (tmp_path / "learning_curves.png").stat().st_size > 1000
+    curves = learning_curves(tmp_path / "metrics.csv", window=100)
+    with (tmp_path / "metrics.csv").open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["stage"] == "train"
+                and r["robot"] == "learner" and r["seed"] == "1"]
+    first = [r for r in rows if int(r["iteration"]) <= 100]
+    assert curves["learner"].shape[0] == 2 and list(curves["start"][:2]) == [0, 100]
+    assert curves["learner"][1, 0, 0] == pytest.approx(
+        1000 * sum(int(r["targets"]) for r in first) / 100)
+    assert curves["learner"][1, 0, 1] == pytest.approx(
+        1000 * sum(int(r["collisions"]) for r in first) / 100)

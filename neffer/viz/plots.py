@@ -159,3 +159,77 @@ def episodes_png(path: str | Path, rows: list[tuple[Any, dict[str, np.ndarray], 
     fig.savefig(path, dpi=90, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def learning_curves(metrics_csv: str | Path, window: int = 1000) -> dict[str, np.ndarray]:
+    """The training's learning curves from a run's ``metrics.csv`` (rows every ``log_every``
+    iterations with the collisions and targets since the last row): per robot group
+    (``learner``, ``control``, ``designed``) an array (seeds, windows, 2) of targets and
+    collisions per 1000 iterations in windows of ``window`` iterations, and ``"start"``, the
+    windows' first iterations."""
+    import csv
+
+    rows: dict[tuple[str, int], list[tuple[int, int, int]]] = {}
+    with Path(metrics_csv).open() as fh:
+        for r in csv.DictReader(fh):
+            if r["stage"] != "train":
+                continue
+            rows.setdefault((r["robot"], int(r["seed"])), []).append(
+                (int(r["iteration"]), int(r["targets"]), int(r["collisions"])))
+    if not rows:
+        return {}
+    last = max(it for v in rows.values() for it, _, _ in v)
+    n_win = max(1, -(-last // window))
+    out: dict[str, np.ndarray] = {}
+    for group in dict.fromkeys(g for g, _ in rows):
+        seeds = sorted(s for g, s in rows if g == group)
+        arr = np.full((len(seeds), n_win, 2), np.nan)
+        for k, seed in enumerate(seeds):
+            v = np.array(rows[(group, seed)], dtype=np.float64)
+            idx = np.minimum(((v[:, 0] - 1) // window).astype(int), n_win - 1)
+            mine = int(v[:, 0].max())  # this seed's last logged iteration
+            for w in range(n_win):
+                sel = idx == w
+                if sel.any():
+                    span = min(window, mine - w * window)
+                    arr[k, w] = 1000.0 * v[sel, 1:].sum(axis=0) / span
+        out[group] = arr
+    out["start"] = np.arange(n_win) * window
+    return out
+
+
+def learning_curves_png(path: str | Path, curves: dict[str, np.ndarray],
+                        switch: Sequence[int] = (), title: str = "") -> Path | None:
+    """Targets and collisions per 1000 training iterations over the run, per robot group the
+    mean over seeds with a band from the lowest to the highest seed; ``switch``: the seeds'
+    phase-2 starts (a dashed line at their median). None where there is nothing to plot."""
+    groups = [g for g in curves if g != "start"]
+    if not groups:
+        return None
+    x = curves["start"]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    colours = {"learner": "tab:blue", "control": "tab:gray", "designed": "tab:green"}
+    for col, label in enumerate(("targets / 1000", "collisions / 1000")):
+        ax = axes[col]
+        for g in groups:
+            y = curves[g][:, :, col]
+            with np.errstate(all="ignore"):
+                mean, lo, hi = np.nanmean(y, 0), np.nanmin(y, 0), np.nanmax(y, 0)
+            c = colours.get(g, None)
+            ax.plot(x, mean, color=c, label=f"{g} ({y.shape[0]} seeds)")
+            if y.shape[0] > 1:
+                ax.fill_between(x, lo, hi, color=c, alpha=0.2, linewidth=0)
+        if len(switch):
+            ax.axvline(float(np.median(switch)), color="k", linestyle="--", linewidth=0.8,
+                       label="phase 2 starts (median)")
+        ax.set_xlabel("training iteration (window start)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title or "learning curves (mean over seeds, band: lowest to highest seed)",
+                 fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
