@@ -153,7 +153,33 @@ def collect(sweep_dir: str | Path, *, csv_path: str | Path | None = None,
                  + (" (paired differences against the reference arm over their common "
                     "seeds)" if reference else "") + ":\n\n" + per_arm)
     md.write_text(text + "\n")
+    sweep_curves(root)
     return rows
+
+
+def sweep_curves(sweep_dir: str | Path) -> Path | None:
+    """``learning_curves.png`` in the sweep directory: the learner's curves per arm (the
+    jobs' ``metrics.csv``, seeds of one arm stacked); None where no job logged metrics."""
+    import numpy as np
+
+    from neffer.viz.plots import learning_curves, sweep_curves_png
+
+    root = Path(sweep_dir)
+    per_arm: dict[str, list[dict[str, Any]]] = {}
+    for job in find_jobs(root):
+        if (job / "metrics.csv").is_file():
+            arm = " ".join(f"{k}={v}" for k, v in sorted(_overrides(job).items())
+                           if k not in SEED_KEYS and not k.startswith("hydra")) or "(default)"
+            curves = learning_curves(job / "metrics.csv")
+            if "learner" in curves:
+                per_arm.setdefault(arm, []).append(curves)
+    stacked = {}
+    for arm, jobs in per_arm.items():
+        n = min(c["learner"].shape[1] for c in jobs)
+        stacked[arm] = {"learner": np.concatenate([c["learner"][:, :n] for c in jobs]),
+                        "start": jobs[0]["start"][:n]}
+    return sweep_curves_png(root / "learning_curves.png", stacked,
+                            title=f"sweep {root.name}: the learner's curves per arm")
 
 
 def _columns(rows: Sequence[dict[str, Any]]) -> list[str]:

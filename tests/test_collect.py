@@ -73,6 +73,7 @@ def test_one_row_per_job_with_its_overrides_and_key_figures(summary_file, tmp_pa
         "eval_heldout_easy", "control_eval_heldout_easy", "designed_eval_heldout_easy"))
     assert "| 0 | v0 | ok | 0 1 |" in md and cell in md.splitlines()[6]
     assert len(md.split("\n\nPer arm")[0].splitlines()) == 4 + 2 + 5
+    assert (sweep / "learning_curves.png").exists() is False  # the copied jobs logged none
 
 
 def _lockstep_summary(rates: dict[int, float]) -> dict:
@@ -148,3 +149,12 @@ def test_main_prints_the_table_and_the_callback_survives_a_bad_sweep(tmp_path, c
     CollectSweep().on_multirun_end(OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path)}}}))
     err = capsys.readouterr().err
     assert f"neffer: no results table for {tmp_path}" in err and "summary.json" in err
+
+
+def test_the_sweep_gets_its_learning_curves_per_arm(summary_file, tmp_path):
+    sweep = tmp_path / "sweep"
+    for num, arm in enumerate(("cnn=handset", "cnn=tuned")):
+        job = _job(sweep, num, [arm, "seed=[0,1]"], summary_file)
+        shutil.copy(summary_file.parent / "metrics.csv", job / "metrics.csv")
+    collect(sweep)
+    assert (sweep / "learning_curves.png").stat().st_size > 1000

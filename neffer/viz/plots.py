@@ -233,3 +233,34 @@ def learning_curves_png(path: str | Path, curves: dict[str, np.ndarray],
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def sweep_curves_png(path: str | Path, arms: dict[str, dict[str, np.ndarray]],
+                     title: str = "") -> Path | None:
+    """A sweep's learning curves: per arm (name -> :func:`learning_curves` of its jobs, seeds
+    stacked) the learner's mean over seeds, with a band from the lowest to the highest seed.
+    None where no arm has a curve."""
+    arms = {k: v for k, v in arms.items() if "learner" in v}
+    if not arms:
+        return None
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    cmap = plt.get_cmap("tab10")
+    for col, label in enumerate(("targets / 1000", "collisions / 1000")):
+        ax = axes[col]
+        for k, (name, curves) in enumerate(arms.items()):
+            y, x = curves["learner"][:, :, col], curves["start"]
+            with np.errstate(all="ignore"):
+                mean, lo, hi = np.nanmean(y, 0), np.nanmin(y, 0), np.nanmax(y, 0)
+            ax.plot(x, mean, color=cmap(k % 10), label=f"{name} ({y.shape[0]} seeds)")
+            if y.shape[0] > 1:
+                ax.fill_between(x, lo, hi, color=cmap(k % 10), alpha=0.15, linewidth=0)
+        ax.set_xlabel("training iteration (window start)")
+        ax.set_ylabel(f"learner {label}")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title or "the sweep's learning curves per arm", fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
