@@ -66,31 +66,41 @@ def rf_weights_png(path: str | Path, history: np.ndarray, keys: Sequence[str],
 
 def trajectory_png(path: str | Path, layout, config, trajectory: np.ndarray,
                    title: str = "") -> Path:
-    """The arena with one learner's path coloured by time (phase 1 in blues, phase 2 in
-    oranges), collisions (x) and found targets (stars) marked.
+    """The arena with one learner's training path, one panel per phase (phase 1, phase 2)
+    so that the long phase 2 does not hide phase 1: each path coloured by its iteration (a
+    colourbar per panel), collisions (x) and found targets (stars) marked, the legend below
+    the arenas.
 
     ``trajectory`` (T, 5): x, y, phase, collision, found after each iteration."""
     w, h = layout.size
-    fig, ax = plt.subplots(figsize=(7.5, 7.5 * h / w + 0.4))
-    draw_arena(ax, layout, config)
     tr = np.asarray(trajectory, dtype=np.float64)
-    if len(tr) > 1:
-        pts = tr[:, None, :2]
-        segs = np.concatenate([pts[:-1], pts[1:]], axis=1)
-        frac = np.linspace(0.25, 1.0, len(segs))
-        cmap1, cmap2 = plt.get_cmap("Blues"), plt.get_cmap("Oranges")
-        colours = np.where((tr[1:, 2] == 2)[:, None], cmap2(frac), cmap1(frac))
-        ax.add_collection(LineCollection(segs, colors=colours, linewidths=0.6, zorder=6))
-        hits = tr[tr[:, 3] > 0]
+    phases = [p for p in (1, 2) if len(tr) and (tr[:, 2] == p).any()] or [1]
+    fig, axes = plt.subplots(1, len(phases), figsize=(6.4 * len(phases), 5.2 * h / w + 0.9),
+                             squeeze=False)
+    t = np.arange(1, len(tr) + 1)
+    for ax, phase in zip(axes[0], phases, strict=True):
+        draw_arena(ax, layout, config)
+        sel = tr[:, 2] == phase if len(tr) else np.zeros(0, dtype=bool)
+        part, when = tr[sel], t[sel]
+        if len(part) > 1:
+            pts = part[:, None, :2]
+            segs = np.concatenate([pts[:-1], pts[1:]], axis=1)
+            lines = LineCollection(segs, cmap="viridis", linewidths=0.5, alpha=0.8, zorder=6)
+            lines.set_array(when[1:].astype(float))
+            ax.add_collection(lines)
+            bar = fig.colorbar(lines, ax=ax, fraction=0.04, pad=0.02)
+            bar.set_label("iteration", fontsize=8)
+            bar.ax.tick_params(labelsize=7)
+        hits, found = part[part[:, 3] > 0], part[part[:, 4] > 0]
         ax.plot(hits[:, 0], hits[:, 1], "x", color="crimson", markersize=3, alpha=0.5,
                 zorder=7, label=f"collision ({len(hits)})")
-        found = tr[tr[:, 4] > 0]
         ax.plot(found[:, 0], found[:, 1], "*", color="k", markersize=7, zorder=8,
                 label=f"target found ({len(found)})")
-        ax.plot([], [], color=cmap1(0.8), label="phase 1 (light to dark: time)")
-        ax.plot([], [], color=cmap2(0.8), label="phase 2")
-        ax.legend(fontsize=7, loc="upper right")
-    ax.set_title(title or f"arena '{layout.name}'", fontsize=9)
+        span = f"iterations {when[0]}..{when[-1]}" if len(when) else "no iterations"
+        ax.set_title(f"phase {phase}: {span}", fontsize=9)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.02), ncol=2,
+                  frameon=False)
+    fig.suptitle(title or f"arena '{layout.name}'", fontsize=10)
     path = Path(path)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
