@@ -81,9 +81,11 @@ hydra:
         seed=3  seed=[0,1,2]             one seed, or several robots in lockstep in one run
         protocol.phase2_iterations=5000  any value, as key=value (--cfg job prints them all)
         navigation=paper cnn=tuned       an option of a group
-        --multirun seed=0,1,2 cnn=handset,tuned
+        --multirun seed=0,1,2 cnn=handset,tuned cnn.feature=tanh
                                          a sweep: one job per combination (in parallel:
-                                         hydra/launcher=joblib)
+                                         hydra/launcher=joblib); cnn.feature=tanh makes
+                                         the templates the only difference (cnn=tuned
+                                         reads tanh, cnn=handset the output)
         logger=tensorboard               TensorBoard event files instead of metrics.csv
                                          (pip install 'neffer[tb]')
         --config-dir DIR arena=NAME      train on your own arena, DIR/arena/NAME.yaml (the
