@@ -180,14 +180,48 @@ def test_bad_options_are_refused(kwargs, error, match):
 
 @pytest.mark.parametrize("u,error,match", [
     (torch.zeros(2, 4, 4), ValueError, r"shape \(B, 5, 5\) or \(B, 2, 5, 5\).* got \(2, 4, 4\)"),
-    (torch.zeros(0, 5, 5), ValueError, r"B >= 1"),
     (torch.zeros(2, 5, 5, dtype=torch.float64), TypeError,
-     r"input is torch.float64 but the layer's templates are torch.float32"),
+     r"input u is torch.float64 but the layer's templates are torch.float32"),
+    (torch.zeros(2, 5, 5, dtype=torch.int64), TypeError,
+     r"input u must be float32 or float64 .* got torch.int64: cast it with "
+     r"u.to\(torch.float32\)"),
+    (torch.full((2, 5, 5), float("nan")), ValueError,
+     r"input u has 50 non-finite values \(NaN or inf\) of 50"),
     ([[0.0]], TypeError, r"must be a torch.Tensor"),
 ])
 def test_bad_inputs_are_refused_with_the_expected_shape_or_dtype(u, error, match):
     with pytest.raises(error, match=match):
         TuringLayer(input="control")(u)
+
+
+@pytest.mark.parametrize("input", ["initial", "control"])
+def test_an_empty_batch_gives_an_empty_output(input):
+    layer = TuringLayer(input=input, feature="state")
+    out = layer(torch.zeros(0, 5, 5))
+    assert out.shape == (0, layer.out_features) and out.dtype == torch.float32
+
+
+@pytest.mark.parametrize("cast", [lambda m: m.half(), lambda m: m.to(torch.bfloat16),
+                                  lambda m: m.to(dtype=torch.float16)])
+def test_an_unsupported_dtype_is_refused_at_the_cast_and_nothing_moves(cast):
+    layer = TuringLayer(input="control")
+    with pytest.raises(TypeError, match=r"runs in float32 or float64, not torch\.(b?float16)"):
+        cast(layer)
+    assert all(p.dtype == torch.float32 for p in layer.parameters())
+    assert layer.double().cnn.A.dtype == torch.float64  # the supported casts still work
+
+
+def test_torch_compile_runs_the_layer_without_warnings_and_gives_its_output():
+    layer = TuringLayer(input="control", feature="tanh")
+    u = torch.rand(6, 5, 5, generator=torch.Generator().manual_seed(0))
+    compiled = torch.compile(layer)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        out = compiled(u)
+        out.sum().backward()
+    assert [str(w.message) for w in seen] == []
+    assert torch.allclose(out, layer(u), atol=1e-6)
+    assert layer.cnn.A.grad is not None and torch.isfinite(layer.cnn.A.grad).all()
 
 
 def test_a_bad_drive_is_refused_by_the_settle():

@@ -67,6 +67,18 @@ class _ZeroGradNotice(torch.autograd.Function):
         return grad, None
 
 
+DTYPES = (torch.float32, torch.float64)
+"""The dtypes a :class:`TuringLayer` runs in (its templates', its input's)."""
+
+
+@torch.compiler.disable
+def _settle(cnn: RDCNN, x0: torch.Tensor, **options: object) -> object:
+    """The settle, outside what ``torch.compile`` traces: its compiled kernel (numba) and its
+    adaptive, data-dependent stopping are not graphs Dynamo can capture, so a compiled layer
+    runs them as they are (one graph break) and compiles the rest."""
+    return cnn.settle(x0, **options)
+
+
 class TuringLayer(nn.Module):
     """The two-layer RD-CNN of §2.2 as a layer: ``forward(u)`` settles it and returns the
     settled pattern's ``feature``.
@@ -123,6 +135,14 @@ class TuringLayer(nn.Module):
         self._warned_initial = False
         self._warned_saturated = False
 
+    def _apply(self, fn, recurse: bool = True):  # noqa: ANN001, ANN202 (nn.Module's own)
+        # .half(), .to(torch.bfloat16): refused before anything moves (the settle's kernel and
+        # its certificate are float32 / float64 only), not at the next forward
+        probe = fn(torch.zeros(1, dtype=self.cnn.A.dtype, device=self.cnn.A.device))
+        if isinstance(probe, torch.Tensor) and probe.dtype not in DTYPES:
+            raise TypeError(f"TuringLayer runs in float32 or float64, not {probe.dtype}")
+        return super()._apply(fn, recurse)
+
     @property
     def out_features(self) -> int:
         """Width F of the output (B, F)."""
@@ -139,19 +159,29 @@ class TuringLayer(nn.Module):
             raise TypeError(f"TuringLayer input must be a torch.Tensor of shape (B, {n}, {n}) "
                             f"or (B, 2, {n}, {n}), got {type(u).__name__}")
         a = self.cnn.A
+        if u.dtype not in DTYPES:
+            raise TypeError(f"TuringLayer input u must be float32 or float64 (the layer's "
+                            f"dtype is {a.dtype}), got {u.dtype}: cast it with "
+                            f"u.to({a.dtype})")
         if u.dtype != a.dtype:
-            raise TypeError(f"TuringLayer input is {u.dtype} but the layer's templates are "
+            raise TypeError(f"TuringLayer input u is {u.dtype} but the layer's templates are "
                             f"{a.dtype}: cast the input or call layer.to({u.dtype}) (mixed "
                             f"dtypes are not promoted)")
         if u.device != a.device:
             raise TypeError(f"TuringLayer input is on {u.device} but the layer is on "
                             f"{a.device}: move one of them")
-        if u.dim() == 3 and u.shape[1:] == (n, n) and u.shape[0] >= 1:
-            return torch.stack([u, torch.zeros_like(u)], dim=1)
-        if u.dim() == 4 and u.shape[1:] == (2, n, n) and u.shape[0] >= 1:
-            return u
-        raise ValueError(f"TuringLayer input must have shape (B, {n}, {n}) or "
-                         f"(B, 2, {n}, {n}) with B >= 1 (size={n}), got {tuple(u.shape)}")
+        if u.dim() == 3 and u.shape[1:] == (n, n):
+            x0 = torch.stack([u, torch.zeros_like(u)], dim=1)
+        elif u.dim() == 4 and u.shape[1:] == (2, n, n):
+            x0 = u
+        else:
+            raise ValueError(f"TuringLayer input u must have shape (B, {n}, {n}) or "
+                             f"(B, 2, {n}, {n}) (size={n}), got {tuple(u.shape)}")
+        if not torch.compiler.is_compiling() and not bool(torch.isfinite(u).all()):
+            bad = int((~torch.isfinite(u)).sum())
+            raise ValueError(f"TuringLayer input u has {bad} non-finite values (NaN or inf) "
+                             f"of {u.numel()}: the settle needs a finite initial state")
+        return x0
 
     def drive(self, x0: torch.Tensor) -> torch.Tensor:
         """The control term ``B * u`` (B, 2, N, N) of the initial states ``x0`` (B, 2, N, N),
@@ -163,14 +193,15 @@ class TuringLayer(nn.Module):
     def forward(self, u: torch.Tensor) -> torch.Tensor:
         """The settled pattern's feature (B, F) for the inputs ``u`` (class docstring)."""
         x0 = self._initial_state(u)
+        if x0.shape[0] == 0:  # an empty batch: nothing to settle
+            return x0.new_zeros((0, self.out_features))
         drive = None
         if self.input == "control":
             drive = self.drive(x0)
         elif x0.requires_grad and torch.is_grad_enabled():
             x0 = _ZeroGradNotice.apply(x0, self)
-        settled = self.cnn.settle(x0, solver=self.solver, t_max=self.t_max, grad=self.grad,
-                                  grad_tol=self.grad_tol, on_unsettled=self.on_unsettled,
-                                  drive=drive)
+        settled = _settle(self.cnn, x0, solver=self.solver, t_max=self.t_max, grad=self.grad,
+                          grad_tol=self.grad_tol, on_unsettled=self.on_unsettled, drive=drive)
         if (self.feature == "output" and settled.stable is not None
                 and not self._warned_saturated
                 and bool((settled.state[:, 0].detach().abs() >= 1).all())):
