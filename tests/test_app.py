@@ -484,3 +484,9 @@ def test_learning_curves_count_what_the_metrics_logged(tiny_cfg, tmp_path):
         1000 * sum(int(r["targets"]) for r in first) / 100)
     assert curves["learner"][1, 0, 1] == pytest.approx(
         1000 * sum(int(r["collisions"]) for r in first) / 100)
+
+
+def test_a_runs_checkpoint_loads_with_torchs_safe_loader(tiny_cfg, tmp_path):
+    run_experiment(tiny_cfg("eval=none"), tmp_path, progress_bar=False)
+    state = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+    assert {"fingerprint", "progress", "records"} <= set(state)

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+import numpy as np
 import torch
 from conftest import compose_config
 
@@ -294,3 +295,16 @@ def test_the_default_navigator_finds_more_targets_than_its_control_on_unseen_see
         assert p["collisions"] <= 1.05 * p["control_collisions"], (arena, p)
     assert pays["training"]["seeds_more_targets"] >= 9
     assert pays["heldout_easy"]["seeds_more_targets"] >= 9
+
+
+def test_a_checkpoint_loads_with_torchs_safe_loader_and_round_trips_numpy():
+    from neffer.protocol.checkpoint import from_safe, to_safe
+
+    state = {"a": np.arange(6, dtype=np.uint32).reshape(2, 3), "s": np.float32(1.5),
+             "b": [np.array([True, False]), (np.int64(-3), "text")],
+             "rng": np.random.default_rng(1).bit_generator.state, "t": torch.ones(2)}
+    back = from_safe(to_safe(state))
+    assert back["a"].dtype == np.uint32 and np.array_equal(back["a"], state["a"])
+    assert type(back["s"]) is np.float32 and back["s"] == 1.5
+    assert back["b"][0].dtype == bool and back["b"][1][0] == -3 and back["b"][1][1] == "text"
+    assert back["rng"] == state["rng"] and torch.equal(back["t"], state["t"])

@@ -291,7 +291,7 @@ def load_run(run_dir: str | Path, overrides: Sequence[str] = ()) -> TrainedRun:
     from omegaconf import OmegaConf
 
     from neffer.config import CONF_DIR, build, compose_config
-    from neffer.protocol.checkpoint import CHECKPOINT
+    from neffer.protocol.checkpoint import CHECKPOINT, read_checkpoint
     from neffer.tuning import load_templates
 
     run_dir = Path(run_dir)
@@ -325,7 +325,7 @@ def load_run(run_dir: str | Path, overrides: Sequence[str] = ()) -> TrainedRun:
         OmegaConf.set_struct(cfg, False)
         cfg.eval = composed_eval
     parts = build(cfg)
-    state = torch.load(run_dir / CHECKPOINT, weights_only=False)
+    state = read_checkpoint(run_dir / CHECKPOINT)
     seeds = [int(s) for s in state["seeds"]]
     groups = (["learner"] + (["control"] if parts.protocol.control else [])
               + (["designed"] if parts.protocol.designed else []))

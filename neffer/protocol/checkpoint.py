@@ -1,17 +1,27 @@
 """Checkpoints of a run (paper §3's protocol, resumable): the state saved every
 ``checkpoint_every`` iterations, written atomically, and the check that a resumed run has the
-config of the run it continues."""
+config of the run it continues.
+
+A checkpoint holds tensors, plain containers and numbers only, so that it loads with
+``torch.load(path, weights_only=True)`` (torch's safe loader, its default since 2.6; all but a
+black-box tuner's, whose Optuna study is an object of its own): the
+numpy arrays and scalars of the state (the world's, the records', the random streams') are
+stored as tensors tagged with their dtype (:func:`to_safe`) and come back as they were,
+bit for bit (:func:`from_safe`)."""
 
 from __future__ import annotations
 
 import os
+import pickle
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
-__all__ = ["CHECKPOINT", "Interrupted", "ResumeError", "load_checkpoint", "save_checkpoint"]
+__all__ = ["CHECKPOINT", "Interrupted", "ResumeError", "from_safe", "load_checkpoint",
+           "read_checkpoint", "save_checkpoint", "to_safe"]
 
 CHECKPOINT = "checkpoint.pt"
 
@@ -24,12 +34,66 @@ class ResumeError(ValueError):
     """A run cannot be resumed: no checkpoint, or a config that differs from its own."""
 
 
+_ARRAY, _SCALAR = "__numpy_array__", "__numpy_scalar__"
+
+
+def _bytes(a: np.ndarray) -> torch.Tensor:
+    # the raw bytes (uint8): every numpy dtype, torch's or not, comes back bit for bit
+    return torch.from_numpy(np.ascontiguousarray(a).reshape(-1).view(np.uint8).copy())
+
+
+def to_safe(value: Any) -> Any:
+    """``value`` with every numpy array and scalar in it replaced by its bytes as a uint8
+    tensor, tagged with its dtype and shape, the rest as it is: what ``weights_only``
+    loads."""
+    if isinstance(value, np.ndarray):
+        if value.dtype.hasobject:
+            raise TypeError("checkpoint: an object array cannot be saved safely")
+        return {_ARRAY: _bytes(value), "dtype": value.dtype.str, "shape": list(value.shape)}
+    if isinstance(value, np.generic):
+        return {_SCALAR: _bytes(np.asarray(value)), "dtype": value.dtype.str}
+    if isinstance(value, Mapping):
+        return {k: to_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [to_safe(v) for v in value]
+    if isinstance(value, tuple):
+        return tuple(to_safe(v) for v in value)
+    return value
+
+
+def from_safe(value: Any) -> Any:
+    """The inverse of :func:`to_safe`: the tagged bytes back to numpy, dtype and shape."""
+    if isinstance(value, Mapping):
+        if _ARRAY in value:
+            raw = value[_ARRAY].numpy().view(np.dtype(value["dtype"]))
+            return raw.reshape(value["shape"]).copy()
+        if _SCALAR in value:
+            return value[_SCALAR].numpy().view(np.dtype(value["dtype"]))[0]
+        return {k: from_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [from_safe(v) for v in value]
+    if isinstance(value, tuple):
+        return tuple(from_safe(v) for v in value)
+    return value
+
+
+def read_checkpoint(path: Path) -> dict[str, Any]:
+    """A checkpoint file's state, loaded with torch's safe loader (``weights_only=True``);
+    the one kind that holds an object of its own, a black-box tuner's Optuna study
+    (``cnn=blackbox``), is loaded with the full loader: it is the run's own file."""
+    try:
+        state = torch.load(path, weights_only=True)
+    except pickle.UnpicklingError:
+        state = torch.load(path, weights_only=False)
+    return from_safe(state)
+
+
 def save_checkpoint(state: Mapping[str, Any], run_dir: Path) -> None:
     """Write ``state`` to ``run_dir/checkpoint.pt`` atomically (a temporary file, renamed):
     an interrupt while writing leaves the last checkpoint whole."""
     run_dir.mkdir(parents=True, exist_ok=True)
     tmp = run_dir / (CHECKPOINT + ".tmp")
-    torch.save(dict(state), tmp)
+    torch.save(to_safe(dict(state)), tmp)
     os.replace(tmp, run_dir / CHECKPOINT)
 
 
@@ -38,7 +102,7 @@ def load_checkpoint(run_dir: Path | None, fingerprint: Mapping[str, Any]) -> dic
     by a run whose config (``fingerprint``) differs."""
     if run_dir is None or not (run_dir / CHECKPOINT).exists():
         raise ResumeError(f"resume: no {CHECKPOINT} in {run_dir}")
-    state = torch.load(run_dir / CHECKPOINT, weights_only=False)
+    state = read_checkpoint(run_dir / CHECKPOINT)
     diff = _diff_keys(state["fingerprint"], fingerprint)
     if diff:
         raise ResumeError(f"resume: the config differs from the checkpoint's in {diff}; "
