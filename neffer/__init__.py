@@ -25,104 +25,235 @@ One module per block of the paper (Fig. 1):
 - ``neffer.config`` / ``neffer.app``: structured configs and the Hydra entry point
 """
 
-from neffer._rng import RobotRNG
-from neffer.designed import DesignedController
-from neffer.evaluation import (
-    Entrant,
-    Episode,
-    Evaluation,
-    SuiteConfig,
-    build_suite,
-    evaluate_experiment,
-    load_run,
-    run_suite,
-)
-from neffer.learners.motor_map import MotorMap
-from neffer.learners.reward import RewardFunction
-from neffer.loop import Agent, Iteration, Loop, Modes, Perception
-from neffer.navigation import MAP_ACTS, Navigation
-from neffer.perception import (
-    DEFAULT_TURING,
-    ENCODERS,
-    RDCNN,
-    Encoder,
-    FastSettle,
-    NotSettledError,
-    OdeintSettle,
-    Settled,
-    TemplateError,
-    TuringLayer,
-    TuringParams,
-    TuringReport,
-    turing_analysis,
-    turing_templates,
-    winner_change_fraction,
-)
-from neffer.perception.features import FEATURES, feature_dim, pattern_feature
-from neffer.policies import (
-    NO_POLICY,
-    Decision,
-    DesignedPolicy,
-    ModulePolicy,
-    MotorMapPolicy,
-    Observation,
-    Policy,
-    ScriptedPolicy,
-)
-from neffer.protocol import (
-    CLAIMS,
-    PRUNE_RULES,
-    RF_KEYS,
-    STOP_RULES,
-    Experiment,
-    Interrupted,
-    ProtocolConfig,
-    ResumeError,
-    claims_hold,
-)
-from neffer.reflexes import US_NONE, US_PROXIMITY, ReflexAction, Reflexes
-from neffer.sensing import (
-    AFFERENT_CELLS,
-    AFFERENT_MODES,
-    CS_NAMES,
-    OBSTACLE_SENSORS,
-    TARGET_SENSORS,
-    TARGET_WEIGHTS,
-    Scaling,
-    afferent_map,
-    cs_vector,
-    pruned_mask,
-    scale,
-    scale_readings,
-    sensor_like,
-)
-from neffer.tuning import (
-    BlackBoxConfig,
-    BlackBoxTuner,
-    FullTemplates,
-    PolicyObjective,
-    ReadoutObjective,
-    ReplayBuffer,
-    Tuner,
-    TuningConfig,
-    TuringScalars,
-    load_templates,
-    save_templates,
-)
-from neffer.world import (
-    SENSOR_PLACES,
-    TRAINING_LAYOUT_SEEDS,
-    LayoutError,
-    Reading,
-    StepResult,
-    World,
-    WorldBatch,
-    WorldConfig,
-    arena_names,
-    load_arena,
-    parse_layout,
-    random_layout,
-)
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # what the names are, for type checkers and readers
+    from neffer._rng import (
+        RobotRNG,
+    )
+    from neffer.designed import (
+        DesignedController,
+    )
+    from neffer.evaluation import (
+        Entrant,
+        Episode,
+        Evaluation,
+        SuiteConfig,
+        build_suite,
+        evaluate_experiment,
+        load_run,
+        run_suite,
+    )
+    from neffer.learners.motor_map import (
+        MotorMap,
+    )
+    from neffer.learners.reward import (
+        RewardFunction,
+    )
+    from neffer.loop import (
+        Agent,
+        Iteration,
+        Loop,
+        Modes,
+        Perception,
+    )
+    from neffer.navigation import (
+        MAP_ACTS,
+        Navigation,
+    )
+    from neffer.perception import (
+        DEFAULT_TURING,
+        ENCODERS,
+        RDCNN,
+        Encoder,
+        FastSettle,
+        NotSettledError,
+        OdeintSettle,
+        Settled,
+        TemplateError,
+        TuringLayer,
+        TuringParams,
+        TuringReport,
+        turing_analysis,
+        turing_templates,
+        winner_change_fraction,
+    )
+    from neffer.perception.features import (
+        FEATURES,
+        feature_dim,
+        pattern_feature,
+    )
+    from neffer.policies import (
+        NO_POLICY,
+        Decision,
+        DesignedPolicy,
+        ModulePolicy,
+        MotorMapPolicy,
+        Observation,
+        Policy,
+        ScriptedPolicy,
+    )
+    from neffer.protocol import (
+        CLAIMS,
+        PRUNE_RULES,
+        RF_KEYS,
+        STOP_RULES,
+        Experiment,
+        Interrupted,
+        ProtocolConfig,
+        ResumeError,
+        claims_hold,
+    )
+    from neffer.reflexes import (
+        US_NONE,
+        US_PROXIMITY,
+        ReflexAction,
+        Reflexes,
+    )
+    from neffer.sensing import (
+        AFFERENT_CELLS,
+        AFFERENT_MODES,
+        CS_NAMES,
+        OBSTACLE_SENSORS,
+        TARGET_SENSORS,
+        TARGET_WEIGHTS,
+        Scaling,
+        afferent_map,
+        cs_vector,
+        pruned_mask,
+        scale,
+        scale_readings,
+        sensor_like,
+    )
+    from neffer.tuning import (
+        BlackBoxConfig,
+        BlackBoxTuner,
+        FullTemplates,
+        PolicyObjective,
+        ReadoutObjective,
+        ReplayBuffer,
+        Tuner,
+        TuningConfig,
+        TuringScalars,
+        load_templates,
+        save_templates,
+    )
+    from neffer.world import (
+        SENSOR_PLACES,
+        TRAINING_LAYOUT_SEEDS,
+        LayoutError,
+        Reading,
+        StepResult,
+        World,
+        WorldBatch,
+        WorldConfig,
+        arena_names,
+        load_arena,
+        parse_layout,
+        random_layout,
+    )
+
+_EXPORTS: dict[str, str] = {
+    "RobotRNG": "neffer._rng",
+    "DesignedController": "neffer.designed",
+    "Entrant": "neffer.evaluation",
+    "Episode": "neffer.evaluation",
+    "Evaluation": "neffer.evaluation",
+    "SuiteConfig": "neffer.evaluation",
+    "build_suite": "neffer.evaluation",
+    "evaluate_experiment": "neffer.evaluation",
+    "load_run": "neffer.evaluation",
+    "run_suite": "neffer.evaluation",
+    "MotorMap": "neffer.learners.motor_map",
+    "RewardFunction": "neffer.learners.reward",
+    "Agent": "neffer.loop",
+    "Iteration": "neffer.loop",
+    "Loop": "neffer.loop",
+    "Modes": "neffer.loop",
+    "Perception": "neffer.loop",
+    "MAP_ACTS": "neffer.navigation",
+    "Navigation": "neffer.navigation",
+    "DEFAULT_TURING": "neffer.perception",
+    "ENCODERS": "neffer.perception",
+    "RDCNN": "neffer.perception",
+    "Encoder": "neffer.perception",
+    "FastSettle": "neffer.perception",
+    "NotSettledError": "neffer.perception",
+    "OdeintSettle": "neffer.perception",
+    "Settled": "neffer.perception",
+    "TemplateError": "neffer.perception",
+    "TuringLayer": "neffer.perception",
+    "TuringParams": "neffer.perception",
+    "TuringReport": "neffer.perception",
+    "turing_analysis": "neffer.perception",
+    "turing_templates": "neffer.perception",
+    "winner_change_fraction": "neffer.perception",
+    "FEATURES": "neffer.perception.features",
+    "feature_dim": "neffer.perception.features",
+    "pattern_feature": "neffer.perception.features",
+    "NO_POLICY": "neffer.policies",
+    "Decision": "neffer.policies",
+    "DesignedPolicy": "neffer.policies",
+    "ModulePolicy": "neffer.policies",
+    "MotorMapPolicy": "neffer.policies",
+    "Observation": "neffer.policies",
+    "Policy": "neffer.policies",
+    "ScriptedPolicy": "neffer.policies",
+    "CLAIMS": "neffer.protocol",
+    "PRUNE_RULES": "neffer.protocol",
+    "RF_KEYS": "neffer.protocol",
+    "STOP_RULES": "neffer.protocol",
+    "Experiment": "neffer.protocol",
+    "Interrupted": "neffer.protocol",
+    "ProtocolConfig": "neffer.protocol",
+    "ResumeError": "neffer.protocol",
+    "claims_hold": "neffer.protocol",
+    "US_NONE": "neffer.reflexes",
+    "US_PROXIMITY": "neffer.reflexes",
+    "ReflexAction": "neffer.reflexes",
+    "Reflexes": "neffer.reflexes",
+    "AFFERENT_CELLS": "neffer.sensing",
+    "AFFERENT_MODES": "neffer.sensing",
+    "CS_NAMES": "neffer.sensing",
+    "OBSTACLE_SENSORS": "neffer.sensing",
+    "TARGET_SENSORS": "neffer.sensing",
+    "TARGET_WEIGHTS": "neffer.sensing",
+    "Scaling": "neffer.sensing",
+    "afferent_map": "neffer.sensing",
+    "cs_vector": "neffer.sensing",
+    "pruned_mask": "neffer.sensing",
+    "scale": "neffer.sensing",
+    "scale_readings": "neffer.sensing",
+    "sensor_like": "neffer.sensing",
+    "BlackBoxConfig": "neffer.tuning",
+    "BlackBoxTuner": "neffer.tuning",
+    "FullTemplates": "neffer.tuning",
+    "PolicyObjective": "neffer.tuning",
+    "ReadoutObjective": "neffer.tuning",
+    "ReplayBuffer": "neffer.tuning",
+    "Tuner": "neffer.tuning",
+    "TuningConfig": "neffer.tuning",
+    "TuringScalars": "neffer.tuning",
+    "load_templates": "neffer.tuning",
+    "save_templates": "neffer.tuning",
+    "SENSOR_PLACES": "neffer.world",
+    "TRAINING_LAYOUT_SEEDS": "neffer.world",
+    "LayoutError": "neffer.world",
+    "Reading": "neffer.world",
+    "StepResult": "neffer.world",
+    "World": "neffer.world",
+    "WorldBatch": "neffer.world",
+    "WorldConfig": "neffer.world",
+    "arena_names": "neffer.world",
+    "load_arena": "neffer.world",
+    "parse_layout": "neffer.world",
+    "random_layout": "neffer.world",
+}
+"""Public name -> the module it lives in. The names load on first use (PEP 562), so that
+``python -m neffer --version`` and ``--help`` answer without importing torch."""
 
 __version__ = "0.1.0"
 
@@ -159,3 +290,16 @@ __all__ = [
     "ReadoutObjective", "ReplayBuffer", "BlackBoxTuner", "BlackBoxConfig", "save_templates",
     "load_templates",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -1,6 +1,7 @@
-"""``python -m neffer``: the Hydra app (neffer.app)."""
+"""``python -m neffer``: the ``neffer`` command (``neffer.cli``: ``--version`` and ``--help`` at
+once, the rest by the Hydra app, ``neffer.app``)."""
 
-from neffer.app import main
+from neffer.cli import main
 
 if __name__ == "__main__":
     main()

@@ -90,32 +90,12 @@ def _run_dir(resume: str | None) -> str:
 
 
 def group_options(group: str, width: int = 96, indent: int = 17) -> str:
-    """``${neffer_options:<group>}`` of the help template: the options of a config group as
-    Hydra's config loader finds them on the search path (a ``--config-dir``'s included; the
-    schemas ``base_*`` left out), the one this composition selects marked ``*``, wrapped
-    at ``width`` columns, ``indent`` of them before each line. Outside a Hydra app, the
-    shipped tree's options, unmarked."""
-    import textwrap
+    """``${neffer_options:<group>}`` of the help template where Hydra renders it: the group's
+    options as the shipped tree has them (``neffer.cli.help_text`` renders the app's own
+    ``--help``, marking the selected ones)."""
+    from neffer.cli import group_files, options_line
 
-    try:
-        from hydra.core.global_hydra import GlobalHydra
-        from hydra.core.object_type import ObjectType
-
-        names = GlobalHydra.instance().config_loader().get_group_options(
-            group, results_filter=ObjectType.CONFIG)
-        choice = HydraConfig.get().runtime.choices.get(group)
-    except Exception:  # no Hydra app composed this config: what ships
-        from neffer.config import CONF_DIR
-
-        folder = CONF_DIR / group
-        names = sorted(p.name[:-len(".yaml")] for p in folder.iterdir()
-                       if p.name.endswith(".yaml")) if folder.is_dir() else []
-        choice = None
-    names = [n for n in names if not n.startswith("base_")]
-    text = ", ".join(f"{n}*" if n == choice else n for n in names) or "(none)"
-    pad = " " * indent  # the first line's indent is the template's
-    return textwrap.fill(text, width=width, initial_indent=pad, subsequent_indent=pad,
-                         break_on_hyphens=False)[indent:]
+    return options_line(group_files().get(group, []), None, width, indent)
 
 
 OmegaConf.register_new_resolver("neffer_run_dir", _run_dir, use_cache=True, replace=True)
@@ -796,16 +776,10 @@ def _saved_config_dir(run_dir: Path, args: Sequence[str]) -> list[str]:
 
 
 def version() -> str:
-    """neffer's version: the installed distribution's, else the package's own."""
-    from importlib.metadata import PackageNotFoundError
-    from importlib.metadata import version as dist_version
+    """neffer's version (``neffer.cli.version``)."""
+    from neffer.cli import version as cli_version
 
-    try:
-        return dist_version("neffer")
-    except PackageNotFoundError:  # a source checkout put on sys.path, never installed
-        import neffer
-
-        return neffer.__version__
+    return cli_version()
 
 
 ARENA_FILE_HELP = ("arena takes the name of an arena config, not a file: put the file in "
@@ -835,20 +809,6 @@ def _arena_file_refusal(args: Sequence[str]) -> str | None:
 _MULTIRUN = ("--multirun", "-m")
 
 
-def _group_options(config_dirs: Sequence[Path]) -> dict[str, list[str]]:
-    """Every config group (``cnn``, ``world/sensors``) of the shipped tree and the
-    ``config_dirs`` -> its options (the schemas ``base_*`` left out)."""
-    from neffer.config import CONF_DIR
-
-    groups: dict[str, set[str]] = {}
-    for root in (CONF_DIR, *config_dirs):
-        for path in Path(root).rglob("*.yaml"):
-            group = path.parent.relative_to(root).as_posix()
-            if group != "." and not path.stem.startswith("base_"):
-                groups.setdefault(group, set()).add(path.stem)
-    return {g: sorted(o) for g, o in groups.items()}
-
-
 def _sweep_values(value: str) -> list[str] | None:
     """The values of a sweep (``a,b``, ``choice(a,b)``), or None for one that cannot be
     listed without Hydra's parser (``range(...)``, ``glob(...)``)."""
@@ -871,6 +831,8 @@ def config_refusal(args: Sequence[str]) -> str | None:
     its advice or its search path (an option a group does not have, a key the config does not
     have, a value of the wrong type): one line with a "did you mean" from the known options
     and keys; None where the config composes."""
+    from neffer.cli import group_files
+
     if any(a in _SHOW_ONLY for a in args):
         return None
     dirs, rest, it = [], [], iter(args)
@@ -882,7 +844,7 @@ def config_refusal(args: Sequence[str]) -> str | None:
         elif "=" in a and not a.startswith("-"):
             rest.append(a)
     multirun = any(a in _MULTIRUN for a in args)
-    groups = _group_options(dirs)
+    groups = group_files(dirs)
     compose_with = []
     for a in rest:
         key, value = a.split("=", 1)
@@ -938,10 +900,15 @@ def main() -> Any:
     ``resume=<run dir>`` brings back the overrides (and the ``--config-dir``) that run was
     started with, ``--version`` prints neffer's version (Hydra's flag of that name would print
     Hydra's), and ``arena=<a file>`` is refused with the command that loads it."""
+    from neffer.cli import HELP_FLAGS, help_text
+
     args = sys.argv[1:]
     if "--version" in args:
         print(f"neffer {version()}")
         return None
+    if any(a in HELP_FLAGS for a in args):  # the app's own help, without composing a config
+        print(help_text(args))
+        sys.exit(0)
     refusal = _arena_file_refusal(args) or resume_refusal(args)
     args = resume_arguments(args)
     refusal = refusal or config_refusal(args)

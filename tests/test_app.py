@@ -490,3 +490,15 @@ def test_a_runs_checkpoint_loads_with_torchs_safe_loader(tiny_cfg, tmp_path):
     run_experiment(tiny_cfg("eval=none"), tmp_path, progress_bar=False)
     state = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
     assert {"fingerprint", "progress", "records"} <= set(state)
+
+
+@pytest.mark.parametrize("flag", ["--version", "--help"])
+def test_version_and_help_answer_without_importing_torch(flag):
+    probe = ("import sys, runpy; sys.argv = ['neffer', '" + flag + "']\n"
+             "try:\n    runpy.run_module('neffer', run_name='__main__')\n"
+             "except SystemExit:\n    pass\n"
+             "print('TORCH' if 'torch' in sys.modules else 'NO TORCH')")
+    run = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True,
+                         text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.rstrip().endswith("NO TORCH"), run.stdout[-500:]

@@ -71,12 +71,22 @@ DTYPES = (torch.float32, torch.float64)
 """The dtypes a :class:`TuringLayer` runs in (its templates', its input's)."""
 
 
-@torch.compiler.disable
 def _settle(cnn: RDCNN, x0: torch.Tensor, **options: object) -> object:
-    """The settle, outside what ``torch.compile`` traces: its compiled kernel (numba) and its
-    adaptive, data-dependent stopping are not graphs Dynamo can capture, so a compiled layer
-    runs them as they are (one graph break) and compiles the rest."""
     return cnn.settle(x0, **options)
+
+
+_EAGER_SETTLE: list = []
+"""``_settle`` outside what ``torch.compile`` traces, made once (``torch.compiler.disable``
+imports Dynamo, about a second: not at import, only where a layer is built)."""
+
+
+def _eager_settle() -> object:
+    """The settle as ``torch.compile`` must run it: its compiled kernel (numba) and its
+    adaptive, data-dependent stopping are no graph Dynamo can capture, so a compiled layer
+    runs them as they are (one graph break) and compiles the rest."""
+    if not _EAGER_SETTLE:
+        _EAGER_SETTLE.append(torch.compiler.disable(_settle))
+    return _EAGER_SETTLE[0]
 
 
 class TuringLayer(nn.Module):
@@ -134,6 +144,7 @@ class TuringLayer(nn.Module):
             self.register_parameter("B", None)
         self._warned_initial = False
         self._warned_saturated = False
+        _eager_settle()  # made here, once: a layer compiled later finds it made
 
     def _apply(self, fn, recurse: bool = True):  # noqa: ANN001, ANN202 (nn.Module's own)
         # .half(), .to(torch.bfloat16): refused before anything moves (the settle's kernel and
@@ -200,8 +211,9 @@ class TuringLayer(nn.Module):
             drive = self.drive(x0)
         elif x0.requires_grad and torch.is_grad_enabled():
             x0 = _ZeroGradNotice.apply(x0, self)
-        settled = _settle(self.cnn, x0, solver=self.solver, t_max=self.t_max, grad=self.grad,
-                          grad_tol=self.grad_tol, on_unsettled=self.on_unsettled, drive=drive)
+        settled = _eager_settle()(self.cnn, x0, solver=self.solver, t_max=self.t_max,
+                                  grad=self.grad, grad_tol=self.grad_tol,
+                                  on_unsettled=self.on_unsettled, drive=drive)
         if (self.feature == "output" and settled.stable is not None
                 and not self._warned_saturated
                 and bool((settled.state[:, 0].detach().abs() >= 1).all())):
