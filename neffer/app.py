@@ -32,6 +32,7 @@ from __future__ import annotations
 import csv
 import datetime
 import json
+import logging
 import math
 import os
 import shlex
@@ -67,6 +68,7 @@ from neffer.protocol import (
     ResumeError,
     make_logger,
 )
+from neffer.protocol.checkpoint import load_checkpoint
 from neffer.sensing import afferent_map, sensor_like
 from neffer.tuning import TuringScalars, save_templates, unstable_modes
 
@@ -88,32 +90,12 @@ def _run_dir(resume: str | None) -> str:
 
 
 def group_options(group: str, width: int = 96, indent: int = 17) -> str:
-    """``${neffer_options:<group>}`` of the help template: the options of a config group as
-    Hydra's config loader finds them on the search path (a ``--config-dir``'s included; the
-    schemas ``base_*`` left out), the one this composition selects marked ``*``, wrapped
-    at ``width`` columns, ``indent`` of them before each line. Outside a Hydra app, the
-    shipped tree's options, unmarked."""
-    import textwrap
+    """``${neffer_options:<group>}`` of the help template where Hydra renders it: the group's
+    options as the shipped tree has them (``neffer.cli.help_text`` renders the app's own
+    ``--help``, marking the selected ones)."""
+    from neffer.cli import group_files, options_line
 
-    try:
-        from hydra.core.global_hydra import GlobalHydra
-        from hydra.core.object_type import ObjectType
-
-        names = GlobalHydra.instance().config_loader().get_group_options(
-            group, results_filter=ObjectType.CONFIG)
-        choice = HydraConfig.get().runtime.choices.get(group)
-    except Exception:  # no Hydra app composed this config: what ships
-        from neffer.config import CONF_DIR
-
-        folder = CONF_DIR / group
-        names = sorted(p.name[:-len(".yaml")] for p in folder.iterdir()
-                       if p.name.endswith(".yaml")) if folder.is_dir() else []
-        choice = None
-    names = [n for n in names if not n.startswith("base_")]
-    text = ", ".join(f"{n}*" if n == choice else n for n in names) or "(none)"
-    pad = " " * indent  # the first line's indent is the template's
-    return textwrap.fill(text, width=width, initial_indent=pad, subsequent_indent=pad,
-                         break_on_hyphens=False)[indent:]
+    return options_line(group_files().get(group, []), None, width, indent)
 
 
 OmegaConf.register_new_resolver("neffer_run_dir", _run_dir, use_cache=True, replace=True)
@@ -283,6 +265,12 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
 
     parts = build(cfg, config_dirs=config_dirs)
     torch.set_num_threads(parts.threads)
+    if cfg.get("resume"):
+        done = _finished_summary(out_dir, parts, fingerprint(cfg))
+        if done is not None:  # nothing to continue: the run's outputs stay as they are
+            print(f"neffer: the run in {out_dir} has finished (summary.json"
+                  f"{'' if parts.suite.empty else ', evaluation.json'}); nothing to resume")
+            return done
     out_dir.mkdir(parents=True, exist_ok=True)
     logger = make_logger(parts.logger)
     exp = Experiment(make_agent=parts.make_agent, world_config=parts.world,
@@ -297,8 +285,14 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
         interrupted = str(exc)
         runs = exp.summaries()
     wall = time.perf_counter() - t0
+    for r in runs:
+        r["claims_failed"] = failed_claims(r)
     summary = {"layout": "runs", "seeds": parts.seeds, "runs": runs,
                "aggregate": aggregate(runs)}
+    arenas = [k[len("eval_"):] for k in runs[0] if k.startswith("eval_")] if runs else []
+    if parts.suite.empty:  # else the suite's verdict, below, once it has run
+        summary["verdict"] = {"on": "arenas", "seeds": [
+            {"seed": r["seed"], "arenas": arena_verdicts(r, arenas)} for r in runs]}
     summary["wall_time_s"] = wall
     summary["templates"] = _templates_summary(exp.agent)
     if exp.agent.tuner is not None:
@@ -318,6 +312,7 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
         summary["evaluation"] = {k: evaluated[k] for k in (
             "suite", "levels", "procedural_levels", "by_level", "primary_endpoint",
             "fallback_layouts", "wall_time_s") if k in evaluated}
+        summary["verdict"] = {"on": "suite", **suite_verdict(evaluated)}
         summary = _write_summary(out_dir / "summary.json", summary)
     history = exp.weight_history()[:, : exp.n]
     partial = " (partial)" if interrupted else ""
@@ -325,10 +320,21 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
                    [r["phase_switch_iteration"] for r in runs], parts.seeds,
                    title=(f"seed {parts.seeds[0]}" if len(runs) == 1 else
                           f"{len(runs)} seeds") + partial)
+    from neffer.viz.plots import learning_curves, learning_curves_png
+
+    written: list[str] = []
+    metrics_csv = out_dir / "metrics.csv"
+    if metrics_csv.is_file() and learning_curves_png(
+            out_dir / "learning_curves.png", learning_curves(metrics_csv),
+            [r["phase_switch_iteration"] for r in runs],
+            title=f"{len(runs)} seed(s): targets and collisions per 1000 training iterations "
+                  f"(band: lowest to highest seed){partial}"):
+        written.append("learning_curves.png")
     traj = exp.records.trajectory_array()
     for i, seed in enumerate(parts.seeds):
         name = "trajectory.png" if i == 0 else f"trajectory_seed{seed}.png"
         if traj.shape[0]:
+            written.append(name)
             trajectory_png(out_dir / name, parts.layout, parts.world, traj[:, i],
                            title=f"{parts.layout.name}, seed {seed}: {traj.shape[0]} training "
                                  f"iterations (phase 2 from {runs[i]['phase_switch_iteration']})"
@@ -336,19 +342,28 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
     for name in parts.eval_layouts:
         track = exp.records.eval_track(f"eval_{name}")
         if track.shape[0]:
+            written.append(f"eval_{name}.png")
             n = exp.n
             paths = {role: track[:, g * n] for g, role in enumerate(exp.groups)}
             eval_trajectories_png(out_dir / f"eval_{name}.png", parts.eval_layouts[name],
                                   parts.world, paths,
                                   title=f"{name}, seed {parts.seeds[0]}: {track.shape[0]} "
                                         f"frozen iterations{partial}")
-    _print_experiment(runs, out_dir, wall, logger.output, evaluated)
+    _print_experiment(runs, out_dir, wall, logger.output, evaluated,
+                      _short_list(written))
     if interrupted:
         where = summary["stopped_at"]
         print(f"neffer: {interrupted} at {where['stage']} iteration {where['iteration']} "
               f"(summary.json is partial); {hint}", file=sys.stderr)
         sys.exit(EXIT_INTERRUPTED)
     return summary
+
+
+def suite_verdict(rep: dict[str, Any]) -> dict[str, Any]:
+    """The suite's verdict (``neffer.evaluation.trained.verdict``)."""
+    from neffer.evaluation.trained import verdict as on_suite
+
+    return on_suite(rep)
 
 
 def _evaluate_suite(parts: Components, exp: Experiment, out_dir: Path,
@@ -372,10 +387,49 @@ def _evaluate_suite(parts: Components, exp: Experiment, out_dir: Path,
     return rep
 
 
+def _finished_summary(run_dir: Path, parts: Components,
+                      config: dict[str, Any]) -> dict[str, Any] | None:
+    """The summary of the finished run in ``run_dir`` (its training done, its suite evaluated
+    where it has one), after checking that ``config`` (the resume's fingerprint) is the
+    checkpoint's (``ResumeError`` if not); None where the run has not finished."""
+    path = run_dir / "summary.json"
+    if not path.is_file():
+        return None
+    summary = json.loads(path.read_text())
+    if summary.get("partial", True) or (not parts.suite.empty and
+                                        not (run_dir / "evaluation.json").is_file()):
+        return None
+    load_checkpoint(run_dir, config)  # a resume with another config is refused even here
+    return summary
+
+
 def resume_command(run_dir: Path) -> str:
     """The command that continues the run in ``run_dir`` (its overrides come from the run's
-    own ``.hydra/overrides.yaml``; see :func:`resume_arguments`)."""
-    return f"python -m neffer resume={shlex.quote(str(run_dir))}"
+    own ``.hydra/overrides.yaml``; see :func:`resume_arguments`), with the interpreter that
+    runs now, so that it works outside an activated virtual environment."""
+    return f"{shlex.quote(sys.executable)} -m neffer resume={shlex.quote(str(run_dir))}"
+
+
+_SHOW_ONLY = ("--cfg", "-c", "--help", "-h", "--hydra-help", "--info", "-i")
+"""Hydra's flags that show the composed config or the help and run nothing."""
+
+
+def resume_refusal(args: Sequence[str]) -> str | None:
+    """What is wrong with the ``resume=<run dir>`` of ``args`` before anything is written
+    (no such folder, or no checkpoint in it); None where it names a run to continue or
+    ``args`` resume nothing."""
+    value = next((a[len("resume="):] for a in args if a.startswith("resume=")), None)
+    if not value or value in ("null", "None") or any(a in _SHOW_ONLY for a in args):
+        return None
+    path = Path(value)
+    if not path.exists():
+        return f"resume={value}: no such folder"
+    if not path.is_dir():
+        return f"resume={value}: not a folder (resume takes a run directory)"
+    if not (path / CHECKPOINT).is_file():
+        return (f"resume={value}: no {CHECKPOINT} in it (not a neffer run directory, or a "
+                "run that never reached its first checkpoint)")
+    return None
 
 
 def _templates_summary(agent: Any) -> dict[str, Any]:
@@ -440,32 +494,91 @@ def _segments(runs: list[dict[str, Any]]) -> list[str]:
             runs[0][k]]
 
 
-def verdict(run: dict[str, Any], arenas: Sequence[str]) -> list[str]:
-    """Lines saying, per arena, the learner's frozen targets and collisions per 1000
-    iterations against its reflex-only control's (and the designed controller's), and
-    whether learning paid on this seed: more targets and no more collisions."""
-    lines = []
+def _count(seg: dict[str, Any], key: str) -> int:
+    """A segment's count of ``key`` (``targets``, ``collisions``), from its rate if absent."""
+    if key in seg:
+        return int(seg[key])
+    return round(seg[f"{key}_per_1000"] * seg["iterations"] / 1000)
+
+
+def arena_verdicts(run: dict[str, Any], arenas: Sequence[str]) -> list[dict[str, Any]]:
+    """Per arena of the protocol's frozen evaluation (one episode each), whether learning
+    paid on this seed (more targets than the reflex-only control and no more collisions),
+    with the counts and the reason, as ``summary.json`` keeps them (``verdict``)."""
+    out = []
     for a in arenas:
         lr, ct = run.get(f"eval_{a}"), run.get(f"control_eval_{a}")
         if not lr or not ct or not lr["iterations"]:
             continue
         dz = run.get(f"designed_eval_{a}")
-        paid = (lr["targets_per_1000"] > ct["targets_per_1000"]
-                and lr["collisions_per_1000"] <= ct["collisions_per_1000"])
-        ceiling = (f"; designed {dz['targets_per_1000']:.1f} / {dz['collisions_per_1000']:.1f}"
-                   if dz else "")
-        lines.append(f"  {a:<14} learner {lr['targets_per_1000']:5.1f} targets, "
-                     f"{lr['collisions_per_1000']:5.1f} collisions per 1000; control "
-                     f"{ct['targets_per_1000']:.1f} / {ct['collisions_per_1000']:.1f}{ceiling}"
-                     f": learning {'paid' if paid else 'did not pay'}")
+        n = lr["iterations"]
+        lt, lc, ctt, ctc = (_count(lr, "targets"), _count(lr, "collisions"),
+                            _count(ct, "targets"), _count(ct, "collisions"))
+        more = lr["targets_per_1000"] > ct["targets_per_1000"]
+        no_more = lr["collisions_per_1000"] <= ct["collisions_per_1000"]
+        reason = (f"{'more' if more else 'no more'} targets ({lt} against the control's {ctt})"
+                  f" {'and' if more == no_more else 'but'} "
+                  f"{'no more' if no_more else 'more'} collisions ({lc} against {ctc}) in "
+                  f"{n} iterations; one target is {1000 / n:.1f} per 1000 here")
+        out.append({"arena": a, "paid": more and no_more, "reason": reason,
+                    "learner": {"targets": lt, "collisions": lc, "iterations": n},
+                    "control": {"targets": ctt, "collisions": ctc,
+                                "iterations": ct["iterations"]},
+                    "designed": ({"targets": _count(dz, "targets"),
+                                  "collisions": _count(dz, "collisions"),
+                                  "iterations": dz["iterations"]} if dz else None),
+                    "rates": {"learner": [lr["targets_per_1000"], lr["collisions_per_1000"]],
+                              "control": [ct["targets_per_1000"], ct["collisions_per_1000"]],
+                              "designed": ([dz["targets_per_1000"], dz["collisions_per_1000"]]
+                                           if dz else None)}})
+    return out
+
+
+def verdict(run: dict[str, Any], arenas: Sequence[str]) -> list[str]:
+    """Lines saying, per arena, the learner's frozen targets and collisions per 1000
+    iterations against its reflex-only control's (and the designed controller's), whether
+    learning paid on this seed (more targets and no more collisions) and why
+    (:func:`arena_verdicts`)."""
+    lines = []
+    for v in arena_verdicts(run, arenas):
+        (lt, lc), (ct, cc) = v["rates"]["learner"], v["rates"]["control"]
+        dz = v["rates"]["designed"]
+        ceiling = f"; designed {dz[0]:.1f} / {dz[1]:.1f}" if dz else ""
+        lines.append(f"  {v['arena']:<14} learner {lt:5.1f} targets, {lc:5.1f} collisions per "
+                     f"1000; control {ct:.1f} / {cc:.1f}{ceiling}: learning "
+                     f"{'paid' if v['paid'] else 'did not pay'}")
+        lines.append(f"  {'':<14} because: {v['reason']}")
     return lines
 
 
+def failed_claims(run: dict[str, Any]) -> list[str]:
+    """The claims of Fig. 4 that do not hold on this seed, by their names (``CLAIMS``)."""
+    return [CLAIMS[k] for k, held in run["claims"].items() if not held]
+
+
+def _short_list(names: list[str], keep: int = 3) -> list[str]:
+    """File names for the report: the first ``keep``, then how many more."""
+    return names if len(names) <= keep + 1 else [*names[:keep],
+                                                 f"{len(names) - keep} more PNGs"]
+
+
+def _report(lines: list[str]) -> None:
+    """Print the run's report and write it into the run's log (Hydra's ``app.log``, where
+    Hydra's job logging writes one), so that it is kept with the run."""
+    text = "\n".join(lines)
+    print(text)
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.FileHandler):
+            handler.stream.write(text + "\n")
+            handler.flush()
+
+
 def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float,
-                      metrics: str = METRICS, evaluated: dict[str, Any] | None = None) -> None:
-    print(f"\nneffer experiment: {len(runs)} seed(s), {wall:.1f} s")
-    print(f"  {'segment':<26}{'iterations':>11}{'targets/1000':>14}{'collisions/1000':>17}"
-          f"{'patterns':>10}{'cells':>8}")
+                      metrics: str = METRICS, evaluated: dict[str, Any] | None = None,
+                      written: Sequence[str] = ()) -> None:
+    out = [f"\nneffer experiment: {len(runs)} seed(s), {wall:.1f} s",
+           f"  {'segment':<26}{'iterations':>11}{'targets/1000':>14}{'collisions/1000':>17}"
+           f"{'patterns':>10}{'cells':>8}"]
     for seg in _segments(runs):
         rows = [r[seg] for r in runs]
         n = sum(r["iterations"] for r in rows) / len(rows)
@@ -475,29 +588,36 @@ def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float,
         pa = (f"{sum(r['distinct_patterns'] for r in rows) / len(rows):>10.0f}"
               if rows[0]["distinct_patterns"] is not None else f"{'-':>10}")
         ce = sum(r["cells_visited"] for r in rows) / len(rows)
-        print(f"  {seg:<26}{n:>11.0f}{tg:>14.2f}{co:>17.2f}{pa}{ce:>8.0f}")
+        out.append(f"  {seg:<26}{n:>11.0f}{tg:>14.2f}{co:>17.2f}{pa}{ce:>8.0f}")
     for r in runs:
         w = " ".join(f"{k}={v:+.3g}" for k, v in r["rf_weights"].items())
         held = sum(r["claims"].values())
+        fails = failed_claims(r)
+        failing = f"; fails: {', '.join(fails)}" if fails else ""
         pruned = f"; pruned: {' '.join(r['pruned'])}" if r.get("pruned") else ""
-        print(f"  seed {r['seed']}: RF {w}  ({held}/{len(r['claims'])} claims hold{pruned})")
+        out.append(f"  seed {r['seed']}: RF {w}  ({held}/{len(r['claims'])} claims hold"
+                   f"{failing}{pruned})")
     arenas = [k[len("eval_"):] for k in runs[0] if k.startswith("eval_")]
     for r in runs if evaluated is None else []:  # the suite's verdict, where there is one
         lines = verdict(r, arenas)
         if lines:
-            print(f"  verdict, seed {r['seed']} (frozen evaluation):")
-            print("\n".join(lines))
+            out.append(f"  verdict, seed {r['seed']} (frozen evaluation, one episode per "
+                       "arena):")
+            out += lines
     if evaluated is not None:
         from neffer.evaluation.trained import verdict_lines
 
         suite = evaluated["suite"]
-        print(f"  verdict on the {suite['name']} suite ({len(evaluated['episodes'])} episodes, "
-              f"{len(runs)} seed(s); normalised targets score: 0 the reflexes alone, 1 the "
-              f"designed controller; 95% t interval):")
-        print("\n".join(verdict_lines(evaluated)))
-    extra = ", evaluation.json, evaluation_paths.png" if evaluated is not None else ""
-    print(f"  wrote {metrics}, summary.json, rf_weights.png, trajectory.png, eval_*.png{extra} "
-          f"in {out_dir}")
+        out.append(f"  verdict on the {suite['name']} suite ({len(evaluated['episodes'])} "
+                   f"episodes, {len(runs)} seed(s); normalised targets score: 0 the reflexes "
+                   f"alone, 1 the designed controller; 95% t interval):")
+        out += verdict_lines(evaluated)
+    files = [metrics, "summary.json", "rf_weights.png", *written]
+    if evaluated is not None:
+        files += ["evaluation.json", "evaluation_paths.png"]
+    out.append(f"  wrote {', '.join(files)} in {out_dir} (the verdict is in summary.json "
+               "and app.log)")
+    _report(out)
 
 
 # ----------------------------------------------------------------------------------- demo
@@ -656,16 +776,10 @@ def _saved_config_dir(run_dir: Path, args: Sequence[str]) -> list[str]:
 
 
 def version() -> str:
-    """neffer's version: the installed distribution's, else the package's own."""
-    from importlib.metadata import PackageNotFoundError
-    from importlib.metadata import version as dist_version
+    """neffer's version (``neffer.cli.version``)."""
+    from neffer.cli import version as cli_version
 
-    try:
-        return dist_version("neffer")
-    except PackageNotFoundError:  # a source checkout put on sys.path, never installed
-        import neffer
-
-        return neffer.__version__
+    return cli_version()
 
 
 ARENA_FILE_HELP = ("arena takes the name of an arena config, not a file: put the file in "
@@ -692,20 +806,116 @@ def _arena_file_refusal(args: Sequence[str]) -> str | None:
     return None
 
 
+_MULTIRUN = ("--multirun", "-m")
+
+
+def _sweep_values(value: str) -> list[str] | None:
+    """The values of a sweep (``a,b``, ``choice(a,b)``), or None for one that cannot be
+    listed without Hydra's parser (``range(...)``, ``glob(...)``)."""
+    if value.startswith("choice(") and value.endswith(")"):
+        value = value[len("choice("):-1]
+    elif "(" in value:
+        return None
+    return [v.strip() for v in value.split(",")]
+
+
+def _did_you_mean(word: str, known: Sequence[str]) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(word, list(known), n=3, cutoff=0.6)
+    return f"; did you mean {' or '.join(close)}?" if close else ""
+
+
+def config_refusal(args: Sequence[str]) -> str | None:
+    """What is wrong with the overrides of ``args`` that Hydra would refuse with a traceback,
+    its advice or its search path (an option a group does not have, a key the config does not
+    have, a value of the wrong type): one line with a "did you mean" from the known options
+    and keys; None where the config composes."""
+    from neffer.cli import group_files
+
+    if any(a in _SHOW_ONLY for a in args):
+        return None
+    dirs, rest, it = [], [], iter(args)
+    for a in it:
+        if a in _CONFIG_DIR_FLAGS:
+            dirs.append(Path(next(it, ".")))
+        elif a.startswith("--config-dir="):
+            dirs.append(Path(a.split("=", 1)[1]))
+        elif "=" in a and not a.startswith("-"):
+            rest.append(a)
+    multirun = any(a in _MULTIRUN for a in args)
+    groups = group_files(dirs)
+    compose_with = []
+    for a in rest:
+        key, value = a.split("=", 1)
+        bare = key.lstrip("+~")
+        if bare.replace("/", ".").split(".")[0] == "hydra":
+            continue  # Hydra's own node and groups (launchers, sweepers): Hydra checks them
+        if bare in groups and not key.startswith("~"):
+            for option in _sweep_values(value) or []:
+                if option not in groups[bare] and option != "null":
+                    return (f"{a}: the group {bare} has no option {option!r}"
+                            f"{_did_you_mean(option, groups[bare])} (options: "
+                            f"{', '.join(groups[bare])})")
+        values = _sweep_values(value) if multirun else [value]
+        if values is None:
+            continue  # a range or glob sweep: Hydra's own parser checks it
+        compose_with.append(f"{key}={values[0]}")
+    from neffer.config import compose_config
+
+    try:
+        compose_config(*compose_with, config_dirs=dirs)
+    except Exception as exc:  # Hydra's composition errors: the key or value named below
+        return _composition_refusal(exc, compose_with, groups)
+    return None
+
+
+def _composition_refusal(exc: Exception, overrides: Sequence[str],
+                         groups: dict[str, list[str]]) -> str:
+    """One line for a composition error: the override it names, the key's known siblings."""
+    from neffer.config import compose_config
+
+    cause = exc.__cause__ or exc  # Hydra wraps OmegaConf's error, which says what is wrong
+    text = str(cause).strip().splitlines()[0] if str(cause).strip() else type(exc).__name__
+    base = compose_config(*[o for o in overrides if o.split("=", 1)[0].lstrip("+~") in groups])
+    for o in overrides:
+        key = o.split("=", 1)[0]
+        if key.startswith(("+", "~")) or key.lstrip("+~") in groups:
+            continue
+        node, parts = base, key.split(".")
+        for i, part in enumerate(parts):
+            if not isinstance(node, DictConfig) or part not in node:
+                known = list(node.keys()) if isinstance(node, DictConfig) else []
+                if i == 0:
+                    known += list(groups)
+                where = ".".join(parts[:i]) or "the config"
+                return (f"{o}: {where} has no key {part!r}{_did_you_mean(part, known)} "
+                        "(a new key takes a leading +)")
+            node = node[part]
+    return f"{', '.join(overrides) or 'the config'}: {text}"
+
+
 def main() -> Any:
     """``python -m neffer`` / ``neffer``: Hydra's command line (``--help`` lists it), where
     ``resume=<run dir>`` brings back the overrides (and the ``--config-dir``) that run was
     started with, ``--version`` prints neffer's version (Hydra's flag of that name would print
     Hydra's), and ``arena=<a file>`` is refused with the command that loads it."""
+    from neffer.cli import HELP_FLAGS, help_text
+
     args = sys.argv[1:]
     if "--version" in args:
         print(f"neffer {version()}")
         return None
-    refusal = _arena_file_refusal(args)
+    if any(a in HELP_FLAGS for a in args):  # the app's own help, without composing a config
+        print(help_text(args))
+        sys.exit(0)
+    refusal = _arena_file_refusal(args) or resume_refusal(args)
+    args = resume_arguments(args)
+    refusal = refusal or config_refusal(args)
     if refusal:
         print(f"neffer: config error: {refusal}", file=sys.stderr)
         sys.exit(EXIT_CONFIG)
-    sys.argv[1:] = resume_arguments(args)
+    sys.argv[1:] = args
     return _hydra_main()
 
 

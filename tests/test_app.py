@@ -78,6 +78,17 @@ def test_experiment_writes_all_four_outputs(tiny_cfg, tmp_path):
     assert {"phase", "collisions", "targets", "rf", "drf", "m_F", "m_target_orientation",
             "winner", "settle_time"} <= set(header)
     assert strip_timing(summary) == strip_timing(on_disk)
+    # the verdict is kept: per level its outcome, the reason and the counts it rests on
+    kept = on_disk["verdict"]
+    assert kept["on"] == "suite" and kept["levels"]
+    for level in kept["levels"].values():
+        assert level["outcome"] in ("learning paid", "learning cost targets",
+                                    "no effect shown", "no score")
+        assert level["reason"]
+        if level["score"] is not None:
+            assert {"learner", "control", "designed"} <= set(level["counts"])
+            assert level["counts"]["learner"]["iterations"] > 0
+    assert run["claims_failed"] == [CLAIMS[k] for k, v in run["claims"].items() if not v]
 
 
 def test_several_seeds_in_lockstep(tiny_cfg, tmp_path):
@@ -99,6 +110,7 @@ def test_summary_is_strict_json_with_null_for_empty_statistics(tiny_cfg, tmp_pat
     summary = _strict_loads((tmp_path / "summary.json").read_text())
     assert summary["partial"] is False and "stopped_at" not in summary
     assert summary["layout"] == "runs" and summary["aggregate"]["seeds"] == 1
+    assert summary["verdict"]["on"] == "suite"
     empty = summary["runs"][0]["eval_training"]
     assert empty["iterations"] == 0
     assert empty["targets_per_1000"] is None and empty["settle_time_mean"] is None
@@ -115,6 +127,10 @@ def test_cli_run_writes_outputs_and_multirun_sweeps(tmp_path):
     assert COMPILING not in run.stderr  # said only when numba compiles
     for name in OUTPUTS:
         assert (tmp_path / "run" / name).exists(), name
+    log = (tmp_path / "run" / "app.log").read_text()  # the report is kept with the run
+    assert "verdict on the light suite" in log and "because " in log
+    wrote = next(line for line in run.stdout.splitlines() if "  wrote " in line)
+    assert "eval_heldout_easy.png" in wrote and "eval_*" not in wrote
     multi = _cli("--multirun", "task=demo", "task.n_inputs=30", "perception.d2=2.5,3.0",
                  f"hydra.sweep.dir={tmp_path / 'multi'}")
     assert multi.returncode == 0, multi.stderr
@@ -134,7 +150,12 @@ def test_cli_run_writes_outputs_and_multirun_sweeps(tmp_path):
 @pytest.mark.parametrize("override, code, names", [
     ("world.robot_side=-1", 2, ("world", "robot_side", "(0, 200]")),
     ("+world.nonexistent=1", 2, ("world", "nonexistent")),
-    ("perception.d2=abc", 1, ("perception.d2", "abc")),
+    ("perception.d2=abc", 2, ("perception.d2", "abc", "Float")),
+    ("protocol.phase2_iteratons=2000", 2, ("protocol", "'phase2_iteratons'",
+                                           "did you mean phase2_iterations")),
+    ("cnn=tunned", 2, ("cnn", "'tunned'", "did you mean tuned")),
+    ("arena=nosuch", 2, ("arena", "'nosuch'", "training")),
+    ("sed=3", 2, ("'sed'", "did you mean seed")),
 ])
 def test_bad_overrides_exit_nonzero_naming_the_field(tmp_path, override, code, names):
     out = tmp_path / "never"
@@ -142,7 +163,9 @@ def test_bad_overrides_exit_nonzero_naming_the_field(tmp_path, override, code, n
     assert run.returncode == code, run.stderr
     for name in names:
         assert name in run.stderr
-    assert "Traceback" not in run.stderr
+    assert "Traceback" not in run.stderr and "search path" not in run.stderr
+    assert run.stderr.strip().startswith("neffer: config error:")
+    assert len(run.stderr.strip().splitlines()) == 1  # one line, no Hydra advice after it
     assert not out.exists()  # nothing written before the config was checked
 
 
@@ -164,6 +187,23 @@ def test_cli_resume_with_another_config_is_refused(tmp_path):
     again = _cli(*TINY, "protocol.eval_iterations=20", f"resume={tmp_path}")
     assert again.returncode == 2
     assert "protocol.eval_iterations" in again.stderr
+
+
+def test_resume_of_a_finished_run_leaves_its_outputs_and_a_bad_folder_is_refused(tmp_path):
+    run = _cli(*TINY, f"hydra.run.dir={tmp_path / 'run'}")
+    assert run.returncode == 0, run.stderr
+    before = {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir() if p.is_file()}
+    again = _cli(f"resume={tmp_path / 'run'}")
+    assert again.returncode == 0 and "has finished" in again.stdout, again.stderr
+    after = {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir() if p.is_file()}
+    assert after == before  # summary.json's wall time included
+    nosuch = _cli(f"resume={tmp_path / 'nosuch'}")
+    assert nosuch.returncode == 2 and "no such folder" in nosuch.stderr
+    assert not (tmp_path / "nosuch").exists()  # refused before anything is written
+    (tmp_path / "empty").mkdir()
+    empty = _cli(f"resume={tmp_path / 'empty'}")
+    assert empty.returncode == 2 and "no checkpoint.pt in it" in empty.stderr
+    assert list((tmp_path / "empty").iterdir()) == []
 
 
 def test_two_runs_never_share_a_directory(tmp_path):
@@ -198,9 +238,9 @@ def test_cli_interrupt_then_the_hinted_command_resumes_the_uninterrupted_run(tmp
     assert partial["stopped_at"]["stage"] == "train" and partial["stopped_at"]["iteration"] > 0
     # the hint, as printed, names the run dir only: the run's overrides come back from it
     hint = shlex.split(err.rsplit("continue with: ", 1)[1].splitlines()[0])
-    assert hint[:3] == ["python", "-m", "neffer"] and hint[3:] == [f"resume={run_dir}"]
-    resumed = subprocess.run([sys.executable, *hint[1:]], cwd=ROOT, capture_output=True,
-                             text=True, timeout=300)
+    # the interpreter that ran: the hint works outside an activated virtual environment
+    assert hint[:3] == [sys.executable, "-m", "neffer"] and hint[3:] == [f"resume={run_dir}"]
+    resumed = subprocess.run(hint, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     _, ref_err = ref.communicate(timeout=300)
     assert ref.returncode == 0, ref_err
@@ -317,17 +357,24 @@ def test_warm_up_compiles_every_kernel_the_run_calls(tmp_path):
     assert "NEW {}" in run.stdout, run.stdout[-3000:]
 
 
-def test_verdict_says_whether_learning_paid_per_arena():
-    from neffer.app import verdict
+def test_verdict_says_whether_learning_paid_per_arena_and_why():
+    from neffer.app import arena_verdicts, verdict
 
-    def seg(t, c):
-        return {"iterations": 100, "targets_per_1000": t, "collisions_per_1000": c}
+    def seg(t, c, n=100):
+        return {"iterations": n, "targets_per_1000": t, "collisions_per_1000": c}
     run = {"eval_training": seg(10, 5), "control_eval_training": seg(4, 6),
-           "eval_heldout_easy": seg(10, 7), "control_eval_heldout_easy": seg(4, 6),
-           "designed_eval_training": seg(30, 0)}
+           "eval_heldout_easy": seg(8.0, 33.0, 2000), "control_eval_heldout_easy":
+           seg(4.5, 32.0, 2000), "designed_eval_training": seg(30, 0)}
     lines = verdict(run, ["training", "heldout_easy"])
     assert lines[0].endswith("learning paid") and "designed 30.0 / 0.0" in lines[0]
-    assert lines[1].endswith("learning did not pay")  # more targets, but more collisions
+    assert lines[2].endswith("learning did not pay")  # more targets, but more collisions
+    paid, not_paid = arena_verdicts(run, ["training", "heldout_easy"])
+    assert paid["paid"] and not not_paid["paid"]
+    assert not_paid["learner"] == {"targets": 16, "collisions": 66, "iterations": 2000}
+    assert not_paid["reason"] == ("more targets (16 against the control's 9) but more "
+                                  "collisions (66 against 64) in 2000 iterations; one target "
+                                  "is 0.5 per 1000 here")
+    assert "because: " + not_paid["reason"] in lines[3]
 
 
 def _main(monkeypatch, *args: str):
@@ -411,3 +458,47 @@ def test_cli_runs_on_an_arena_of_a_config_dir_and_resume_brings_the_dir_back(tmp
     # the run's --config-dir is in its search path, not its overrides: resume puts it back
     assert resume_arguments([f"resume={run_dir}"])[:2] == ["--config-dir", str(conf)]
     assert "--config-dir" not in resume_arguments(["-cd", "elsewhere", f"resume={run_dir}"])[2:]
+
+
+def test_the_training_bars_know_their_totals_from_the_start(tiny_cfg, tmp_path, capsys):
+    run_experiment(tiny_cfg("eval=none"), tmp_path, progress_bar=True)
+    states = capsys.readouterr().err.replace("\r", "\n").splitlines()
+    phase1 = [s for s in states if s.startswith("phase 1 (RF updates)")]
+    phase2 = [s for s in states if s.startswith("phase 2")]
+    assert phase1 and all("/3 " in s for s in phase1)  # protocol.phase1_rf_updates=3
+    assert phase2 and all("/120 " in s for s in phase2)  # protocol.phase2_iterations=120
+
+
+def test_learning_curves_count_what_the_metrics_logged(tiny_cfg, tmp_path):
+    from neffer.viz.plots import learning_curves
+
+    run_experiment(tiny_cfg("seed=[0,1]", "eval=none"), tmp_path, progress_bar=False)
+    assert (tmp_path / "learning_curves.png").stat().st_size > 1000
+    curves = learning_curves(tmp_path / "metrics.csv", window=100)
+    with (tmp_path / "metrics.csv").open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["stage"] == "train"
+                and r["robot"] == "learner" and r["seed"] == "1"]
+    first = [r for r in rows if int(r["iteration"]) <= 100]
+    assert curves["learner"].shape[0] == 2 and list(curves["start"][:2]) == [0, 100]
+    assert curves["learner"][1, 0, 0] == pytest.approx(
+        1000 * sum(int(r["targets"]) for r in first) / 100)
+    assert curves["learner"][1, 0, 1] == pytest.approx(
+        1000 * sum(int(r["collisions"]) for r in first) / 100)
+
+
+def test_a_runs_checkpoint_loads_with_torchs_safe_loader(tiny_cfg, tmp_path):
+    run_experiment(tiny_cfg("eval=none"), tmp_path, progress_bar=False)
+    state = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+    assert {"fingerprint", "progress", "records"} <= set(state)
+
+
+@pytest.mark.parametrize("flag", ["--version", "--help"])
+def test_version_and_help_answer_without_importing_torch(flag):
+    probe = ("import sys, runpy; sys.argv = ['neffer', '" + flag + "']\n"
+             "try:\n    runpy.run_module('neffer', run_name='__main__')\n"
+             "except SystemExit:\n    pass\n"
+             "print('TORCH' if 'torch' in sys.modules else 'NO TORCH')")
+    run = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True,
+                         text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.rstrip().endswith("NO TORCH"), run.stdout[-500:]

@@ -67,6 +67,28 @@ class _ZeroGradNotice(torch.autograd.Function):
         return grad, None
 
 
+DTYPES = (torch.float32, torch.float64)
+"""The dtypes a :class:`TuringLayer` runs in (its templates', its input's)."""
+
+
+def _settle(cnn: RDCNN, x0: torch.Tensor, **options: object) -> object:
+    return cnn.settle(x0, **options)
+
+
+_EAGER_SETTLE: list = []
+"""``_settle`` outside what ``torch.compile`` traces, made once (``torch.compiler.disable``
+imports Dynamo, about a second: not at import, only where a layer is built)."""
+
+
+def _eager_settle() -> object:
+    """The settle as ``torch.compile`` must run it: its compiled kernel (numba) and its
+    adaptive, data-dependent stopping are no graph Dynamo can capture, so a compiled layer
+    runs them as they are (one graph break) and compiles the rest."""
+    if not _EAGER_SETTLE:
+        _EAGER_SETTLE.append(torch.compiler.disable(_settle))
+    return _EAGER_SETTLE[0]
+
+
 class TuringLayer(nn.Module):
     """The two-layer RD-CNN of §2.2 as a layer: ``forward(u)`` settles it and returns the
     settled pattern's ``feature``.
@@ -122,6 +144,15 @@ class TuringLayer(nn.Module):
             self.register_parameter("B", None)
         self._warned_initial = False
         self._warned_saturated = False
+        _eager_settle()  # made here, once: a layer compiled later finds it made
+
+    def _apply(self, fn, recurse: bool = True):  # noqa: ANN001, ANN202 (nn.Module's own)
+        # .half(), .to(torch.bfloat16): refused before anything moves (the settle's kernel and
+        # its certificate are float32 / float64 only), not at the next forward
+        probe = fn(torch.zeros(1, dtype=self.cnn.A.dtype, device=self.cnn.A.device))
+        if isinstance(probe, torch.Tensor) and probe.dtype not in DTYPES:
+            raise TypeError(f"TuringLayer runs in float32 or float64, not {probe.dtype}")
+        return super()._apply(fn, recurse)
 
     @property
     def out_features(self) -> int:
@@ -139,19 +170,29 @@ class TuringLayer(nn.Module):
             raise TypeError(f"TuringLayer input must be a torch.Tensor of shape (B, {n}, {n}) "
                             f"or (B, 2, {n}, {n}), got {type(u).__name__}")
         a = self.cnn.A
+        if u.dtype not in DTYPES:
+            raise TypeError(f"TuringLayer input u must be float32 or float64 (the layer's "
+                            f"dtype is {a.dtype}), got {u.dtype}: cast it with "
+                            f"u.to({a.dtype})")
         if u.dtype != a.dtype:
-            raise TypeError(f"TuringLayer input is {u.dtype} but the layer's templates are "
+            raise TypeError(f"TuringLayer input u is {u.dtype} but the layer's templates are "
                             f"{a.dtype}: cast the input or call layer.to({u.dtype}) (mixed "
                             f"dtypes are not promoted)")
         if u.device != a.device:
             raise TypeError(f"TuringLayer input is on {u.device} but the layer is on "
                             f"{a.device}: move one of them")
-        if u.dim() == 3 and u.shape[1:] == (n, n) and u.shape[0] >= 1:
-            return torch.stack([u, torch.zeros_like(u)], dim=1)
-        if u.dim() == 4 and u.shape[1:] == (2, n, n) and u.shape[0] >= 1:
-            return u
-        raise ValueError(f"TuringLayer input must have shape (B, {n}, {n}) or "
-                         f"(B, 2, {n}, {n}) with B >= 1 (size={n}), got {tuple(u.shape)}")
+        if u.dim() == 3 and u.shape[1:] == (n, n):
+            x0 = torch.stack([u, torch.zeros_like(u)], dim=1)
+        elif u.dim() == 4 and u.shape[1:] == (2, n, n):
+            x0 = u
+        else:
+            raise ValueError(f"TuringLayer input u must have shape (B, {n}, {n}) or "
+                             f"(B, 2, {n}, {n}) (size={n}), got {tuple(u.shape)}")
+        if not torch.compiler.is_compiling() and not bool(torch.isfinite(u).all()):
+            bad = int((~torch.isfinite(u)).sum())
+            raise ValueError(f"TuringLayer input u has {bad} non-finite values (NaN or inf) "
+                             f"of {u.numel()}: the settle needs a finite initial state")
+        return x0
 
     def drive(self, x0: torch.Tensor) -> torch.Tensor:
         """The control term ``B * u`` (B, 2, N, N) of the initial states ``x0`` (B, 2, N, N),
@@ -163,14 +204,16 @@ class TuringLayer(nn.Module):
     def forward(self, u: torch.Tensor) -> torch.Tensor:
         """The settled pattern's feature (B, F) for the inputs ``u`` (class docstring)."""
         x0 = self._initial_state(u)
+        if x0.shape[0] == 0:  # an empty batch: nothing to settle
+            return x0.new_zeros((0, self.out_features))
         drive = None
         if self.input == "control":
             drive = self.drive(x0)
         elif x0.requires_grad and torch.is_grad_enabled():
             x0 = _ZeroGradNotice.apply(x0, self)
-        settled = self.cnn.settle(x0, solver=self.solver, t_max=self.t_max, grad=self.grad,
-                                  grad_tol=self.grad_tol, on_unsettled=self.on_unsettled,
-                                  drive=drive)
+        settled = _eager_settle()(self.cnn, x0, solver=self.solver, t_max=self.t_max,
+                                  grad=self.grad, grad_tol=self.grad_tol,
+                                  on_unsettled=self.on_unsettled, drive=drive)
         if (self.feature == "output" and settled.stable is not None
                 and not self._warned_saturated
                 and bool((settled.state[:, 0].detach().abs() >= 1).all())):

@@ -66,31 +66,41 @@ def rf_weights_png(path: str | Path, history: np.ndarray, keys: Sequence[str],
 
 def trajectory_png(path: str | Path, layout, config, trajectory: np.ndarray,
                    title: str = "") -> Path:
-    """The arena with one learner's path coloured by time (phase 1 in blues, phase 2 in
-    oranges), collisions (x) and found targets (stars) marked.
+    """The arena with one learner's training path, one panel per phase (phase 1, phase 2)
+    so that the long phase 2 does not hide phase 1: each path coloured by its iteration (a
+    colourbar per panel), collisions (x) and found targets (stars) marked, the legend below
+    the arenas.
 
     ``trajectory`` (T, 5): x, y, phase, collision, found after each iteration."""
     w, h = layout.size
-    fig, ax = plt.subplots(figsize=(7.5, 7.5 * h / w + 0.4))
-    draw_arena(ax, layout, config)
     tr = np.asarray(trajectory, dtype=np.float64)
-    if len(tr) > 1:
-        pts = tr[:, None, :2]
-        segs = np.concatenate([pts[:-1], pts[1:]], axis=1)
-        frac = np.linspace(0.25, 1.0, len(segs))
-        cmap1, cmap2 = plt.get_cmap("Blues"), plt.get_cmap("Oranges")
-        colours = np.where((tr[1:, 2] == 2)[:, None], cmap2(frac), cmap1(frac))
-        ax.add_collection(LineCollection(segs, colors=colours, linewidths=0.6, zorder=6))
-        hits = tr[tr[:, 3] > 0]
+    phases = [p for p in (1, 2) if len(tr) and (tr[:, 2] == p).any()] or [1]
+    fig, axes = plt.subplots(1, len(phases), figsize=(6.4 * len(phases), 5.2 * h / w + 0.9),
+                             squeeze=False)
+    t = np.arange(1, len(tr) + 1)
+    for ax, phase in zip(axes[0], phases, strict=True):
+        draw_arena(ax, layout, config)
+        sel = tr[:, 2] == phase if len(tr) else np.zeros(0, dtype=bool)
+        part, when = tr[sel], t[sel]
+        if len(part) > 1:
+            pts = part[:, None, :2]
+            segs = np.concatenate([pts[:-1], pts[1:]], axis=1)
+            lines = LineCollection(segs, cmap="viridis", linewidths=0.5, alpha=0.8, zorder=6)
+            lines.set_array(when[1:].astype(float))
+            ax.add_collection(lines)
+            bar = fig.colorbar(lines, ax=ax, fraction=0.04, pad=0.02)
+            bar.set_label("iteration", fontsize=8)
+            bar.ax.tick_params(labelsize=7)
+        hits, found = part[part[:, 3] > 0], part[part[:, 4] > 0]
         ax.plot(hits[:, 0], hits[:, 1], "x", color="crimson", markersize=3, alpha=0.5,
                 zorder=7, label=f"collision ({len(hits)})")
-        found = tr[tr[:, 4] > 0]
         ax.plot(found[:, 0], found[:, 1], "*", color="k", markersize=7, zorder=8,
                 label=f"target found ({len(found)})")
-        ax.plot([], [], color=cmap1(0.8), label="phase 1 (light to dark: time)")
-        ax.plot([], [], color=cmap2(0.8), label="phase 2")
-        ax.legend(fontsize=7, loc="upper right")
-    ax.set_title(title or f"arena '{layout.name}'", fontsize=9)
+        span = f"iterations {when[0]}..{when[-1]}" if len(when) else "no iterations"
+        ax.set_title(f"phase {phase}: {span}", fontsize=9)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.02), ncol=2,
+                  frameon=False)
+    fig.suptitle(title or f"arena '{layout.name}'", fontsize=10)
     path = Path(path)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -157,5 +167,110 @@ def episodes_png(path: str | Path, rows: list[tuple[Any, dict[str, np.ndarray], 
     fig.suptitle("evaluation episodes (path colour: time, dark to light)", fontsize=9)
     path = Path(path)
     fig.savefig(path, dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def learning_curves(metrics_csv: str | Path, window: int = 1000) -> dict[str, np.ndarray]:
+    """The training's learning curves from a run's ``metrics.csv`` (rows every ``log_every``
+    iterations with the collisions and targets since the last row): per robot group
+    (``learner``, ``control``, ``designed``) an array (seeds, windows, 2) of targets and
+    collisions per 1000 iterations in windows of ``window`` iterations, and ``"start"``, the
+    windows' first iterations."""
+    import csv
+
+    rows: dict[tuple[str, int], list[tuple[int, int, int]]] = {}
+    with Path(metrics_csv).open() as fh:
+        for r in csv.DictReader(fh):
+            if r["stage"] != "train":
+                continue
+            rows.setdefault((r["robot"], int(r["seed"])), []).append(
+                (int(r["iteration"]), int(r["targets"]), int(r["collisions"])))
+    if not rows:
+        return {}
+    last = max(it for v in rows.values() for it, _, _ in v)
+    n_win = max(1, -(-last // window))
+    out: dict[str, np.ndarray] = {}
+    for group in dict.fromkeys(g for g, _ in rows):
+        seeds = sorted(s for g, s in rows if g == group)
+        arr = np.full((len(seeds), n_win, 2), np.nan)
+        for k, seed in enumerate(seeds):
+            v = np.array(rows[(group, seed)], dtype=np.float64)
+            idx = np.minimum(((v[:, 0] - 1) // window).astype(int), n_win - 1)
+            mine = int(v[:, 0].max())  # this seed's last logged iteration
+            for w in range(n_win):
+                sel = idx == w
+                if sel.any():
+                    span = min(window, mine - w * window)
+                    arr[k, w] = 1000.0 * v[sel, 1:].sum(axis=0) / span
+        out[group] = arr
+    out["start"] = np.arange(n_win) * window
+    return out
+
+
+def learning_curves_png(path: str | Path, curves: dict[str, np.ndarray],
+                        switch: Sequence[int] = (), title: str = "") -> Path | None:
+    """Targets and collisions per 1000 training iterations over the run, per robot group the
+    mean over seeds with a band from the lowest to the highest seed; ``switch``: the seeds'
+    phase-2 starts (a dashed line at their median). None where there is nothing to plot."""
+    groups = [g for g in curves if g != "start"]
+    if not groups:
+        return None
+    x = curves["start"]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    colours = {"learner": "tab:blue", "control": "tab:gray", "designed": "tab:green"}
+    for col, label in enumerate(("targets / 1000", "collisions / 1000")):
+        ax = axes[col]
+        for g in groups:
+            y = curves[g][:, :, col]
+            with np.errstate(all="ignore"):
+                mean, lo, hi = np.nanmean(y, 0), np.nanmin(y, 0), np.nanmax(y, 0)
+            c = colours.get(g, None)
+            ax.plot(x, mean, color=c, label=f"{g} ({y.shape[0]} seeds)")
+            if y.shape[0] > 1:
+                ax.fill_between(x, lo, hi, color=c, alpha=0.2, linewidth=0)
+        if len(switch):
+            ax.axvline(float(np.median(switch)), color="k", linestyle="--", linewidth=0.8,
+                       label="phase 2 starts (median)")
+        ax.set_xlabel("training iteration (window start)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title or "learning curves (mean over seeds, band: lowest to highest seed)",
+                 fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def sweep_curves_png(path: str | Path, arms: dict[str, dict[str, np.ndarray]],
+                     title: str = "") -> Path | None:
+    """A sweep's learning curves: per arm (name -> :func:`learning_curves` of its jobs, seeds
+    stacked) the learner's mean over seeds, with a band from the lowest to the highest seed.
+    None where no arm has a curve."""
+    arms = {k: v for k, v in arms.items() if "learner" in v}
+    if not arms:
+        return None
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    cmap = plt.get_cmap("tab10")
+    for col, label in enumerate(("targets / 1000", "collisions / 1000")):
+        ax = axes[col]
+        for k, (name, curves) in enumerate(arms.items()):
+            y, x = curves["learner"][:, :, col], curves["start"]
+            with np.errstate(all="ignore"):
+                mean, lo, hi = np.nanmean(y, 0), np.nanmin(y, 0), np.nanmax(y, 0)
+            ax.plot(x, mean, color=cmap(k % 10), label=f"{name} ({y.shape[0]} seeds)")
+            if y.shape[0] > 1:
+                ax.fill_between(x, lo, hi, color=cmap(k % 10), alpha=0.15, linewidth=0)
+        ax.set_xlabel("training iteration (window start)")
+        ax.set_ylabel(f"learner {label}")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title or "the sweep's learning curves per arm", fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
