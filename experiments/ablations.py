@@ -87,6 +87,8 @@ SELECT: dict[str, tuple[str, ...]] = {
     "near45_two_sided": ("navigation=avoid", "navigation.near_range=45"),
     "front_two_sided": ("navigation=avoid", "navigation.map_acts=target_front"),
     "near_two_sided_step": ("navigation=avoid", "navigation.turn_only=false"),
+    "near_two_sided_penalty20": ("navigation=avoid", "motor_map.collision_penalty=20"),
+    "near_two_sided_penalty100": ("navigation=avoid", "motor_map.collision_penalty=100"),
 }
 """The candidate navigators whose map also acts near obstacles (and the default, ``target``),
 run on the tuning seeds (``--tune-seeds``, none of the evaluation seeds) on the ``light``

@@ -410,8 +410,9 @@ class Loop:
             if agent.motor_map is not None:
                 rated = modes.learn_mm & self.prev_mm
                 if bool(rated.any()):
-                    mm_updated = agent.motor_map.learn(self.prev_v, self.prev_u,
-                                                       self.prev_winner, drf, rated)
+                    mm_updated = agent.motor_map.learn(
+                        self.prev_v, self.prev_u, self.prev_winner,
+                        agent.motor_map.reinforcement(drf, collision), rated)
 
         # choose: reflexes override; else explore, the caller's action, or the motor map
         unpruned = reading if seen.unpruned is None else seen.unpruned

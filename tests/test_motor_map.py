@@ -524,3 +524,13 @@ def test_act_and_learn_follow_the_rule_of_section_2_3(gate, kw, explore):
             torch.testing.assert_close(getattr(mm, k)[i], want, rtol=1e-10, atol=1e-12)
 
 
+
+
+def test_the_collision_penalty_is_taken_off_drf_where_the_action_ended_in_a_contact():
+    drf = torch.tensor([1.5, -0.5, 2.0], dtype=torch.float64)
+    hit = torch.tensor([True, False, True])
+    assert torch.equal(MotorMap(batch_size=3).reinforcement(drf, hit), drf)  # the paper's
+    got = MotorMap(batch_size=3, collision_penalty=100.0).reinforcement(drf, hit)
+    assert got.tolist() == [-98.5, -0.5, -98.0]
+    with pytest.raises(ValueError, match="MotorMap.collision_penalty"):
+        MotorMap(batch_size=1, collision_penalty=-1.0)

@@ -108,6 +108,10 @@ class MotorMap(nn.Module):
             ``DRF < 0`` (``DRF < b_s`` for ``"baseline"``) the winner's neighbourhood moves its
             *output* away from the action, ``w_out_r -= eps_out h'_rs (u - w_out_r)``, clipped
             to the limits (the paper: False, only rewarded actions are learned).
+        collision_penalty: the reinforcement the map learns from is ``DRF - collision_penalty``
+            where the rated action ended in a contact (the aversive US added to DRF as
+            shaping; 0, the paper's: DRF alone). The caller (the loop) forms it:
+            :meth:`reinforcement`.
         rule: ``"paper"`` (both ``w_in`` and ``w_out`` learn where the gate passes, §2.3) or
             ``"classic"`` (``w_in`` learns on every input the map was asked on, as a
             self-organising map; ``w_out`` where the gate passes): :data:`RULES`. The rates,
@@ -153,7 +157,7 @@ class MotorMap(nn.Module):
                  t_max: int = 20000, noise_init: float = 0.5, noise_floor: float = 0.05,
                  noise_decay: float = 0.99, gate: str = "positive",
                  baseline_rate: float = 0.1, two_sided: bool = False,
-                 rule: str = "paper", frozen: bool = False,
+                 rule: str = "paper", frozen: bool = False, collision_penalty: float = 0.0,
                  dtype: torch.dtype = torch.float64) -> None:
         super().__init__()
         own = type(self).__name__
@@ -183,6 +187,8 @@ class MotorMap(nn.Module):
         self.two_sided = check_bool(own, "two_sided", two_sided)
         self.rule = check_one_of(own, "rule", rule, RULES)
         self.frozen = check_bool(own, "frozen", frozen)
+        self.collision_penalty = check_float(own, "collision_penalty", collision_penalty,
+                                             0.0, 1e6)
         if dtype not in FLOAT_DTYPES:
             raise ValueError(f"{own}.dtype must be a floating torch.dtype (one of "
                              f"{', '.join(map(str, FLOAT_DTYPES))}), got {dtype!r}")
@@ -309,6 +315,14 @@ class MotorMap(nn.Module):
         return x if x.dtype == dtype else x.to(dtype)
 
     # ------------------------------------------------------------------ the map
+    def reinforcement(self, drf: torch.Tensor, collision: torch.Tensor) -> torch.Tensor:
+        """What the map learns from for the action just rated: ``drf`` (B,), less
+        ``collision_penalty`` where that action ended in a contact (``collision`` (B,) bool);
+        ``drf`` itself at the paper's penalty 0."""
+        if self.collision_penalty == 0.0:
+            return drf
+        return drf - self.collision_penalty * collision.to(drf.dtype)
+
     def winner(self, v: torch.Tensor) -> torch.Tensor:
         """The best-matching unit ``s = argmin_r ||v - w_in_r||`` (ties: the lowest index).
 

@@ -110,6 +110,22 @@ def draw_robot(ax: plt.Axes, pose: Sequence[float], distance: Sequence[float],
                                    else "tab:cyan", alpha=0.35 if hit else 0.15, zorder=7))
 
 
+def _frame(fig: plt.Figure, dpi: int) -> Image.Image:
+    """The figure as it is now, as one palette frame of a GIF."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    buf.seek(0)
+    return Image.open(buf).convert("P", palette=Image.ADAPTIVE)
+
+
+def _save_gif(path: str | Path, frames: list[Image.Image], fps: int) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps),
+                   loop=0, optimize=False)
+    return path
+
+
 def run_gif(path: str | Path, layout: Layout, poses: np.ndarray, distances: np.ndarray,
             enabled: np.ndarray | None = None, config: WorldConfig | None = None,
             every: int = 1, fps: int = 12, dpi: int = 70, tail: int = 60) -> Path:
@@ -134,16 +150,9 @@ def run_gif(path: str | Path, layout: Layout, poses: np.ndarray, distances: np.n
         ax.plot(seg[:, 0], seg[:, 1], color="tab:blue", linewidth=0.8, alpha=0.6, zorder=6)
         draw_robot(ax, poses[i], distances[i], config)
         ax.set_title(f"iteration {i}", fontsize=9)
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=dpi)
-        buf.seek(0)
-        frames.append(Image.open(buf).convert("P", palette=Image.ADAPTIVE))
+        frames.append(_frame(fig, dpi))
     plt.close(fig)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps),
-                   loop=0, optimize=False)
-    return path
+    return _save_gif(path, frames, fps)
 
 
 def pattern_gallery(path: str | Path, patterns: Sequence, counts: Sequence[int],
@@ -220,13 +229,6 @@ def watch_gif(path: str | Path, played: Any, every: int = 2, fps: int = 12, dpi:
         ax_m.set_title(f"motor map ({rows}x{cols}): {what}", fontsize=8)
         ax_m.set_xticks([])
         ax_m.set_yticks([])
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=dpi)
-        buf.seek(0)
-        frames.append(Image.open(buf).convert("P", palette=Image.ADAPTIVE))
+        frames.append(_frame(fig, dpi))
     plt.close(fig)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps),
-                   loop=0, optimize=False)
-    return path
+    return _save_gif(path, frames, fps)
