@@ -42,39 +42,51 @@ def _bytes(a: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(a).reshape(-1).view(np.uint8).copy())
 
 
-def to_safe(value: Any) -> Any:
-    """``value`` with every numpy array and scalar in it replaced by its bytes as a uint8
-    tensor, tagged with its dtype and shape, the rest as it is: what ``weights_only``
-    loads."""
+_DESCEND = object()
+
+
+def _walk(value: Any, leaf: Any) -> Any:
+    """``value`` rebuilt with ``leaf(x)`` in place of each part ``x`` for which it does not
+    return :data:`_DESCEND`; mappings, lists and tuples descended into."""
+    out = leaf(value)
+    if out is not _DESCEND:
+        return out
+    if isinstance(value, Mapping):
+        return {k: _walk(v, leaf) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_walk(v, leaf) for v in value)
+    return value
+
+
+def _to_leaf(value: Any) -> Any:
     if isinstance(value, np.ndarray):
         if value.dtype.hasobject:
             raise TypeError("checkpoint: an object array cannot be saved safely")
         return {_ARRAY: _bytes(value), "dtype": value.dtype.str, "shape": list(value.shape)}
     if isinstance(value, np.generic):
         return {_SCALAR: _bytes(np.asarray(value)), "dtype": value.dtype.str}
-    if isinstance(value, Mapping):
-        return {k: to_safe(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [to_safe(v) for v in value]
-    if isinstance(value, tuple):
-        return tuple(to_safe(v) for v in value)
-    return value
+    return _DESCEND
+
+
+def _from_leaf(value: Any) -> Any:
+    if isinstance(value, Mapping) and _ARRAY in value:
+        return value[_ARRAY].numpy().view(np.dtype(value["dtype"])).reshape(
+            value["shape"]).copy()
+    if isinstance(value, Mapping) and _SCALAR in value:
+        return value[_SCALAR].numpy().view(np.dtype(value["dtype"]))[0]
+    return _DESCEND
+
+
+def to_safe(value: Any) -> Any:
+    """``value`` with every numpy array and scalar in it replaced by its bytes as a uint8
+    tensor, tagged with its dtype and shape, the rest as it is: what ``weights_only``
+    loads."""
+    return _walk(value, _to_leaf)
 
 
 def from_safe(value: Any) -> Any:
     """The inverse of :func:`to_safe`: the tagged bytes back to numpy, dtype and shape."""
-    if isinstance(value, Mapping):
-        if _ARRAY in value:
-            raw = value[_ARRAY].numpy().view(np.dtype(value["dtype"]))
-            return raw.reshape(value["shape"]).copy()
-        if _SCALAR in value:
-            return value[_SCALAR].numpy().view(np.dtype(value["dtype"]))[0]
-        return {k: from_safe(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [from_safe(v) for v in value]
-    if isinstance(value, tuple):
-        return tuple(from_safe(v) for v in value)
-    return value
+    return _walk(value, _from_leaf)
 
 
 def read_checkpoint(path: Path) -> dict[str, Any]:
