@@ -809,14 +809,19 @@ def _arena_file_refusal(args: Sequence[str]) -> str | None:
 _MULTIRUN = ("--multirun", "-m")
 
 
-def _sweep_values(value: str) -> list[str] | None:
-    """The values of a sweep (``a,b``, ``choice(a,b)``), or None for one that cannot be
-    listed without Hydra's parser (``range(...)``, ``glob(...)``)."""
-    if value.startswith("choice(") and value.endswith(")"):
-        value = value[len("choice("):-1]
-    elif "(" in value:
+def _values(override: str) -> list[str] | None:
+    """The values an override sets, as Hydra's own override parser reads them (a sweep's
+    several, ``a,b``, ``choice(a,b)``, ``range(0,3)``; a list ``[1,2]`` is one value); None
+    where the parser refuses it (Hydra then says why)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        (parsed,) = OverridesParser.create().parse_overrides([override])
+    except Exception:
         return None
-    return [v.strip() for v in value.split(",")]
+    if parsed.is_sweep_override():
+        return [str(v) for v in parsed.sweep_string_iterator()]
+    return [str(parsed.get_value_element_as_str())]
 
 
 def _did_you_mean(word: str, known: Sequence[str]) -> str:
@@ -851,16 +856,17 @@ def config_refusal(args: Sequence[str]) -> str | None:
         bare = key.lstrip("+~")
         if bare.replace("/", ".").split(".")[0] == "hydra":
             continue  # Hydra's own node and groups (launchers, sweepers): Hydra checks them
+        values = _values(a)
+        if values is None:
+            continue  # Hydra's parser refuses it, and says why
         if bare in groups and not key.startswith("~"):
-            for option in _sweep_values(value) or []:
+            for option in values:
                 if option not in groups[bare] and option != "null":
                     return (f"{a}: the group {bare} has no option {option!r}"
                             f"{_did_you_mean(option, groups[bare])} (options: "
                             f"{', '.join(groups[bare])})")
-        values = _sweep_values(value) if multirun else [value]
-        if values is None:
-            continue  # a range or glob sweep: Hydra's own parser checks it
-        compose_with.append(f"{key}={values[0]}")
+        # a sweep's first value stands for its key: the composition checks keys and types
+        compose_with.append(f"{key}={values[0]}" if multirun or len(values) == 1 else a)
     from neffer.config import compose_config
 
     try:

@@ -502,3 +502,16 @@ def test_version_and_help_answer_without_importing_torch(flag):
                          text=True, timeout=60)
     assert run.returncode == 0, run.stderr
     assert run.stdout.rstrip().endswith("NO TORCH"), run.stdout[-500:]
+
+
+@pytest.mark.parametrize("args, refused", [
+    (["--multirun", "seed=[0,1]", "+study=fault_F", "eval=none", "eval.layouts=2"], None),
+    (["--multirun", "seed=range(0,3)", "perception.d2=2.5,3.0"], None),
+    (["--multirun", "seed=0,1", "cnn=handset,tunned"], "did you mean tuned"),
+    (["seed=[0,1]", "protocol.phase2_iteratons=3"], "did you mean phase2_iterations"),
+])
+def test_the_config_check_reads_sweeps_and_lists_as_hydra_does(args, refused):
+    from neffer.app import config_refusal
+
+    got = config_refusal(args)
+    assert got is None if refused is None else refused in got
