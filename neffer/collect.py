@@ -318,6 +318,8 @@ def arm_table(sweep_dir: str | Path, reference: dict[str, str] | None = None) ->
 
     table = arms(sweep_dir)
     names = list(table)
+    # an arm is named by the keys that differ between arms; the shared ones say nothing
+    varied = {k for a in names for k, v in a if any(dict(b).get(k) != v for b in names)}
     measures = [(k, label) for k, label in ARM_MEASURES
                 if any(k in v for seeds in table.values() for v in seeds.values())]
     if not measures:
@@ -331,7 +333,8 @@ def arm_table(sweep_dir: str | Path, reference: dict[str, str] | None = None) ->
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * len(head)) + "|"]
     for arm in names:
         seeds = table[arm]
-        cells = [" ".join(f"{k}={v}" for k, v in arm) or "(default)", str(len(seeds))]
+        cells = [" ".join(f"{k}={v}" for k, v in arm if k in varied) or "(default)",
+                 str(len(seeds))]
         ref = _reference_of(arm, reference, names) if reference else None
         for key, _ in measures:
             x = [v[key] for v in seeds.values() if key in v]
