@@ -441,7 +441,10 @@ def write_doc(doc: Path, out: Path, command_line: str, with_stability: bool = Tr
              f"{suite['layouts']} procedural layouts per level, {suite['starts']} start poses "
              "each; docs/evaluation.md) beside each seed's reflex-only control and "
              "hand-designed robot (the same robots for every arm: records that differ: "
-             f"{rep['mismatches']}), all scored with the same per-layout gaps.", ""]
+             f"{rep['mismatches']}), all scored with the same per-layout gaps."
+             + (f" Arms of the plan not run yet (`make ablations` resumes them): "
+                f"{', '.join(f'`{a}`' for a in ARMS if a not in arms)}."
+                if any(a not in arms for a in ARMS) else ""), ""]
     base = list(per_seed_of(rep, DEFAULT, proc).values())
     if len(base) >= 2:
         est = one_sample_t(base)
@@ -560,6 +563,8 @@ def main(argv: list[str] | None = None) -> None:
             list(pool.map(lambda a: run_one(a, seeds, out, args.suite, args.overrides), arms))
     command_line = "make ablations" if argv is None and len(sys.argv) == 1 else \
         "python experiments/ablations.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    if args.doc_only and argv is None:  # the doc of make ablations's runs, written again
+        command_line = "make ablations"
     if not done_arms(out):
         raise SystemExit(f"ablations: no finished arm in {out}")
     write_doc(Path(args.doc), out, command_line, not args.no_stability)
