@@ -41,6 +41,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -104,39 +105,54 @@ STABILITY_READINGS = 1000
 
 
 # ---------------------------------------------------------------------------- the runs
-def command(arm: str, seeds: list[int], out: Path, suite: str, extra: list[str]) -> list[str]:
+def _command(overrides: Sequence[str], seeds: list[int], run_dir: Path, suite: str,
+             extra: list[str]) -> list[str]:
     return [sys.executable, "-m", "neffer", f"seed=[{','.join(map(str, seeds))}]",
-            *ARMS[arm], *LEARNER_ONLY, f"eval={suite}", f"hydra.run.dir={out / arm}", *extra]
+            *overrides, *LEARNER_ONLY, f"eval={suite}", f"hydra.run.dir={run_dir}", *extra]
+
+
+def command(arm: str, seeds: list[int], out: Path, suite: str, extra: list[str]) -> list[str]:
+    return _command(ARMS[arm], seeds, out / arm, suite, extra)
+
+
+def _run(run_dir: Path, cmd: list[str], label: str) -> float:
+    return 0.0 if finished(run_dir) else run_logged(run_dir, cmd, label)
 
 
 def run_one(arm: str, seeds: list[int], out: Path, suite: str, extra: list[str]) -> float:
     """One arm's run into ``out/arm``; its wall time (0 where it was done)."""
-    run_dir = out / arm
-    if finished(run_dir):
-        return 0.0
-    return run_logged(run_dir, command(arm, seeds, out, suite, extra), arm)
+    return _run(out / arm, command(arm, seeds, out, suite, extra), arm)
 
 
 def select_one(name: str, seeds: list[int], out: Path, suite: str, extra: list[str]) -> float:
     """One candidate navigator's run on the tuning seeds into ``out/select/name``."""
     run_dir = out / "select" / name
-    if finished(run_dir):
-        return 0.0
-    return run_logged(run_dir, [sys.executable, "-m", "neffer",
-                                f"seed=[{','.join(map(str, seeds))}]", *SELECT[name],
-                                *LEARNER_ONLY, f"eval={suite}", f"hydra.run.dir={run_dir}",
-                                *extra], f"select/{name}")
+    return _run(run_dir, _command(SELECT[name], seeds, run_dir, suite, extra), f"select/{name}")
+
+
+def done_arms(out: Path) -> list[str]:
+    return [a for a in ARMS if (out / a / "evaluation.json").exists()]
+
+
+def _merged(run_dirs: dict[str, Path]) -> dict[str, Any]:
+    """The runs ``name -> run directory`` on their suite, one evaluation (``_suite.merge``)."""
+    sources = {}
+    for name, run_dir in run_dirs.items():
+        summary = json.loads((run_dir / "summary.json").read_text())
+        sources[name] = [(r["seed"], run_dir) for r in summary_runs(summary)]
+    return merge(sources)
+
+
+def load_report(out: Path) -> dict[str, Any]:
+    """Every finished arm on its suite, one evaluation."""
+    return _merged({a: out / a for a in done_arms(out)})
 
 
 def select_report(out: Path) -> dict[str, Any] | None:
     """The finished candidates on their suite, one evaluation (None: none has run)."""
-    sources = {}
-    for name in SELECT:
-        run_dir = out / "select" / name
-        if (run_dir / "evaluation.json").exists():
-            summary = json.loads((run_dir / "summary.json").read_text())
-            sources[name] = [(r["seed"], run_dir) for r in summary_runs(summary)]
-    return merge(sources) if sources else None
+    dirs = {n: out / "select" / n for n in SELECT
+            if (out / "select" / n / "evaluation.json").exists()}
+    return _merged(dirs) if dirs else None
 
 
 def select(rep: dict) -> str | None:
@@ -154,19 +170,6 @@ def select(rep: dict) -> str | None:
                 and np.mean(list(score.values())) > best_score:
             best, best_score = name, float(np.mean(list(score.values())))
     return best
-
-
-def done_arms(out: Path) -> list[str]:
-    return [a for a in ARMS if (out / a / "evaluation.json").exists()]
-
-
-def load_report(out: Path) -> dict[str, Any]:
-    """Every finished arm on its suite, one evaluation (``_suite.merge``)."""
-    sources = {}
-    for arm in done_arms(out):
-        summary = json.loads((out / arm / "summary.json").read_text())
-        sources[arm] = [(r["seed"], out / arm) for r in summary_runs(summary)]
-    return merge(sources)
 
 
 # ---------------------------------------------------------------------------- stability

@@ -50,6 +50,7 @@ from hydra.experimental.callback import Callback
 from numba.core import event as numba_event
 from omegaconf import DictConfig, OmegaConf
 
+from neffer.cli import config_dirs_of, version
 from neffer.config import (
     CONF_SEARCH_PATH,
     Components,
@@ -289,7 +290,7 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
         r["claims_failed"] = failed_claims(r)
     summary = {"layout": "runs", "seeds": parts.seeds, "runs": runs,
                "aggregate": aggregate(runs)}
-    arenas = [k[len("eval_"):] for k in runs[0] if k.startswith("eval_")] if runs else []
+    arenas = _eval_arenas(runs)
     if parts.suite.empty:  # else the suite's verdict, below, once it has run
         summary["verdict"] = {"on": "arenas", "seeds": [
             {"seed": r["seed"], "arenas": arena_verdicts(r, arenas)} for r in runs]}
@@ -312,6 +313,8 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
         summary["evaluation"] = {k: evaluated[k] for k in (
             "suite", "levels", "procedural_levels", "by_level", "primary_endpoint",
             "fallback_layouts", "wall_time_s") if k in evaluated}
+        from neffer.evaluation.trained import verdict as suite_verdict
+
         summary["verdict"] = {"on": "suite", **suite_verdict(evaluated)}
         summary = _write_summary(out_dir / "summary.json", summary)
     history = exp.weight_history()[:, : exp.n]
@@ -357,13 +360,6 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
               f"(summary.json is partial); {hint}", file=sys.stderr)
         sys.exit(EXIT_INTERRUPTED)
     return summary
-
-
-def suite_verdict(rep: dict[str, Any]) -> dict[str, Any]:
-    """The suite's verdict (``neffer.evaluation.trained.verdict``)."""
-    from neffer.evaluation.trained import verdict as on_suite
-
-    return on_suite(rep)
 
 
 def _evaluate_suite(parts: Components, exp: Experiment, out_dir: Path,
@@ -494,6 +490,11 @@ def _segments(runs: list[dict[str, Any]]) -> list[str]:
             runs[0][k]]
 
 
+def _eval_arenas(runs: list[dict[str, Any]]) -> list[str]:
+    """The arenas of the protocol's frozen evaluation, in the order the runs hold them."""
+    return [k[len("eval_"):] for k in runs[0] if k.startswith("eval_")] if runs else []
+
+
 def _count(seg: dict[str, Any], key: str) -> int:
     """A segment's count of ``key`` (``targets``, ``collisions``), from its rate if absent."""
     if key in seg:
@@ -597,7 +598,7 @@ def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float,
         pruned = f"; pruned: {' '.join(r['pruned'])}" if r.get("pruned") else ""
         out.append(f"  seed {r['seed']}: RF {w}  ({held}/{len(r['claims'])} claims hold"
                    f"{failing}{pruned})")
-    arenas = [k[len("eval_"):] for k in runs[0] if k.startswith("eval_")]
+    arenas = _eval_arenas(runs)
     for r in runs if evaluated is None else []:  # the suite's verdict, where there is one
         lines = verdict(r, arenas)
         if lines:
@@ -734,7 +735,6 @@ RUN_OVERRIDES = Path(".hydra") / "overrides.yaml"
 """Where Hydra keeps the overrides a run was started with, inside its run directory."""
 RUN_HYDRA = Path(".hydra") / "hydra.yaml"
 """Where Hydra keeps the run's own Hydra config (its config search path among it)."""
-_CONFIG_DIR_FLAGS = ("--config-dir", "-cd")
 
 
 def _override_key(arg: str) -> str:
@@ -765,7 +765,7 @@ def _saved_config_dir(run_dir: Path, args: Sequence[str]) -> list[str]:
     """``["--config-dir", <dir>]`` where the run in ``run_dir`` was started with one (its
     arena, say, lives there; Hydra keeps it in the run's search path, not in its overrides)
     and ``args`` give none; else ``[]``."""
-    if any(a in _CONFIG_DIR_FLAGS or a.startswith("--config-dir=") for a in args):
+    if config_dirs_of(args):
         return []
     path = run_dir / RUN_HYDRA
     if not path.is_file():
@@ -773,13 +773,6 @@ def _saved_config_dir(run_dir: Path, args: Sequence[str]) -> list[str]:
     sources = OmegaConf.select(OmegaConf.load(path), "hydra.runtime.config_sources") or []
     dirs = [s.path for s in sources if s.provider == "command-line" and s.schema == "file"]
     return ["--config-dir", str(dirs[0])] if dirs else []
-
-
-def version() -> str:
-    """neffer's version (``neffer.cli.version``)."""
-    from neffer.cli import version as cli_version
-
-    return cli_version()
 
 
 ARENA_FILE_HELP = ("arena takes the name of an arena config, not a file: put the file in "
@@ -840,14 +833,8 @@ def config_refusal(args: Sequence[str]) -> str | None:
 
     if any(a in _SHOW_ONLY for a in args):
         return None
-    dirs, rest, it = [], [], iter(args)
-    for a in it:
-        if a in _CONFIG_DIR_FLAGS:
-            dirs.append(Path(next(it, ".")))
-        elif a.startswith("--config-dir="):
-            dirs.append(Path(a.split("=", 1)[1]))
-        elif "=" in a and not a.startswith("-"):
-            rest.append(a)
+    dirs = config_dirs_of(args)
+    rest = [a for a in args if "=" in a and not a.startswith("-")]
     multirun = any(a in _MULTIRUN for a in args)
     groups = group_files(dirs)
     compose_with = []
@@ -902,19 +889,12 @@ def _composition_refusal(exc: Exception, overrides: Sequence[str],
 
 
 def main() -> Any:
-    """``python -m neffer`` / ``neffer``: Hydra's command line (``--help`` lists it), where
+    """The Hydra app behind ``neffer.cli.main`` (which answers ``--version`` and ``--help``):
     ``resume=<run dir>`` brings back the overrides (and the ``--config-dir``) that run was
-    started with, ``--version`` prints neffer's version (Hydra's flag of that name would print
-    Hydra's), and ``arena=<a file>`` is refused with the command that loads it."""
-    from neffer.cli import HELP_FLAGS, help_text
-
+    started with, and a command line that would not compose (an ``arena=<a file>``, a
+    missing run directory, an unknown key or option, a value of the wrong type) is refused
+    in one line, exit status 2, before anything is written."""
     args = sys.argv[1:]
-    if "--version" in args:
-        print(f"neffer {version()}")
-        return None
-    if any(a in HELP_FLAGS for a in args):  # the app's own help, without composing a config
-        print(help_text(args))
-        sys.exit(0)
     refusal = _arena_file_refusal(args) or resume_refusal(args)
     args = resume_arguments(args)
     refusal = refusal or config_refusal(args)

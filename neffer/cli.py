@@ -80,7 +80,7 @@ def _launchers() -> set[str]:
                 break
             except ImportError:
                 continue
-    listed = ConfigStore.instance().list("hydra/launcher") if ConfigStore.instance() else []
+    listed = ConfigStore.instance().list("hydra/launcher")
     return names | {n[:-len(".yaml")] for n in listed if n.endswith(".yaml")}
 
 

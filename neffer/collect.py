@@ -168,8 +168,7 @@ def sweep_curves(sweep_dir: str | Path) -> Path | None:
     per_arm: dict[str, list[dict[str, Any]]] = {}
     for job in find_jobs(root):
         if (job / "metrics.csv").is_file():
-            arm = " ".join(f"{k}={v}" for k, v in sorted(_overrides(job).items())
-                           if k not in SEED_KEYS and not k.startswith("hydra")) or "(default)"
+            arm = " ".join(f"{k}={v}" for k, v in _arm_of(job)) or "(default)"
             curves = learning_curves(job / "metrics.csv")
             if "learner" in curves:
                 per_arm.setdefault(arm, []).append(curves)
@@ -286,14 +285,19 @@ def seed_values(job: Path) -> dict[int, dict[str, float]]:
     return out
 
 
+def _arm_of(job: Path) -> tuple[tuple[str, str], ...]:
+    """A job's arm: its overrides other than :data:`SEED_KEYS` and Hydra's, sorted."""
+    return tuple(sorted((k, v) for k, v in _overrides(job).items()
+                        if k not in SEED_KEYS and not k.startswith("hydra")))
+
+
 def arms(sweep_dir: str | Path) -> dict[tuple[tuple[str, str], ...], dict[int, dict]]:
     """The sweep's arms (its jobs' overrides other than :data:`SEED_KEYS`, as sorted
     ``(key, value)`` pairs) -> seed -> measures, over every job of the arm (seeds run in
     lockstep in one job, or one job per seed)."""
     out: dict[tuple[tuple[str, str], ...], dict[int, dict]] = {}
     for job in find_jobs(sweep_dir):
-        arm = tuple(sorted((k, v) for k, v in _overrides(job).items()
-                           if k not in SEED_KEYS and not k.startswith("hydra")))
+        arm = _arm_of(job)
         out.setdefault(arm, {}).update(seed_values(job))
     return out
 

@@ -26,7 +26,6 @@ from neffer import RDCNN
 from neffer.app import (
     COMPILING,
     _CompileNotice,
-    main,
     resume_arguments,
     run_demo,
     run_experiment,
@@ -378,9 +377,12 @@ def test_verdict_says_whether_learning_paid_per_arena_and_why():
 
 
 def _main(monkeypatch, *args: str):
-    """``neffer.app.main`` in this process, with ``args`` as its command line."""
+    """The ``neffer`` command (``neffer.cli.main``, then ``neffer.app.main``) in this process,
+    with ``args`` as its command line."""
+    from neffer.cli import main as command
+
     monkeypatch.setattr(sys, "argv", ["neffer", *args])
-    return main()
+    return command()
 
 
 def _help_groups(text: str) -> dict[str, list[str]]:

@@ -76,14 +76,16 @@ def _settle(cnn: RDCNN, x0: torch.Tensor, **options: object) -> object:
 
 
 _EAGER_SETTLE: list = []
-"""``_settle`` outside what ``torch.compile`` traces, made once (``torch.compiler.disable``
-imports Dynamo, about a second: not at import, only where a layer is built)."""
+"""``_settle`` outside what ``torch.compile`` traces, made once. A list, not
+``functools.cache``: Dynamo warns where a traced forward calls a cache-wrapped function."""
 
 
 def _eager_settle() -> object:
-    """The settle as ``torch.compile`` must run it: its compiled kernel (numba) and its
-    adaptive, data-dependent stopping are no graph Dynamo can capture, so a compiled layer
-    runs them as they are (one graph break) and compiles the rest."""
+    """The settle as ``torch.compile`` must run it, made on the first call
+    (``torch.compiler.disable`` imports Dynamo, about a second: not at import, only where a
+    layer is built): its compiled kernel (numba) and its adaptive, data-dependent stopping
+    are no graph Dynamo can capture, so a compiled layer runs them as they are (one graph
+    break) and compiles the rest."""
     if not _EAGER_SETTLE:
         _EAGER_SETTLE.append(torch.compiler.disable(_settle))
     return _EAGER_SETTLE[0]

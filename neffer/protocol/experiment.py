@@ -242,12 +242,15 @@ class Experiment:
                 else:
                     self.records.track_eval(stage, it)
                 self.progress.t += 1
-                if stage == "train" and self._advance_phases(it) and self._phase1_over():
-                    bar.close()  # every learner in phase 2: its bar, of a known length
+                switched = (stage == "train" and self._advance_phases(it)
+                            and self._phase1_over())
+                if switched:  # every learner in phase 2: its bar, of a known length, counts
+                    bar.close()  # from the next iteration on
                     bar = self._bar(stage, tqdm, progress_bar)
                 if self.progress.t % p.log_every == 0:
                     self._log(stage, it, active)
-                self._bar_update(stage, bar)
+                if not switched:
+                    self._bar_update(stage, bar)
                 if self.progress.t % p.checkpoint_every == 0:
                     self._checkpoint()
                 if self._stop:
@@ -276,8 +279,11 @@ class Experiment:
             return tqdm(total=p.eval_iterations, initial=self.progress.t, desc=stage,
                         unit="it", **kw)
         if not self._phase1_over():
-            total = p.phase1_rf_updates if p.phase1_stop == "updates" else None
-            return tqdm(total=total, initial=min(self._phase1_count(), total or 10**9),
+            if p.phase1_stop != "updates":  # no count says how long the stable stop takes
+                return tqdm(total=None, initial=self.progress.t, desc="phase 1", unit="it",
+                            **kw)
+            return tqdm(total=p.phase1_rf_updates,
+                        initial=min(self._phase1_count(), p.phase1_rf_updates),
                         desc="phase 1 (RF updates)", unit="update", **kw)
         end = int(self.progress.end.max())
         return tqdm(total=p.phase2_iterations,
@@ -285,9 +291,12 @@ class Experiment:
                     desc="phase 2", unit="it", **kw)
 
     def _bar_update(self, stage: str, bar: Any) -> None:
-        if stage == "train" and not self._phase1_over():
-            n = self._phase1_count() if self.protocol.phase1_stop == "updates" else \
-                bar.n + 1
+        # a bar that shows nothing costs nothing; the phase-1 bar (the one counting RF
+        # updates) reads the learners' counts, every other bar counts iterations
+        if bar.disable:
+            return
+        if bar.unit == "update":
+            n = self._phase1_count()
             if n != bar.n:
                 bar.update(n - bar.n)
         else:
