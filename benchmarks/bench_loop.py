@@ -15,7 +15,7 @@ navigation, the paper's).
 temporary git worktree) side by side: each tree runs in its own process, the two take turns
 round by round (so that a slow spell of the shared machine falls on both), and the table
 gives both trees' medians and their ratios. Only public API is timed (``Loop.step``,
-``RDCNN.settle``); the block shares of the checkout are taken by wrapping the blocks' public
+``settle(net, x0)``); the block shares of the checkout are taken by wrapping the blocks' public
 methods on their instances.
 """
 
@@ -87,7 +87,7 @@ def _timed_loop(parts, batch: int):
     agent, world = loop.agent, loop.world
     learning = _BUCKETS[5]
     for obj, name, bucket in ((world, "sense", "sensing"), (world, "step", "physics"),
-                              (agent.net, "settle", "settle"), (agent.reward, "step", learning),
+                              (agent.reward, "step", learning),
                               (agent.motor_map, "learn", learning),
                               (agent.motor_map, "act", "motor-map action")):
         fn = getattr(obj, name)
@@ -99,8 +99,38 @@ def _timed_loop(parts, batch: int):
             finally:
                 totals[_bucket] += time.perf_counter() - t0
         object.__setattr__(obj, name, timed)
+    _time_settle(agent.net, totals)
     agent.reflexes = _TimedReflexes(agent.reflexes, totals)
     return loop, modes, totals
+
+
+def _time_settle(net, totals: dict[str, float]) -> None:
+    """Time the settles of ``net`` into ``totals["settle"]``: the loop calls the function
+    ``settle(net, x0)`` of its module (a tree whose ``RDCNN`` has a ``settle`` method is timed
+    on the instance), so the module's name is wrapped, counting only this net's calls."""
+    import neffer.loop as loop_module
+
+    if hasattr(net, "settle"):
+        fn = net.settle
+
+        def timed_method(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                totals["settle"] += time.perf_counter() - t0
+        object.__setattr__(net, "settle", timed_method)
+        return
+    fn = loop_module.settle
+
+    def timed(first, *args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return fn(first, *args, **kwargs)
+        finally:
+            if first is net:
+                totals["settle"] += time.perf_counter() - t0
+    loop_module.settle = timed
 
 
 def _worker(args) -> None:
@@ -109,6 +139,7 @@ def _worker(args) -> None:
 
     from neffer.config import build, compose_config
     from neffer.perception import RDCNN
+    from neffer.perception.settle import settle
     from neffer.sensing import afferent_map, sensor_like
 
     torch.set_num_threads(1)
@@ -124,7 +155,7 @@ def _worker(args) -> None:
     blocks = {n: _timed_loop(parts, n) for n in (1, b)} if args.blocks else {}
     for lp, md in [one, lockstep, *naive, *((t[0], t[1]) for t in blocks.values())]:
         _per_iteration(lp, md, 50)  # warm-up (and the first compile)
-    net.settle(x0)
+    settle(net, x0)
     print("ready", flush=True)
     n_one, n_lock, n_naive = args.iters, max(args.iters // 5, 10), max(args.iters // 20, 3)
     for line in sys.stdin:
@@ -139,7 +170,7 @@ def _worker(args) -> None:
         out["naive"] = (time.perf_counter() - t0) / n_naive
         t0 = time.perf_counter()
         for _ in range(20):
-            net.settle(x0)
+            settle(net, x0)
         out["settle"] = (time.perf_counter() - t0) / 20 / b
         for n, (lp, md, totals) in blocks.items():
             totals.clear()

@@ -19,6 +19,7 @@ from torchdiffeq import odeint
 
 from neffer import RDCNN, afferent_map, sensor_like
 from neffer.perception import stability_bound
+from neffer.perception.settle import settle
 
 
 def signs(state: torch.Tensor) -> torch.Tensor:
@@ -42,8 +43,8 @@ def main() -> None:
         rows = {
             f"explicit Euler, dt = {euler_dt:.4f} (float64)": signs(odeint(
                 net64, x0.double(), grid, method="euler", options={"step_size": euler_dt})[-1]),
-            "fast settle, SSP-RK3 (float64)": net64.settle(x0.double()).pattern.sign(),
-            "fast settle, SSP-RK3 (float32)": net32.settle(x0).pattern.sign(),
+            "fast settle, SSP-RK3 (float64)": settle(net64, x0.double()).pattern.sign(),
+            "fast settle, SSP-RK3 (float32)": settle(net32, x0).pattern.sign(),
             "dopri5 rtol 1e-5, atol 1e-7 (float32)": signs(odeint(
                 net32, x0, grid.float(), method="dopri5", rtol=1e-5, atol=1e-7)[-1]),
         }

@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_settle.py [--batches 1 64 4096] [--grad-batch 64]
 
-Table 1, per batch size: ms per pattern of ``RDCNN().settle(x0)`` (no autograd; its default
+Table 1, per batch size: ms per pattern of ``settle(RDCNN(), x0)`` (no autograd; its default
 ``FastSettle(kernel="auto")``, and each of its two inner loops forced) and of
 ``torchdiffeq.odeint(net, x0, [0, 50], method="dopri5", rtol=1e-5, atol=1e-7)`` on the same
 sensor-like inputs in the same run, their ratio, and the agreement of the settled first-layer
@@ -25,6 +25,7 @@ from torchdiffeq import odeint, odeint_adjoint
 
 from neffer import RDCNN, FastSettle, afferent_map, sensor_like
 from neffer.perception import stability_bound
+from neffer.perception.settle import settle
 
 
 def median_s(fn, reps: int) -> float:
@@ -56,15 +57,15 @@ def settle_table(net: RDCNN, batches: list[int], seed: int) -> None:
             timed = {}
             for kernel in ("auto", "torch", "numba"):
                 solver = FastSettle(kernel=kernel)
-                net.settle(x0, solver=solver)  # compile / warm up, at the batch timed
+                settle(net, x0, solver=solver)  # compile / warm up, at the batch timed
                 if b == 1:  # a different input each repetition, as in the robot loop
                     it = iter(range(10**9))
-                    timed[kernel] = median_s(lambda: net.settle(
+                    timed[kernel] = median_s(lambda: settle(net,
                         pool[next(it) % reps_fast:][:1], solver=solver), reps_fast)
                 else:
-                    timed[kernel] = median_s(lambda: net.settle(x0, solver=solver), reps_fast)
+                    timed[kernel] = median_s(lambda: settle(net, x0, solver=solver), reps_fast)
             fast = timed["auto"]
-            res = net.settle(x0)
+            res = settle(net, x0)
             reps_ref = 1 if b >= 1024 else 3
             ref_state = None
 
@@ -84,7 +85,7 @@ def grad_table(batch: int, seed: int, with_odeint_adjoint: bool) -> None:
     weights = torch.linspace(-1.0, 1.0, 50).view(1, 2, 5, 5)
     base = RDCNN()
     with torch.no_grad():
-        fwd = median_s(lambda: base.settle(x0), 7)
+        fwd = median_s(lambda: settle(base, x0), 7)
     print(f"\nGradients of a loss on the settled state, batch {batch} "
           f"(forward settle without autograd: {fwd * 1e3:.1f} ms)")
     print("| mode | forward+backward / forward | backward / forward | max diff of dL/dA from "
@@ -98,7 +99,7 @@ def grad_table(batch: int, seed: int, with_odeint_adjoint: bool) -> None:
         def run():
             net.zero_grad()
             t0 = time.perf_counter()
-            loss = (net.settle(x0, grad=mode).state * weights).sum()
+            loss = (settle(net, x0, grad=mode).state * weights).sum()
             t1 = time.perf_counter()
             loss.backward()
             parts["fwd"], parts["bwd"] = t1 - t0, time.perf_counter() - t1
@@ -115,7 +116,7 @@ def grad_table(batch: int, seed: int, with_odeint_adjoint: bool) -> None:
         print(f"| {mode} | {total / fwd:.2f} | {bwd / fwd:.2f} | {rel:.1e} |", flush=True)
     if with_odeint_adjoint:
         net = RDCNN()
-        res = net.settle(x0[:4])
+        res = settle(net, x0[:4])
         t_end = float(res.time.max()) + 10.0
         t0 = time.perf_counter()
         x_t = odeint_adjoint(net, x0[:4], torch.tensor([0.0, t_end]), method="dopri5",
@@ -123,7 +124,7 @@ def grad_table(batch: int, seed: int, with_odeint_adjoint: bool) -> None:
         (x_t * weights).sum().backward()
         spent = time.perf_counter() - t0
         exact = RDCNN()
-        (exact.settle(x0[:4]).state * weights).sum().backward()
+        (settle(exact, x0[:4]).state * weights).sum().backward()
         rel = (net.A.grad - exact.A.grad).abs().max() / exact.A.grad.abs().max()
         print(f"| torchdiffeq.odeint_adjoint through t = 0..{t_end:.0f} (batch 4) | "
               f"{spent / fwd:.0f} | | {rel:.1e} |")

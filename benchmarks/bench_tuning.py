@@ -25,6 +25,7 @@ import torch
 from bench_settle import median_s
 
 from neffer.config import build, compose_config
+from neffer.perception.settle import settle
 from neffer.protocol import Experiment
 
 
@@ -77,8 +78,8 @@ def main() -> None:
     print("| gradient mode | forward settle ms | tuning step ms | step / settle |")
     print("|---|---:|---:|---:|")
     with torch.no_grad():
-        net.settle(x0, **tuner.settle_kwargs)
-        fwd = median_s(lambda: net.settle(x0, **tuner.settle_kwargs), args.reps)
+        settle(net, x0, **tuner.settle_kwargs)
+        fwd = median_s(lambda: settle(net, x0, **tuner.settle_kwargs), args.reps)
     state = tuner.checkpoint()
     for grad in ("implicit", "unrolled", "adjoint"):
         tuner.settle_kwargs["grad"] = grad

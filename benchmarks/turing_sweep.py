@@ -19,6 +19,7 @@ import torch
 from torchdiffeq import odeint
 
 from neffer.perception import RDCNN, turing_analysis
+from neffer.perception.settle import settle
 from neffer.sensing import afferent_map, sensor_like
 
 CANDIDATES = [  # (mu, eps, s, D2), D1 = 0.1; the first row is the default, the last "highgain"
@@ -52,9 +53,9 @@ def main() -> None:
             continue
         net = RDCNN.from_turing(mu, eps, s, d1, d2)
         with torch.no_grad():
-            res = net.settle(x0, on_unsettled="ignore")
+            res = settle(net, x0, on_unsettled="ignore")
             patterns = len(set(map(tuple, res.pattern.sign().reshape(args.n, -1).tolist())))
-            fast = _median_ms(lambda: net.settle(x0[:1]), 21)
+            fast = _median_ms(lambda: settle(net, x0[:1]), 21)
             grid = torch.tensor([0.0, 50.0])
             ref = _median_ms(lambda: odeint(net, x0[:1], grid, method="dopri5", rtol=1e-5,
                                             atol=1e-7), 3)

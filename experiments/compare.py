@@ -51,9 +51,9 @@ from _suite import (
     score_cell,
 )
 
-from neffer.app import summary_runs
 from neffer.evaluation.statistics import iqm_interval
 from neffer.protocol import RF_KEYS
+from neffer.protocol.summary import RunRecord, Summary
 
 ARMS = ("handset", "tuned", "tuned_readout", "blackbox")
 """The arms: options of the ``cnn`` config group (``conf/cnn/``)."""
@@ -112,24 +112,22 @@ def run_sweep(out: Path, seeds: int, secondary_seeds: int, jobs: int, suite: str
                                               f"{item[0].parent.name}/{item[0].name}"), todo))
 
 
-def load_runs(out: Path) -> dict[str, list[dict]]:
-    """Arm -> per-seed summaries (sorted by seed), each with its run directory under
-    ``"_dir"``; a lockstep run gives one entry per seed. A run still on its suite (no
-    ``evaluation.json`` yet) is left out."""
-    arms: dict[str, list[dict]] = {a: [] for a in ARMS}
+def load_runs(out: Path) -> dict[str, list[RunRecord]]:
+    """Arm -> per-seed run records (sorted by seed; ``r.job.run_dir`` is the run's folder); a
+    lockstep run gives one entry per seed. A run still on its suite (no ``evaluation.json``
+    yet) is left out."""
+    arms: dict[str, list[RunRecord]] = {a: [] for a in ARMS}
     for path in sorted((out / "runs").glob("*/*/summary.json")):
         arm = path.parent.parent.name
         if arm not in arms or not (path.parent / "evaluation.json").exists():
             continue
-        for s in summary_runs(json.loads(path.read_text())):
-            s["_dir"] = path.parent
-            arms[arm].append(s)
+        arms[arm] += Summary.read(path).runs
     for runs in arms.values():
-        runs.sort(key=lambda r: r["seed"])
+        runs.sort(key=lambda r: r.seed)
     if not arms["handset"]:
         raise SystemExit(f"compare: no hand-set runs in {out / 'runs'}")
-    hand = {r["seed"] for r in arms["handset"]}
-    extra = {a: sorted({r["seed"] for r in runs} - hand) for a, runs in arms.items()}
+    hand = {r.seed for r in arms["handset"]}
+    extra = {a: sorted({r.seed for r in runs} - hand) for a, runs in arms.items()}
     if any(extra.values()):
         raise SystemExit(f"compare: every seed of an arm must have its hand-set run, "
                          f"missing for {extra}")
@@ -142,8 +140,8 @@ TOST_MARGIN = 0.10
 normalised score (a tenth of the designed controller's gain over the reflexes)."""
 
 
-def template_sources(arms: dict[str, list[dict]]) -> dict[str, list[tuple[int, Path]]]:
-    return {a: [(r["seed"], r["_dir"]) for r in runs] for a, runs in arms.items() if runs}
+def template_sources(arms: dict[str, list[RunRecord]]) -> dict[str, list[tuple[int, Path]]]:
+    return {a: [(r.seed, r.job.run_dir) for r in runs] for a, runs in arms.items() if runs}
 
 
 def rl_sources(rl: dict[str, list[dict]]) -> dict[str, list[tuple[int, Path]]]:
@@ -293,46 +291,53 @@ def power_lines(rep: dict, others: list[str]) -> list[str]:
     return lines
 
 
-def _weights_table(arms: dict[str, list[dict]]) -> list[str]:
+def _weights_table(arms: dict[str, list[RunRecord]]) -> list[str]:
     present = [a for a in ARMS if arms[a]]
     lines = ["| RF weight | " + " | ".join(present) + " |", "|---|" + "---:|" * len(present)]
     for k in RF_KEYS:
-        lines.append(f"| {k} | " + " | ".join(ms([r["rf_weights"][k] for r in arms[a]])
+        lines.append(f"| {k} | " + " | ".join(ms([r.rf_weights[k] for r in arms[a]])
                                              for a in present) + " |")
     return lines
 
 
-def _motor_map(r: dict) -> dict[str, float]:
+_MOTOR_MAPS: dict[tuple[Path, int], dict[str, float]] = {}
+
+
+def _motor_map(r: RunRecord) -> dict[str, float]:
     """The learner's motor map at the end of the run (its last checkpoint): the forward step
     over all units, and the action of the unit that wins on the zero input (a robot that
     senses nothing)."""
-    if "_mm" not in r:
-        import torch
+    key = (r.job.run_dir, r.seed)
+    if key not in _MOTOR_MAPS:
+        from neffer.protocol.checkpoint import read_checkpoint
 
-        state = torch.load(r["_dir"] / "checkpoint.pt", weights_only=False)["learners"]
-        w_in, w_out = state["motor_map"]["w_in"][0], state["motor_map"]["w_out"][0]
+        state = read_checkpoint(r.job.run_dir / "checkpoint.pt")["learners"]
+        robot = r.job.seeds.index(r.seed)
+        w_in = state["motor_map"]["w_in"][robot]
+        w_out = state["motor_map"]["w_out"][robot]
         empty = int((w_in ** 2).sum(-1).argmin())
-        r["_mm"] = {"forward": float(w_out[:, 1].mean()), "empty_forward": float(w_out[empty, 1]),
-                    "empty_turn": float(w_out[empty, 0])}
-    return r["_mm"]
+        _MOTOR_MAPS[key] = {"forward": float(w_out[:, 1].mean()),
+                            "empty_forward": float(w_out[empty, 1]),
+                            "empty_turn": float(w_out[empty, 0])}
+    return _MOTOR_MAPS[key]
 
 
-def _perception_table(arms: dict[str, list[dict]]) -> list[str]:
+def _perception_table(arms: dict[str, list[RunRecord]]) -> list[str]:
     rows = {
-        "distinct patterns, phase 2": lambda r: r["phase_2"]["distinct_patterns"],
-        "settle time, phase 2 (CNN time units)": lambda r: r["phase_2"]["settle_time_mean"],
-        "growing modes of the final templates": lambda r: r["templates"]["unstable_modes"],
+        "distinct patterns, phase 2": lambda r: r.segment("phase_2").distinct_patterns,
+        "settle time, phase 2 (CNN time units)": lambda r: r.segment("phase_2").settle_time_mean,
+        "growing modes of the final templates": lambda r: r.job.templates["unstable_modes"],
         "Turing conditions hold at the end (fraction)":
-            lambda r: (r["templates"]["turing"] or {}).get("conditions_ok", float("nan")),
-        **{f"final {k}": (lambda r, k=k: (r["templates"]["turing"] or {}).get(k, float("nan")))
+            lambda r: (r.job.templates["turing"] or {}).get("conditions_ok", float("nan")),
+        **{f"final {k}": (lambda r, k=k: (r.job.templates["turing"] or {}).get(k, float("nan")))
            for k in ("mu", "eps", "s", "d1", "d2")},
-        "phase-2 collisions / 1000": lambda r: r["phase_2"]["collisions_per_1000"],
-        "phase-2 targets / 1000": lambda r: r["phase_2"]["targets_per_1000"],
+        "phase-2 collisions / 1000": lambda r: r.segment("phase_2").collisions_per_1000,
+        "phase-2 targets / 1000": lambda r: r.segment("phase_2").targets_per_1000,
         "motor map: forward step, mean over the units (px)":
             lambda r: _motor_map(r)["forward"],
         "motor map: zero-input winner's forward step (px)":
             lambda r: _motor_map(r)["empty_forward"],
-        "wall time of the run (s)": lambda r: r["wall_time_s"],
+        "wall time of the run (s)": lambda r: r.job.wall_time_s,
     }
     present = [a for a in ARMS if arms[a]]
     lines = ["| measure | " + " | ".join(present) + " |", "|---|" + "---:|" * len(present)]
@@ -342,11 +347,11 @@ def _perception_table(arms: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
-def _tuning_lines(arms: dict[str, list[dict]]) -> list[str]:
-    black = [r["tuning"] for r in arms["blackbox"]]
+def _tuning_lines(arms: dict[str, list[RunRecord]]) -> list[str]:
+    black = [r.job.tuning for r in arms["blackbox"]]
     out = []
     for arm in ("tuned", "tuned_readout"):
-        tuned = [r["tuning"] for r in arms[arm]]
+        tuned = [r.job.tuning for r in arms[arm]]
         if not tuned:
             continue
         first = [t["first_loss"] for t in tuned if t["first_loss"] is not None]
@@ -387,7 +392,7 @@ def _curve(run_dir: Path, column: str, bins: np.ndarray, phase: str | None = "ph
     return sums * 1000.0 / np.diff(bins)
 
 
-def figures(arms: dict[str, list[dict]], rep: dict, fig_dir: Path) -> list[str]:
+def figures(arms: dict[str, list[RunRecord]], rep: dict, fig_dir: Path) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -396,14 +401,14 @@ def figures(arms: dict[str, list[dict]], rep: dict, fig_dir: Path) -> list[str]:
     fig_dir.mkdir(parents=True, exist_ok=True)
     colours = {"handset": "tab:blue", "tuned": "tab:red", "tuned_readout": "tab:orange",
                "blackbox": "tab:green"}
-    n2 = arms["handset"][0]["phase_2"]["iterations"]
+    n2 = arms["handset"][0].segment("phase_2").iterations
     bins = np.linspace(0, n2, min(21, max(n2 // 10, 2)) + 1)
     mid = (bins[1:] + bins[:-1]) / 2
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     for ax, column, title in ((axes[0], "collisions", "phase-2 collisions / 1000"),
                               (axes[1], "targets", "phase-2 targets / 1000")):
         for a in (a for a in ARMS if arms[a]):
-            curves = np.array([_curve(r["_dir"], column, bins) for r in arms[a]])
+            curves = np.array([_curve(r.job.run_dir, column, bins) for r in arms[a]])
             m, sd = np.nanmean(curves, 0), np.nanstd(curves, 0)
             ax.plot(mid, m, color=colours[a], label=a)
             ax.fill_between(mid, m - sd, m + sd, color=colours[a], alpha=0.2)
@@ -413,7 +418,7 @@ def figures(arms: dict[str, list[dict]], rep: dict, fig_dir: Path) -> list[str]:
     for arm in ("tuned", "tuned_readout"):
         losses = []
         for r in arms[arm]:
-            path = r["_dir"] / "tuning.csv"
+            path = r.job.run_dir / "tuning.csv"
             if path.exists():
                 with open(path) as fh:
                     losses.append([float(x["loss"]) for x in csv.DictReader(fh)])
@@ -509,7 +514,7 @@ def memorisation_lines(rep: dict, rl: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
-def rl_figure(arms: dict[str, list[dict]], rl: dict[str, list[dict]], fig_dir: Path
+def rl_figure(arms: dict[str, list[RunRecord]], rl: dict[str, list[dict]], fig_dir: Path
               ) -> list[str]:
     """Training curves (targets and collisions per 1000, mean and 95% bootstrap band over
     seeds) of the RL arms, one column per budget, with the learner's own training curve on
@@ -544,7 +549,7 @@ def rl_figure(arms: dict[str, list[dict]], rl: dict[str, list[dict]], fig_dir: P
         for i, (col, k) in enumerate((("targets", 1), ("collisions", 2))):
             ax = axes[i][j]
             if budget == 1:
-                band(ax, mid, np.array([_curve(r["_dir"], col, bins, phase=None)
+                band(ax, mid, np.array([_curve(r.job.run_dir, col, bins, phase=None)
                                         for r in arms["handset"]]),
                      "learner, handset", color="k")
             for name, runs in rl.items():
@@ -591,8 +596,8 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
         f"Generated by `{command}` ({wall / 60:.1f} min on this machine; seeds per arm: "
         f"{seeds}, from 1000); every number below comes from that run. All arms: the default "
         "config with `cnn.feature=tanh` (the motor map reads tanh of both layers' settled "
-        f"state), phase 1 until {first['phase_1']['rf_updates']} RF updates, phase 2 "
-        f"{first['phase_2']['iterations']} iterations (where the tuned arms tune), then every "
+        f"state), phase 1 until {first.segment('phase_1').rf_updates} RF updates, phase 2 "
+        f"{first.segment('phase_2').iterations} iterations (where the tuned arms tune), then every "
         f"robot frozen on the `eval={suite['name']}` suite: {len(rep['episodes'])} episodes of "
         f"{suite['iterations']} iterations on {n_layouts} layouts (the arenas "
         f"{', '.join(suite['arenas'])} and {suite['layouts']} procedural layouts per level "
@@ -707,7 +712,7 @@ def main(argv: list[str] | None = None) -> None:
             sweep = json.loads(record.read_text())
             command, wall = sweep["command"], sweep["wall_s"]
         else:
-            wall = sum(r["wall_time_s"] for runs in load_runs(out).values() for r in runs)
+            wall = sum(r.job.wall_time_s for runs in load_runs(out).values() for r in runs)
     else:
         run_sweep(out, args.seeds, args.secondary_seeds, args.jobs, args.suite,
                   args.overrides, args.first_seed)

@@ -36,7 +36,6 @@ The hand-written discussion below the ``<!-- discussion -->`` marker of an exist
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import subprocess
 import sys
@@ -48,9 +47,9 @@ import numpy as np
 import yaml
 from _stats import cell, ms, write_doc_keeping_discussion
 
-from neffer.app import summary_runs
 from neffer.evaluation.statistics import paired_t, wilson
 from neffer.protocol import CLAIMS, RF_KEYS
+from neffer.protocol.summary import RunRecord, Summary
 
 ROOT = Path(__file__).resolve().parent.parent
 STUDY_DIR = ROOT / "conf" / "study"
@@ -76,28 +75,30 @@ def _done(proc: subprocess.Popen) -> None:
         raise subprocess.CalledProcessError(proc.returncode, proc.args)
 
 
-def _runs(summary_path: Path) -> list[dict]:
-    return summary_runs(json.loads(summary_path.read_text()))
+def _runs(summary_path: Path) -> list[RunRecord]:
+    return Summary.read(summary_path).runs
 
 
-def _claims_table(runs: list[dict], key: str = "claims") -> list[str]:
+def _claims_table(runs: list[RunRecord], key: str = "claims") -> list[str]:
     lines = ["| claim (Fig. 4) | learner: seeds where it holds | reflex-only control's RF |",
              "|---|---:|---:|"]
     n = len(runs)
     for k, text in CLAIMS.items():
-        lr = sum(r["claims"][k] for r in runs)
-        cr = sum(r["control"]["claims"][k] for r in runs) if "control" in runs[0] else None
+        lr = sum(r.claims[k] for r in runs)
+        cr = (sum(r.control.claims[k] for r in runs) if runs[0].control is not None
+              else None)
         lines.append(f"| {cell(text)} | {lr}/{n} | {'' if cr is None else f'{cr}/{n}'} |")
     return lines
 
 
-def _weights_table(runs: list[dict]) -> list[str]:
+def _weights_table(runs: list[RunRecord]) -> list[str]:
     lines = ["| weight | learner, mean ± sd | control, mean ± sd | largest obstacle weight in |",
              "|---|---:|---:|---:|"]
-    largest = [max(RF_KEYS[:7], key=lambda k, r=r: r["rf_weights"][k]) for r in runs]
+    largest = [max(RF_KEYS[:7], key=lambda k, r=r: r.rf_weights[k]) for r in runs]
     for k in RF_KEYS:
-        lw = [r["rf_weights"][k] for r in runs]
-        cw = [r["control"]["rf_weights"][k] for r in runs] if "control" in runs[0] else []
+        lw = [r.rf_weights[k] for r in runs]
+        cw = ([r.control.rf_weights[k] for r in runs] if runs[0].control is not None
+              else [])
         big = f"{largest.count(k)}/{len(runs)}" if k in RF_KEYS[:7] else ""
         lines.append(f"| {k} | {ms(lw)} | {ms(cw) if cw else ''} | {big} |")
     return lines
@@ -152,27 +153,27 @@ def _variant_doc(name: str) -> str:
     return cell((STUDY_DIR / f"{name}.yaml").read_text().splitlines()[1].lstrip("# ").strip())
 
 
-def _phase_table(runs: list[dict]) -> list[str]:
+def _phase_table(runs: list[RunRecord]) -> list[str]:
     lines = ["| segment | iterations | targets / 1000 | collisions / 1000 | distinct patterns | "
              "cells visited | settle time (CNN units) | wall time (s) |",
              "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for seg in ("phase_1", "phase_2", "control"):
-        rows = [r[seg] for r in runs]
-        cells = ms([x["cells_visited"] for x in rows]) if "cells_visited" in rows[0] else ""
-        lines.append(f"| {seg} | {ms([x['iterations'] for x in rows])} | "
-                     f"{ms([x['targets_per_1000'] for x in rows])} | "
-                     f"{ms([x['collisions_per_1000'] for x in rows])} | "
-                     f"{ms([x['distinct_patterns'] for x in rows])} | {cells} | "
-                     f"{ms([x['settle_time_mean'] for x in rows])} | "
-                     f"{ms([x['wall_time_s'] for x in rows])} |")
+        rows = [r.segment(seg) for r in runs]
+
+        def col(key: str, rows: list = rows) -> str:
+            return ms([getattr(x, key) for x in rows])
+        lines.append(f"| {seg} | {col('iterations')} | {col('targets_per_1000')} | "
+                     f"{col('collisions_per_1000')} | {col('distinct_patterns')} | "
+                     f"{col('cells_visited')} | {col('settle_time_mean')} | "
+                     f"{col('wall_time_s')} |")
     return lines
 
 
-def _contacts_table(runs: list[dict]) -> list[str]:
-    names = list(runs[0]["phase_1"]["contacts_per_sensor"])
+def _contacts_table(runs: list[RunRecord]) -> list[str]:
+    names = list(runs[0].segment("phase_1").contacts_per_sensor)
     lines = ["| segment | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
     for seg in ("phase_1", "phase_2"):
-        tot = {n: sum(r[seg]["contacts_per_sensor"][n] for r in runs) for n in names}
+        tot = {n: sum(r.segment(seg).contacts_per_sensor[n] for r in runs) for n in names}
         lines.append(f"| {seg} (all seeds) | " + " | ".join(str(tot[n]) for n in names) + " |")
     return lines
 
@@ -195,8 +196,8 @@ def _motor_map_lines(main_dir: Path, n: int) -> list[str]:
             "action_high) |"]
 
 
-def _study_rows(study_dir: Path) -> dict[str, list[dict]]:
-    out: dict[str, list[dict]] = {}
+def _study_rows(study_dir: Path) -> dict[str, list[RunRecord]]:
+    out: dict[str, list[RunRecord]] = {}
     if not study_dir.exists():
         return out
     for job in sorted(study_dir.glob("*/summary.json"), key=lambda p: int(p.parent.name)):
@@ -206,7 +207,7 @@ def _study_rows(study_dir: Path) -> dict[str, list[dict]]:
     return out
 
 
-def _study_table(study: dict[str, list[dict]]) -> list[str]:
+def _study_table(study: dict[str, list[RunRecord]]) -> list[str]:
     head = "| variant | what changes | " + " | ".join(map(cell, CLAIMS.values())) + \
         " | k_F / max other k | abs(h) / abs(p) | phase-1 side+back contacts | " \
         "phase-1 cells visited | phase-1 targets / 1000 |"
@@ -214,15 +215,15 @@ def _study_table(study: dict[str, list[dict]]) -> list[str]:
     for name, runs in study.items():
         doc = _variant_doc(name)
         n = len(runs)
-        frac = [f"{sum(r['claims'][k] for r in runs)}/{n}" for k in CLAIMS]
-        ratio_k = [r["rf_weights"]["F"] / max(r["rf_weights"][k] for k in RF_KEYS[1:7])
+        frac = [f"{sum(r.claims[k] for r in runs)}/{n}" for k in CLAIMS]
+        ratio_k = [r.rf_weights["F"] / max(r.rf_weights[k] for k in RF_KEYS[1:7])
                    for r in runs]
-        ratio_h = [abs(r["rf_weights"]["target_distance"])
-                   / max(abs(r["rf_weights"]["target_orientation"]), 1e-12) for r in runs]
-        side = sum(sum(r["phase_1"]["contacts_per_sensor"][k] for k in ("L", "R", "BL", "BR"))
-                   for r in runs)
-        cells = np.median([r["phase_1"]["cells_visited"] for r in runs])
-        found = np.mean([r["phase_1"]["targets_per_1000"] for r in runs])
+        ratio_h = [abs(r.rf_weights["target_distance"])
+                   / max(abs(r.rf_weights["target_orientation"]), 1e-12) for r in runs]
+        side = sum(sum(r.segment("phase_1").contacts_per_sensor[k]
+                       for k in ("L", "R", "BL", "BR")) for r in runs)
+        cells = np.median([r.segment("phase_1").cells_visited for r in runs])
+        found = np.mean([r.segment("phase_1").targets_per_1000 for r in runs])
         lines.append(f"| {name} | {doc} | " + " | ".join(frac)
                      + f" | {np.median(ratio_k):.2f} | {np.median(ratio_h):.2f} | {side} | "
                      f"{cells:.0f} | {found:.2f} |")
@@ -236,7 +237,7 @@ APPETITIVE_REFERENCES = ("baseline", "window_with_us")
 APPETITIVE_CLAIMS = ("h_negative", "p_negative", "abs_h_gt_abs_p")
 
 
-def _appetitive_lines(study: dict[str, list[dict]]) -> list[str]:
+def _appetitive_lines(study: dict[str, list[RunRecord]]) -> list[str]:
     """Per row, the fraction of seeds where h < 0, p < 0 and |h| > |p| hold, with Wilson 95%
     intervals, and where all three hold."""
     rows = [n for n in (*APPETITIVE_REFERENCES, *APPETITIVE) if n in study]
@@ -251,28 +252,28 @@ def _appetitive_lines(study: dict[str, list[dict]]) -> list[str]:
         def frac(hits: int, n: int = n) -> str:
             lo, hi = wilson(hits, n)
             return f"{hits}/{n} [{lo:.2f}, {hi:.2f}]"
-        held = [sum(r["claims"][k] for r in runs) for k in APPETITIVE_CLAIMS]
-        every = sum(all(r["claims"][k] for k in APPETITIVE_CLAIMS) for r in runs)
-        ratio = np.median([abs(r["rf_weights"]["target_distance"])
-                           / max(abs(r["rf_weights"]["target_orientation"]), 1e-12)
+        held = [sum(r.claims[k] for r in runs) for k in APPETITIVE_CLAIMS]
+        every = sum(all(r.claims[k] for k in APPETITIVE_CLAIMS) for r in runs)
+        ratio = np.median([abs(r.rf_weights["target_distance"])
+                           / max(abs(r.rf_weights["target_orientation"]), 1e-12)
                            for r in runs])
         lines.append(f"| {name} | {_variant_doc(name)} | " + " | ".join(map(frac, held))
                      + f" | {frac(every)} | {ratio:.2f} |")
     return lines
 
 
-def _fault_lines(study: dict[str, list[dict]]) -> list[str]:
+def _fault_lines(study: dict[str, list[RunRecord]]) -> list[str]:
     if "fault_F" not in study or "baseline" not in study:
         return ["(the study did not include both `baseline` and `fault_F`)"]
     lines = ["| | k_F mean ± sd | k_F > 0 | k_F rank among the k_i (median) | F contacts sensed |",
              "|---|---:|---:|---:|---:|"]
     for name in ("baseline", "fault_F"):
         runs = study[name]
-        kf = [r["rf_weights"]["F"] for r in runs]
-        rank = [1 + sorted((r["rf_weights"][k] for k in RF_KEYS[:7]), reverse=True).index(
-            r["rf_weights"]["F"]) for r in runs]
-        hits = sum(r["phase_1"]["contacts_per_sensor"]["F"] + r["phase_2"]["contacts_per_sensor"]
-                   ["F"] for r in runs)
+        kf = [r.rf_weights["F"] for r in runs]
+        rank = [1 + sorted((r.rf_weights[k] for k in RF_KEYS[:7]), reverse=True).index(
+            r.rf_weights["F"]) for r in runs]
+        hits = sum(r.segment(seg).contacts_per_sensor["F"] for r in runs
+                   for seg in ("phase_1", "phase_2"))
         lines.append(f"| {name} | {ms(kf)} | {sum(k > 0 for k in kf)}/{len(kf)} | "
                      f"{np.median(rank):.0f} | {hits} |")
     return lines
@@ -317,9 +318,9 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
         f"Generated by `{command}` ({len(runs)} seeds, {wall / 60:.1f} min "
         f"{'of its jobs summed ' if summed else ''}on this machine); "
         "every number below comes from that run. Default config (`python -m neffer`), "
-        f"phase 1 until {first['phase_1']['rf_updates']} RF updates (median switch at "
-        f"iteration {int(np.median([r['phase_switch_iteration'] for r in runs]))}), phase 2 "
-        f"{first['phase_2']['iterations']} iterations; then every robot frozen on the "
+        f"phase 1 until {first.segment('phase_1').rf_updates} RF updates (median switch at "
+        f"iteration {int(np.median([r.phase_switch_iteration for r in runs]))}), phase 2 "
+        f"{first.segment('phase_2').iterations} iterations; then every robot frozen on the "
         f"`eval={suite['name']}` suite: {n_ep} episodes of {suite['iterations']} iterations "
         f"(the arenas {', '.join(suite['arenas'])} and {suite['layouts']} procedural layouts "
         f"per level, each from {suite['starts']} start poses; docs/evaluation.md).", "",
@@ -329,7 +330,7 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
         "phase-1 behaviour for as many iterations):", "", *_weights_table(runs), "",
         "![RF weights of all seeds](figures/reproduction_rf_weights.png)", "",
         "## Does learning pay?", "",
-        f"Every robot of seeds {runs[0]['seed']}..{runs[-1]['seed']} (the learner, its "
+        f"Every robot of seeds {runs[0].seed}..{runs[-1].seed} (the learner, its "
         "reflex-only control, the hand-designed controller, `neffer.designed`: the ceiling), "
         "frozen (greedy motor map), on the same episodes with the same random streams per "
         "seed and episode. Per level, mean ± sd over seeds of each seed's mean over the "
@@ -351,13 +352,13 @@ def write_doc(doc: Path, main_dir: Path, study_dir: Path | None, command: str,
            "variant against the default (`baseline`), paired over the seeds:", "",
            *_navigator_lines(nav_rows, adjusted), "",
            "Their claims of Fig. 4 are in the study table below."] if nav else []), "",
-        *([f"![frozen paths, seed {first['seed']}: learner, control, designed, on a few "
+        *([f"![frozen paths, seed {first.seed}: learner, control, designed, on a few "
            "episodes](figures/reproduction_evaluation_paths.png)", ""]
           if (figures / "reproduction_evaluation_paths.png").exists() else []),
         "The runs themselves (mean ± sd over seeds):", "", *_phase_table(runs), "",
         "Contact sensors that fired (iterations with the sensor on):", "",
         *_contacts_table(runs), "",
-        f"![training trajectory of seed {first['seed']}](figures/reproduction_trajectory.png)",
+        f"![training trajectory of seed {first.seed}](figures/reproduction_trajectory.png)",
         "",
         "What the motor maps learned:", "", *_motor_map_lines(main_dir, len(runs)), "",
     ]
@@ -412,7 +413,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.doc_only:
         jobs = [main_dir / "summary.json", *(out / "study").glob("*/summary.json"),
                 *(out / "navigator").glob("*/summary.json")]
-        wall = sum(json.loads(p.read_text())["wall_time_s"] for p in jobs)
+        wall = sum(Summary.read(p).wall_time_s for p in jobs)
         write_doc(Path(args.doc), main_dir, out / "study", "make reproduce", wall,
                   out / "navigator", summed=True)
         return

@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import argparse
 import fnmatch
-import json
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -48,9 +47,9 @@ from _runs import finished, run_logged
 from _stats import cell, ms, paired, write_doc_keeping_discussion
 from _suite import Family, merge, per_seed_of, score_cell
 
-from neffer.app import summary_runs
 from neffer.evaluation.statistics import paired_t, tost_paired, wilson
 from neffer.protocol import CLAIMS, RF_KEYS, claims_hold
+from neffer.protocol.summary import RunRecord, Summary
 from neffer.sensing import CS_NAMES, TARGET_WEIGHTS
 
 ARENAS = ("training", "heldout_easy", "heldout_hard")
@@ -136,9 +135,9 @@ def run_one(name: str, overrides: tuple[str, ...], seeds: str, out: Path,
                                 *overrides, f"hydra.run.dir={run_dir}", *extra], name)
 
 
-def load(out: Path, name: str) -> list[dict] | None:
+def load(out: Path, name: str) -> list[RunRecord] | None:
     path = out / name / "summary.json"
-    return summary_runs(json.loads(path.read_text())) if path.exists() else None
+    return Summary.read(path).runs if path.exists() else None
 
 
 # ---------------------------------------------------------------------------- pruning
@@ -163,7 +162,7 @@ def prune_suite(out: Path) -> dict[str, Any] | None:
     names = ["prune/k0", *(n for ns in _prune_names(out).values() for n in ns)]
     sources = {}
     for name in names:
-        seeds = [r["seed"] for r in load(out, name)]
+        seeds = [r.seed for r in load(out, name)]
         sources[name.split("/", 1)[1]] = [(s, out / name) for s in seeds]
     return merge(sources)
 
@@ -209,7 +208,7 @@ def prune_tables(out: Path) -> list[str]:
              f"episodes of {suite['iterations']} iterations: the arenas "
              f"{', '.join(suite['arenas'])} and {suite['layouts']} procedural layouts per "
              f"level, each from {suite['starts']} start poses; docs/evaluation.md), {n} seeds "
-             f"({base[0]['seed']}..{base[-1]['seed']}), all scored with the same per-layout gaps "
+             f"({base[0].seed}..{base[-1].seed}), all scored with the same per-layout gaps "
              "(0 = the reflexes alone, 1 = the hand-designed controller; a seed's control and "
              f"designed robot are the same in every run: records that differ: "
              f"{rep['mismatches']}).", ""]
@@ -319,10 +318,10 @@ def prune_tables(out: Path) -> list[str]:
               "| CS | weight after phase 1 | " + " | ".join(f"pruned at k = {k}" for k in ks)
               + " |", "|---|---:|" + "---:|" * len(ks)]
     for cs, key in zip(CS_NAMES, RF_KEYS, strict=True):
-        line = f"| {cs} | {ms([r['phase1_rf_weights'][key] for r in base])} |"
+        line = f"| {cs} | {ms([r.phase1_rf_weights[key] for r in base])} |"
         for k in ks:
             runs = load(out, f"prune/lowest_k{k}")
-            line += f" {sum(cs in r['pruned'] for r in runs)} |"
+            line += f" {sum(cs in r.pruned for r in runs)} |"
         lines.append(line)
     return lines
 
@@ -371,9 +370,9 @@ def prune_figure(out: Path, path: Path) -> bool:
 
 
 # ---------------------------------------------------------------------------- stop
-def _frozen(runs: list[dict], arena: str, m: str) -> np.ndarray:
+def _frozen(runs: list[RunRecord], arena: str, m: str) -> np.ndarray:
     """The protocol's per-arena evaluation of each seed (the runs with ``eval=none``)."""
-    return np.array([r[f"eval_{arena}"][m] for r in runs], float)
+    return np.array([getattr(r.segment(f"eval_{arena}"), m) for r in runs], float)
 
 
 def _signs(w: dict[str, float], tol: float) -> tuple[int, ...]:
@@ -389,11 +388,11 @@ def stop_tune_table(out: Path) -> list[str]:
     long = load(out, "stop_tune/long")
     if long is None:
         return ["(the stop study has not run)"]
-    ref = {r["seed"]: r["phase1_rf_weights"] for r in long}
+    ref = {r.seed: r.phase1_rf_weights for r in long}
     n = len(long)
     lines = [f"Phase 1 alone, seeds {min(ref)}..{max(ref)}. The reference is each seed's weights "
              f"after {LONG_UPDATES} RF updates (median iteration "
-             f"{int(np.median([r['phase_switch_iteration'] for r in long]))}). Per window W "
+             f"{int(np.median([r.phase_switch_iteration for r in long]))}). Per window W "
              "(updates) and tolerance: the median iteration and RF update at which phase 1 "
              "ended, the seeds whose signs at the stop (at the tolerance 0.05) are the "
              "reference's, the seeds whose order of the four largest weights is the "
@@ -412,17 +411,17 @@ def stop_tune_table(out: Path) -> list[str]:
     rows = [row for row in rows if row[2] is not None]
     scores = []
     for w, tol, runs in rows:
-        signs = sum(_signs(r["phase1_rf_weights"], 0.05) == _signs(ref[r["seed"]], 0.05)
+        signs = sum(_signs(r.phase1_rf_weights, 0.05) == _signs(ref[r.seed], 0.05)
                     for r in runs)
-        top = sum(_ranks(r["phase1_rf_weights"])[:4] == _ranks(ref[r["seed"]])[:4]
+        top = sum(_ranks(r.phase1_rf_weights)[:4] == _ranks(ref[r.seed])[:4]
                   for r in runs)
-        claims = sum(claims_hold(r["phase1_rf_weights"]) == ref_claims[r["seed"]]
+        claims = sum(claims_hold(r.phase1_rf_weights) == ref_claims[r.seed]
                      for r in runs)
-        reached = sum(r["phase1_reached_rf_updates"] for r in runs)
-        stop = int(np.median([r["phase_switch_iteration"] for r in runs]))
+        reached = sum(r.phase1_reached_rf_updates for r in runs)
+        stop = int(np.median([r.phase_switch_iteration for r in runs]))
         scores.append((w, tol, stop, signs, claims))
         lines.append(f"| {w} | {tol} | {stop} | "
-                     f"{int(np.median([r['phase1_rf_update_count'] for r in runs]))} | "
+                     f"{int(np.median([r.phase1_rf_update_count for r in runs]))} | "
                      f"{signs}/{n} | {top}/{n} | {claims}/{n} | {reached}/{n} |")
     if scores and scores[0][0] == "fixed count":
         _, _, _, f_signs, f_claims = scores[0]
@@ -442,10 +441,10 @@ def stop_eval_tables(out: Path) -> list[str]:
     if fixed is None or stable is None:
         return ["(the stop criterion's evaluation has not run)"]
     n = len(fixed)
-    it_f = [r["phase_switch_iteration"] for r in fixed]
-    it_s = [r["phase_switch_iteration"] for r in stable]
-    up_f = [r["phase1_rf_update_count"] for r in fixed]
-    up_s = [r["phase1_rf_update_count"] for r in stable]
+    it_f = [r.phase_switch_iteration for r in fixed]
+    it_s = [r.phase_switch_iteration for r in stable]
+    up_f = [r.phase1_rf_update_count for r in fixed]
+    up_s = [r.phase1_rf_update_count for r in stable]
     c = paired(it_s, it_f)
     lines = [f"The whole protocol on the evaluation seeds ({n}), phase 1 ended by the fixed "
              "count (the paper's, the default) or by `phase1_stop=stable` with its defaults:",
@@ -503,7 +502,7 @@ def stop_figure(out: Path, path: Path) -> bool:
                               ("stop_tune/w20_tol0.05", ":", "stable, W = 20, tol = 0.05")):
         runs = load(out, name)
         if runs:
-            t = np.median([r["phase_switch_iteration"] for r in runs])
+            t = np.median([r.phase_switch_iteration for r in runs])
             ax.axvline(t, color="k", ls=style, lw=1)
             bx.axvline(t, color="k", ls=style, lw=1, label=f"phase 1 ends (median): {what}")
     bx.legend(fontsize=7, loc="lower right")
@@ -517,12 +516,12 @@ def stop_figure(out: Path, path: Path) -> bool:
     return True
 
 
-def _claims1(r: dict) -> dict[str, bool]:
-    return claims_hold(r["phase1_rf_weights"])
+def _claims1(r: RunRecord) -> dict[str, bool]:
+    return claims_hold(r.phase1_rf_weights)
 
 
-def _claims2(r: dict) -> dict[str, bool]:
-    return r["claims"]
+def _claims2(r: RunRecord) -> dict[str, bool]:
+    return r.claims
 
 
 # ---------------------------------------------------------------------------- placement
@@ -535,9 +534,9 @@ def _k_ratio(w: dict[str, float]) -> float:
     return w["F"] / max(others) if max(others) > 0 else float("nan")
 
 
-def _largest(runs: list[dict]) -> str:
+def _largest(runs: list[RunRecord]) -> str:
     """Which obstacle weight is the largest at the end of phase 2, over the seeds."""
-    top = [max(_obstacle(r["rf_weights"]).items(), key=lambda kv: kv[1])[0] for r in runs]
+    top = [max(_obstacle(r.rf_weights).items(), key=lambda kv: kv[1])[0] for r in runs]
     counts = sorted({k: top.count(k) for k in top}.items(), key=lambda kv: -kv[1])
     return ", ".join(f"{k} {c}" for k, c in counts)
 
@@ -559,13 +558,13 @@ def place_tables(out: Path) -> list[str]:
              + " | largest k | k_F / max other k | median front k | phase-1 contacts |",
              "|---|" + "---:|" * (len(CLAIMS) + 1) + "---|---|---|"]
     for name, runs in rows.items():
-        claims = " | ".join(f"{sum(r['claims'][c] for r in runs)}/{n}" for c in CLAIMS)
-        ratio = np.median([_k_ratio(r["rf_weights"]) for r in runs])
-        sensors = [s for s in runs[0]["phase_1"]["contacts_per_sensor"]
+        claims = " | ".join(f"{sum(r.claims[c] for r in runs)}/{n}" for c in CLAIMS)
+        ratio = np.median([_k_ratio(r.rf_weights) for r in runs])
+        sensors = [s for s in runs[0].segment("phase_1").contacts_per_sensor
                    if s not in ("L", "R", "BL", "BR")]
-        felt = ", ".join(f"{s} {sum(r['phase_1']['contacts_per_sensor'][s] for r in runs)}"
+        felt = ", ".join(f"{s} {sum(r.segment('phase_1').contacts_per_sensor[s] for r in runs)}"
                          for s in sensors)
-        front = ", ".join(f"{s} {np.median([r['rf_weights'][s] for r in runs]):.0f}"
+        front = ", ".join(f"{s} {np.median([r.rf_weights[s] for r in runs]):.0f}"
                           for s in sensors)
         lines.append(f"| {name} | {claims} | {_largest(runs)} | {ratio:.2f} | {front} | "
                      f"{felt} |")
@@ -606,15 +605,15 @@ def place_figure(out: Path, path: Path) -> bool:
 
     names: list[str] = []
     for runs in rows.values():
-        names += [k for k in _obstacle(runs[0]["rf_weights"]) if k not in names]
+        names += [k for k in _obstacle(runs[0].rf_weights) if k not in names]
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.2))
     width = 0.8 / len(rows)
     x = np.arange(len(names))
     for i, (layout, runs) in enumerate(rows.items()):
-        med = [np.median([r["rf_weights"][k] for r in runs]) if k in runs[0]["rf_weights"]
+        med = [np.median([r.rf_weights[k] for r in runs]) if k in runs[0].rf_weights
                else np.nan for k in names]
-        felt = [sum(r["phase_1"]["contacts_per_sensor"].get(k, 0) for r in runs)
-                if k in runs[0]["rf_weights"] else np.nan for k in names]
+        felt = [sum(r.segment("phase_1").contacts_per_sensor.get(k, 0) for r in runs)
+                if k in runs[0].rf_weights else np.nan for k in names]
         ax.bar(x + i * width, med, width, label=layout)
         bx.bar(x + i * width, felt, width, label=layout)
     for a, title in ((ax, "median RF weight at the end of phase 2"),
@@ -718,8 +717,7 @@ def write_doc(doc: Path, out: Path, command: str) -> None:
         # the pruning section needs its k = 0 run; the others their runs
         ready = "prune/k0" in runs if name == "prune" else bool(runs)
         if ready:
-            wall = sum(json.loads((out / n / "summary.json").read_text())["wall_time_s"]
-                       for n in runs)
+            wall = sum(Summary.read(out / n).wall_time_s for n in runs)
             made.append(f"{name}: {len(runs)} runs, {wall / 60:.1f} min of run time")
             section = build[name]()
         elif name in kept:

@@ -86,6 +86,7 @@ if TYPE_CHECKING:  # what the names are, for type checkers and readers
         feature_dim,
         pattern_feature,
     )
+    from neffer.perception.settle import settle
     from neffer.policies import (
         NO_POLICY,
         Decision,
@@ -107,6 +108,7 @@ if TYPE_CHECKING:  # what the names are, for type checkers and readers
         ResumeError,
         claims_hold,
     )
+    from neffer.protocol.summary import RunRecord, SegmentRecord, Summary, SummaryError
     from neffer.reflexes import (
         US_NONE,
         US_PROXIMITY,
@@ -184,6 +186,7 @@ _EXPORTS: dict[str, str] = {
     "NotSettledError": "neffer.perception",
     "OdeintSettle": "neffer.perception",
     "Settled": "neffer.perception",
+    "settle": "neffer.perception.settle",
     "TemplateError": "neffer.perception",
     "TuringLayer": "neffer.perception",
     "TuringParams": "neffer.perception",
@@ -211,6 +214,10 @@ _EXPORTS: dict[str, str] = {
     "ProtocolConfig": "neffer.protocol",
     "ResumeError": "neffer.protocol",
     "claims_hold": "neffer.protocol",
+    "RunRecord": "neffer.protocol.summary",
+    "SegmentRecord": "neffer.protocol.summary",
+    "Summary": "neffer.protocol.summary",
+    "SummaryError": "neffer.protocol.summary",
     "US_NONE": "neffer.reflexes",
     "US_PROXIMITY": "neffer.reflexes",
     "ReflexAction": "neffer.reflexes",
@@ -263,8 +270,9 @@ __all__ = [
     "AFFERENT_MODES", "Scaling", "scale",
     "cs_vector", "scale_readings", "afferent_map", "sensor_like", "pruned_mask",
     # perception
-    "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
-    "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle", "OdeintSettle",
+    "RDCNN", "settle", "Settled", "NotSettledError", "TemplateError", "TuringParams",
+    "TuringReport", "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle",
+    "OdeintSettle",
     "FEATURES", "feature_dim", "pattern_feature", "TuringLayer", "Encoder", "ENCODERS",
     "winner_change_fraction",
     # world
@@ -284,7 +292,7 @@ __all__ = [
     # loop and protocol
     "Agent", "Iteration", "Loop", "Modes", "Perception", "RobotRNG", "Experiment", "ProtocolConfig",
     "Interrupted", "ResumeError", "CLAIMS", "RF_KEYS", "claims_hold", "PRUNE_RULES",
-    "STOP_RULES",
+    "STOP_RULES", "Summary", "RunRecord", "SegmentRecord", "SummaryError",
     # tuning
     "Tuner", "TuningConfig", "FullTemplates", "TuringScalars", "PolicyObjective",
     "ReadoutObjective", "ReplayBuffer", "BlackBoxTuner", "BlackBoxConfig", "save_templates",

@@ -33,7 +33,6 @@ import csv
 import datetime
 import json
 import logging
-import math
 import os
 import shlex
 import sys
@@ -60,9 +59,9 @@ from neffer.config import (
     to_plain,
 )
 from neffer.perception import turing_analysis
+from neffer.perception.settle import settle
 from neffer.protocol import (
     CHECKPOINT,
-    CLAIMS,
     METRICS,
     Experiment,
     Interrupted,
@@ -70,11 +69,12 @@ from neffer.protocol import (
     make_logger,
 )
 from neffer.protocol.checkpoint import load_checkpoint
+from neffer.protocol.summary import SUMMARY, Summary, arena_verdicts, strict_json, verdict_lines
 from neffer.sensing import afferent_map, sensor_like
 from neffer.tuning import TuringScalars, save_templates, unstable_modes
 
 __all__ = ["ConfigCheck", "config_dirs", "group_options", "main", "resume_arguments",
-           "run_demo", "run_experiment", "strict_json", "summary_runs", "version", "warm_up"]
+           "run_demo", "run_experiment", "version", "warm_up"]
 
 EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
@@ -222,7 +222,7 @@ def warm_up(parts: Components, task: str = "experiment") -> bool:
             cs = sensor_like(2, torch.Generator().manual_seed(0), scaling=w.scaling,
                              obstacle_range=w.obstacle_range, target_range=w.target_range,
                              n_obstacle=len(w.sensors))
-            parts.net.settle(afferent_map(cs, size=parts.net.size, cells=w.afferent_cells),
+            settle(parts.net, afferent_map(cs, size=parts.net.size, cells=w.afferent_cells),
                              **parts.settle)
         else:
             b = len(parts.seeds) * (2 if parts.protocol.control else 1)
@@ -235,25 +235,6 @@ def warm_up(parts: Components, task: str = "experiment") -> bool:
                 loop.step(learning)
             loop.step(Modes.fill(b, policy=mm))
     return notice.t0 is not None
-
-
-def strict_json(value: Any) -> Any:
-    """``value`` with every non-finite float (NaN, +-inf: a statistic without data) as None,
-    so that ``json.dumps(..., allow_nan=False)`` writes strict JSON (``null``)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: strict_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [strict_json(v) for v in value]
-    return value
-
-
-def _write_summary(path: Path, summary: dict[str, Any]) -> dict[str, Any]:
-    """Write ``summary`` as strict JSON; return what was written."""
-    summary = strict_json(summary)
-    path.write_text(json.dumps(summary, indent=2, allow_nan=False))
-    return summary
 
 
 # ----------------------------------------------------------------------------- experiment
@@ -286,41 +267,37 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
         interrupted = str(exc)
         runs = exp.summaries()
     wall = time.perf_counter() - t0
-    for r in runs:
-        r["claims_failed"] = failed_claims(r)
-    summary = {"layout": "runs", "seeds": parts.seeds, "runs": runs,
-               "aggregate": aggregate(runs)}
-    arenas = _eval_arenas(runs)
-    if parts.suite.empty:  # else the suite's verdict, below, once it has run
-        summary["verdict"] = {"on": "arenas", "seeds": [
-            {"seed": r["seed"], "arenas": arena_verdicts(r, arenas)} for r in runs]}
-    summary["wall_time_s"] = wall
-    summary["templates"] = _templates_summary(exp.agent)
+    job: dict[str, Any] = {"wall_time_s": wall, "templates": _templates_summary(exp.agent),
+                           "partial": interrupted is not None}
     if exp.agent.tuner is not None:
-        _write_tuning(exp.agent.tuner, out_dir, summary)
-    summary["partial"] = interrupted is not None
+        job["tuning"] = _write_tuning(exp.agent.tuner, out_dir)
     hint = f"continue with: {resume_command(out_dir)}"
     if interrupted:
         stage = exp.stages[min(exp.progress.stage, len(exp.stages) - 1)]
-        summary["stopped_at"] = {"stage": stage, "iteration": int(exp.progress.t)}
-        summary["interrupted"] = f"{interrupted}; {hint}"
-    summary = _write_summary(out_dir / "summary.json", summary)
+        job["stopped_at"] = {"stage": stage, "iteration": int(exp.progress.t)}
+        job["interrupted"] = f"{interrupted}; {hint}"
+    summary = Summary.from_runs(runs, **job)
+    if parts.suite.empty:  # else the suite's verdict, below, once it has run
+        summary = summary.replace(verdict={"on": "arenas", "seeds": [
+            {"seed": r.seed, "arenas": arena_verdicts(r)} for r in summary.runs]})
+    written_summary = summary.write(out_dir / SUMMARY)
     evaluated = None
     if interrupted is None and not parts.suite.empty:
         # the training's summary is on disk first: a Ctrl-C in the suite loses nothing (a
         # resume of the finished run evaluates again)
         evaluated = _evaluate_suite(parts, exp, out_dir, progress_bar)
-        summary["evaluation"] = {k: evaluated[k] for k in (
-            "suite", "levels", "procedural_levels", "by_level", "primary_endpoint",
-            "fallback_layouts", "wall_time_s") if k in evaluated}
         from neffer.evaluation.trained import verdict as suite_verdict
 
-        summary["verdict"] = {"on": "suite", **suite_verdict(evaluated)}
-        summary = _write_summary(out_dir / "summary.json", summary)
+        summary = summary.replace(
+            evaluation={k: evaluated[k] for k in (
+                "suite", "levels", "procedural_levels", "by_level", "primary_endpoint",
+                "fallback_layouts", "wall_time_s") if k in evaluated},
+            verdict={"on": "suite", **suite_verdict(evaluated)})
+        written_summary = summary.write(out_dir / SUMMARY)
     history = exp.weight_history()[:, : exp.n]
     partial = " (partial)" if interrupted else ""
     rf_weights_png(out_dir / "rf_weights.png", history, parts.world.rf_keys,
-                   [r["phase_switch_iteration"] for r in runs], parts.seeds,
+                   [r.phase_switch_iteration for r in summary.runs], parts.seeds,
                    title=(f"seed {parts.seeds[0]}" if len(runs) == 1 else
                           f"{len(runs)} seeds") + partial)
     from neffer.viz.plots import learning_curves, learning_curves_png
@@ -329,7 +306,7 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
     metrics_csv = out_dir / "metrics.csv"
     if metrics_csv.is_file() and learning_curves_png(
             out_dir / "learning_curves.png", learning_curves(metrics_csv),
-            [r["phase_switch_iteration"] for r in runs],
+            [r.phase_switch_iteration for r in summary.runs],
             title=f"{len(runs)} seed(s): targets and collisions per 1000 training iterations "
                   f"(band: lowest to highest seed){partial}"):
         written.append("learning_curves.png")
@@ -340,7 +317,8 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
             written.append(name)
             trajectory_png(out_dir / name, parts.layout, parts.world, traj[:, i],
                            title=f"{parts.layout.name}, seed {seed}: {traj.shape[0]} training "
-                                 f"iterations (phase 2 from {runs[i]['phase_switch_iteration']})"
+                                 f"iterations (phase 2 from "
+                                 f"{summary.runs[i].phase_switch_iteration})"
                                  f"{partial}")
     for name in parts.eval_layouts:
         track = exp.records.eval_track(f"eval_{name}")
@@ -352,14 +330,13 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
                                   parts.world, paths,
                                   title=f"{name}, seed {parts.seeds[0]}: {track.shape[0]} "
                                         f"frozen iterations{partial}")
-    _print_experiment(runs, out_dir, wall, logger.output, evaluated,
-                      _short_list(written))
+    _print_experiment(summary, out_dir, logger.output, evaluated, _short_list(written))
     if interrupted:
-        where = summary["stopped_at"]
+        where = summary.stopped_at
         print(f"neffer: {interrupted} at {where['stage']} iteration {where['iteration']} "
               f"(summary.json is partial); {hint}", file=sys.stderr)
         sys.exit(EXIT_INTERRUPTED)
-    return summary
+    return written_summary
 
 
 def _evaluate_suite(parts: Components, exp: Experiment, out_dir: Path,
@@ -444,9 +421,9 @@ def _templates_summary(agent: Any) -> dict[str, Any]:
             "unstable_modes": unstable_modes(agent.net), "turing": turing}
 
 
-def _write_tuning(tuner: Any, out_dir: Path, summary: dict[str, Any]) -> None:
-    """``templates.pt`` (loads with ``neffer.tuning.load_templates``), ``tuning.csv`` (one row
-    per gradient step or black-box trial) and ``summary["tuning"]``."""
+def _write_tuning(tuner: Any, out_dir: Path) -> dict[str, Any]:
+    """Write ``templates.pt`` (loads with ``neffer.tuning.load_templates``) and ``tuning.csv``
+    (one row per gradient step or black-box trial); return the summary's ``tuning``."""
     info = tuner.describe()
     save_templates(tuner.net, out_dir / "templates.pt", method=info["method"],
                    parametrisation=info["parametrisation"])
@@ -455,106 +432,7 @@ def _write_tuning(tuner: Any, out_dir: Path, summary: dict[str, Any]) -> None:
             writer = csv.DictWriter(fh, fieldnames=list(tuner.log[0]))
             writer.writeheader()
             writer.writerows(tuner.log)
-    summary["tuning"] = {**tuner.totals, **info}
-
-
-def summary_runs(summary: dict[str, Any]) -> list[dict[str, Any]]:
-    """The runs of a ``summary.json`` (``layout: "runs"``), one dict per seed, each with the
-    job's own keys (``templates``, ``tuning``, ``wall_time_s``, ``partial``) beside its
-    own."""
-    if summary.get("layout") != "runs":
-        raise ValueError(f"summary_runs: not an experiment summary (layout "
-                         f"{summary.get('layout')!r}, expected 'runs')")
-    job = {k: v for k, v in summary.items() if k not in ("layout", "seeds", "runs",
-                                                          "aggregate")}
-    return [{**job, **run} for run in summary["runs"]]
-
-
-def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """Across the seeds of a run: the fraction of seeds where each claim of Fig. 4 holds, and
-    per segment the mean targets and collisions per 1000 iterations (None without data)."""
-    def mean(values: list[Any]) -> float | None:
-        vals = [v for v in values if v is not None and not math.isnan(v)]
-        return sum(vals) / len(vals) if vals else None
-
-    out: dict[str, Any] = {"seeds": len(runs), "claims_fraction": {
-        k: sum(r["claims"][k] for r in runs) / len(runs) for k in CLAIMS}}
-    for seg in _segments(runs):
-        out[seg] = {m: mean([r[seg][m] for r in runs])
-                    for m in ("targets_per_1000", "collisions_per_1000", "cells_visited")}
-    return out
-
-
-def _segments(runs: list[dict[str, Any]]) -> list[str]:
-    return [k for k in runs[0] if isinstance(runs[0][k], dict) and "targets_per_1000" in
-            runs[0][k]]
-
-
-def _eval_arenas(runs: list[dict[str, Any]]) -> list[str]:
-    """The arenas of the protocol's frozen evaluation, in the order the runs hold them."""
-    return [k[len("eval_"):] for k in runs[0] if k.startswith("eval_")] if runs else []
-
-
-def _count(seg: dict[str, Any], key: str) -> int:
-    """A segment's count of ``key`` (``targets``, ``collisions``), from its rate if absent."""
-    if key in seg:
-        return int(seg[key])
-    return round(seg[f"{key}_per_1000"] * seg["iterations"] / 1000)
-
-
-def arena_verdicts(run: dict[str, Any], arenas: Sequence[str]) -> list[dict[str, Any]]:
-    """Per arena of the protocol's frozen evaluation (one episode each), whether learning
-    paid on this seed (more targets than the reflex-only control and no more collisions),
-    with the counts and the reason, as ``summary.json`` keeps them (``verdict``)."""
-    out = []
-    for a in arenas:
-        lr, ct = run.get(f"eval_{a}"), run.get(f"control_eval_{a}")
-        if not lr or not ct or not lr["iterations"]:
-            continue
-        dz = run.get(f"designed_eval_{a}")
-        n = lr["iterations"]
-        lt, lc, ctt, ctc = (_count(lr, "targets"), _count(lr, "collisions"),
-                            _count(ct, "targets"), _count(ct, "collisions"))
-        more = lr["targets_per_1000"] > ct["targets_per_1000"]
-        no_more = lr["collisions_per_1000"] <= ct["collisions_per_1000"]
-        reason = (f"{'more' if more else 'no more'} targets ({lt} against the control's {ctt})"
-                  f" {'and' if more == no_more else 'but'} "
-                  f"{'no more' if no_more else 'more'} collisions ({lc} against {ctc}) in "
-                  f"{n} iterations; one target is {1000 / n:.1f} per 1000 here")
-        out.append({"arena": a, "paid": more and no_more, "reason": reason,
-                    "learner": {"targets": lt, "collisions": lc, "iterations": n},
-                    "control": {"targets": ctt, "collisions": ctc,
-                                "iterations": ct["iterations"]},
-                    "designed": ({"targets": _count(dz, "targets"),
-                                  "collisions": _count(dz, "collisions"),
-                                  "iterations": dz["iterations"]} if dz else None),
-                    "rates": {"learner": [lr["targets_per_1000"], lr["collisions_per_1000"]],
-                              "control": [ct["targets_per_1000"], ct["collisions_per_1000"]],
-                              "designed": ([dz["targets_per_1000"], dz["collisions_per_1000"]]
-                                           if dz else None)}})
-    return out
-
-
-def verdict(run: dict[str, Any], arenas: Sequence[str]) -> list[str]:
-    """Lines saying, per arena, the learner's frozen targets and collisions per 1000
-    iterations against its reflex-only control's (and the designed controller's), whether
-    learning paid on this seed (more targets and no more collisions) and why
-    (:func:`arena_verdicts`)."""
-    lines = []
-    for v in arena_verdicts(run, arenas):
-        (lt, lc), (ct, cc) = v["rates"]["learner"], v["rates"]["control"]
-        dz = v["rates"]["designed"]
-        ceiling = f"; designed {dz[0]:.1f} / {dz[1]:.1f}" if dz else ""
-        lines.append(f"  {v['arena']:<14} learner {lt:5.1f} targets, {lc:5.1f} collisions per "
-                     f"1000; control {ct:.1f} / {cc:.1f}{ceiling}: learning "
-                     f"{'paid' if v['paid'] else 'did not pay'}")
-        lines.append(f"  {'':<14} because: {v['reason']}")
-    return lines
-
-
-def failed_claims(run: dict[str, Any]) -> list[str]:
-    """The claims of Fig. 4 that do not hold on this seed, by their names (``CLAIMS``)."""
-    return [CLAIMS[k] for k, held in run["claims"].items() if not held]
+    return {**tuner.totals, **info}
 
 
 def _short_list(names: list[str], keep: int = 3) -> list[str]:
@@ -574,49 +452,47 @@ def _report(lines: list[str]) -> None:
             handler.flush()
 
 
-def _print_experiment(runs: list[dict[str, Any]], out_dir: Path, wall: float,
-                      metrics: str = METRICS, evaluated: dict[str, Any] | None = None,
+def _print_experiment(summary: Summary, out_dir: Path, metrics: str = METRICS,
+                      evaluated: dict[str, Any] | None = None,
                       written: Sequence[str] = ()) -> None:
-    out = [f"\nneffer experiment: {len(runs)} seed(s), {wall:.1f} s",
+    runs = summary.runs
+    out = [f"\nneffer experiment: {len(runs)} seed(s), {summary.wall_time_s:.1f} s",
            f"  {'segment':<26}{'iterations':>11}{'targets/1000':>14}{'collisions/1000':>17}"
            f"{'patterns':>10}{'cells':>8}"]
-    for seg in _segments(runs):
-        rows = [r[seg] for r in runs]
-        n = sum(r["iterations"] for r in rows) / len(rows)
-        tg = sum(r["targets_per_1000"] for r in rows) / len(rows)
-        co = sum(r["collisions_per_1000"] for r in rows) / len(rows)
+    for seg in runs[0].segments:
+        rows = [r.segment(seg) for r in runs]
+
+        def mean(key: str, rows: list = rows) -> float:
+            return sum(getattr(x, key) for x in rows) / len(rows)
         # None: the encoder reads no settled pattern, so there are no patterns to count
-        pa = (f"{sum(r['distinct_patterns'] for r in rows) / len(rows):>10.0f}"
-              if rows[0]["distinct_patterns"] is not None else f"{'-':>10}")
-        ce = sum(r["cells_visited"] for r in rows) / len(rows)
-        out.append(f"  {seg:<26}{n:>11.0f}{tg:>14.2f}{co:>17.2f}{pa}{ce:>8.0f}")
+        pa = (f"{mean('distinct_patterns'):>10.0f}" if rows[0].distinct_patterns is not None
+              else f"{'-':>10}")
+        out.append(f"  {seg:<26}{mean('iterations'):>11.0f}{mean('targets_per_1000'):>14.2f}"
+                   f"{mean('collisions_per_1000'):>17.2f}{pa}{mean('cells_visited'):>8.0f}")
     for r in runs:
-        w = " ".join(f"{k}={v:+.3g}" for k, v in r["rf_weights"].items())
-        held = sum(r["claims"].values())
-        fails = failed_claims(r)
-        failing = f"; fails: {', '.join(fails)}" if fails else ""
-        pruned = f"; pruned: {' '.join(r['pruned'])}" if r.get("pruned") else ""
-        out.append(f"  seed {r['seed']}: RF {w}  ({held}/{len(r['claims'])} claims hold"
-                   f"{failing}{pruned})")
-    arenas = _eval_arenas(runs)
+        w = " ".join(f"{k}={v:+.3g}" for k, v in r.rf_weights.items())
+        failing = f"; fails: {', '.join(r.claims_failed)}" if r.claims_failed else ""
+        pruned = f"; pruned: {' '.join(r.pruned)}" if r.pruned else ""
+        out.append(f"  seed {r.seed}: RF {w}  ({sum(r.claims.values())}/{len(r.claims)} "
+                   f"claims hold{failing}{pruned})")
     for r in runs if evaluated is None else []:  # the suite's verdict, where there is one
-        lines = verdict(r, arenas)
+        lines = verdict_lines(r)
         if lines:
-            out.append(f"  verdict, seed {r['seed']} (frozen evaluation, one episode per "
+            out.append(f"  verdict, seed {r.seed} (frozen evaluation, one episode per "
                        "arena):")
             out += lines
     if evaluated is not None:
-        from neffer.evaluation.trained import verdict_lines
+        from neffer.evaluation.trained import verdict_lines as suite_lines
 
         suite = evaluated["suite"]
         out.append(f"  verdict on the {suite['name']} suite ({len(evaluated['episodes'])} "
                    f"episodes, {len(runs)} seed(s); normalised targets score: 0 the reflexes "
                    f"alone, 1 the designed controller; 95% t interval):")
-        out += verdict_lines(evaluated)
-    files = [metrics, "summary.json", "rf_weights.png", *written]
+        out += suite_lines(evaluated)
+    files = [metrics, SUMMARY, "rf_weights.png", *written]
     if evaluated is not None:
         files += ["evaluation.json", "evaluation_paths.png"]
-    out.append(f"  wrote {', '.join(files)} in {out_dir} (the verdict is in summary.json "
+    out.append(f"  wrote {', '.join(files)} in {out_dir} (the verdict is in {SUMMARY} "
                "and app.log)")
     _report(out)
 
@@ -654,7 +530,7 @@ def run_demo(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     with torch.no_grad(), tqdm(total=demo.n_inputs, desc="settling", unit="pattern") as bar:
         try:
             for start in range(0, demo.n_inputs, demo.chunk):
-                res = net.settle(x0[start:start + demo.chunk], **kwargs)
+                res = settle(net, x0[start:start + demo.chunk], **kwargs)
                 patterns.append(res.pattern)
                 times.append(res.time)
                 converged.append(res.converged)
@@ -688,7 +564,8 @@ def run_demo(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         "templates": to_plain(cfg.perception),
         "gallery": str(gallery),
     }
-    summary = _write_summary(out_dir / "summary.json", summary)
+    summary = strict_json(summary)
+    (out_dir / SUMMARY).write_text(json.dumps(summary, indent=2, allow_nan=False))
     _print_demo(summary, top[:demo.top], net.size, out_dir)
     if interrupted:
         sys.exit(EXIT_INTERRUPTED)

@@ -27,6 +27,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from neffer.protocol.config import CLAIMS
+from neffer.protocol.summary import RunRecord, Summary, SummaryError
 
 __all__ = ["CollectError", "CollectSweep", "arm_table", "arms", "collect", "find_jobs",
            "job_row", "main", "markdown_table", "seed_values", "write_csv"]
@@ -103,37 +104,35 @@ def job_row(job: Path, name: str) -> dict[str, Any]:
         summary = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise CollectError(f"{path}: does not read as JSON: {exc}") from exc
-    if summary.get("layout") == "runs":
-        return {**row, **_experiment_figures(summary)}
+    if isinstance(summary, dict) and summary.get("layout") == "runs":
+        try:
+            return {**row, **_experiment_figures(Summary.from_json(summary, str(path)))}
+        except SummaryError as exc:
+            raise CollectError(str(exc)) from exc
     return {**row, "status": "partial" if summary.get("interrupted") else "ok",
             **{k: summary.get(k) for k in _DEMO}}
 
 
-def _experiment_figures(summary: dict[str, Any]) -> dict[str, Any]:
+def _experiment_figures(summary: Summary) -> dict[str, Any]:
     """The key figures of an experiment's summary, each the mean over its seeds."""
-    from neffer.app import summary_runs
-
-    runs = summary_runs(summary)
-    agg = summary.get("aggregate", {})
-    out: dict[str, Any] = {"status": "partial" if summary.get("partial") else "ok",
-                           "seeds": " ".join(str(s) for s in summary.get("seeds", []))}
+    runs = summary.runs
+    out: dict[str, Any] = {"status": "partial" if summary.partial else "ok",
+                           "seeds": " ".join(str(s) for s in summary.seeds)}
     for seg in ("phase_2", *_arena_segments(runs)):
         for rate in _RATES:
-            out[f"{seg}.{rate}"] = (agg.get(seg) or {}).get(rate)
-    claims = [sum(bool(v) for v in r["claims"].values()) for r in runs if "claims" in r]
+            out[f"{seg}.{rate}"] = (summary.aggregate.get(seg) or {}).get(rate)
+    claims = [sum(bool(v) for v in r.claims.values()) for r in runs]
     out["claims_held"] = sum(claims) / len(claims) if claims else None
-    out["wall_time_s"] = summary.get("wall_time_s")
+    out["wall_time_s"] = summary.wall_time_s
     return out
 
 
-def _arenas(runs: Sequence[dict[str, Any]]) -> list[str]:
-    """The evaluation arenas of a job's runs, in the order it ran them."""
-    return [k[len("eval_"):] for k in runs[0] if k.startswith("eval_")] if runs else []
-
-
-def _arena_segments(runs: Sequence[dict[str, Any]]) -> list[str]:
-    return [seg.format(a) for a in _arenas(runs) for _, seg in _ROLES
-            if seg.format(a) in runs[0]]
+def _arena_segments(runs: Sequence[RunRecord]) -> list[str]:
+    """The segments of the evaluation arenas of a job's runs, in the order it ran them."""
+    if not runs:
+        return []
+    return [seg.format(a) for a in runs[0].eval_arenas for _, seg in _ROLES
+            if seg.format(a) in runs[0].segments]
 
 
 def collect(sweep_dir: str | Path, *, csv_path: str | Path | None = None,
@@ -263,19 +262,22 @@ phase-2 rates."""
 def seed_values(job: Path) -> dict[int, dict[str, float]]:
     """Seed -> the :data:`ARM_MEASURES` of the job's learner on that seed (the ones its files
     hold)."""
-    from neffer.app import summary_runs
     from neffer.evaluation.scores import per_seed
 
     path = job / "summary.json"
     if not path.is_file():
         return {}
-    summary = json.loads(path.read_text())
-    if summary.get("layout") != "runs" or summary.get("partial"):
+    try:
+        summary = Summary.read(path)
+    except SummaryError:  # a demo's summary, or not a summary: no learner to compare
+        return {}
+    if summary.partial:
         return {}
     out: dict[int, dict[str, float]] = {}
-    for r in summary_runs(summary):
-        out[int(r["seed"])] = {f"phase_2.{k}": r["phase_2"][k] for k in _RATES
-                               if r.get("phase_2", {}).get(k) is not None}
+    for r in summary.runs:
+        seg = r.get("phase_2")
+        out[r.seed] = {f"phase_2.{k}": getattr(seg, k) for k in _RATES
+                       if seg is not None and getattr(seg, k) is not None}
     evaluation = job / "evaluation.json"
     if evaluation.is_file():
         rep = json.loads(evaluation.read_text())

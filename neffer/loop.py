@@ -41,6 +41,7 @@ from neffer.learners.reward import RewardFunction
 from neffer.navigation import FRONT, Navigation
 from neffer.perception import RDCNN, Settled
 from neffer.perception.encoders import Encoder
+from neffer.perception.settle import settle
 from neffer.policies import (
     NO_POLICY,
     DesignedPolicy,
@@ -81,7 +82,7 @@ class Agent:
     reflexes: Reflexes | None
     net: RDCNN | None = None
     settle: dict[str, Any] = field(default_factory=dict)
-    """Keyword arguments of ``RDCNN.settle``."""
+    """Keyword arguments of ``settle(net, x0)``."""
     reward: RewardFunction | None = None
     motor_map: MotorMap | None = None
     feature: str = "output"
@@ -354,7 +355,7 @@ class Loop:
                                       side=agent.navigation.side(reading.target_orientation),
                                       cells=self._cells)
                     if agent.encoder.needs_settle:
-                        settled = net.settle(x0, **agent.settle)
+                        settled = settle(net, x0, **agent.settle)
                 self._seen = Perception(reading, x0, settled,
                                         None if self.pruned is None else unpruned)
         return self._seen

@@ -30,12 +30,12 @@ from neffer.app import (
     run_demo,
     run_experiment,
     strip_timing,
-    summary_runs,
     version,
     warm_up,
 )
 from neffer.config import ConfigError, build
 from neffer.protocol import CLAIMS, RF_KEYS
+from neffer.protocol.summary import SCHEMA_VERSION, Summary
 from neffer.tuning import TuringScalars, load_templates
 
 OUTPUTS = ("metrics.csv", "summary.json", "rf_weights.png", "trajectory.png", "evaluation.json",
@@ -60,7 +60,9 @@ def test_experiment_writes_all_four_outputs(tiny_cfg, tmp_path):
         assert (tmp_path / name).stat().st_size > 500, name
     on_disk = json.loads((tmp_path / "summary.json").read_text())
     assert on_disk["layout"] == "runs" and on_disk["seeds"] == [0]
-    run = summary_runs(on_disk)[0]
+    assert on_disk["schema"] == SCHEMA_VERSION
+    run = on_disk["runs"][0]
+    assert Summary.read(tmp_path).to_json() == on_disk  # the typed records read it all back
     assert run["seed"] == 0 and list(run["rf_weights"]) == list(RF_KEYS)
     assert set(run["claims"]) == set(CLAIMS)
     for seg in ("phase_1", "phase_2", "eval_training", "eval_heldout_easy", "control",
@@ -354,26 +356,6 @@ def test_warm_up_compiles_every_kernel_the_run_calls(tmp_path):
                           "seed=[0,1]"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-3000:]
     assert "NEW {}" in run.stdout, run.stdout[-3000:]
-
-
-def test_verdict_says_whether_learning_paid_per_arena_and_why():
-    from neffer.app import arena_verdicts, verdict
-
-    def seg(t, c, n=100):
-        return {"iterations": n, "targets_per_1000": t, "collisions_per_1000": c}
-    run = {"eval_training": seg(10, 5), "control_eval_training": seg(4, 6),
-           "eval_heldout_easy": seg(8.0, 33.0, 2000), "control_eval_heldout_easy":
-           seg(4.5, 32.0, 2000), "designed_eval_training": seg(30, 0)}
-    lines = verdict(run, ["training", "heldout_easy"])
-    assert lines[0].endswith("learning paid") and "designed 30.0 / 0.0" in lines[0]
-    assert lines[2].endswith("learning did not pay")  # more targets, but more collisions
-    paid, not_paid = arena_verdicts(run, ["training", "heldout_easy"])
-    assert paid["paid"] and not not_paid["paid"]
-    assert not_paid["learner"] == {"targets": 16, "collisions": 66, "iterations": 2000}
-    assert not_paid["reason"] == ("more targets (16 against the control's 9) but more "
-                                  "collisions (66 against 64) in 2000 iterations; one target "
-                                  "is 0.5 per 1000 here")
-    assert "because: " + not_paid["reason"] in lines[3]
 
 
 def _main(monkeypatch, *args: str):

@@ -12,6 +12,8 @@ import pytest
 
 from neffer.app import run_experiment
 from neffer.collect import CollectError, CollectSweep, collect, find_jobs, main
+from neffer.protocol import RF_KEYS
+from neffer.protocol.summary import Summary
 
 
 @pytest.fixture(scope="module")
@@ -79,10 +81,20 @@ def test_one_row_per_job_with_its_overrides_and_key_figures(summary_file, tmp_pa
 def _lockstep_summary(rates: dict[int, float]) -> dict:
     claims = {"all_k_positive": True, "k_F_largest": False, "h_negative": True,
               "p_negative": True, "abs_h_gt_abs_p": True}
-    return {"layout": "runs", "seeds": list(rates), "partial": False, "runs": [
-        {"seed": s, "claims": claims, "phase_2": {"targets_per_1000": t,
-                                                  "collisions_per_1000": 40.0}}
-        for s, t in rates.items()]}
+    weights = dict.fromkeys(RF_KEYS, 1.0)
+
+    def phase_2(t: float) -> dict:
+        return {"iterations": 1000, "targets": int(t), "collisions": 40,
+                "targets_per_1000": t, "collisions_per_1000": 40.0, "distinct_patterns": 9,
+                "cells_visited": 30, "settle_time_mean": 2.0, "settle_time_max": 5.0,
+                "unsettled": 0, "rf_updates": 0, "mm_updates": 12,
+                "contacts_per_sensor": {"F": 40}, "wall_time_s": 1.0}
+    return Summary.from_runs([
+        {"seed": s, "rf_weights": weights, "claims": claims, "phase_switch_iteration": 100,
+         "phase1_reached_rf_updates": True, "phase1_stop": "rf_updates",
+         "phase1_rf_update_count": 10, "phase1_rf_weights": weights, "pruned": [],
+         "phase_2": phase_2(t), "motor_map_winners": 4} for s, t in rates.items()],
+        wall_time_s=1.0, partial=False, templates={"source": "handset"}).to_json()
 
 
 def _evaluation(job: Path, scores: dict[int, float]) -> None:

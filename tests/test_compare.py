@@ -56,10 +56,10 @@ def tiny_sweep(tmp_path_factory):
 def test_compare_runs_the_arms_on_the_suite_and_writes_the_doc(tiny_sweep):
     tmp, doc = tiny_sweep
     arms = compare.load_runs(tmp / "out")
-    assert {a: [r["seed"] for r in runs] for a, runs in arms.items()} == {
+    assert {a: [r.seed for r in runs] for a, runs in arms.items()} == {
         "handset": [1000, 1001], "tuned": [1000, 1001], "tuned_readout": [1000],
         "blackbox": [1000]}
-    assert all(r["templates"]["feature"] == "tanh" for runs in arms.values() for r in runs)
+    assert all(r.job.templates["feature"] == "tanh" for runs in arms.values() for r in runs)
     rep = compare.merge(compare.template_sources(arms))
     # a seed's control and designed robot are the same robots in every arm
     assert rep["mismatches"] == 0
@@ -93,7 +93,7 @@ def test_an_interrupted_sweep_resumes_and_a_missing_hand_set_seed_is_refused(tin
         with pytest.raises(SystemExit, match="hand-set run"):
             compare.load_runs(out)
         (lone / "evaluation.json").unlink()  # a run still on its suite is left out
-        assert [r["seed"] for r in compare.load_runs(out)["tuned"]] == [1000, 1001]
+        assert [r.seed for r in compare.load_runs(out)["tuned"]] == [1000, 1001]
     finally:
         for path in lone.iterdir():
             path.unlink()

@@ -15,6 +15,7 @@ from neffer.app import run_experiment
 from neffer.config import ConfigError, build
 from neffer.perception.encoders import perturb_cs, random_projection, winner_change_fraction
 from neffer.perception.features import FEATURES, pattern_feature
+from neffer.perception.settle import settle
 from neffer.sensing import afferent_map
 
 C, N = 9, 5
@@ -55,7 +56,7 @@ def test_every_code_has_its_width(name, feature):
 def test_turing_is_the_pattern_feature(feature):
     cs, net = _cs(), RDCNN()
     x0 = afferent_map(cs, size=N, dtype=net.A.dtype)
-    settled = net.settle(x0)
+    settled = settle(net, x0)
     assert torch.equal(Encoder()(cs, x0, settled, feature), pattern_feature(settled, feature))
     assert torch.equal(Encoder("afferent")(cs, x0), x0.reshape(4, -1))
     assert torch.equal(Encoder("cs")(cs, x0), cs)
@@ -98,7 +99,7 @@ def test_a_code_without_dynamics_runs_no_settle(name, monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("settled")
 
-    monkeypatch.setattr(RDCNN, "settle", refuse)
+    monkeypatch.setattr("neffer.loop.settle", refuse)
     used = 0
     for _ in range(30):
         it = loop.step(modes)

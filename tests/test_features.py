@@ -7,11 +7,12 @@ import pytest
 import torch
 
 from neffer import FEATURES, RDCNN, afferent_map, feature_dim, pattern_feature, sensor_like
+from neffer.perception.settle import settle
 
 
 def _settled(net: RDCNN):
     x0 = afferent_map(sensor_like(16, torch.Generator().manual_seed(0)))
-    return net.settle(x0.to(net.A.dtype))
+    return settle(net, x0.to(net.A.dtype))
 
 
 @pytest.mark.parametrize("name, width", [("output", 25), ("state", 50), ("tanh", 50)])

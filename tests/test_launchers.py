@@ -5,7 +5,6 @@ conf/hydra/launcher compose. Skipped, with the reason, where the extra is missin
 from __future__ import annotations
 
 import importlib.util
-import json
 import os
 import subprocess
 import sys
@@ -13,7 +12,7 @@ import sys
 import pytest
 from conftest import ROOT, TINY, compose_config
 
-from neffer.app import summary_runs
+from neffer.protocol.summary import RunRecord, Summary
 
 HAS_SUBMITIT = importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is not None
 HAS_RAY = (importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is not None
@@ -25,27 +24,26 @@ needs_ray = pytest.mark.skipif(not HAS_RAY, reason="hydra-ray-launcher / ray are
 SHORT = (*TINY, "protocol.phase2_iterations=40", "protocol.eval_iterations=10")
 
 
-def _sweep(tmp_path, *launcher: str) -> list[dict]:
+def _sweep(tmp_path, *launcher: str) -> list[RunRecord]:
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     run = subprocess.run([sys.executable, "-m", "neffer", "--multirun", "seed=0,1", *launcher,
                           f"hydra.sweep.dir={tmp_path}", *SHORT], cwd=ROOT, capture_output=True,
                          text=True, timeout=600, env=env)
     assert run.returncode == 0, run.stderr[-3000:]
-    return [summary_runs(json.loads((tmp_path / str(k) / "summary.json").read_text()))[0]
-            for k in (0, 1)]
+    return [Summary.read(tmp_path / str(k)).runs[0] for k in (0, 1)]
 
 
 @needs_submitit
 def test_submitit_local_sweep(tmp_path):
     runs = _sweep(tmp_path, "hydra/launcher=submitit_local")
-    assert [r["seed"] for r in runs] == [0, 1] and runs[0]["rf_weights"] != runs[1]["rf_weights"]
+    assert [r.seed for r in runs] == [0, 1] and runs[0].rf_weights != runs[1].rf_weights
 
 
 @pytest.mark.slow  # a local Ray instance takes one to five minutes to start on two cores
 @needs_ray
 def test_ray_local_sweep(tmp_path):
     runs = _sweep(tmp_path, "hydra/launcher=ray", "+hydra.launcher.ray.init.num_cpus=2")
-    assert [r["seed"] for r in runs] == [0, 1] and runs[0]["rf_weights"] != runs[1]["rf_weights"]
+    assert [r.seed for r in runs] == [0, 1] and runs[0].rf_weights != runs[1].rf_weights
 
 
 @pytest.mark.parametrize("name, target, needs", [

@@ -13,6 +13,7 @@ from torch.autograd import gradcheck
 from torch.func import functional_call
 
 from neffer import RDCNN, FastSettle, OdeintSettle, TuringLayer
+from neffer.perception.settle import settle
 
 CUDA = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
 
@@ -40,7 +41,7 @@ def test_forward_gives_the_settled_feature_batched(feature, width, shape):
     out = layer(u)
     assert out.shape == (3, width) and layer.out_features == width
     x0 = u if len(shape) == 4 else torch.stack([u, torch.zeros_like(u)], 1)
-    settled = RDCNN().settle(x0)
+    settled = settle(RDCNN(), x0)
     expect = {"tanh": torch.tanh(settled.state), "state": settled.state,
               "output": settled.output[:, :1]}[feature].reshape(3, -1)
     assert torch.equal(out, expect)  # the layer is the settle, nothing added
@@ -227,9 +228,9 @@ def test_torch_compile_runs_the_layer_without_warnings_and_gives_its_output():
 def test_a_bad_drive_is_refused_by_the_settle():
     x0 = torch.zeros(2, 2, 5, 5)
     with pytest.raises(ValueError, match=r"drive must be None or a tensor of x0's shape"):
-        RDCNN().settle(x0, drive=torch.zeros(2, 5, 5))
+        settle(RDCNN(), x0, drive=torch.zeros(2, 5, 5))
     with pytest.raises(TypeError, match=r"drive must have x0's dtype"):
-        RDCNN().settle(x0, drive=torch.zeros(2, 2, 5, 5, dtype=torch.float64))
+        settle(RDCNN(), x0, drive=torch.zeros(2, 2, 5, 5, dtype=torch.float64))
 
 
 @pytest.mark.parametrize("solver", [FastSettle(kernel="torch"), FastSettle(kernel="numba"),
@@ -239,7 +240,7 @@ def test_the_driven_settle_reaches_a_certified_equilibrium_of_the_driven_field(s
     x0 = torch.stack([_inputs(4, seed=5), torch.zeros(4, 5, 5, dtype=torch.float64)], 1)
     drive = 0.5 * torch.randn(4, 2, 5, 5, generator=torch.Generator().manual_seed(0),
                               dtype=torch.float64)
-    s = net.settle(x0, drive=drive, solver=solver)
+    s = settle(net, x0, drive=drive, solver=solver)
     assert s.converged.all()
     with torch.no_grad():
         assert (net(0.0, s.state) + drive).abs().max() < 1e-9  # f(x*) = 0, drive included
@@ -255,9 +256,9 @@ def test_the_compiled_and_the_torch_loop_agree_with_a_drive(dtype, b):
     drive[0] = 0.0  # one sample without: its zero bias
     net = RDCNN().to(dtype)
     with torch.no_grad():
-        a = net.settle(u, drive=drive, solver=FastSettle(kernel="numba"))
-        t = net.settle(u, drive=drive, solver=FastSettle(kernel="torch"))
-        plain = net.settle(u[:1], solver=FastSettle(kernel="numba"))
+        a = settle(net, u, drive=drive, solver=FastSettle(kernel="numba"))
+        t = settle(net, u, drive=drive, solver=FastSettle(kernel="torch"))
+        plain = settle(net, u[:1], solver=FastSettle(kernel="numba"))
     assert torch.equal(a.converged, t.converged) and torch.equal(a.time, t.time)
     assert torch.equal(torch.sign(a.output), torch.sign(t.output))
     tol = 1e-5 if dtype == torch.float32 else 1e-12

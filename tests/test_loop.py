@@ -10,6 +10,7 @@ from conftest import compose_config
 
 from neffer import Agent, Loop, Modes, Reflexes, RobotRNG, WorldBatch, load_arena
 from neffer.config import build
+from neffer.perception.settle import settle
 from neffer.reflexes import US_NONE, US_PROXIMITY
 from neffer.sensing import CS_NAMES
 
@@ -224,7 +225,7 @@ def test_the_loops_inference_mode_leaves_autograd_working():
     it = loop.step()
     cs = it.reading.cs.clone().requires_grad_()
     net = loop.agent.net
-    out = net.settle(afferent_map(cs, size=net.size, dtype=net.A.dtype)).state
+    out = settle(net, afferent_map(cs, size=net.size, dtype=net.A.dtype)).state
     out.sum().backward()
     assert net.A.grad is not None and torch.isfinite(net.A.grad).all()
 

@@ -39,7 +39,7 @@ def net() -> RDCNN:
 def settled_batch(net):
     x0 = inputs(256)
     with torch.no_grad():
-        return x0, net.settle(x0)
+        return x0, settle(net, x0)
 
 
 # ------------------------------------------------------------------------------ patterns
@@ -64,7 +64,7 @@ def test_settled_state_is_an_equilibrium(net, settled_batch):
 
 
 def test_all_zero_input_stays_zero(net):
-    res = net.settle(torch.zeros(3, 2, 5, 5))
+    res = settle(net, torch.zeros(3, 2, 5, 5))
     assert res.converged.all()
     assert torch.equal(res.state, torch.zeros(3, 2, 5, 5))
 
@@ -80,7 +80,7 @@ def test_zero_flux_cnn_is_equivariant_to_grid_symmetries(net, settled_batch, op)
         "transpose": lambda t: t.transpose(-2, -1),
     }[op]
     with torch.no_grad():
-        moved = net.settle(g(x0[:64]))
+        moved = settle(net, g(x0[:64]))
     assert torch.equal(moved.pattern.sign(), g(res.pattern[:64]).sign())
     torch.testing.assert_close(moved.state, g(res.state[:64]), atol=1e-5, rtol=0)
 
@@ -88,7 +88,7 @@ def test_zero_flux_cnn_is_equivariant_to_grid_symmetries(net, settled_batch, op)
 def test_sample_settles_the_same_alone_and_in_a_batch(net, settled_batch):
     x0, res = settled_batch
     for i in (0, 7, 100):
-        alone = net.settle(x0[i:i + 1])
+        alone = settle(net, x0[i:i + 1])
         assert torch.equal(alone.pattern.sign(), res.pattern[i:i + 1].sign())
         torch.testing.assert_close(alone.state, res.state[i:i + 1], atol=1e-5, rtol=0)
         assert alone.time.item() == pytest.approx(res.time[i].item())
@@ -97,15 +97,15 @@ def test_sample_settles_the_same_alone_and_in_a_batch(net, settled_batch):
 @pytest.mark.parametrize("batch", [1, 32])  # the compiled loop, and the batched torch loop
 def test_same_input_same_result_bit_for_bit(net, batch):
     x0 = inputs(batch, seed=5)
-    a, b = net.settle(x0), net.settle(x0)
+    a, b = settle(net, x0), settle(net, x0)
     assert torch.equal(a.state, b.state) and torch.equal(a.time, b.time)
 
 
 @pytest.mark.parametrize("method", ["dopri5", "rk4"])
 def test_torchdiffeq_path_gives_the_fast_paths_patterns(net, method):
     x0 = inputs(24, seed=1, dtype=torch.float64)
-    fast = net.settle(x0)
-    ref = net.settle(x0, solver=OdeintSettle(method=method), t_max=40.0)
+    fast = settle(net, x0)
+    ref = settle(net, x0, solver=OdeintSettle(method=method), t_max=40.0)
     assert ref.converged.all()
     assert torch.equal(fast.pattern.sign(), ref.pattern.sign())
     torch.testing.assert_close(fast.state, ref.state, atol=1e-6, rtol=0)
@@ -114,8 +114,8 @@ def test_torchdiffeq_path_gives_the_fast_paths_patterns(net, method):
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_compiled_and_torch_loops_give_the_same_patterns(net, dtype):
     x0 = inputs(40, seed=4, dtype=dtype)
-    a = net.settle(x0, solver=FastSettle(kernel="torch"))
-    b = net.settle(x0, solver=FastSettle(kernel="numba"))
+    a = settle(net, x0, solver=FastSettle(kernel="torch"))
+    b = settle(net, x0, solver=FastSettle(kernel="numba"))
     assert a.converged.all() and b.converged.all()
     assert torch.equal(a.pattern.sign(), b.pattern.sign())
     torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=0)
@@ -125,8 +125,8 @@ def test_compiled_and_torch_loops_give_the_same_patterns(net, dtype):
 def test_compiled_and_torch_loops_agree_on_hundreds_of_sensor_like_inputs(net):
     x0 = inputs(300, seed=8)
     with torch.no_grad():
-        a = net.settle(x0, solver=FastSettle(kernel="torch"))
-        b = net.settle(x0, solver=FastSettle(kernel="numba"))
+        a = settle(net, x0, solver=FastSettle(kernel="torch"))
+        b = settle(net, x0, solver=FastSettle(kernel="numba"))
     assert torch.equal(a.converged, b.converged) and b.converged.float().mean() >= 0.99
     assert torch.equal(a.pattern.sign(), b.pattern.sign())
     assert torch.equal(a.time, b.time)
@@ -145,8 +145,8 @@ def test_compiled_settle_of_a_sample_does_not_depend_on_the_batch_beside_it(dtyp
     x0 = inputs(40, seed=14, dtype=dtype)
     solver = FastSettle(kernel="numba")
     with torch.no_grad():
-        batch = net.settle(x0, solver=solver, on_unsettled="ignore")
-        alone = [net.settle(x0[i:i + 1], solver=solver, on_unsettled="ignore")
+        batch = settle(net, x0, solver=solver, on_unsettled="ignore")
+        alone = [settle(net, x0[i:i + 1], solver=solver, on_unsettled="ignore")
                  for i in range(0, 40, 5)]
     assert torch.equal(torch.cat([r.state for r in alone]), batch.state[::5])
     assert torch.equal(torch.cat([r.time for r in alone]), batch.time[::5])
@@ -224,7 +224,7 @@ def test_compiled_certificate_is_the_torch_certificate(templates, scale):
     net = RDCNN() if templates == "turing" else RDCNN(
         0.3 * torch.randn(2, 2, 3, 3, generator=gen) + 0.5, torch.tensor([0.1, -0.2]))
     with torch.no_grad():
-        settled = net.settle(inputs(200, seed=12, dtype=torch.float64), on_unsettled="ignore")
+        settled = settle(net, inputs(200, seed=12, dtype=torch.float64), on_unsettled="ignore")
         x = settled.state.reshape(200, -1)
         x = x + scale * torch.randn(x.shape, generator=gen, dtype=torch.float64)
         codes = region(x)
@@ -245,7 +245,7 @@ def test_compiled_certificate_is_the_torch_certificate(templates, scale):
 def test_unsettled_samples_are_flagged_and_warn_or_raise(net):
     x0 = inputs(8, seed=2)
     with pytest.warns(UserWarning, match="8 of 8 samples did not settle") as caught:
-        res = net.settle(x0, t_max=0.5)
+        res = settle(net, x0, t_max=0.5)
     # warn mode kept the last state: the message says so and does not advise warn mode
     message = str(caught[0].message)
     assert "last state was kept" in message and "raise t_max" in message
@@ -253,16 +253,16 @@ def test_unsettled_samples_are_flagged_and_warn_or_raise(net):
     assert not res.converged.any()
     assert torch.all(res.time == 0.5)
     with pytest.raises(NotSettledError) as err:
-        net.settle(x0, t_max=0.5, on_unsettled="raise")
+        settle(net, x0, t_max=0.5, on_unsettled="raise")
     assert err.value.count == 8 and err.value.total == 8
     assert "on_unsettled='warn'" in str(err.value)  # raise mode: how to keep the last state
-    unrolled = net.settle(x0, t_max=0.5, grad="unrolled", on_unsettled="ignore")
+    unrolled = settle(net, x0, t_max=0.5, grad="unrolled", on_unsettled="ignore")
     assert not unrolled.converged.any() and torch.all(unrolled.time == 0.5)
 
 
 # ------------------------------------------------------------------------------ gradients
 def _loss(net: RDCNN, x0: torch.Tensor, grad: str) -> torch.Tensor:
-    res = net.settle(x0, grad=grad)
+    res = settle(net, x0, grad=grad)
     weights = torch.linspace(-1.0, 1.0, x0[0].numel(), dtype=x0.dtype).view_as(x0[0])
     return (res.state * weights).sum()
 
@@ -319,7 +319,7 @@ def test_gradients_are_finite_on_a_batch_of_unstable_equilibria_only(dtype, mode
     # templates make unstable: no sample carries the equilibrium gradient, which is zero
     net = RDCNN().to(dtype)
     x0 = torch.zeros(3, 2, 5, 5, dtype=dtype, requires_grad=True)
-    res = net.settle(x0, grad=mode)
+    res = settle(net, x0, grad=mode)
     assert res.converged.all() and not res.stable.any()
     loss = (res.state * torch.linspace(-1.0, 1.0, 50, dtype=dtype).view(1, 2, 5, 5)).sum()
     loss.backward()
@@ -335,7 +335,7 @@ def test_unstable_samples_leave_the_others_gradient_as_it_is(grads, mode):
     x0, out = grads
     net = RDCNN().double()
     mixed = torch.cat([x0, torch.zeros_like(x0[:1])])
-    res = net.settle(mixed, grad=mode)
+    res = settle(net, mixed, grad=mode)
     assert res.stable.tolist() == [True, True, False]
     weights = torch.linspace(-1.0, 1.0, x0[0].numel(), dtype=x0.dtype).view_as(x0[0])
     (res.state * weights).sum().backward()
@@ -345,27 +345,22 @@ def test_unstable_samples_leave_the_others_gradient_as_it_is(grads, mode):
 def test_numba_kernel_refuses_to_unroll():
     net = RDCNN()
     with pytest.raises(ValueError, match="kernel='numba'"):
-        net.settle(inputs(2), grad="unrolled", solver=FastSettle(kernel="numba"))
+        settle(net, inputs(2), grad="unrolled", solver=FastSettle(kernel="numba"))
 
 
 def test_no_graph_is_built_without_autograd(net):
     with torch.no_grad():
-        res = net.settle(inputs(4), grad="unrolled")
+        res = settle(net, inputs(4), grad="unrolled")
     assert res.state.grad_fn is None
 
 
 # ------------------------------------------------------------------------------ structure
-class _ImportTimeImports(ast.NodeVisitor):
-    """The ``neffer.perception`` modules a module imports when it is imported: its imports
-    outside function bodies (which run when called) and outside ``if TYPE_CHECKING:``."""
+class _Imports(ast.NodeVisitor):
+    """The ``neffer.perception`` modules a module imports, at import time or inside a function
+    (an import deferred into a method closes the same circle), outside ``if TYPE_CHECKING:``."""
 
     def __init__(self) -> None:
         self.found: set[str] = set()
-
-    def visit_FunctionDef(self, node: ast.FunctionDef) -> None:
-        pass
-
-    visit_AsyncFunctionDef = visit_FunctionDef
 
     def visit_If(self, node: ast.If) -> None:
         if "TYPE_CHECKING" not in ast.unparse(node.test):
@@ -381,23 +376,31 @@ class _ImportTimeImports(ast.NodeVisitor):
 
 
 def _perception_imports(module: str) -> set[str]:
-    visitor = _ImportTimeImports()
+    visitor = _Imports()
     visitor.visit(ast.parse(open(importlib.util.find_spec(module).origin).read()))
     return visitor.found
 
 
-_LAYERS = ["turing", "rdcnn", "certificate", "gradients", "_kernel", "settle"]
+_LAYERS = ["turing", "rdcnn", "settled", "certificate", "gradients", "_kernel", "settle",
+           "features", "encoders", "layer"]
 
 
 @pytest.mark.parametrize("module", _LAYERS)
 def test_perception_imports_run_one_way(module):
-    # the model below the certificate and the gradients, the solver on top: a module imports
-    # only modules of the layers below it
+    # the model and the result types below the certificate and the gradients, the solver on
+    # top of them, what reads a settled pattern above: a module imports only layers below it
     below = set(_LAYERS[:_LAYERS.index(module)])
     found = _perception_imports(f"neffer.perception.{module}")
     assert found <= below
-    assert found >= {"settle": {"rdcnn", "certificate", "gradients"}, "rdcnn": {"turing"},
-                     "gradients": {"certificate"}}.get(module, set())
+    assert found >= {"settle": {"rdcnn", "settled", "certificate", "gradients", "_kernel"},
+                     "rdcnn": {"turing"}, "gradients": {"certificate"},
+                     "features": {"settled"}}.get(module, set())
+
+
+def test_the_model_knows_no_solver():
+    # like a torchdiffeq vector field: the settle is a function of the net, settle(net, x0)
+    assert not hasattr(RDCNN, "settle")
+    assert "settle" not in _perception_imports("neffer.perception.rdcnn")
 
 
 @pytest.mark.parametrize("templates", ["turing", "full 3x3"])
@@ -421,28 +424,21 @@ def test_templates_changed_in_place_are_settled_with_their_new_values(kernel, ch
     x0 = inputs(8, seed=16)
     net = RDCNN()
     solver = FastSettle(kernel=kernel)
-    before = net.settle(x0, solver=solver)
+    before = settle(net, x0, solver=solver)
     bound = stability_bound(net)
     if change == "copy_":
         with torch.no_grad():
             net.A.copy_(net.A + 0.05 * torch.randn(2, 2, 3, 3, generator=gen))
             net.z.copy_(torch.tensor([0.02, -0.01]))
     else:
-        (net.settle(x0, solver=solver).state.sum() + net.z.sum()).backward()
+        (settle(net, x0, solver=solver).state.sum() + net.z.sum()).backward()
         torch.optim.SGD(net.parameters(), lr=0.01).step()
     fresh = RDCNN(net.A.detach().clone(), net.z.detach().clone())
     with torch.no_grad():
-        after, want = net.settle(x0, solver=solver), fresh.settle(x0, solver=solver)
+        after, want = settle(net, x0, solver=solver), settle(fresh, x0, solver=solver)
     assert not torch.equal(after.state, before.state)
     assert torch.equal(after.state, want.state) and torch.equal(after.time, want.time)
     assert stability_bound(net) == stability_bound(fresh) != bound
-
-
-def test_settle_function_is_the_method():
-    net = RDCNN()
-    x0 = inputs(5, seed=17)
-    a, b = settle(net, x0), net.settle(x0)
-    assert torch.equal(a.state, b.state) and torch.equal(a.time, b.time)
 
 
 # ------------------------------------------------------------------------------ Turing check
@@ -488,14 +484,14 @@ def test_from_turing_builds_the_documented_templates():
 ])
 def test_bad_initial_state_is_rejected(net, x0, error, match):
     with pytest.raises(error, match=match):
-        net.settle(x0)
+        settle(net, x0)
 
 
 def test_step_above_the_stability_bound_is_rejected(net):
     bound = stability_bound(net)
     with pytest.raises(ValueError, match="stability bound"):
-        net.settle(inputs(1), solver=FastSettle(dt=1.01 * bound))
-    net.settle(inputs(1), solver=FastSettle(dt=bound))  # the bound itself is allowed
+        settle(net, inputs(1), solver=FastSettle(dt=1.01 * bound))
+    settle(net, inputs(1), solver=FastSettle(dt=bound))  # the bound itself is allowed
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -504,7 +500,7 @@ def test_step_above_the_stability_bound_is_rejected(net):
 ])
 def test_bad_settle_options_are_rejected(net, kwargs, match):
     with pytest.raises(ValueError, match=match):
-        net.settle(inputs(1), **kwargs)
+        settle(net, inputs(1), **kwargs)
 
 
 @pytest.mark.parametrize("build, match", [
@@ -540,26 +536,26 @@ def test_solver_options_are_frozen_and_only_carry_their_own_fields():
 ])
 def test_solver_must_be_an_option_object(net, solver, match):
     with pytest.raises(TypeError, match=match):
-        net.settle(inputs(1), solver=solver)
+        settle(net, inputs(1), solver=solver)
 
 
 def test_default_solver_is_fast_settle_bit_for_bit(net):
     x0 = inputs(8, seed=6)
-    a, b = net.settle(x0), net.settle(x0, solver=FastSettle())
+    a, b = settle(net, x0), settle(net, x0, solver=FastSettle())
     assert torch.equal(a.state, b.state) and torch.equal(a.time, b.time)
 
 
 def test_odeint_rk4_solver_settles(net):
     x0 = inputs(6, seed=7, dtype=torch.float64)
-    res = net.settle(x0, solver=OdeintSettle(method="rk4", check_interval=0.5), t_max=40.0)
+    res = settle(net, x0, solver=OdeintSettle(method="rk4", check_interval=0.5), t_max=40.0)
     assert res.converged.all()
-    assert torch.equal(res.pattern.sign(), net.settle(x0).pattern.sign())
+    assert torch.equal(res.pattern.sign(), settle(net, x0).pattern.sign())
 
 
 def test_unrolled_gradient_is_refused_with_odeint():
     net = RDCNN()
     with pytest.raises(ValueError, match="grad='unrolled'.*FastSettle"):
-        net.settle(inputs(2), solver=OdeintSettle(method="rk4"), grad="unrolled")
+        settle(net, inputs(2), solver=OdeintSettle(method="rk4"), grad="unrolled")
 
 
 @pytest.mark.parametrize("build, match", [
@@ -594,8 +590,8 @@ def test_torch_compile_traces_the_vector_field_without_graph_breaks(net):
 def test_settles_on_cuda_like_on_cpu():
     net = RDCNN()
     x0 = inputs(64)
-    cpu = net.settle(x0)
-    gpu = net.cuda().settle(x0.cuda())
+    cpu = settle(net, x0)
+    gpu = settle(net.cuda(), x0.cuda())
     assert gpu.state.is_cuda
     assert torch.equal(gpu.pattern.sign().cpu(), cpu.pattern.sign())
 
@@ -603,7 +599,7 @@ def test_settles_on_cuda_like_on_cpu():
 # ------------------------------------------------------------------------------ requirements
 def test_defaults_give_the_required_vocabulary_on_2000_inputs(net):
     with torch.no_grad():
-        res = net.settle(inputs(2000, seed=0))
+        res = settle(net, inputs(2000, seed=0))
     distinct = len(set(map(tuple, res.pattern.sign().reshape(2000, -1).tolist())))
     assert res.converged.float().mean() >= 0.99
     assert distinct >= 100
@@ -618,5 +614,5 @@ def test_fast_settle_agrees_with_a_tight_dopri5_on_1000_inputs():
     with torch.no_grad():
         ref = odeint(net.double(), x0.double(), torch.tensor([0.0, 50.0], dtype=torch.float64),
                      method="dopri5", rtol=1e-9, atol=1e-11)[-1][:, 0].clamp(-1, 1).sign()
-        fast = RDCNN().settle(x0).pattern.sign()
+        fast = settle(RDCNN(), x0).pattern.sign()
     assert (fast == ref).all(-1).all(-1).float().mean() >= 0.99

@@ -9,6 +9,7 @@ import torch
 
 from neffer import RDCNN, MotorMap
 from neffer.perception import FastSettle, turing_analysis, turing_templates
+from neffer.perception.settle import settle
 from neffer.sensing import afferent_map
 from neffer.tuning import (
     BlackBoxConfig,
@@ -40,7 +41,7 @@ def _tuner(par: str, obj: str, grad: str, lr: float = 0.003):
     x0, u, drf = _buffer()
     mm = MotorMap(batch_size=1, input_dim=50)
     with torch.no_grad():  # units where the patterns are, as after some phase-2 learning
-        mm.w_in[0, :32] = torch.tanh(net.settle(x0[:32]).state.reshape(32, -1))
+        mm.w_in[0, :32] = torch.tanh(settle(net, x0[:32]).state.reshape(32, -1))
     cfg = TuningConfig(parametrisation=par, objective=obj, lr=lr, batch_size=64,
                        min_samples=1)
     tuner = Tuner(net, cfg, feature="tanh", settle={"solver": FastSettle(), "grad": grad})
@@ -84,12 +85,12 @@ def test_the_all_zero_input_is_detected_as_unstable(grad):
     # adjoint ODE used to fail on it with "underflow in dt"
     net = RDCNN().double()
     x0 = _buffer(4)[0]
-    res = net.settle(x0, grad=grad)
+    res = settle(net, x0, grad=grad)
     assert res.converged.all() and res.stable.tolist() == [False, True, True, True]
     (res.state[1:].square().sum()).backward()
     assert torch.isfinite(net.A.grad).all() and net.A.grad.abs().max() > 0
     with torch.no_grad():
-        assert net.settle(x0).stable is None  # not differentiable: not checked
+        assert settle(net, x0).stable is None  # not differentiable: not checked
 
 
 def test_unsettled_samples_are_counted():
@@ -126,7 +127,7 @@ def test_saved_templates_load_back(tmp_path):
     assert torch.equal(back.A, net.A) and torch.equal(back.z, net.z)
     x0 = _buffer(8)[0]
     with torch.no_grad():
-        assert torch.equal(back.settle(x0).state, net.settle(x0).state)
+        assert torch.equal(settle(back, x0).state, settle(net, x0).state)
 
 
 def test_checkpoint_continues_bit_for_bit():

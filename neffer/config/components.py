@@ -147,7 +147,7 @@ def build_net(perception: Mapping[str, Any]) -> RDCNN:
 
 
 def build_settle(settle: Mapping[str, Any]) -> dict[str, Any]:
-    """Keyword arguments of ``RDCNN.settle`` from ``perception.settle``: the shared ones and
+    """Keyword arguments of ``settle(net, x0)`` from ``perception.settle``: the shared ones and
     the option object of the named solver."""
     s = dict(settle)
     name = s.pop("solver")

@@ -126,7 +126,7 @@ OdeintSettleSchema = _schema_of(OdeintSettle)
 
 @dataclass
 class SettleSchema:
-    """``perception.settle``: the keyword arguments of ``RDCNN.settle`` that every solver
+    """``perception.settle``: the keyword arguments of ``settle(net, x0)`` that every solver
     shares, the solver's name and each solver's own options (only the named one is used)."""
 
     solver: str = "fast"

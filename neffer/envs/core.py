@@ -11,7 +11,7 @@ One environment step of each robot is one iteration of the paper's loop (§2, Fi
    random stream;
 2. **act**: one ``WorldBatch.step`` of every robot (pymunk, §2.1);
 3. **sense** and **perceive** (``Loop.observe``): all sensors, the CS vector of eq. (1) and,
-   for pattern observations, one batched ``RDCNN.settle`` of the afferent map (Fig. 2b,
+   for pattern observations, one batched ``settle(net, x0)`` of the afferent map (Fig. 2b,
    §2.2): the observation, which the next step's action is chosen on;
 4. **rate**: the task reward (targets found, collisions) and the paper's RF: ``RF(t)`` of
    eq. (2) and ``DRF(t) = RF(t) - RF(t-1)`` of eq. (7), which rates the action just taken;

@@ -1,6 +1,6 @@
 """``neffer/Navigation-v0`` vectorised: N robots in one :class:`~neffer.world.WorldBatch`,
 stepped with one world call, sensed with one call and their patterns settled in one batched
-``RDCNN.settle`` per step (paper §2, Fig. 1: the loop of ``neffer.loop.Loop`` runs B robots in
+``settle(net, x0)`` per step (paper §2, Fig. 1: the loop of ``neffer.loop.Loop`` runs B robots in
 lockstep the same way).
 
 :class:`NavigationVectorEnv` is a Gymnasium 1.x ``VectorEnv`` (``gymnasium.make_vec(

@@ -259,7 +259,7 @@ def verdict_lines(rep: Mapping[str, Any]) -> list[str]:
 
 def write_report(path: Path, rep: Mapping[str, Any]) -> Path:
     """Write ``rep`` as strict JSON (a statistic without data is ``null``)."""
-    from neffer.app import strict_json
+    from neffer.protocol.summary import strict_json
 
     path.write_text(json.dumps(strict_json(dict(rep)), indent=1, allow_nan=False))
     return path

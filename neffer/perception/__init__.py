@@ -17,12 +17,13 @@ One module per concept, the imports running one way (a module imports only those
 - ``turing``: the Turing templates and the check of the Turing conditions;
 - ``rdcnn``: ``RDCNN``, the vector field and its operator (templates, bias,
   ``forward(t, x)`` for ``torchdiffeq.odeint``, the output nonlinearity, the flattened
-  field's matrix); ``RDCNN.settle`` calls the solver;
+  field's matrix); like a torchdiffeq vector field, it knows no solver;
+- ``settled``: what a settle returns, ``Settled``, and ``NotSettledError``;
 - ``certificate``: the settle certificate, on the operator;
 - ``gradients``: the gradient modes of the settled state (implicit, adjoint), on the operator;
-- ``settle``: the solver, ``settle.settle(net, x0, ...)``, its option objects ``FastSettle`` (the
-  project's SSP-RK3 settle, the default) and ``OdeintSettle`` (a torchdiffeq solver), their
-  drivers (``SOLVERS``), ``Settled`` and ``NotSettledError``;
+- ``settle``: the solver, ``settle(net, x0, ...)``, its option objects ``FastSettle`` (the
+  project's SSP-RK3 settle, the default) and ``OdeintSettle`` (a torchdiffeq solver) and their
+  drivers (``SOLVERS``);
 - ``_kernel``: the compiled CPU settle loop the fast settle runs on CPU;
 - ``features``: what the motor map reads of a settled pattern;
 - ``encoders``: what the motor map reads, made a choice (``Encoder``, ``ENCODERS``): the
@@ -32,7 +33,9 @@ One module per concept, the imports running one way (a module imports only those
 - ``layer``: ``TuringLayer``, the RD-CNN as a layer of a PyTorch network (``forward(u)``: the
   settled pattern's feature), with the paper's input (the initial state) or a control input.
 
-Usage: ``RDCNN().settle(x0, solver=OdeintSettle(method="rk4"), grad="implicit")``.
+Usage: ``settle(RDCNN(), x0, solver=OdeintSettle(method="rk4"), grad="implicit")`` with
+``from neffer.perception.settle import settle`` (or ``neffer.settle``; the package does not
+re-export the function, whose name is its module's).
 """
 
 from neffer.perception.encoders import ENCODERS, Encoder, winner_change_fraction
@@ -40,12 +43,11 @@ from neffer.perception.layer import INPUT_MODES, TuringLayer
 from neffer.perception.rdcnn import RDCNN
 from neffer.perception.settle import (
     FastSettle,
-    NotSettledError,
     OdeintSettle,
-    Settled,
     check_settle_options,
     stability_bound,
 )
+from neffer.perception.settled import NotSettledError, Settled
 from neffer.perception.turing import (
     DEFAULT_TURING,
     TemplateError,

@@ -40,7 +40,8 @@ import torch
 
 from neffer._checks import check_float, check_int, check_one_of
 from neffer.perception.features import feature_dim, pattern_feature
-from neffer.perception.settle import Settled
+from neffer.perception.settle import settle as settle_patterns
+from neffer.perception.settled import Settled
 
 if TYPE_CHECKING:
     from neffer.perception.rdcnn import RDCNN
@@ -186,12 +187,12 @@ class Encoder:
                cells: Mapping[str, Sequence[tuple[int, int]]] | None = None) -> torch.Tensor:
         """The whole path from a CS batch (B, C) to its code (B, D), as the loop takes it: the
         afferent map on ``net``'s grid (``side``, ``cells`` as ``afferent_map`` takes them),
-        the settle with ``settle`` (``RDCNN.settle``'s keyword arguments) where the code
-        needs it, then the code."""
+        the settle with ``settle`` (the keyword arguments of ``neffer.perception.settle.settle``)
+        where the code needs it, then the code."""
         from neffer.sensing import afferent_map
 
         x0 = afferent_map(cs, size=net.size, dtype=net.A.dtype, side=side, cells=cells)
-        settled = net.settle(x0, **dict(settle or {})) if self.needs_settle else None
+        settled = settle_patterns(net, x0, **dict(settle or {})) if self.needs_settle else None
         return self(cs, x0, settled, feature)
 
 

@@ -20,7 +20,7 @@ from collections.abc import Callable
 import torch
 
 from neffer._checks import check_one_of
-from neffer.perception.settle import Settled
+from neffer.perception.settled import Settled
 
 __all__ = ["FEATURES", "feature_dim", "pattern_feature"]
 
@@ -57,6 +57,6 @@ def feature_dim(name: str, size: int) -> int:
 
 def pattern_feature(settled: Settled, name: str = "output") -> torch.Tensor:
     """The feature ``name`` of a batch of settled patterns, (B, feature_dim), differentiable
-    through the settle where the settle was (``RDCNN.settle`` with autograd on)."""
+    through the settle where the settle was (``settle(net, x0)`` with autograd on)."""
     _check(name)
     return FEATURES[name][0](settled)

@@ -37,7 +37,7 @@ from torch import nn
 from neffer._checks import check_one_of
 from neffer.perception.features import FEATURES, feature_dim, pattern_feature
 from neffer.perception.rdcnn import RDCNN
-from neffer.perception.settle import FastSettle, OdeintSettle, check_settle_options
+from neffer.perception.settle import FastSettle, OdeintSettle, check_settle_options, settle
 
 __all__ = ["INPUT_MODES", "TuringLayer"]
 
@@ -72,7 +72,7 @@ DTYPES = (torch.float32, torch.float64)
 
 
 def _settle(cnn: RDCNN, x0: torch.Tensor, **options: object) -> object:
-    return cnn.settle(x0, **options)
+    return settle(cnn, x0, **options)
 
 
 _EAGER_SETTLE: list = []

@@ -8,22 +8,18 @@ The vector field, on a two-layer N x N grid with zero-flux boundaries::
 ``forward(t, x)`` (usable as is with ``torchdiffeq.odeint``), the output nonlinearity
 ``output``, and the field of flattened states as a linear map, ``operator`` and ``bias``, which
 the solvers, the settle certificate and the gradients work with. Running a batch to its
-settled patterns is the solver's work (``neffer.perception.settle``); ``RDCNN.settle`` calls
-it. This module imports nothing of the solver at import time.
+settled patterns is the solver's work, ``neffer.perception.settle.settle(net, x0, ...)``: as a
+torchdiffeq vector field, the model never knows its solver, and this module imports nothing of
+it.
 """
 
 from __future__ import annotations
-
-from typing import TYPE_CHECKING
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from neffer.perception.turing import DEFAULT_TURING, TemplateError, turing_templates
-
-if TYPE_CHECKING:
-    from neffer.perception.settle import FastSettle, OdeintSettle, Settled
 
 __all__ = ["RDCNN"]
 
@@ -103,16 +99,3 @@ class RDCNN(nn.Module):
         states is ``forward`` flattened. Differentiable in ``z``."""
         z = self.z if dtype is None else self.z.to(dtype)
         return z.repeat_interleave(self.size * self.size)
-
-    # ---------------------------------------------------------------------------------- settle
-    def settle(self, x0: torch.Tensor, *, solver: FastSettle | OdeintSettle | None = None,
-               t_max: float = 60.0, grad: str = "implicit", grad_tol: float | None = None,
-               on_unsettled: str = "warn", drive: torch.Tensor | None = None) -> Settled:
-        """Run each initial state (B, 2, N, N) to its settled pattern: ``settle(self, x0,
-        ...)`` of ``neffer.perception.settle``, whose docstring describes the arguments (the
-        optional ``drive`` (B, 2, N, N) adds a constant input per sample to the field), the
-        settle certificate and the gradient modes."""
-        from neffer.perception.settle import settle
-
-        return settle(self, x0, solver=solver, t_max=t_max, grad=grad, grad_tol=grad_tol,
-                      on_unsettled=on_unsettled, drive=drive)

@@ -3,7 +3,9 @@
 ``settle(net, x0, ...)`` takes a net (``RDCNN``: the vector field and its operator) and a batch
 of initial states, and integrates the field of §2.2 until each sample's pattern provably cannot
 change any more (the certificate of ``neffer.perception.certificate``), then makes the settled
-state differentiable (``neffer.perception.gradients``). ``RDCNN.settle`` calls it.
+state differentiable (``neffer.perception.gradients``), and returns a ``Settled``
+(``neffer.perception.settled``). The model never knows its solver: the settle is a function of
+the net, and this module is the only one that imports both.
 
 Each solver is a frozen option object holding only its own parameters, checked when it is
 built, and a driver registered for its type in ``SOLVERS``; ``settle`` checks its inputs once
@@ -36,6 +38,7 @@ import torch
 from neffer.perception.certificate import certify, region
 from neffer.perception.gradients import GRAD_MODES, equilibrium_grad, stable_equilibria
 from neffer.perception.rdcnn import RDCNN
+from neffer.perception.settled import NotSettledError, Settled, unsettled_message
 
 __all__ = ["FastSettle", "OdeintSettle", "Settled", "NotSettledError", "SOLVERS", "settle",
            "check_settle_options", "stability_bound"]
@@ -134,60 +137,6 @@ class OdeintSettle:
                              f"got {self.check_interval!r}")
 
 
-# ------------------------------------------------------------------------------ results
-def _unsettled_message(count: int, total: int, t_max: float, mode: str) -> str:
-    """What ``settle`` says about samples not settled by ``t_max``, in ``on_unsettled`` mode
-    ``"raise"`` (nothing is returned) or ``"warn"`` (their last state is returned)."""
-    head = f"{count} of {total} samples did not settle by t_max={t_max:g}"
-    if mode == "raise":
-        return (f"{head}; raise t_max, or pass on_unsettled='warn' to keep their last state "
-                f"(flagged converged=False)")
-    return (f"{head}; their last state was kept (flagged converged=False): raise t_max to "
-            f"settle them")
-
-
-class NotSettledError(RuntimeError):
-    """Raised by ``settle(..., on_unsettled="raise")`` when samples did not settle by t_max.
-
-    Attributes: ``count`` (samples not settled), ``total`` (batch size), ``t_max``.
-    """
-
-    def __init__(self, count: int, total: int, t_max: float):
-        self.count, self.total, self.t_max = count, total, t_max
-        super().__init__(_unsettled_message(count, total, t_max, "raise"))
-
-
-@dataclass
-class Settled:
-    """The settled patterns of a batch.
-
-    Attributes:
-        state: (B, 2, N, N) settled state x (the equilibrium where ``converged``).
-        output: (B, 2, N, N) settled output ``y = clamp(x, -1, 1)``; ``output[:, 0]`` is the
-            first-layer pattern the motor map reads.
-        time: (B,) time at which each sample stopped (``t_max`` where it did not settle).
-        converged: (B,) bool, True where the settle criterion held.
-        stable: (B,) bool where the settle was differentiable (autograd on, something
-            requiring grad), else None: True where the sample settled to a *stable*
-            equilibrium. Only these carry the equilibrium gradient; a settled but unstable
-            one (the all-zero input is the uniform state, an exact equilibrium that the
-            Turing templates destabilise) and an unsettled one get none from the
-            ``implicit`` and ``adjoint`` modes, and a loss should leave both out (the
-            ``unrolled`` mode differentiates the steps whatever they reached).
-    """
-
-    state: torch.Tensor
-    output: torch.Tensor
-    time: torch.Tensor
-    converged: torch.Tensor
-    stable: torch.Tensor | None = None
-
-    @property
-    def pattern(self) -> torch.Tensor:
-        """(B, N, N) first-layer output: the perceptual state of §2.2."""
-        return self.output[:, 0]
-
-
 # ------------------------------------------------------------------------------ the settle
 def settle(net: RDCNN, x0: torch.Tensor, *, solver: FastSettle | OdeintSettle | None = None,
            t_max: float = 60.0, grad: str = "implicit", grad_tol: float | None = None,
@@ -264,7 +213,7 @@ def settle(net: RDCNN, x0: torch.Tensor, *, solver: FastSettle | OdeintSettle | 
         if on_unsettled == "raise":
             raise NotSettledError(n_bad, len(conv), t_max)
         if on_unsettled == "warn":
-            warnings.warn(_unsettled_message(n_bad, len(conv), t_max, "warn"), stacklevel=3)
+            warnings.warn(unsettled_message(n_bad, len(conv), t_max, "warn"), stacklevel=3)
     state = state.reshape(x0.shape)
     return Settled(state, net.output(state), time, conv, stable)
 

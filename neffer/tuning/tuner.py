@@ -7,7 +7,7 @@ hand-set arm. Every ``every`` iterations, once the replay buffer holds ``min_sam
 entries, one optimizer step (Adam):
 
 1. draw ``batch_size`` entries ``(x0, u, DRF)`` from the replay buffer;
-2. settle ``x0`` with the current templates, differentiably (``RDCNN.settle`` with the
+2. settle ``x0`` with the current templates, differentiably (``settle(net, x0)`` with the
    configured ``grad`` mode);
 3. leave out the samples that did not settle and those that settled on an *unstable*
    equilibrium (``Settled.stable``: the all-zero input is the uniform state, an exact but
@@ -40,6 +40,7 @@ from torch import nn
 
 from neffer.perception import RDCNN
 from neffer.perception.features import feature_dim, pattern_feature
+from neffer.perception.settle import settle
 from neffer.tuning.objectives import OBJECTIVES
 from neffer.tuning.parametrisation import PARAMETRISATIONS, unstable_modes
 from neffer.tuning.replay import ReplayBuffer
@@ -143,7 +144,7 @@ class Tuner(nn.Module):
         config: :class:`TuningConfig`.
         feature: what the motor map reads (``neffer.perception.features``); ``"output"`` is
             refused, its gradient at saturated cells being exactly 0.
-        settle: keyword arguments of ``RDCNN.settle`` (the run's ``perception.settle``).
+        settle: keyword arguments of ``settle(net, x0)`` (the run's ``perception.settle``).
         seed: seeds the replay sampling (and the readout's initial weights).
         robot: the robot of the batch whose motor map and actions tune the templates (the
             loop records only its actions).
@@ -229,7 +230,7 @@ class Tuner(nn.Module):
         self.optimizer.zero_grad(set_to_none=True)
         with torch.enable_grad():  # also when the loop runs under no_grad
             a, z = self.param.templates()
-            res = net.settle(x0.to(net.A.dtype), **self.settle_kwargs)
+            res = settle(net, x0.to(net.A.dtype), **self.settle_kwargs)
             stable = res.stable
             use = stable.nonzero().squeeze(1)
             v = pattern_feature(res, self.feature).index_select(0, use).to(torch.float64)
@@ -303,8 +304,8 @@ class Tuner(nn.Module):
         if k == 0:
             return False
         xk = x0[:k].to(self.net.A.dtype)
-        new = self.net.settle(xk, **self.settle_kwargs)
-        ref = self.start_net.settle(xk, **self.settle_kwargs)
+        new = settle(self.net, xk, **self.settle_kwargs)
+        ref = settle(self.start_net, xk, **self.settle_kwargs)
         return (float(new.converged.float().mean()) < cfg.min_settled
                 * float(ref.converged.float().mean())
                 or float(new.time.mean()) > cfg.max_settle_growth * float(ref.time.mean()))
