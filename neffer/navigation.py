@@ -57,9 +57,9 @@ NEAR_RANGE = 30.0
 """The default of ``Navigation.near_range`` (pixels): the hand-designed controller's
 ``veer_range``, where a roboticist's robot starts to veer from an obstacle ahead."""
 
-SCRIPTED_TURN = 45.0
-"""The default of ``Navigation.scripted_turn`` (degrees): the best of 5, 10, 20, 30, 45 on the
-training seeds 0..3 (``docs/learners.md``, "Arms of the ablation")."""
+SCRIPTED_TURN = 60.0
+"""The default of ``Navigation.scripted_turn`` (degrees): the best of 5, 10, 20, 30, 45, 60, 90
+on the training seeds 0..3 (``docs/learners.md``, "Arms of the ablation")."""
 
 _TARGET = CS_NAMES.index("T") - len(CS_NAMES)  # from the end: T and O close every CS vector
 _FRONT = [CS_NAMES.index(n) for n in FRONT]
