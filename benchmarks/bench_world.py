@@ -30,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from _world_reference import NumpyCast, PymunkCast, sense_numpy  # noqa: E402
 
+from neffer import load_arena  # noqa: E402
 from neffer.reflexes import Reflexes  # noqa: E402
 from neffer.world import WorldBatch  # noqa: E402
 
@@ -55,7 +56,7 @@ class _Robots:
     worlds whose move went through the solver (a move that meets nothing does not)."""
 
     def __init__(self, arena: str, batch: int, seed: int, solver_only: bool = False) -> None:
-        self.world = WorldBatch(arena, batch_size=batch)
+        self.world = WorldBatch(load_arena(arena), batch_size=batch)
         if solver_only:  # every move through pymunk (the same bits, for comparison)
             self.world._physics.free_reach = math.inf
         self.reflexes = Reflexes(turn_noise=30.0)

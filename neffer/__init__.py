@@ -34,6 +34,7 @@ if TYPE_CHECKING:  # what the names are, for type checkers and readers
     from neffer._rng import (
         RobotRNG,
     )
+    from neffer.config.arenas import arena_names, load_arena
     from neffer.designed import (
         DesignedController,
     )
@@ -152,8 +153,6 @@ if TYPE_CHECKING:  # what the names are, for type checkers and readers
         World,
         WorldBatch,
         WorldConfig,
-        arena_names,
-        load_arena,
         parse_layout,
         random_layout,
     )
@@ -254,8 +253,8 @@ _EXPORTS: dict[str, str] = {
     "World": "neffer.world",
     "WorldBatch": "neffer.world",
     "WorldConfig": "neffer.world",
-    "arena_names": "neffer.world",
-    "load_arena": "neffer.world",
+    "arena_names": "neffer.config.arenas",
+    "load_arena": "neffer.config.arenas",
     "parse_layout": "neffer.world",
     "random_layout": "neffer.world",
 }

@@ -26,12 +26,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from neffer.config.arenas import load_arena
 from neffer.evaluation.runner import _replicate
 from neffer.evaluation.trained import frozen_agents, load_run
 from neffer.loop import Loop, Modes
 from neffer.policies import NO_POLICY
 from neffer.reflexes import US_NONE
-from neffer.world import WorldBatch, load_arena
+from neffer.world import WorldBatch
 
 __all__ = ["Played", "main", "play", "watch"]
 

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import pytest
 import torch
 
-from neffer import DesignedController, Loop, Modes, Reflexes, RobotRNG, WorldBatch
+from neffer import DesignedController, Loop, Modes, Reflexes, RobotRNG, WorldBatch, load_arena
 from neffer.loop import Agent
 
 INF = math.inf
@@ -66,7 +66,7 @@ def test_in_the_arena_it_collides_less_and_finds_more_than_the_reflexes_alone():
     reflexes = Reflexes(turn_noise=30.0, approach_gain=0.5)
     counts = {}
     for designed in (False, True):
-        loop = Loop(WorldBatch("training", batch_size=2), Agent(
+        loop = Loop(WorldBatch(load_arena("training"), batch_size=2), Agent(
             reflexes, designed=DesignedController()), RobotRNG([0, 1]))
         modes = Modes.fill(2, policy=0 if designed else -1)
         col = found = 0

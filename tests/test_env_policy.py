@@ -42,7 +42,7 @@ def test_the_model_sees_what_the_env_shows_and_acts_through_its_action_space(obs
         assert np.array_equal(shown["pattern"][0], first["pattern"])
     else:
         assert np.array_equal(shown[0], first) and shown.dtype == np.float32
-    world = WorldBatch("training", batch_size=1)
+    world = WorldBatch(load_arena("training"), batch_size=1)
     step = world.step(np.array([[0.5 * options.world.max_turn, options.world.max_forward]]))
     assert np.allclose(ev.paths[(0, 0)][0, :2], step.pose[0, :2].numpy())
     assert len(ev.records) == 1

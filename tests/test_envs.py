@@ -20,6 +20,7 @@ gymnasium = pytest.importorskip("gymnasium", reason="pip install 'neffer[rl]'")
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 from neffer import arena_names  # noqa: E402
+from neffer.config import build, compose_config  # noqa: E402
 from neffer.envs import (  # noqa: E402
     ACTIONS,
     ENV_ID,
@@ -28,6 +29,12 @@ from neffer.envs import (  # noqa: E402
     NavigationVectorEnv,
 )
 from neffer.reflexes import US_NONE, US_PROXIMITY  # noqa: E402
+
+
+def parts(*overrides: str):
+    """The blocks of the experiment config with ``overrides``, built by the caller (the
+    environment composes no config)."""
+    return build(compose_config(*overrides))
 from neffer.sensing import CS_NAMES  # noqa: E402
 from neffer.world.layout import Obstacle, robot_vertices, separation  # noqa: E402
 
@@ -116,22 +123,25 @@ def test_both_env_checkers_pass(observation, action):
 @pytest.mark.parametrize("options", [
     {"start": "random", "reflexes": False},
     {"drf_weight": 1.0, "rf_weights": [0.1] * 9, "arena": "heldout_hard"},
-    {"overrides": ["world.max_turn=90", "reflexes.turn_noise=0"], "action": "discrete",
+    {"components": ("world.max_turn=90", "reflexes.turn_noise=0"), "action": "discrete",
      "turns": [-90, 0, 90], "forward": 5},
-    {"overrides": ["world/sensors=front_pair"], "observation": "both"},
+    {"components": ("world/sensors=front_pair",), "observation": "both"},
 ])
 def test_env_checker_passes_other_options(options):
+    if "components" in options:
+        options = {**options, "components": parts(*options["components"])}
     _quiet(check_env, NavigationEnv(**options))
 
 
 def test_a_robot_with_extra_sensors_observes_one_cs_per_sensor():
-    env = NavigationEnv(overrides=["world/sensors=front_pair"])
+    front_pair = parts("world/sensors=front_pair")
+    env = NavigationEnv(components=front_pair)
     assert env.observation_space.shape == (11,)
     obs, _ = env.reset(seed=0)
     assert obs.shape == (11,) and env.step(env.action_space.sample())[0].shape == (11,)
     with pytest.raises(ValueError, match=r"rf_weights must be None or 11 finite floats in the "
                                          r"order \('F', .*'FML', 'FMR', 'T', 'O'\)"):
-        NavigationEnv(overrides=["world/sensors=front_pair"], rf_weights=[0.0] * 9)
+        NavigationEnv(components=front_pair, rf_weights=[0.0] * 9)
 
 
 def test_render_rgb_array():
@@ -143,14 +153,15 @@ def test_render_rgb_array():
 
 
 def test_spaces_have_the_bounds_of_the_cs_the_pattern_and_the_world():
-    env = NavigationEnv(observation="both", overrides=["world.max_back=4"])
+    back4 = parts("world.max_back=4")
+    env = NavigationEnv(observation="both", components=back4)
     cs, pattern = env.observation_space["cs"], env.observation_space["pattern"]
     assert cs.shape == (len(CS_NAMES),) and (cs.low == 0).all() and (cs.high == 1).all()
     assert pattern.shape == (5, 5) and (pattern.low == -1).all() and (pattern.high == 1).all()
     assert cs.dtype == pattern.dtype == np.float32
     box = env.action_space
     assert box.low.tolist() == [-180, -4] and box.high.tolist() == [180, 10]
-    norm = NavigationEnv(action="normalized", overrides=["world.max_back=4"]).options
+    norm = NavigationEnv(action="normalized", components=back4).options
     assert norm.world_actions([1, 1], None).tolist() == [180, 10]
     assert norm.world_actions([[-1, -1], [0.5, -0.5]], 2).tolist() == [[-180, -4], [90, -2]]
     assert norm.world_actions([3, -7], None).tolist() == [180, -4]  # clipped to [-1, 1]
@@ -180,9 +191,9 @@ def test_spaces_have_the_bounds_of_the_cs_the_pattern_and_the_world():
     ({"collision_penalty": math.nan}, r"collision_penalty must be a finite float"),
     ({"drf_weight": "1"}, r"drf_weight must be a finite float"),
     ({"rf_weights": [0.0] * 8}, r"rf_weights must be None or 9 finite floats"),
-    ({"overrides": "world.max_turn=90"}, r"overrides must be a sequence of Hydra override"),
-    ({"overrides": ["world.max_turn=500"]}, r"overrides .* WorldConfig.max_turn must be"),
-    ({"overrides": ["world.nope=1"]}, r"overrides .* Could not override 'world.nope'"),
+    ({"components": "world.max_turn=90"}, r"components must be the built blocks of a config "
+                                          r"\(neffer.config.build\(cfg\)\), got str"),
+    ({"overrides": ["world.max_turn=90"]}, r"unknown NavigationEnv options \['overrides'\]"),
     ({"speed": 3}, r"unknown NavigationEnv options \['speed'\]"),
     ({"render_mode": "human"}, r"render_mode must be None or one of \('rgb_array',\)"),
 ])
@@ -490,3 +501,30 @@ def test_ppo_run(observation):
     model.learn(total_timesteps=20_000)
     mean, std = evaluate_policy(model, envs, n_eval_episodes=4)
     assert math.isfinite(mean) and math.isfinite(std)
+
+
+def test_envs_share_no_mutable_block_unless_given_the_same_components():
+    a, b = NavigationEnv(observation="pattern"), NavigationEnv(observation="pattern")
+    assert a.options.net is not b.options.net  # each default env builds its own RD-CNN
+    given = parts()
+    c, d = (NavigationEnv(observation="pattern", components=given) for _ in range(2))
+    assert c.options.net is d.options.net is given.net  # shared by the caller's choice
+
+
+def test_the_env_composes_no_config():
+    # Hydra stays in the app: the environment's modules import neither Hydra nor the
+    # composition of the config tree (the default blocks come built, from neffer.config)
+    import ast
+    from pathlib import Path
+
+    import neffer.envs
+
+    for path in Path(neffer.envs.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            for name in names:
+                assert not name.startswith(("hydra", "omegaconf", "neffer.config.groups")), \
+                    (path.name, name)
+            if isinstance(node, ast.ImportFrom) and node.module == "neffer.config":
+                assert {a.name for a in node.names} <= {"default_components"}, path.name

@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 from omegaconf import OmegaConf
 
-from neffer.world import LayoutError, World, arena_names, load_arena, parse_layout, random_layout
+from neffer import arena_names, load_arena
+from neffer.world import LayoutError, World, WorldBatch, parse_layout, random_layout
 
 BASE = {"size": [400, 300], "obstacles": [{"box": [100, 100, 50, 50]}], "targets": [[300, 200]],
         "start": [50, 50, 0]}
@@ -110,3 +111,30 @@ def test_random_layouts_differ_and_options():
         random_layout(0, size=(100, 100), n_obstacles=20)
     with pytest.raises(ValueError, match="kinds"):
         random_layout(0, kinds=["star"])
+
+
+def test_the_world_knows_layouts_not_the_config_tree():
+    # the named arenas are the config layer's (neffer.config.arenas): the world is given
+    # layouts or their files, and imports nothing of neffer.config
+    import ast
+    from pathlib import Path
+
+    import neffer.world
+
+    for path in Path(neffer.world.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            assert not any(n.startswith("neffer.config") for n in names), path.name
+    with pytest.raises(ValueError, match=r"a named arena is neffer.load_arena\('training'\)"):
+        WorldBatch("training")
+
+
+def test_a_layout_file_is_read_by_its_path(tmp_path):
+    from neffer.config.arenas import arena_path
+
+    (tmp_path / "room.yaml").write_text(arena_path("training").read_text())
+    read = WorldBatch(tmp_path / "room.yaml").layouts[0]
+    assert read.obstacles == load_arena("training").obstacles
+    with pytest.raises(FileNotFoundError, match="no arena layout 'nope'"):
+        load_arena("nope")

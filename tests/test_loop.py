@@ -25,8 +25,8 @@ def _agent_and_world(batch: int = 2, seeds=(0, 1)):
 
 
 def test_reflex_only_loop_is_sense_reflex_step():
-    world_a = WorldBatch("training", batch_size=1)
-    world_b = WorldBatch("training", batch_size=1)
+    world_a = WorldBatch(load_arena("training"), batch_size=1)
+    world_b = WorldBatch(load_arena("training"), batch_size=1)
     loop = Loop(world_a, Agent(Reflexes()))
     for _ in range(150):
         it = loop.step()

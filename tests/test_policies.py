@@ -20,6 +20,7 @@ from neffer import (
     Reflexes,
     RobotRNG,
     WorldBatch,
+    load_arena,
 )
 from neffer.config import build
 from neffer.reflexes import US_NONE
@@ -36,7 +37,7 @@ class Spin(Policy):
 
 def test_a_policy_of_ones_own_acts_where_it_says_and_the_reflexes_come_first():
     agent = Agent(Reflexes(), policies={"spin": Spin()})
-    loop = Loop(WorldBatch("training", batch_size=2), agent, RobotRNG([0, 1]))
+    loop = Loop(WorldBatch(load_arena("training"), batch_size=2), agent, RobotRNG([0, 1]))
     loop.world.place_robot(600.0, 240.0, 0.0)  # near the right wall: USs come soon
     modes = Modes(learn_rf=torch.zeros(2, dtype=torch.bool), policy=torch.tensor([0, NO_POLICY]),
                   learn_mm=torch.zeros(2, dtype=torch.bool),
@@ -64,7 +65,7 @@ def test_module_policy_maps_the_cs_vector_to_an_action():
         net.weight.zero_()
         net.bias.copy_(torch.tensor([-5.0, 3.0]))
     agent = Agent(Reflexes(), policies={"mine": ModulePolicy(net)})
-    loop = Loop(WorldBatch("training", batch_size=1), agent, RobotRNG([0]))
+    loop = Loop(WorldBatch(load_arena("training"), batch_size=1), agent, RobotRNG([0]))
     it = loop.step(Modes.fill(1, policy=0))
     assert it.us[0] == US_NONE and it.action[0].tolist() == [-5.0, 3.0]
 
@@ -76,7 +77,7 @@ def test_module_policy_maps_the_cs_vector_to_an_action():
 def test_module_policy_refuses_what_it_cannot_use(module, reads, match):
     with pytest.raises(ValueError, match=match):
         agent = Agent(Reflexes(), policies={"mine": ModulePolicy(module, reads=reads)})
-        Loop(WorldBatch("training", batch_size=1), agent, RobotRNG([0])).step(
+        Loop(WorldBatch(load_arena("training"), batch_size=1), agent, RobotRNG([0])).step(
             Modes.fill(1, policy=0))
 
 
@@ -93,8 +94,8 @@ def test_an_agent_names_its_policies_in_order_and_refuses_a_stranger():
 
 def test_the_designed_policy_is_the_designed_controller_on_the_papers_roles():
     agent = Agent(Reflexes(), policies={"designed": DesignedPolicy(DesignedController())})
-    a = Loop(WorldBatch("training", batch_size=1), agent, RobotRNG([4]))
-    b = Loop(WorldBatch("training", batch_size=1), Agent(Reflexes(),
+    a = Loop(WorldBatch(load_arena("training"), batch_size=1), agent, RobotRNG([4]))
+    b = Loop(WorldBatch(load_arena("training"), batch_size=1), Agent(Reflexes(),
                                                           designed=DesignedController()),
              RobotRNG([4]))
     for _ in range(100):

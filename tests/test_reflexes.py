@@ -8,10 +8,11 @@ import pytest
 import torch
 
 from neffer import Agent, Loop
+from neffer.config.tree import CONF_DIR
 from neffer.reflexes import US_NONE, US_PROXIMITY, Reflexes
 from neffer.sensing import OBSTACLE_SENSORS
 from neffer.world import World
-from neffer.world.layout import CONF_DIR, load_config_file
+from neffer.world.layout import load_config_file
 
 INF = float("inf")
 

@@ -61,8 +61,8 @@ def test_wheel_ships_the_config_tree_as_neffer_conf(installed):
 
 WHERE_AND_HELP = """
 import runpy, sys
-import neffer, neffer.config as c, neffer.world as w
-print(neffer.__file__, c.CONF_DIR, w.load_arena("heldout_hard").name)
+import neffer, neffer.config as c
+print(neffer.__file__, c.CONF_DIR, neffer.load_arena("heldout_hard").name)
 sys.argv = ["neffer", "--help"]
 runpy.run_module("neffer", run_name="__main__")
 """

@@ -16,10 +16,12 @@ from _world_reference import NumpyCast, PymunkCast, sense_numpy
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from neffer import load_arena
+from neffer.config.tree import CONF_DIR
 from neffer.sensing import CS_NAMES, OBSTACLE_SENSORS, cs_vector
-from neffer.world import SENSOR_PLACES, LayoutError, World, WorldBatch, WorldConfig, load_arena
-from neffer.world.layout import CONF_DIR, load_config_file, robot_vertices, separation
+from neffer.world import SENSOR_PLACES, LayoutError, World, WorldBatch, WorldConfig
 from neffer.world.layout import Obstacle as _Ob
+from neffer.world.layout import load_config_file, robot_vertices, separation
 
 W, H = 400.0, 300.0
 EMPTY = {"size": [W, H], "targets": [], "start": [200, 150, 0]}
@@ -160,7 +162,7 @@ def test_touching_obstacle_reads_zero():
 
 
 def test_sensors_match_pymunk_queries():
-    world = World("heldout_hard")
+    world = World(load_arena("heldout_hard"))
     ref = PymunkCast([world.layout])
     rng = np.random.default_rng(0)
     n = 0
@@ -223,7 +225,7 @@ def _check_sensors(batch, pymunk=True):
 
 @pytest.mark.parametrize("arena", ARENAS)
 def test_compiled_sensors_match_numpy_and_pymunk(arena, float64):
-    batch = WorldBatch(arena, batch_size=16)
+    batch = WorldBatch(load_arena(arena), batch_size=16)
     rng = np.random.default_rng(sum(map(ord, arena)) + 1)
     for _ in range(4):
         _place_randomly(batch, rng)
@@ -234,7 +236,7 @@ def test_compiled_sensors_match_numpy_and_pymunk(arena, float64):
 def test_compiled_sensors_of_mixed_layouts_in_one_batch(float64):
     lay = {**EMPTY, "obstacles": [{"circle": [100, 100, 15]}, {"box": [250, 60, 30, 120]}],
            "targets": [[300, 250]]}
-    names = [*ARENAS, EMPTY, lay, *ARENAS[::-1], lay]
+    names = [*map(load_arena, ARENAS), EMPTY, lay, *map(load_arena, ARENAS[::-1]), lay]
     batch = WorldBatch(names)
     singles = [WorldBatch([n]) for n in names]
     rng = np.random.default_rng(3)
@@ -254,7 +256,8 @@ def test_compiled_sensors_of_mixed_layouts_in_one_batch(float64):
 
 @pytest.mark.parametrize("rays,half", [(1, 0.0), (2, 10.0), (9, 30.0)])
 def test_compiled_sensors_other_ray_fans(rays, half, float64):
-    batch = WorldBatch("heldout_hard", batch_size=6, rays_per_cone=rays, cone_half_angle=half)
+    batch = WorldBatch(load_arena("heldout_hard"), batch_size=6, rays_per_cone=rays,
+                       cone_half_angle=half)
     rng = np.random.default_rng(rays)
     for _ in range(3):
         _place_randomly(batch, rng)
@@ -459,7 +462,7 @@ def test_place_robot_rejects_non_finite_pose(pose, name):
 @given(st.lists(st.tuples(st.floats(-200, 200), st.floats(-15, 15)), min_size=20, max_size=40),
        st.sampled_from(["heldout_hard", "training"]))
 def test_robot_never_leaves_arena_or_enters_obstacles(actions, arena):
-    world = World(arena)
+    world = World(load_arena(arena))
     lay = world.layout
     w, h = lay.size
     for u in actions:
@@ -507,8 +510,8 @@ def run(world, actions):
 
 def test_deterministic():
     actions = np.random.default_rng(1).uniform([-90, -10], [90, 10], size=(60, 2))
-    a = torch.stack(run(World("heldout_hard"), actions))
-    b = torch.stack(run(World("heldout_hard"), actions))
+    a = torch.stack(run(World(load_arena("heldout_hard")), actions))
+    b = torch.stack(run(World(load_arena("heldout_hard")), actions))
     assert torch.equal(a, b)
 
 
@@ -524,7 +527,7 @@ def assert_same(a, b, names):
 
 
 def test_batch_matches_single_worlds():
-    names = ["training", "heldout_easy", "heldout_hard"]
+    names = [load_arena(n) for n in ("training", "heldout_easy", "heldout_hard")]
     rng = np.random.default_rng(2)
     actions = rng.uniform([-90, -10], [90, 10], size=(40, 3, 2))
     batch = WorldBatch(names)
@@ -543,8 +546,9 @@ def test_world_runs_alike_alone_and_beside_others(arena):
     # a world stepped alone and the same world at index 3 of a batch of 5 whose other worlds
     # take other (random) actions: the same bits, collisions included
     n_steps, me = 300, 3
-    alone = WorldBatch(arena, batch_size=1)
-    batch = WorldBatch(["heldout_easy", arena, "training", arena, "heldout_hard"])
+    alone = WorldBatch(load_arena(arena), batch_size=1)
+    batch = WorldBatch([load_arena(a) for a in ("heldout_easy", arena, "training", arena,
+                                                 "heldout_hard")])
     rng_alone, rng_batch = np.random.default_rng(11), np.random.default_rng(11)
     others = np.random.default_rng(5)
     collisions = 0
@@ -564,10 +568,10 @@ def test_world_runs_alike_alone_and_beside_others(arena):
 def test_cs_vector_alike_alone_and_in_a_batch():
     # the CS vector (eq. (1) of the readings, neffer.sensing.cs_vector) of a world in a batch
     # is the one it reads alone
-    batch = WorldBatch("training", batch_size=5)
+    batch = WorldBatch(load_arena("training"), batch_size=5)
     rng = np.random.default_rng(4)
     _place_randomly(batch, rng)
-    single = WorldBatch("training")
+    single = WorldBatch(load_arena("training"))
     state = batch.state_dict()
     for i in range(5):
         single.load_state_dict({k: v[i:i + 1] for k, v in state.items()})
@@ -579,8 +583,8 @@ def test_moves_that_meet_nothing_are_the_solvers():
     # every move through pymunk changes no bit
     rng = np.random.default_rng(8)
     actions = rng.uniform([-180, -10], [180, 10], size=(150, 4, 2))
-    fast, solver = WorldBatch("heldout_easy", batch_size=4), WorldBatch("heldout_easy",
-                                                                         batch_size=4)
+    easy = load_arena("heldout_easy")
+    fast, solver = WorldBatch(easy, batch_size=4), WorldBatch(easy, batch_size=4)
     solver._physics.free_reach = math.inf
     for u in actions:
         assert_same(fast.step(u), solver.step(u), RESULT_FIELDS)
@@ -590,7 +594,7 @@ def test_moves_that_meet_nothing_are_the_solvers():
 
 def test_reset_one_world():
     lay = {**EMPTY, "targets": [[230, 150], [330, 150]], "start": [200, 150, 0]}
-    batch = WorldBatch([lay, lay, "training"])
+    batch = WorldBatch([lay, lay, load_arena("training")])
     for _ in range(3):
         batch.step([[0.0, 10.0], [90.0, 10.0], [30.0, 10.0]])
     assert not batch.enabled[0, 0]  # world 0 found target 0
@@ -612,7 +616,7 @@ def test_reset_one_world():
 
 
 def test_batch_shapes_and_many_worlds():
-    b = WorldBatch("training", batch_size=12)
+    b = WorldBatch(load_arena("training"), batch_size=12)
     r = b.sense()
     assert r.contact.shape == (12, 7) and r.contact.dtype == torch.bool
     assert r.distance.shape == (12, 7) and r.cs.shape == (12, 9)
@@ -622,7 +626,7 @@ def test_batch_shapes_and_many_worlds():
     res = b.step(torch.tensor([[10.0, 8.0]]).expand(12, 2))
     assert res.pose.shape == (12, 3) and res.found.shape == (12,)
     assert torch.equal(res.pose, res.pose[0].expand(12, 3))
-    single = World("training")
+    single = World(load_arena("training"))
     assert torch.equal(res.pose[0], single.step((10.0, 8.0)).pose)
     assert b.substep_px.tolist() == [2.0] * 12
 
@@ -644,6 +648,7 @@ def test_checkpoint_resume_bit_identical(names):
     # a run uninterrupted against the same run saved where a robot touches an obstacle (past
     # 80 steps; the saved state through torch.save) and resumed in a fresh batch: the same
     # bits, the first action after the split starting from a contact
+    names = [load_arena(n) for n in names]
     uninterrupted, first = WorldBatch(names), WorldBatch(names)
     rng_u, rng_f = np.random.default_rng(0), np.random.default_rng(0)
     log_u, log_f = [], []
@@ -680,8 +685,8 @@ def test_checkpoint_resume_bit_identical(names):
 def test_taking_a_checkpoint_changes_nothing():
     rng = np.random.default_rng(3)
     actions = rng.uniform([-180, -10], [180, 10], size=(120, 3, 2))
-    plain, saving = WorldBatch("heldout_hard", batch_size=3), WorldBatch("heldout_hard",
-                                                                          batch_size=3)
+    hard = load_arena("heldout_hard")
+    plain, saving = WorldBatch(hard, batch_size=3), WorldBatch(hard, batch_size=3)
     for t, u in enumerate(actions):
         if t % 7 == 0:
             saving.state_dict()
@@ -691,12 +696,12 @@ def test_taking_a_checkpoint_changes_nothing():
 
 
 def test_world_checkpoint_and_restored_contacts():
-    world = World("heldout_hard")
+    world = World(load_arena("heldout_hard"))
     _escape_steps(world.batch, np.random.default_rng(1), 60)
     state = world.state_dict()
     assert state["poses"].shape == (1, 3)
     assert state["poses"][0].tolist() == list(world.pose)
-    other = World("heldout_hard")
+    other = World(load_arena("heldout_hard"))
     other.load_state_dict(state)
     rng = np.random.default_rng(2)
     for _ in range(100):
@@ -775,7 +780,7 @@ def test_pictures(tmp_path):
 
     from neffer.viz.render import arena_png, run_gif
 
-    world = World("training")
+    world = World(load_arena("training"))
     poses, dists = [world.pose], [world.sense().distance.numpy()]
     for _ in range(3):
         world.step((20.0, 10.0))
@@ -800,7 +805,7 @@ def test_contact_prefilter_misses_no_contact(monkeypatch):
     def everyone_near(pos, edges, circles, spans, reach, out):
         out[:] = True
 
-    world = WorldBatch("training", batch_size=1)
+    world = WorldBatch(load_arena("training"), batch_size=1)
     lay, half = world.layouts[0], world.config.robot_side / 2
     w, h = lay.size
     polys = [np.array([[0, 0], [w, 0], [w, h], [0, h]], float)[::-1]]  # walls: inside out

@@ -2,6 +2,8 @@
 
 - :mod:`neffer.config.tree`: where the config tree is (``conf/`` of the repository, the package
   ``neffer.conf`` of the wheel): :data:`CONF_DIR`, :data:`CONF_SEARCH_PATH`;
+- :mod:`neffer.config.arenas`: the named arenas of the tree (:func:`load_arena`,
+  :func:`arena_names`): the world is given their paths;
 - :mod:`neffer.config.schemas`: one dataclass schema per config group (:data:`SCHEMAS`),
   generated from the block it configures, so each default lives once, in the block's code;
 - :mod:`neffer.config.groups`: the schemas in Hydra's ConfigStore (:func:`register_configs`)
@@ -10,8 +12,8 @@
   (:class:`ConfigError` names the key of a bad value), as :class:`Components`.
 
 ``build(compose_config("world.cone_half_angle=5"))`` gives the blocks of that run. The names
-below load on first use: the world reads its arenas from :data:`CONF_DIR`, and the schemas
-are made from the world's classes, so this package imports no block until a name is asked.
+below load on first use: the schemas are made from the world's classes, so this package
+imports no block until a name is asked.
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ _EXPORTS = {
     "compose_config": "groups", "register_configs": "groups", "to_plain": "groups",
     "Components": "components", "ConfigError": "components", "build": "components",
     "build_net": "components", "build_settle": "components", "checked": "components",
+    "default_components": "components",
+    "arena_names": "arenas", "arena_path": "arenas", "load_arena": "arenas",
 }
 
 __all__ = sorted(_EXPORTS)

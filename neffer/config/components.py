@@ -18,6 +18,7 @@ from typing import Any
 
 from omegaconf import DictConfig
 
+from neffer.config.arenas import arena_names, load_arena
 from neffer.config.groups import to_plain
 from neffer.designed import DesignedController
 from neffer.evaluation.suite import SuiteConfig
@@ -33,9 +34,10 @@ from neffer.protocol.loggers import require_tensorboard
 from neffer.reflexes import Reflexes
 from neffer.sensing import pruned_mask
 from neffer.tuning import BlackBoxConfig, BlackBoxTuner, Tuner, TuningConfig
-from neffer.world import Layout, WorldConfig, arena_names, load_arena, parse_layout
+from neffer.world import Layout, WorldConfig, parse_layout
 
-__all__ = ["Components", "ConfigError", "build", "build_net", "build_settle", "checked"]
+__all__ = ["Components", "ConfigError", "build", "build_net", "build_settle", "checked",
+           "default_components"]
 
 
 class ConfigError(ValueError):
@@ -297,3 +299,23 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
                       feature=cnn["feature"], encoder=encoder, tuning=tuning, logger=logger,
                       pruned=pruned,
                       suite=suite, suite_arenas=suite_arenas, threads=threads)
+
+
+@functools.cache
+def _default_config() -> DictConfig:
+    from omegaconf import OmegaConf
+
+    from neffer.config.groups import compose_config
+
+    cfg = compose_config()
+    OmegaConf.set_readonly(cfg, True)  # shared by every call: nothing may change it
+    return cfg
+
+
+def default_components() -> Components:
+    """The blocks of the packaged experiment config (``python -m neffer`` with no overrides),
+    built anew at each call (its own RD-CNN, world config, options), for code that takes built
+    blocks and has no config of its own (``neffer.envs.NavigationOptions``). The composition
+    runs once per process (about a second); a build takes tens of milliseconds."""
+    return build(_default_config())
+

@@ -12,9 +12,11 @@ spaces:
 * actions: ``(turn_deg, forward_px)`` in the world's limits (``Box``), the same scaled to
   ``[-1, 1]`` (``normalized``), or one of a set of turns with a fixed forward step
   (``Discrete``);
-* the blocks: the world, reflexes, RD-CNN, settle and RF options of the packaged experiment
-  config (``neffer.config.build(compose_config(*overrides))``), so the environment is the
-  experiment's world, sensors and reflexes unless an override says otherwise.
+* the blocks: the world, reflexes, RD-CNN, settle and RF options, passed in built
+  (``components``: ``neffer.config.build(cfg)`` of a run's config) or, by default, those of
+  the packaged experiment config (``neffer.config.default_components()``), so the environment
+  is the experiment's world, sensors and reflexes unless the components say otherwise. The
+  environment composes no config: Hydra stays in the app.
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ import numpy as np
 from gymnasium import spaces
 
 from neffer._checks import check_bool, check_float, check_one_of, is_float
-from neffer.world import Layout, arena_names, load_arena, parse_layout
+from neffer.config.arenas import arena_names, load_arena
+from neffer.world import Layout, parse_layout
 
 __all__ = ["ACTIONS", "DEFAULT_MAX_EPISODE_STEPS", "DEFAULT_TURNS", "LAYOUTS", "OBSERVATIONS",
            "STARTS", "NavigationOptions"]
@@ -55,19 +58,20 @@ _OWNER = "NavigationEnv"
 _START_TRIES = 10_000  # random start poses tried before giving up (a nearly full arena)
 
 
-@functools.lru_cache(maxsize=16)
-def _build(overrides: tuple[str, ...]) -> Any:
-    """The experiment's validated blocks for ``overrides`` (Hydra composition costs ~0.3 s, so
-    the envs of one process share them: every block is immutable or only read here)."""
-    from hydra.errors import HydraException
+def _components(components: Any) -> Any:
+    """The blocks the environment is made of: ``components`` as given, or the packaged
+    experiment config's (each environment its own RD-CNN: nothing mutable is shared)."""
+    if components is None:
+        from neffer.config import default_components
 
-    from neffer.config import build, compose_config
-
-    try:
-        return build(compose_config(*overrides))
-    except (HydraException, ValueError) as exc:
-        raise ValueError(f"{_OWNER}.overrides {list(overrides)} are not valid for the "
-                         f"experiment config: {exc}") from exc
+        return default_components()
+    missing = [k for k in ("world", "reflexes", "net", "settle", "reward")
+               if not hasattr(components, k)]
+    if missing:
+        raise ValueError(f"{_OWNER}.components must be the built blocks of a config "
+                         f"(neffer.config.build(cfg)), got {type(components).__name__} "
+                         f"without {missing}")
+    return components
 
 
 @dataclass(frozen=True)
@@ -105,11 +109,15 @@ class NavigationOptions:
     """Weight of the paper's DRF (eq. (7)) added to the task reward."""
     rf_weights: tuple[float, ...] | None = None
     """Fixed RF weights ``(k_F .. k_BR, h, p)`` of eq. (2), in the order of ``CS_NAMES`` (of
-    the world's ``cs_names`` where ``overrides`` give it other sensors); None: the RF learns
+    the world's ``cs_names`` where the components give it other sensors); None: the RF learns
     online on the USs as in the paper (eqs. (3)-(6))."""
-    overrides: tuple[str, ...] = ()
-    """Hydra overrides of the packaged experiment config (e.g. ``"world.max_forward=5"``,
-    ``"reflexes.turn_noise=0"``); ``arena`` picks the layout."""
+    components: Any = field(default=None, repr=False, compare=False)
+    """The experiment's built blocks the environment is made of (a
+    :class:`neffer.config.Components`, e.g. ``build(compose_config("world.max_forward=5"))``):
+    its world config, reflexes, RD-CNN, settle and RF options (its layout is not used:
+    ``arena`` picks it). None: the packaged experiment config's
+    (:func:`neffer.config.default_components`). Environments given the same components share
+    their RD-CNN, which they only read."""
 
     layout: Layout = field(init=False, repr=False, compare=False)
     world: Any = field(init=False, repr=False, compare=False)
@@ -136,12 +144,7 @@ class NavigationOptions:
         check_one_of(_OWNER, "start", self.start, STARTS)
         check_one_of(_OWNER, "layouts", self.layouts, LAYOUTS)
         put("reflexes", check_bool(_OWNER, "reflexes", self.reflexes))
-        if isinstance(self.overrides, str) or not all(
-                isinstance(o, str) for o in _seq(self.overrides)):
-            raise ValueError(f"{_OWNER}.overrides must be a sequence of Hydra override "
-                             f"strings, got {self.overrides!r}")
-        put("overrides", tuple(self.overrides))
-        parts = _build(self.overrides)
+        parts = _components(self.components)
         wc = parts.world
         put("layout", _layout(self.arena, wc.robot_side))
         put("world", wc)

@@ -67,10 +67,9 @@ from neffer.world.layout import (
     TRAINING_LAYOUT_SEEDS,
     Layout,
     LayoutError,
-    arena_names,
-    load_arena,
     parse_layout,
     random_layout,
+    read_layout,
 )
 from neffer.world.sensors import SENSOR_PLACES, Reading, StepResult
 from neffer.world.world import World
@@ -85,9 +84,8 @@ __all__ = [
     "OBSTACLE_SENSORS",
     "LayoutError",
     "Layout",
-    "load_arena",
+    "read_layout",
     "parse_layout",
     "random_layout",
     "TRAINING_LAYOUT_SEEDS",
-    "arena_names",
 ]

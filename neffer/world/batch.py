@@ -13,6 +13,7 @@ one that saved.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,7 +22,7 @@ import torch
 from neffer.world import _physics_kernel
 from neffer.world.config import WorldConfig
 from neffer.world.geometry import Geometry
-from neffer.world.layout import Layout, check_robot_pose, load_arena, parse_layout
+from neffer.world.layout import Layout, check_robot_pose, parse_layout, read_layout
 from neffer.world.physics import Physics
 from neffer.world.sensors import DEG, Reading, Sensors, StepResult
 
@@ -36,8 +37,12 @@ def _wrap_deg(a: np.ndarray) -> np.ndarray:
 
 
 def _to_layout(layout: Any, robot_side: float) -> Layout:
-    if isinstance(layout, str):
-        return load_arena(layout, robot_side=robot_side)
+    if isinstance(layout, (str, Path)):
+        if Path(layout).suffix not in (".yaml", ".yml"):
+            raise ValueError(f"WorldBatch: layout must be a Layout, a mapping in the arena "
+                             f"format or the path of a layout file (.yaml), got {layout!r}; a "
+                             f"named arena is neffer.load_arena({str(layout)!r})")
+        return read_layout(layout, robot_side=robot_side)
     return parse_layout(layout, robot_side=robot_side)
 
 
@@ -59,7 +64,7 @@ class WorldBatch:
                  config: WorldConfig | None = None, **kwargs: Any) -> None:
         self.config = WorldConfig.from_kwargs(config, **kwargs)
         cfg = self.config
-        if isinstance(layouts, (str, Mapping, Layout)):
+        if isinstance(layouts, (str, Path, Mapping, Layout)):
             items = [layouts] * int(1 if batch_size is None else batch_size)
         else:
             items = list(layouts)

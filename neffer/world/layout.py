@@ -1,4 +1,4 @@
-"""Arena layouts (paper §3, Fig. 3): parsing, validation, loading from config, random layouts.
+"""Arena layouts (paper §3, Fig. 3): parsing, validation, reading a layout file, random layouts.
 
 A layout is plain data, as written in ``conf/arena/<name>.yaml`` or built in code::
 
@@ -18,9 +18,10 @@ Shapes may touch (two boxes sharing an edge make one wall) but not overlap. Chec
 the robot's size (the start pose) take it as an argument; :class:`neffer.world.World` passes its
 configured side.
 
-The named arenas are the config tree's ``conf/arena`` (shipped in the wheel as ``neffer.conf``)
-and are found with :mod:`importlib.resources` (:data:`CONF_DIR`), so a plain (non-editable) wheel
-install finds them too.
+The world reads layouts it is given, as data or as a file (:func:`read_layout`); the named
+arenas of the config tree (``conf/arena``) are found by the config layer
+(``neffer.config.arenas.load_arena``, re-exported as ``neffer.load_arena``), which passes
+their paths in.
 """
 
 from __future__ import annotations
@@ -32,8 +33,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-
-from neffer.config.tree import CONF_DIR
 
 if TYPE_CHECKING:
     from importlib.resources.abc import Traversable
@@ -380,23 +379,16 @@ def _parse(data: Any, name: str | None) -> Layout:
 # config files and random layouts
 
 
-def arena_names() -> list[str]:
-    """Names of the shipped layouts, ``conf/arena/*.yaml`` (without ``.yaml``)."""
-    return sorted(p.name[: -len(".yaml")] for p in (CONF_DIR / "arena").iterdir()
-                  if p.name.endswith(".yaml") and p.is_file())
-
-
-def load_arena(name: str | Path, *, robot_side: float | None = None) -> Layout:
-    """Load and validate the shipped arena ``conf/arena/<name>.yaml``, or a YAML file
-    given by its path (a name ending in ``.yaml`` / ``.yml``)."""
-    if Path(name).suffix in (".yaml", ".yml"):
-        path: Traversable = Path(name)
-        stem = Path(name).stem
-    else:
-        path, stem = CONF_DIR / "arena" / f"{name}.yaml", str(name)
-    if not path.is_file():
-        raise FileNotFoundError(f"no arena layout {str(name)!r} ({path}); known: {arena_names()}")
-    return parse_layout(load_config_file(path), robot_side=robot_side, name=stem)
+def read_layout(path: Traversable | str | Path, *, robot_side: float | None = None,
+                name: str | None = None) -> Layout:
+    """Read and validate the layout in the arena YAML file ``path`` (its ``name`` field, else
+    ``name``, else the file's stem)."""
+    where = Path(path) if isinstance(path, str) else path
+    if not where.is_file():
+        raise FileNotFoundError(f"no layout file {str(path)!r}")
+    stem = name or (where.name.rsplit(".", 1)[0] if where.name.endswith((".yaml", ".yml"))
+                    else where.name)
+    return parse_layout(load_config_file(where), robot_side=robot_side, name=stem)
 
 
 def load_config_file(path: Traversable | str) -> Any:
