@@ -44,10 +44,11 @@ setup: $(TESTS)
 run: $(CORE)
 	$(BIN)/python -m neffer
 
-# the tests in as many processes as there are cores (pytest-xdist): each runs one torch thread
+# the tests in as many processes as there are cores (pytest-xdist): each runs one torch thread;
+# a file's tests in one process, so that its module fixtures (a tiny study) run once
 test: $(TESTS)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q -n auto
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 lint: $(TESTS)
 	$(BIN)/ruff check .

@@ -5,10 +5,21 @@ from __future__ import annotations
 
 import subprocess
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import IO
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def run_command(cmd: Sequence[str], log: IO[str]) -> None:
+    """Run ``cmd`` from the repository root, its output into ``log``; raises
+    ``CalledProcessError`` where it fails. :func:`run_logged` runs its commands through
+    ``RUN``, this by default (the test suite runs them in its own process instead)."""
+    subprocess.run(list(cmd), cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT)
+
+
+RUN: Callable[[Sequence[str], IO[str]], None] = run_command
 
 
 def finished(run_dir: Path, on_suite: bool = True) -> bool:
@@ -25,7 +36,7 @@ def run_logged(run_dir: Path, cmd: Sequence[str], label: str) -> float:
     run_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     with (run_dir / "run.log").open("w") as log:
-        subprocess.run(list(cmd), cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT)
+        RUN(cmd, log)
     wall = time.perf_counter() - t0
     print(f"{label}: {wall:.0f} s", flush=True)
     return wall

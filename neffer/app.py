@@ -447,7 +447,7 @@ def _report(lines: list[str]) -> None:
     text = "\n".join(lines)
     print(text)
     for handler in logging.getLogger().handlers:
-        if isinstance(handler, logging.FileHandler):
+        if isinstance(handler, logging.FileHandler) and handler.stream is not None:  # open
             handler.stream.write(text + "\n")
             handler.flush()
 

@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import io
+import logging
+import os
+import subprocess
 import sys
+import threading
 from pathlib import Path
 from types import ModuleType
 
@@ -21,15 +27,69 @@ ROOT = Path(__file__).resolve().parent.parent
 CONF = ROOT / "conf"
 
 
+_IN_PROCESS = threading.Lock()
+
+
+def neffer_here(*args: str) -> subprocess.CompletedProcess:
+    """``python -m neffer *args`` run in this process (``neffer.cli.main`` with that command
+    line), one at a time, as a ``CompletedProcess`` with its exit status and output: the
+    command without a fresh interpreter's seconds of imports. ``tests/test_app.py`` keeps a
+    real ``python -m neffer`` per path through the app (a run, a sweep, an interrupt, a
+    refusal); the rest run here."""
+    from neffer.cli import main
+
+    root = logging.getLogger()
+    out, err = io.StringIO(), io.StringIO()
+    code = 0
+    with _IN_PROCESS, contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        handlers, level = list(root.handlers), root.level
+        argv, sys.argv = sys.argv, ["neffer", *args]
+        try:
+            main()
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        finally:
+            sys.argv = argv
+            for h in root.handlers:  # the run's own log file (Hydra's job logging)
+                if h not in handlers:
+                    h.close()
+            root.handlers[:], root.level = handlers, level
+            for h in handlers:  # Hydra's logging config closed every handler there was
+                if isinstance(h, logging.FileHandler) and h.stream is None \
+                        and h.baseFilename == os.devnull:  # pytest's own log file
+                    h.stream = h._open()
+    return subprocess.CompletedProcess(["neffer", *args], code, out.getvalue(), err.getvalue())
+
+
+def in_process_command(cmd, log) -> None:
+    """A study script's ``python -m neffer ...`` run (``experiments/_runs.py``) in this
+    process (:func:`neffer_here`), its output into ``log``: the same run as the subprocess the
+    script starts outside the tests. The commands of any other program run as subprocesses;
+    each study's command-line test keeps a real one."""
+    import _runs
+
+    if list(cmd[:3]) != [sys.executable, "-m", "neffer"]:
+        return _runs.run_command(cmd, log)
+    done = neffer_here(*cmd[3:])
+    log.write(done.stdout + done.stderr)
+    if done.returncode:
+        raise subprocess.CalledProcessError(done.returncode, list(cmd), done.stdout,
+                                            done.stderr)
+
+
 def load_experiment(name: str) -> ModuleType:
     """The script ``experiments/<name>.py`` imported as a module (with the scripts' shared
-    ``_stats`` module importable), for the tests that run it on a tiny budget."""
+    ``_runs`` and ``_stats`` modules importable), for the tests that run it on a tiny budget;
+    its runs run in this process (:func:`in_process_command`)."""
     if str(ROOT / "experiments") not in sys.path:
         sys.path.insert(0, str(ROOT / "experiments"))
     spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     spec.loader.exec_module(module)
+    import _runs
+
+    _runs.RUN = in_process_command
     return module
 
 TINY = ("protocol.phase1_rf_updates=3", "protocol.phase1_max_iterations=300",

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import CONF, ROOM, ROOT, TINY, compose_config
+from conftest import CONF, ROOM, ROOT, TINY, compose_config, neffer_here
 
 import neffer
 from neffer import RDCNN
@@ -160,7 +160,9 @@ def test_cli_run_writes_outputs_and_multirun_sweeps(tmp_path):
 ])
 def test_bad_overrides_exit_nonzero_naming_the_field(tmp_path, override, code, names):
     out = tmp_path / "never"
-    run = _cli(override, f"hydra.run.dir={out}")
+    # a real command per path: the start callback's build, and the check before Hydra
+    real = override in ("world.robot_side=-1", "protocol.phase2_iteratons=2000")
+    run = (_cli if real else neffer_here)(override, f"hydra.run.dir={out}")
     assert run.returncode == code, run.stderr
     for name in names:
         assert name in run.stderr
@@ -183,26 +185,26 @@ def test_bad_values_name_the_field(override, names):
 
 
 def test_cli_resume_with_another_config_is_refused(tmp_path):
-    run = _cli(*TINY, "protocol.eval_iterations=10", f"hydra.run.dir={tmp_path}")
+    run = neffer_here(*TINY, "protocol.eval_iterations=10", f"hydra.run.dir={tmp_path}")
     assert run.returncode == 0, run.stderr
-    again = _cli(*TINY, "protocol.eval_iterations=20", f"resume={tmp_path}")
+    again = neffer_here(*TINY, "protocol.eval_iterations=20", f"resume={tmp_path}")
     assert again.returncode == 2
     assert "protocol.eval_iterations" in again.stderr
 
 
 def test_resume_of_a_finished_run_leaves_its_outputs_and_a_bad_folder_is_refused(tmp_path):
-    run = _cli(*TINY, f"hydra.run.dir={tmp_path / 'run'}")
+    run = neffer_here(*TINY, f"hydra.run.dir={tmp_path / 'run'}")
     assert run.returncode == 0, run.stderr
     before = {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir() if p.is_file()}
-    again = _cli(f"resume={tmp_path / 'run'}")
+    again = neffer_here(f"resume={tmp_path / 'run'}")
     assert again.returncode == 0 and "has finished" in again.stdout, again.stderr
     after = {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir() if p.is_file()}
     assert after == before  # summary.json's wall time included
-    nosuch = _cli(f"resume={tmp_path / 'nosuch'}")
+    nosuch = neffer_here(f"resume={tmp_path / 'nosuch'}")
     assert nosuch.returncode == 2 and "no such folder" in nosuch.stderr
     assert not (tmp_path / "nosuch").exists()  # refused before anything is written
     (tmp_path / "empty").mkdir()
-    empty = _cli(f"resume={tmp_path / 'empty'}")
+    empty = neffer_here(f"resume={tmp_path / 'empty'}")
     assert empty.returncode == 2 and "no checkpoint.pt in it" in empty.stderr
     assert list((tmp_path / "empty").iterdir()) == []
 
@@ -218,10 +220,6 @@ def test_two_runs_never_share_a_directory(tmp_path):
 
 def test_cli_interrupt_then_the_hinted_command_resumes_the_uninterrupted_run(tmp_path):
     args = (*TINY, "protocol.phase2_iterations=1500")
-    # the reference runs beside the run that is interrupted (two cores, half the wall time)
-    ref = subprocess.Popen([sys.executable, "-m", "neffer", *args,
-                            f"hydra.run.dir={tmp_path / 'ref'}"], cwd=ROOT,
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     run_dir = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "neffer", *args, f"hydra.run.dir={run_dir}"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -243,8 +241,8 @@ def test_cli_interrupt_then_the_hinted_command_resumes_the_uninterrupted_run(tmp
     assert hint[:3] == [sys.executable, "-m", "neffer"] and hint[3:] == [f"resume={run_dir}"]
     resumed = subprocess.run(hint, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
-    _, ref_err = ref.communicate(timeout=300)
-    assert ref.returncode == 0, ref_err
+    ref = neffer_here(*args, f"hydra.run.dir={tmp_path / 'ref'}")  # the uninterrupted run
+    assert ref.returncode == 0, ref.stderr
     a = json.loads((tmp_path / "ref" / "summary.json").read_text())
     b = json.loads((run_dir / "summary.json").read_text())
     assert strip_timing(a) == strip_timing(b)
@@ -252,8 +250,8 @@ def test_cli_interrupt_then_the_hinted_command_resumes_the_uninterrupted_run(tmp
 
 
 def test_cli_tuned_run_writes_templates_that_load_back(tmp_path):
-    run = _cli(*TINY, "cnn=tuned", "cnn.tuning.every=10", "cnn.tuning.min_samples=16",
-               "protocol.phase2_iterations=200", f"hydra.run.dir={tmp_path}")
+    run = neffer_here(*TINY, "cnn=tuned", "cnn.tuning.every=10", "cnn.tuning.min_samples=16",
+                      "protocol.phase2_iterations=200", f"hydra.run.dir={tmp_path}")
     assert run.returncode == 0, run.stderr[-2000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["templates"]["source"] == "tuned" and summary["tuning"]["steps"] >= 5
@@ -283,7 +281,7 @@ def test_resume_brings_back_the_runs_own_overrides(tmp_path):
     assert resume_arguments(["seed=5"]) == ["seed=5"]  # not a resume
     assert resume_arguments([f"resume={tmp_path / 'elsewhere'}"]) == [
         f"resume={tmp_path / 'elsewhere'}"]  # no saved overrides: as given
-    shown = _cli(f"resume={tmp_path}", "--cfg", "job")
+    shown = neffer_here(f"resume={tmp_path}", "--cfg", "job")
     assert shown.returncode == 0, shown.stderr
     assert "eval_iterations: 7" in shown.stdout and "cone_half_angle: 5.0" in shown.stdout
     assert "- 3\n- 4" in shown.stdout
@@ -433,8 +431,8 @@ def test_cli_runs_on_an_arena_of_a_config_dir_and_resume_brings_the_dir_back(tmp
     (conf / "arena" / "room.yaml").write_text(ROOM)
     run_dir = tmp_path / "run"
     tiny = [a for a in TINY if not a.startswith("protocol.eval_arenas=")]
-    run = _cli("--config-dir", str(conf), "arena=room", "protocol.eval_arenas=[room]", *tiny,
-               "protocol.phase2_iterations=40", f"hydra.run.dir={run_dir}")
+    run = neffer_here("--config-dir", str(conf), "arena=room", "protocol.eval_arenas=[room]",
+                      *tiny, "protocol.phase2_iterations=40", f"hydra.run.dir={run_dir}")
     assert run.returncode == 0, run.stderr
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["runs"][0]["eval_room"]["iterations"] == 40

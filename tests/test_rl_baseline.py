@@ -73,9 +73,11 @@ def test_summaries_have_the_keys_and_consistent_counts(tiny_runs):
 
 def test_same_seed_same_summary_and_resume(tiny_runs, tmp_path):
     out, summaries = tiny_runs
-    again = rl_baseline.main([*TINY, "--arms", ",".join(ARMS), "--out", str(tmp_path)])
+    # each algorithm once more (PPO with its sampled evaluation, DQN on the pattern, random)
+    rerun = ["ppo_cs_1x", "dqn_pattern_1x", "random_cs_1x"]
+    again = rl_baseline.main([*TINY, "--arms", ",".join(rerun), "--out", str(tmp_path)])
     by_arm = {s["arm"]: _untimed(s) for s in summaries}
-    assert {s["arm"]: _untimed(s) for s in again} == by_arm
+    assert {s["arm"]: _untimed(s) for s in again} == {a: by_arm[a] for a in rerun}
     # a run with a summary is skipped (read back as is), unless --force
     path = tmp_path / "runs" / "random_cs_1x_seed0" / "summary.json"
     mark = json.loads(path.read_text()) | {"wall_time_s": -1.0}

@@ -114,14 +114,15 @@ def per_seed(scores: Iterable[Mapping[str, Any]], agent: str, levels: Sequence[s
 def t_interval(x: Sequence[float], alpha: float = 0.05) -> dict[str, float]:
     """Mean and two-sided ``1 - alpha`` t interval of ``x`` (``n`` values; nan bounds for
     n < 2)."""
-    from scipy import stats
+    from scipy.special import stdtrit  # the t quantile scipy.stats.t.ppf is, without the
+    # second of importing scipy.stats
 
     a = np.asarray(list(x), dtype=float)
     n = len(a)
     mean = float(a.mean()) if n else math.nan
     if n < 2:
         return {"mean": mean, "lo": math.nan, "hi": math.nan, "n": n}
-    half = float(stats.t.ppf(1 - alpha / 2, n - 1) * a.std(ddof=1) / math.sqrt(n))
+    half = float(stdtrit(n - 1, 1 - alpha / 2) * a.std(ddof=1) / math.sqrt(n))
     return {"mean": mean, "lo": mean - half, "hi": mean + half, "n": n}
 
 
