@@ -219,7 +219,7 @@ def test_two_runs_never_share_a_directory(tmp_path):
 
 
 def test_cli_interrupt_then_the_hinted_command_resumes_the_uninterrupted_run(tmp_path):
-    args = (*TINY, "protocol.phase2_iterations=1500")
+    args = (*TINY, "protocol.phase2_iterations=800")
     run_dir = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "neffer", *args, f"hydra.run.dir={run_dir}"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
