@@ -2,6 +2,7 @@
 baseline), in the same run: what each buys of a loop iteration.
 
     .venv/bin/python benchmarks/bench_paths.py [--iters 300] [--rounds 7] [--batch 1 16]
+                                               [--paths 'chipmunk calls' ...]
 
 The paths, each switched off on its own (the plain code in its place):
 
@@ -156,9 +157,11 @@ def main() -> None:
     ap.add_argument("--iters", type=int, default=300)
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--batch", type=int, nargs="+", default=[1, 16])
+    ap.add_argument("--paths", nargs="+", default=list(PATHS), choices=list(PATHS),
+                    help="the paths to switch off, one at a time")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    variants = [None, *PATHS]
+    variants = [None, *args.paths]
     best = {(b, v): math.inf for b in args.batch for v in variants}
     poses: dict[tuple[int, str | None], np.ndarray] = {}
     for _ in range(args.rounds):
@@ -168,7 +171,7 @@ def main() -> None:
                 best[b, v] = min(best[b, v], ms)
                 poses[b, v] = end
     for b in args.batch:
-        for v in PATHS:
+        for v in args.paths:
             if not np.array_equal(poses[b, v], poses[b, None]):
                 raise SystemExit(f"bench_paths: without {v} the run differs at B = {b}")
     print(f"# Special paths of the loop: {platform.processor() or platform.machine()}, torch "
@@ -178,7 +181,7 @@ def main() -> None:
                                      args.batch) + " | " +
           " | ".join(f"B = {b}: buys" for b in args.batch) + " |")
     print("|---|" + "---:|" * (2 * len(args.batch)))
-    for v in PATHS:
+    for v in args.paths:
         cells = [f"{best[b, None]:.3f} / {best[b, v]:.3f}" for b in args.batch]
         buys = [f"{1 - best[b, None] / best[b, v]:+.1%}" for b in args.batch]
         print(f"| {v} | " + " | ".join(cells) + " | " + " | ".join(buys) + " |")
