@@ -62,6 +62,7 @@ bench: $(EXPERIMENTS)
 	$(BIN)/python benchmarks/bench_layer.py
 	$(BIN)/python benchmarks/bench_eval.py
 	$(BIN)/python benchmarks/bench_winner.py
+	$(BIN)/python benchmarks/bench_paths.py
 
 pictures: $(CORE)
 	$(BIN)/python experiments/pictures.py --arena training --steps 300 --seed 0 --out outputs/pictures

@@ -14,10 +14,11 @@ The paths, each switched off on its own (the plain code in its place):
 - ``operand cache``: the settle derives the operator, the RK3 stability bound and the
   compiled loop's layouts once per set of template values (``_operands`` in
   ``neffer/perception/settle.py``, value-keyed, behind a lock); off: derived at every settle;
-- ``afferent index cache``: the afferent map's gather index per grid size, device, mode and
-  cells (``_afferent_index`` in ``neffer/sensing.py``); off: built at every call;
-- ``RNG draw-ahead``: each robot's stream drawn 192 values at a time (``neffer/_rng.py``; the
-  values not handed out go into the checkpoint); off: one draw per call.
+
+Two more paths were measured with this benchmark at revision 47f4c35 and bought under 5% of an
+iteration, so they are gone: a cache of the afferent map's gather index (5.1%, 4.3%, 1.4% at
+1, 16, 64 robots) and a draw-ahead buffer of the robots' random streams (1.9%, 3.9%, 2.4%;
+docs/performance.md).
 
 Each case times ``Loop.step`` of the default learner's phase 2 (the RF and the motor map
 learn, the target navigator acts) at B robots in lockstep, in rounds that take turns (a slow
@@ -40,9 +41,7 @@ import numpy as np
 import pymunk
 import torch
 
-import neffer._rng as rng_module
 import neffer.perception.settle as settle_module
-import neffer.sensing as sensing
 from neffer.world import physics
 
 
@@ -103,12 +102,6 @@ def _fresh_operands(net: Any, dtype: torch.dtype) -> Any:
         return settle_module._Operands(mt, zf, settle_module._rk3_stability_bound(mt64.cpu()))
 
 
-def _fresh_index(size: int, device: torch.device, sided: bool = False,
-                 layout: tuple | None = None) -> torch.Tensor:
-    with torch.inference_mode(False):
-        return torch.tensor(sensing._afferent_cells(size, sided, layout), device=device)
-
-
 @contextlib.contextmanager
 def _patched(obj: Any, name: str, value: Any) -> Iterator[None]:
     saved = getattr(obj, name)
@@ -122,8 +115,6 @@ def _patched(obj: Any, name: str, value: Any) -> Iterator[None]:
 PATHS: dict[str, Callable[[], contextlib.AbstractContextManager]] = {
     "chipmunk calls": lambda: _patched(physics, "RobotSpace", PublicRobotSpace),
     "operand cache": lambda: _patched(settle_module, "_operands", _fresh_operands),
-    "afferent index cache": lambda: _patched(sensing, "_afferent_index", _fresh_index),
-    "RNG draw-ahead": lambda: _patched(rng_module, "_CHUNK", 1),
 }
 
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import torch
 
@@ -232,7 +231,6 @@ def afferent_map(cs: torch.Tensor, size: int = 5, dtype: torch.dtype | None = No
     return x0.view(cs.shape[:-1] + (2, size, size))
 
 
-_AFFERENT_INDEX: dict[tuple[int, torch.device, bool, Any], torch.Tensor] = {}
 
 
 def _cs_order(cells: Mapping[str, Sequence[tuple[int, int]]]) -> tuple[str, ...]:
@@ -276,14 +274,10 @@ def _afferent_cells(size: int, sided: bool = False, layout: tuple | None = None)
 def _afferent_index(size: int, device: torch.device, sided: bool = False,
                     layout: tuple | None = None) -> torch.Tensor:
     """:func:`_afferent_cells` as a tensor on ``device``, for the gather of
-    :func:`afferent_map` (cached per size, device, mode and cells)."""
-    key = (size, device, sided, layout)
-    index = _AFFERENT_INDEX.get(key)
-    if index is None:
-        with torch.inference_mode(False):  # a normal tensor: autograd saves it for backward
-            index = _AFFERENT_INDEX[key] = torch.tensor(
-                _afferent_cells(size, sided, layout), device=device)
-    return index
+    :func:`afferent_map`. Built at each call: a cache of it bought under 5% of a loop
+    iteration (``benchmarks/bench_paths.py``, docs/performance.md)."""
+    with torch.inference_mode(False):  # a normal tensor: autograd saves it for backward
+        return torch.tensor(_afferent_cells(size, sided, layout), device=device)
 
 
 def sensor_like(n: int, generator: torch.Generator | None = None, p_none: float = 0.5,

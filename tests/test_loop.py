@@ -97,8 +97,8 @@ def test_mismatched_parts_are_refused():
 
 
 @pytest.mark.parametrize("sizes", [[3] * 70, [9, 3, 1, 200, 3, 3], [192, 192, 5]])
-def test_robot_rng_draws_ahead_without_changing_the_numbers(sizes):
-    # each row is its robot's torch stream, as if drawn call by call; a state saved anywhere
+def test_robot_rng_rows_are_each_robots_own_stream_and_resume_exactly(sizes):
+    # each row is its robot's torch stream, drawn call by call; a state saved anywhere
     # continues with the same numbers
     seeds = [4, 11, 0]
     rng = RobotRNG(seeds)
@@ -279,3 +279,12 @@ def test_pruning_nothing_is_the_unpruned_loop_bit_for_bit():
     for _ in range(100):
         x, y = a.step(modes), b.step(modes)
         assert torch.equal(x.action, y.action) and torch.equal(x.rf, y.rf)
+
+
+def test_a_robot_rng_state_with_values_drawn_ahead_is_refused():
+    rng = RobotRNG([1, 2])
+    state = {**rng.get_state(), "ahead": torch.rand(2, 5, dtype=torch.float64)}
+    with pytest.raises(ValueError, match="values drawn ahead"):
+        rng.set_state(state)
+    rng.set_state({**rng.get_state(), "ahead": torch.empty(2, 0, dtype=torch.float64)})
+
