@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import shlex
 import sys
@@ -300,26 +301,22 @@ def _weights_table(arms: dict[str, list[RunRecord]]) -> list[str]:
     return lines
 
 
-_MOTOR_MAPS: dict[tuple[Path, int], dict[str, float]] = {}
-
-
 def _motor_map(r: RunRecord) -> dict[str, float]:
     """The learner's motor map at the end of the run (its last checkpoint): the forward step
     over all units, and the action of the unit that wins on the zero input (a robot that
     senses nothing)."""
-    key = (r.job.run_dir, r.seed)
-    if key not in _MOTOR_MAPS:
-        from neffer.protocol.checkpoint import read_checkpoint
+    return _motor_map_of(r.job.run_dir, r.job.seeds.index(r.seed))
 
-        state = read_checkpoint(r.job.run_dir / "checkpoint.pt")["learners"]
-        robot = r.job.seeds.index(r.seed)
-        w_in = state["motor_map"]["w_in"][robot]
-        w_out = state["motor_map"]["w_out"][robot]
-        empty = int((w_in ** 2).sum(-1).argmin())
-        _MOTOR_MAPS[key] = {"forward": float(w_out[:, 1].mean()),
-                            "empty_forward": float(w_out[empty, 1]),
-                            "empty_turn": float(w_out[empty, 0])}
-    return _MOTOR_MAPS[key]
+
+@functools.cache
+def _motor_map_of(run_dir: Path, robot: int) -> dict[str, float]:
+    from neffer.protocol.checkpoint import read_checkpoint
+
+    state = read_checkpoint(run_dir / "checkpoint.pt")["learners"]
+    w_in, w_out = state["motor_map"]["w_in"][robot], state["motor_map"]["w_out"][robot]
+    empty = int((w_in ** 2).sum(-1).argmin())
+    return {"forward": float(w_out[:, 1].mean()), "empty_forward": float(w_out[empty, 1]),
+            "empty_turn": float(w_out[empty, 0])}
 
 
 def _perception_table(arms: dict[str, list[RunRecord]]) -> list[str]:

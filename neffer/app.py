@@ -30,6 +30,7 @@ Ctrl-C there ends the run at once, before its directory exists.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import datetime
 import json
 import logging
@@ -278,7 +279,7 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
         job["interrupted"] = f"{interrupted}; {hint}"
     summary = Summary.from_runs(runs, **job)
     if parts.suite.empty:  # else the suite's verdict, below, once it has run
-        summary = summary.replace(verdict={"on": "arenas", "seeds": [
+        summary = dataclasses.replace(summary, verdict={"on": "arenas", "seeds": [
             {"seed": r.seed, "arenas": arena_verdicts(r)} for r in summary.runs]})
     written_summary = summary.write(out_dir / SUMMARY)
     evaluated = None
@@ -288,8 +289,8 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
         evaluated = _evaluate_suite(parts, exp, out_dir, progress_bar)
         from neffer.evaluation.trained import verdict as suite_verdict
 
-        summary = summary.replace(
-            evaluation={k: evaluated[k] for k in (
+        summary = dataclasses.replace(
+            summary, evaluation={k: evaluated[k] for k in (
                 "suite", "levels", "procedural_levels", "by_level", "primary_endpoint",
                 "fallback_layouts", "wall_time_s") if k in evaluated},
             verdict={"on": "suite", **suite_verdict(evaluated)})
@@ -447,7 +448,7 @@ def _report(lines: list[str]) -> None:
     text = "\n".join(lines)
     print(text)
     for handler in logging.getLogger().handlers:
-        if isinstance(handler, logging.FileHandler) and handler.stream is not None:  # open
+        if isinstance(handler, logging.FileHandler):
             handler.stream.write(text + "\n")
             handler.flush()
 

@@ -78,7 +78,7 @@ def test_a_summary_written_before_the_schema_reads_the_same():
             del r[name]["targets"], r[name]["collisions"]
     back = Summary.from_json(old)
     assert back.runs[0].claims_failed == [CLAIMS["k_F_largest"]]
-    assert back.runs[0].segment("phase_1").count("collisions") == 3
+    assert back.runs[0].segment("phase_1").collisions == 3
 
 
 @pytest.mark.parametrize("data, match", [

@@ -42,5 +42,5 @@ def load_arena(name: str | Path, *, robot_side: float | None = None) -> Layout:
         if not Path(name).is_file():
             raise FileNotFoundError(f"no arena layout {str(name)!r} ({name}); known: "
                                     f"{arena_names()}")
-        return read_layout(Path(name), robot_side=robot_side, name=Path(name).stem)
+        return read_layout(Path(name), robot_side=robot_side)
     return read_layout(arena_path(str(name)), robot_side=robot_side, name=str(name))

@@ -39,18 +39,13 @@ from typing import Any, get_args, get_origin, get_type_hints
 
 from neffer.protocol.config import CLAIMS
 
-__all__ = ["SCHEMA_VERSION", "SUMMARY", "SEGMENT_ROLES", "SegmentRecord", "RunRecord",
+__all__ = ["SCHEMA_VERSION", "SUMMARY", "SegmentRecord", "RunRecord",
            "Summary", "SummaryError", "aggregate", "arena_verdicts", "verdict_lines",
            "failed_claims", "strict_json", "summary_schema"]
 
 SUMMARY = "summary.json"
 SCHEMA_VERSION = 1
 """The version of ``summary.json``'s layout, saved as its ``schema`` key."""
-
-SEGMENT_ROLES = ("learner", "control", "designed")
-"""Who a segment is of: the learner (``phase_1``, ``phase_2``, ``eval_<arena>``), its
-reflex-only control (``control``, ``control_eval_<arena>``) and the designed controller
-(``designed``, ``designed_eval_<arena>``)."""
 
 RATES = ("targets_per_1000", "collisions_per_1000", "cells_visited")
 """The per-segment numbers :func:`aggregate` averages over seeds."""
@@ -87,12 +82,11 @@ class SegmentRecord:
     rf_weights: dict[str, float] | None = None
     claims: dict[str, bool] | None = None
 
-    def count(self, key: str) -> int:
-        """The segment's count of ``targets`` or ``collisions``."""
-        if key not in ("targets", "collisions"):
-            raise KeyError(f"SegmentRecord.count: key must be 'targets' or 'collisions', got "
-                           f"{key!r}")
-        return int(getattr(self, key))
+    def to_json(self) -> dict[str, Any]:
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        if self.rf_weights is None:  # only the control's training segment has these
+            del out["rf_weights"], out["claims"]
+        return out
 
 
 @dataclass(frozen=True)
@@ -138,19 +132,13 @@ class RunRecord:
         return self.segments.get("control")
 
     def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        for f in fields(self):
-            if f.name in ("segments", "job"):
-                continue
-            out[f.name] = getattr(self, f.name)
-        # the segments sit at the run's top level (``run["phase_2"]``), after the scalars
-        motor = out.pop("motor_map_winners")
-        failed = out.pop("claims_failed")
-        for name, seg in self.segments.items():
-            out[name] = {k: v for k, v in _record_json(seg).items()
-                         if v is not None or k not in ("rf_weights", "claims")}
-        out["motor_map_winners"] = motor
-        out["claims_failed"] = failed
+        # the segments sit at the run's top level (``run["phase_2"]``), between its scalars
+        # and the two keys the protocol adds last
+        tail = ("motor_map_winners", "claims_failed")
+        out: dict[str, Any] = {f.name: getattr(self, f.name) for f in fields(self)
+                               if f.name not in ("segments", "job", *tail)}
+        out.update((name, seg.to_json()) for name, seg in self.segments.items())
+        out.update((k, getattr(self, k)) for k in tail)
         return out
 
 
@@ -253,10 +241,6 @@ class Summary:
         Path(path).write_text(json.dumps(data, indent=2, allow_nan=False))
         return data
 
-    def replace(self, **changes: Any) -> Summary:
-        """A copy with ``changes`` (the runs stay the same records)."""
-        values = {f.name: getattr(self, f.name) for f in fields(self)}
-        return Summary(**{**values, **changes})
 
 
 def strict_json(value: Any) -> Any:
@@ -277,10 +261,6 @@ def _required(data: Mapping[str, Any], key: str, source: str) -> Any:
     return data[key]
 
 
-def _record_json(rec: Any) -> dict[str, Any]:
-    return {f.name: getattr(rec, f.name) for f in fields(rec)}
-
-
 def _segment_from_json(data: Mapping[str, Any], source: str) -> SegmentRecord:
     names = {f.name: f for f in fields(SegmentRecord)}
     missing = [n for n, f in names.items() if f.default is MISSING and n not in data]
@@ -299,8 +279,6 @@ def _is_segment(value: Any) -> bool:
 
 
 def _run_from_json(data: Mapping[str, Any], source: str) -> RunRecord:
-    if isinstance(data, RunRecord):
-        return data
     if not isinstance(data, Mapping):
         raise SummaryError(f"{source}: a run record is an object, got {type(data).__name__}")
     segments = {k: _segment_from_json(v, f"{source}.{k}") for k, v in data.items()
@@ -312,8 +290,7 @@ def _run_from_json(data: Mapping[str, Any], source: str) -> RunRecord:
     if missing:
         raise SummaryError(f"{source}: run record missing {missing}")
     if "claims_failed" not in values:  # written before the failed claims were saved
-        values["claims_failed"] = [CLAIMS[k] for k, held in values["claims"].items()
-                                   if not held]
+        values["claims_failed"] = failed_claims(values["claims"])
     return RunRecord(segments=segments, **values)
 
 
@@ -333,9 +310,9 @@ def aggregate(runs: Sequence[RunRecord]) -> dict[str, Any]:
     return out
 
 
-def failed_claims(run: RunRecord | Mapping[str, Any]) -> list[str]:
-    """The claims of Fig. 4 that do not hold on this seed, by their names (``CLAIMS``)."""
-    claims = run.claims if isinstance(run, RunRecord) else run["claims"]
+def failed_claims(claims: Mapping[str, bool]) -> list[str]:
+    """The claims of Fig. 4 that do not hold (``claims``: key -> held), by their names
+    (``CLAIMS``)."""
     return [CLAIMS[k] for k, held in claims.items() if not held]
 
 
