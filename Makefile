@@ -45,10 +45,11 @@ run: $(CORE)
 	$(BIN)/python -m neffer
 
 # the tests in as many processes as there are cores (pytest-xdist): each runs one torch thread;
-# a file's tests in one process, so that its module fixtures (a tiny study) run once
+# a file's tests in one process, so that its module fixtures (a tiny study) run once; the
+# longest files first, in the order tests/conftest.py gives (not xdist's most-tests-first)
 test: $(TESTS)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q -n auto --dist loadfile
+	$(BIN)/python -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
 
 lint: $(TESTS)
 	$(BIN)/ruff check .

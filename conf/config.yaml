@@ -23,6 +23,7 @@ defaults:
 seed: 0          # an int, or a list of ints: one learner (and one control) per seed, in lockstep
 resume: null     # a run directory: continue it from its last checkpoint, with its own overrides
 threads: 1       # torch's intra-op threads: 1 suits a sweep whose jobs share the cores (docs/performance.md)
+figures: true    # write the run's PNGs (false: only its data files, as the study scripts run it)
 
 hydra:
   help:

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from _stats import ms
 
+from neffer.evaluation import statistics
 from neffer.evaluation.scores import normalise, per_seed
 from neffer.evaluation.statistics import (
     holm,
@@ -170,10 +171,13 @@ def equivalence_table(rows, adjusted) -> list[str]:
     return lines
 
 
-def rliable_lines(rep: Mapping[str, Any], reps: int = 2000) -> list[str]:
+def rliable_lines(rep: Mapping[str, Any], reps: int | None = None) -> list[str]:
     """IQM of the normalised targets score per agent over seeds x procedural layouts (tasks =
     layouts) with its stratified-bootstrap interval, and the probability that the learner
-    finds more targets than its control on a layout (rliable)."""
+    finds more targets than its control on a layout (rliable); ``reps`` replicates (None:
+    ``neffer.evaluation.statistics.BOOTSTRAP_REPS``), a twentieth of them (at least 50) for
+    the probability."""
+    reps = statistics.BOOTSTRAP_REPS if reps is None else reps
     levels = rep["procedural_levels"]
     layouts = sorted({s["layout"] for s in rep["scores"] if s["level"] in levels})
     seeds = sorted({s["seed"] for s in rep["scores"]})

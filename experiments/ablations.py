@@ -107,7 +107,8 @@ STABILITY_READINGS = 1000
 def _command(overrides: Sequence[str], seeds: list[int], run_dir: Path, suite: str,
              extra: list[str]) -> list[str]:
     return [sys.executable, "-m", "neffer", f"seed=[{','.join(map(str, seeds))}]",
-            *overrides, *LEARNER_ONLY, f"eval={suite}", f"hydra.run.dir={run_dir}", *extra]
+            *overrides, *LEARNER_ONLY, f"eval={suite}", "figures=false",
+            f"hydra.run.dir={run_dir}", *extra]
 
 
 def command(arm: str, seeds: list[int], out: Path, suite: str, extra: list[str]) -> list[str]:

@@ -93,7 +93,7 @@ def commands(out: Path, seeds: int, secondary_seeds: int, suite: str, overrides:
         run_dir = out / "runs" / arm / name
         cmd = [sys.executable, "-m", "neffer", *arm_overrides, "cnn.feature=tanh",
                f"eval={suite}", "protocol.eval_iterations=0",  # the suite replaces it
-               f"hydra.run.dir={run_dir}", *overrides]
+               "figures=false", f"hydra.run.dir={run_dir}", *overrides]
         out_cmds.append((run_dir, cmd))
     return out_cmds
 

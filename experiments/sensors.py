@@ -132,7 +132,8 @@ def run_one(name: str, overrides: tuple[str, ...], seeds: str, out: Path,
     if finished(run_dir, suite != "none"):
         return 0.0
     return run_logged(run_dir, [sys.executable, "-m", "neffer", seeds, f"eval={suite}",
-                                *overrides, f"hydra.run.dir={run_dir}", *extra], name)
+                                *overrides, "figures=false", f"hydra.run.dir={run_dir}", *extra],
+                      name)
 
 
 def load(out: Path, name: str) -> list[RunRecord] | None:

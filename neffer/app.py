@@ -167,11 +167,12 @@ def config_dirs(hydra_cfg: Any) -> list[str]:
 
 
 def fingerprint(cfg: DictConfig) -> dict[str, Any]:
-    """The run's config as plain data, without ``resume`` and Hydra's own node: what a resumed
-    run must share with the checkpoint."""
+    """The run's config as plain data, without ``resume``, ``figures`` (what the run draws
+    changes nothing it computes) and Hydra's own node: what a resumed run must share with
+    the checkpoint."""
     plain = to_plain(cfg)
-    plain.pop("hydra", None)
-    plain.pop("resume", None)
+    for key in ("hydra", "resume", "figures"):
+        plain.pop(key, None)
     return plain
 
 
@@ -244,8 +245,6 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
     """The paper's experiment with the composed config; writes the outputs listed in the
     module docstring into ``out_dir`` and returns the summary. ``config_dirs``: the run's
     extra config directories, where ``protocol.eval_arenas`` finds arenas of its own."""
-    from neffer.viz.plots import eval_trajectories_png, rf_weights_png, trajectory_png
-
     parts = build(cfg, config_dirs=config_dirs)
     torch.set_num_threads(parts.threads)
     if cfg.get("resume"):
@@ -295,15 +294,40 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
                 "fallback_layouts", "wall_time_s") if k in evaluated},
             verdict={"on": "suite", **suite_verdict(evaluated)})
         written_summary = summary.write(out_dir / SUMMARY)
-    history = exp.weight_history()[:, : exp.n]
+    written = _write_figures(parts, exp, summary, out_dir, interrupted is not None) \
+        if parts.figures else []
+    if evaluated is not None:
+        written += evaluated.pop("figures")
+    _print_experiment(summary, out_dir, logger.output, evaluated, _short_list(written))
+    if interrupted:
+        where = summary.stopped_at
+        print(f"neffer: {interrupted} at {where['stage']} iteration {where['iteration']} "
+              f"(summary.json is partial); {hint}", file=sys.stderr)
+        sys.exit(EXIT_INTERRUPTED)
+    return written_summary
+
+
+def _write_figures(parts: Components, exp: Experiment, summary: Summary, out_dir: Path,
+                   interrupted: bool) -> list[str]:
+    """The run's figures in ``out_dir`` (``figures=true``): the RF weights, the learning
+    curves, each seed's training path and the first seed's frozen paths per arena; returns
+    the names written."""
+    from neffer.viz.plots import (
+        eval_trajectories_png,
+        learning_curves,
+        learning_curves_png,
+        rf_weights_png,
+        trajectory_png,
+    )
+
+    runs = summary.runs
     partial = " (partial)" if interrupted else ""
+    history = exp.weight_history()[:, : exp.n]
     rf_weights_png(out_dir / "rf_weights.png", history, parts.world.rf_keys,
                    [r.phase_switch_iteration for r in summary.runs], parts.seeds,
                    title=(f"seed {parts.seeds[0]}" if len(runs) == 1 else
                           f"{len(runs)} seeds") + partial)
-    from neffer.viz.plots import learning_curves, learning_curves_png
-
-    written: list[str] = []
+    written: list[str] = ["rf_weights.png"]
     metrics_csv = out_dir / "metrics.csv"
     if metrics_csv.is_file() and learning_curves_png(
             out_dir / "learning_curves.png", learning_curves(metrics_csv),
@@ -331,13 +355,7 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
                                   parts.world, paths,
                                   title=f"{name}, seed {parts.seeds[0]}: {track.shape[0]} "
                                         f"frozen iterations{partial}")
-    _print_experiment(summary, out_dir, logger.output, evaluated, _short_list(written))
-    if interrupted:
-        where = summary.stopped_at
-        print(f"neffer: {interrupted} at {where['stage']} iteration {where['iteration']} "
-              f"(summary.json is partial); {hint}", file=sys.stderr)
-        sys.exit(EXIT_INTERRUPTED)
-    return written_summary
+    return written
 
 
 def _evaluate_suite(parts: Components, exp: Experiment, out_dir: Path,
@@ -357,8 +375,9 @@ def _evaluate_suite(parts: Components, exp: Experiment, out_dir: Path,
                                      progress_bar=progress_bar)
     rep = report(evaluation, parts.suite)
     rep["wall_time_s"] = time.perf_counter() - t0
-    write_outputs(out_dir, evaluation, rep, parts.world)
-    return rep
+    files = write_outputs(out_dir, evaluation, rep, parts.world, figures=parts.figures)
+    # the figures written, for the run's list of outputs (not a key of the report)
+    return {**rep, "figures": [f.name for f in files if f.suffix == ".png"]}
 
 
 def _finished_summary(run_dir: Path, parts: Components,
@@ -436,7 +455,7 @@ def _write_tuning(tuner: Any, out_dir: Path) -> dict[str, Any]:
     return {**tuner.totals, **info}
 
 
-def _short_list(names: list[str], keep: int = 3) -> list[str]:
+def _short_list(names: list[str], keep: int = 5) -> list[str]:
     """File names for the report: the first ``keep``, then how many more."""
     return names if len(names) <= keep + 1 else [*names[:keep],
                                                  f"{len(names) - keep} more PNGs"]
@@ -490,9 +509,7 @@ def _print_experiment(summary: Summary, out_dir: Path, metrics: str = METRICS,
                    f"episodes, {len(runs)} seed(s); normalised targets score: 0 the reflexes "
                    f"alone, 1 the designed controller; 95% t interval):")
         out += suite_lines(evaluated)
-    files = [metrics, SUMMARY, "rf_weights.png", *written]
-    if evaluated is not None:
-        files += ["evaluation.json", "evaluation_paths.png"]
+    files = [metrics, SUMMARY, *written, *(["evaluation.json"] if evaluated else [])]
     out.append(f"  wrote {', '.join(files)} in {out_dir} (the verdict is in {SUMMARY} "
                "and app.log)")
     _report(out)

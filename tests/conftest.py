@@ -18,10 +18,29 @@ import torch
 
 import neffer.app  # noqa: F401  (registers the structured configs and resolvers)
 from neffer.config import compose_config
+from neffer.evaluation import statistics
 
 # one torch thread per test process, as the app's default (threads=1): `make test` runs the
 # tests in a process per core
 torch.set_num_threads(1)
+
+# the study docs the tests write get their bootstrap intervals from 100 replicates: the tests
+# check which numbers a doc is made of, not how wide an interval is (tests/test_statistics.py
+# names the replicates it checks)
+statistics.BOOTSTRAP_REPS = 100
+
+HEAVY_FIRST = ("test_ablations.py", "test_reproduce.py", "test_sensors.py",
+               "test_rl_baseline.py", "test_compare.py", "test_app.py", "test_launchers.py",
+               "test_protocol.py", "test_evaluate.py")
+"""The test files that take longest (``pytest --durations``), in that order: `make test` runs
+them first (``--no-loadscope-reorder``), so that no long file is left for the end of the run
+while the other process waits."""
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The files of :data:`HEAVY_FIRST` first, in its order; the rest as collected."""
+    rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
 
 ROOT = Path(__file__).resolve().parent.parent
 CONF = ROOT / "conf"

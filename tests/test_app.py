@@ -54,6 +54,15 @@ def _strict_loads(text: str):
     return json.loads(text, parse_constant=refuse)
 
 
+def test_a_run_without_figures_writes_its_data_and_the_same_summary(tiny_cfg, tmp_path, capsys):
+    summary = run_experiment(tiny_cfg("figures=false"), tmp_path / "bare", progress_bar=False)
+    wrote = capsys.readouterr().out.splitlines()[-1]
+    assert not list((tmp_path / "bare").glob("*.png")) and ".png" not in wrote
+    assert "summary.json" in wrote and "evaluation.json" in wrote
+    drawn = run_experiment(tiny_cfg(), tmp_path / "drawn", progress_bar=False)
+    assert strip_timing(summary) == strip_timing(drawn)  # what it draws changes nothing else
+
+
 def test_experiment_writes_all_four_outputs(tiny_cfg, tmp_path):
     summary = run_experiment(tiny_cfg(), tmp_path, progress_bar=False)
     for name in OUTPUTS:

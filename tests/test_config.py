@@ -98,6 +98,7 @@ def test_bad_values_fail_at_build_naming_the_key(override, key):
     ("perception.settle.fast.check_every=often", "check_every"),
     ("perception.d2=abc", "d2"),
     ("world.rays_per_cone=2.5", "rays_per_cone"),
+    ("figures=sometimes", "figures"),
 ])
 def test_unknown_keys_and_wrong_types_fail_at_composition(override, key):
     with pytest.raises((ConfigCompositionException, ValidationError, ConfigKeyError)) as err:

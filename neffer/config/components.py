@@ -93,6 +93,8 @@ class Components:
     """The suite's named arenas, loaded."""
     threads: int = 1
     """torch's intra-op threads (``threads``)."""
+    figures: bool = True
+    """Whether the run writes its figures (``figures``)."""
 
     def make_agent(self, batch_size: int) -> Agent:
         """A fresh :class:`~neffer.loop.Agent` for ``batch_size`` robots (the reflexes are
@@ -288,6 +290,10 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
     if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= 256:
         raise ConfigError(f"threads must be an int in [1, 256] (torch's intra-op threads), "
                           f"got {threads!r}")
+    figures = cfg.get("figures", True)
+    if not isinstance(figures, bool):
+        raise ConfigError(f"figures must be true or false (write the run's figures), "
+                          f"got {figures!r}")
     if tuning is not None and len(seeds) > 1:
         raise ConfigError(f"seed: cnn={cnn['templates']} tunes one robot's templates, so it "
                           f"runs one seed per run (got {seeds}); sweep the seeds with "
@@ -298,7 +304,8 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
                       protocol=protocol, seeds=seeds,
                       feature=cnn["feature"], encoder=encoder, tuning=tuning, logger=logger,
                       pruned=pruned,
-                      suite=suite, suite_arenas=suite_arenas, threads=threads)
+                      suite=suite, suite_arenas=suite_arenas, threads=threads,
+                      figures=figures)
 
 
 @functools.cache

@@ -256,5 +256,9 @@ class RootSchema:
     threads: int = 1
     """torch's intra-op threads for the run (``torch.set_num_threads``): 1 suits a sweep whose
     jobs share the cores (docs/performance.md)."""
+    figures: bool = True
+    """Write the run's figures (``rf_weights.png``, ``learning_curves.png``, the trajectories,
+    ``evaluation_paths.png``); false: only its data files (the study scripts' runs, whose docs
+    draw their own figures from the data)."""
     resume: Optional[str] = None  # noqa: UP045 - OmegaConf needs Optional
     """A run directory to continue from its last checkpoint, with the run's own overrides."""

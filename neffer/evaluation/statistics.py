@@ -38,6 +38,7 @@ __all__ = [
     "holm",
     "iqm",
     "iqm_interval",
+    "BOOTSTRAP_REPS",
     "one_sample_t",
     "one_sided_t",
     "paired_t",
@@ -320,14 +321,22 @@ def iqm(scores: Any) -> float:
     return float(metrics.aggregate_iqm(x))
 
 
+BOOTSTRAP_REPS = 2000
+"""Replicates of the stratified bootstrap where a caller names none (rliable's own default,
+50000, would take about 40 s per interval on this project's 2-core machine)."""
+
+
 def _seed_reps(owner: str, reps: Any, seed: Any) -> tuple[int, int]:
+    reps = BOOTSTRAP_REPS if reps is None else reps
     return check_int(owner, "reps", reps, 1), check_int(owner, "seed", seed, 0, _SEED_MAX)
 
 
-def iqm_interval(scores: Any, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+def iqm_interval(scores: Any, reps: int | None = None,
+                 seed: int = 0) -> tuple[float, float, float]:
     """``(point, lo, hi)``: the interquartile mean of a (runs, tasks) score array (1-D: one
     task) and its 95% percentile interval by the stratified bootstrap (each of ``reps``
-    replicates resamples the runs of every task with replacement), by
+    replicates resamples the runs of every task with replacement; None:
+    :data:`BOOTSTRAP_REPS`), by
     ``rliable.library.get_interval_estimates`` with ``rliable.metrics.aggregate_iqm``
     (Agarwal et al. 2021). Seeded by ``seed``: the same input, the same interval, bit for
     bit (numpy's global RNG is seeded for the bootstrap and restored after it)."""
@@ -341,7 +350,7 @@ def iqm_interval(scores: Any, reps: int = 2000, seed: int = 0) -> tuple[float, f
     return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
 
 
-def probability_of_improvement(x: Any, y: Any, reps: int = 2000,
+def probability_of_improvement(x: Any, y: Any, reps: int | None = None,
                                seed: int = 0) -> tuple[float, float, float]:
     """``(point, lo, hi)``: the probability of improvement P(X > Y) of algorithm X's
     (runs_x, tasks) scores ``x`` over Y's (runs_y, tasks) scores ``y`` (1-D: one task; the

@@ -362,12 +362,14 @@ def table_lines(rep: Mapping[str, Any]) -> list[str]:
 
 
 def write_outputs(out_dir: Path, evaluation: Evaluation, rep: Mapping[str, Any],
-                  world: Any) -> list[Path]:
-    """``evaluation.json`` and ``evaluation_paths.png`` (the kept paths: one row per
-    episode, one panel per robot) in ``out_dir``; returns the files written."""
+                  world: Any, figures: bool = True) -> list[Path]:
+    """``evaluation.json`` and, with ``figures``, ``evaluation_paths.png`` (the kept paths:
+    one row per episode, one panel per robot) in ``out_dir``; returns the files written."""
     from neffer.viz.plots import episodes_png
 
     written = [write_report(out_dir / EVALUATION, rep)]
+    if not figures:
+        return written
     rows: dict[int, dict[str, Any]] = {}
     for (i, e), track in sorted(evaluation.paths.items(), key=lambda kv: (kv[0][1], kv[0][0])):
         rows.setdefault(e, {})[evaluation.entrants[i].agent] = track
