@@ -56,9 +56,26 @@ from neffer.evaluation.statistics import iqm_interval
 from neffer.protocol import RF_KEYS
 from neffer.protocol.summary import RunRecord, Summary
 
-ARMS = ("handset", "tuned", "tuned_readout", "blackbox")
+ARMS = ("handset", "tuned", "tuned_region", "tuned_probe", "tuned_readout", "blackbox")
 """The arms: options of the ``cnn`` config group (``conf/cnn/``)."""
 TUNED_ARMS = ARMS[1:]
+GRADIENT_ARMS = ("tuned", "tuned_region", "tuned_probe", "tuned_readout")
+"""The arms tuned by gradient (``neffer.tuning.Tuner``)."""
+ARM_TEXT = {
+    "handset": "`handset` (`cnn=handset`, the paper's templates; its seeds in lockstep, one run)",
+    "tuned": "`tuned` (`cnn=tuned`, gradient tuning, `neffer.tuning.Tuner`: the policy "
+             "objective, the five Turing scalars kept in the regime by a penalty)",
+    "tuned_region": "`tuned_region` (`cnn=tuned_region`: the policy objective, the scalars "
+                    "through the map of the Turing region, Turing templates by construction)",
+    "tuned_probe": "`tuned_probe` (`cnn=tuned_probe`: the arena-invariant probe objective, "
+                   "what the navigator needs kept in the pattern and under 2% noise, through "
+                   "the region's map)",
+    "tuned_readout": "`tuned_readout` (`cnn=tuned_readout`: the readout objective, a readout "
+                     "that predicts DRF)",
+    "blackbox": "`blackbox` (`cnn=blackbox`, Optuna over the five Turing scalars, "
+                "`neffer.tuning.BlackBoxTuner`)",
+}
+"""How the doc names each arm."""
 
 
 # ---------------------------------------------------------------------------- the runs
@@ -347,7 +364,7 @@ def _perception_table(arms: dict[str, list[RunRecord]]) -> list[str]:
 def _tuning_lines(arms: dict[str, list[RunRecord]]) -> list[str]:
     black = [r.job.tuning for r in arms["blackbox"]]
     out = []
-    for arm in ("tuned", "tuned_readout"):
+    for arm in GRADIENT_ARMS:
         tuned = [r.job.tuning for r in arms[arm]]
         if not tuned:
             continue
@@ -396,7 +413,8 @@ def figures(arms: dict[str, list[RunRecord]], rep: dict, fig_dir: Path) -> list[
     import matplotlib.pyplot as plt
 
     fig_dir.mkdir(parents=True, exist_ok=True)
-    colours = {"handset": "tab:blue", "tuned": "tab:red", "tuned_readout": "tab:orange",
+    colours = {"handset": "tab:blue", "tuned": "tab:red", "tuned_region": "tab:purple",
+               "tuned_probe": "tab:brown", "tuned_readout": "tab:orange",
                "blackbox": "tab:green"}
     n2 = arms["handset"][0].segment("phase_2").iterations
     bins = np.linspace(0, n2, min(21, max(n2 // 10, 2)) + 1)
@@ -412,7 +430,7 @@ def figures(arms: dict[str, list[RunRecord]], rep: dict, fig_dir: Path) -> list[
         ax.set(title=title + " (mean ± sd over seeds)", xlabel="phase-2 iteration")
         ax.legend()
     ax = axes[2]
-    for arm in ("tuned", "tuned_readout"):
+    for arm in GRADIENT_ARMS:
         losses = []
         for r in arms[arm]:
             path = r.job.run_dir / "tuning.csv"
@@ -599,11 +617,8 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
         f"{suite['iterations']} iterations on {n_layouts} layouts (the arenas "
         f"{', '.join(suite['arenas'])} and {suite['layouts']} procedural layouts per level "
         f"{', '.join(rep['procedural_levels'])}, each from {suite['starts']} start poses; "
-        "docs/evaluation.md). Arms: `handset` (`cnn=handset`, the paper's templates; its seeds "
-        "in lockstep, one run), `tuned` (`cnn=tuned`, gradient tuning, `neffer.tuning.Tuner`, "
-        "the policy objective), `tuned_readout` (`cnn=tuned_readout`: the readout objective, "
-        "a readout that predicts DRF) and `blackbox` (`cnn=blackbox`, Optuna over the five "
-        "Turing scalars, `neffer.tuning.BlackBoxTuner`), one seed per run. A seed's reflex-only "
+        "docs/evaluation.md). Arms: " + ", ".join(ARM_TEXT[a] for a in ARMS if arms[a])
+        + "; the tuned arms one seed per run. A seed's reflex-only "
         "control and hand-designed robot are the same in every arm (they meet the same "
         f"episodes and noise; records that differ between arms: {rep['mismatches']}), and "
         "every score is normalised by the same per-layout gaps, over all the runs in this "

@@ -12,10 +12,16 @@ number of parameters (``docs/layer.md``).
    the two held-out arenas, which no model sees while it learns.
 2. **Models**: ``Linear(9, 25) -> Unflatten -> TuringLayer(input="control", feature="tanh") ->
    Linear(50, 1)``: the 25 numbers set the RD-CNN's first layer and drive it through the control
-   template ``B``, the settled state (tanh) is read out; and ``Linear(9, h) -> Tanh ->
-   Linear(h, 1)`` with ``h`` chosen so that both have the same number of parameters.
-3. **Training**: Adam, mean squared error, minibatches, the same data order per seed for both.
-4. **Report**: test error per arena, mean ± sd over seeds; learning curves.
+   template ``B``, the settled state (tanh) is read out; the layer's templates either free
+   (``templates="free"``: all 36 entries of ``A`` and the 2 biases trained) or through the map
+   of the Turing region (``templates="region"``: 5 numbers, every value a Turing template);
+   and ``Linear(9, h) -> Tanh -> Linear(h, 1)`` with ``h`` chosen so that it has the free
+   Turing network's number of parameters.
+3. **Training**: Adam, mean squared error, minibatches, the same data order per seed for all;
+   the samples of each training batch that did not settle by ``t_max`` are counted
+   (``TuringLayer.unsettled``).
+4. **Report**: test error per arena, mean ± sd over seeds, unsettled training samples;
+   learning curves.
 """
 
 from __future__ import annotations
@@ -68,14 +74,20 @@ def collect(arena: str, robots: int, steps: int, seed: int) -> tuple[torch.Tenso
 
 
 # ---------------------------------------------------------------------------- models
-def turing_net() -> nn.Module:
+def turing_net(templates: str = "free") -> nn.Module:
     return nn.Sequential(nn.Linear(9, 25), nn.Unflatten(1, (5, 5)),
-                         TuringLayer(input="control", feature="tanh", on_unsettled="ignore"),
+                         TuringLayer(input="control", feature="tanh", templates=templates,
+                                     on_unsettled="ignore"),
                          nn.Linear(50, 1))
 
 
+MODELS = {"TuringLayer (free templates)": "free", "TuringLayer (Turing region)": "region"}
+"""The Turing networks, by the ``templates`` of their layer."""
+
+
 def n_params(model: nn.Module) -> int:
-    return sum(p.numel() for p in model.parameters())
+    """The trained parameters (a region layer's bias is held at 0)."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)
 
 
 def mlp(budget: int) -> nn.Module:
@@ -90,6 +102,8 @@ def train(model: nn.Module, data: dict, args: argparse.Namespace, seed: int) -> 
     gen = torch.Generator().manual_seed(seed)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     curve, tests = [], []
+    layers = [m for m in model.modules() if isinstance(m, TuringLayer)]
+    unsettled, seen = 0, 0
     start = time.perf_counter()
     for _ in range(args.epochs):
         order = torch.randperm(len(x), generator=gen)
@@ -100,10 +114,13 @@ def train(model: nn.Module, data: dict, args: argparse.Namespace, seed: int) -> 
             loss.backward()
             opt.step()
             curve.append(loss.item())
+            unsettled += sum(layer.unsettled for layer in layers)
+            seen += len(idx) * len(layers)
         with torch.no_grad():
             tests.append({a: float(nn.functional.mse_loss(model(xa), ya))
                           for a, (xa, ya) in data.items()})
-    return {"curve": curve, "tests": tests, "wall_s": time.perf_counter() - start}
+    return {"curve": curve, "tests": tests, "wall_s": time.perf_counter() - start,
+            "unsettled": unsettled, "seen": seen}
 
 
 # ---------------------------------------------------------------------------- main
@@ -116,13 +133,15 @@ def main(argv: list[str] | None = None) -> dict:
     print({a: len(x) for a, (x, _) in data.items()}, "samples")
 
     # 2.-3. both models, every seed
-    results: dict[str, list[dict]] = {"TuringLayer": [], "MLP": []}
+    results: dict[str, list[dict]] = {**{name: [] for name in MODELS}, "MLP": []}
     for seed in range(args.seeds):
+        models = {}
+        for name, templates in MODELS.items():
+            torch.manual_seed(seed)  # the same Linear layers around either layer
+            models[name] = turing_net(templates)
         torch.manual_seed(seed)
-        tl = turing_net()
-        torch.manual_seed(seed)
-        net = mlp(n_params(tl))
-        for name, model in (("TuringLayer", tl), ("MLP", net)):
+        models["MLP"] = mlp(n_params(models["TuringLayer (free templates)"]))
+        for name, model in models.items():
             r = train(model, data, args, seed)
             r["params"] = n_params(model)
             results[name].append(r)
@@ -143,17 +162,20 @@ def table(results: dict, data: dict) -> list[str]:
     names = {"training": "training arena (learned on): MSE", "heldout_easy":
              "held-out easy: test MSE", "heldout_hard": "held-out hard: test MSE"}
     lines = ["| model | parameters | " + " | ".join(names[a] for a in ARENAS)
-             + " | training time (s) |", "|---|---:|" + "---:|" * (len(ARENAS) + 1),
+             + " | training samples unsettled | training time (s) |",
+             "|---|---:|" + "---:|" * (len(ARENAS) + 2),
              "| predict 0 (explore straight on) | 0 | "
-             + " | ".join(f"{base[a]:.4f}" for a in ARENAS) + " | |"]
+             + " | ".join(f"{base[a]:.4f}" for a in ARENAS) + " | | |"]
     for name, runs in results.items():
         cells = []
         for a in ARENAS:
             v = np.array([r["tests"][-1][a] for r in runs])
             cells.append(f"{v.mean():.4f} ± {v.std(ddof=1) if len(v) > 1 else 0:.4f}")
         wall = np.mean([r["wall_s"] for r in runs])
+        seen = sum(r["seen"] for r in runs)
+        bad = f"{sum(r['unsettled'] for r in runs)} of {seen}" if seen else ""
         lines.append(f"| {name} | {runs[0]['params']} | " + " | ".join(cells)
-                     + f" | {wall:.0f} |")
+                     + f" | {bad} | {wall:.0f} |")
     return lines
 
 

@@ -12,8 +12,9 @@ from torch import nn
 from torch.autograd import gradcheck
 from torch.func import functional_call
 
-from neffer import RDCNN, FastSettle, OdeintSettle, TuringLayer
+from neffer import DEFAULT_TURING, RDCNN, FastSettle, OdeintSettle, TuringLayer, turing_analysis
 from neffer.perception.settle import settle
+from neffer.perception.turing import read_turing
 
 CUDA = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
 
@@ -24,10 +25,11 @@ def _inputs(b: int = 4, seed: int = 0, dtype=torch.float64) -> torch.Tensor:
     return (torch.rand(b, 5, 5, generator=g, dtype=torch.float64) * 1.6 - 0.8).to(dtype)
 
 
-def _stack(mode: str, dtype=torch.float32) -> nn.Sequential:
+def _stack(mode: str, dtype=torch.float32, templates: str = "free") -> nn.Sequential:
     torch.manual_seed(0)
     return nn.Sequential(nn.Linear(9, 25), nn.Unflatten(1, (5, 5)),
-                         TuringLayer(input=mode), nn.Linear(50, 1)).to(dtype)
+                         TuringLayer(input=mode, templates=templates, on_unsettled="ignore"),
+                         nn.Linear(50, 1)).to(dtype)
 
 
 # ------------------------------------------------------------------ shapes and use
@@ -73,21 +75,41 @@ def test_gradients_reach_the_layer_before_only_in_control_mode(mode):
         assert torch.equal(before, torch.zeros_like(before)) and len(notices) == 1
 
 
-def test_a_linear_turing_linear_stack_trains_on_a_small_task():
-    """Regress the sign-weighted sum of 9 readings: the loss falls by more than half."""
+@pytest.mark.parametrize("templates", ["free", "region"])
+def test_a_linear_turing_linear_stack_trains_on_a_small_task(templates):
+    """Regress the sign-weighted sum of 9 readings: the loss falls by more than half; with
+    the region's templates every sample of every step settles and the templates stay Turing
+    templates."""
     torch.manual_seed(0)
     x = torch.rand(64, 9)
     y = (x * torch.linspace(-1, 1, 9)).sum(1, keepdim=True)
-    net = _stack("control")
+    net = _stack("control", templates=templates)
+    layer = net[2]
     opt = torch.optim.Adam(net.parameters(), lr=0.02)
-    losses = []
+    losses, unsettled = [], []
     for _ in range(40):
         opt.zero_grad()
         loss = nn.functional.mse_loss(net(x), y)
         loss.backward()
         opt.step()
-        losses.append(float(loss))
+        losses.append(float(loss.detach()))
+        unsettled.append(layer.unsettled)
     assert losses[-1] < 0.5 * losses[0]
+    if templates == "region":
+        assert unsettled == [0] * 40
+        p = read_turing(layer.cnn.A, layer.cnn.z)
+        assert turing_analysis(p.mu, p.eps, p.s, p.d1, p.d2).ok
+        assert p != DEFAULT_TURING  # it trained them
+
+
+def test_the_region_layer_trains_five_numbers_and_holds_the_bias():
+    layer = TuringLayer(input="control", templates="region").double()
+    names = [n for n, p in layer.named_parameters() if p.requires_grad]
+    assert names == ["B", "cnn.parametrizations.A.original"]
+    assert layer.cnn.parametrizations.A.original.shape == (5,)
+    assert torch.allclose(layer.cnn.A, RDCNN().A.double(), atol=1e-6)  # starts hand-set
+    layer(_inputs(3)).sum().backward()
+    assert layer.cnn.z.grad is None and layer.cnn.parametrizations.A.original.grad.abs().sum() > 0
 
 
 # ------------------------------------------------------------------ gradcheck
@@ -113,6 +135,17 @@ def test_gradcheck_on_the_templates(mode, grad):
         return functional_call(layer, dict(zip(names, values, strict=True)), (u,)) @ _W
 
     assert gradcheck(f, tuple(params.values()), eps=1e-6, atol=1e-5, rtol=1e-3)
+
+
+def test_gradcheck_through_the_regions_map():
+    layer = TuringLayer(input="control", feature="state", templates="region").double()
+    theta = layer.cnn.parametrizations.A.original.detach().clone() + 0.3
+    u = _inputs(2)
+
+    def f(t):
+        return functional_call(layer, {"cnn.parametrizations.A.original": t}, (u,)) @ _W
+
+    assert gradcheck(f, (theta.requires_grad_(),), eps=1e-6, atol=1e-5, rtol=1e-3)
 
 
 @pytest.mark.parametrize("grad", ["implicit", "adjoint"])
@@ -173,6 +206,12 @@ def test_a_saturated_output_feature_warns_once_and_points_to_state_or_tanh():
     ({"grad": "exact"}, ValueError, r"grad must be one of"),
     ({"input": "control", "control_gain": float("nan")}, ValueError, r"control_gain"),
     ({"cnn": nn.Linear(2, 2)}, TypeError, r"cnn must be an RDCNN"),
+    ({"templates": "turing"}, ValueError, r"TuringLayer.templates must be one of \('free', "
+                                          r"'region'\)"),
+    ({"templates": "region", "cnn": RDCNN(torch.zeros(2, 2, 3, 3))}, ValueError,
+     r"TuringLayer\(templates='region'\): .*outside the region"),
+    ({"templates": "region", "cnn": RDCNN(torch.ones(2, 2, 3, 3))}, ValueError,
+     r"TuringLayer\(templates='region'\) needs templates of the Turing form"),
 ])
 def test_bad_options_are_refused(kwargs, error, match):
     with pytest.raises(error, match=match):

@@ -1,5 +1,6 @@
-"""The layer example (experiments/layer_example.py) on a tiny budget: both models train on the
-project's own data, have the same size, and the doc is written."""
+"""The layer example (experiments/layer_example.py) on a tiny budget: the models train on the
+project's own data, the free Turing network and the MLP have the same size, the region one keeps
+Turing templates, and the doc is written."""
 
 from __future__ import annotations
 
@@ -12,14 +13,16 @@ def test_tiny_run_trains_both_models_of_one_size_and_writes_the_doc(tmp_path):
     doc = tmp_path / "layer.md"
     results = layer_example.main(["--seeds", "1", "--robots", "4", "--steps", "40",
                                   "--epochs", "2", "--batch-size", "64", "--doc", str(doc)])
-    tl, mlp = results["TuringLayer"][0], results["MLP"][0]
-    assert tl["params"] == mlp["params"] == 375
-    for r in (tl, mlp):
+    tl, mlp = results["TuringLayer (free templates)"][0], results["MLP"][0]
+    region = results["TuringLayer (Turing region)"][0]
+    assert tl["params"] == mlp["params"] == 375 and region["params"] == 375 - 38 + 5
+    assert tl["seen"] == region["seen"] == 2 * 160 and mlp["seen"] == 0
+    for r in (tl, region, mlp):
         assert len(r["tests"]) == 2 and len(r["curve"]) == 2 * 3  # 160 samples / 64
         assert set(r["tests"][-1]) == set(layer_example.ARENAS)
         assert r["curve"][-1] < r["curve"][0]  # it learns
     text = doc.read_text()
-    assert "| TuringLayer | 375 |" in text and "| MLP | 375 |" in text
+    assert "| TuringLayer (free templates) | 375 |" in text and "| MLP | 375 |" in text
     assert (tmp_path / "figures" / "layer_curves.png").stat().st_size > 5000
 
 

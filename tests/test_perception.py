@@ -22,8 +22,21 @@ from neffer import (
     sensor_like,
     turing_analysis,
 )
-from neffer.perception import stability_bound
+from neffer.perception import (
+    TuringParams,
+    TuringRegion,
+    region_scalars,
+    region_theta,
+    stability_bound,
+)
 from neffer.perception.settle import settle
+from neffer.perception.turing import (
+    REGION_FACTORS,
+    SCALARS,
+    _coordinates,
+    turing_form,
+    turing_templates,
+)
 
 
 def inputs(n: int, seed: int = 0, dtype=torch.float32) -> torch.Tensor:
@@ -616,3 +629,61 @@ def test_fast_settle_agrees_with_a_tight_dopri5_on_1000_inputs():
                      method="dopri5", rtol=1e-9, atol=1e-11)[-1][:, 0].clamp(-1, 1).sign()
         fast = settle(RDCNN(), x0).pattern.sign()
     assert (fast == ref).all(-1).all(-1).float().mean() >= 0.99
+
+
+# ------------------------------------------------------------------------------ Turing region
+_HAND = torch.tensor([getattr(DEFAULT_TURING, k) for k in SCALARS], dtype=torch.float64)
+
+
+def _thetas(n: int, scale: float, seed: int = 0) -> torch.Tensor:
+    return scale * torch.randn(n, 5, generator=torch.Generator().manual_seed(seed),
+                               dtype=torch.float64)
+
+
+@pytest.mark.parametrize("scale", [1.0, 10.0])
+def test_every_point_of_the_region_meets_the_turing_conditions_inside_its_box(scale):
+    theta = _thetas(300, scale)
+    p = region_scalars(theta, _HAND)
+    lo, hi = (torch.tensor(REGION_FACTORS, dtype=torch.float64).T)
+    for row in p.tolist():
+        conditions = list(turing_analysis(*row).conditions.values())
+        assert all(conditions[:4]), row
+    q, q0 = _coordinates(p), _coordinates(_HAND)
+    assert ((q >= q0 * lo) & (q <= q0 * hi)).all()
+    assert torch.allclose(region_scalars(region_theta(p, _HAND), _HAND), p, rtol=1e-9)
+
+
+def test_the_hand_set_templates_are_the_regions_point_they_start_from():
+    region = TuringRegion()  # about the hand-set templates
+    theta = region.right_inverse(RDCNN().A.detach().double())
+    assert torch.allclose(region(theta), RDCNN().A.detach().double(), atol=1e-6)
+    assert torch.equal(turing_form(_HAND), turing_templates(*_HAND.tolist(),
+                                                            dtype=torch.float64)[0])
+
+
+def test_every_template_of_the_region_settles_sensor_like_inputs():
+    x0 = inputs(64, dtype=torch.float64)
+    for theta in _thetas(6, 10.0, seed=1):  # far out: near the box's faces and corners
+        net = RDCNN.from_turing(*region_scalars(theta, _HAND).tolist()).double()
+        assert bool(settle(net, x0, on_unsettled="raise").converged.all())
+
+
+def test_the_regions_map_has_the_gradient_of_its_finite_differences():
+    theta = _thetas(1, 1.0)[0].requires_grad_()
+    assert torch.autograd.gradcheck(lambda t: turing_form(region_scalars(t, _HAND)), (theta,))
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda: region_theta(torch.tensor([0.1, 1.1, 1.2, 0.1, 3.0], dtype=torch.float64),
+                          _HAND), "-mu must lie strictly between"),
+    (lambda: region_theta(_HAND * torch.tensor([1, 1, 1, 3.0, 3.0], dtype=torch.float64),
+                          _HAND), "d1 must lie strictly between"),
+    (lambda: TuringRegion(TuringParams(mu=0.1)), r"-mu = -0.1 must be > 0"),
+    (lambda: TuringRegion(factors=[(0.5, 2.0)] * 4), "TuringRegion.factors must be 5 pairs"),
+    (lambda: TuringRegion(factors=[(1.5, 2.0)] * 5), "0 < lower < 1 < upper"),
+    (lambda: TuringRegion().right_inverse(torch.ones(2, 2, 3, 3)), "needs templates of the "
+                                                                   "Turing form"),
+])
+def test_points_and_boxes_outside_the_region_are_refused_naming_what_fails(make, match):
+    with pytest.raises(TemplateError, match=match):
+        make()

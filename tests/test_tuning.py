@@ -4,6 +4,8 @@ unsettled samples are left out and counted; templates save and load back into RD
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 
@@ -14,6 +16,8 @@ from neffer.sensing import afferent_map
 from neffer.tuning import (
     BlackBoxConfig,
     BlackBoxTuner,
+    ProbeObjective,
+    RegionScalars,
     Tuner,
     TuningConfig,
     TuringScalars,
@@ -21,6 +25,7 @@ from neffer.tuning import (
     save_templates,
     unstable_modes,
 )
+from neffer.tuning.objectives import SIDES
 
 MODES = ["implicit", "unrolled", "adjoint"]
 
@@ -49,8 +54,10 @@ def _tuner(par: str, obj: str, grad: str, lr: float = 0.003):
     return net, mm, tuner
 
 
-@pytest.mark.parametrize("grad", MODES)
-@pytest.mark.parametrize("par", ["turing", "full"])
+# the region's map comes before the templates: one gradient mode suffices for it (the modes
+# agree on it too: test_the_three_modes_give_the_same_gradient)
+@pytest.mark.parametrize("par, grad", [(par, grad) for par in ("turing", "full") for grad in MODES]
+                         + [("region", "implicit")])
 @pytest.mark.parametrize("obj", ["policy", "readout"])
 def test_loss_decreases_and_templates_move(par, obj, grad):
     net, mm, tuner = _tuner(par, obj, grad)
@@ -66,7 +73,7 @@ def test_loss_decreases_and_templates_move(par, obj, grad):
     assert tuner.totals["unstable"] == sum(e["unstable"] for e in tuner.log) >= 1
 
 
-@pytest.mark.parametrize("par", ["turing", "full"])
+@pytest.mark.parametrize("par", ["turing", "full", "region"])
 def test_the_three_modes_give_the_same_gradient(par):
     grads = {}
     for grad in MODES:
@@ -116,6 +123,21 @@ def test_turing_scalars_are_the_handset_templates_and_the_penalty_holds_the_regi
     with pytest.raises(ValueError, match="parametrisation=full"):
         TuringScalars(other)
     assert unstable_modes(net) > 0
+
+
+def test_region_scalars_start_hand_set_and_every_step_keeps_a_turing_template_that_settles():
+    net, mm, tuner = _tuner("region", "policy", "implicit", lr=0.5)  # steps far too long
+    assert isinstance(tuner.param, RegionScalars) and float(tuner.param.penalty()) == 0.0
+    assert tuner.param.turing()["d2"] == pytest.approx(3.0) and tuner.log == []
+    tuner.config = dataclasses.replace(tuner.config, guard_samples=0)  # no guard's help
+    for _ in range(8):
+        entry = tuner.step(mm.w_in[0], mm.w_out[0], mm.amp[0])
+        scalars = [entry[k] for k in ("mu", "eps", "s", "d1", "d2")]
+        assert all(list(turing_analysis(*scalars).conditions.values())[:4]), scalars
+        assert entry["unsettled"] == 0
+    assert tuner.param.turing()["d1"] != pytest.approx(0.1)  # it moved
+    with pytest.raises(ValueError, match="parametrisation=region: .*Turing form"):
+        RegionScalars(RDCNN(torch.ones(2, 2, 3, 3)))
 
 
 def test_saved_templates_load_back(tmp_path):
@@ -195,3 +217,41 @@ def test_blackbox_options_are_checked():
     with pytest.raises(ValueError, match="blackbox.ranges.mu must be"):
         BlackBoxConfig(ranges={"mu": (0.0, -1.0), "eps": (0.7, 1.5), "s": (0.8, 1.6),
                                "d1": (0.02, 0.3), "d2": (1.5, 5.0)})
+
+
+# ------------------------------------------------------------------ the probe objective
+def test_the_probe_reads_side_distance_and_sector_from_the_afferent_map():
+    cs = torch.zeros(4, 9, dtype=torch.float64)
+    cs[1, 7], cs[1, 1] = 0.6, 0.3  # a target, FL near
+    cs[2, 7], cs[2, 4] = 0.9, 0.8  # a target, R nearest
+    cs[3, 0] = 0.2  # F only
+    side = torch.tensor([0.0, 10.0, -5.0, 0.0], dtype=torch.float64)
+    x0 = afferent_map(cs, side=side)
+    probe = ProbeObjective(50)
+    sides, distance, sector = probe.labels(x0)
+    assert [SIDES[i] for i in sides] == ["none", "left", "right", "none"]
+    assert distance.tolist() == [0.0, 0.6, 0.9, 0.0]
+    assert sector.tolist() == [0, 2, 5, 1]  # none, FL, R, F (1 + the sensor's index)
+    assert SIDES[probe.labels(afferent_map(cs[1:2]))[0][0]] == "both"  # the symmetric map
+    noisy = probe.noisy(x0, torch.Generator().manual_seed(0))
+    assert torch.equal(noisy == 0, x0 == 0) and torch.equal(noisy[:, 1], x0[:, 1])
+    assert 0 < float((noisy - x0).abs().max()) < 0.1 and noisy.max() <= 1
+
+
+def test_the_probe_objective_trains_the_templates_and_its_probe_and_counts_noisy_copies():
+    net, mm, tuner = _tuner("region", "probe", "implicit", lr=0.02)
+    probe0 = tuner.objective.probe.weight.detach().clone()
+    a0 = net.A.detach().clone()
+    losses = [tuner.step(mm.w_in[0], mm.w_out[0], mm.amp[0])["loss"] for _ in range(6)]
+    assert losses[-1] < losses[0]
+    assert not torch.equal(tuner.objective.probe.weight.detach(), probe0)
+    assert float((net.A.detach() - a0).abs().max()) > 1e-4
+    # the all-zero input (and its copy, also zero) sits on the unstable uniform state
+    assert tuner.log[0]["unstable"] >= 1 and tuner.log[0]["used"] <= 47
+
+
+@pytest.mark.parametrize("kwargs, match", [({"basin": -1.0}, "tuning.probe.basin"),
+                                           ({"noise": float("nan")}, "tuning.probe.noise")])
+def test_bad_probe_options_are_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ProbeObjective(50, **kwargs)

@@ -103,7 +103,8 @@ class Components:
         net, tuner = self.net, None
         if self.tuning is not None:
             net = copy.deepcopy(self.net)
-            tuner = _make_tuner(net, self.tuning, self.feature, self.settle, self.seeds[0])
+            tuner = _make_tuner(net, self.tuning, self.feature, self.settle, self.seeds[0],
+                                self.world.afferent_cells)
         width = self.encoder.dim(self.feature, net.size, len(self.world.cs_names))
         return Agent(reflexes=self.reflexes, net=net, settle=self.settle,
                      reward=RewardFunction(batch_size=batch_size,
@@ -115,11 +116,13 @@ class Components:
 
 
 def _make_tuner(net: RDCNN, options: TuningConfig | BlackBoxConfig, feature: str,
-                settle: dict[str, Any], seed: int) -> Tuner | BlackBoxTuner:
-    """The tuner of robot 0 for ``options`` (gradient or black-box)."""
+                settle: dict[str, Any], seed: int,
+                cells: dict[str, Any] | None = None) -> Tuner | BlackBoxTuner:
+    """The tuner of robot 0 for ``options`` (gradient or black-box); ``cells``: the robot's
+    afferent cells where they are not the paper's."""
     if isinstance(options, BlackBoxConfig):
         return BlackBoxTuner(net, options, seed=seed, robot=0)
-    return Tuner(net, options, feature=feature, settle=settle, seed=seed, robot=0)
+    return Tuner(net, options, feature=feature, settle=settle, seed=seed, robot=0, cells=cells)
 
 
 def _group(cfg: Any, key: str) -> dict[str, Any]:

@@ -14,7 +14,8 @@ cell. The hand-set Turing templates (Goras & Chua) are the instance
 
 One module per concept, the imports running one way (a module imports only those above it):
 
-- ``turing``: the Turing templates and the check of the Turing conditions;
+- ``turing``: the Turing templates, the check of the Turing conditions and the map of the
+  Turing region (``TuringRegion``: unconstrained numbers onto templates that meet them);
 - ``rdcnn``: ``RDCNN``, the vector field and its operator (templates, bias,
   ``forward(t, x)`` for ``torchdiffeq.odeint``, the output nonlinearity, the flattened
   field's matrix); like a torchdiffeq vector field, it knows no solver;
@@ -39,7 +40,7 @@ re-export the function, whose name is its module's).
 """
 
 from neffer.perception.encoders import ENCODERS, Encoder, winner_change_fraction
-from neffer.perception.layer import INPUT_MODES, TuringLayer
+from neffer.perception.layer import INPUT_MODES, TEMPLATE_MODES, TuringLayer
 from neffer.perception.rdcnn import RDCNN
 from neffer.perception.settle import (
     FastSettle,
@@ -52,7 +53,10 @@ from neffer.perception.turing import (
     DEFAULT_TURING,
     TemplateError,
     TuringParams,
+    TuringRegion,
     TuringReport,
+    region_scalars,
+    region_theta,
     turing_analysis,
     turing_templates,
 )
@@ -60,6 +64,7 @@ from neffer.perception.turing import (
 __all__ = [
     "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
     "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle", "OdeintSettle",
-    "stability_bound", "check_settle_options", "TuringLayer", "INPUT_MODES", "Encoder",
+    "stability_bound", "check_settle_options", "TuringLayer", "INPUT_MODES", "TEMPLATE_MODES",
+    "TuringRegion", "region_scalars", "region_theta", "Encoder",
     "ENCODERS", "winner_change_fraction",
 ]

@@ -24,26 +24,40 @@ constant bias per cell, ``neffer.perception.settle``'s ``drive``). The Turing co
 changes neither the Jacobian of a region nor so the growing modes, but it moves the
 equilibrium and, where ``B * u`` is not uniform, selects and shapes the pattern, as a forcing
 does: the layer's patterns are forced Turing patterns.
+
+Two template modes: ``templates="free"`` trains every entry of ``A`` and ``z``, and nothing
+keeps them where inputs settle; ``templates="region"`` trains ``A`` through the map of the
+Turing region (``neffer.perception.turing.TuringRegion``, registered with
+``torch.nn.utils.parametrize``): five unconstrained numbers, every value of which is a Turing
+template (conditions 1-4) in a box about the starting templates where every input settles
+(``REGION_FACTORS``), ``z`` held at 0.
 """
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.nn.utils import parametrize
 
 from neffer._checks import check_one_of
 from neffer.perception.features import FEATURES, feature_dim, pattern_feature
 from neffer.perception.rdcnn import RDCNN
 from neffer.perception.settle import FastSettle, OdeintSettle, check_settle_options, settle
+from neffer.perception.turing import TemplateError, TuringRegion, read_turing
 
-__all__ = ["INPUT_MODES", "TuringLayer"]
+__all__ = ["INPUT_MODES", "TEMPLATE_MODES", "TuringLayer"]
 
 INPUT_MODES: tuple[str, ...] = ("initial", "control")
 """``TuringLayer``'s ``input``: the input sets the initial state (the paper's), or it also
 drives the field through a control template ``B``."""
+
+TEMPLATE_MODES: tuple[str, ...] = ("free", "region")
+"""``TuringLayer``'s ``templates``: every entry of ``A`` and ``z`` trained, or ``A`` through
+the map of the Turing region (``z`` = 0)."""
 
 
 class _ZeroGradNotice(torch.autograd.Function):
@@ -71,8 +85,10 @@ DTYPES = (torch.float32, torch.float64)
 """The dtypes a :class:`TuringLayer` runs in (its templates', its input's)."""
 
 
-def _settle(cnn: RDCNN, x0: torch.Tensor, **options: object) -> object:
-    return settle(cnn, x0, **options)
+def _settle(layer: TuringLayer, x0: torch.Tensor, **options: object) -> object:
+    settled = settle(layer.cnn, x0, **options)
+    layer.unsettled = int((~settled.converged).sum())
+    return settled
 
 
 _EAGER_SETTLE: list = []
@@ -105,6 +121,10 @@ class TuringLayer(nn.Module):
             whose saturated cells have zero derivative).
         cnn: the RD-CNN whose templates ``A`` and ``z`` the layer uses (None: the hand-set
             Turing templates, ``RDCNN(size=size)``); they are the layer's parameters.
+        templates: one of :data:`TEMPLATE_MODES`: ``"free"`` (default: ``A`` and ``z`` as
+            they are) or ``"region"`` (``A`` through ``TuringRegion``, so every step keeps a
+            Turing template; ``cnn``'s templates must be of the Turing form inside the
+            region, as the hand-set ones are; ``z`` stays 0).
         control_gain: ``input="control"``: the initial control template, this gain on each
             layer's own centre cell (``B * u = control_gain * u``), a finite number.
         solver, t_max, grad, grad_tol, on_unsettled: the settle's options
@@ -119,19 +139,30 @@ class TuringLayer(nn.Module):
     """
 
     def __init__(self, size: int = 5, *, input: str = "initial", feature: str = "tanh",
-                 cnn: RDCNN | None = None, control_gain: float = 1.0,
+                 cnn: RDCNN | None = None, templates: str = "free",
+                 control_gain: float = 1.0,
                  solver: FastSettle | OdeintSettle | None = None, t_max: float = 60.0,
                  grad: str = "implicit", grad_tol: float | None = None,
                  on_unsettled: str = "warn") -> None:
         super().__init__()
         check_one_of("TuringLayer", "input", input, INPUT_MODES)
         check_one_of("TuringLayer", "feature", feature, tuple(FEATURES))
+        check_one_of("TuringLayer", "templates", templates, TEMPLATE_MODES)
         self.solver = check_settle_options(solver, t_max, grad, grad_tol, on_unsettled)
         self.cnn = RDCNN(size=size) if cnn is None else cnn
         if not isinstance(self.cnn, RDCNN):
             raise TypeError(f"TuringLayer.cnn must be an RDCNN or None, got "
                             f"{type(cnn).__name__}")
         self.size = self.cnn.size
+        self.templates = templates
+        if templates == "region":
+            try:
+                region = TuringRegion(read_turing(self.cnn.A, self.cnn.z,
+                                                  owner="TuringLayer(templates='region')"))
+                parametrize.register_parametrization(self.cnn, "A", region)
+            except TemplateError as exc:
+                raise ValueError(f"TuringLayer(templates='region'): {exc}") from exc
+            self.cnn.z.requires_grad_(False)  # the Turing form has no bias
         self.input, self.feature = input, feature
         self.t_max, self.grad, self.grad_tol = t_max, grad, grad_tol
         self.on_unsettled = on_unsettled
@@ -144,6 +175,9 @@ class TuringLayer(nn.Module):
             self.B = nn.Parameter(b)
         else:
             self.register_parameter("B", None)
+        self.unsettled = 0
+        """Samples of the last forward that did not settle by ``t_max`` (``on_unsettled``
+        says what else happens to them): what a training loop counts."""
         self._warned_initial = False
         self._warned_saturated = False
         _eager_settle()  # made here, once: a layer compiled later finds it made
@@ -163,7 +197,8 @@ class TuringLayer(nn.Module):
 
     def extra_repr(self) -> str:
         return (f"size={self.size}, input={self.input!r}, feature={self.feature!r}, "
-                f"grad={self.grad!r}, out_features={self.out_features}")
+                f"templates={self.templates!r}, grad={self.grad!r}, "
+                f"out_features={self.out_features}")
 
     def _initial_state(self, u: torch.Tensor) -> torch.Tensor:
         """(B, 2, N, N) of ``u``, checked: shape, dtype and device against the layer's."""
@@ -213,9 +248,12 @@ class TuringLayer(nn.Module):
             drive = self.drive(x0)
         elif x0.requires_grad and torch.is_grad_enabled():
             x0 = _ZeroGradNotice.apply(x0, self)
-        settled = _eager_settle()(self.cnn, x0, solver=self.solver, t_max=self.t_max,
-                                  grad=self.grad, grad_tol=self.grad_tol,
-                                  on_unsettled=self.on_unsettled, drive=drive)
+        # the region's A made once per forward, not at every read inside the settle
+        once = parametrize.cached() if self.templates == "region" else contextlib.nullcontext()
+        with once:
+            settled = _eager_settle()(self, x0, solver=self.solver, t_max=self.t_max,
+                                      grad=self.grad, grad_tol=self.grad_tol,
+                                      on_unsettled=self.on_unsettled, drive=drive)
         if (self.feature == "output" and settled.stable is not None
                 and not self._warned_saturated
                 and bool((settled.state[:, 0].detach().abs() >= 1).all())):

@@ -14,6 +14,7 @@ state into a spatial pattern.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import torch
@@ -133,3 +134,181 @@ def turing_analysis(mu: float, eps: float, s: float, d1: float, d2: float,
         "5. a grid mode lies in the unstable band": bool(modes),
     }
     return TuringReport(conditions, modes)
+
+
+# ---------------------------------------------------------------------------- the region
+SCALARS: tuple[str, ...] = ("mu", "eps", "s", "d1", "d2")
+"""The order of the five scalars in a (..., 5) tensor of them."""
+
+
+def turing_form(scalars: torch.Tensor) -> torch.Tensor:
+    """The templates ``A`` (..., 2, 2, 3, 3) of ``scalars`` (..., 5) = (mu, eps, s, D1, D2),
+    as :func:`turing_templates` builds them, differentiable in the scalars (``A`` is affine in
+    them) and batched over the leading dimensions."""
+    if scalars.shape[-1:] != (5,):
+        raise ValueError(f"turing_form: scalars must have shape (..., 5) in the order "
+                         f"{SCALARS}, got {tuple(scalars.shape)}")
+    dt = scalars.dtype
+    const = turing_templates(0.0, 0.0, 0.0, 0.0, 0.0, dtype=dt)[0]
+    basis = torch.stack([turing_templates(*(float(i == k) for i in range(5)), dtype=dt)[0]
+                         - const for k in range(5)])  # (5, 2, 2, 3, 3)
+    return const.to(scalars.device) + torch.tensordot(scalars, basis.to(scalars.device), dims=1)
+
+
+def read_turing(A: torch.Tensor, z: torch.Tensor | None = None,
+                owner: str = "read_turing") -> TuringParams:
+    """The five scalars of templates ``A`` (2, 2, 3, 3) of the Turing form (and ``z`` (2,),
+    zero): ``D1 = A11[0, 1]``, ``D2 = A22[0, 1]``, ``s = A21`` centre, ``mu`` and ``eps`` from
+    the centres of ``A11`` and ``A22``. Raises ``TemplateError`` naming ``owner`` and the first
+    entry that is not of the form."""
+    a = A.detach().to(torch.float64)
+    d1, d2, s = float(a[0, 0, 0, 1]), float(a[1, 1, 0, 1]), float(a[1, 0, 1, 1])
+    c11, c22 = float(a[0, 0, 1, 1]) + 4 * d1, float(a[1, 1, 1, 1]) + 4 * d2
+    values = ((c11 + c22) / 2 - 1, (c11 - c22) / 2, s, d1, d2)
+    if not all(math.isfinite(v) for v in values):
+        raise TemplateError(f"{owner}: the templates are not finite")
+    zz = torch.zeros(2, dtype=torch.float64) if z is None else z.detach().to(torch.float64)
+    back = torch.cat([turing_form(torch.tensor(values, dtype=torch.float64)).flatten(),
+                      torch.zeros(2, dtype=torch.float64)])
+    here = torch.cat([a.flatten(), zz])
+    if not torch.allclose(back, here, rtol=1e-9, atol=1e-12):
+        k = int((back - here).abs().argmax())
+        raise TemplateError(f"{owner} needs templates of the Turing form; entry {k} of "
+                            f"(A.flatten(), z) is {float(here[k]):g}, the form gives "
+                            f"{float(back[k]):g}")
+    return TuringParams(*values)
+
+
+def _ratio_bound(a11: torch.Tensor, a22: torch.Tensor, det: torch.Tensor) -> torch.Tensor:
+    """The least D2 / D1 of conditions 3 and 4: the larger root ``r+`` of
+    ``(r a11 + a22)^2 = 4 r det``."""
+    return (2 * det - a11 * a22 + 2 * torch.sqrt(det * (det - a11 * a22))) / a11.square()
+
+
+REGION_COORDINATES: tuple[str, ...] = ("-mu", "mu + eps", "det", "d1", "d2 / d1 - r+")
+"""The five positive numbers the Turing region is spanned by (:func:`region_scalars`)."""
+
+REGION_FACTORS: tuple[tuple[float, float], ...] = (
+    (1 / 1.5, 1.5), (0.95, 1.5), (1 / 1.5, 1.5), (1 / 1.5, 1.5), (1 / 1.5, 1.5))
+"""The box of the region about its reference, per coordinate of :data:`REGION_COORDINATES`:
+the lowest and highest factor of the reference's value. A default chosen so that every
+template in it settles: on a grid of 3 values per coordinate about the hand-set templates
+(243 templates, 128 sensor-like inputs each) every input settles by t_max = 60 in this box,
+while in the box of factors 2 each way 25 of the 243 leave inputs unsettled, all with the
+activator's gain ``mu + eps`` at or below the reference's and D1 raised
+(``benchmarks/turing_region.py`` measures it)."""
+
+
+def _coordinates(p: torch.Tensor) -> torch.Tensor:
+    """(..., 5) scalars -> (..., 5) coordinates of :data:`REGION_COORDINATES`."""
+    mu, eps, s, d1, d2 = p.unbind(-1)
+    a11, a22 = mu + eps, mu - eps
+    det = mu * mu - eps * eps + s * s
+    return torch.stack([-mu, a11, det, d1, d2 / d1 - _ratio_bound(a11, a22, det)], dim=-1)
+
+
+def _scalars(q: torch.Tensor) -> torch.Tensor:
+    """The inverse of :func:`_coordinates`."""
+    m, a11, det, d1, excess = q.unbind(-1)
+    mu = -m
+    a22 = 2 * mu - a11
+    d2 = d1 * (_ratio_bound(a11, a22, det) + excess)
+    return torch.stack([mu, a11 - mu, torch.sqrt(det - a11 * a22), d1, d2], dim=-1)
+
+
+def _box(reference: torch.Tensor, factors: Sequence[tuple[float, float]]
+         ) -> tuple[torch.Tensor, torch.Tensor]:
+    """(log lower bound, log upper bound) (5,) of the coordinates about ``reference``."""
+    q = _coordinates(reference)
+    if not bool((q > 0).all()):
+        bad = REGION_COORDINATES[int((q <= 0).nonzero()[0])]
+        raise TemplateError(f"the Turing region's reference is outside the region: {bad} "
+                            f"= {float(q[REGION_COORDINATES.index(bad)]):g} must be > 0 "
+                            "(conditions 1-4, and the activator's gain mu + eps > 0)")
+    f = torch.tensor(factors, dtype=q.dtype, device=q.device).log()  # (5, 2)
+    return q.log() + f[:, 0], q.log() + f[:, 1]
+
+
+def region_scalars(theta: torch.Tensor, reference: torch.Tensor,
+                   factors: Sequence[tuple[float, float]] = REGION_FACTORS) -> torch.Tensor:
+    """The map of the Turing region: unconstrained ``theta`` (..., 5) -> the scalars
+    (..., 5) = (mu, eps, s, D1, D2) of a template that meets the Turing conditions 1-4
+    (:func:`turing_analysis`) strictly and lies in a box about ``reference`` (5,) (scalars in
+    the region), differentiably. The region is spanned by five positive coordinates
+    (:data:`REGION_COORDINATES`):
+
+    - ``-mu`` (condition 1: ``2 mu < 0``);
+    - ``a11 = mu + eps``, the activator's own gain less 1 (and ``a22 = 2 mu - a11 < 0``);
+    - ``det`` (condition 2), which with ``a11``, ``a22`` gives ``s = sqrt(det - a11 a22)``;
+    - ``D1``;
+    - ``D2 / D1 - r+``, with ``r+`` the least ratio of conditions 3 and 4 (they hold exactly
+      for ``D2 / D1 > r+``).
+
+    Coordinate ``k`` is ``q_k = ref_k exp(lo_k + (hi_k - lo_k) sigmoid(theta_k))`` with
+    ``factors[k] = (exp lo_k, exp hi_k)`` (default :data:`REGION_FACTORS`): a log scale
+    inside the box, so a step moves each by a fraction of itself and never out of it.
+    Condition 5 (a grid mode in the unstable band) depends on the grid and is checked, not
+    built in. :func:`region_theta` is the inverse."""
+    if theta.shape[-1:] != (5,):
+        raise ValueError(f"region_scalars: theta must have shape (..., 5), "
+                         f"got {tuple(theta.shape)}")
+    lo, hi = _box(reference.to(theta.dtype), factors)
+    return _scalars(torch.exp(lo + (hi - lo) * torch.sigmoid(theta)))
+
+
+def region_theta(scalars: torch.Tensor, reference: torch.Tensor,
+                 factors: Sequence[tuple[float, float]] = REGION_FACTORS) -> torch.Tensor:
+    """The inverse of :func:`region_scalars`: ``theta`` (..., 5) of Turing scalars (..., 5)
+    strictly inside the box about ``reference``; raises ``TemplateError`` naming the
+    coordinate that is not."""
+    lo, hi = _box(reference.to(scalars.dtype), factors)
+    q = _coordinates(scalars)
+    frac = (q.log() - lo) / (hi - lo)
+    inside = (q > 0) & (frac > 0) & (frac < 1)
+    if not bool(inside.all()):
+        k = int((~inside).reshape(-1, 5).any(0).nonzero()[0])
+        raise TemplateError(f"region_theta: the scalars are outside the Turing region's box: "
+                            f"{REGION_COORDINATES[k]} must lie strictly between "
+                            f"{factors[k][0]:g} and {factors[k][1]:g} times the reference's")
+    return torch.logit(frac)
+
+
+class TuringRegion(torch.nn.Module):
+    """The templates ``A`` (2, 2, 3, 3) of the Turing region about ``reference`` (the
+    scalars of the templates it starts from) as a function of an unconstrained ``theta`` (5,):
+    ``turing_form(region_scalars(theta, reference, factors))``. A parametrization in
+    ``torch.nn.utils.parametrize``'s sense (``forward(theta) -> A``,
+    ``right_inverse(A) -> theta``), so that a module's ``A`` trains inside the region:
+    ``parametrize.register_parametrization(cnn, "A", TuringRegion(read_turing(cnn.A)))``
+    (what ``TuringLayer(templates="region")`` does).
+
+    Raises ``TemplateError`` where ``reference`` is outside the region or ``factors`` is not
+    five pairs ``0 < lower < 1 < upper``."""
+
+    def __init__(self, reference: TuringParams = DEFAULT_TURING,
+                 factors: Sequence[tuple[float, float]] = REGION_FACTORS) -> None:
+        super().__init__()
+        factors = tuple((float(lo), float(hi)) for lo, hi in factors)
+        if len(factors) != 5 or not all(0 < lo < 1 < hi and math.isfinite(hi)
+                                        for lo, hi in factors):
+            raise TemplateError(f"TuringRegion.factors must be 5 pairs (lower, upper) with "
+                                f"0 < lower < 1 < upper, one per {REGION_COORDINATES}, "
+                                f"got {factors}")
+        self.factors = factors
+        ref = torch.tensor([getattr(reference, k) for k in SCALARS], dtype=torch.float64)
+        _box(ref, factors)  # refuses a reference outside the region
+        self.register_buffer("reference", ref)
+
+    def scalars(self, theta: torch.Tensor) -> torch.Tensor:
+        """The Turing scalars (5,) of ``theta`` (5,)."""
+        return region_scalars(theta, self.reference, self.factors)
+
+    def forward(self, theta: torch.Tensor) -> torch.Tensor:
+        """``A`` (2, 2, 3, 3) of ``theta`` (5,)."""
+        return turing_form(self.scalars(theta))
+
+    def right_inverse(self, A: torch.Tensor) -> torch.Tensor:
+        """``theta`` (5,) of templates ``A`` of the Turing form inside the region."""
+        p = read_turing(A, owner="TuringRegion")
+        return region_theta(torch.tensor([getattr(p, k) for k in SCALARS], dtype=A.dtype,
+                                         device=A.device), self.reference, self.factors)

@@ -2,10 +2,12 @@
 
 One module per concept:
 
-- ``parametrisation``: what is tuned, ``FullTemplates`` (A, z) or ``TuringScalars``
-  (mu, eps, s, D1, D2);
+- ``parametrisation``: what is tuned, ``FullTemplates`` (A, z), ``TuringScalars``
+  (mu, eps, s, D1, D2, kept Turing by a penalty) or ``RegionScalars`` (the same through the
+  map of the Turing region: Turing by construction);
 - ``objectives``: the losses, ``PolicyObjective`` (the motor map as a soft-winner policy,
-  DRF-weighted likelihood of its actions; the default) and ``ReadoutObjective`` (predict DRF);
+  DRF-weighted likelihood of its actions; the default), ``ReadoutObjective`` (predict DRF)
+  and ``ProbeObjective`` (keep what the navigator needs in the pattern, under noise);
 - ``replay``: the ``ReplayBuffer`` of phase-2 motor-map actions;
 - ``tuner``: the ``Tuner`` that steps the templates during phase 2, its ``TuningConfig``, and
   ``save_templates`` / ``load_templates`` (``templates.pt``);
@@ -14,16 +16,23 @@ One module per concept:
 """
 
 from neffer.tuning.blackbox import BlackBoxConfig, BlackBoxTuner
-from neffer.tuning.objectives import OBJECTIVES, PolicyObjective, ReadoutObjective
+from neffer.tuning.objectives import (
+    OBJECTIVES,
+    PolicyObjective,
+    ProbeObjective,
+    ReadoutObjective,
+)
 from neffer.tuning.parametrisation import (
     PARAMETRISATIONS,
     FullTemplates,
+    RegionScalars,
     TuringScalars,
     unstable_modes,
 )
 from neffer.tuning.replay import ReplayBuffer
 from neffer.tuning.tuner import (
     PolicyOptions,
+    ProbeOptions,
     ReadoutOptions,
     Tuner,
     TuningConfig,
@@ -34,6 +43,7 @@ from neffer.tuning.tuner import (
 __all__ = [
     "BlackBoxConfig", "BlackBoxTuner", "OBJECTIVES", "PARAMETRISATIONS", "FullTemplates",
     "PolicyObjective", "PolicyOptions",
-    "ReadoutObjective", "ReadoutOptions", "ReplayBuffer", "Tuner", "TuningConfig",
+    "ProbeObjective", "ProbeOptions", "ReadoutObjective", "ReadoutOptions",
+    "RegionScalars", "ReplayBuffer", "Tuner", "TuningConfig",
     "TuringScalars", "load_templates", "save_templates", "unstable_modes",
 ]

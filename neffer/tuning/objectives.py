@@ -13,18 +13,31 @@
 - :class:`ReadoutObjective`: a readout ``g(v, u)`` (one hidden layer) trained to predict DRF
   from the pattern and the action, mean squared error, the templates trained with it: patterns
   are shaped to carry what decides the reward.
+- :class:`ProbeObjective`: arena-invariant. Linear probes, trained with the templates, read
+  from the pattern what the navigator acts on: whether and on which side a target is sensed,
+  its distance CS, and which obstacle sensor reads nearest; and a basin term asks that sensor
+  noise of 2% not move the pattern. Neither the reward nor the layout enters: the loss is a
+  function of the readings alone.
 
-``OBJECTIVES`` is the registry the config names.
+``OBJECTIVES`` is the registry the config names. Every objective is called as
+``objective(v, u, drf, w_in, w_out, amp, x0=..., v_noisy=...)``; ``x0`` (n, 2, N, N) are the
+samples' initial states and ``v_noisy`` the features of their noisy copies (:meth:`noisy`),
+which only :class:`ProbeObjective` reads (the Tuner settles the copies only for an objective
+whose ``noise`` is > 0).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 
 import torch
 from torch import nn
 
-__all__ = ["OBJECTIVES", "PolicyObjective", "ReadoutObjective"]
+from neffer._checks import check_float
+from neffer.sensing import AFFERENT_CELLS, TARGET_SENSORS
+
+__all__ = ["OBJECTIVES", "PolicyObjective", "ProbeObjective", "ReadoutObjective"]
 
 
 class PolicyObjective(nn.Module):
@@ -46,8 +59,12 @@ class PolicyObjective(nn.Module):
                 raise ValueError(f"tuning.{name} must be a finite number > 0, got {v!r}")
         self.temperature, self.min_spread = float(temperature), float(min_spread)
 
+    noise = 0.0  # no noisy copies
+
     def forward(self, v: torch.Tensor, u: torch.Tensor, drf: torch.Tensor,
-                w_in: torch.Tensor, w_out: torch.Tensor, amp: torch.Tensor) -> torch.Tensor:
+                w_in: torch.Tensor, w_out: torch.Tensor, amp: torch.Tensor,
+                x0: torch.Tensor | None = None,
+                v_noisy: torch.Tensor | None = None) -> torch.Tensor:
         """The loss (scalar) of features ``v`` (n, D), actions ``u`` (n, 2), ``drf`` (n,),
         for one robot's motor map: ``w_in`` (U, D), ``w_out`` (U, 2), ``amp`` (U, 2).
         0 (with a gradient of 0) when no DRF is positive."""
@@ -91,8 +108,12 @@ class ReadoutObjective(nn.Module):
         # its running scale so the loss does not vanish
         self.register_buffer("drf_scale", torch.ones((), dtype=torch.float64))
 
+    noise = 0.0  # no noisy copies
+
     def forward(self, v: torch.Tensor, u: torch.Tensor, drf: torch.Tensor,
-                w_in: torch.Tensor, w_out: torch.Tensor, amp: torch.Tensor) -> torch.Tensor:
+                w_in: torch.Tensor, w_out: torch.Tensor, amp: torch.Tensor,
+                x0: torch.Tensor | None = None,
+                v_noisy: torch.Tensor | None = None) -> torch.Tensor:
         """The loss (scalar); the motor map's weights are not used."""
         with torch.no_grad():
             sd = drf.std() if drf.numel() > 1 else drf.abs().mean()
@@ -102,6 +123,98 @@ class ReadoutObjective(nn.Module):
         return (pred - drf / self.drf_scale).square().mean()
 
 
+SIDES: tuple[str, ...] = ("none", "left", "right", "both")
+"""The target's side as :class:`ProbeObjective` reads it from the afferent map: no target
+sensed; sensed on the left cells only, on the right cells only (the sided map, §2.2's cells
+of column 1 or 3); on both (the paper's symmetric map, or a target dead ahead)."""
+
+
+class ProbeObjective(nn.Module):
+    """What the navigator needs, kept in the pattern, and kept under sensor noise.
+
+    From each sample's initial state ``x0`` (the afferent map of its readings, Fig. 2b) come
+    its labels: the target's side (:data:`SIDES`, from which of the target's two cells are
+    set), its distance CS (the larger of its two cells, 0 where none is sensed), and the
+    sector of the nearest obstacle (the obstacle sensor whose CS is largest, or none: 1 + S
+    classes). One linear probe ``Linear(D, 4 + 1 + 1 + S)`` on the features ``v`` reads
+    them; the loss is
+
+        CE(side) + MSE(distance) + CE(sector) + basin * mean_i |v_i - v~_i|^2 / D
+
+    with ``v~`` the features of a noisy copy of each sample (each afferent cell that senses
+    something gets Gaussian noise of sd ``noise``, clipped to [0, 1], as
+    ``neffer.perception.encoders.perturb_cs`` does to a CS; a cell of a CS, not the CS, is
+    the unit). The probe's weights train with the templates. Neither DRF nor the motor map
+    enters: the loss is the same function of the readings on every layout.
+
+    Args:
+        basin: weight of the basin term, >= 0.
+        noise: the noise's sd on the CS range [0, 1], >= 0 (0: no basin term).
+        cells: the afferent cells of the robot's CSs (None: the paper's, ``AFFERENT_CELLS``).
+    """
+
+    def __init__(self, input_dim: int, *, basin: float = 1.0, noise: float = 0.02,
+                 cells: Mapping[str, Sequence[tuple[int, int]]] | None = None,
+                 generator: torch.Generator | None = None) -> None:
+        super().__init__()
+        self.basin = check_float("tuning.probe", "basin", basin, 0.0)
+        self.noise = check_float("tuning.probe", "noise", noise, 0.0)
+        cells = AFFERENT_CELLS if cells is None else cells
+        obstacles = [n for n in cells if n not in TARGET_SENSORS]
+        self._obstacle = [cells[n][0] for n in obstacles]
+        self._target = list(cells["T"])  # (left, right)
+        self.n_sectors = 1 + len(obstacles)
+        out = len(SIDES) + 1 + self.n_sectors
+        self.probe = nn.Linear(input_dim, out).to(torch.float64)
+        gen = generator if generator is not None else torch.Generator().manual_seed(0)
+        with torch.no_grad():  # PyTorch's default initialisation, from ``generator``
+            bound = 1.0 / math.sqrt(input_dim)
+            self.probe.weight.uniform_(-bound, bound, generator=gen)
+            self.probe.bias.uniform_(-bound, bound, generator=gen)
+
+    def labels(self, x0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(side (n,) int64 in SIDES' order, distance CS (n,), sector (n,) int64)`` of the
+        initial states ``x0`` (n, 2, N, N) on the 5 x 5 cells of the afferent map."""
+        first = x0[:, 0]
+        (lr, lc), (rr, rc) = self._target
+        left, right = first[:, lr, lc], first[:, rr, rc]
+        side = torch.where(left > 0, torch.where(right > 0, 3, 1), torch.where(right > 0, 2, 0))
+        obstacle = torch.stack([first[:, r, c] for r, c in self._obstacle], dim=1)
+        sector = torch.where(obstacle.amax(1) > 0, 1 + obstacle.argmax(1), 0)
+        return side, torch.maximum(left, right).to(torch.float64), sector
+
+    def noisy(self, x0: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        """``x0`` (n, 2, N, N) with the noise on each first-layer cell that senses
+        something."""
+        eps = torch.randn(x0.shape, generator=generator, dtype=torch.float64).to(x0)
+        eps[:, 1] = 0.0
+        return torch.where(x0 > 0, (x0 + self.noise * eps).clamp(0.0, 1.0), x0)
+
+    def forward(self, v: torch.Tensor, u: torch.Tensor, drf: torch.Tensor,
+                w_in: torch.Tensor, w_out: torch.Tensor, amp: torch.Tensor,
+                x0: torch.Tensor | None = None,
+                v_noisy: torch.Tensor | None = None) -> torch.Tensor:
+        """The loss (scalar) of features ``v`` (n, D) of initial states ``x0`` (n, 2, N, N),
+        ``v_noisy`` (n, D) those of their noisy copies (None where ``noise`` is 0); the
+        actions, DRF and motor map are not used."""
+        if x0 is None or x0.shape[0] != v.shape[0]:
+            raise ValueError("ProbeObjective needs the samples' initial states x0 (n, 2, N, N) "
+                             "beside their features v (n, D)")
+        side, distance, sector = self.labels(x0)
+        out = self.probe(v)
+        k = len(SIDES)
+        loss = (nn.functional.cross_entropy(out[:, :k], side)
+                + nn.functional.mse_loss(out[:, k], distance)
+                + nn.functional.cross_entropy(out[:, k + 1:], sector))
+        if self.noise > 0 and self.basin > 0:
+            if v_noisy is None or v_noisy.shape != v.shape:
+                raise ValueError("ProbeObjective with noise > 0 needs v_noisy, the features "
+                                 "of the noisy copies, of v's shape")
+            loss = loss + self.basin * (v - v_noisy).square().mean()
+        return loss
+
+
 OBJECTIVES: dict[str, type[nn.Module]] = {"policy": PolicyObjective,
-                                          "readout": ReadoutObjective}
+                                          "readout": ReadoutObjective,
+                                          "probe": ProbeObjective}
 """Config name (``tuning.objective``) -> objective."""

@@ -6,7 +6,11 @@
   ``neffer.perception.turing``) through a differentiable ``turing_templates``: ``A`` is affine
   in them, ``A = C + mu B_mu + eps B_eps + s B_s + D1 B_D1 + D2 B_D2``, ``z = 0``, so tuning
   stays inside the family of the hand-set templates and the Turing conditions can be checked
-  and kept (:meth:`TuringScalars.penalty`).
+  and kept by a penalty (:meth:`TuringScalars.penalty`);
+- :class:`RegionScalars`: the same family through the map of the Turing region
+  (``neffer.perception.turing.region_scalars``): five unconstrained numbers, every value of
+  which is a Turing template (conditions 1-4) in a box about the starting templates where
+  every input settles, so the regime is kept by construction and no penalty is needed.
 
 Each is an ``nn.Module`` whose parameters the optimizer updates; ``templates()`` gives the
 ``(A, z)`` that ``RDCNN`` settles with. ``PARAMETRISATIONS`` is the registry the config names.
@@ -14,16 +18,19 @@ Each is an ``nn.Module`` whose parameters the optimizer updates; ``templates()``
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import nn
 
-from neffer.perception import RDCNN, TuringParams, turing_analysis, turing_templates
+from neffer.perception import RDCNN, TemplateError, TuringParams, turing_analysis
+from neffer.perception.turing import (
+    SCALARS,
+    TuringRegion,
+    read_turing,
+    turing_form,
+)
 
-__all__ = ["PARAMETRISATIONS", "FullTemplates", "TuringScalars", "unstable_modes"]
-
-_SCALARS = ("mu", "eps", "s", "d1", "d2")
+__all__ = ["PARAMETRISATIONS", "FullTemplates", "RegionScalars", "TuringScalars",
+           "unstable_modes"]
 
 
 class FullTemplates(nn.Module):
@@ -58,22 +65,12 @@ class TuringScalars(nn.Module):
     def __init__(self, net: RDCNN) -> None:
         super().__init__()
         p = _read_turing(net)
-        self.theta = nn.Parameter(torch.tensor([getattr(p, k) for k in _SCALARS],
+        self.theta = nn.Parameter(torch.tensor([getattr(p, k) for k in SCALARS],
                                                dtype=torch.float64))
-        # A = C + sum_k theta_k B_k: turing_templates is affine in the scalars
-        zero = turing_templates(0.0, 0.0, 0.0, 0.0, 0.0, dtype=torch.float64)[0]
-        basis = []
-        for k in range(5):
-            unit = [0.0] * 5
-            unit[k] = 1.0
-            basis.append(turing_templates(*unit, dtype=torch.float64)[0] - zero)
-        self.register_buffer("_const", zero)
-        self.register_buffer("_basis", torch.stack(basis))  # (5, 2, 2, 3, 3)
 
     def templates(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(A (2, 2, 3, 3), z (2,) = 0)``, differentiable in ``theta``."""
-        a = self._const + torch.tensordot(self.theta, self._basis, dims=1)
-        return a, self.theta.new_zeros(2)
+        return turing_form(self.theta), self.theta.new_zeros(2)
 
     def penalty(self) -> torch.Tensor:
         """Squared violation of the Turing conditions 1-4 (``neffer.perception.turing``),
@@ -88,15 +85,54 @@ class TuringScalars(nn.Module):
 
     def turing(self) -> dict[str, float] | None:
         """The scalars by name, and ``conditions_ok`` (1.0 / 0.0) from ``turing_analysis``."""
-        vals = dict(zip(_SCALARS, self.theta.detach().tolist(), strict=True))
+        return _described(self.theta.detach())
+
+
+class RegionScalars(nn.Module):
+    """The Turing scalars through the map of the Turing region about the starting templates:
+    one (5,) parameter ``theta``, unconstrained, whose scalars meet the Turing conditions 1-4
+    for every value and stay in the box of ``REGION_FACTORS`` about the start
+    (``neffer.perception.turing.region_scalars`` says how).
+
+    ``net`` gives the starting point: templates of the Turing form inside the region (the
+    hand-set ones are); a ``ValueError`` says which entry or condition is not.
+    """
+
+    def __init__(self, net: RDCNN) -> None:
+        super().__init__()
         try:
-            ok = float(turing_analysis(**vals).ok)
-        except ValueError:  # a negative diffusion constant: outside the regime
-            ok = 0.0
-        return {**vals, "conditions_ok": ok}
+            start = read_turing(net.A, net.z, owner="tuning.parametrisation=region")
+            self.map = TuringRegion(start)
+            theta = self.map.right_inverse(net.A.detach().to(torch.float64))
+        except TemplateError as exc:
+            raise ValueError(f"tuning.parametrisation=region: {exc}") from exc
+        self.theta = nn.Parameter(theta)
+
+    def templates(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(A (2, 2, 3, 3), z (2,) = 0)``, differentiable in ``theta``."""
+        return self.map(self.theta), self.theta.new_zeros(2)
+
+    def penalty(self) -> torch.Tensor:
+        """Inside the region by construction: 0."""
+        return self.theta.new_zeros(())
+
+    def turing(self) -> dict[str, float] | None:
+        """The scalars by name, and ``conditions_ok`` (1.0 / 0.0) from ``turing_analysis``
+        (conditions 1-4 hold by construction; 5, a grid mode in the band, is checked)."""
+        return _described(self.map.scalars(self.theta.detach()))
 
 
-PARAMETRISATIONS: dict[str, type[nn.Module]] = {"full": FullTemplates, "turing": TuringScalars}
+def _described(scalars: torch.Tensor) -> dict[str, float]:
+    vals = dict(zip(SCALARS, scalars.tolist(), strict=True))
+    try:
+        ok = float(turing_analysis(**vals).ok)
+    except ValueError:  # a negative diffusion constant: outside the regime
+        ok = 0.0
+    return {**vals, "conditions_ok": ok}
+
+
+PARAMETRISATIONS: dict[str, type[nn.Module]] = {"full": FullTemplates, "turing": TuringScalars,
+                                                 "region": RegionScalars}
 """Config name (``tuning.parametrisation``) -> parametrisation."""
 
 
@@ -111,19 +147,7 @@ def unstable_modes(net: RDCNN) -> int:
 
 
 def _read_turing(net: RDCNN) -> TuringParams:
-    a = net.A.detach().to(torch.float64)
-    d1, d2, s = float(a[0, 0, 0, 1]), float(a[1, 1, 0, 1]), float(a[1, 0, 1, 1])
-    c11, c22 = float(a[0, 0, 1, 1]) + 4 * d1, float(a[1, 1, 1, 1]) + 4 * d2
-    mu, eps = (c11 + c22) / 2 - 1, (c11 - c22) / 2
-    p = TuringParams(mu=mu, eps=eps, s=s, d1=d1, d2=d2)
-    back = torch.cat([turing_templates(mu, eps, s, d1, d2, dtype=torch.float64)[0].flatten(),
-                      torch.zeros(2, dtype=torch.float64)])
-    here = torch.cat([a.flatten(), net.z.detach().to(torch.float64)])
-    if not torch.allclose(back, here, rtol=1e-9, atol=1e-12):
-        k = int((back - here).abs().argmax())
-        raise ValueError(f"tuning.parametrisation=turing needs templates of the Turing form; "
-                         f"entry {k} of (A.flatten(), z) is {float(here[k]):g}, the form gives "
-                         f"{float(back[k]):g} (use parametrisation=full)")
-    if not all(math.isfinite(getattr(p, k)) for k in _SCALARS):
-        raise ValueError("tuning.parametrisation=turing: the templates are not finite")
-    return p
+    try:
+        return read_turing(net.A, net.z, owner="tuning.parametrisation=turing")
+    except TemplateError as exc:
+        raise ValueError(f"{exc} (use parametrisation=full)") from exc

@@ -11,7 +11,9 @@ entries, one optimizer step (Adam):
    configured ``grad`` mode);
 3. leave out the samples that did not settle and those that settled on an *unstable*
    equilibrium (``Settled.stable``: the all-zero input is the uniform state, an exact but
-   unstable equilibrium whose derivative means nothing): both are counted and logged;
+   unstable equilibrium whose derivative means nothing): both are counted and logged (for an
+   objective with noisy copies, ``objective=probe``, a sample whose copy does not settle on a
+   stable equilibrium is left out and counted as unstable too);
 4. the objective (``neffer.tuning.objectives``) on the features of the rest, plus
    ``turing_penalty`` times the parametrisation's penalty (the Turing conditions, for
    ``parametrisation=turing``);
@@ -65,6 +67,14 @@ class ReadoutOptions:
 
 
 @dataclass(frozen=True)
+class ProbeOptions:
+    """Options of ``objective=probe`` (:class:`~neffer.tuning.ProbeObjective`)."""
+
+    basin: float = 1.0
+    noise: float = 0.02
+
+
+@dataclass(frozen=True)
 class TuningConfig:
     """The ``tuning`` options of ``cnn=tuned`` (the gradient mode is ``perception.settle.grad``).
 
@@ -72,9 +82,12 @@ class TuningConfig:
     """
 
     parametrisation: str = "turing"
-    """``turing`` (the five scalars) or ``full`` (A and z)."""
+    """``turing`` (the five scalars, a penalty for the regime), ``region`` (the five scalars
+    through the map of the Turing region: Turing templates by construction) or ``full`` (A
+    and z)."""
     objective: str = "policy"
-    """``policy`` (DRF-weighted likelihood of the actions) or ``readout`` (predict DRF)."""
+    """``policy`` (DRF-weighted likelihood of the actions), ``readout`` (predict DRF) or
+    ``probe`` (keep what the navigator needs in the pattern, and keep it under noise)."""
     lr: float = 0.003
     """Adam's learning rate."""
     every: int = 100
@@ -100,6 +113,7 @@ class TuningConfig:
     adds to every later settle of the loop: docs/tuning.md measures it; ``inf``: no bound)."""
     policy: PolicyOptions = field(default_factory=PolicyOptions)
     readout: ReadoutOptions = field(default_factory=ReadoutOptions)
+    probe: ProbeOptions = field(default_factory=ProbeOptions)
 
     def __post_init__(self) -> None:
         for name, reg in (("parametrisation", PARAMETRISATIONS), ("objective", OBJECTIVES)):
@@ -130,7 +144,8 @@ class TuningConfig:
         if self.min_samples > self.capacity:
             raise ValueError(f"tuning.min_samples ({self.min_samples}) must be <= "
                              f"tuning.capacity ({self.capacity})")
-        for name, cls in (("policy", PolicyOptions), ("readout", ReadoutOptions)):
+        for name, cls in (("policy", PolicyOptions), ("readout", ReadoutOptions),
+                          ("probe", ProbeOptions)):
             v = getattr(self, name)
             if isinstance(v, dict):
                 object.__setattr__(self, name, cls(**v))
@@ -148,10 +163,13 @@ class Tuner(nn.Module):
         seed: seeds the replay sampling (and the readout's initial weights).
         robot: the robot of the batch whose motor map and actions tune the templates (the
             loop records only its actions).
+        cells: the afferent cells of the robot's CSs, where they are not the paper's (the
+            probe objective reads its labels from them).
     """
 
     def __init__(self, net: RDCNN, config: TuningConfig, *, feature: str,
-                 settle: dict[str, Any], seed: int = 0, robot: int = 0) -> None:
+                 settle: dict[str, Any], seed: int = 0, robot: int = 0,
+                 cells: dict[str, Any] | None = None) -> None:
         super().__init__()
         if feature == "output":
             raise ValueError("cnn=tuned needs a differentiable feature: perception.feature must "
@@ -167,6 +185,8 @@ class Tuner(nn.Module):
         self.param = PARAMETRISATIONS[config.parametrisation](net)
         dim = feature_dim(feature, net.size)
         opts = asdict(getattr(config, config.objective))
+        if config.objective == "probe" and cells is not None:
+            opts["cells"] = cells
         self.generator = torch.Generator().manual_seed(seed)
         self.objective = OBJECTIVES[config.objective](dim, generator=self.generator, **opts)
         self.replay = ReplayBuffer(config.capacity, net.size)
@@ -232,10 +252,18 @@ class Tuner(nn.Module):
             a, z = self.param.templates()
             res = settle(net, x0.to(net.A.dtype), **self.settle_kwargs)
             stable = res.stable
+            noisy = None
+            if self.objective.noise > 0:  # the noisy copies, settled with the same templates
+                noisy = settle(net, self.objective.noisy(x0, self.generator).to(net.A.dtype),
+                               **self.settle_kwargs)
+                stable = stable & noisy.stable
             use = stable.nonzero().squeeze(1)
             v = pattern_feature(res, self.feature).index_select(0, use).to(torch.float64)
+            v_noisy = None if noisy is None else pattern_feature(
+                noisy, self.feature).index_select(0, use).to(torch.float64)
             loss = self.objective(v, u[use], drf[use], w_in.detach(), w_out.detach(),
-                                  amp.detach()) if len(use) else None
+                                  amp.detach(), x0=x0[use],
+                                  v_noisy=v_noisy) if len(use) else None
             if loss is not None:
                 # one backward to the RD-CNN's templates and the objective's own parameters
                 # (the readout), then the chain rule from the templates to the parametrisation
