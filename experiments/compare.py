@@ -56,7 +56,8 @@ from neffer.evaluation.statistics import iqm_interval
 from neffer.protocol import RF_KEYS
 from neffer.protocol.summary import RunRecord, Summary
 
-ARMS = ("handset", "tuned", "tuned_region", "tuned_probe", "tuned_readout", "blackbox")
+ARMS = ("handset", "tuned", "tuned_region", "tuned_probe", "tuned_readout", "blackbox",
+        "random_turing")
 """The arms: options of the ``cnn`` config group (``conf/cnn/``)."""
 TUNED_ARMS = ARMS[1:]
 GRADIENT_ARMS = ("tuned", "tuned_region", "tuned_probe", "tuned_readout")
@@ -74,6 +75,8 @@ ARM_TEXT = {
                      "that predicts DRF)",
     "blackbox": "`blackbox` (`cnn=blackbox`, Optuna over the five Turing scalars, "
                 "`neffer.tuning.BlackBoxTuner`)",
+    "random_turing": "`random_turing` (`cnn=random_turing`, the null arm: Turing templates "
+                     "drawn from the seed in the region's box, not tuned)",
 }
 """How the doc names each arm."""
 
@@ -415,7 +418,7 @@ def figures(arms: dict[str, list[RunRecord]], rep: dict, fig_dir: Path) -> list[
     fig_dir.mkdir(parents=True, exist_ok=True)
     colours = {"handset": "tab:blue", "tuned": "tab:red", "tuned_region": "tab:purple",
                "tuned_probe": "tab:brown", "tuned_readout": "tab:orange",
-               "blackbox": "tab:green"}
+               "blackbox": "tab:green", "random_turing": "tab:gray"}
     n2 = arms["handset"][0].segment("phase_2").iterations
     bins = np.linspace(0, n2, min(21, max(n2 // 10, 2)) + 1)
     mid = (bins[1:] + bins[:-1]) / 2

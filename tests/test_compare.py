@@ -26,17 +26,18 @@ def test_the_plan_runs_the_hand_set_seeds_in_lockstep_and_the_tuned_ones_alone()
         assert overrides == [f"seed={name[4:]}", f"cnn={arm}"]
     assert by_arm == {"tuned": ["seed1000", "seed1001", "seed1002"],
                       **{arm: ["seed1000", "seed1001"] for arm in (
-                          "tuned_region", "tuned_probe", "tuned_readout", "blackbox")}}
+                          "tuned_region", "tuned_probe", "tuned_readout", "blackbox",
+                          "random_turing")}}
 
 
 def test_print_runs_gives_one_command_per_run_for_a_scheduler(tmp_path, capsys):
     compare.main(["--seeds", "3", "--secondary-seeds", "2", "--out", str(tmp_path),
                   "--print-runs", "protocol.phase2_iterations=10"])
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == 1 + 3 + 4 * 2
+    assert len(lines) == 1 + 3 + 5 * 2
     assert all(" -m neffer " in line and line.endswith("protocol.phase2_iterations=10")
                for line in lines)
-    assert f"hydra.run.dir={tmp_path}/runs/blackbox/seed1001" in lines[-2]
+    assert f"hydra.run.dir={tmp_path}/runs/random_turing/seed1001" in lines[-2]
     assert f"hydra.run.dir={tmp_path}/runs/tuned/seed1002" in lines[-1]
     assert not (tmp_path / "runs").exists()  # nothing ran
 
@@ -58,7 +59,8 @@ def test_compare_runs_the_arms_on_the_suite_and_writes_the_doc(tiny_sweep):
     arms = compare.load_runs(tmp / "out")
     assert {a: [r.seed for r in runs] for a, runs in arms.items()} == {
         "handset": [1000, 1001], "tuned": [1000, 1001], "tuned_region": [1000],
-        "tuned_probe": [1000], "tuned_readout": [1000], "blackbox": [1000]}
+        "tuned_probe": [1000], "tuned_readout": [1000], "blackbox": [1000],
+        "random_turing": [1000]}
     assert all(r.job.templates["feature"] == "tanh" for runs in arms.values() for r in runs)
     rep = compare.merge(compare.template_sources(arms))
     # a seed's control and designed robot are the same robots in every arm
@@ -70,7 +72,7 @@ def test_compare_runs_the_arms_on_the_suite_and_writes_the_doc(tiny_sweep):
                  "## What the seeds can detect", "## Final RF weights", "## What tuning did"):
         assert head in text
     assert ("seeds per arm: handset 2, tuned 2, tuned_region 1, tuned_probe 1, tuned_readout 1, "
-            "blackbox 1") in text
+            "blackbox 1, random_turing 1") in text
     assert "| tuned_readout | 1 |" in text  # one seed: a score without an interval
     assert "Equivalence (TOST, margin ±0.10" in text
     assert text.endswith("<!-- discussion -->\nkept by hand\n")

@@ -15,6 +15,8 @@ import neffer
 from neffer import FastSettle, Reflexes, WorldConfig
 from neffer.app import config_dirs
 from neffer.config import CONF_DIR, SCHEMAS, ConfigError, build
+from neffer.perception import turing_analysis
+from neffer.perception.turing import read_turing
 from neffer.protocol import LoggerConfig
 
 GROUP_OPTIONS = sorted((g.name, p.stem) for g in CONF.iterdir() if g.is_dir()
@@ -137,6 +139,17 @@ def test_tuned_refuses_the_saturated_feature_and_lockstep_seeds():
         build(compose_config("cnn=tuned", "cnn.feature=output"))
     with pytest.raises(ConfigError, match="one seed per run"):
         build(compose_config("cnn=tuned", "seed=[0,1]"))
+
+
+def test_random_turing_templates_are_drawn_from_the_seed_inside_the_region():
+    draws = {seed: read_turing(build(compose_config("cnn=random_turing", f"seed={seed}")).net.A)
+             for seed in (0, 0, 1, 2)}
+    assert draws[0] == read_turing(build(compose_config("cnn=random_turing", "seed=0")).net.A)
+    assert len({draws[s] for s in (0, 1, 2)}) == 3  # another seed, other templates
+    for p in draws.values():
+        assert turing_analysis(p.mu, p.eps, p.s, p.d1, p.d2).ok
+    with pytest.raises(ConfigError, match="one template set per run"):
+        build(compose_config("cnn=random_turing", "seed=[0,1]"))
 
 
 def test_handset_on_the_tuned_feature_differs_only_in_the_templates():

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import torch
 from omegaconf import DictConfig
 
 from neffer.config.arenas import arena_names, load_arena
@@ -29,6 +30,7 @@ from neffer.navigation import Navigation
 from neffer.perception import RDCNN, Encoder, FastSettle, OdeintSettle
 from neffer.perception.features import FEATURES
 from neffer.perception.settle import check_settle_options
+from neffer.perception.turing import SCALARS, random_region_scalars, read_turing
 from neffer.protocol import LoggerConfig, ProtocolConfig
 from neffer.protocol.loggers import require_tensorboard
 from neffer.reflexes import Reflexes
@@ -55,7 +57,7 @@ def checked(group: str, build: Callable[[], Any]) -> Any:
         raise ConfigError(f"{group}: {exc}") from exc
 
 
-_TEMPLATE_SOURCES = ("handset", "tuned", "blackbox")
+_TEMPLATE_SOURCES = ("handset", "tuned", "blackbox", "random")
 _TUNED = ("tuned", "blackbox")
 """The template sources that tune the templates (through the settled pattern)."""
 _SOLVERS = {"fast": FastSettle, "odeint": OdeintSettle}
@@ -151,6 +153,17 @@ def build_net(perception: Mapping[str, Any]) -> RDCNN:
     p = {k: v for k, v in perception.items() if k != "settle"}
     return checked("perception", lambda: RDCNN.from_turing(
         *(p[k] for k in ("mu", "eps", "s", "d1", "d2")), size=p["size"]))
+
+
+def random_net(net: RDCNN, seed: int) -> RDCNN:
+    """An RD-CNN with Turing templates drawn from ``seed`` in the Turing region about
+    ``net``'s (``cnn.templates=random``, the null arm of the comparison:
+    ``neffer.perception.turing.random_region_scalars``), from a generator of its own (the
+    run's other random streams are untouched)."""
+    p = read_turing(net.A, net.z, owner="cnn.templates=random")
+    reference = torch.tensor([getattr(p, k) for k in SCALARS], dtype=torch.float64)
+    drawn = random_region_scalars(reference, torch.Generator().manual_seed(seed))
+    return RDCNN.from_turing(*drawn.tolist(), size=net.size).to(net.A.dtype)
 
 
 def build_settle(settle: Mapping[str, Any]) -> dict[str, Any]:
@@ -301,6 +314,12 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
         raise ConfigError(f"seed: cnn={cnn['templates']} tunes one robot's templates, so it "
                           f"runs one seed per run (got {seeds}); sweep the seeds with "
                           f"-m seed=...")
+    if cnn["templates"] == "random":
+        if len(seeds) > 1:
+            raise ConfigError(f"seed: cnn.templates=random draws one template set per run from "
+                              f"its seed, so it runs one seed per run (got {seeds}); sweep the "
+                              f"seeds with -m seed=...")
+        net = random_net(net, seeds[0])
     return Components(net=net, settle=settle, world=world, layout=layout,
                       eval_layouts=eval_layouts, reflexes=reflexes, reward=reward,
                       motor_map=motor_map, navigation=navigation, designed=designed,

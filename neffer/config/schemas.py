@@ -191,7 +191,9 @@ class CNNSchema:
     ``templates``: ``handset`` (the Turing templates of ``perception``, the paper's),
     ``tuned`` (those, tuned by gradient during phase 2 with the ``tuning`` options) or
     ``blackbox`` (Optuna trials over the Turing scalars during phase 2, the ``blackbox``
-    options: the comparison's third arm); the last two run one seed per run. ``feature``:
+    options: the comparison's third arm) or ``random`` (Turing templates drawn from the run's
+    seed in the Turing region about ``perception``'s: the comparison's null arm); the last
+    three run one seed per run. ``feature``:
     ``output`` (the paper's first-layer output), ``state`` or ``tanh``
     (``neffer.perception.features``)."""
 

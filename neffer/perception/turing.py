@@ -273,6 +273,16 @@ def region_theta(scalars: torch.Tensor, reference: torch.Tensor,
     return torch.logit(frac)
 
 
+def random_region_scalars(reference: torch.Tensor, generator: torch.Generator,
+                          factors: Sequence[tuple[float, float]] = REGION_FACTORS
+                          ) -> torch.Tensor:
+    """Turing scalars (5,) drawn in the region's box about ``reference`` (5,): each coordinate
+    log-uniform between its factors (``sigmoid(theta)`` uniform in (0, 1)), from
+    ``generator``: random templates that meet conditions 1-4 and settle."""
+    u = torch.rand(5, generator=generator, dtype=torch.float64).clamp(1e-6, 1 - 1e-6)
+    return region_scalars(torch.logit(u), reference.to(torch.float64), factors)
+
+
 class TuringRegion(torch.nn.Module):
     """The templates ``A`` (2, 2, 3, 3) of the Turing region about ``reference`` (the
     scalars of the templates it starts from) as a function of an unconstrained ``theta`` (5,):
