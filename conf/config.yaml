@@ -45,7 +45,7 @@ hydra:
       == Config groups: group=option (* the option this command line selects) ==
         task           what runs
                        ${neffer_options:task}
-        cnn            where the RD-CNN's templates come from: hand-set, gradient-tuned, Optuna
+        cnn            where the RD-CNN's templates come from: hand-set, gradient-tuned, Optuna, random
                        ${neffer_options:cnn}
         perception     the RD-CNN's Turing templates and its settle (§2.2)
                        ${neffer_options:perception}

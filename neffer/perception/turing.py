@@ -194,9 +194,10 @@ REGION_FACTORS: tuple[tuple[float, float], ...] = (
 the lowest and highest factor of the reference's value. A default chosen so that every
 template in it settles: on a grid of 3 values per coordinate about the hand-set templates
 (243 templates, 128 sensor-like inputs each) every input settles by t_max = 60 in this box,
-while in the box of factors 2 each way 25 of the 243 leave inputs unsettled, all with the
-activator's gain ``mu + eps`` at or below the reference's and D1 raised
-(``benchmarks/turing_region.py`` measures it)."""
+while a box of factors 1/2 to 2 (``mu + eps`` 1 to 2) leaves inputs unsettled with 25 of its
+243 templates and a box symmetric in ``mu + eps`` fails at a factor 1.3 already, in each case
+where the activator's gain ``mu + eps`` is low and D1 raised (docs/tuning.md;
+``benchmarks/turing_region.py`` measures it)."""
 
 
 def _coordinates(p: torch.Tensor) -> torch.Tensor:
