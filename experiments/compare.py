@@ -296,6 +296,43 @@ def equivalence_table(rows: list[tuple], adjusted: dict) -> list[str]:
     return lines
 
 
+GOAL_GAIN = 0.10
+"""The goal on the primary endpoint's scale: an arm whose procedural score beats the hand-set
+arm's by at least this much, its interval excluding 0 ..."""
+GOAL_TURING = 0.9
+"""... with the Turing conditions holding at the end in at least this fraction of its seeds."""
+
+
+def goal_table(rep: dict, arms: dict[str, list[RunRecord]], rows: list[dict],
+               adjusted: dict, pe: dict | None) -> list[str]:
+    """Per arm: its procedural score minus the hand-set arm's [95% t] (the primary endpoint for
+    ``tuned``, the Holm-corrected secondary test for the others), the seeds whose final
+    templates meet all five Turing conditions (Wilson interval), and whether the arm meets the
+    goal (:data:`GOAL_GAIN`, :data:`GOAL_TURING`)."""
+    from neffer.evaluation.statistics import wilson
+
+    lines = [f"| arm | arm − handset, procedural score [95% t] | p (Holm for the secondary "
+             f"arms) | Turing conditions at the end [95% Wilson] | gain >= +{GOAL_GAIN:.2f}, "
+             f"interval above 0 | Turing in >= {GOAL_TURING:.0%} of seeds |",
+             "|---|---:|---:|---:|---|---|"]
+    for arm in (a for a in TUNED_ARMS if arms[a]):
+        if arm == "tuned" and pe is not None and "diff" in pe:
+            c, p = pe, f"{pe['p']:.2g} (primary)"
+        else:
+            found = [r for r in rows if r["arm"] == arm and r["where"] == "procedural"
+                     and r["key"] == "targets_score"]
+            if not found:
+                continue
+            c, p = found[0], f"{adjusted[found[0]['name']].p:.2g}"
+        ok = [(r.job.templates["turing"] or {}).get("conditions_ok") == 1.0 for r in arms[arm]]
+        lo, hi = wilson(sum(ok), len(ok))
+        gain = c["diff"] >= GOAL_GAIN and c["lo"] > 0
+        lines.append(f"| {arm} | {c['diff']:+.3f} [{c['lo']:+.3f}, {c['hi']:+.3f}] | {p} | "
+                     f"{sum(ok)} of {len(ok)} [{lo:.2f}, {hi:.2f}] | {'yes' if gain else 'no'} "
+                     f"| {'yes' if sum(ok) >= GOAL_TURING * len(ok) else 'no'} |")
+    return lines
+
+
 def power_lines(rep: dict, others: list[str]) -> list[str]:
     """What the seeds can detect on the primary endpoint's scale: per arm, the smallest mean
     difference from the hand-set arm that a paired t-test finds with 80% power at the 5% level,
@@ -656,6 +693,11 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
         f"Equivalence (TOST, margin ±{TOST_MARGIN:.2f} of the normalised score: a tenth of "
         "the designed controller's gain over the reflexes):", "",
         *equivalence_table(eq_rows, adjusted), "",
+        "## The goal: a gain that keeps the Turing regime", "",
+        f"An arm meets it where its procedural score beats the hand-set arm's by at least "
+        f"+{GOAL_GAIN:.2f} with its interval above 0, and its final templates meet the Turing "
+        f"conditions in at least {GOAL_TURING:.0%} of its seeds:", "",
+        *goal_table(rep, arms, rows, adjusted, pe), "",
         "## What the seeds can detect", "",
         "On the primary endpoint's scale (the paired difference of the procedural score), "
         "from the sd of the differences each arm showed (noncentral t):", "",

@@ -75,6 +75,8 @@ def test_compare_runs_the_arms_on_the_suite_and_writes_the_doc(tiny_sweep):
             "blackbox 1, random_turing 1") in text
     assert "| tuned_readout | 1 |" in text  # one seed: a score without an interval
     assert "Equivalence (TOST, margin ±0.10" in text
+    goal = text.split("## The goal: a gain that keeps the Turing regime")[1].split("## ")[0]
+    assert "| tuned | " in goal and "(primary)" in goal  # the one arm with two seeds
     assert text.endswith("<!-- discussion -->\nkept by hand\n")
     for name in ("comparison_curves.png", "comparison_points.png"):
         assert (doc.parent / "figures" / name).stat().st_size > 5000
