@@ -13,6 +13,7 @@ state into a spatial pattern.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -148,11 +149,18 @@ def turing_form(scalars: torch.Tensor) -> torch.Tensor:
     if scalars.shape[-1:] != (5,):
         raise ValueError(f"turing_form: scalars must have shape (..., 5) in the order "
                          f"{SCALARS}, got {tuple(scalars.shape)}")
-    dt = scalars.dtype
-    const = turing_templates(0.0, 0.0, 0.0, 0.0, 0.0, dtype=dt)[0]
-    basis = torch.stack([turing_templates(*(float(i == k) for i in range(5)), dtype=dt)[0]
-                         - const for k in range(5)])  # (5, 2, 2, 3, 3)
-    return const.to(scalars.device) + torch.tensordot(scalars, basis.to(scalars.device), dims=1)
+    const, basis = _form_basis(scalars.dtype, scalars.device)
+    return const + torch.tensordot(scalars, basis, dims=1)
+
+
+@functools.lru_cache(maxsize=8)
+def _form_basis(dtype: torch.dtype, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """``A = C + sum_k scalar_k B_k``: ``C`` (2, 2, 3, 3) and ``B`` (5, 2, 2, 3, 3), made once
+    per dtype and device (a layer's forward builds its templates from them)."""
+    const = turing_templates(0.0, 0.0, 0.0, 0.0, 0.0, dtype=dtype)[0]
+    basis = torch.stack([turing_templates(*(float(i == k) for i in range(5)), dtype=dtype)[0]
+                         - const for k in range(5)])
+    return const.to(device), basis.to(device)
 
 
 def read_turing(A: torch.Tensor, z: torch.Tensor | None = None,
