@@ -82,6 +82,11 @@ ARM_TEXT = {
 
 
 # ---------------------------------------------------------------------------- the runs
+LEARNER_ONLY = ("protocol.control=false", "protocol.designed=false")
+"""The overrides of every arm but the hand-set one: a seed's reflex-only control and designed
+robot meet the same episodes with the same noise in every arm, so the hand-set run's (it runs
+every seed) stand for all of them (``_suite.merge`` takes each once), and the other runs train
+and evaluate their learner alone."""
 HEADLINE_ARMS = ("handset", "tuned")
 """The arms of the primary endpoint (``--seeds`` seeds); the others get ``--secondary-seeds``."""
 
@@ -94,14 +99,16 @@ def seeds_of(arm: str, seeds: int, secondary_seeds: int, first_seed: int) -> lis
 
 def plan(seeds: int, secondary_seeds: int, first_seed: int) -> list[tuple[str, str, list[str]]]:
     """The runs of the sweep, longest first: (arm, run name, overrides). The hand-set arm has
-    no per-robot tuning, so its seeds run in lockstep as one run (``seed=[...]``); a tuned
-    arm tunes one template set per run, so it runs one seed per run."""
+    no per-robot tuning, so its seeds run in lockstep as one run (``seed=[...]``), beside
+    their controls and designed robots; a tuned arm tunes one template set per run, so it
+    runs one seed per run, its learner alone (:data:`LEARNER_ONLY`)."""
     hand = seeds_of("handset", seeds, secondary_seeds, first_seed)
     jobs = [("handset", "lockstep", [f"seed=[{','.join(map(str, hand))}]", "cnn=handset"])]
     for seed in range(first_seed, first_seed + seeds):
         for arm in TUNED_ARMS:
             if seed in seeds_of(arm, seeds, secondary_seeds, first_seed):
-                jobs.append((arm, f"seed{seed}", [f"seed={seed}", f"cnn={arm}"]))
+                jobs.append((arm, f"seed{seed}", [f"seed={seed}", f"cnn={arm}",
+                                                  *LEARNER_ONLY]))
     return jobs
 
 

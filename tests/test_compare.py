@@ -23,7 +23,7 @@ def test_the_plan_runs_the_hand_set_seeds_in_lockstep_and_the_tuned_ones_alone()
     by_arm = {}
     for arm, name, overrides in jobs[1:]:
         by_arm.setdefault(arm, []).append(name)
-        assert overrides == [f"seed={name[4:]}", f"cnn={arm}"]
+        assert overrides == [f"seed={name[4:]}", f"cnn={arm}", *compare.LEARNER_ONLY]
     assert by_arm == {"tuned": ["seed1000", "seed1001", "seed1002"],
                       **{arm: ["seed1000", "seed1001"] for arm in (
                           "tuned_region", "tuned_probe", "tuned_readout", "blackbox",
