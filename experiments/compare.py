@@ -35,6 +35,7 @@ import json
 import shlex
 import sys
 import time
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -97,15 +98,17 @@ def seeds_of(arm: str, seeds: int, secondary_seeds: int, first_seed: int) -> lis
     return list(range(first_seed, first_seed + n))
 
 
-def plan(seeds: int, secondary_seeds: int, first_seed: int) -> list[tuple[str, str, list[str]]]:
+def plan(seeds: int, secondary_seeds: int, first_seed: int,
+         arms: Sequence[str] = TUNED_ARMS) -> list[tuple[str, str, list[str]]]:
     """The runs of the sweep, longest first: (arm, run name, overrides). The hand-set arm has
     no per-robot tuning, so its seeds run in lockstep as one run (``seed=[...]``), beside
     their controls and designed robots; a tuned arm tunes one template set per run, so it
-    runs one seed per run, its learner alone (:data:`LEARNER_ONLY`)."""
+    runs one seed per run, its learner alone (:data:`LEARNER_ONLY`). ``arms``: the arms
+    other than the hand-set one to run."""
     hand = seeds_of("handset", seeds, secondary_seeds, first_seed)
     jobs = [("handset", "lockstep", [f"seed=[{','.join(map(str, hand))}]", "cnn=handset"])]
     for seed in range(first_seed, first_seed + seeds):
-        for arm in TUNED_ARMS:
+        for arm in (a for a in TUNED_ARMS if a in arms):
             if seed in seeds_of(arm, seeds, secondary_seeds, first_seed):
                 jobs.append((arm, f"seed{seed}", [f"seed={seed}", f"cnn={arm}",
                                                   *LEARNER_ONLY]))
@@ -113,10 +116,11 @@ def plan(seeds: int, secondary_seeds: int, first_seed: int) -> list[tuple[str, s
 
 
 def commands(out: Path, seeds: int, secondary_seeds: int, suite: str, overrides: list[str],
-             first_seed: int = 1000) -> list[tuple[Path, list[str]]]:
+             first_seed: int = 1000, arms: Sequence[str] = TUNED_ARMS
+             ) -> list[tuple[Path, list[str]]]:
     """(run directory, command) of every run of :func:`plan`."""
     out_cmds = []
-    for arm, name, arm_overrides in plan(seeds, secondary_seeds, first_seed):
+    for arm, name, arm_overrides in plan(seeds, secondary_seeds, first_seed, arms):
         run_dir = out / "runs" / arm / name
         cmd = [sys.executable, "-m", "neffer", *arm_overrides, "cnn.feature=tanh",
                f"eval={suite}", "protocol.eval_iterations=0",  # the suite replaces it
@@ -126,13 +130,14 @@ def commands(out: Path, seeds: int, secondary_seeds: int, suite: str, overrides:
 
 
 def run_sweep(out: Path, seeds: int, secondary_seeds: int, jobs: int, suite: str,
-              overrides: list[str], first_seed: int = 1000) -> None:
+              overrides: list[str], first_seed: int = 1000,
+              arms: Sequence[str] = TUNED_ARMS) -> None:
     """Every run of :func:`plan` as ``python -m neffer`` in ``out/runs/<arm>/<run>/`` (its log
     in ``run.log``), ``jobs`` at once; a run with its ``evaluation.json`` (written last) is
     skipped, so an interrupted sweep resumes where it stopped. Every run reads
     ``cnn.feature=tanh`` and is evaluated on the ``eval=<suite>`` suite."""
     todo = [(run_dir, cmd) for run_dir, cmd in commands(out, seeds, secondary_seeds, suite,
-                                                         overrides, first_seed)
+                                                         overrides, first_seed, arms)
             if not finished(run_dir)]
     print(f"compare: {len(todo)} runs to do in {out / 'runs'}", flush=True)
     with ThreadPoolExecutor(max_workers=jobs) as pool:
@@ -633,6 +638,22 @@ def rl_figure(arms: dict[str, list[RunRecord]], rl: dict[str, list[dict]], fig_d
 
 
 # ---------------------------------------------------------------------------- the doc
+def run_minutes(arms: dict[str, list[RunRecord]]) -> dict[str, float]:
+    """Arm -> the minutes its runs took (training and suite, each run once: the hand-set
+    arm's seeds share one), from their summaries."""
+    out = {}
+    for arm, runs in arms.items():
+        dirs = {r.job.run_dir for r in runs}
+        total = 0.0
+        for d in dirs:
+            summary = json.loads((d / "summary.json").read_text())
+            total += summary.get("wall_time_s", 0.0) + (
+                summary.get("evaluation") or {}).get("wall_time_s", 0.0)
+        if dirs:
+            out[arm] = total / 60
+    return out
+
+
 def write_doc(doc: Path, out: Path, command: str, wall: float,
               rl_out: Path | None = None) -> None:
     """Write ``doc`` from the runs in ``out`` and, where ``rl_out`` holds them, the RL
@@ -653,10 +674,14 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
     adjusted = family.adjusted()
     pe = primary(rep) if "tuned" in others else None
     seeds = ", ".join(f"{a} {len(arms[a])}" for a in present)
+    compute = run_minutes(arms)
     text = [
         "# Hand-set, gradient-tuned and black-box templates", "",
-        f"Generated by `{command}` ({wall / 60:.1f} min on this machine; seeds per arm: "
-        f"{seeds}, from 1000); every number below comes from that run. All arms: the default "
+        f"Generated by `{command}` ({wall / 60:.1f} min on this machine for the runs it had "
+        f"left; the runs themselves took {sum(compute.values()):.0f} min of one core in all: "
+        + ", ".join(f"{a} {m:.0f}" for a, m in compute.items())
+        + f"; seeds per arm: {seeds}, from 1000); every number below comes from those runs. "
+        "All arms: the default "
         "config with `cnn.feature=tanh` (the motor map reads tanh of both layers' settled "
         f"state), phase 1 until {first.segment('phase_1').rf_updates} RF updates, phase 2 "
         f"{first.segment('phase_2').iterations} iterations (where the tuned arms tune), then every "
@@ -744,6 +769,9 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=20, help="seeds of the arms handset and tuned")
+    ap.add_argument("--arms", default=",".join(ARMS),
+                    help="the arms to run, comma-separated (handset and tuned always run: the "
+                         "primary endpoint's)")
     ap.add_argument("--first-seed", type=int, default=1000,
                     help="the first seed (1000..: seeds no study that chose a default ran on)")
     ap.add_argument("--secondary-seeds", type=int, default=10,
@@ -761,13 +789,18 @@ def main(argv: list[str] | None = None) -> None:
                          "runs them as its jobs; then --doc-only)")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for every job")
     args = ap.parse_args(argv)
+    arms = args.arms.split(",")
+    unknown = sorted(set(arms) - set(ARMS))
+    if unknown:
+        ap.error(f"--arms: unknown {unknown}; the arms are {', '.join(ARMS)}")
+    args.arms = tuple(a for a in TUNED_ARMS if a in arms or a in HEADLINE_ARMS)
     out = Path(args.out).resolve()
     t0 = time.perf_counter()
     command = "make compare" if argv is None and len(sys.argv) == 1 else \
         "python experiments/compare.py " + " ".join(argv if argv is not None else sys.argv[1:])
     if args.print_runs:
         for _, cmd in commands(out, args.seeds, args.secondary_seeds, args.suite,
-                               args.overrides, args.first_seed):
+                               args.overrides, args.first_seed, args.arms):
             print(shlex.join(cmd))
         return
     if args.doc_only:  # the sweep's own record, where it left one
@@ -779,7 +812,7 @@ def main(argv: list[str] | None = None) -> None:
             wall = sum(r.job.wall_time_s for runs in load_runs(out).values() for r in runs)
     else:
         run_sweep(out, args.seeds, args.secondary_seeds, args.jobs, args.suite,
-                  args.overrides, args.first_seed)
+                  args.overrides, args.first_seed, args.arms)
         wall = time.perf_counter() - t0
         (out / "sweep.json").write_text(json.dumps({"command": command, "wall_s": wall}))
     write_doc(Path(args.doc), out, command, wall, Path(args.rl_out).resolve())

@@ -30,6 +30,12 @@ def test_the_plan_runs_the_hand_set_seeds_in_lockstep_and_the_tuned_ones_alone()
                           "random_turing")}}
 
 
+def test_unknown_arms_are_refused(capsys):
+    with pytest.raises(SystemExit):
+        compare.main(["--arms", "tuned,tunned", "--print-runs"])
+    assert "--arms: unknown ['tunned']" in capsys.readouterr().err
+
+
 def test_print_runs_gives_one_command_per_run_for_a_scheduler(tmp_path, capsys):
     compare.main(["--seeds", "3", "--secondary-seeds", "2", "--out", str(tmp_path),
                   "--print-runs", "protocol.phase2_iterations=10"])
@@ -49,31 +55,33 @@ def tiny_sweep(tmp_path_factory):
     doc.parent.mkdir()
     doc.write_text("old\n<!-- discussion -->\nkept by hand\n")
     compare.main(["--seeds", "2", "--secondary-seeds", "1", "--jobs", "2", "--suite", "light",
-                  "--out", str(tmp / "out"), "--doc", str(doc), "--rl-out", str(tmp / "no_rl"),
-                  *TINY])
+                  "--arms", "tuned_probe,random_turing", "--out", str(tmp / "out"),
+                  "--doc", str(doc), "--rl-out", str(tmp / "no_rl"), *TINY])
     return tmp, doc
 
 
 def test_compare_runs_the_arms_on_the_suite_and_writes_the_doc(tiny_sweep):
     tmp, doc = tiny_sweep
     arms = compare.load_runs(tmp / "out")
-    assert {a: [r.seed for r in runs] for a, runs in arms.items()} == {
-        "handset": [1000, 1001], "tuned": [1000, 1001], "tuned_region": [1000],
-        "tuned_probe": [1000], "tuned_readout": [1000], "blackbox": [1000],
-        "random_turing": [1000]}
+    ran = {a: [r.seed for r in runs] for a, runs in arms.items() if runs}
+    assert ran == {"handset": [1000, 1001], "tuned": [1000, 1001], "tuned_probe": [1000],
+                   "random_turing": [1000]}  # handset and tuned always, then --arms
     assert all(r.job.templates["feature"] == "tanh" for runs in arms.values() for r in runs)
+    # the hand-set run's controls and designed robots stand for every arm's: the others ran
+    # their learner alone, and the merge holds one record per robot and episode
+    assert all(r.control is None for a in ("tuned", "tuned_probe") for r in arms[a])
     rep = compare.merge(compare.template_sources(arms))
-    # a seed's control and designed robot are the same robots in every arm
     assert rep["mismatches"] == 0
-    assert {r["agent"] for r in rep["records"]} == {*compare.ARMS, "control", "designed"}
+    assert {r["agent"] for r in rep["records"]} == {*ran, "control", "designed"}
+    keys = [(r["agent"], r["seed"], r["layout"], r["start"]) for r in rep["records"]]
+    assert len(keys) == len(set(keys))
     text = doc.read_text()
     assert "**Primary endpoint** (declared before any table): tuned minus hand-set" in text
     for head in ("## Scores on the suite", "## Each arm against the hand-set one",
                  "## What the seeds can detect", "## Final RF weights", "## What tuning did"):
         assert head in text
-    assert ("seeds per arm: handset 2, tuned 2, tuned_region 1, tuned_probe 1, tuned_readout 1, "
-            "blackbox 1, random_turing 1") in text
-    assert "| tuned_readout | 1 |" in text  # one seed: a score without an interval
+    assert "seeds per arm: handset 2, tuned 2, tuned_probe 1, random_turing 1" in text
+    assert "| tuned_probe | 1 |" in text  # one seed: a score without an interval
     assert "Equivalence (TOST, margin ±0.10" in text
     goal = text.split("## The goal: a gain that keeps the Turing regime")[1].split("## ")[0]
     assert "| tuned | " in goal and "(primary)" in goal  # the one arm with two seeds
@@ -87,7 +95,8 @@ def test_an_interrupted_sweep_resumes_and_a_missing_hand_set_seed_is_refused(tin
     tmp, _ = tiny_sweep
     out = tmp / "out"
     before = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/*/evaluation.json")}
-    compare.run_sweep(out, 2, 1, 1, "light", TINY)  # everything has its summary: nothing runs
+    compare.run_sweep(out, 2, 1, 1, "light", TINY, arms=("tuned", "tuned_probe", "random_turing"))
+    # everything has its evaluation: nothing ran
     assert {p: p.stat().st_mtime_ns for p in before} == before
     lone = out / "runs" / "tuned" / "seed1005"
     lone.mkdir()
