@@ -440,12 +440,13 @@ def main(argv: list[str] | None = None) -> None:
                     "--multirun", f"+study={','.join(claims)}", study_seeds,
                     "protocol.control=false", "protocol.designed=false",
                     "protocol.eval_iterations=0", "protocol.eval_arenas=[]", "eval=none",
-                    f"hydra.sweep.dir={study_dir}", *args.overrides, wait=not parallel))
+                    "figures=false", f"hydra.sweep.dir={study_dir}", *args.overrides,
+                    wait=not parallel))
             _done(main_run)
             if navigator:
                 running.append(_neffer(
                     "--multirun", f"+study={','.join(['baseline', *navigator])}",
-                    study_seeds, "eval=light", "protocol.eval_iterations=0",
+                    study_seeds, "eval=light", "protocol.eval_iterations=0", "figures=false",
                     f"hydra.sweep.dir={nav_dir}", *args.overrides, wait=not parallel))
         for proc in running:
             _done(proc)
