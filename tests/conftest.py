@@ -37,6 +37,24 @@ them first (``--no-loadscope-reorder``), so that no long file is left for the en
 while the other process waits."""
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Compile the kernels once, in the process that starts the test processes, before they
+    start: on a fresh clone each test process, and each ``python -m neffer`` a test starts,
+    would otherwise compile the same kernels at the same time (about 45 s each) and write them
+    into numba's on-disk cache concurrently, which numba does not lock. With the cache warm
+    this loads it (about 2 s)."""
+    if hasattr(config, "workerinput"):  # a test process: the controller has compiled them
+        return
+    from neffer import RDCNN, afferent_map, sensor_like
+    from neffer.app import warm_up
+    from neffer.config import build
+    from neffer.perception.settle import settle
+
+    warm_up(build(compose_config()))  # the run's kernels, in float32
+    x0 = afferent_map(sensor_like(4, torch.Generator().manual_seed(0))).double()
+    settle(RDCNN().double(), x0)  # and the settle in float64, as many tests run it
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """The files of :data:`HEAVY_FIRST` first, in its order; the rest as collected."""
     rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
