@@ -39,7 +39,7 @@ def test_a_tiny_study_writes_every_table_and_keeps_the_discussion(tmp_path, monk
             return 0.0
         cfg = compose_config(*TINY, "protocol.eval_arenas=[heldout_easy,heldout_hard]",
                              seeds, f"eval={suite if sensors.on_suite(name) else 'none'}",
-                             *overrides, *extra)
+                             *overrides, "figures=false", *extra)
         run_experiment(cfg, out / name, progress_bar=False)
         return 1.0
 
