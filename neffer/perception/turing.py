@@ -8,7 +8,9 @@ In the linear region the two-layer CNN with these templates is the Turing system
 
 with ``lap`` the 5-point discrete Laplacian: ``turing_templates`` builds its 3x3 templates,
 ``turing_analysis`` checks the conditions under which diffusion destabilises the homogeneous
-state into a spatial pattern.
+state into a spatial pattern, and ``region_scalars`` / ``TuringRegion`` map unconstrained
+numbers onto templates that meet them (the Turing region, for training templates that stay
+Turing templates).
 """
 
 from __future__ import annotations
@@ -21,7 +23,9 @@ from dataclasses import dataclass, field
 import torch
 
 __all__ = ["TemplateError", "TuringParams", "DEFAULT_TURING", "turing_templates",
-           "TuringReport", "turing_analysis"]
+           "TuringReport", "turing_analysis", "SCALARS", "turing_form", "read_turing",
+           "REGION_COORDINATES", "REGION_FACTORS", "region_scalars", "region_theta",
+           "random_region_scalars", "TuringRegion"]
 
 _LAPLACIAN = ((0.0, 1.0, 0.0), (1.0, -4.0, 1.0), (0.0, 1.0, 0.0))
 
