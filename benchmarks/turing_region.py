@@ -25,7 +25,6 @@ from neffer.perception import DEFAULT_TURING, RDCNN
 from neffer.perception.settle import settle
 from neffer.perception.turing import (
     REGION_FACTORS,
-    SCALARS,
     _coordinates,
     _scalars,
     turing_analysis,
@@ -43,7 +42,7 @@ BOXES = {  # name -> (factor of every coordinate, lower factor of a11)
 
 def grid(factor: float, a11_low: float) -> list[list[float]]:
     """The scalars of the 3^5 templates of the box about the hand-set templates."""
-    hand = torch.tensor([getattr(DEFAULT_TURING, k) for k in SCALARS], dtype=torch.float64)
+    hand = DEFAULT_TURING.tensor()
     q0 = _coordinates(hand)
     levels = [[1 / factor, 1.0, factor]] * 5
     levels[1] = [a11_low, math.sqrt(a11_low * factor), factor]

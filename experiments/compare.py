@@ -643,14 +643,10 @@ def run_minutes(arms: dict[str, list[RunRecord]]) -> dict[str, float]:
     arm's seeds share one), from their summaries."""
     out = {}
     for arm, runs in arms.items():
-        dirs = {r.job.run_dir for r in runs}
-        total = 0.0
-        for d in dirs:
-            summary = json.loads((d / "summary.json").read_text())
-            total += summary.get("wall_time_s", 0.0) + (
-                summary.get("evaluation") or {}).get("wall_time_s", 0.0)
-        if dirs:
-            out[arm] = total / 60
+        jobs = {r.job.run_dir: r.job for r in runs}.values()
+        if jobs:
+            out[arm] = sum(j.wall_time_s + (j.evaluation or {}).get("wall_time_s", 0.0)
+                           for j in jobs) / 60
     return out
 
 

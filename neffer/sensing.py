@@ -258,17 +258,35 @@ def _afferent_cells(size: int, sided: bool = False, layout: tuple | None = None)
     O right after the 0). ``layout``: :func:`_cells_key` of the cells (None: Fig. 2b's)."""
     if layout is None:
         layout = tuple(AFFERENT_CELLS[n] for n in CS_NAMES)
-    stretch = (size - 1) / 4
     n_cs = len(layout)
     cells = [n_cs] * (2 * size * size)
     n_obs = n_cs - len(TARGET_SENSORS)
     for i, where in enumerate(layout):
-        for k, (r, c) in enumerate(where):
+        for k, flat in enumerate(_flat_cells(where, size)):
             index = i
             if sided and i >= n_obs:  # cell k = 0 is the left one, k = 1 the right one
                 index = n_cs + 1 + 2 * k + (i - n_obs)
-            cells[round(r * stretch) * size + round(c * stretch)] = index
+            cells[flat] = index
     return cells
+
+
+def _flat_cells(where: Sequence[tuple[int, int]], size: int) -> list[int]:
+    """The first-layer cells (row, column) of Fig. 2b's 5x5 places on a ``size`` grid, as flat
+    indices ``row * size + column``: stretched for ``size > 5`` (corners stay corners)."""
+    stretch = (size - 1) / 4
+    return [round(r * stretch) * size + round(c * stretch) for r, c in where]
+
+
+def afferent_positions(size: int = 5,
+                       cells: Mapping[str, Sequence[tuple[int, int]]] | None = None
+                       ) -> dict[str, list[int]]:
+    """Where :func:`afferent_map` writes each CS on the first layer of a ``size`` grid: CS name
+    (in the CS vector's order) -> its cells as flat indices ``row * size + column``, in the
+    order of ``cells`` (T and O: left, then right). ``cells``: as :func:`afferent_map`'s
+    (None: :data:`AFFERENT_CELLS`)."""
+    names = CS_NAMES if cells is None else _cs_order(cells)
+    where = AFFERENT_CELLS if cells is None else cells
+    return {n: _flat_cells(where[n], size) for n in names}
 
 
 def _afferent_index(size: int, device: torch.device, sided: bool = False,

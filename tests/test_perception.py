@@ -32,7 +32,6 @@ from neffer.perception import (
 from neffer.perception.settle import settle
 from neffer.perception.turing import (
     REGION_FACTORS,
-    SCALARS,
     _coordinates,
     turing_form,
     turing_templates,
@@ -632,7 +631,7 @@ def test_fast_settle_agrees_with_a_tight_dopri5_on_1000_inputs():
 
 
 # ------------------------------------------------------------------------------ Turing region
-_HAND = torch.tensor([getattr(DEFAULT_TURING, k) for k in SCALARS], dtype=torch.float64)
+_HAND = DEFAULT_TURING.tensor()
 
 
 def _thetas(n: int, scale: float, seed: int = 0) -> torch.Tensor:

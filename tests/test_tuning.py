@@ -233,6 +233,8 @@ def test_the_probe_reads_side_distance_and_sector_from_the_afferent_map():
     assert distance.tolist() == [0.0, 0.6, 0.9, 0.0]
     assert sector.tolist() == [0, 2, 5, 1]  # none, FL, R, F (1 + the sensor's index)
     assert SIDES[probe.labels(afferent_map(cs[1:2]))[0][0]] == "both"  # the symmetric map
+    wide = ProbeObjective(2 * 49, size=7).labels(afferent_map(cs, size=7, side=side))
+    assert all(torch.equal(a, b) for a, b in zip(wide, (sides, distance, sector), strict=True))
     noisy = probe.noisy(x0, torch.Generator().manual_seed(0))
     assert torch.equal(noisy == 0, x0 == 0) and torch.equal(noisy[:, 1], x0[:, 1])
     assert 0 < float((noisy - x0).abs().max()) < 0.1 and noisy.max() <= 1

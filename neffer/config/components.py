@@ -30,7 +30,7 @@ from neffer.navigation import Navigation
 from neffer.perception import RDCNN, Encoder, FastSettle, OdeintSettle
 from neffer.perception.features import FEATURES
 from neffer.perception.settle import check_settle_options
-from neffer.perception.turing import SCALARS, random_region_scalars, read_turing
+from neffer.perception.turing import random_region_scalars, read_turing
 from neffer.protocol import LoggerConfig, ProtocolConfig
 from neffer.protocol.loggers import require_tensorboard
 from neffer.reflexes import Reflexes
@@ -160,8 +160,7 @@ def random_net(net: RDCNN, seed: int) -> RDCNN:
     ``net``'s (``cnn.templates=random``, the null arm of the comparison:
     ``neffer.perception.turing.random_region_scalars``), from a generator of its own (the
     run's other random streams are untouched)."""
-    p = read_turing(net.A, net.z, owner="cnn.templates=random")
-    reference = torch.tensor([getattr(p, k) for k in SCALARS], dtype=torch.float64)
+    reference = read_turing(net.A, net.z, owner="cnn.templates=random").tensor()
     drawn = random_region_scalars(reference, torch.Generator().manual_seed(seed))
     return RDCNN.from_turing(*drawn.tolist(), size=net.size).to(net.A.dtype)
 

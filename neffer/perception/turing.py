@@ -45,6 +45,11 @@ class TuringParams:
     d1: float = 0.1
     d2: float = 3.0
 
+    def tensor(self, dtype: torch.dtype = torch.float64,
+               device: torch.device | str | None = None) -> torch.Tensor:
+        """The scalars as a (5,) tensor in the order of :data:`SCALARS`."""
+        return torch.tensor([getattr(self, k) for k in SCALARS], dtype=dtype, device=device)
+
 
 DEFAULT_TURING = TuringParams()
 """The documented defaults (docs/perception.md, chosen with benchmarks/turing_sweep.py): the
@@ -234,9 +239,9 @@ def _box(reference: torch.Tensor, factors: Sequence[tuple[float, float]]
     """(log lower bound, log upper bound) (5,) of the coordinates about ``reference``."""
     q = _coordinates(reference)
     if not bool((q > 0).all()):
-        bad = REGION_COORDINATES[int((q <= 0).nonzero()[0])]
-        raise TemplateError(f"the Turing region's reference is outside the region: {bad} "
-                            f"= {float(q[REGION_COORDINATES.index(bad)]):g} must be > 0 "
+        k = int((q <= 0).nonzero()[0])
+        raise TemplateError(f"the Turing region's reference is outside the region: "
+                            f"{REGION_COORDINATES[k]} = {float(q[k]):g} must be > 0 "
                             "(conditions 1-4, and the activator's gain mu + eps > 0)")
     f = torch.tensor(factors, dtype=q.dtype, device=q.device).log()  # (5, 2)
     return q.log() + f[:, 0], q.log() + f[:, 1]
@@ -318,7 +323,7 @@ class TuringRegion(torch.nn.Module):
                                 f"0 < lower < 1 < upper, one per {REGION_COORDINATES}, "
                                 f"got {factors}")
         self.factors = factors
-        ref = torch.tensor([getattr(reference, k) for k in SCALARS], dtype=torch.float64)
+        ref = reference.tensor()
         _box(ref, factors)  # refuses a reference outside the region
         self.register_buffer("reference", ref)
 
@@ -330,8 +335,10 @@ class TuringRegion(torch.nn.Module):
         """``A`` (2, 2, 3, 3) of ``theta`` (5,)."""
         return turing_form(self.scalars(theta))
 
+    def theta(self, p: TuringParams) -> torch.Tensor:
+        """``theta`` (5,), float64, of the scalars ``p`` inside the region."""
+        return region_theta(p.tensor(), self.reference.double(), self.factors)
+
     def right_inverse(self, A: torch.Tensor) -> torch.Tensor:
         """``theta`` (5,) of templates ``A`` of the Turing form inside the region."""
-        p = read_turing(A, owner="TuringRegion")
-        return region_theta(torch.tensor([getattr(p, k) for k in SCALARS], dtype=A.dtype,
-                                         device=A.device), self.reference, self.factors)
+        return self.theta(read_turing(A, owner="TuringRegion")).to(A)

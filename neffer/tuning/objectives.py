@@ -35,7 +35,7 @@ import torch
 from torch import nn
 
 from neffer._checks import check_float
-from neffer.sensing import AFFERENT_CELLS, TARGET_SENSORS
+from neffer.sensing import TARGET_SENSORS, afferent_positions
 
 __all__ = ["OBJECTIVES", "PolicyObjective", "ProbeObjective", "ReadoutObjective"]
 
@@ -150,19 +150,20 @@ class ProbeObjective(nn.Module):
     Args:
         basin: weight of the basin term, >= 0.
         noise: the noise's sd on the CS range [0, 1], >= 0 (0: no basin term).
+        size: the grid side N of the samples (the afferent cells stretch with it).
         cells: the afferent cells of the robot's CSs (None: the paper's, ``AFFERENT_CELLS``).
     """
 
     def __init__(self, input_dim: int, *, basin: float = 1.0, noise: float = 0.02,
-                 cells: Mapping[str, Sequence[tuple[int, int]]] | None = None,
+                 size: int = 5, cells: Mapping[str, Sequence[tuple[int, int]]] | None = None,
                  generator: torch.Generator | None = None) -> None:
         super().__init__()
         self.basin = check_float("tuning.probe", "basin", basin, 0.0)
         self.noise = check_float("tuning.probe", "noise", noise, 0.0)
-        cells = AFFERENT_CELLS if cells is None else cells
-        obstacles = [n for n in cells if n not in TARGET_SENSORS]
-        self._obstacle = [cells[n][0] for n in obstacles]
-        self._target = list(cells["T"])  # (left, right)
+        places = afferent_positions(size, cells)
+        obstacles = [n for n in places if n not in TARGET_SENSORS]
+        self._obstacle = [places[n][0] for n in obstacles]
+        self._target = places["T"]  # (left, right)
         self.n_sectors = 1 + len(obstacles)
         out = len(SIDES) + 1 + self.n_sectors
         self.probe = nn.Linear(input_dim, out).to(torch.float64)
@@ -174,12 +175,12 @@ class ProbeObjective(nn.Module):
 
     def labels(self, x0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """``(side (n,) int64 in SIDES' order, distance CS (n,), sector (n,) int64)`` of the
-        initial states ``x0`` (n, 2, N, N) on the 5 x 5 cells of the afferent map."""
-        first = x0[:, 0]
-        (lr, lc), (rr, rc) = self._target
-        left, right = first[:, lr, lc], first[:, rr, rc]
+        initial states ``x0`` (n, 2, N, N) on the cells of the afferent map
+        (``neffer.sensing.afferent_positions``)."""
+        first = x0[:, 0].flatten(1)
+        left, right = first[:, self._target[0]], first[:, self._target[1]]
         side = torch.where(left > 0, torch.where(right > 0, 3, 1), torch.where(right > 0, 2, 0))
-        obstacle = torch.stack([first[:, r, c] for r, c in self._obstacle], dim=1)
+        obstacle = first[:, self._obstacle]
         sector = torch.where(obstacle.amax(1) > 0, 1 + obstacle.argmax(1), 0)
         return side, torch.maximum(left, right).to(torch.float64), sector
 

@@ -65,8 +65,7 @@ class TuringScalars(nn.Module):
     def __init__(self, net: RDCNN) -> None:
         super().__init__()
         p = _read_turing(net)
-        self.theta = nn.Parameter(torch.tensor([getattr(p, k) for k in SCALARS],
-                                               dtype=torch.float64))
+        self.theta = nn.Parameter(p.tensor())
 
     def templates(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(A (2, 2, 3, 3), z (2,) = 0)``, differentiable in ``theta``."""
@@ -103,7 +102,7 @@ class RegionScalars(nn.Module):
         try:
             start = read_turing(net.A, net.z, owner="tuning.parametrisation=region")
             self.map = TuringRegion(start)
-            theta = self.map.right_inverse(net.A.detach().to(torch.float64))
+            theta = self.map.theta(start)
         except TemplateError as exc:
             raise ValueError(f"tuning.parametrisation=region: {exc}") from exc
         self.theta = nn.Parameter(theta)

@@ -185,8 +185,8 @@ class Tuner(nn.Module):
         self.param = PARAMETRISATIONS[config.parametrisation](net)
         dim = feature_dim(feature, net.size)
         opts = asdict(getattr(config, config.objective))
-        if config.objective == "probe" and cells is not None:
-            opts["cells"] = cells
+        if config.objective == "probe":  # its labels are read off the afferent cells
+            opts.update(size=net.size, cells=cells)
         self.generator = torch.Generator().manual_seed(seed)
         self.objective = OBJECTIVES[config.objective](dim, generator=self.generator, **opts)
         self.replay = ReplayBuffer(config.capacity, net.size)
