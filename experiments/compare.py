@@ -7,13 +7,14 @@ seeds, budget and evaluation suite, beside the RL baselines (``make compare`` ->
         [--rl-out outputs/rl] [--doc-only | --print-runs] [extra overrides...]
 
 1. **Runs** (:func:`plan`): ``python -m neffer ... cnn.feature=tanh eval=<suite>`` per arm, so
-   only the templates differ: ``handset`` (the paper's templates; its seeds in lockstep, one
-   run), ``tuned`` (gradient tuning during phase 2, ``neffer.tuning.Tuner``, the policy
-   objective), ``tuned_readout`` (the readout objective) and ``blackbox`` (Optuna over the
-   Turing scalars, ``neffer.tuning.BlackBoxTuner``), one run per seed (a tuner tunes one
-   template set). ``handset`` and ``tuned`` (the primary endpoint) run ``--seeds`` seeds, the
-   others ``--secondary-seeds``. Each run lives in ``<out>/runs/<arm>/<run>/``; one with its
-   ``evaluation.json`` is skipped, so an interrupted sweep resumes.
+   only the templates differ (:data:`ARMS`, :data:`ARM_TEXT`): ``handset`` (the paper's
+   templates) and ``evolved`` (one CMA-ES search, ``neffer.evolution``, then its seeds with
+   the templates it selected) run their seeds in lockstep, one run each; the gradient arms
+   (``neffer.tuning.Tuner``), ``blackbox`` (``neffer.tuning.BlackBoxTuner``) and
+   ``random_turing`` run one seed per run (each tunes or draws one template set). The arms
+   of :data:`FULL_ARMS` run ``--seeds`` seeds, the others ``--secondary-seeds``. Each run
+   lives in ``<out>/runs/<arm>/<run>/``; one with its ``evaluation.json`` is skipped, so an
+   interrupted sweep resumes (an evolved run resumes its search where it stopped).
 2. **Aggregation** (``_suite.merge``): every arm's learner, and every RL arm of
    ``experiments/rl_baseline.py`` found in ``--rl-out``, on the same suite, scored with the
    same per-layout gaps. The primary endpoint (declared first): tuned minus hand-set in the
@@ -58,7 +59,7 @@ from neffer.protocol import RF_KEYS
 from neffer.protocol.summary import RunRecord, Summary
 
 ARMS = ("handset", "tuned", "tuned_region", "tuned_probe", "tuned_readout", "blackbox",
-        "random_turing")
+        "evolved", "random_turing")
 """The arms: options of the ``cnn`` config group (``conf/cnn/``)."""
 TUNED_ARMS = ARMS[1:]
 GRADIENT_ARMS = ("tuned", "tuned_region", "tuned_probe", "tuned_readout")
@@ -76,6 +77,9 @@ ARM_TEXT = {
                      "that predicts DRF)",
     "blackbox": "`blackbox` (`cnn=blackbox`, Optuna over the five Turing scalars, "
                 "`neffer.tuning.BlackBoxTuner`)",
+    "evolved": "`evolved` (`cnn=evolved`, CMA-ES over the Turing region scored by whole "
+               "protocol runs on training layouts apart from the suite, `neffer.evolution`; "
+               "one search, then its seeds in lockstep, one run)",
     "random_turing": "`random_turing` (`cnn=random_turing`, the null arm: Turing templates "
                      "drawn from the seed in the region's box, not tuned)",
 }
@@ -89,12 +93,19 @@ robot meet the same episodes with the same noise in every arm, so the hand-set r
 every seed) stand for all of them (``_suite.merge`` takes each once), and the other runs train
 and evaluate their learner alone."""
 HEADLINE_ARMS = ("handset", "tuned")
-"""The arms of the primary endpoint (``--seeds`` seeds); the others get ``--secondary-seeds``."""
+"""The arms of the primary endpoint."""
+FULL_ARMS = (*HEADLINE_ARMS, "tuned_probe", "blackbox", "evolved", "random_turing")
+"""The arms that run ``--seeds`` seeds: the primary endpoint's, the new objective's, the
+searches' and the null arm; the others (the policy objective in the region, the readout
+objective) get ``--secondary-seeds``."""
+LOCKSTEP_ARMS = ("handset", "evolved")
+"""The arms whose seeds share one template set and so run in lockstep, as one run."""
 
 
 def seeds_of(arm: str, seeds: int, secondary_seeds: int, first_seed: int) -> list[int]:
-    """The seeds an arm runs: the first ``seeds`` (headline arms) or ``secondary_seeds``."""
-    n = seeds if arm in HEADLINE_ARMS else min(secondary_seeds, seeds)
+    """The seeds an arm runs: the first ``seeds`` (:data:`FULL_ARMS`) or
+    ``secondary_seeds``."""
+    n = seeds if arm in FULL_ARMS else min(secondary_seeds, seeds)
     return list(range(first_seed, first_seed + n))
 
 
@@ -102,13 +113,18 @@ def plan(seeds: int, secondary_seeds: int, first_seed: int,
          arms: Sequence[str] = TUNED_ARMS) -> list[tuple[str, str, list[str]]]:
     """The runs of the sweep, longest first: (arm, run name, overrides). The hand-set arm has
     no per-robot tuning, so its seeds run in lockstep as one run (``seed=[...]``), beside
-    their controls and designed robots; a tuned arm tunes one template set per run, so it
-    runs one seed per run, its learner alone (:data:`LEARNER_ONLY`). ``arms``: the arms
-    other than the hand-set one to run."""
+    their controls and designed robots; so does the evolved arm's, after its search (its
+    learners alone); a tuned arm tunes one template set per run, so it runs one seed per
+    run, its learner alone (:data:`LEARNER_ONLY`). ``arms``: the arms other than the
+    hand-set one to run."""
     hand = seeds_of("handset", seeds, secondary_seeds, first_seed)
     jobs = [("handset", "lockstep", [f"seed=[{','.join(map(str, hand))}]", "cnn=handset"])]
+    if "evolved" in arms:  # one search; its seeds learn with what it selected, in lockstep
+        evolved = seeds_of("evolved", seeds, secondary_seeds, first_seed)
+        jobs.append(("evolved", "lockstep", [f"seed=[{','.join(map(str, evolved))}]",
+                                             "cnn=evolved", *LEARNER_ONLY]))
     for seed in range(first_seed, first_seed + seeds):
-        for arm in (a for a in TUNED_ARMS if a in arms):
+        for arm in (a for a in TUNED_ARMS if a in arms and a not in LOCKSTEP_ARMS):
             if seed in seeds_of(arm, seeds, secondary_seeds, first_seed):
                 jobs.append((arm, f"seed{seed}", [f"seed={seed}", f"cnn={arm}",
                                                   *LEARNER_ONLY]))
@@ -430,6 +446,22 @@ def _tuning_lines(arms: dict[str, list[RunRecord]]) -> list[str]:
                    f"per run: {ms([t['unsettled'] for t in tuned])} unsettled, "
                    f"{ms([t['unstable'] for t in tuned])} on an unstable equilibrium, of "
                    f"{ms([t['samples'] for t in tuned])} drawn.")
+    evolved = {r.job.run_dir: r.job.tuning for r in arms["evolved"]}
+    for t in evolved.values():
+        sel = t["selected"]
+        where = ("the hand-set start" if sel["index"] == "handset" else
+                 f"candidate {sel['index']} of generation {sel['generation']}")
+        out.append(f"- `evolved`: one search of {t['generations']} generations, "
+                   f"{t['candidates']} candidates (CMA-ES, `cmaes`), "
+                   f"{t['robot_iterations']:,} robot iterations in "
+                   f"{t['wall_time_s'] / 60:.0f} min; best training-layout fitness per "
+                   f"generation " + ", ".join(f"{v:+.3f}" for v in
+                                             t["best_fitness_per_generation"])
+                   + f"; selected on the validation layouts: {where} (fitness "
+                   f"{sel['fitness']:+.3f}, validation {sel['validation']:+.3f}; mu "
+                   f"{sel['mu']:.4f}, eps {sel['eps']:.4f}, s {sel['s']:.4f}, D1 "
+                   f"{sel['d1']:.4f}, D2 {sel['d2']:.4f}). Its seeds share these templates: "
+                   f"the intervals over seeds hold the learning's noise, not the search's.")
     if black:
         best = ms([t["best_score"] for t in black])
         out.append(f"- `blackbox`: {ms([t['trials'] for t in black])} trials per run "
@@ -467,7 +499,7 @@ def figures(arms: dict[str, list[RunRecord]], rep: dict, fig_dir: Path) -> list[
     fig_dir.mkdir(parents=True, exist_ok=True)
     colours = {"handset": "tab:blue", "tuned": "tab:red", "tuned_region": "tab:purple",
                "tuned_probe": "tab:brown", "tuned_readout": "tab:orange",
-               "blackbox": "tab:green", "random_turing": "tab:gray"}
+               "blackbox": "tab:green", "evolved": "tab:olive", "random_turing": "tab:gray"}
     n2 = arms["handset"][0].segment("phase_2").iterations
     bins = np.linspace(0, n2, min(21, max(n2 // 10, 2)) + 1)
     mid = (bins[1:] + bins[:-1]) / 2
@@ -644,8 +676,10 @@ def run_minutes(arms: dict[str, list[RunRecord]]) -> dict[str, float]:
     out = {}
     for arm, runs in arms.items():
         jobs = {r.job.run_dir: r.job for r in runs}.values()
-        if jobs:
+        if jobs:  # the evolved arm's search ran before its training
             out[arm] = sum(j.wall_time_s + (j.evaluation or {}).get("wall_time_s", 0.0)
+                           + ((j.tuning or {}).get("wall_time_s", 0.0)
+                              if (j.tuning or {}).get("method") == "evolved" else 0.0)
                            for j in jobs) / 60
     return out
 
@@ -764,14 +798,16 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", type=int, default=20, help="seeds of the arms handset and tuned")
+    ap.add_argument("--seeds", type=int, default=20,
+                    help="seeds of the arms of FULL_ARMS (handset, tuned, tuned_probe, "
+                         "blackbox, evolved, random_turing)")
     ap.add_argument("--arms", default=",".join(ARMS),
                     help="the arms to run, comma-separated (handset and tuned always run: the "
                          "primary endpoint's)")
     ap.add_argument("--first-seed", type=int, default=1000,
                     help="the first seed (1000..: seeds no study that chose a default ran on)")
     ap.add_argument("--secondary-seeds", type=int, default=10,
-                    help="seeds of the arms other than handset and tuned")
+                    help="seeds of the other arms (tuned_region, tuned_readout)")
     ap.add_argument("--jobs", type=int, default=2, help="runs at once")
     ap.add_argument("--suite", default="full", help="the eval suite of every run (conf/eval)")
     ap.add_argument("--out", default="outputs/compare")

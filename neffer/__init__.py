@@ -20,6 +20,8 @@ One module per block of the paper (Fig. 1):
   normalised scores and the field's statistics (``python -m neffer.evaluate``)
 - ``neffer.tuning``: gradient tuning of the RD-CNN's templates through the settled pattern,
   and the black-box (Optuna) arm it is compared with (docs/tuning.md)
+- ``neffer.evolution``: templates evolved for learnability, CMA-ES over the Turing region
+  scored by whole protocol runs (``cnn=evolved``)
 - ``neffer.envs``: the task as a Gymnasium environment, on the same loop (docs/envs.md)
 - ``neffer.viz``: pictures of the arena, runs, patterns and the summary plots
 - ``neffer.config`` / ``neffer.app``: structured configs and the Hydra entry point
@@ -48,6 +50,7 @@ if TYPE_CHECKING:  # what the names are, for type checkers and readers
         load_run,
         run_suite,
     )
+    from neffer.evolution import Evolution, EvolutionConfig, EvolutionResult
     from neffer.learners.motor_map import (
         MotorMap,
     )
@@ -74,6 +77,7 @@ if TYPE_CHECKING:  # what the names are, for type checkers and readers
         NotSettledError,
         OdeintSettle,
         Settled,
+        TemplateBank,
         TemplateError,
         TuringLayer,
         TuringParams,
@@ -185,6 +189,7 @@ _EXPORTS: dict[str, str] = {
     "DEFAULT_TURING": "neffer.perception",
     "ENCODERS": "neffer.perception",
     "RDCNN": "neffer.perception",
+    "TemplateBank": "neffer.perception",
     "Encoder": "neffer.perception",
     "FastSettle": "neffer.perception",
     "NotSettledError": "neffer.perception",
@@ -243,6 +248,9 @@ _EXPORTS: dict[str, str] = {
     "scale_readings": "neffer.sensing",
     "sensor_like": "neffer.sensing",
     "BlackBoxConfig": "neffer.tuning",
+    "Evolution": "neffer.evolution",
+    "EvolutionConfig": "neffer.evolution",
+    "EvolutionResult": "neffer.evolution",
     "BlackBoxTuner": "neffer.tuning",
     "FullTemplates": "neffer.tuning",
     "PolicyObjective": "neffer.tuning",
@@ -279,7 +287,8 @@ __all__ = [
     "AFFERENT_MODES", "Scaling", "scale",
     "cs_vector", "scale_readings", "afferent_map", "sensor_like", "pruned_mask",
     # perception
-    "RDCNN", "settle", "Settled", "NotSettledError", "TemplateError", "TuringParams",
+    "RDCNN", "TemplateBank", "settle", "Settled", "NotSettledError", "TemplateError",
+    "TuringParams",
     "TuringReport", "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle",
     "OdeintSettle",
     "FEATURES", "feature_dim", "pattern_feature", "TuringLayer", "Encoder", "ENCODERS",
@@ -306,6 +315,8 @@ __all__ = [
     "Tuner", "TuningConfig", "FullTemplates", "TuringScalars", "RegionScalars", "PolicyObjective",
     "ReadoutObjective", "ProbeObjective", "ReplayBuffer", "BlackBoxTuner", "BlackBoxConfig",
     "save_templates", "load_templates",
+    # evolution
+    "Evolution", "EvolutionConfig", "EvolutionResult",
 ]
 
 

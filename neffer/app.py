@@ -14,7 +14,10 @@ into the run directory:
   command that continues it);
 - ``rf_weights.png``: the Fig. 4 analogue; ``trajectory.png``: the learner's path;
 - ``checkpoint.pt``: the last checkpoint (``resume=<run dir>`` continues from it, with the
-  overrides the run was started with, read from its ``.hydra/overrides.yaml``).
+  overrides the run was started with, read from its ``.hydra/overrides.yaml``);
+- with ``cnn=evolved``: ``evolution/`` (the search's state and each generation's training
+  metrics and checkpoint), ``evolution.json`` (every candidate: its scalars, its fitness on
+  the training layouts, its validation score, the one selected) and ``templates.pt``.
 
 ``task=demo`` runs the perception demo (settle sensor-like inputs, report the vocabulary).
 ``--help`` is the app's own (``hydra.help`` in ``conf/config.yaml``: the config groups and
@@ -254,6 +257,10 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
                   f"{'' if parts.suite.empty else ', evaluation.json'}); nothing to resume")
             return done
     out_dir.mkdir(parents=True, exist_ok=True)
+    evolved = None
+    if parts.evolution is not None:  # the search first: the run's seeds learn with its pick
+        parts, evolved = _evolve(parts, out_dir, resume=bool(cfg.get("resume")),
+                                 progress_bar=progress_bar)
     logger = make_logger(parts.logger)
     exp = Experiment(make_agent=parts.make_agent, world_config=parts.world,
                      layout=parts.layout, eval_layouts=parts.eval_layouts, seeds=parts.seeds,
@@ -262,15 +269,20 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
     t0 = time.perf_counter()
     interrupted = None
     try:
-        runs = exp.run(resume=bool(cfg.get("resume")), progress_bar=progress_bar)
+        # an evolved run interrupted in its search has no checkpoint of its own yet
+        runs = exp.run(resume=bool(cfg.get("resume")) and (out_dir / CHECKPOINT).is_file(),
+                       progress_bar=progress_bar)
     except Interrupted as exc:
         interrupted = str(exc)
         runs = exp.summaries()
     wall = time.perf_counter() - t0
-    job: dict[str, Any] = {"wall_time_s": wall, "templates": _templates_summary(exp.agent),
+    job: dict[str, Any] = {"wall_time_s": wall,
+                           "templates": _templates_summary(exp.agent, parts.templates),
                            "partial": interrupted is not None}
     if exp.agent.tuner is not None:
         job["tuning"] = _write_tuning(exp.agent.tuner, out_dir)
+    if evolved is not None:
+        job["tuning"] = evolved.describe()
     hint = f"continue with: {resume_command(out_dir)}"
     if interrupted:
         stage = exp.stages[min(exp.progress.stage, len(exp.stages) - 1)]
@@ -419,23 +431,47 @@ def resume_refusal(args: Sequence[str]) -> str | None:
         return f"resume={value}: no such folder"
     if not path.is_dir():
         return f"resume={value}: not a folder (resume takes a run directory)"
-    if not (path / CHECKPOINT).is_file():
+    if not (path / CHECKPOINT).is_file() and not (path / "evolution" / "state.pkl").is_file():
         return (f"resume={value}: no {CHECKPOINT} in it (not a neffer run directory, or a "
                 "run that never reached its first checkpoint)")
     return None
 
 
-def _templates_summary(agent: Any) -> dict[str, Any]:
-    """What the run's templates were at its end: where they came from, the feature and the
-    code (``encoder``) the motor map read, the growing modes of the linear region and the
-    Turing scalars (hand-set: read back from the templates; tuned: the tuner's, where it
-    tunes them; None for full templates)."""
+def _evolve(parts: Components, out_dir: Path, *, resume: bool, progress_bar: bool
+            ) -> tuple[Components, Any]:
+    """The ``cnn=evolved`` search (``neffer.evolution``) in ``out_dir/evolution``, resumed
+    where it stopped; writes ``evolution.json`` and ``templates.pt`` and returns the run's
+    components with the selected templates, and the search's result. A Ctrl-C stops it at
+    the end of the iteration under way (exit status 130, the command that continues it)."""
+    from neffer.evolution import Evolution
+
+    search = Evolution(parts, parts.evolution, seed=parts.seeds[0],
+                       run_dir=out_dir / "evolution", progress_bar=progress_bar,
+                       report=lambda line: print(line, flush=True))
+    try:
+        result = search.run(resume=resume)
+    except Interrupted as exc:
+        print(f"neffer: {exc} in the evolution's search; continue with: "
+              f"{resume_command(out_dir)}", file=sys.stderr)
+        sys.exit(EXIT_INTERRUPTED)
+    net = search.net(result.scalars)
+    (out_dir / "evolution.json").write_text(json.dumps(strict_json(
+        {**result.describe(), "candidates": result.candidates}), indent=1))
+    save_templates(net, out_dir / "templates.pt", method="evolved")
+    return dataclasses.replace(parts, net=net, evolution=None), result
+
+
+def _templates_summary(agent: Any, templates: str = "handset") -> dict[str, Any]:
+    """What the run's templates were at its end: where they came from (``cnn.templates``),
+    the feature and the code (``encoder``) the motor map read, the growing modes of the
+    linear region and the Turing scalars (fixed templates: read back from them; tuned: the
+    tuner's, where it tunes them; None for full templates)."""
     tuner = agent.tuner
     try:
         turing = TuringScalars(agent.net).turing() if tuner is None else tuner.param.turing()
     except ValueError:  # not of the Turing form
         turing = None
-    source = "handset" if tuner is None else {"gradient": "tuned", "blackbox": "blackbox"}[
+    source = templates if tuner is None else {"gradient": "tuned", "blackbox": "blackbox"}[
         tuner.describe()["method"]]
     return {"source": source, "feature": agent.feature, "encoder": agent.encoder.name,
             "unstable_modes": unstable_modes(agent.net), "turing": turing}

@@ -39,7 +39,7 @@ from neffer.designed import DesignedController
 from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
 from neffer.navigation import FRONT, Navigation
-from neffer.perception import RDCNN, Settled
+from neffer.perception import RDCNN, Settled, TemplateBank
 from neffer.perception.encoders import Encoder
 from neffer.perception.settle import settle
 from neffer.policies import (
@@ -80,7 +80,9 @@ class Agent:
     calls it: the protocol hands it each :class:`Iteration` (``Tuner.observe``)."""
 
     reflexes: Reflexes | None
-    net: RDCNN | None = None
+    net: RDCNN | TemplateBank | None = None
+    """The RD-CNN every robot perceives with, or a bank of them indexed by robot (a batch of
+    robots with templates of their own: the candidates of ``cnn=evolved``)."""
     settle: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments of ``settle(net, x0)``."""
     reward: RewardFunction | None = None
@@ -351,7 +353,7 @@ class Loop:
                 x0 = settled = None
                 if agent.net is not None:
                     net = agent.net
-                    x0 = afferent_map(reading.cs, size=net.size, dtype=net.A.dtype,
+                    x0 = afferent_map(reading.cs, size=net.size, dtype=net.dtype,
                                       side=agent.navigation.side(reading.target_orientation),
                                       cells=self._cells)
                     if agent.encoder.needs_settle:

@@ -14,20 +14,24 @@ compare = load_experiment("compare")
 SUITE = ["eval.iterations=30", "eval.starts=1", "eval.layouts=1", "eval.arenas=[heldout_easy]"]
 TINY = ["protocol.phase1_rf_updates=3", "protocol.phase1_max_iterations=200",
         "protocol.phase2_iterations=150", "protocol.checkpoint_every=100",
-        "cnn.tuning.every=10", "cnn.tuning.min_samples=16", "cnn.blackbox.segment=20", *SUITE]
+        "cnn.tuning.every=10", "cnn.tuning.min_samples=16", "cnn.blackbox.segment=20",
+        "cnn.evolution.popsize=4", "cnn.evolution.generations=1", "cnn.evolution.iterations=30",
+        "cnn.evolution.layouts=1", "cnn.evolution.validation_layouts=1", *SUITE]
 
 
-def test_the_plan_runs_the_hand_set_seeds_in_lockstep_and_the_tuned_ones_alone():
+def test_the_plan_runs_the_shared_templates_in_lockstep_and_the_tuned_ones_alone():
     jobs = compare.plan(seeds=3, secondary_seeds=2, first_seed=1000)
     assert jobs[0] == ("handset", "lockstep", ["seed=[1000,1001,1002]", "cnn=handset"])
+    assert jobs[1] == ("evolved", "lockstep", ["seed=[1000,1001,1002]", "cnn=evolved",
+                                               *compare.LEARNER_ONLY])
     by_arm = {}
-    for arm, name, overrides in jobs[1:]:
+    for arm, name, overrides in jobs[2:]:
         by_arm.setdefault(arm, []).append(name)
         assert overrides == [f"seed={name[4:]}", f"cnn={arm}", *compare.LEARNER_ONLY]
-    assert by_arm == {"tuned": ["seed1000", "seed1001", "seed1002"],
+    assert by_arm == {**{arm: ["seed1000", "seed1001", "seed1002"] for arm in (
+                          "tuned", "tuned_probe", "blackbox", "random_turing")},
                       **{arm: ["seed1000", "seed1001"] for arm in (
-                          "tuned_region", "tuned_probe", "tuned_readout", "blackbox",
-                          "random_turing")}}
+                          "tuned_region", "tuned_readout")}}
 
 
 def test_unknown_arms_are_refused(capsys):
@@ -40,11 +44,12 @@ def test_print_runs_gives_one_command_per_run_for_a_scheduler(tmp_path, capsys):
     compare.main(["--seeds", "3", "--secondary-seeds", "2", "--out", str(tmp_path),
                   "--print-runs", "protocol.phase2_iterations=10"])
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == 1 + 3 + 5 * 2
+    assert len(lines) == 2 + 4 * 3 + 2 * 2
     assert all(" -m neffer " in line and line.endswith("protocol.phase2_iterations=10")
                for line in lines)
-    assert f"hydra.run.dir={tmp_path}/runs/random_turing/seed1001" in lines[-2]
-    assert f"hydra.run.dir={tmp_path}/runs/tuned/seed1002" in lines[-1]
+    assert f"hydra.run.dir={tmp_path}/runs/evolved/lockstep" in lines[1]
+    assert f"hydra.run.dir={tmp_path}/runs/blackbox/seed1002" in lines[-2]
+    assert f"hydra.run.dir={tmp_path}/runs/random_turing/seed1002" in lines[-1]
     assert not (tmp_path / "runs").exists()  # nothing ran
 
 
@@ -55,7 +60,7 @@ def tiny_sweep(tmp_path_factory):
     doc.parent.mkdir()
     doc.write_text("old\n<!-- discussion -->\nkept by hand\n")
     compare.main(["--seeds", "2", "--secondary-seeds", "1", "--jobs", "2", "--suite", "light",
-                  "--arms", "tuned_probe,random_turing", "--out", str(tmp / "out"),
+                  "--arms", "evolved,tuned_region", "--out", str(tmp / "out"),
                   "--doc", str(doc), "--rl-out", str(tmp / "no_rl"), *TINY])
     return tmp, doc
 
@@ -64,12 +69,18 @@ def test_compare_runs_the_arms_on_the_suite_and_writes_the_doc(tiny_sweep):
     tmp, doc = tiny_sweep
     arms = compare.load_runs(tmp / "out")
     ran = {a: [r.seed for r in runs] for a, runs in arms.items() if runs}
-    assert ran == {"handset": [1000, 1001], "tuned": [1000, 1001], "tuned_probe": [1000],
-                   "random_turing": [1000]}  # handset and tuned always, then --arms
+    assert ran == {"handset": [1000, 1001], "tuned": [1000, 1001], "tuned_region": [1000],
+                   "evolved": [1000, 1001]}  # handset and tuned always, then --arms
     assert all(r.job.templates["feature"] == "tanh" for runs in arms.values() for r in runs)
     # the hand-set run's controls and designed robots stand for every arm's: the others ran
     # their learner alone, and the merge holds one record per robot and episode
-    assert all(r.control is None for a in ("tuned", "tuned_probe") for r in arms[a])
+    assert all(r.control is None for a in ("tuned", "tuned_region", "evolved")
+               for r in arms[a])
+    # the evolved seeds learned with the one template set the search selected
+    assert len({r.job.run_dir for r in arms["evolved"]}) == 1
+    chosen = arms["evolved"][0].job.tuning["selected"]
+    assert all(r.job.templates["turing"]["d2"] == pytest.approx(chosen["d2"], rel=1e-5)
+               for r in arms["evolved"])
     rep = compare.merge(compare.template_sources(arms))
     assert rep["mismatches"] == 0
     assert {r["agent"] for r in rep["records"]} == {*ran, "control", "designed"}
@@ -80,8 +91,9 @@ def test_compare_runs_the_arms_on_the_suite_and_writes_the_doc(tiny_sweep):
     for head in ("## Scores on the suite", "## Each arm against the hand-set one",
                  "## What the seeds can detect", "## Final RF weights", "## What tuning did"):
         assert head in text
-    assert "seeds per arm: handset 2, tuned 2, tuned_probe 1, random_turing 1" in text
-    assert "| tuned_probe | 1 |" in text  # one seed: a score without an interval
+    assert "seeds per arm: handset 2, tuned 2, tuned_region 1, evolved 2" in text
+    assert "| tuned_region | 1 |" in text  # one seed: a score without an interval
+    assert "- `evolved`: one search of 1 generations, 5 candidates" in text
     assert "Equivalence (TOST, margin ±0.10" in text
     goal = text.split("## The goal: a gain that keeps the Turing regime")[1].split("## ")[0]
     assert "| tuned | " in goal and "(primary)" in goal  # the one arm with two seeds
@@ -95,7 +107,7 @@ def test_an_interrupted_sweep_resumes_and_a_missing_hand_set_seed_is_refused(tin
     tmp, _ = tiny_sweep
     out = tmp / "out"
     before = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/*/evaluation.json")}
-    compare.run_sweep(out, 2, 1, 1, "light", TINY, arms=("tuned", "tuned_probe", "random_turing"))
+    compare.run_sweep(out, 2, 1, 1, "light", TINY, arms=("tuned", "tuned_region", "evolved"))
     # everything has its evaluation: nothing ran
     assert {p: p.stat().st_mtime_ns for p in before} == before
     lone = out / "runs" / "tuned" / "seed1005"

@@ -393,7 +393,7 @@ def _perception_imports(module: str) -> set[str]:
     return visitor.found
 
 
-_LAYERS = ["turing", "rdcnn", "settled", "certificate", "gradients", "_kernel", "settle",
+_LAYERS = ["turing", "rdcnn", "bank", "settled", "certificate", "gradients", "_kernel", "settle",
            "features", "encoders", "layer"]
 
 

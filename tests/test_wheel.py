@@ -86,7 +86,7 @@ def test_installed_wheel_composes_the_config(installed, tmp_path):
     assert package == str(target / "neffer" / "__init__.py")
     assert conf == str(target / "neffer" / "conf") and arena == "heldout_hard"
     assert "resume=RUN_DIR" in helped.stdout
-    assert "blackbox, handset*, random_turing, tuned," in helped.stdout  # the wheel's tree
+    assert "blackbox, evolved, handset*, random_turing, tuned," in helped.stdout  # the wheel's tree
     assert "csv*, tensorboard" in helped.stdout
 
 

@@ -23,6 +23,7 @@ from neffer.config.arenas import arena_names, load_arena
 from neffer.config.groups import to_plain
 from neffer.designed import DesignedController
 from neffer.evaluation.suite import SuiteConfig
+from neffer.evolution import EvolutionConfig
 from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
 from neffer.loop import Agent
@@ -57,8 +58,8 @@ def checked(group: str, build: Callable[[], Any]) -> Any:
         raise ConfigError(f"{group}: {exc}") from exc
 
 
-_TEMPLATE_SOURCES = ("handset", "tuned", "blackbox", "random")
-_TUNED = ("tuned", "blackbox")
+_TEMPLATE_SOURCES = ("handset", "tuned", "blackbox", "random", "evolved")
+_TUNED = ("tuned", "blackbox", "evolved")
 """The template sources that tune the templates (through the settled pattern)."""
 _SOLVERS = {"fast": FastSettle, "odeint": OdeintSettle}
 
@@ -97,6 +98,11 @@ class Components:
     """torch's intra-op threads (``threads``)."""
     figures: bool = True
     """Whether the run writes its figures (``figures``)."""
+    templates: str = "handset"
+    """Where the templates come from (``cnn.templates``)."""
+    evolution: EvolutionConfig | None = None
+    """The search's options where ``cnn.templates`` is ``evolved`` (``neffer.evolution``): the
+    run's ``net`` is its start until the search has run."""
 
     def make_agent(self, batch_size: int) -> Agent:
         """A fresh :class:`~neffer.loop.Agent` for ``batch_size`` robots (the reflexes are
@@ -249,6 +255,7 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
     # the options are checked in every run (a typo fails even where they are unused)
     options = {"tuned": checked("cnn", lambda: TuningConfig(**cnn["tuning"])),
                "blackbox": checked("cnn", lambda: BlackBoxConfig(**_tuples(cnn["blackbox"])))}
+    evolution = checked("cnn.evolution", lambda: EvolutionConfig(**cnn.get("evolution", {})))
     tuning = options.get(cnn["templates"])
     if tuning is not None:
         checked("cnn", lambda: _make_tuner(copy.deepcopy(net), tuning, cnn["feature"], settle,
@@ -313,6 +320,14 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
         raise ConfigError(f"seed: cnn={cnn['templates']} tunes one robot's templates, so it "
                           f"runs one seed per run (got {seeds}); sweep the seeds with "
                           f"-m seed=...")
+    if cnn["templates"] == "evolved":
+        checked("cnn.evolution", lambda: evolution.check_apart(seeds, suite))
+        try:
+            evolution.require_cmaes()
+        except ImportError as exc:
+            raise ConfigError(f"cnn: {exc}") from exc
+    else:
+        evolution = None
     if cnn["templates"] == "random":
         if len(seeds) > 1:
             raise ConfigError(f"seed: cnn.templates=random draws one template set per run from "
@@ -326,7 +341,7 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
                       feature=cnn["feature"], encoder=encoder, tuning=tuning, logger=logger,
                       pruned=pruned,
                       suite=suite, suite_arenas=suite_arenas, threads=threads,
-                      figures=figures)
+                      figures=figures, templates=cnn["templates"], evolution=evolution)
 
 
 @functools.cache

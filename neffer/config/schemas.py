@@ -23,6 +23,7 @@ from typing import Any, Optional, Union
 
 from neffer.designed import DesignedController
 from neffer.evaluation.suite import SuiteConfig
+from neffer.evolution import EvolutionConfig
 from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
 from neffer.navigation import Navigation
@@ -182,6 +183,7 @@ class ArenaSchema:
 
 TuningSchema = _schema_of(TuningConfig, name="TuningSchema")
 BlackBoxSchema = _schema_of(BlackBoxConfig, name="BlackBoxSchema")
+EvolutionSchema = _schema_of(EvolutionConfig, name="EvolutionSchema")
 
 
 @dataclass
@@ -192,8 +194,10 @@ class CNNSchema:
     ``tuned`` (those, tuned by gradient during phase 2 with the ``tuning`` options) or
     ``blackbox`` (Optuna trials over the Turing scalars during phase 2, the ``blackbox``
     options: the comparison's third arm) or ``random`` (Turing templates drawn from the run's
-    seed in the Turing region about ``perception``'s: the comparison's null arm); the last
-    three run one seed per run. ``feature``:
+    seed in the Turing region about ``perception``'s: the comparison's null arm) or
+    ``evolved`` (CMA-ES over the Turing region, scored by what robots learn with each
+    candidate, the ``evolution`` options: ``neffer.evolution``); tuned, blackbox and random
+    run one seed per run. ``feature``:
     ``output`` (the paper's first-layer output), ``state`` or ``tanh``
     (``neffer.perception.features``)."""
 
@@ -201,6 +205,7 @@ class CNNSchema:
     feature: str = "output"
     tuning: Any = field(default_factory=TuningSchema)
     blackbox: Any = field(default_factory=BlackBoxSchema)
+    evolution: Any = field(default_factory=EvolutionSchema)
 
 
 @dataclass

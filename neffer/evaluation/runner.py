@@ -26,6 +26,7 @@ from neffer._rng import RobotRNG
 from neffer.evaluation.suite import Episode
 from neffer.loop import Agent, Loop, Modes
 from neffer.navigation import FRONT, NEAR_RANGE
+from neffer.perception import TemplateBank
 from neffer.policies import NO_POLICY
 from neffer.protocol.records import CELL_PX
 from neffer.world import WorldBatch, WorldConfig
@@ -79,10 +80,13 @@ def stream_seed(seed: int, episode: Episode) -> int:
 def _replicate(make_agent: Callable[[int], Agent], trained: Agent | None, rows: torch.Tensor
                ) -> Agent:
     """An agent for ``len(rows)`` robots whose robot ``j`` has the learned state of the
-    trained agent's robot ``rows[j]``."""
+    trained agent's robot ``rows[j]`` (and, where the trained robots perceived with a bank of
+    templates, its templates)."""
     agent = make_agent(len(rows))
     if trained is None:
         return agent
+    if isinstance(trained.net, TemplateBank):
+        agent.net = trained.net.select(rows)
     for name in ("reward", "motor_map"):
         src, dst = getattr(trained, name), getattr(agent, name)
         if src is None or dst is None:

@@ -336,7 +336,7 @@ def load_run(run_dir: str | Path, overrides: Sequence[str] = ()) -> TrainedRun:
         raise ValueError(f"neffer.evaluate: the run in {run_dir} has not finished training "
                          f"(stage {int(progress['stage'])} of {stages}); resume it first")
     net = parts.net
-    if parts.tuning is not None:
+    if parts.tuning is not None or parts.evolution is not None:  # the templates it ended with
         net = load_templates(run_dir / "templates.pt")
     agent = frozen_agents(parts, net)(len(seeds) * len(groups))
     learners = state.get("learners") or {

@@ -19,6 +19,8 @@ One module per concept, the imports running one way (a module imports only those
 - ``rdcnn``: ``RDCNN``, the vector field and its operator (templates, bias,
   ``forward(t, x)`` for ``torchdiffeq.odeint``, the output nonlinearity, the flattened
   field's matrix); like a torchdiffeq vector field, it knows no solver;
+- ``bank``: ``TemplateBank``, RD-CNNs indexed by robot (a batch whose robots perceive with
+  templates of their own);
 - ``settled``: what a settle returns, ``Settled``, and ``NotSettledError``;
 - ``certificate``: the settle certificate, on the operator;
 - ``gradients``: the gradient modes of the settled state (implicit, adjoint), on the operator;
@@ -39,6 +41,7 @@ Usage: ``settle(RDCNN(), x0, solver=OdeintSettle(method="rk4"), grad="implicit")
 re-export the function, whose name is its module's).
 """
 
+from neffer.perception.bank import TemplateBank
 from neffer.perception.encoders import ENCODERS, Encoder, winner_change_fraction
 from neffer.perception.layer import INPUT_MODES, TEMPLATE_MODES, TuringLayer
 from neffer.perception.rdcnn import RDCNN
@@ -62,7 +65,8 @@ from neffer.perception.turing import (
 )
 
 __all__ = [
-    "RDCNN", "Settled", "NotSettledError", "TemplateError", "TuringParams", "TuringReport",
+    "RDCNN", "TemplateBank", "Settled", "NotSettledError", "TemplateError", "TuringParams",
+    "TuringReport",
     "DEFAULT_TURING", "turing_analysis", "turing_templates", "FastSettle", "OdeintSettle",
     "stability_bound", "check_settle_options", "TuringLayer", "INPUT_MODES", "TEMPLATE_MODES",
     "TuringRegion", "region_scalars", "region_theta", "Encoder",

@@ -157,7 +157,7 @@ class Encoder:
         ``A`` off the 3x3 centre is not 0)."""
         if not self.spec.uncoupled:
             return
-        off = net.A.detach().clone()
+        off = torch.stack([n.A.detach().clone() for n in getattr(net, "nets", [net])])
         off[..., 1, 1] = 0
         if bool(off.any()):
             raise ValueError(f"Encoder({self.name!r}) reads an RD-CNN without spatial coupling "

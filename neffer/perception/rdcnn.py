@@ -70,6 +70,11 @@ class RDCNN(nn.Module):
     def extra_repr(self) -> str:
         return f"size={self.size}"
 
+    @property
+    def dtype(self) -> torch.dtype:
+        """The dtype of the templates ``A`` (and of ``z``)."""
+        return self.A.dtype
+
     # ----------------------------------------------------------------------------- vector field
     @staticmethod
     def output(x: torch.Tensor) -> torch.Tensor:

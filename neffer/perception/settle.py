@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from neffer.perception.bank import TemplateBank
 from neffer.perception.certificate import certify, region
 from neffer.perception.gradients import GRAD_MODES, equilibrium_grad, stable_equilibria
 from neffer.perception.rdcnn import RDCNN
@@ -138,13 +139,17 @@ class OdeintSettle:
 
 
 # ------------------------------------------------------------------------------ the settle
-def settle(net: RDCNN, x0: torch.Tensor, *, solver: FastSettle | OdeintSettle | None = None,
+def settle(net: RDCNN | TemplateBank, x0: torch.Tensor, *,
+           solver: FastSettle | OdeintSettle | None = None,
            t_max: float = 60.0, grad: str = "implicit", grad_tol: float | None = None,
            on_unsettled: str = "warn", drive: torch.Tensor | None = None) -> Settled:
     """Run each initial state to its settled pattern under the field of ``net``.
 
     Args:
-        net: the RD-CNN (its templates ``A``, biases ``z`` and grid size).
+        net: the RD-CNN (its templates ``A``, biases ``z`` and grid size), or a
+            ``TemplateBank`` of B robots' nets: each net settles the rows of the robots that
+            perceive with it (one solver call per net, the rows in their order), and the
+            results are put back in the batch's order.
         x0: (B, 2, N, N) initial states (float32 or float64, finite, on ``net``'s device),
             e.g. from ``neffer.sensing.afferent_map``.
         drive: None, or (B, 2, N, N) constant inputs of the field, one per sample, in
@@ -190,6 +195,9 @@ def settle(net: RDCNN, x0: torch.Tensor, *, solver: FastSettle | OdeintSettle | 
     and the linear cells' outputs are their limits. A state with ``dx/dt == 0`` exactly (the
     all-zero input) is an equilibrium and has settled too.
     """
+    if isinstance(net, TemplateBank):
+        return _settle_bank(net, x0, drive, solver=solver, t_max=t_max, grad=grad,
+                            grad_tol=grad_tol, on_unsettled=on_unsettled)
     solver, grad_tol = _check_inputs(net, x0, solver, t_max, grad, grad_tol, on_unsettled,
                                      drive)
     tracking = torch.is_grad_enabled() and (
@@ -216,6 +224,41 @@ def settle(net: RDCNN, x0: torch.Tensor, *, solver: FastSettle | OdeintSettle | 
             warnings.warn(unsettled_message(n_bad, len(conv), t_max, "warn"), stacklevel=3)
     state = state.reshape(x0.shape)
     return Settled(state, net.output(state), time, conv, stable)
+
+
+def _settle_bank(bank: TemplateBank, x0: torch.Tensor, drive: torch.Tensor | None,
+                 on_unsettled: str, t_max: float, **kwargs: object) -> Settled:
+    """``settle`` of a bank: each net's rows with that net, put back in the batch's order;
+    the unsettled samples are counted (and warned of, or raised) over the whole batch."""
+    _check_inputs(bank, x0, kwargs["solver"], t_max, kwargs["grad"], kwargs["grad_tol"],
+                  on_unsettled, drive)
+    if x0.shape[0] != bank.batch_size:
+        raise ValueError(f"x0 has {x0.shape[0]} samples, the TemplateBank indexes "
+                         f"{bank.batch_size} robots (one sample per robot)")
+    parts = [(rows, settle(net, x0.index_select(0, rows), t_max=t_max, on_unsettled="ignore",
+                           drive=None if drive is None else drive.index_select(0, rows),
+                           **kwargs))
+             for net, rows in bank.groups()]
+
+    def merged(name: str) -> torch.Tensor | None:
+        values = [getattr(s, name) for _, s in parts]
+        if any(v is None for v in values):
+            return None
+        out = values[0].new_zeros((x0.shape[0], *values[0].shape[1:]))
+        for (rows, _), v in zip(parts, values, strict=True):
+            out = out.index_copy(0, rows, v)
+        return out
+
+    out = Settled(merged("state"), merged("output"), merged("time"), merged("converged"),
+                  merged("stable"))
+    if not bool(out.converged.all()):
+        n_bad = int((~out.converged).sum())
+        if on_unsettled == "raise":
+            raise NotSettledError(n_bad, len(out.converged), t_max)
+        if on_unsettled == "warn":
+            warnings.warn(unsettled_message(n_bad, len(out.converged), t_max, "warn"),
+                          stacklevel=3)
+    return out
 
 
 def _bias(net: RDCNN, x0: torch.Tensor, drive: torch.Tensor | None) -> torch.Tensor:
@@ -253,7 +296,8 @@ def check_settle_options(solver: FastSettle | OdeintSettle | None, t_max: float,
     return solver
 
 
-def _check_inputs(net: RDCNN, x0: torch.Tensor, solver: FastSettle | OdeintSettle | None,
+def _check_inputs(net: RDCNN | TemplateBank, x0: torch.Tensor,
+                  solver: FastSettle | OdeintSettle | None,
                   t_max: float, grad: str, grad_tol: float | None,
                   on_unsettled: str, drive: torch.Tensor | None = None
                   ) -> tuple[FastSettle | OdeintSettle, float]:
@@ -312,7 +356,9 @@ class _Operands:
 
 
 _OPERANDS: OrderedDict[tuple, _Operands] = OrderedDict()
-_OPERANDS_KEPT = 8  # sets of template values kept (a tuner alternates between two or three)
+# sets of template values kept: a tuner alternates between two or three, a TemplateBank
+# settles with each of its nets every iteration (a CMA-ES generation: its candidates)
+_OPERANDS_KEPT = 64
 _OPERANDS_LOCK = threading.Lock()
 _LAST_OPERANDS: dict[torch.dtype, tuple[int, torch.Tensor, torch.Tensor, _Operands]] = {}
 

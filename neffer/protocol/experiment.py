@@ -97,18 +97,27 @@ class Experiment:
             ``metrics.csv``.
         pruned: names of ``world_config.cs_names`` that every robot does without from the
             start (``sensing.pruned``).
+        streams: the seed of each learner's random streams (None: its seed). Learners of
+            one stream meet the same random numbers: the common random numbers of the
+            candidates of a CMA-ES generation (``neffer.tuning.evolution``), whose robots
+            are labelled apart by ``seeds`` and learn from the same draws.
     """
 
     def __init__(self, *, make_agent: Callable[[int], Agent], world_config: WorldConfig,
                  layout: Layout, eval_layouts: Mapping[str, Layout], seeds: Sequence[int],
                  protocol: ProtocolConfig, run_dir: str | Path | None = None,
                  fingerprint: Mapping[str, Any] | None = None,
-                 logger: MetricsLogger | None = None, pruned: Sequence[str] = ()) -> None:
+                 logger: MetricsLogger | None = None, pruned: Sequence[str] = (),
+                 streams: Sequence[int] | None = None) -> None:
         self.seeds = [int(s) for s in seeds]
         if not self.seeds:
             raise ValueError("seed: at least one seed is needed")
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seed: the seeds must differ, got {self.seeds}")
+        self.streams = self.seeds if streams is None else [int(s) for s in streams]
+        if len(self.streams) != len(self.seeds):
+            raise ValueError(f"streams: one per seed ({len(self.seeds)}), got "
+                             f"{len(self.streams)}")
         self.protocol = protocol
         self.cs_names, self.rf_keys = world_config.cs_names, world_config.rf_keys
         n_cs = len(self.cs_names)
@@ -135,7 +144,7 @@ class Experiment:
             raise ValueError(f"Agent.tuner tunes the templates through the settled pattern "
                              f"(Encoder('turing')); the motor map reads the "
                              f"{self.agent.encoder.name!r} code")
-        robot_seeds = self.seeds * len(self.groups)
+        robot_seeds = self.streams * len(self.groups)
         self.rng = RobotRNG(robot_seeds)
         # initial weights from each robot's own stream: a control starts as its learner
         self.agent.reward.reset_parameters(uniform=self.rng.uniform(n_cs))
@@ -388,7 +397,8 @@ class Experiment:
             rows = due[:self.n].nonzero().squeeze(1)
             chosen = pr.pruned[:self.n].clone()
             chosen[rows] = choose_pruned(rule, n_prune, reward.m[rows], chosen[rows],
-                                         [self.seeds[i] for i in rows.tolist()], p.prune_draw)
+                                         [self.streams[i] for i in rows.tolist()],
+                                         p.prune_draw)
             mine = due[:self.n, None].repeat(groups, 1)
             pr.pruned = torch.where(mine, chosen.repeat(groups, 1), pr.pruned)
             reward.prune(pr.pruned)
