@@ -10,13 +10,17 @@ process after the other, each with its start-up), on the same shortened protocol
 Prints the candidates' robot iterations per second both ways (their training and their
 frozen episodes: the same work both ways; each process also runs its own reference robots,
 which the lockstep generation runs once) and their ratio, and checks that both gave every
-candidate the same fitness (the lockstep batch changes no robot's run). One torch thread; the
-machine is shared, so compare the ratio.
+candidate the same fitness (the lockstep batch changes no robot's run). Then the cost of the
+bank itself: one loop iteration (learning, exploring) of the generation's robots when they
+perceive with their candidates' templates (a ``TemplateBank`` of P + 1 nets) against the
+same robots on one shared net. One torch thread; the machine is shared, so compare the
+ratios.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import platform
 import subprocess
@@ -26,8 +30,10 @@ import time
 import numpy as np
 import torch
 
+from neffer import Loop, Modes, RobotRNG, TemplateBank, WorldBatch
 from neffer.config import build, compose_config
 from neffer.evolution import Evolution
+from neffer.perception import region_scalars
 
 
 def _search(popsize: int, seeds: int, phase2: int) -> Evolution:
@@ -90,6 +96,36 @@ def main() -> None:
           f"{work / wall_lock:,.0f} | {(work / wall_lock) / (work_one / wall_one):.1f}x |")
     print()
     print(f"every candidate's fitness the same both ways, bit for bit: {same}")
+    print()
+    _bank_table(search, thetas, args.seeds)
+
+
+def _bank_table(search: Evolution, thetas: list[np.ndarray], seeds: int, n: int = 300) -> None:
+    """ms per loop iteration of (P + 1) x seeds robots, on a bank of their templates and on
+    one shared net."""
+    nets = [search.net(region_scalars(torch.as_tensor(t), search.reference).tolist())
+            for t in thetas] + [search.parts.net]
+    b = len(nets) * seeds
+    bank = TemplateBank(nets, torch.arange(len(nets)).repeat_interleave(seeds))
+    rows = []
+    for name, net in (("one shared net", search.parts.net),
+                      (f"a TemplateBank of {len(nets)} template sets", bank)):
+        parts = dataclasses.replace(search.parts, net=net)
+        agent = parts.make_agent(b)
+        loop = Loop(WorldBatch(parts.layout, batch_size=b, config=parts.world), agent,
+                    RobotRNG(list(range(b))))
+        modes = Modes.fill(b, learn_rf=True, policy=agent.policy_index("motor_map"),
+                           learn_mm=True, explore_mm=True)
+        for _ in range(20):
+            loop.step(modes)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            loop.step(modes)
+        rows.append((name, (time.perf_counter() - t0) / n * 1e3))
+    print(f"| {b} robots learning, exploring | ms / iteration | vs one net |")
+    print("|---|---:|---:|")
+    for name, ms in rows:
+        print(f"| {name} | {ms:.2f} | {ms / rows[0][1]:.2f}x |")
 
 
 if __name__ == "__main__":

@@ -142,9 +142,33 @@ def _merged(run_dirs: dict[str, Path]) -> dict[str, Any]:
     return merge(sources)
 
 
-def load_report(out: Path) -> dict[str, Any]:
-    """Every finished arm on its suite, one evaluation."""
-    return _merged({a: out / a for a in done_arms(out)})
+def load_report(out: Path, templates: dict[str, list[tuple[int, Path]]] | None = None
+                ) -> dict[str, Any]:
+    """Every finished arm on its suite, one evaluation; with ``templates`` (:func:`template_
+    sources`), the comparison's template arms in the same one where they ran on the same
+    suite (else without them)."""
+    sources = {a: [(r.seed, out / a) for r in Summary.read(out / a).runs]
+               for a in done_arms(out)}
+    if templates:
+        try:
+            return merge({**sources, **templates})
+        except SystemExit:  # evaluated on another suite: not comparable here
+            pass
+    return merge(sources)
+
+
+def template_sources(compare_out: Path | None) -> dict[str, list[tuple[int, Path]]]:
+    """The template arms of ``experiments/compare.py`` (docs/comparison.md) finished in
+    ``compare_out`` (``runs/<arm>/<run>/``), as agents ``cnn=<arm>``: the rows that join this
+    document's perception arms."""
+    sources: dict[str, list[tuple[int, Path]]] = {}
+    if compare_out is None:
+        return sources
+    for path in sorted(compare_out.glob("runs/*/*/evaluation.json")):
+        runs = Summary.read(path.parent).runs
+        sources.setdefault(f"cnn={path.parent.parent.name}", []).extend(
+            (r.seed, path.parent) for r in runs)
+    return {k: sorted(v) for k, v in sources.items()}
 
 
 def select_report(out: Path) -> dict[str, Any] | None:
@@ -423,9 +447,11 @@ def avoid_section(out: Path, rep: dict, avoid: dict[str, Any] | None,
     return lines
 
 
-def write_doc(doc: Path, out: Path, command_line: str, with_stability: bool = True) -> None:
-    rep = load_report(out)
+def write_doc(doc: Path, out: Path, command_line: str, with_stability: bool = True,
+              compare_out: Path | None = None) -> None:
+    rep = load_report(out, template_sources(compare_out))
     arms = [a for a in ARMS if a in rep["agents"]]
+    templates = [a for a in rep["agents"] if a.startswith("cnn=")]
     proc = rep["procedural_levels"]
     suite = rep["suite"]
     summaries = {a: Summary.read(out / a) for a in arms}
@@ -477,10 +503,10 @@ def write_doc(doc: Path, out: Path, command_line: str, with_stability: bool = Tr
                   f"{lv} [95% t]" for lv in rep["levels"]) + " | IQM, procedural [95% "
               "bootstrap] | collisions / control's, procedural | cells visited, procedural |",
               "|---|---|---:|---:|" + "---:|" * len(rep["levels"]) + "---:|---:|---:|"]
-    for a in arms:
+    for a in arms + templates:
         per = per_seed_of(rep, a, proc)
-        cells = [f"`{' '.join(ARMS[a]) or '(default)'}`", str(len(per)),
-                 score_cell(list(per.values()))]
+        overrides = ' '.join(ARMS[a]) or '(default)' if a in ARMS else f"{a} cnn.feature=tanh"
+        cells = [f"`{overrides}`", str(len(per)), score_cell(list(per.values()))]
         cells += [score_cell(list(per_seed_of(rep, a, [lv]).values())) for lv in rep["levels"]]
         sc = layout_matrix(rep, a, "targets_score")
         if sc is not None:
@@ -500,6 +526,13 @@ def write_doc(doc: Path, out: Path, command_line: str, with_stability: bool = Tr
         lines.append(f"| {role} (reference) | | {len(t)} | targets {ms(t)}, collisions "
                      f"{ms(c)} per 1000 |" + " |" * (len(rep["levels"]) + 3))
 
+    if templates:
+        lines += ["", f"The rows `cnn=...` are the template arms of docs/comparison.md "
+                  f"(`make compare`'s runs in `{compare_out.name}/`: hand-set, tuned, evolved "
+                  "and random templates, the motor map reading `cnn.feature=tanh`), on the "
+                  "same seeds and suite and scored with the same gaps: descriptive here, "
+                  "outside this document's tests; their tests against the hand-set templates "
+                  "are docs/comparison.md's."]
     lines += ["", *avoid_section(out, rep, avoid, adjusted)]
 
     if with_stability and arms:
@@ -536,6 +569,9 @@ def main(argv: list[str] | None = None) -> None:
                     help=f"comma list of the candidate navigators {list(SELECT)}, or 'all'")
     ap.add_argument("--out", default="outputs/ablations")
     ap.add_argument("--doc", default="docs/ablations.md")
+    ap.add_argument("--compare-out", default="outputs/compare",
+                    help="experiments/compare.py's output folder: its template arms join the "
+                         "table of every arm, where they ran on the same suite")
     ap.add_argument("--no-stability", action="store_true",
                     help="leave out the stability table (it loads every run's checkpoint)")
     ap.add_argument("--doc-only", action="store_true",
@@ -568,7 +604,8 @@ def main(argv: list[str] | None = None) -> None:
         command_line = "make ablations"
     if not done_arms(out):
         raise SystemExit(f"ablations: no finished arm in {out}")
-    write_doc(Path(args.doc), out, command_line, not args.no_stability)
+    write_doc(Path(args.doc), out, command_line, not args.no_stability,
+              Path(args.compare_out).resolve())
 
 
 if __name__ == "__main__":

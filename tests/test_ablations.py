@@ -30,7 +30,8 @@ def tiny_study(tmp_path_factory):
     doc.write_text("old\n<!-- discussion -->\nby hand\n")
     ablations.main(["--seeds", "2", "--arms", ARMS, "--suite", "light", "--out",
                     str(tmp / "out"), "--doc", str(doc), "--tune-seeds", "2",
-                    "--candidates", "target,near,near_two_sided", *TINY])
+                    "--candidates", "target,near,near_two_sided",
+                    "--compare-out", str(tmp / "no_compare"), *TINY])
     return tmp, doc
 
 
@@ -55,6 +56,28 @@ def test_a_tiny_study_writes_the_decomposition_and_keeps_the_discussion(tiny_stu
     assert "| scripted |" not in text.split("## How stable each code is")[1]  # no map
     summary = json.loads((tmp / "out" / "cs" / "summary.json").read_text())
     assert summary["templates"]["encoder"] == "cs" and "control" not in summary["runs"][0]
+
+
+def test_the_comparisons_template_arms_join_the_table_of_every_arm(tiny_study, tmp_path):
+    """A run of experiments/compare.py's layout (``runs/<arm>/<run>/``) on the same suite
+    becomes a row ``cnn=<arm>`` of the table, scored with the same gaps, outside the tests."""
+    tmp, _ = tiny_study
+    compare_out = tmp_path / "compare"
+    (compare_out / "runs" / "evolved").mkdir(parents=True)
+    (compare_out / "runs" / "evolved" / "lockstep").symlink_to(tmp / "out" / "cs")
+    doc = tmp_path / "ablations.md"
+    ablations.write_doc(doc, tmp / "out", "cmd", with_stability=False,
+                        compare_out=compare_out)
+    text = doc.read_text()
+    table = text.split("## Every arm on the suite")[1]
+    row = next(line for line in table.splitlines() if line.startswith("| cnn=evolved |"))
+    same = next(line for line in table.splitlines() if line.startswith("| cs |"))
+    assert "`cnn=evolved cnn.feature=tanh` | 2 |" in row
+    assert row.split("|")[4:] == same.split("|")[4:]  # the same runs: the same scores
+    assert "descriptive here, outside this document's tests" in text
+    before = (tmp / "docs" / "ablations.md").read_text()
+    assert before.split("## The decomposition")[1].split("## Every arm")[0] == \
+        text.split("## The decomposition")[1].split("## Every arm")[0]  # tests unchanged
 
 
 def test_a_finished_arm_is_not_run_again(tiny_study):

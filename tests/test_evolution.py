@@ -10,7 +10,6 @@ import pickle
 import pytest
 import torch
 
-from neffer.app import run_experiment
 from neffer.config import ConfigError, build
 from neffer.evolution import STATE, Evolution, EvolutionConfig
 from neffer.perception import (
@@ -169,17 +168,30 @@ def test_search_is_reproducible_and_resumes_bit_for_bit(searched, tmp_path):
         Evolution(parts, other, seed=3, run_dir=tmp_path).run(resume=True)
 
 
-def test_evolved_run_learns_with_the_selected_templates(tiny_cfg, tmp_path):
-    summary = run_experiment(tiny_cfg(*TINY_SEARCH, "seed=[0,1]", "figures=false"), tmp_path,
-                             progress_bar=False)
-    found = json.loads((tmp_path / "evolution.json").read_text())
-    chosen = found["selected"]
+def test_evolved_run_learns_with_the_selected_templates(tmp_path):
+    """``python -m neffer cnn=evolved``: the search, then the run's seeds in lockstep with
+    what it selected; the finished run loads back with those templates."""
+    from conftest import TINY, neffer_here
+
+    from neffer.evaluation import load_run
+    from neffer.tuning import load_templates
+
+    done = neffer_here(*TINY, *TINY_SEARCH, "seed=[0,1]", "figures=false",
+                       f"hydra.run.dir={tmp_path}")
+    assert done.returncode == 0, done.stderr
+    assert "evolution: generation 2/2: best fitness" in done.stdout
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    chosen = json.loads((tmp_path / "evolution.json").read_text())["selected"]
     assert summary["templates"]["source"] == "evolved"
     assert summary["tuning"]["method"] == "evolved"
     for k in ("mu", "eps", "s", "d1", "d2"):
         assert summary["templates"]["turing"][k] == pytest.approx(chosen[k], rel=1e-5)
     assert [r["seed"] for r in summary["runs"]] == [0, 1]
-    assert (tmp_path / "templates.pt").is_file() and (tmp_path / "evaluation.json").is_file()
+    assert (tmp_path / "evaluation.json").is_file()
+    run = load_run(tmp_path)
+    assert torch.equal(run.agent.net.A, load_templates(tmp_path / "templates.pt").A)
+    again = neffer_here(f"resume={tmp_path}")  # finished: nothing to resume
+    assert again.returncode == 0 and "has finished" in again.stdout
 
 
 @pytest.mark.parametrize(("override", "match"), [
