@@ -16,7 +16,7 @@ TESTS       := $(VENV)/.installed-tests
 EXPERIMENT_EXTRAS := study,rl,bench
 TEST_EXTRAS       := dev,study,cluster,rl,tb,bench
 
-.PHONY: setup run test lint bench pictures reproduce compare ablations layer sensors clean
+.PHONY: setup run test lint bench pictures reproduce compare rl ablations layer sensors clean
 
 # $(call install,<extras>): the venv, torch, and neffer (editable) with those extras
 define install
@@ -73,11 +73,15 @@ reproduce: $(EXPERIMENTS)
 	$(BIN)/python experiments/reproduce.py --seeds 20 --study-seeds 10 --jobs 2 --doc docs/reproduction.md
 
 # the RL arms of docs/comparison.md: both observations at the paper's budget, CS at 10x on the
-# training arena and on random layouts (the pattern observation at 10x is in the plan, not run)
+# training arena and on random layouts (the pattern observation at 10x is in the plan, not run).
+# Hours on 2 cores, and they do not depend on the templates: `make rl` runs them, and `make
+# compare` puts whatever of them outputs/rl holds into the doc
 RL_ARMS = ppo_cs_1x,dqn_cs_1x,ppo_pattern_1x,dqn_pattern_1x,random_cs_1x,ppo_cs_10x,dqn_cs_10x,ppo_cs_10x_random_layouts,dqn_cs_10x_random_layouts
 
-compare: $(EXPERIMENTS)
+rl: $(EXPERIMENTS)
 	$(BIN)/python experiments/rl_baseline.py --arms $(RL_ARMS) --seeds 5 --long-seeds 3 --jobs 2 --suite full
+
+compare: $(EXPERIMENTS)
 	$(BIN)/python experiments/compare.py --seeds 20 --secondary-seeds 10 --jobs 2 --doc docs/comparison.md
 
 ablations: $(EXPERIMENTS)

@@ -773,7 +773,7 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
     if rl:
         text += [
             "## Standard RL on the same task", "",
-            "`experiments/rl_baseline.py` (run by `make compare`): "
+            "`experiments/rl_baseline.py` (run by `make rl`): "
             "stable-baselines3 PPO (continuous actions) and DQN (discrete turns) on "
             "`neffer/Navigation-v0`, the same world, sensors and reflexes as the learner "
             "(docs/envs.md), rewarded by the task reward (+1 per target found, -1 per "

@@ -84,7 +84,7 @@ PLAN: tuple[Arm, ...] = (
     *(Arm(a, o, 10) for o in OBSERVATIONS for a in ("ppo", "dqn")),
     *(Arm(a, "cs", 10, "random") for a in ("ppo", "dqn")),
 )
-"""The arms of ``make compare``: PPO and DQN on both observations at the paper's budget and at
+"""The arms of ``make rl``: PPO and DQN on both observations at the paper's budget and at
 10x it, the random floor, and PPO and DQN at 10x trained on random layouts (CS)."""
 ARMS = {arm.name: arm for arm in PLAN}
 
