@@ -447,8 +447,11 @@ def _tuning_lines(arms: dict[str, list[RunRecord]]) -> list[str]:
                    f"{ms([t['unstable'] for t in tuned])} on an unstable equilibrium, of "
                    f"{ms([t['samples'] for t in tuned])} drawn.")
     evolved = {r.job.run_dir: r.job.tuning for r in arms["evolved"]}
-    for t in evolved.values():
+    for run_dir, t in evolved.items():
         sel = t["selected"]
+        cands = json.loads((run_dir / "evolution.json").read_text())["candidates"]
+        fit, val = ([c[k] for c in cands] for k in ("fitness", "validation"))
+        start = next((c for c in cands if c["index"] == "handset"), None)
         where = ("the hand-set start" if sel["index"] == "handset" else
                  f"candidate {sel['index']} of generation {sel['generation']}")
         out.append(f"- `evolved`: one search of {t['generations']} generations, "
@@ -460,8 +463,14 @@ def _tuning_lines(arms: dict[str, list[RunRecord]]) -> list[str]:
                    + f"; selected on the validation layouts: {where} (fitness "
                    f"{sel['fitness']:+.3f}, validation {sel['validation']:+.3f}; mu "
                    f"{sel['mu']:.4f}, eps {sel['eps']:.4f}, s {sel['s']:.4f}, D1 "
-                   f"{sel['d1']:.4f}, D2 {sel['d2']:.4f}). Its seeds share these templates: "
-                   f"the intervals over seeds hold the learning's noise, not the search's.")
+                   f"{sel['d1']:.4f}, D2 {sel['d2']:.4f})"
+                   + (f"; the hand-set start scored fitness {start['fitness']:+.3f}, "
+                      f"validation {start['validation']:+.3f}" if start else "")
+                   + (f"; over the {len(cands)} candidates fitness and validation score "
+                      f"correlate r = {np.corrcoef(fit, val)[0, 1]:.2f}" if len(cands) > 2
+                      else "")
+                   + ". Its seeds share these templates: the intervals over seeds hold the "
+                   "learning's noise, not the search's.")
     if black:
         best = ms([t["best_score"] for t in black])
         out.append(f"- `blackbox`: {ms([t['trials'] for t in black])} trials per run "

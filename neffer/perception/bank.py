@@ -8,7 +8,9 @@ side in one batch: the world, the learners and the policies are per-robot arithm
 the settle needs to know whose templates a row has. Like ``RDCNN`` it knows no solver:
 ``settle(bank, x0)`` (``neffer.perception.settle``) settles each net's rows with that net, and
 :meth:`TemplateBank.select` re-indexes the bank for another batch of the same robots (a frozen
-evaluation that replicates each trained robot over its episodes).
+evaluation that replicates each trained robot over its episodes). The settle keeps what it
+derives of a template set for up to 64 sets (``neffer.perception.settle``): a bank of more
+nets than that derives them again at every settle.
 """
 
 from __future__ import annotations
