@@ -3,7 +3,7 @@ templates of its own (paper §2.2's RD-CNN, one per robot).
 
 ``TemplateBank(nets, index)`` holds K ``RDCNN``s of one grid size and, per robot of the batch,
 the net it perceives with: robot ``b`` settles with ``nets[index[b]]``. It is what lets the
-candidates of a CMA-ES generation (``cnn=evolved``, ``neffer.tuning.evolution``) learn side by
+candidates of a CMA-ES generation (``cnn=evolved``, ``neffer.evolution``) learn side by
 side in one batch: the world, the learners and the policies are per-robot arithmetic, and only
 the settle needs to know whose templates a row has. Like ``RDCNN`` it knows no solver:
 ``settle(bank, x0)`` (``neffer.perception.settle``) settles each net's rows with that net, and

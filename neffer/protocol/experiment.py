@@ -99,7 +99,7 @@ class Experiment:
             start (``sensing.pruned``).
         streams: the seed of each learner's random streams (None: its seed). Learners of
             one stream meet the same random numbers: the common random numbers of the
-            candidates of a CMA-ES generation (``neffer.tuning.evolution``), whose robots
+            candidates of a CMA-ES generation (``neffer.evolution``), whose robots
             are labelled apart by ``seeds`` and learn from the same draws.
     """
 
