@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 from _runs import finished, run_logged
+from _stability import readings, winner_changes
 from _stats import detectable_effect, ms, write_doc_keeping_discussion
 from _suite import ROLES, Family, layout_matrix, merge, paired_of, per_seed_of, score_cell
 
@@ -99,10 +100,6 @@ AVOID_RATIO = 0.5
 NONINFERIORITY = 0.10
 """Non-inferiority margin of the avoiding navigator's procedural score against the default
 learner's (the same ±0.10 of the normalised score as the docs' equivalence margins)."""
-STABILITY_READINGS = 1000
-"""Iterations of the reflex-only robot whose readings the stability measure perturbs."""
-
-
 # ---------------------------------------------------------------------------- the runs
 def _command(overrides: Sequence[str], seeds: list[int], run_dir: Path, suite: str,
              extra: list[str]) -> list[str]:
@@ -196,48 +193,10 @@ def select(rep: dict) -> str | None:
 
 
 # ---------------------------------------------------------------------------- stability
-def readings(seed: int, iterations: int = STABILITY_READINGS) -> tuple[Any, Any]:
-    """The CSs (n, C) and target orientations (n,) of a reflex-only robot on the training
-    arena from its start, seeded: the readings every code is perturbed on."""
-    import torch
-
-    from neffer import RobotRNG
-    from neffer.config import build, compose_config
-    from neffer.loop import Agent, Loop
-    from neffer.world import WorldBatch
-
-    parts = build(compose_config())
-    world = WorldBatch([parts.layout], config=parts.world)
-    loop = Loop(world, Agent(reflexes=parts.reflexes), RobotRNG([seed]))
-    cs, orientation = [], []
-    for _ in range(iterations):
-        it = loop.step()
-        cs.append(it.reading.cs[0].clone())
-        orientation.append(it.reading.target_orientation[0].clone())
-    return torch.stack(cs), torch.stack(orientation)
-
-
 def stability(out: Path, arm: str, cs: Any, orientation: Any) -> list[float]:
     """Per seed of the arm's run: the fraction of ``cs`` whose winner changes under 2% noise,
-    with that seed's trained map (the arms with a motor map)."""
-    import torch
-
-    from neffer.evaluation.trained import load_run
-    from neffer.perception import winner_change_fraction
-
-    run = load_run(out / arm)
-    agent = run.agent
-    if agent.motor_map is None or run.parts.navigation.policy != "motor_map":
-        return []
-    side = agent.navigation.side(orientation)
-    fractions = []
-    for i, seed in enumerate(run.seeds):
-        gen = torch.Generator().manual_seed(int(seed))
-        fractions.append(winner_change_fraction(
-            agent.encoder, agent.motor_map.w_in[i], cs, agent.net, feature=agent.feature,
-            settle=agent.settle, side=side, cells=run.parts.world.afferent_cells,
-            generator=gen))
-    return fractions
+    with that seed's trained map (``_stability.winner_changes``; the arms with a motor map)."""
+    return list(winner_changes(out / arm, cs, orientation).values())
 
 
 # ---------------------------------------------------------------------------- the doc

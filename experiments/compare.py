@@ -429,6 +429,27 @@ def _perception_table(arms: dict[str, list[RunRecord]]) -> list[str]:
     return lines
 
 
+def stability_lines(arms: dict[str, list[RunRecord]]) -> list[str]:
+    """Per arm: the fraction of readings whose motor-map winner changes under 2% CS noise,
+    with each seed's trained map and the templates it ended with (``_stability``; the same
+    measure as docs/ablations.md's), mean ± sd over seeds; descriptive."""
+    from _stability import readings, winner_changes
+
+    cs, orientation = readings(0)
+    lines = ["| arm | seeds | winner changes under 2% noise |", "|---|---:|---:|"]
+    for arm in (a for a in ARMS if arms[a]):
+        fractions: list[float] = []
+        for run_dir in sorted({r.job.run_dir for r in arms[arm]}):
+            fractions += winner_changes(run_dir, cs, orientation).values()
+        if fractions:
+            lines.append(f"| {arm} | {len(fractions)} | {ms(fractions)} |")
+    return [f"The fraction of {len(cs)} readings (a reflex-only robot on the training arena "
+            "from its start, seed 0) whose motor-map winner changes when the CSs get 2% noise "
+            "(`neffer.perception.winner_change_fraction`), with each seed's trained map and "
+            "its run's final templates (mean ± sd over seeds; descriptive, outside the tests "
+            "above):", "", *lines]
+
+
 def _tuning_lines(arms: dict[str, list[RunRecord]]) -> list[str]:
     black = [r.job.tuning for r in arms["blackbox"]]
     out = []
@@ -777,6 +798,7 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
         "## What tuning did to the perception (and what the motor map learned)", "",
         *_perception_table(arms), "",
         *_tuning_lines(arms), "",
+        "## How stable each arm's code is", "", *stability_lines(arms), "",
         "## Figures", "", *figures(arms, rep, doc.parent / "figures"), "",
     ]
     if rl:

@@ -89,11 +89,15 @@ def test_compare_runs_the_arms_on_the_suite_and_writes_the_doc(tiny_sweep):
     text = doc.read_text()
     assert "**Primary endpoint** (declared before any table): tuned minus hand-set" in text
     for head in ("## Scores on the suite", "## Each arm against the hand-set one",
-                 "## What the seeds can detect", "## Final RF weights", "## What tuning did"):
+                 "## What the seeds can detect", "## Final RF weights", "## What tuning did",
+                 "## How stable each arm's code is"):
         assert head in text
     assert "seeds per arm: handset 2, tuned 2, tuned_region 1, evolved 2" in text
     assert "| tuned_region | 1 |" in text  # one seed: a score without an interval
     assert "- `evolved`: one search of 1 generations, 5 candidates" in text
+    stable = text.split("## How stable each arm's code is")[1].split("## ")[0]
+    for arm, n in (("handset", 2), ("tuned", 2), ("tuned_region", 1), ("evolved", 2)):
+        assert f"| {arm} | {n} | " in stable, arm
     assert "Equivalence (TOST, margin ±0.10" in text
     goal = text.split("## The goal: a gain that keeps the Turing regime")[1].split("## ")[0]
     assert "| tuned | " in goal and "(primary)" in goal  # the one arm with two seeds
