@@ -13,6 +13,10 @@ One module per concept:
   ``save_templates`` / ``load_templates`` (``templates.pt``);
 - ``blackbox``: the comparison's black-box arm, ``BlackBoxTuner`` (Optuna trials over the
   Turing scalars during phase 2, same budget) and its ``BlackBoxConfig``.
+
+The templates' outer search over whole protocol runs (``cnn=evolved``: CMA-ES, each candidate
+scored by what robots learn with it) is ``neffer.evolution``, above this package: it composes
+the protocol and the evaluation, which the tuners here sit below.
 """
 
 from neffer.tuning.blackbox import BlackBoxConfig, BlackBoxTuner
