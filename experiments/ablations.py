@@ -192,13 +192,6 @@ def select(rep: dict) -> str | None:
     return best
 
 
-# ---------------------------------------------------------------------------- stability
-def stability(out: Path, arm: str, cs: Any, orientation: Any) -> list[float]:
-    """Per seed of the arm's run: the fraction of ``cs`` whose winner changes under 2% noise,
-    with that seed's trained map (``_stability.winner_changes``; the arms with a motor map)."""
-    return list(winner_changes(out / arm, cs, orientation).values())
-
-
 # ---------------------------------------------------------------------------- the doc
 def _diff(rep: dict, a: str, b: str | None) -> dict[str, Any] | None:
     """Paired t of a minus b (None: against 0, the control) on the procedural score."""
@@ -504,7 +497,7 @@ def write_doc(doc: Path, out: Path, command_line: str, with_stability: bool = Tr
                   "seed's trained map (mean ± sd over seeds):", "",
                   "| arm | winner changes |", "|---|---:|"]
         for a in arms:
-            f = stability(out, a, cs, orientation)
+            f = list(winner_changes(out / a, cs, orientation).values())
             if f:
                 lines.append(f"| {a} | {ms(f)} |")
     lines.append("")

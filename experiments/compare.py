@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 from _runs import finished, run_logged
+from _stability import readings, winner_changes
 from _stats import detectable_effect, ms, write_doc_keeping_discussion
 from _suite import (
     ROLES,
@@ -433,8 +434,6 @@ def stability_lines(arms: dict[str, list[RunRecord]]) -> list[str]:
     """Per arm: the fraction of readings whose motor-map winner changes under 2% CS noise,
     with each seed's trained map and the templates it ended with (``_stability``; the same
     measure as docs/ablations.md's), mean ± sd over seeds; descriptive."""
-    from _stability import readings, winner_changes
-
     cs, orientation = readings(0)
     lines = ["| arm | seeds | winner changes under 2% noise |", "|---|---:|---:|"]
     for arm in (a for a in ARMS if arms[a]):

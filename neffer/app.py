@@ -62,6 +62,7 @@ from neffer.config import (
     register_configs,
     to_plain,
 )
+from neffer.evolution import FOLDER, STATE, Evolution
 from neffer.perception import turing_analysis
 from neffer.perception.settle import settle
 from neffer.protocol import (
@@ -431,7 +432,7 @@ def resume_refusal(args: Sequence[str]) -> str | None:
         return f"resume={value}: no such folder"
     if not path.is_dir():
         return f"resume={value}: not a folder (resume takes a run directory)"
-    if not (path / CHECKPOINT).is_file() and not (path / "evolution" / "state.pkl").is_file():
+    if not (path / CHECKPOINT).is_file() and not (path / FOLDER / STATE).is_file():
         return (f"resume={value}: no {CHECKPOINT} in it (not a neffer run directory, or a "
                 "run that never reached its first checkpoint)")
     return None
@@ -443,10 +444,8 @@ def _evolve(parts: Components, out_dir: Path, *, resume: bool, progress_bar: boo
     where it stopped; writes ``evolution.json`` and ``templates.pt`` and returns the run's
     components with the selected templates, and the search's result. A Ctrl-C stops it at
     the end of the iteration under way (exit status 130, the command that continues it)."""
-    from neffer.evolution import Evolution
-
     search = Evolution(parts, parts.evolution, seed=parts.seeds[0],
-                       run_dir=out_dir / "evolution", progress_bar=progress_bar,
+                       run_dir=out_dir / FOLDER, progress_bar=progress_bar,
                        report=lambda line: print(line, flush=True))
     try:
         result = search.run(resume=resume)

@@ -55,8 +55,10 @@ from neffer.protocol.checkpoint import CHECKPOINT
 
 __all__ = ["EvolutionConfig", "Evolution", "EvolutionResult"]
 
+FOLDER = "evolution"
+"""The search's folder in its run's directory."""
 STATE = "state.pkl"
-"""The search's saved state, in the evolution's folder."""
+"""The search's saved state, in its folder."""
 
 
 @dataclass(frozen=True)
@@ -199,6 +201,8 @@ class Evolution:
         self.progress_bar = progress_bar
         self.report = report or (lambda line: None)
         self.reference = read_turing(parts.net.A, parts.net.z, owner="cnn=evolved").tensor()
+        self.theta0 = region_theta(self.reference, self.reference).numpy()
+        """The start (the hand-set templates) in the region's unconstrained units."""
         self.episodes = episodes_of(config, parts.world)
         # learner only, nothing evaluated by the protocol: the suite below scores them
         self.protocol = dataclasses.replace(parts.protocol, control=False, designed=False,
@@ -212,8 +216,7 @@ class Evolution:
         CMA = self.config.require_cmaes().CMA
         state = self._load() if resume else None
         if state is None:
-            theta0 = region_theta(self.reference, self.reference).numpy()
-            state = {"cma": CMA(mean=theta0, sigma=self.config.sigma, seed=self.seed,
+            state = {"cma": CMA(mean=self.theta0, sigma=self.config.sigma, seed=self.seed,
                                 population_size=self.config.popsize),
                      "generation": 0, "pending": None, "candidates": [],
                      "robot_iterations": 0, "wall_time_s": 0.0}
@@ -228,13 +231,10 @@ class Evolution:
                 state["pending"] = [state["cma"].ask() for _ in range(cfg.popsize)]
                 self._save(state)
             thetas = [np.asarray(t, dtype=np.float64) for t in state["pending"]]
-            if g == 0:  # the start, scored beside the first generation's candidates
-                thetas.append(region_theta(self.reference, self.reference).numpy())
-            records, iterations = self.score_generation(thetas, g)
+            # the start is scored beside the first generation's candidates
+            records, iterations = self.score_generation(thetas, g, start=g == 0)
             state["cma"].tell([(t, -r["fitness"]) for t, r in
-                               zip(thetas[:cfg.popsize], records, strict=False)])
-            if g == 0:
-                records[-1]["index"] = "handset"
+                               zip(thetas, records[:cfg.popsize], strict=True)])
             best = max(records, key=lambda r: r["fitness"])
             best["best_of_generation"] = True
             state["candidates"] += records
@@ -260,18 +260,20 @@ class Evolution:
         return RDCNN.from_turing(*scalars, size=net.size).to(net.dtype)
 
     # -------------------------------------------------------------------- one generation
-    def score_generation(self, thetas: list[np.ndarray], g: int = 0
+    def score_generation(self, thetas: list[np.ndarray], g: int = 0, *, start: bool = False
                          ) -> tuple[list[dict[str, Any]], int]:
         """Train the candidates ``thetas`` (each (5,), in the region's unconstrained units)
         x ``seeds`` robots in one lockstep batch, then score them, frozen, on the training
         and validation layouts: one record per candidate (``fitness``, ``validation``, the
-        scalars), and the robot iterations run. ``g``: the generation (its folder; in
-        generation 0 the candidate after the ``popsize`` asked ones is the start itself)."""
+        scalars), and the robot iterations run. ``g``: the generation (its folder);
+        ``start``: the hand-set start as one candidate more, the last (index
+        ``"handset"``)."""
         cfg, parts = self.config, self.parts
-        # the start is the reference itself, not its round trip through the map
-        scalars = [self.reference if (g == 0 and p == cfg.popsize) else
-                   region_scalars(torch.as_tensor(t), self.reference)
-                   for p, t in enumerate(thetas)]
+        scalars = [region_scalars(torch.as_tensor(t), self.reference) for t in thetas]
+        index: list[int | str] = list(range(len(thetas)))
+        if start:  # the reference itself, not its round trip through the map
+            thetas, scalars = [*thetas, self.theta0], [*scalars, self.reference]
+            index.append("handset")
         nets = [self.net(s.tolist()) for s in scalars]
         n_s = cfg.seeds
         bank = TemplateBank(nets, torch.arange(len(nets)).repeat_interleave(n_s))
@@ -303,7 +305,7 @@ class Evolution:
         for k, rec in enumerate(evaluation.records):
             split["training" if k % len(episodes) < n_train else "validation"].append(rec)
         score = {name: _candidate_scores(recs, len(nets)) for name, recs in split.items()}
-        records = [{"generation": g, "index": p, "theta": thetas[p].tolist(),
+        records = [{"generation": g, "index": index[p], "theta": thetas[p].tolist(),
                     **dict(zip(SCALARS, scalars[p].tolist(), strict=True)),
                     "scalars": scalars[p].tolist(),
                     "fitness": score["training"][p], "validation": score["validation"][p],

@@ -195,11 +195,27 @@ def settle(net: RDCNN | TemplateBank, x0: torch.Tensor, *,
     and the linear cells' outputs are their limits. A state with ``dx/dt == 0`` exactly (the
     all-zero input) is an equilibrium and has settled too.
     """
-    if isinstance(net, TemplateBank):
-        return _settle_bank(net, x0, drive, solver=solver, t_max=t_max, grad=grad,
-                            grad_tol=grad_tol, on_unsettled=on_unsettled)
     solver, grad_tol = _check_inputs(net, x0, solver, t_max, grad, grad_tol, on_unsettled,
                                      drive)
+    if isinstance(net, TemplateBank):
+        out = _settle_bank(net, x0, drive, solver, t_max, grad, grad_tol)
+    else:
+        out = _settle_net(net, x0, drive, solver, t_max, grad, grad_tol)
+    if not bool(out.converged.all()):
+        n_bad = int((~out.converged).sum())
+        if on_unsettled == "raise":
+            raise NotSettledError(n_bad, len(out.converged), t_max)
+        if on_unsettled == "warn":
+            warnings.warn(unsettled_message(n_bad, len(out.converged), t_max, "warn"),
+                          stacklevel=3)
+    return out
+
+
+def _settle_net(net: RDCNN, x0: torch.Tensor, drive: torch.Tensor | None,
+                solver: FastSettle | OdeintSettle, t_max: float, grad: str, grad_tol: float
+                ) -> Settled:
+    """``settle`` of one net, its inputs checked: the solver's driver, then the gradient of
+    the settled state where autograd tracks it."""
     tracking = torch.is_grad_enabled() and (
         x0.requires_grad or net.A.requires_grad or net.z.requires_grad
         or (drive is not None and drive.requires_grad))
@@ -215,29 +231,21 @@ def settle(net: RDCNN | TemplateBank, x0: torch.Tensor, *,
         if not unrolled:
             state = equilibrium_grad(net.operator(x0.dtype), _bias(net, x0, drive), x0, state,
                                      stable, grad, grad_tol)
-
-    if not bool(conv.all()):
-        n_bad = int((~conv).sum())
-        if on_unsettled == "raise":
-            raise NotSettledError(n_bad, len(conv), t_max)
-        if on_unsettled == "warn":
-            warnings.warn(unsettled_message(n_bad, len(conv), t_max, "warn"), stacklevel=3)
     state = state.reshape(x0.shape)
     return Settled(state, net.output(state), time, conv, stable)
 
 
 def _settle_bank(bank: TemplateBank, x0: torch.Tensor, drive: torch.Tensor | None,
-                 on_unsettled: str, t_max: float, **kwargs: object) -> Settled:
-    """``settle`` of a bank: each net's rows with that net, put back in the batch's order;
-    the unsettled samples are counted (and warned of, or raised) over the whole batch."""
-    _check_inputs(bank, x0, kwargs["solver"], t_max, kwargs["grad"], kwargs["grad_tol"],
-                  on_unsettled, drive)
+                 solver: FastSettle | OdeintSettle, t_max: float, grad: str, grad_tol: float
+                 ) -> Settled:
+    """``settle`` of a bank, its inputs checked: each net's rows with that net
+    (:func:`_settle_net`), put back in the batch's order."""
     if x0.shape[0] != bank.batch_size:
         raise ValueError(f"x0 has {x0.shape[0]} samples, the TemplateBank indexes "
                          f"{bank.batch_size} robots (one sample per robot)")
-    parts = [(rows, settle(net, x0.index_select(0, rows), t_max=t_max, on_unsettled="ignore",
-                           drive=None if drive is None else drive.index_select(0, rows),
-                           **kwargs))
+    parts = [(rows, _settle_net(net, x0.index_select(0, rows),
+                                None if drive is None else drive.index_select(0, rows),
+                                solver, t_max, grad, grad_tol))
              for net, rows in bank.groups()]
 
     def merged(name: str) -> torch.Tensor | None:
@@ -249,16 +257,8 @@ def _settle_bank(bank: TemplateBank, x0: torch.Tensor, drive: torch.Tensor | Non
             out = out.index_copy(0, rows, v)
         return out
 
-    out = Settled(merged("state"), merged("output"), merged("time"), merged("converged"),
-                  merged("stable"))
-    if not bool(out.converged.all()):
-        n_bad = int((~out.converged).sum())
-        if on_unsettled == "raise":
-            raise NotSettledError(n_bad, len(out.converged), t_max)
-        if on_unsettled == "warn":
-            warnings.warn(unsettled_message(n_bad, len(out.converged), t_max, "warn"),
-                          stacklevel=3)
-    return out
+    return Settled(merged("state"), merged("output"), merged("time"), merged("converged"),
+                   merged("stable"))
 
 
 def _bias(net: RDCNN, x0: torch.Tensor, drive: torch.Tensor | None) -> torch.Tensor:
