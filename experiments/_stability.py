@@ -40,7 +40,7 @@ def winner_changes(run_dir: Path, cs: Any, orientation: Any) -> dict[int, float]
     import torch
 
     from neffer.evaluation.trained import load_run
-    from neffer.perception import winner_change_fraction
+    from neffer.perception import TemplateBank, winner_change_fraction
 
     run = load_run(run_dir)
     agent = run.agent
@@ -50,8 +50,10 @@ def winner_changes(run_dir: Path, cs: Any, orientation: Any) -> dict[int, float]
     fractions = {}
     for i, seed in enumerate(run.seeds):
         gen = torch.Generator().manual_seed(int(seed))
+        # robot i is seed i's learner; where each seed has templates of its own, its own
+        net = agent.net.net_of(i) if isinstance(agent.net, TemplateBank) else agent.net
         fractions[int(seed)] = winner_change_fraction(
-            agent.encoder, agent.motor_map.w_in[i], cs, agent.net, feature=agent.feature,
+            agent.encoder, agent.motor_map.w_in[i], cs, net, feature=agent.feature,
             settle=agent.settle, side=side, cells=run.parts.world.afferent_cells,
             generator=gen)
     return fractions

@@ -7,13 +7,15 @@ seeds, budget and evaluation suite, beside the RL baselines (``make compare`` ->
         [--rl-out outputs/rl] [--doc-only | --print-runs] [extra overrides...]
 
 1. **Runs** (:func:`plan`): ``python -m neffer ... cnn.feature=tanh eval=<suite>`` per arm, so
-   only the templates differ (:data:`ARMS`, :data:`ARM_TEXT`): ``handset`` (the paper's
-   templates) and ``evolved`` (one CMA-ES search, ``neffer.evolution``, then its seeds with
-   the templates it selected) run their seeds in lockstep, one run each; the gradient arms
-   (``neffer.tuning.Tuner``), ``blackbox`` (``neffer.tuning.BlackBoxTuner``) and
-   ``random_turing`` run one seed per run (each tunes or draws one template set). The arms
-   of :data:`FULL_ARMS` run ``--seeds`` seeds, the others ``--secondary-seeds``. Each run
-   lives in ``<out>/runs/<arm>/<run>/``; one with its ``evaluation.json`` is skipped, so an
+   only the templates differ (:data:`ARMS`, :data:`ARM_TEXT`), one run per arm with its
+   seeds in lockstep: ``handset`` (the paper's templates), ``evolved`` (one CMA-ES search,
+   ``neffer.evolution``, then its seeds with the templates it selected), and the arms whose
+   seeds each tune or draw templates of their own, side by side in one batch: the gradient
+   arms (a ``neffer.tuning.Tuner`` per seed), ``blackbox`` (a ``BlackBoxTuner`` per seed,
+   both in a ``neffer.tuning.TunerBank``) and ``random_turing`` (a ``TemplateBank`` of each
+   seed's draw); every seed runs as it would alone. The arms of :data:`FULL_ARMS` run
+   ``--seeds`` seeds, the others ``--secondary-seeds``. Each run lives in
+   ``<out>/runs/<arm>/<run>/``; one with its ``evaluation.json`` is skipped, so an
    interrupted sweep resumes (an evolved run resumes its search where it stopped).
 2. **Aggregation** (``_suite.merge``): every arm's learner, and every RL arm of
    ``experiments/rl_baseline.py`` found in ``--rl-out``, on the same suite, scored with the
@@ -66,7 +68,7 @@ TUNED_ARMS = ARMS[1:]
 GRADIENT_ARMS = ("tuned", "tuned_region", "tuned_probe", "tuned_readout")
 """The arms tuned by gradient (``neffer.tuning.Tuner``)."""
 ARM_TEXT = {
-    "handset": "`handset` (`cnn=handset`, the paper's templates; its seeds in lockstep, one run)",
+    "handset": "`handset` (`cnn=handset`, the paper's templates)",
     "tuned": "`tuned` (`cnn=tuned`, gradient tuning, `neffer.tuning.Tuner`: the policy "
              "objective, the five Turing scalars kept in the regime by a penalty)",
     "tuned_region": "`tuned_region` (`cnn=tuned_region`: the policy objective, the scalars "
@@ -80,7 +82,7 @@ ARM_TEXT = {
                 "`neffer.tuning.BlackBoxTuner`)",
     "evolved": "`evolved` (`cnn=evolved`, CMA-ES over the Turing region scored by whole "
                "protocol runs on training layouts apart from the suite, `neffer.evolution`; "
-               "one search, then its seeds in lockstep, one run)",
+               "one search, then its seeds with the templates it selected)",
     "random_turing": "`random_turing` (`cnn=random_turing`, the null arm: Turing templates "
                      "drawn from the seed in the region's box, not tuned)",
 }
@@ -99,8 +101,6 @@ FULL_ARMS = (*HEADLINE_ARMS, "tuned_probe", "blackbox", "evolved", "random_turin
 """The arms that run ``--seeds`` seeds: the primary endpoint's, the new objective's, the
 searches' and the null arm; the others (the policy objective in the region, the readout
 objective) get ``--secondary-seeds``."""
-LOCKSTEP_ARMS = ("handset", "evolved")
-"""The arms whose seeds share one template set and so run in lockstep, as one run."""
 
 
 def seeds_of(arm: str, seeds: int, secondary_seeds: int, first_seed: int) -> list[int]:
@@ -112,24 +112,26 @@ def seeds_of(arm: str, seeds: int, secondary_seeds: int, first_seed: int) -> lis
 
 def plan(seeds: int, secondary_seeds: int, first_seed: int,
          arms: Sequence[str] = TUNED_ARMS) -> list[tuple[str, str, list[str]]]:
-    """The runs of the sweep, longest first: (arm, run name, overrides). The hand-set arm has
-    no per-robot tuning, so its seeds run in lockstep as one run (``seed=[...]``), beside
-    their controls and designed robots; so does the evolved arm's, after its search (its
-    learners alone); a tuned arm tunes one template set per run, so it runs one seed per
-    run, its learner alone (:data:`LEARNER_ONLY`). ``arms``: the arms other than the
-    hand-set one to run."""
-    hand = seeds_of("handset", seeds, secondary_seeds, first_seed)
-    jobs = [("handset", "lockstep", [f"seed=[{','.join(map(str, hand))}]", "cnn=handset"])]
-    if "evolved" in arms:  # one search; its seeds learn with what it selected, in lockstep
-        evolved = seeds_of("evolved", seeds, secondary_seeds, first_seed)
-        jobs.append(("evolved", "lockstep", [f"seed=[{','.join(map(str, evolved))}]",
-                                             "cnn=evolved", *LEARNER_ONLY]))
-    for seed in range(first_seed, first_seed + seeds):
-        for arm in (a for a in TUNED_ARMS if a in arms and a not in LOCKSTEP_ARMS):
-            if seed in seeds_of(arm, seeds, secondary_seeds, first_seed):
-                jobs.append((arm, f"seed{seed}", [f"seed={seed}", f"cnn={arm}",
-                                                  *LEARNER_ONLY]))
-    return jobs
+    """The runs of the sweep, one per arm, its seeds in lockstep (``seed=[...]``): (arm, run
+    name, overrides), longest first. The hand-set arm's seeds run beside their controls and
+    designed robots; every other arm's learners alone (:data:`LEARNER_ONLY`), each with
+    templates of its own where the arm tunes or draws them (``neffer.tuning.TunerBank``, a
+    ``TemplateBank`` of random templates), the evolved arm's after its search. ``arms``: the
+    arms other than the hand-set one to run."""
+    def lockstep(arm: str, *extra: str) -> tuple[str, str, list[str]]:
+        run = seeds_of(arm, seeds, secondary_seeds, first_seed)
+        return arm, "lockstep", [f"seed=[{','.join(map(str, run))}]", f"cnn={arm}", *extra]
+
+    return [lockstep(arm) if arm == "handset" else lockstep(arm, *LEARNER_ONLY)
+            for arm in SWEEP_ORDER if arm == "handset" or arm in arms]
+
+
+SWEEP_ORDER = ("evolved", "handset", "blackbox", "tuned_probe", "tuned", "random_turing",
+               "tuned_readout", "tuned_region")
+"""The arms' runs, longest first (so that ``--jobs`` workers finish together): the evolved
+arm's search alone takes about 20 minutes; then the hand-set arm (its controls and designed
+robots too), the black-box arm, and the others by their cost per seed times their seeds
+(docs/comparison.md, "What it costs")."""
 
 
 def commands(out: Path, seeds: int, secondary_seeds: int, suite: str, overrides: list[str],
@@ -353,7 +355,7 @@ def goal_table(rep: dict, arms: dict[str, list[RunRecord]], rows: list[dict],
             if not found:
                 continue
             c, p = found[0], f"{adjusted[found[0]['name']].p:.2g}"
-        ok = [(r.job.templates["turing"] or {}).get("conditions_ok") == 1.0 for r in arms[arm]]
+        ok = [(r.final_templates["turing"] or {}).get("conditions_ok") == 1.0 for r in arms[arm]]
         lo, hi = wilson(sum(ok), len(ok))
         gain = c["diff"] >= GOAL_GAIN and c["lo"] > 0
         lines.append(f"| {arm} | {c['diff']:+.3f} [{c['lo']:+.3f}, {c['hi']:+.3f}] | {p} | "
@@ -409,10 +411,10 @@ def _perception_table(arms: dict[str, list[RunRecord]]) -> list[str]:
     rows = {
         "distinct patterns, phase 2": lambda r: r.segment("phase_2").distinct_patterns,
         "settle time, phase 2 (CNN time units)": lambda r: r.segment("phase_2").settle_time_mean,
-        "growing modes of the final templates": lambda r: r.job.templates["unstable_modes"],
+        "growing modes of the final templates": lambda r: r.final_templates["unstable_modes"],
         "Turing conditions hold at the end (fraction)":
-            lambda r: (r.job.templates["turing"] or {}).get("conditions_ok", float("nan")),
-        **{f"final {k}": (lambda r, k=k: (r.job.templates["turing"] or {}).get(k, float("nan")))
+            lambda r: (r.final_templates["turing"] or {}).get("conditions_ok", float("nan")),
+        **{f"final {k}": (lambda r, k=k: (r.final_templates["turing"] or {}).get(k, float("nan")))
            for k in ("mu", "eps", "s", "d1", "d2")},
         "phase-2 collisions / 1000": lambda r: r.segment("phase_2").collisions_per_1000,
         "phase-2 targets / 1000": lambda r: r.segment("phase_2").targets_per_1000,
@@ -420,7 +422,8 @@ def _perception_table(arms: dict[str, list[RunRecord]]) -> list[str]:
             lambda r: _motor_map(r)["forward"],
         "motor map: zero-input winner's forward step (px)":
             lambda r: _motor_map(r)["empty_forward"],
-        "wall time of the run (s)": lambda r: r.job.wall_time_s,
+        "training wall time per seed (s; a lockstep run's over its seeds)":
+            lambda r: r.job.wall_time_s / len(r.job.seeds),
     }
     present = [a for a in ARMS if arms[a]]
     lines = ["| measure | " + " | ".join(present) + " |", "|---|" + "---:|" * len(present)]
@@ -450,10 +453,10 @@ def stability_lines(arms: dict[str, list[RunRecord]]) -> list[str]:
 
 
 def _tuning_lines(arms: dict[str, list[RunRecord]]) -> list[str]:
-    black = [r.job.tuning for r in arms["blackbox"]]
+    black = [r.tuning_totals for r in arms["blackbox"]]
     out = []
     for arm in GRADIENT_ARMS:
-        tuned = [r.job.tuning for r in arms[arm]]
+        tuned = [r.tuning_totals for r in arms[arm]]
         if not tuned:
             continue
         first = [t["first_loss"] for t in tuned if t["first_loss"] is not None]
@@ -500,16 +503,16 @@ def _tuning_lines(arms: dict[str, list[RunRecord]]) -> list[str]:
 
 
 # ---------------------------------------------------------------------------- figures
-def _curve(run_dir: Path, column: str, bins: np.ndarray, phase: str | None = "phase_2"
+def _curve(r: RunRecord, column: str, bins: np.ndarray, phase: str | None = "phase_2"
            ) -> np.ndarray:
-    """Per-bin sum of ``column`` over the learner's training rows of ``metrics.csv``, per 1000
-    iterations: those of ``phase`` (counted from its first row), or of the whole training
-    (``phase=None``, counted from the start)."""
+    """Per-bin sum of ``column`` over seed ``r``'s learner's training rows of its run's
+    ``metrics.csv``, per 1000 iterations: those of ``phase`` (counted from its first row),
+    or of the whole training (``phase=None``, counted from the start)."""
     its, vals = [], []
-    with open(run_dir / "metrics.csv") as fh:
+    with open(r.job.run_dir / "metrics.csv") as fh:
         for row in csv.DictReader(fh):
-            if row["robot"] == "learner" and row["stage"] == "train" and (
-                    phase is None or row["phase"] == phase):
+            if row["robot"] == "learner" and row["stage"] == "train" and \
+                    int(row["seed"]) == r.seed and (phase is None or row["phase"] == phase):
                 its.append(int(row["iteration"]))
                 vals.append(float(row[column]))
     if not its:
@@ -536,7 +539,7 @@ def figures(arms: dict[str, list[RunRecord]], rep: dict, fig_dir: Path) -> list[
     for ax, column, title in ((axes[0], "collisions", "phase-2 collisions / 1000"),
                               (axes[1], "targets", "phase-2 targets / 1000")):
         for a in (a for a in ARMS if arms[a]):
-            curves = np.array([_curve(r.job.run_dir, column, bins) for r in arms[a]])
+            curves = np.array([_curve(r, column, bins) for r in arms[a]])
             m, sd = np.nanmean(curves, 0), np.nanstd(curves, 0)
             ax.plot(mid, m, color=colours[a], label=a)
             ax.fill_between(mid, m - sd, m + sd, color=colours[a], alpha=0.2)
@@ -547,9 +550,10 @@ def figures(arms: dict[str, list[RunRecord]], rep: dict, fig_dir: Path) -> list[
         losses = []
         for r in arms[arm]:
             path = r.job.run_dir / "tuning.csv"
-            if path.exists():
+            if path.exists():  # a lockstep run's rows name their seed
                 with open(path) as fh:
-                    losses.append([float(x["loss"]) for x in csv.DictReader(fh)])
+                    losses.append([float(x["loss"]) for x in csv.DictReader(fh)
+                                   if int(x.get("seed", r.seed)) == r.seed])
         if losses:
             k = min(len(x) for x in losses)
             arr = np.array([x[:k] for x in losses])
@@ -677,7 +681,7 @@ def rl_figure(arms: dict[str, list[RunRecord]], rl: dict[str, list[dict]], fig_d
         for i, (col, k) in enumerate((("targets", 1), ("collisions", 2))):
             ax = axes[i][j]
             if budget == 1:
-                band(ax, mid, np.array([_curve(r.job.run_dir, col, bins, phase=None)
+                band(ax, mid, np.array([_curve(r, col, bins, phase=None)
                                         for r in arms["handset"]]),
                      "learner, handset", color="k")
             for name, runs in rl.items():
@@ -749,7 +753,9 @@ def write_doc(doc: Path, out: Path, command: str, wall: float,
         f"{', '.join(suite['arenas'])} and {suite['layouts']} procedural layouts per level "
         f"{', '.join(rep['procedural_levels'])}, each from {suite['starts']} start poses; "
         "docs/evaluation.md). Arms: " + ", ".join(ARM_TEXT[a] for a in ARMS if arms[a])
-        + "; the tuned arms one seed per run. A seed's reflex-only "
+        + ". Each arm is one run, its seeds in lockstep; where an arm tunes or draws "
+        "templates, each seed its own, with a tuner of its own (a seed runs as it would "
+        "alone, bit for bit: `benchmarks/bench_lockstep.py`). A seed's reflex-only "
         "control and hand-designed robot are the same in every arm (they meet the same "
         f"episodes and noise; records that differ between arms: {rep['mismatches']}), and "
         "every score is normalised by the same per-layout gaps, over all the runs in this "
@@ -871,7 +877,8 @@ def main(argv: list[str] | None = None) -> None:
             sweep = json.loads(record.read_text())
             command, wall = sweep["command"], sweep["wall_s"]
         else:
-            wall = sum(r.job.wall_time_s for runs in load_runs(out).values() for r in runs)
+            wall = sum(j.wall_time_s for j in {r.job.run_dir: r.job for runs in
+                                                load_runs(out).values() for r in runs}.values())
     else:
         run_sweep(out, args.seeds, args.secondary_seeds, args.jobs, args.suite,
                   args.overrides, args.first_seed, args.arms)

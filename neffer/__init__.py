@@ -148,6 +148,7 @@ if TYPE_CHECKING:  # what the names are, for type checkers and readers
         RegionScalars,
         ReplayBuffer,
         Tuner,
+        TunerBank,
         TuningConfig,
         TuringScalars,
         load_templates,
@@ -259,6 +260,7 @@ _EXPORTS: dict[str, str] = {
     "RegionScalars": "neffer.tuning",
     "ReplayBuffer": "neffer.tuning",
     "Tuner": "neffer.tuning",
+    "TunerBank": "neffer.tuning",
     "TuningConfig": "neffer.tuning",
     "TuringScalars": "neffer.tuning",
     "load_templates": "neffer.tuning",
@@ -314,7 +316,7 @@ __all__ = [
     # tuning
     "Tuner", "TuningConfig", "FullTemplates", "TuringScalars", "RegionScalars", "PolicyObjective",
     "ReadoutObjective", "ProbeObjective", "ReplayBuffer", "BlackBoxTuner", "BlackBoxConfig",
-    "save_templates", "load_templates",
+    "TunerBank", "save_templates", "load_templates",
     # evolution
     "Evolution", "EvolutionConfig", "EvolutionResult",
 ]

@@ -63,7 +63,7 @@ from neffer.config import (
     to_plain,
 )
 from neffer.evolution import FOLDER, STATE, Evolution
-from neffer.perception import turing_analysis
+from neffer.perception import TemplateBank, turing_analysis
 from neffer.perception.settle import settle
 from neffer.protocol import (
     CHECKPOINT,
@@ -77,6 +77,7 @@ from neffer.protocol.checkpoint import load_checkpoint
 from neffer.protocol.summary import SUMMARY, Summary, arena_verdicts, strict_json, verdict_lines
 from neffer.sensing import afferent_map, sensor_like
 from neffer.tuning import TuringScalars, save_templates, unstable_modes
+from neffer.tuning.bank import TEMPLATES_DIR
 
 __all__ = ["ConfigCheck", "config_dirs", "group_options", "main", "resume_arguments",
            "run_demo", "run_experiment", "version", "warm_up"]
@@ -277,13 +278,19 @@ def run_experiment(cfg: DictConfig, out_dir: Path, *, progress_bar: bool = True,
         interrupted = str(exc)
         runs = exp.summaries()
     wall = time.perf_counter() - t0
-    job: dict[str, Any] = {"wall_time_s": wall,
-                           "templates": _templates_summary(exp.agent, parts.templates),
+    templates, own_templates = _templates_summary(exp.agent, parts.templates)
+    job: dict[str, Any] = {"wall_time_s": wall, "templates": templates,
                            "partial": interrupted is not None}
     if exp.agent.tuner is not None:
-        job["tuning"] = _write_tuning(exp.agent.tuner, out_dir)
+        job["tuning"], own_tuning = _write_tuning(exp.agent.tuner, exp.seeds, out_dir)
+    else:
+        own_tuning = None
     if evolved is not None:
         job["tuning"] = evolved.describe()
+    if own_templates is not None:  # each seed's own templates (and tuner) in its record
+        runs = [{**r, "templates": own_templates[i],
+                 **({"tuning": own_tuning[i]} if own_tuning is not None else {})}
+                for i, r in enumerate(runs)]
     hint = f"continue with: {resume_command(out_dir)}"
     if interrupted:
         stage = exp.stages[min(exp.progress.stage, len(exp.stages) - 1)]
@@ -460,34 +467,68 @@ def _evolve(parts: Components, out_dir: Path, *, resume: bool, progress_bar: boo
     return dataclasses.replace(parts, net=net, evolution=None), result
 
 
-def _templates_summary(agent: Any, templates: str = "handset") -> dict[str, Any]:
-    """What the run's templates were at its end: where they came from (``cnn.templates``),
-    the feature and the code (``encoder``) the motor map read, the growing modes of the
-    linear region and the Turing scalars (fixed templates: read back from them; tuned: the
-    tuner's, where it tunes them; None for full templates)."""
+def _templates_summary(agent: Any, templates: str = "handset"
+                       ) -> tuple[dict[str, Any], list[dict[str, Any]] | None]:
+    """What the run's templates were at its end, for the summary's ``templates``: where they
+    came from (``cnn.templates``), the feature and the code (``encoder``) the motor map read,
+    the growing modes of the linear region and the Turing scalars (fixed templates: read
+    back from them; tuned: the tuner's, where it tunes them; None for full templates).
+    Where each learner has templates of its own (a ``TemplateBank``: the tuned or random
+    templates of several seeds), the job's say so (``per_seed``) and the second value holds
+    each learner's, in the seeds' order; else it is None."""
     tuner = agent.tuner
-    try:
-        turing = TuringScalars(agent.net).turing() if tuner is None else tuner.param.turing()
-    except ValueError:  # not of the Turing form
-        turing = None
+    tuners = getattr(tuner, "tuners", None)
     source = templates if tuner is None else {"gradient": "tuned", "blackbox": "blackbox"}[
-        tuner.describe()["method"]]
-    return {"source": source, "feature": agent.feature, "encoder": agent.encoder.name,
-            "unstable_modes": unstable_modes(agent.net), "turing": turing}
+        (tuners[0] if tuners else tuner).describe()["method"]]
+    common = {"source": source, "feature": agent.feature, "encoder": agent.encoder.name}
+
+    def of(net: Any, tuner: Any) -> dict[str, Any]:
+        try:
+            turing = TuringScalars(net).turing() if tuner is None else tuner.param.turing()
+        except ValueError:  # not of the Turing form
+            turing = None
+        return {**common, "unstable_modes": unstable_modes(net), "turing": turing}
+
+    if not isinstance(agent.net, TemplateBank):
+        return of(agent.net, tuner), None
+    learners = tuners if tuners else [None] * len(agent.net.nets)
+    nets = [agent.net.net_of(i) for i in range(len(learners))]
+    return {**common, "per_seed": True}, [of(n, t) for n, t in zip(nets, learners,
+                                                                   strict=True)]
 
 
-def _write_tuning(tuner: Any, out_dir: Path) -> dict[str, Any]:
-    """Write ``templates.pt`` (loads with ``neffer.tuning.load_templates``) and ``tuning.csv``
-    (one row per gradient step or black-box trial); return the summary's ``tuning``."""
+def _write_tuning(tuner: Any, seeds: Sequence[int], out_dir: Path
+                  ) -> tuple[dict[str, Any], list[dict[str, Any]] | None]:
+    """Write the tuned templates (``templates.pt``, or per seed ``templates/seed<s>.pt`` for a
+    :class:`~neffer.tuning.TunerBank`; they load with ``neffer.tuning.load_templates``) and
+    ``tuning.csv`` (one row per gradient step or black-box trial, with its ``seed`` where
+    there are several); return the summary's ``tuning`` and, for a bank, each seed's."""
+    tuners = getattr(tuner, "tuners", None)
+    if tuners is None:
+        _write_log(tuner.log, out_dir / "tuning.csv")
+        return _save_tuned(tuner, out_dir / "templates.pt"), None
+    (out_dir / TEMPLATES_DIR).mkdir(exist_ok=True)
+    own = [_save_tuned(t, out_dir / TEMPLATES_DIR / f"seed{s}.pt")
+           for t, s in zip(tuners, seeds, strict=True)]
+    _write_log([{"seed": s, **e} for t, s in zip(tuners, seeds, strict=True) for e in t.log],
+               out_dir / "tuning.csv")
+    return {"method": own[0]["method"], "per_seed": True}, own
+
+
+def _save_tuned(tuner: Any, path: Path) -> dict[str, Any]:
+    """Save one tuner's templates into ``path``; return its totals and method."""
     info = tuner.describe()
-    save_templates(tuner.net, out_dir / "templates.pt", method=info["method"],
+    save_templates(tuner.net, path, method=info["method"],
                    parametrisation=info["parametrisation"])
-    if tuner.log:
-        with open(out_dir / "tuning.csv", "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(tuner.log[0]))
-            writer.writeheader()
-            writer.writerows(tuner.log)
     return {**tuner.totals, **info}
+
+
+def _write_log(rows: list[dict[str, Any]], path: Path) -> None:
+    if rows:
+        with open(path, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
 
 
 def _short_list(names: list[str], keep: int = 5) -> list[str]:

@@ -19,19 +19,17 @@ TINY = ["protocol.phase1_rf_updates=3", "protocol.phase1_max_iterations=200",
         "cnn.evolution.layouts=1", "cnn.evolution.validation_layouts=1", *SUITE]
 
 
-def test_the_plan_runs_the_shared_templates_in_lockstep_and_the_tuned_ones_alone():
+def test_the_plan_runs_each_arm_as_one_lockstep_run_longest_first():
     jobs = compare.plan(seeds=3, secondary_seeds=2, first_seed=1000)
-    assert jobs[0] == ("handset", "lockstep", ["seed=[1000,1001,1002]", "cnn=handset"])
-    assert jobs[1] == ("evolved", "lockstep", ["seed=[1000,1001,1002]", "cnn=evolved",
-                                               *compare.LEARNER_ONLY])
-    by_arm = {}
-    for arm, name, overrides in jobs[2:]:
-        by_arm.setdefault(arm, []).append(name)
-        assert overrides == [f"seed={name[4:]}", f"cnn={arm}", *compare.LEARNER_ONLY]
-    assert by_arm == {**{arm: ["seed1000", "seed1001", "seed1002"] for arm in (
-                          "tuned", "tuned_probe", "blackbox", "random_turing")},
-                      **{arm: ["seed1000", "seed1001"] for arm in (
-                          "tuned_region", "tuned_readout")}}
+    assert [arm for arm, _, _ in jobs] == list(compare.SWEEP_ORDER)
+    assert {name for _, name, _ in jobs} == {"lockstep"}
+    by_arm = {arm: overrides for arm, _, overrides in jobs}
+    assert by_arm["handset"] == ["seed=[1000,1001,1002]", "cnn=handset"]
+    for arm in ("tuned", "tuned_probe", "blackbox", "random_turing", "evolved"):
+        assert by_arm[arm] == ["seed=[1000,1001,1002]", f"cnn={arm}", *compare.LEARNER_ONLY]
+    for arm in ("tuned_region", "tuned_readout"):
+        assert by_arm[arm] == ["seed=[1000,1001]", f"cnn={arm}", *compare.LEARNER_ONLY]
+    assert [a for a, _, _ in compare.plan(3, 2, 1000, arms=("tuned",))] == ["handset", "tuned"]
 
 
 def test_unknown_arms_are_refused(capsys):
@@ -44,12 +42,11 @@ def test_print_runs_gives_one_command_per_run_for_a_scheduler(tmp_path, capsys):
     compare.main(["--seeds", "3", "--secondary-seeds", "2", "--out", str(tmp_path),
                   "--print-runs", "protocol.phase2_iterations=10"])
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == 2 + 4 * 3 + 2 * 2
+    assert len(lines) == len(compare.ARMS)
     assert all(" -m neffer " in line and line.endswith("protocol.phase2_iterations=10")
                for line in lines)
-    assert f"hydra.run.dir={tmp_path}/runs/evolved/lockstep" in lines[1]
-    assert f"hydra.run.dir={tmp_path}/runs/blackbox/seed1002" in lines[-2]
-    assert f"hydra.run.dir={tmp_path}/runs/random_turing/seed1002" in lines[-1]
+    assert f"hydra.run.dir={tmp_path}/runs/evolved/lockstep" in lines[0]
+    assert f"hydra.run.dir={tmp_path}/runs/tuned_region/lockstep" in lines[-1]
     assert not (tmp_path / "runs").exists()  # nothing ran
 
 
@@ -71,7 +68,13 @@ def test_compare_runs_the_arms_on_the_suite_and_writes_the_doc(tiny_sweep):
     ran = {a: [r.seed for r in runs] for a, runs in arms.items() if runs}
     assert ran == {"handset": [1000, 1001], "tuned": [1000, 1001], "tuned_region": [1000],
                    "evolved": [1000, 1001]}  # handset and tuned always, then --arms
-    assert all(r.job.templates["feature"] == "tanh" for runs in arms.values() for r in runs)
+    assert all(r.final_templates["feature"] == "tanh" for runs in arms.values() for r in runs)
+    # every arm ran as one lockstep run; each tuned seed kept templates and a tuner of its own
+    assert all(len({r.job.run_dir for r in runs}) == 1 for runs in arms.values() if runs)
+    tuned = arms["tuned"]
+    assert tuned[0].job.templates["per_seed"] and tuned[0].templates is not None
+    assert tuned[0].final_templates["turing"] != tuned[1].final_templates["turing"]
+    assert all(r.tuning_totals["steps"] > 0 for r in tuned)
     # the hand-set run's controls and designed robots stand for every arm's: the others ran
     # their learner alone, and the merge holds one record per robot and episode
     assert all(r.control is None for a in ("tuned", "tuned_region", "evolved")
@@ -79,7 +82,7 @@ def test_compare_runs_the_arms_on_the_suite_and_writes_the_doc(tiny_sweep):
     # the evolved seeds learned with the one template set the search selected
     assert len({r.job.run_dir for r in arms["evolved"]}) == 1
     chosen = arms["evolved"][0].job.tuning["selected"]
-    assert all(r.job.templates["turing"]["d2"] == pytest.approx(chosen["d2"], rel=1e-5)
+    assert all(r.final_templates["turing"]["d2"] == pytest.approx(chosen["d2"], rel=1e-5)
                for r in arms["evolved"])
     rep = compare.merge(compare.template_sources(arms))
     assert rep["mismatches"] == 0
@@ -114,10 +117,10 @@ def test_an_interrupted_sweep_resumes_and_a_missing_hand_set_seed_is_refused(tin
     compare.run_sweep(out, 2, 1, 1, "light", TINY, arms=("tuned", "tuned_region", "evolved"))
     # everything has its evaluation: nothing ran
     assert {p: p.stat().st_mtime_ns for p in before} == before
-    lone = out / "runs" / "tuned" / "seed1005"
+    lone = out / "runs" / "tuned" / "extra"
     lone.mkdir()
     for name in ("summary.json", "evaluation.json"):
-        (lone / name).write_text((out / "runs" / "tuned" / "seed1000" / name).read_text()
+        (lone / name).write_text((out / "runs" / "tuned" / "lockstep" / name).read_text()
                                  .replace('"seed": 1000', '"seed": 1005'))
     try:
         with pytest.raises(SystemExit, match="hand-set run"):

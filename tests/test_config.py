@@ -12,7 +12,7 @@ from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ConfigKeyError, ValidationError
 
 import neffer
-from neffer import FastSettle, Reflexes, WorldConfig
+from neffer import FastSettle, Reflexes, TunerBank, WorldConfig
 from neffer.app import config_dirs
 from neffer.config import CONF_DIR, SCHEMAS, ConfigError, build
 from neffer.perception import turing_analysis
@@ -134,11 +134,20 @@ def test_tuned_composes_with_every_gradient_mode_and_parametrisation(grad, par, 
     assert agent.net is not parts.net  # the tuner's own copy: the hand-set one stays
 
 
-def test_tuned_refuses_the_saturated_feature_and_lockstep_seeds():
+def test_tuned_refuses_the_saturated_feature():
     with pytest.raises(ConfigError, match="perception.feature must be 'state' or 'tanh'"):
         build(compose_config("cnn=tuned", "cnn.feature=output"))
-    with pytest.raises(ConfigError, match="one seed per run"):
-        build(compose_config("cnn=tuned", "seed=[0,1]"))
+
+
+@pytest.mark.parametrize("arm", ["tuned", "blackbox"])
+def test_lockstep_tuned_seeds_get_a_tuner_and_templates_each(arm):
+    parts = build(compose_config(f"cnn={arm}", "seed=[5,6,7]"))
+    agent = parts.make_agent(6)  # learners, then their controls
+    bank = agent.tuner
+    assert isinstance(bank, TunerBank) and len(bank) == 3
+    assert [t.robot for t in bank.tuners] == [0, 1, 2]
+    assert agent.net is bank.net and agent.net.index.tolist() == [0, 1, 2, 0, 1, 2]
+    assert len({id(t.net) for t in bank.tuners} | {id(parts.net)}) == 4  # copies, not shared
 
 
 def test_random_turing_templates_are_drawn_from_the_seed_inside_the_region():
@@ -148,8 +157,9 @@ def test_random_turing_templates_are_drawn_from_the_seed_inside_the_region():
     assert len({draws[s] for s in (0, 1, 2)}) == 3  # another seed, other templates
     for p in draws.values():
         assert turing_analysis(p.mu, p.eps, p.s, p.d1, p.d2).ok
-    with pytest.raises(ConfigError, match="one template set per run"):
-        build(compose_config("cnn=random_turing", "seed=[0,1]"))
+    lockstep = build(compose_config("cnn=random_turing", "seed=[0,1,2]")).make_agent(3).net
+    assert [read_turing(n.A) for n in lockstep.nets] == [draws[s] for s in (0, 1, 2)]
+    assert lockstep.index.tolist() == [0, 1, 2]  # each seed perceives with its own draw
 
 
 def test_handset_on_the_tuned_feature_differs_only_in_the_templates():

@@ -28,7 +28,7 @@ from neffer.learners.motor_map import MotorMap
 from neffer.learners.reward import RewardFunction
 from neffer.loop import Agent
 from neffer.navigation import Navigation
-from neffer.perception import RDCNN, Encoder, FastSettle, OdeintSettle
+from neffer.perception import RDCNN, Encoder, FastSettle, OdeintSettle, TemplateBank
 from neffer.perception.features import FEATURES
 from neffer.perception.settle import check_settle_options
 from neffer.perception.turing import random_region_scalars, read_turing
@@ -36,7 +36,7 @@ from neffer.protocol import LoggerConfig, ProtocolConfig
 from neffer.protocol.loggers import require_tensorboard
 from neffer.reflexes import Reflexes
 from neffer.sensing import pruned_mask
-from neffer.tuning import BlackBoxConfig, BlackBoxTuner, Tuner, TuningConfig
+from neffer.tuning import BlackBoxConfig, BlackBoxTuner, Tuner, TunerBank, TuningConfig
 from neffer.world import Layout, WorldConfig, parse_layout
 
 __all__ = ["Components", "ConfigError", "build", "build_net", "build_settle", "checked",
@@ -106,13 +106,25 @@ class Components:
 
     def make_agent(self, batch_size: int) -> Agent:
         """A fresh :class:`~neffer.loop.Agent` for ``batch_size`` robots (the reflexes are
-        shared; the learners are new; with tuning, the RD-CNN is a copy that its tuner owns,
-        tuning robot 0, else the shared hand-set one)."""
-        net, tuner = self.net, None
+        shared; the learners are new). With tuning, each learner's RD-CNN is a copy that its
+        own tuner owns (seeded by its seed; several seeds: a :class:`~neffer.tuning.TunerBank`
+        and the bank of their nets); templates per seed (``net`` a ``TemplateBank``: random
+        templates of several seeds, or the trained robots' own) are indexed so that robot
+        ``j`` perceives with seed ``j % len(seeds)``'s, as the protocol orders its groups;
+        else every robot perceives with the shared ``net``."""
+        net, tuner, n = self.net, None, len(self.seeds)
         if self.tuning is not None:
-            net = copy.deepcopy(self.net)
-            tuner = _make_tuner(net, self.tuning, self.feature, self.settle, self.seeds[0],
-                                self.world.afferent_cells)
+            tuners = [_make_tuner(copy.deepcopy(self.net), self.tuning, self.feature,
+                                  self.settle, seed, self.world.afferent_cells, robot=i)
+                      for i, seed in enumerate(self.seeds)]
+            if n == 1:
+                (tuner,) = tuners
+                net = tuner.net
+            else:
+                tuner = TunerBank(tuners, torch.arange(batch_size) % n)
+                net = tuner.net
+        elif isinstance(net, TemplateBank):
+            net = net.select(torch.arange(batch_size) % n)
         width = self.encoder.dim(self.feature, net.size, len(self.world.cs_names))
         return Agent(reflexes=self.reflexes, net=net, settle=self.settle,
                      reward=RewardFunction(batch_size=batch_size,
@@ -125,12 +137,13 @@ class Components:
 
 def _make_tuner(net: RDCNN, options: TuningConfig | BlackBoxConfig, feature: str,
                 settle: dict[str, Any], seed: int,
-                cells: dict[str, Any] | None = None) -> Tuner | BlackBoxTuner:
-    """The tuner of robot 0 for ``options`` (gradient or black-box); ``cells``: the robot's
-    afferent cells where they are not the paper's."""
+                cells: dict[str, Any] | None = None, robot: int = 0) -> Tuner | BlackBoxTuner:
+    """The tuner of robot ``robot`` for ``options`` (gradient or black-box); ``cells``: the
+    robot's afferent cells where they are not the paper's."""
     if isinstance(options, BlackBoxConfig):
-        return BlackBoxTuner(net, options, seed=seed, robot=0)
-    return Tuner(net, options, feature=feature, settle=settle, seed=seed, robot=0, cells=cells)
+        return BlackBoxTuner(net, options, seed=seed, robot=robot)
+    return Tuner(net, options, feature=feature, settle=settle, seed=seed, robot=robot,
+                 cells=cells)
 
 
 def _group(cfg: Any, key: str) -> dict[str, Any]:
@@ -316,10 +329,6 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
     if not isinstance(figures, bool):
         raise ConfigError(f"figures must be true or false (write the run's figures), "
                           f"got {figures!r}")
-    if tuning is not None and len(seeds) > 1:
-        raise ConfigError(f"seed: cnn={cnn['templates']} tunes one robot's templates, so it "
-                          f"runs one seed per run (got {seeds}); sweep the seeds with "
-                          f"-m seed=...")
     if cnn["templates"] == "evolved":
         checked("cnn.evolution", lambda: evolution.check_apart(seeds, suite))
         try:
@@ -328,12 +337,9 @@ def build(cfg: Any, *, config_dirs: Sequence[str | Path] = ()) -> Components:
             raise ConfigError(f"cnn: {exc}") from exc
     else:
         evolution = None
-    if cnn["templates"] == "random":
-        if len(seeds) > 1:
-            raise ConfigError(f"seed: cnn.templates=random draws one template set per run from "
-                              f"its seed, so it runs one seed per run (got {seeds}); sweep the "
-                              f"seeds with -m seed=...")
-        net = random_net(net, seeds[0])
+    if cnn["templates"] == "random":  # a template set per seed, drawn from the seed
+        nets = [random_net(net, seed) for seed in seeds]
+        net = nets[0] if len(nets) == 1 else TemplateBank(nets, torch.arange(len(nets)))
     return Components(net=net, settle=settle, world=world, layout=layout,
                       eval_layouts=eval_layouts, reflexes=reflexes, reward=reward,
                       motor_map=motor_map, navigation=navigation, designed=designed,

@@ -196,8 +196,9 @@ class CNNSchema:
     options: the comparison's third arm) or ``random`` (Turing templates drawn from the run's
     seed in the Turing region about ``perception``'s: the comparison's null arm) or
     ``evolved`` (CMA-ES over the Turing region, scored by what robots learn with each
-    candidate, the ``evolution`` options: ``neffer.evolution``); tuned, blackbox and random
-    run one seed per run. ``feature``:
+    candidate, the ``evolution`` options: ``neffer.evolution``); with tuned, blackbox and
+    random templates each seed of a run has its own (``neffer.tuning.TunerBank``, a
+    ``TemplateBank``). ``feature``:
     ``output`` (the paper's first-layer output), ``state`` or ``tanh``
     (``neffer.perception.features``)."""
 

@@ -291,8 +291,10 @@ def load_run(run_dir: str | Path, overrides: Sequence[str] = ()) -> TrainedRun:
     from omegaconf import OmegaConf
 
     from neffer.config import CONF_DIR, build, compose_config
+    from neffer.perception import TemplateBank
     from neffer.protocol.checkpoint import CHECKPOINT, read_checkpoint
     from neffer.tuning import load_templates
+    from neffer.tuning.bank import TEMPLATES_DIR
 
     run_dir = Path(run_dir)
     config_file = run_dir / ".hydra" / "config.yaml"
@@ -337,7 +339,16 @@ def load_run(run_dir: str | Path, overrides: Sequence[str] = ()) -> TrainedRun:
                          f"(stage {int(progress['stage'])} of {stages}); resume it first")
     net = parts.net
     if parts.tuning is not None or parts.evolution is not None:  # the templates it ended with
-        net = load_templates(run_dir / "templates.pt")
+        own = [run_dir / TEMPLATES_DIR / f"seed{s}.pt" for s in seeds]
+        if len(seeds) > 1 and parts.tuning is not None:  # each seed tuned its own
+            for f in own:
+                if not f.is_file():
+                    raise FileNotFoundError(f"neffer.evaluate: {run_dir} has no "
+                                            f"{f.relative_to(run_dir)} (its training has "
+                                            "not finished)")
+            net = TemplateBank([load_templates(f) for f in own], torch.arange(len(seeds)))
+        else:
+            net = load_templates(run_dir / "templates.pt")
     agent = frozen_agents(parts, net)(len(seeds) * len(groups))
     learners = state.get("learners") or {
         "reward": state["loop"]["reward"], "motor_map": state["loop"]["motor_map"]}

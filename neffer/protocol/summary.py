@@ -44,8 +44,9 @@ __all__ = ["SCHEMA_VERSION", "SUMMARY", "SegmentRecord", "RunRecord",
            "failed_claims", "strict_json", "summary_schema"]
 
 SUMMARY = "summary.json"
-SCHEMA_VERSION = 1
-"""The version of ``summary.json``'s layout, saved as its ``schema`` key."""
+SCHEMA_VERSION = 2
+"""The version of ``summary.json``'s layout, saved as its ``schema`` key (2: a run record may
+hold its seed's own ``templates`` and ``tuning``)."""
 
 RATES = ("targets_per_1000", "collisions_per_1000", "cells_visited")
 """The per-segment numbers :func:`aggregate` averages over seeds."""
@@ -107,6 +108,13 @@ class RunRecord:
     motor_map_winners: int
     segments: dict[str, SegmentRecord]
     claims_failed: list[str] = field(default_factory=list)
+    templates: dict[str, Any] | None = None
+    """This seed's templates where each seed of the job has its own (tuned, searched or
+    random templates of a lockstep run; the job's ``templates`` say ``per_seed``); None
+    where the seeds share the job's (:attr:`final_templates` reads either)."""
+    tuning: dict[str, Any] | None = None
+    """This seed's tuner's totals where each seed has its own tuner; None where the job's
+    ``tuning`` holds the one (:attr:`tuning_totals` reads either)."""
     job: Summary | None = field(default=None, compare=False, repr=False)
 
     def segment(self, name: str) -> SegmentRecord:
@@ -127,6 +135,25 @@ class RunRecord:
         return [k[len("eval_"):] for k in self.segments if k.startswith("eval_")]
 
     @property
+    def final_templates(self) -> dict[str, Any]:
+        """What this seed's templates were at the end: its own where it has them, else its
+        job's."""
+        if self.templates is not None:
+            return self.templates
+        if self.job is None:
+            raise SummaryError(f"seed {self.seed}: a run record read on its own has no job, "
+                               "so no templates")
+        return self.job.templates
+
+    @property
+    def tuning_totals(self) -> dict[str, Any] | None:
+        """What this seed's tuner did: its own totals where it has them, else its job's
+        (None: nothing tuned)."""
+        if self.tuning is not None or self.job is None:
+            return self.tuning
+        return self.job.tuning
+
+    @property
     def control(self) -> SegmentRecord | None:
         """The reflex-only control's training segment (with its RF weights and claims)."""
         return self.segments.get("control")
@@ -135,10 +162,12 @@ class RunRecord:
         # the segments sit at the run's top level (``run["phase_2"]``), between its scalars
         # and the two keys the protocol adds last
         tail = ("motor_map_winners", "claims_failed")
+        own = ("templates", "tuning")  # written where the seed has its own
         out: dict[str, Any] = {f.name: getattr(self, f.name) for f in fields(self)
-                               if f.name not in ("segments", "job", *tail)}
+                               if f.name not in ("segments", "job", *tail, *own)}
         out.update((name, seg.to_json()) for name, seg in self.segments.items())
         out.update((k, getattr(self, k)) for k in tail)
+        out.update((k, getattr(self, k)) for k in own if getattr(self, k) is not None)
         return out
 
 

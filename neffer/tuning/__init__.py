@@ -11,6 +11,8 @@ One module per concept:
 - ``replay``: the ``ReplayBuffer`` of phase-2 motor-map actions;
 - ``tuner``: the ``Tuner`` that steps the templates during phase 2, its ``TuningConfig``, and
   ``save_templates`` / ``load_templates`` (``templates.pt``);
+- ``bank``: the ``TunerBank``, one tuner per learner of a lockstep run of several seeds, and
+  the bank of their RD-CNNs;
 - ``blackbox``: the comparison's black-box arm, ``BlackBoxTuner`` (Optuna trials over the
   Turing scalars during phase 2, same budget) and its ``BlackBoxConfig``.
 
@@ -19,6 +21,7 @@ scored by what robots learn with it) is ``neffer.evolution``, above this package
 the protocol and the evaluation, which the tuners here sit below.
 """
 
+from neffer.tuning.bank import TunerBank
 from neffer.tuning.blackbox import BlackBoxConfig, BlackBoxTuner
 from neffer.tuning.objectives import (
     OBJECTIVES,
@@ -48,6 +51,6 @@ __all__ = [
     "BlackBoxConfig", "BlackBoxTuner", "OBJECTIVES", "PARAMETRISATIONS", "FullTemplates",
     "PolicyObjective", "PolicyOptions",
     "ProbeObjective", "ProbeOptions", "ReadoutObjective", "ReadoutOptions",
-    "RegionScalars", "ReplayBuffer", "Tuner", "TuningConfig",
+    "RegionScalars", "ReplayBuffer", "Tuner", "TunerBank", "TuningConfig",
     "TuringScalars", "load_templates", "save_templates", "unstable_modes",
 ]
