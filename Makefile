@@ -60,6 +60,7 @@ bench: $(EXPERIMENTS)
 	$(BIN)/python benchmarks/bench_loop.py
 	$(BIN)/python benchmarks/bench_tuning.py
 	$(BIN)/python benchmarks/bench_evolution.py
+	$(BIN)/python benchmarks/bench_lockstep.py
 	$(BIN)/python benchmarks/bench_env.py
 	$(BIN)/python benchmarks/bench_layer.py
 	$(BIN)/python benchmarks/bench_eval.py

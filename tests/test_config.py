@@ -3,6 +3,7 @@ name the key."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from pathlib import Path
 
@@ -12,7 +13,7 @@ from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ConfigKeyError, ValidationError
 
 import neffer
-from neffer import FastSettle, Reflexes, TunerBank, WorldConfig
+from neffer import FastSettle, Reflexes, TemplateBank, TunerBank, WorldConfig
 from neffer.app import config_dirs
 from neffer.config import CONF_DIR, SCHEMAS, ConfigError, build
 from neffer.perception import turing_analysis
@@ -157,9 +158,19 @@ def test_random_turing_templates_are_drawn_from_the_seed_inside_the_region():
     assert len({draws[s] for s in (0, 1, 2)}) == 3  # another seed, other templates
     for p in draws.values():
         assert turing_analysis(p.mu, p.eps, p.s, p.d1, p.d2).ok
-    lockstep = build(compose_config("cnn=random_turing", "seed=[0,1,2]")).make_agent(3).net
-    assert [read_turing(n.A) for n in lockstep.nets] == [draws[s] for s in (0, 1, 2)]
-    assert lockstep.index.tolist() == [0, 1, 2]  # each seed perceives with its own draw
+    lockstep = build(compose_config("cnn=random_turing", "seed=[0,1,2]"))
+    bank = lockstep.make_agent(6).net  # learners, then their controls
+    assert [read_turing(n.A) for n in bank.nets] == [draws[s] for s in (0, 1, 2)]
+    assert bank.index.tolist() == [0, 1, 2, 0, 1, 2]  # each seed perceives with its own draw
+
+
+@pytest.mark.parametrize("batch", [2, 5, 12])
+def test_a_bank_of_robots_repeats_over_a_batch_of_any_size(batch):
+    parts = build(compose_config("seed=[0,1,2,3,4,5,6,7,8,9]"))
+    nets = [parts.net, copy.deepcopy(parts.net), copy.deepcopy(parts.net)]
+    robots = TemplateBank(nets, [2, 0, 1, 1, 0])  # 5 robots' templates (a search's batch)
+    agent = dataclasses.replace(parts, net=robots).make_agent(batch)
+    assert agent.net.index.tolist() == [[2, 0, 1, 1, 0][j % 5] for j in range(batch)]
 
 
 def test_handset_on_the_tuned_feature_differs_only_in_the_templates():

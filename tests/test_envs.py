@@ -133,6 +133,12 @@ def test_env_checker_passes_other_options(options):
     _quiet(check_env, NavigationEnv(**options))
 
 
+def test_components_with_a_template_set_per_seed_are_refused():
+    with pytest.raises(ValueError, match=r"components: an environment perceives with one "
+                                         r"template set.*\(2 seeds\)"):
+        NavigationEnv(components=parts("cnn=random_turing", "seed=[0,1]"))
+
+
 def test_a_robot_with_extra_sensors_observes_one_cs_per_sensor():
     front_pair = parts("world/sensors=front_pair")
     env = NavigationEnv(components=front_pair)

@@ -7,6 +7,7 @@ import dataclasses
 import json
 import pickle
 
+import numpy as np
 import pytest
 import torch
 
@@ -166,6 +167,21 @@ def test_search_is_reproducible_and_resumes_bit_for_bit(searched, tmp_path):
     other = dataclasses.replace(parts.evolution, sigma=0.5)
     with pytest.raises(ValueError, match="other options"):
         Evolution(parts, other, seed=3, run_dir=tmp_path).run(resume=True)
+
+
+def test_a_generation_scores_the_same_whatever_the_runs_seeds(searched):
+    """The generation's batch is its candidates' robots, however many seeds the run that
+    searches has (a run of 12 seeds against a search of 2 x 2 + 2 robots)."""
+    from conftest import TINY
+
+    from neffer.config import compose_config
+
+    parts, _, _ = searched
+    many = build(compose_config(*TINY, *TINY_SEARCH, f"seed=[{','.join(map(str, range(12)))}]"))
+    thetas = [np.zeros(5), np.full(5, 0.3)]
+    scored = [Evolution(p, p.evolution, seed=3).score_generation(thetas)[0]
+              for p in (parts, many)]
+    assert scored[0] == scored[1]
 
 
 def test_evolved_run_learns_with_the_selected_templates(tmp_path):

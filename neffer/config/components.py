@@ -108,10 +108,11 @@ class Components:
         """A fresh :class:`~neffer.loop.Agent` for ``batch_size`` robots (the reflexes are
         shared; the learners are new). With tuning, each learner's RD-CNN is a copy that its
         own tuner owns (seeded by its seed; several seeds: a :class:`~neffer.tuning.TunerBank`
-        and the bank of their nets); templates per seed (``net`` a ``TemplateBank``: random
-        templates of several seeds, or the trained robots' own) are indexed so that robot
-        ``j`` perceives with seed ``j % len(seeds)``'s, as the protocol orders its groups;
-        else every robot perceives with the shared ``net``."""
+        and the bank of their nets). A ``net`` that is a ``TemplateBank`` of K robots (one
+        per seed: random templates of several seeds; or trained robots' own) repeats over
+        the batch: robot ``j`` perceives as the bank's robot ``j % K``, as the protocol
+        repeats its seeds over its groups. Else every robot perceives with the shared
+        ``net``."""
         net, tuner, n = self.net, None, len(self.seeds)
         if self.tuning is not None:
             tuners = [_make_tuner(copy.deepcopy(self.net), self.tuning, self.feature,
@@ -123,8 +124,8 @@ class Components:
             else:
                 tuner = TunerBank(tuners, torch.arange(batch_size) % n)
                 net = tuner.net
-        elif isinstance(net, TemplateBank):
-            net = net.select(torch.arange(batch_size) % n)
+        elif isinstance(net, TemplateBank) and net.batch_size != batch_size:
+            net = net.select(torch.arange(batch_size) % net.batch_size)
         width = self.encoder.dim(self.feature, net.size, len(self.world.cs_names))
         return Agent(reflexes=self.reflexes, net=net, settle=self.settle,
                      reward=RewardFunction(batch_size=batch_size,

@@ -32,6 +32,7 @@ from gymnasium import spaces
 
 from neffer._checks import check_bool, check_float, check_one_of, is_float
 from neffer.config.arenas import arena_names, load_arena
+from neffer.perception import RDCNN
 from neffer.world import Layout, parse_layout
 
 __all__ = ["ACTIONS", "DEFAULT_MAX_EPISODE_STEPS", "DEFAULT_TURNS", "LAYOUTS", "OBSERVATIONS",
@@ -149,6 +150,11 @@ class NavigationOptions:
         put("layout", _layout(self.arena, wc.robot_side))
         put("world", wc)
         put("reflex_rules", parts.reflexes)
+        if not isinstance(parts.net, RDCNN):  # cnn.templates=random of several seeds
+            seeds = len(getattr(parts, "seeds", ()))
+            raise ValueError(f"{_OWNER}.components: an environment perceives with one template "
+                             f"set, the components hold one per seed ({seeds} seeds); give "
+                             f"cnn.templates=random one seed")
         put("net", parts.net)
         put("settle", dict(parts.settle))
         put("reward_kwargs", dict(parts.reward))
