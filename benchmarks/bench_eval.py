@@ -8,8 +8,10 @@ Cases, each timed ``--rounds`` times (medians; the rounds take turns, so a slow 
 shared machine falls on every case):
 
 1. **suite in lockstep**: the learner, control and designed robot of ``--seeds`` seeds (a short
-   trained run) on the light suite's 14 episodes, all in one ``run_suite`` batch, ``--iters``
-   iterations; robot-iterations per second;
+   trained run) on the light suite's 14 episodes, in one ``run_suite`` call, ``--iters``
+   iterations (the learners in one batch, the references, whose policies read no pattern, in
+   a batch that settles nothing); and the same with every robot in one batch that settles
+   (``settle_all=True``); robot-iterations per second;
 2. **one by one** (the naive baseline): the same robots and episodes, each run alone (a
    batch of one), on ``--alone`` of them; robot-iterations per second;
 3. **protocol vs the bare loop**: the experiment (``neffer.protocol.Experiment``, its records,
@@ -54,8 +56,10 @@ def _trained(seeds: int):
     return parts, exp, suite_episodes(parts)
 
 
-def _suite_rate(parts, exp, episodes, entrants, iters: int) -> float:
-    """Robot-iterations per second of one run_suite of ``entrants`` x ``episodes``."""
+def _suite_rate(parts, exp, episodes, entrants, iters: int, settle_all: bool = False) -> float:
+    """Robot-iterations per second of one run_suite of ``entrants`` x ``episodes``
+    (``settle_all``: every robot in the one batch that settles, also those whose policy
+    reads no pattern)."""
     from dataclasses import replace
 
     from neffer.evaluation import run_suite
@@ -64,7 +68,8 @@ def _suite_rate(parts, exp, episodes, entrants, iters: int) -> float:
     eps = [replace(e, iterations=iters) for e in episodes]
     make = frozen_agents(parts, exp.agent.net)
     t0 = time.perf_counter()
-    run_suite(make, entrants, eps, parts.world, trained=exp.agent, pruned=exp.progress.pruned)
+    run_suite(make, entrants, eps, parts.world, trained=exp.agent, pruned=exp.progress.pruned,
+              settle_all=settle_all)
     return len(entrants) * len(eps) * iters / (time.perf_counter() - t0)
 
 
@@ -142,16 +147,21 @@ def main() -> None:
     parts, exp, episodes = _trained(args.seeds)
     entrants = experiment_entrants(exp.seeds, exp.groups)
     _suite_rate(parts, exp, episodes[:2], entrants[:2], 5)  # warm-up (kernels from the cache)
-    lock, alone = [], []
+    lock, every, alone = [], [], []
     for _ in range(args.rounds):
         lock.append(_suite_rate(parts, exp, episodes, entrants, args.iters))
+        every.append(_suite_rate(parts, exp, episodes, entrants, args.iters, settle_all=True))
         alone.append(_alone_rate(parts, exp, episodes, entrants, args.iters, args.alone))
     b = len(entrants) * len(episodes)
     print(f"\nsuite: {len(episodes)} episodes x {len(entrants)} robots = {b} in lockstep, "
           f"{args.iters} iterations, torch threads 1, {args.rounds} rounds (medians)")
     print("| case | robot-iterations / s | vs one by one |\n|---|---:|---:|")
     m_lock, m_alone = statistics.median(lock), statistics.median(alone)
-    print(f"| suite in lockstep ({b} robots) | {m_lock:,.0f} | {m_lock / m_alone:.1f}x |")
+    m_every = statistics.median(every)
+    print(f"| suite in lockstep ({b} robots; the references' batch settles nothing) | "
+          f"{m_lock:,.0f} | {m_lock / m_alone:.1f}x |")
+    print(f"| the same, every robot settling (`settle_all=True`) | {m_every:,.0f} | "
+          f"{m_every / m_alone:.1f}x |")
     print(f"| one by one ({args.alone} robot-episodes) | {m_alone:,.0f} | 1.0x |")
 
     prot, bare = zip(*[_protocol_vs_loop(args.protocol_seeds, args.protocol_iters)

@@ -100,6 +100,11 @@ class Policy(ABC):
     it and that sense no US); it must not draw random numbers of its own, but use
     ``Observation.noise``, so that a robot's run depends on its own stream only."""
 
+    reads_pattern: bool = True
+    """Whether it reads the settled pattern (``Observation.feature``, ``.settled``): a frozen
+    evaluation runs the robots of a policy that does not in a batch that settles nothing
+    (``neffer.evaluation.run_suite``)."""
+
     @abstractmethod
     def __call__(self, obs: Observation) -> Decision:
         """The decision for every robot of the batch."""
@@ -152,6 +157,8 @@ class ScriptedPolicy(Policy):
             sensed).
     """
 
+    reads_pattern = False
+
     def __init__(self, turn_deg: float, forward: float,
                  navigation: Navigation | None = None) -> None:
         self.turn_deg = check_float("ScriptedPolicy", "turn_deg", turn_deg, 0.0, 180.0,
@@ -171,6 +178,8 @@ class DesignedPolicy(Policy):
     """The hand-designed controller (:class:`~neffer.designed.DesignedController`) on the
     paper's seven sensors (an extra sensor reads as its role), its wander from the robot's
     stream."""
+
+    reads_pattern = False
 
     def __init__(self, controller: DesignedController | None = None) -> None:
         self.controller = DesignedController() if controller is None else controller
@@ -193,6 +202,7 @@ class ModulePolicy(Policy):
         if reads not in _INPUTS:
             raise ValueError(f"ModulePolicy: reads must be one of {_INPUTS}, got {reads!r}")
         self.module, self.reads = module, reads
+        self.reads_pattern = reads == "feature"
 
     def __call__(self, obs: Observation) -> Decision:
         x = obs.reading.cs if self.reads == "cs" else obs.feature

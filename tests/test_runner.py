@@ -51,6 +51,27 @@ def test_an_episode_alone_gives_the_same_bits_as_in_the_batch(trained, which):
     assert (alone.paths[(0, 0)] == batch.paths[(which, e)]).all()
 
 
+@pytest.mark.parametrize("policy", ["motor_map", "scripted"])
+def test_the_robots_that_read_no_pattern_run_as_in_one_settling_batch(trained, policy):
+    """The control, the designed robot (and a learner acting by the scripted prior) run in a
+    batch of their own that settles nothing: every record and path is the one-batch run's."""
+    parts, exp, eps = trained
+    entrants = experiment_entrants(exp.seeds, exp.groups, policy)
+    make = frozen_agents(parts, exp.agent.net)
+    if policy == "scripted":  # the agent of the scripted arm has the policy by that name
+        import dataclasses
+
+        nav = dataclasses.replace(parts.navigation, policy="scripted")
+        make = frozen_agents(dataclasses.replace(parts, navigation=nav), exp.agent.net)
+    runs = [run_suite(make, entrants, eps, parts.world, trained=exp.agent,
+                      pruned=exp.progress.pruned, keep_paths=lambda i, ep: True,
+                      settle_all=every) for every in (False, True)]
+    assert runs[0].records == runs[1].records
+    assert runs[0].paths.keys() == runs[1].paths.keys()
+    assert all((runs[0].paths[k] == runs[1].paths[k]).all() for k in runs[0].paths)
+    assert {r["agent"] for r in runs[0].records} == {"learner", "control", "designed"}
+
+
 def test_nothing_learns_and_the_trained_robots_are_untouched(trained):
     parts, exp, eps = trained
     before = {k: v.clone() for k, v in exp.agent.motor_map.state_dict().items()}

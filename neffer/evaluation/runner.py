@@ -14,6 +14,7 @@ per-robot arithmetic).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -102,21 +103,23 @@ def run_suite(make_agent: Callable[[int], Agent], entrants: Sequence[Entrant],
               episodes: Sequence[Episode], world: WorldConfig, *,
               trained: Agent | None = None, pruned: torch.Tensor | None = None,
               keep_paths: Callable[[int, Episode], bool] | None = None,
-              progress_bar: bool = False) -> Evaluation:
+              progress_bar: bool = False, settle_all: bool = False) -> Evaluation:
     """Run every entrant on every episode, frozen, in one lockstep batch.
 
     ``make_agent(B)`` builds the agent for B robots (its policies by name; with the reflexes);
     ``trained``: the agent whose robots' learned state the entrants' ``row`` names (None: the
     agents hold no learned state, e.g. a trained RL model's policy); ``pruned`` (R, C) bool:
     the CSs each trained robot does without. ``keep_paths(i, episode)``: whether to keep the
-    path of entrant ``i`` on that episode (default: none). Returns the :class:`Evaluation`.
-    """
+    path of entrant ``i`` on that episode (default: none). The entrants whose policy reads no
+    pattern (``Policy.reads_pattern``; the explorative move reads none) run as a batch of
+    their own that settles nothing; ``settle_all``: every robot in one batch that settles
+    all (the same records, bit for bit; the plain path the tests compare it with). Returns
+    the :class:`Evaluation`."""
     entrants, episodes = list(entrants), list(episodes)
     if not entrants or not episodes:
         raise ValueError(f"run_suite: needs at least one entrant and one episode, got "
                          f"{len(entrants)} and {len(episodes)}")
     n_e = len(episodes)
-    b = len(entrants) * n_e
     have = None
     if trained is not None:
         have = next(m.batch_size for m in (trained.reward, trained.motor_map) if m is not None)
@@ -127,15 +130,50 @@ def run_suite(make_agent: Callable[[int], Agent], entrants: Sequence[Entrant],
     if bad:
         raise ValueError(f"run_suite: entrant {bad[0].agent!r} (seed {bad[0].seed}) names row "
                          f"{bad[0].row}; the trained robots are rows 0..{(have or 1) - 1}")
-    # a robot of no row takes row 0's learned state, which its policy does not read
-    rows = torch.tensor([0 if en.row is None else en.row for en in entrants]
-                        ).repeat_interleave(n_e)
-    agent = _replicate(make_agent, trained, rows)
-    names = list(agent.policies)
+    policies = make_agent(1).policies
+    names = list(policies)
     for en in entrants:
         if en.policy is not None and en.policy not in names:
             raise ValueError(f"run_suite: entrant {en.agent!r} acts by policy {en.policy!r}, "
                              f"the agent has {names}")
+    # The robots whose policy reads no pattern (the reflex-only control, the designed robot)
+    # run as a batch of their own that settles nothing: the same runs, bit for bit, without
+    # the settle of most of a reference-heavy batch.
+    blind = [not settle_all and (en.policy is None or not policies[en.policy].reads_pattern)
+             for en in entrants]
+    records: list[dict[str, Any] | None] = [None] * (len(entrants) * n_e)
+    paths: dict[tuple[int, int], np.ndarray] = {}
+    for part in (False, True):
+        index = [i for i, b_ in enumerate(blind) if b_ == part]
+        if not index:
+            continue
+        got, kept = _run_batch(make_agent, trained, [entrants[i] for i in index], episodes,
+                               world, pruned, names, blind=part,
+                               keep=None if keep_paths is None else
+                               (lambda j, ep, index=index: keep_paths(index[j], ep)),
+                               progress_bar=progress_bar)
+        for j, i in enumerate(index):
+            records[i * n_e:(i + 1) * n_e] = got[j * n_e:(j + 1) * n_e]
+        paths.update(((index[j], e), path) for (j, e), path in kept.items())
+    return Evaluation(entrants, episodes, records, paths)
+
+
+def _run_batch(make_agent: Callable[[int], Agent], trained: Agent | None,
+               entrants: list[Entrant], episodes: list[Episode], world: WorldConfig,
+               pruned: torch.Tensor | None, names: list[str], *, blind: bool,
+               keep: Callable[[int, Episode], bool] | None, progress_bar: bool
+               ) -> tuple[list[dict[str, Any]], dict[tuple[int, int], np.ndarray]]:
+    """``entrants`` on every episode in one lockstep batch: their records (entrant-major)
+    and kept paths. ``blind``: none of them reads a pattern, so the batch perceives with no
+    RD-CNN (and holds no learners: their policies read no learned state)."""
+    n_e = len(episodes)
+    b = len(entrants) * n_e
+    # a robot of no row takes row 0's learned state, which its policy does not read
+    rows = torch.tensor([0 if en.row is None else en.row for en in entrants]
+                        ).repeat_interleave(n_e)
+    agent = _replicate(make_agent, trained, rows)
+    if blind:
+        agent = dataclasses.replace(agent, net=None, reward=None, motor_map=None, tuner=None)
     policy = torch.tensor([NO_POLICY if en.policy is None else names.index(en.policy)
                            for en in entrants]).repeat_interleave(n_e)
     world_batch = WorldBatch([ep.layout for ep in episodes] * len(entrants), config=world)
@@ -163,10 +201,11 @@ def run_suite(make_agent: Callable[[int], Agent], entrants: Sequence[Entrant],
     grid = np.ceil(size / CELL_PX).astype(np.int64) + 1
     visited = np.zeros((b, int(grid[0] * grid[1])), dtype=bool)
     kept = [i * n_e + e for i in range(len(entrants)) for e, ep in enumerate(episodes)
-            if keep_paths is not None and keep_paths(i, ep)]
+            if keep is not None and keep(i, ep)]
     track = np.zeros((t_max, len(kept), 4), dtype=np.float32)
     robot = np.arange(b)
-    for t in tqdm(range(t_max), desc="evaluation", unit="it", disable=not progress_bar,
+    for t in tqdm(range(t_max), desc="evaluation" + (", reference robots" if blind else ""),
+                  unit="it", disable=not progress_bar,
                   leave=False, dynamic_ncols=True):
         it = loop.step(modes)
         on = length > t
@@ -202,4 +241,4 @@ def run_suite(make_agent: Callable[[int], Agent], entrants: Sequence[Entrant],
     for k, r in enumerate(kept):
         i, e = divmod(r, n_e)
         paths[(i, e)] = track[: episodes[e].iterations, k].copy()
-    return Evaluation(entrants, episodes, records, paths)
+    return records, paths
