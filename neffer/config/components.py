@@ -118,12 +118,8 @@ class Components:
             tuners = [_make_tuner(copy.deepcopy(self.net), self.tuning, self.feature,
                                   self.settle, seed, self.world.afferent_cells, robot=i)
                       for i, seed in enumerate(self.seeds)]
-            if n == 1:
-                (tuner,) = tuners
-                net = tuner.net
-            else:
-                tuner = TunerBank(tuners, torch.arange(batch_size) % n)
-                net = tuner.net
+            tuner = tuners[0] if n == 1 else TunerBank(tuners, torch.arange(batch_size) % n)
+            net = tuner.net
         elif isinstance(net, TemplateBank) and net.batch_size != batch_size:
             net = net.select(torch.arange(batch_size) % net.batch_size)
         width = self.encoder.dim(self.feature, net.size, len(self.world.cs_names))
